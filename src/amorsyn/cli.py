@@ -1,0 +1,366 @@
+"""The ``amorsyn`` command line: generate, train, evaluate, simulate, synthesize, reproduce, demo."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+
+
+class UsageError(ValueError):
+    """Bad command-line input."""
+
+
+# ---- helpers ------------------------------------------------------------------------------------
+def _parse_value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _problem_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    overrides: dict[str, Any] = {}
+    for item in getattr(args, "option", None) or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--option expects KEY=VALUE, got {item!r}")
+        overrides[key.replace("-", "_")] = _parse_value(value)
+    if getattr(args, "simulator", None):
+        overrides["simulator"] = args.simulator
+    if getattr(args, "reg_weight", None) is not None:
+        overrides["reg_weight"] = args.reg_weight
+    return overrides
+
+
+def _make_problem(name: str, base: dict[str, Any] | None = None, args: argparse.Namespace | None = None):
+    from .registry import make_problem
+
+    config = dict(base or {})
+    if args is not None:
+        config.update(_problem_overrides(args))
+    return make_problem(name, **config)
+
+
+def _dataset_problem(name: str, data_dir: Path, args: argparse.Namespace):
+    from .data import read_manifest
+    from .registry import problem_class
+
+    manifest = read_manifest(data_dir)
+    cls = problem_class(name)
+    if manifest["problem"] not in (name, f"{cls.__module__}:{cls.__qualname__}"):
+        raise UsageError(f"{data_dir} holds data of problem {manifest['problem']!r}, not {name!r}")
+    return _make_problem(name, manifest["problem_config"], args)
+
+
+def _load_npy(path: Path, what: str) -> np.ndarray:
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"{what} file {path} does not exist")
+    try:
+        return np.load(path, allow_pickle=False)
+    except Exception as e:
+        raise UsageError(f"cannot read {what} from {path}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+
+
+def _split_sizes(args: argparse.Namespace, n: int) -> tuple[int, int, int]:
+    if args.split:
+        try:
+            sizes = tuple(int(x) for x in args.split.split(","))
+            assert len(sizes) == 3 and min(sizes) >= 0
+        except (ValueError, AssertionError):
+            raise UsageError(f"--split expects TRAIN,VAL,TEST sample counts, got {args.split!r}") from None
+        return sizes  # type: ignore[return-value]
+    val = max(1, n // 20)
+    return n - 2 * val, val, val
+
+
+def _print_table(results: dict[str, Any]) -> None:
+    from .report import methods_table
+
+    print(methods_table(results["methods"]))
+
+
+# ---- commands -----------------------------------------------------------------------------------
+def cmd_problems(args: argparse.Namespace) -> int:
+    from .registry import problem_class, problem_references
+
+    for name, ref in sorted(problem_references().items()):
+        cls = problem_class(name)
+        doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
+        presets = ", ".join(cls.presets) or "-"
+        sims = f"; simulators: {', '.join(cls.simulators)}" if cls.simulators else ""
+        print(f"{name:15s} {doc}  [presets: {presets}{sims}]  ({ref})")
+    return 0
+
+
+def cmd_generate(args: argparse.Namespace) -> int:
+    from .data import generate
+
+    problem = _make_problem(args.problem, None, args)
+    summary = generate(problem, args.n, Path(args.out), seed=args.seed, workers=args.workers,
+                       scheduler=args.scheduler, shard_size=args.shard_size, progress=not args.quiet)
+    print(f"{args.out}: {summary['n']} samples ({summary['resumed_from']} already present, "
+          f"{summary['computed']} computed in {summary['seconds']:.1f} s, "
+          f"{summary['failed']} failed simulations recorded)")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from .data import load
+    from .runs import load_model, save_model
+    from .train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
+
+    problem = _dataset_problem(args.problem, Path(args.data), args)
+    dataset = load(Path(args.data))
+    train, val, _ = dataset.split(_split_sizes(args, len(dataset)))
+    preset = problem.presets.get(args.preset) if args.preset else None
+    if args.preset and preset is None:
+        raise UsageError(f"{args.problem} has no preset {args.preset!r} (has: {', '.join(problem.presets)})")
+    role_config = {"surrogate": "surrogate", "encoder": "encoder", "direct-learning": "direct"}[args.method]
+    config = getattr(preset, role_config) if preset else TrainConfig()
+    changes = {k: v for k, v in {"epochs": args.epochs, "batch_size": args.batch_size, "lr": args.lr,
+                                 "lr_decay": args.lr_decay, "seed": args.seed}.items() if v is not None}
+    config = config.replace(**changes)
+    progress = not args.quiet
+    if args.method == "surrogate":
+        fit = fit_surrogate(problem, train, val, config, progress=progress)
+    elif args.method == "encoder":
+        if not args.surrogate:
+            raise UsageError("--method encoder needs --surrogate RUN_DIR (a trained surrogate)")
+        surrogate, _, _ = load_model(Path(args.surrogate), problem, role="surrogate")
+        fit = fit_encoder(problem, surrogate, train, val, config, progress=progress)
+    else:
+        fit = fit_direct(problem, train, val, config, progress=progress)
+    save_model(Path(args.out), fit.model, problem=problem, role=args.method, train_config=config.to_dict(),
+               architecture=config.architecture,
+               history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds})
+    print(f"{args.out}: {args.method} trained in {fit.seconds:.1f} s, best validation loss "
+          f"{min(fit.history['val']):.4g} (epoch {fit.best_epoch + 1} of {config.epochs})")
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .data import atomic_write_text, load
+    from .evaluate import evaluate, network_method, optimization_method
+    from .runs import load_model
+
+    model_role = "surrogate" if args.method == "direct-optimization" else ("encoder", "direct-learning")
+    data_problem = _dataset_problem(args.problem, Path(args.data), args)
+    model, _, meta = load_model(Path(args.model), data_problem, role=model_role)
+    # The design-side options (e.g. the regularizer weight) are those the model was trained with;
+    # command-line options override them.
+    problem = _make_problem(args.problem, {**data_problem.config(), **meta["problem_config"]}, args)
+    dataset = load(Path(args.data))
+    _, _, test = dataset.split(_split_sizes(args, len(dataset)))
+    goals = test.g[: args.n_goals]
+    if len(goals) == 0:
+        raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples)")
+    if args.method == "direct-optimization":
+        synthesize = optimization_method(problem, model, gtol=args.gtol, maxiter=args.maxiter)
+        result = evaluate(problem, synthesize, goals, batched=False, workers=args.workers)
+    else:
+        result = evaluate(problem, network_method(model), goals, workers=args.workers)
+    summary = {"problem": args.problem, "method": args.method, "model": str(args.model),
+               "n_goals": len(goals), **result.summary()}
+    atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .data import atomic_save_npy, simulate
+
+    problem = _make_problem(args.problem, None, args)
+    theta = problem.check_designs(_load_npy(Path(args.designs), "designs"))
+    t0 = time.perf_counter()
+    u = simulate(problem, theta, workers=args.workers)
+    failed = int((~np.isfinite(u.reshape(len(u), -1)).all(axis=1)).sum())
+    atomic_save_npy(Path(args.out), u)
+    print(f"{args.out}: {len(u)} realizations {tuple(u.shape)} in {time.perf_counter() - t0:.2f} s"
+          + (f", {failed} failed (NaN rows)" if failed else ""))
+    return 0 if not failed else 3
+
+
+def cmd_synthesize(args: argparse.Namespace) -> int:
+    from .data import atomic_save_npy
+    from .evaluate import network_method
+    from .optimize import clip_to_design_space
+    from .runs import load_model, shipped_model
+
+    problem = _make_problem(args.problem, None, args)
+    model_path = Path(args.model) if args.model else shipped_model(args.problem)
+    model, problem, meta = load_model(model_path, problem, role=("encoder", "direct-learning"))
+    goals = problem.check_goals(_load_npy(Path(args.goals), "goals"))
+    t0 = time.perf_counter()
+    theta = clip_to_design_space(problem, network_method(model)(goals))
+    atomic_save_npy(Path(args.out), theta)
+    print(f"{args.out}: {len(theta)} designs {tuple(theta.shape)} from {meta['role']} at {model_path} "
+          f"in {time.perf_counter() - t0:.3f} s")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .pipeline import Reproduction
+    from .registry import make_problem, problem_class
+
+    cls = problem_class(args.problem)
+    if args.preset not in cls.presets:
+        raise UsageError(f"{args.problem} has no preset {args.preset!r} (has: {', '.join(cls.presets)})")
+    overrides = _problem_overrides(args)
+
+    def factory(reg_weight: float | None = None, **options: Any):
+        merged = {**options, **overrides}
+        if reg_weight is not None:
+            merged["reg_weight"] = reg_weight
+        return make_problem(args.problem, **merged)
+
+    repro = Reproduction(args.problem, args.preset, cls.presets[args.preset], Path(args.out),
+                         make_problem=factory, workers=args.workers, scheduler=args.scheduler,
+                         progress=not args.quiet)
+    seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
+    regs = [float(r) for r in args.reg_weights.split(",")] if args.reg_weights else None
+    if args.aggregate_only:
+        results = repro.aggregate()
+    else:
+        results = repro.run(seeds, regs, aggregate=not args.no_aggregate)
+    if results is not None:
+        _print_table(results)
+        print(f"\nwrote {Path(args.out) / 'results.md'} and {Path(args.out) / 'results.json'}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    args.problem, args.preset = "ballistic", "quick"
+    args.seeds = args.reg_weights = None
+    args.aggregate_only = args.no_aggregate = False
+    args.scheduler = None
+    args.option, args.simulator, args.reg_weight = [], None, None
+    t0 = time.perf_counter()
+    code = cmd_reproduce(args)
+    fig = Path(args.out) / "figures" / "goal_to_design.png"
+    print(f"figure: {fig}\ndemo finished in {time.perf_counter() - t0:.0f} s")
+    return code
+
+
+# ---- parser -------------------------------------------------------------------------------------
+def _add_problem_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--simulator", help="alternative true simulator of the problem (see `amorsyn problems`)")
+    p.add_argument("--reg-weight", type=float, help="regularizer weight lambda of the cost")
+    p.add_argument("--option", action="append", metavar="KEY=VALUE", help="problem option (repeatable)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="amorsyn", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"amorsyn {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("demo", help="the whole pipeline on the ball-throwing toy (about a minute)")
+    p.add_argument("--out", default="amorsyn-demo", help="output directory (default: ./amorsyn-demo)")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("problems", help="list the registered problems")
+    p.set_defaults(func=cmd_problems)
+
+    p = sub.add_parser("generate", help="simulate a dataset (resumable, parallel, Dask-ready)")
+    p.add_argument("problem")
+    p.add_argument("--n", type=int, required=True, help="number of samples")
+    p.add_argument("--out", required=True, help="dataset directory")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=1, help="local worker processes")
+    p.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (overrides --workers)")
+    p.add_argument("--shard-size", type=int, help="samples per shard file (default: automatic)")
+    p.add_argument("--quiet", action="store_true")
+    _add_problem_options(p)
+    p.set_defaults(func=cmd_generate)
+
+    p = sub.add_parser("train", help="fit a surrogate, an encoder or direct-learning")
+    p.add_argument("problem")
+    p.add_argument("--method", required=True, choices=["surrogate", "encoder", "direct-learning"])
+    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--out", required=True, help="run directory to write")
+    p.add_argument("--surrogate", help="trained surrogate run directory (for --method encoder)")
+    p.add_argument("--preset", help="take the training schedule from this preset")
+    p.add_argument("--split", help="TRAIN,VAL,TEST sample counts (default: 90/5/5 %% by position)")
+    for flag, typ in [("--epochs", int), ("--batch-size", int), ("--lr", float), ("--lr-decay", float),
+                      ("--seed", int)]:
+        p.add_argument(flag, type=typ)
+    p.add_argument("--quiet", action="store_true")
+    _add_problem_options(p)
+    p.set_defaults(func=cmd_train)
+
+    p = sub.add_parser("evaluate", help="score a method with the true simulator on the test goals")
+    p.add_argument("problem")
+    p.add_argument("--method", required=True, choices=["encoder", "direct-learning", "direct-optimization"])
+    p.add_argument("--model", required=True, help="run directory (the surrogate for direct-optimization)")
+    p.add_argument("--data", required=True, help="dataset directory")
+    p.add_argument("--out", required=True, help="results JSON file")
+    p.add_argument("--split", help="TRAIN,VAL,TEST sample counts (default: 90/5/5 %% by position)")
+    p.add_argument("--n-goals", type=int, help="evaluate only the first N test goals")
+    p.add_argument("--gtol", type=float, default=1e-7, help="BFGS gradient tolerance")
+    p.add_argument("--maxiter", type=int, help="BFGS iteration limit")
+    p.add_argument("--workers", type=int, default=1)
+    _add_problem_options(p)
+    p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("simulate", help="run the true simulator on designs")
+    p.add_argument("problem")
+    p.add_argument("--designs", required=True, help="designs .npy, shape (n, *design_shape)")
+    p.add_argument("--out", required=True, help="realizations .npy to write")
+    p.add_argument("--workers", type=int, default=1)
+    _add_problem_options(p)
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("synthesize", help="goals -> designs with a trained (or shipped) encoder")
+    p.add_argument("problem")
+    p.add_argument("--goals", required=True, help="goals .npy, shape (n, *goal_shape)")
+    p.add_argument("--out", required=True, help="designs .npy to write")
+    p.add_argument("--model", help="encoder run directory (default: the model shipped with amorsyn)")
+    _add_problem_options(p)
+    p.set_defaults(func=cmd_synthesize)
+
+    p = sub.add_parser("reproduce", help="the paper's pipeline and tables for a problem")
+    p.add_argument("problem")
+    p.add_argument("--preset", required=True)
+    p.add_argument("--out", required=True)
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--scheduler", help="Dask scheduler address for data generation and re-simulation")
+    p.add_argument("--seeds", help="run only these seeds (comma-separated); rerun to resume")
+    p.add_argument("--reg-weights", help="run only these regularizer weights (comma-separated)")
+    p.add_argument("--no-aggregate", action="store_true", help="skip writing results.md/json")
+    p.add_argument("--aggregate-only", action="store_true", help="only aggregate finished parts")
+    p.add_argument("--quiet", action="store_true")
+    _add_problem_options(p)
+    p.set_defaults(func=cmd_reproduce)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("amorsyn: interrupted (finished shards and parts are kept; rerun to resume)", file=sys.stderr)
+        return 130
+    except (ValueError, OSError) as e:
+        if os.environ.get("AMORSYN_DEBUG"):
+            raise
+        message = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        print(f"amorsyn {args.command}: error: {message}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,405 @@
+"""Datasets of (design, realization, goal) and their resumable, parallel generation.
+
+A dataset directory holds ``dataset.json`` (what was asked for) and shards ``shard-000123.npz``,
+each written atomically (temporary file + rename). Shard ``k`` draws its designs and goals from a
+generator seeded by ``(seed, k)``, so the data depend on the seed alone, never on how many workers
+or machines produced them, and an interrupted run resumes by computing only the missing shards.
+
+Simulation runs on any ``concurrent.futures``-style executor: local processes by default, or a
+Dask cluster through ``distributed.Client(address).get_executor()``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from collections.abc import Iterable, Iterator
+from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .problem import AbstractProblem
+
+MANIFEST = "dataset.json"
+FORMAT = "amorsyn-dataset-1"
+
+
+class DataError(ValueError):
+    """A dataset directory that is missing, foreign, inconsistent or corrupt."""
+
+
+@dataclass(frozen=True)
+class Dataset:
+    """Stacked samples of successful simulations, in generation order.
+
+    Attributes:
+        theta: designs, ``(n, *design_shape)``.
+        u: realizations from the true simulator, ``(n, *realization_shape)``.
+        g: goals, ``(n, *goal_shape)``.
+        index: position of each sample in the generation order (failed samples leave gaps).
+        n_failed: number of samples whose simulation failed (recorded, not included).
+    """
+
+    theta: np.ndarray
+    u: np.ndarray
+    g: np.ndarray
+    index: np.ndarray
+    n_failed: int = 0
+
+    def __len__(self) -> int:
+        return len(self.theta)
+
+    def subset(self, rows: slice | np.ndarray) -> Dataset:
+        return Dataset(self.theta[rows], self.u[rows], self.g[rows], self.index[rows], 0)
+
+    def split(self, sizes: tuple[int, int, int]) -> tuple[Dataset, Dataset, Dataset]:
+        """Split by position into (train, val, test) of the given sizes (the paper's rule).
+
+        Sizes are scaled down proportionally when failures left fewer samples.
+        """
+        sizes = tuple(int(s) for s in sizes)
+        total = sum(sizes)
+        if total > len(self):
+            scale = len(self) / total
+            sizes = (int(sizes[0] * scale), int(sizes[1] * scale), 0)
+            sizes = (sizes[0], sizes[1], len(self) - sizes[0] - sizes[1])
+        a, b = sizes[0], sizes[0] + sizes[1]
+        return self.subset(slice(0, a)), self.subset(slice(a, b)), self.subset(slice(b, b + sizes[2]))
+
+    def with_goals(self, g: np.ndarray) -> Dataset:
+        return Dataset(self.theta, self.u, g, self.index, self.n_failed)
+
+    @staticmethod
+    def concatenate(parts: Iterable[Dataset]) -> Dataset:
+        parts = list(parts)
+        return Dataset(
+            np.concatenate([p.theta for p in parts]),
+            np.concatenate([p.u for p in parts]),
+            np.concatenate([p.g for p in parts]),
+            np.concatenate([p.index for p in parts]),
+            sum(p.n_failed for p in parts),
+        )
+
+
+# ---- atomic files ------------------------------------------------------------------------------
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` so that readers see the old file or the whole new one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def atomic_save_npy(path: Path, array: np.ndarray) -> None:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(array), allow_pickle=False)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _save_shard(path: Path, **arrays: np.ndarray) -> None:
+    import io
+
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+# ---- shards ------------------------------------------------------------------------------------
+def shard_rng(seed: int, shard: int, stream: int) -> np.random.Generator:
+    """Independent generator for (seed, shard, stream); stream 0 draws designs, 1 draws goals."""
+    return np.random.default_rng(np.random.SeedSequence([seed, shard, stream]))
+
+
+def simulate_shard(problem: AbstractProblem, seed: int, shard: int, size: int) -> dict[str, Any]:
+    """Draw, simulate and extract the goals of one shard; runs in a worker process."""
+    _limit_threads()
+    theta = problem.sample(size, shard_rng(seed, shard, 0))
+    t0 = time.perf_counter()
+    u, errors = _simulate_safely(problem, theta)
+    seconds = time.perf_counter() - t0
+    ok = np.isfinite(u.reshape(len(u), -1)).all(axis=1)
+    g = np.full((size, *problem.goal_shape), np.nan)
+    if ok.any():
+        g[ok] = problem.goal(theta[ok], u[ok], shard_rng(seed, shard, 1))
+    return {"theta": theta, "u": u, "g": g, "ok": ok, "errors": errors, "seconds": seconds}
+
+
+def _simulate_safely(problem: AbstractProblem, theta: np.ndarray) -> tuple[np.ndarray, list[str]]:
+    """Simulate a batch; returns realizations and one error message per sample ('' if fine).
+
+    If the whole batch raises, it is retried sample by sample so one bad sample fails alone.
+    """
+    shape = (len(theta), *problem.realization_shape)
+    try:
+        u = np.asarray(problem.simulate(theta), dtype=np.float64)
+        if u.shape != shape:
+            raise ValueError(f"simulate returned shape {u.shape}, expected {shape}")
+    except Exception:
+        if len(theta) == 1:
+            return np.full(shape, np.nan), [_describe_current_exception()]
+        parts = [_simulate_safely(problem, theta[i : i + 1]) for i in range(len(theta))]
+        return np.concatenate([p[0] for p in parts]), [p[1][0] for p in parts]
+    ok = np.isfinite(u.reshape(len(u), -1)).all(axis=1)
+    return u, ["" if good else "simulation failed (non-finite realization)" for good in ok]
+
+
+def _describe_current_exception() -> str:
+    import sys
+
+    exc = sys.exc_info()[1]
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _limit_threads() -> None:
+    # One thread per process: we parallelise with processes, and the other core is often busy.
+    import torch
+
+    torch.set_num_threads(1)
+
+
+# ---- executors ---------------------------------------------------------------------------------
+@contextmanager
+def open_executor(workers: int = 1, scheduler: str | None = None) -> Iterator[Executor | None]:
+    """An executor for simulation: a Dask cluster if ``scheduler`` is given, else local processes.
+
+    Yields None for ``workers <= 1`` without a scheduler: run in this process.
+    """
+    if scheduler:
+        try:
+            from distributed import Client
+        except ImportError as e:  # pragma: no cover - dask is a dependency
+            raise DataError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from e
+        try:
+            client = Client(scheduler, timeout="10s")
+        except (OSError, TimeoutError) as e:
+            raise DataError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
+        try:
+            yield client.get_executor()
+        finally:
+            client.close()
+    elif workers > 1:
+        import multiprocessing as mp
+
+        # spawn, not fork: forking a process that holds torch's thread pools can deadlock.
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            yield pool
+    else:
+        yield None
+
+
+# ---- generation --------------------------------------------------------------------------------
+def _manifest(problem: AbstractProblem, n: int, seed: int, shard_size: int) -> dict[str, Any]:
+    from . import __version__
+    from .registry import problem_reference
+
+    return {
+        "format": FORMAT,
+        "problem": problem_reference(problem),
+        "problem_config": problem.config(),
+        "n": int(n),
+        "seed": int(seed),
+        "shard_size": int(shard_size),
+        "design_shape": list(problem.design_shape),
+        "realization_shape": list(problem.realization_shape),
+        "goal_shape": list(problem.goal_shape),
+        "amorsyn_version": __version__,
+    }
+
+
+def read_manifest(directory: Path) -> dict[str, Any]:
+    path = Path(directory) / MANIFEST
+    if not path.is_file():
+        raise DataError(f"{directory} is not an amorsyn dataset (no {MANIFEST})")
+    try:
+        manifest = json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        raise DataError(f"cannot read {path}: {e}") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT:
+        raise DataError(f"{path} is not an amorsyn dataset manifest")
+    return manifest
+
+
+def _shard_path(directory: Path, k: int) -> Path:
+    return Path(directory) / f"shard-{k:06d}.npz"
+
+
+def _shard_sizes(n: int, shard_size: int) -> list[int]:
+    return [min(shard_size, n - start) for start in range(0, n, shard_size)]
+
+
+def generate(
+    problem: AbstractProblem,
+    n: int,
+    out: Path,
+    *,
+    seed: int = 0,
+    workers: int = 1,
+    scheduler: str | None = None,
+    shard_size: int | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Generate (or resume) a dataset of ``n`` samples in directory ``out``.
+
+    Returns a summary: samples done, failures, seconds, samples per second.
+
+    Raises:
+        DataError: ``out`` holds a different dataset (other problem, seed, size or shard size).
+    """
+    from tqdm.auto import tqdm
+
+    if n <= 0:
+        raise DataError(f"--n must be positive, got {n}")
+    out = Path(out)
+    if shard_size is None:
+        shard_size = max(1, min(1000, -(-n // max(4 * workers, 1))))
+    manifest = _manifest(problem, n, seed, shard_size)
+    if (out / MANIFEST).exists():
+        old = read_manifest(out)
+        keys = ("problem", "problem_config", "n", "seed", "shard_size")
+        diff = [k for k in keys if old.get(k) != manifest[k]]
+        if diff:
+            raise DataError(
+                f"{out} holds a different dataset ({', '.join(f'{k}={old.get(k)!r}' for k in diff)}); "
+                "choose another --out or the same settings to resume"
+            )
+    else:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=2))
+
+    for stale in out.glob(".shard-*.tmp"):  # left by a run killed mid-write; never read
+        stale.unlink(missing_ok=True)
+    sizes = _shard_sizes(n, shard_size)
+    todo = [k for k in range(len(sizes)) if not _shard_is_complete(out, k, sizes[k])]
+    done_samples = n - sum(sizes[k] for k in todo)
+    failed = 0
+    t0 = time.perf_counter()
+    bar = tqdm(total=n, initial=done_samples, unit="sample", desc=f"generate {problem.name}",
+               disable=not progress, dynamic_ncols=True, smoothing=0.1)
+
+    def finish(k: int, result: dict[str, Any]) -> None:
+        nonlocal failed
+        _save_shard(_shard_path(out, k), theta=result["theta"], u=result["u"], g=result["g"],
+                    ok=result["ok"], errors=np.asarray(result["errors"], dtype=str))
+        failed += int((~result["ok"]).sum())
+        bar.update(len(result["ok"]))
+        bar.set_postfix(failed=failed)
+
+    with open_executor(workers, scheduler) as executor:
+        if executor is None:
+            for k in todo:
+                finish(k, simulate_shard(problem, seed, k, sizes[k]))
+        else:
+            futures: dict[Future, int] = {
+                executor.submit(simulate_shard, problem, seed, k, sizes[k]): k for k in todo
+            }
+            for future in as_completed(futures):
+                finish(futures[future], future.result())
+    bar.close()
+    seconds = time.perf_counter() - t0
+    computed = n - done_samples
+    return {
+        "n": n,
+        "computed": computed,
+        "resumed_from": done_samples,
+        "failed": failed,
+        "seconds": seconds,
+        "samples_per_second": computed / seconds if seconds > 0 else float("nan"),
+    }
+
+
+def _shard_is_complete(directory: Path, k: int, size: int) -> bool:
+    path = _shard_path(directory, k)
+    if not path.is_file():
+        return False
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return len(z["ok"]) == size
+    except Exception:
+        return False  # unreadable (should not happen with atomic writes): recompute it
+
+
+def load(directory: Path) -> Dataset:
+    """Load a complete dataset; failed samples are counted in ``n_failed`` and left out.
+
+    Raises:
+        DataError: missing, foreign, incomplete or corrupt dataset.
+    """
+    directory = Path(directory)
+    manifest = read_manifest(directory)
+    sizes = _shard_sizes(manifest["n"], manifest["shard_size"])
+    parts = []
+    missing = [k for k in range(len(sizes)) if not _shard_path(directory, k).is_file()]
+    if missing:
+        raise DataError(
+            f"{directory} is incomplete: {len(missing)} of {len(sizes)} shards missing; "
+            "rerun the same generate command to resume"
+        )
+    start = 0
+    for k, size in enumerate(sizes):
+        path = _shard_path(directory, k)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                theta, u, g, ok = z["theta"], z["u"], z["g"], z["ok"].astype(bool)
+        except Exception as e:
+            raise DataError(f"corrupt shard {path}: {e}") from None
+        if len(ok) != size:
+            raise DataError(f"shard {path} holds {len(ok)} samples, expected {size}")
+        index = np.arange(start, start + size)[ok]
+        parts.append(Dataset(theta[ok], u[ok], g[ok], index, int((~ok).sum())))
+        start += size
+    return Dataset.concatenate(parts)
+
+
+def failures(directory: Path) -> list[tuple[int, str]]:
+    """(sample index, error message) of every recorded failure in a dataset."""
+    manifest = read_manifest(directory)
+    out, start = [], 0
+    for k, size in enumerate(_shard_sizes(manifest["n"], manifest["shard_size"])):
+        with np.load(_shard_path(directory, k), allow_pickle=False) as z:
+            ok, errors = z["ok"], z["errors"]
+        out += [(start + int(i), str(errors[i])) for i in np.flatnonzero(~ok)]
+        start += size
+    return out
+
+
+def simulate(
+    problem: AbstractProblem,
+    theta: np.ndarray,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    chunk: int | None = None,
+) -> np.ndarray:
+    """Run the true simulator on ``theta`` in parallel; failed samples are NaN rows."""
+    theta = np.asarray(theta)
+    if chunk is None:
+        chunk = max(1, -(-len(theta) // max(4 * workers, 1)))
+    chunks = [theta[i : i + chunk] for i in range(0, len(theta), chunk)]
+    with open_executor(workers, scheduler) as executor:
+        if executor is None:
+            results = [_simulate_safely(problem, c)[0] for c in chunks]
+        else:
+            results = [f.result()[0] for f in [executor.submit(_simulate_safely, problem, c) for c in chunks]]
+    if not results:
+        return np.zeros((0, *problem.realization_shape))
+    return np.concatenate(results)

@@ -1,0 +1,143 @@
+"""Generic network blocks: MLPs, fixed normalization layers and box-bounded outputs."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+
+class Standardize(nn.Module):
+    """Affine map ``(x - mean) / std`` (or its inverse) with statistics stored as buffers.
+
+    The statistics travel with the checkpoint, so a loaded model needs no data.
+    """
+
+    def __init__(self, shape: Sequence[int], *, inverse: bool = False):
+        super().__init__()
+        self.inverse = inverse
+        self.register_buffer("mean", torch.zeros(tuple(shape)))
+        self.register_buffer("std", torch.ones(tuple(shape)))
+
+    @torch.no_grad()
+    def fit(self, x: np.ndarray | Tensor, *, min_std: float = 1e-6) -> Standardize:
+        """Set the statistics from samples ``(n, *shape)``."""
+        x = torch.as_tensor(np.asarray(x), dtype=self.mean.dtype)
+        self.mean.copy_(x.mean(0))
+        self.std.copy_(x.std(0).clamp_min(min_std))
+        return self
+
+    def forward(self, x: Tensor) -> Tensor:
+        if self.inverse:
+            return x * self.std + self.mean
+        return (x - self.mean) / self.std
+
+
+class BoxOutput(nn.Module):
+    """Map unbounded features to the box ``[low, high]`` with a sigmoid (the paper's output layer)."""
+
+    def __init__(self, low: np.ndarray | float, high: np.ndarray | float):
+        super().__init__()
+        self.register_buffer("low", torch.as_tensor(np.asarray(low), dtype=torch.float32))
+        self.register_buffer("high", torch.as_tensor(np.asarray(high), dtype=torch.float32))
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.low + (self.high - self.low) * torch.sigmoid(x)
+
+
+class Reshape(nn.Module):
+    """Reshape the trailing dimension to ``shape`` (and flatten inputs with ``flatten_input``)."""
+
+    def __init__(self, shape: Sequence[int]):
+        super().__init__()
+        self.shape = tuple(shape)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return x.reshape(x.shape[0], *self.shape)
+
+
+def mlp(
+    n_in: int,
+    n_out: int,
+    hidden: Sequence[int],
+    *,
+    activation: type[nn.Module] = nn.ReLU,
+) -> nn.Sequential:
+    """A plain MLP ``n_in -> hidden... -> n_out`` with ``activation`` between layers."""
+    sizes = [n_in, *hidden, n_out]
+    layers: list[nn.Module] = []
+    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        layers.append(nn.Linear(a, b))
+        if i < len(sizes) - 2:
+            layers.append(activation())
+    return nn.Sequential(*layers)
+
+
+def flat_size(shape: Sequence[int]) -> int:
+    return int(np.prod(shape, dtype=np.int64))
+
+
+def standardized_mlp(
+    in_shape: Sequence[int],
+    out_shape: Sequence[int],
+    hidden: Sequence[int],
+    *,
+    x: np.ndarray | None = None,
+    y: np.ndarray | None = None,
+    output: nn.Module | None = None,
+    activation: type[nn.Module] = nn.ReLU,
+) -> nn.Sequential:
+    """MLP from ``in_shape`` to ``out_shape`` with input standardization.
+
+    The output is de-standardized with the statistics of ``y`` unless ``output`` (e.g. a
+    :class:`BoxOutput`) maps it instead. ``x`` and ``y`` are training samples; leave them None
+    when a checkpoint will be loaded.
+    """
+    n_in, n_out = flat_size(in_shape), flat_size(out_shape)
+    inp = Standardize((n_in,))
+    if x is not None:
+        inp.fit(np.asarray(x).reshape(len(x), -1))
+    layers: list[nn.Module] = [nn.Flatten(), inp, mlp(n_in, n_out, hidden, activation=activation)]
+    if output is None:
+        out = Standardize((n_out,), inverse=True)
+        if y is not None:
+            out.fit(np.asarray(y).reshape(len(y), -1))
+        layers.append(out)
+    else:
+        layers.append(output)
+    layers.append(Reshape(out_shape))
+    return nn.Sequential(*layers)
+
+
+def frozen(module: nn.Module) -> nn.Module:
+    """Put ``module`` in eval mode with gradients off for its parameters; returns it."""
+    module.eval()
+    for p in module.parameters():
+        p.requires_grad_(False)
+    return module
+
+
+def count_parameters(module: nn.Module) -> int:
+    return sum(p.numel() for p in module.parameters())
+
+
+def as_float64(module: nn.Module) -> nn.Module:
+    """A float64 copy of ``module`` (BFGS to gtol 1e-7 stalls on float32 gradients)."""
+    import copy
+
+    return copy.deepcopy(module).double()
+
+
+__all__ = [
+    "BoxOutput",
+    "Reshape",
+    "Standardize",
+    "as_float64",
+    "count_parameters",
+    "flat_size",
+    "frozen",
+    "mlp",
+    "standardized_mlp",
+]

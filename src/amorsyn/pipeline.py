@@ -1,0 +1,283 @@
+"""The paper's whole pipeline as resumable parts: data, surrogates, encoders, baselines, evaluation.
+
+Layout of a reproduce directory::
+
+    DIR/data/                                dataset shards (resumable)
+    DIR/runs/seed-S/surrogate/               surrogate per seed (shared by every weight)
+    DIR/runs/seed-S/reg-R/<method>/          encoder and direct-learning models
+    DIR/parts/seed-S/reg-R/<method>.json     true-simulator evaluation of one method
+    DIR/results.json, DIR/results.md, DIR/figures/
+
+Every part is skipped when its output already exists, so rerunning the same command resumes,
+and ``seeds`` / ``reg_weights`` filters split a long preset into jobs that aggregate at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import data as datamod
+from .data import Dataset, atomic_save_npy, atomic_write_text
+from .evaluate import Evaluation, evaluate, network_method, optimization_method
+from .problem import AbstractProblem
+from .train import TrainConfig
+
+METHODS = ("encoder", "direct-learning", "direct-optimization")
+
+
+@dataclass(frozen=True)
+class Preset:
+    """Sizes and schedules of one reproduce run.
+
+    Attributes:
+        n_samples: dataset size; split by position into ``split`` = (train, val, test).
+        seeds: network seeds; the dataset is shared (data seed ``data_seed``).
+        surrogate, encoder, direct: training schedules.
+        reg_weights: regularizer weights swept (None: the problem's default only).
+        n_optimize: test goals solved by direct-optimization (None: all).
+        optimize: options of ``direct_optimize`` (paper: BFGS, gtol 1e-7).
+        ablations: extra encoders ``name -> (reg_weight, TrainConfig)``, e.g. a linear encoder.
+        n_true_optimize: test goals for ``true-optimization`` where the problem offers it (0: skip).
+    """
+
+    n_samples: int
+    split: tuple[int, int, int]
+    seeds: tuple[int, ...] = (0,)
+    surrogate: TrainConfig = field(default_factory=TrainConfig)
+    encoder: TrainConfig = field(default_factory=TrainConfig)
+    direct: TrainConfig = field(default_factory=TrainConfig)
+    reg_weights: tuple[float, ...] | None = None
+    n_optimize: int | None = None
+    optimize: dict[str, Any] = field(default_factory=lambda: {"gtol": 1e-7, "maxiter": None})
+    ablations: dict[str, tuple[float, TrainConfig]] = field(default_factory=dict)
+    n_true_optimize: int = 0
+    data_seed: int = 0
+    problem_options: dict[str, Any] = field(default_factory=dict)
+
+
+def _fmt_reg(r: float) -> str:
+    return f"{r:g}"
+
+
+def _write_json(path: Path, obj: Any) -> None:
+    atomic_write_text(path, json.dumps(_finite_or_null(obj), indent=2, default=float))
+
+
+def _finite_or_null(obj: Any) -> Any:
+    """NaN and infinities become null: strict JSON has no NaN."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite_or_null(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_or_null(v) for v in obj]
+    return obj
+
+
+class Reproduction:
+    """One reproduce run of ``problem_cls`` with ``preset`` in directory ``out``."""
+
+    def __init__(
+        self,
+        problem_name: str,
+        preset_name: str,
+        preset: Preset,
+        out: Path,
+        *,
+        make_problem: Callable[..., AbstractProblem],
+        workers: int = 1,
+        scheduler: str | None = None,
+        progress: bool = True,
+        log: Callable[[str], None] = print,
+    ):
+        self.problem_name, self.preset_name, self.preset = problem_name, preset_name, preset
+        self.out = Path(out)
+        self.make_problem = make_problem
+        self.workers, self.scheduler, self.progress, self.log = workers, scheduler, progress, log
+        base = make_problem(**preset.problem_options)
+        self.default_reg = base.reg_weight
+        self.reg_weights = tuple(preset.reg_weights) if preset.reg_weights else (self.default_reg,)
+        self._splits: tuple[Dataset, Dataset, Dataset] | None = None
+
+    def problem(self, reg_weight: float | None = None) -> AbstractProblem:
+        return self.make_problem(reg_weight=reg_weight, **self.preset.problem_options)
+
+    # ---- parts ----------------------------------------------------------------------------------
+    def generate(self) -> None:
+        summary = datamod.generate(self.problem(), self.preset.n_samples, self.out / "data",
+                                   seed=self.preset.data_seed, workers=self.workers,
+                                   scheduler=self.scheduler, progress=self.progress)
+        if summary["computed"]:
+            self.log(f"data: {summary['computed']} samples in {summary['seconds']:.1f} s "
+                     f"({summary['samples_per_second']:.0f}/s), {summary['failed']} failed")
+
+    def splits(self) -> tuple[Dataset, Dataset, Dataset]:
+        if self._splits is None:
+            self._splits = datamod.load(self.out / "data").split(self.preset.split)
+        return self._splits
+
+    def _run_dir(self, seed: int, reg: float | None, method: str) -> Path:
+        base = self.out / "runs" / f"seed-{seed}"
+        return base / method if reg is None else base / f"reg-{_fmt_reg(reg)}" / method
+
+    def _part(self, seed: int, reg: float, method: str) -> Path:
+        return self.out / "parts" / f"seed-{seed}" / f"reg-{_fmt_reg(reg)}" / f"{method}.json"
+
+    def train(self, problem: AbstractProblem, role: str, config: TrainConfig, run_dir: Path,
+              surrogate: Any = None):
+        from .runs import load_model, save_model
+        from .train import fit_direct, fit_encoder, fit_surrogate
+
+        if (run_dir / "model.pt").exists():
+            return load_model(run_dir, problem)[0]
+        train, val, _ = self.splits()
+        t0 = time.perf_counter()
+        if role == "surrogate":
+            fit = fit_surrogate(problem, train, val, config, progress=self.progress)
+        elif role == "encoder":
+            fit = fit_encoder(problem, surrogate, train, val, config, progress=self.progress)
+        else:
+            fit = fit_direct(problem, train, val, config, progress=self.progress)
+        save_model(run_dir, fit.model, problem=problem, role=role, train_config=config.to_dict(),
+                   architecture=config.architecture,
+                   history={**fit.history, "best_epoch": fit.best_epoch,
+                            "seconds": time.perf_counter() - t0})
+        return fit.model
+
+    def surrogate(self, seed: int):
+        cfg = self.preset.surrogate.replace(seed=seed)
+        return self.train(self.problem(), "surrogate", cfg, self._run_dir(seed, None, "surrogate"))
+
+    def evaluate_part(self, seed: int, reg: float, method: str, make: Callable[[], tuple[Any, bool, int | None]]) -> dict:
+        path = self._part(seed, reg, method)
+        if path.exists():
+            return json.loads(path.read_text())
+        synthesize, batched, n_goals = make()
+        goals = self.splits()[2].g[:n_goals]
+        problem = self.problem(reg)
+        result: Evaluation = evaluate(problem, synthesize, goals, batched=batched, workers=self.workers,
+                                      scheduler=self.scheduler)
+        summary = {"method": method, "seed": seed, "reg_weight": reg, "n_goals": len(goals),
+                   **result.summary()}
+        _write_json(path, summary)
+        atomic_save_npy(path.with_suffix(".theta.npy"), result.theta)
+        self.log(f"seed {seed} reg {_fmt_reg(reg)} {method}: "
+                 + ", ".join(f"{k}={v:.4g}" for k, v in result.metrics.items())
+                 + f", {result.seconds_per_design:.2e} s/design")
+        return summary
+
+    def run_seed(self, seed: int, reg_filter: Sequence[float] | None = None) -> None:
+        surrogate = self.surrogate(seed)
+        for reg in self.reg_weights:
+            if reg_filter is not None and not any(math.isclose(reg, r) for r in reg_filter):
+                continue
+            problem = self.problem(reg)
+            enc_cfg = self.preset.encoder.replace(seed=seed)
+            dir_cfg = self.preset.direct.replace(seed=seed)
+
+            def encoder(problem=problem, enc_cfg=enc_cfg, reg=reg):
+                model = self.train(problem, "encoder", enc_cfg, self._run_dir(seed, reg, "encoder"), surrogate)
+                return network_method(model), True, None
+
+            def direct(problem=problem, dir_cfg=dir_cfg, reg=reg):
+                model = self.train(problem, "direct-learning", dir_cfg, self._run_dir(seed, reg, "direct-learning"))
+                return network_method(model), True, None
+
+            def optimization(problem=problem):
+                return optimization_method(problem, surrogate, **self.preset.optimize), False, self.preset.n_optimize
+
+            self.evaluate_part(seed, reg, "encoder", encoder)
+            self.evaluate_part(seed, reg, "direct-learning", direct)
+            self.evaluate_part(seed, reg, "direct-optimization", optimization)
+        for name, (reg, cfg) in self.preset.ablations.items():
+            if reg_filter is not None and not any(math.isclose(reg, r) for r in reg_filter):
+                continue
+            problem = self.problem(reg)
+
+            def ablation(problem=problem, cfg=cfg.replace(seed=seed), name=name, reg=reg):
+                model = self.train(problem, "encoder", cfg, self._run_dir(seed, reg, name), surrogate)
+                return network_method(model), True, None
+
+            self.evaluate_part(seed, reg, name, ablation)
+        if self.preset.n_true_optimize and seed == self.preset.seeds[0]:
+            self.true_optimization()
+
+    def true_optimization(self) -> None:
+        """The physical reference: BFGS through the true simulator, where the problem has gradients."""
+        for reg in self.reg_weights:
+            problem = self.problem(reg)
+            realize = problem.true_realization_model()
+            if realize is None:
+                return
+
+            def make(problem=problem, realize=realize):
+                return (optimization_method(problem, realize, **self.preset.optimize), False,
+                        self.preset.n_true_optimize)
+
+            self.evaluate_part(self.preset.seeds[0], reg, "true-optimization", make)
+
+    # ---- aggregation ----------------------------------------------------------------------------
+    def parts(self) -> list[dict]:
+        root = self.out / "parts"
+        return [json.loads(p.read_text()) for p in sorted(root.glob("seed-*/reg-*/*.json"))] if root.exists() else []
+
+    def aggregate(self) -> dict[str, Any]:
+        problem = self.problem()
+        parts = self.parts()
+        table: dict[str, dict[str, dict[str, Any]]] = {}
+        for reg in self.reg_weights:
+            key = _fmt_reg(reg)
+            by_method: dict[str, list[dict]] = {}
+            for p in parts:
+                if math.isclose(p["reg_weight"], reg):
+                    by_method.setdefault(p["method"], []).append(p)
+            table[key] = {m: _mean_over_seeds(ps) for m, ps in by_method.items()}
+        default = table.get(_fmt_reg(self.default_reg), {})
+        results = {
+            "problem": self.problem_name,
+            "preset": self.preset_name,
+            "reg_weight": self.default_reg,
+            "methods": default,
+            "tables": {"by_reg_weight": table},
+            "n_test_goals": len(self.splits()[2]) if (self.out / "data").exists() else 0,
+            "primary_metric": list(problem.primary_metric),
+        }
+        _write_json(self.out / "results.json", results)
+        from .report import write_report
+
+        write_report(self, problem, results)
+        return results
+
+    def run(self, seeds: Sequence[int] | None = None, reg_weights: Sequence[float] | None = None,
+            aggregate: bool = True) -> dict[str, Any] | None:
+        self.generate()
+        for seed in self.preset.seeds:
+            if seeds is None or seed in seeds:
+                self.run_seed(seed, reg_weights)
+        return self.aggregate() if aggregate else None
+
+
+def _mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
+    """Mean and standard error over seeds of every metric and timing."""
+    def stats(values: list[float]) -> tuple[float, float]:
+        a = np.asarray(values, dtype=float)
+        se = float(a.std(ddof=1) / np.sqrt(len(a))) if len(a) > 1 else float("nan")
+        return float(a.mean()), se
+
+    metrics = {}
+    metrics_se = {}
+    for name in parts[0]["metrics"]:
+        metrics[name], metrics_se[name] = stats([p["metrics"][name] for p in parts if name in p["metrics"]])
+    spd, _ = stats([p["seconds_per_design"] for p in parts])
+    dps, _ = stats([p["designs_per_second"] for p in parts])
+    return {"metrics": metrics, "metrics_se": metrics_se, "seconds_per_design": spd,
+            "designs_per_second": dps, "seeds": sorted(p["seed"] for p in parts),
+            "n_goals": parts[0]["n_goals"]}

@@ -1,0 +1,188 @@
+"""The one extension point: a synthesis problem (design sampler, simulator U, goal, cost L_g).
+
+A problem has two halves that speak different types on purpose (paper Sec. 3):
+
+* the *data side* is NumPy and a black box: ``sample`` draws designs, ``simulate`` is the true
+  realization process U (possibly slow, never differentiated), ``goal`` extracts a goal;
+* the *cost side* is torch and differentiable in ``theta`` and ``u``: ``goal_cost`` and
+  ``regularizer`` make up L_g(theta, u) of Eq. (1) through the final ``cost``.
+
+Failed simulations are rows of NaN in the array ``simulate`` returns; the core records and counts
+them (see :func:`amorsyn.data.generate`), so a simulator never has to return an unconverged state.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+
+class ProblemError(ValueError):
+    """Bad input for a problem (wrong shape, non-finite values, outside the design space)."""
+
+
+class AbstractProblem(ABC):
+    """A synthesis problem. Subclasses are final; their constructor arguments are hyperparameters.
+
+    Class attributes every problem sets:
+        name: registry name, e.g. ``"ballistic"``.
+        design_shape, realization_shape, goal_shape: shapes of one theta, u and g.
+        default_reg_weight: the regularizer weight used when none is given.
+        primary_metric: (metric name, "min" or "max"), the headline figure of reports.
+        simulators: names of alternative true simulators, passed as the ``simulator`` option.
+        presets: reproduce presets by name (:class:`amorsyn.pipeline.Preset`).
+        paper_results: the paper's figures, ``{"methods": {method: {metric: value}}, "source": str}``
+            and optionally ``"by_reg_weight": {weight: {method: {metric: value}}}``.
+    """
+
+    name: ClassVar[str]
+    design_shape: ClassVar[tuple[int, ...]]
+    realization_shape: ClassVar[tuple[int, ...]]
+    goal_shape: ClassVar[tuple[int, ...]]
+    default_reg_weight: ClassVar[float] = 0.0
+    primary_metric: ClassVar[tuple[str, str]]
+    simulators: ClassVar[tuple[str, ...]] = ()
+    presets: ClassVar[dict[str, Any]] = {}
+    paper_results: ClassVar[dict[str, Any]] = {}
+
+    def __init__(self, reg_weight: float | None = None, **options: Any):
+        self.reg_weight = self.default_reg_weight if reg_weight is None else float(reg_weight)
+        self.options = dict(options)
+
+    # ---- configuration, saved into checkpoints ---------------------------------------------
+    def config(self) -> dict[str, Any]:
+        """Hyperparameters that rebuild this problem: ``type(p)(**p.config())``."""
+        return {"reg_weight": self.reg_weight, **self.options}
+
+    # ---- data side: NumPy, black box ----------------------------------------------------------
+    @abstractmethod
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Draw ``n`` designs, ``(n, *design_shape)``."""
+
+    @abstractmethod
+    def simulate(self, theta: np.ndarray) -> np.ndarray:
+        """The true realization process U: designs ``(n, *design_shape)`` -> ``(n, *realization_shape)``.
+
+        A sample whose simulation fails is returned as a row of NaN.
+        """
+
+    @abstractmethod
+    def goal(self, theta: np.ndarray, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Goals ``(n, *goal_shape)`` computed from realizations (and designs)."""
+
+    def design_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Elementwise (low, high) of the design space, or None if unbounded."""
+        return None
+
+    # ---- cost side: torch, differentiable --------------------------------------------------------
+    @abstractmethod
+    def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
+        """Goal part of L_g, ``(n,)``."""
+
+    def regularizer(self, theta: Tensor) -> Tensor:
+        """Design regularizer R(theta), ``(n,)``; also the R_dl of direct-learning (Eq. 4)."""
+        return theta.new_zeros(theta.shape[0])
+
+    def cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
+        """L_g(theta, u) = goal cost + reg_weight * R(theta), ``(n,)`` (Eq. 1). Do not override."""
+        cost = self.goal_cost(theta, u, g)
+        if self.reg_weight:
+            cost = cost + self.reg_weight * self.regularizer(theta)
+        return cost
+
+    def training_goals(
+        self, theta: Tensor, u: Tensor, g: Tensor, generator: torch.Generator, *, supervised: bool
+    ) -> Tensor:
+        """Goals seen by one training step; a problem may redraw parts of them each time.
+
+        ``supervised`` is True for direct-learning, whose goals must stay achievable by the stored
+        design. The default returns ``g`` unchanged.
+        """
+        return g
+
+    # ---- evaluation -----------------------------------------------------------------------------
+    @abstractmethod
+    def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:
+        """Aggregate metrics of designs whose realizations ``u`` came from the *true* simulator."""
+
+    # ---- models ---------------------------------------------------------------------------------
+    @abstractmethod
+    def make_surrogate(self, data: Any | None = None, **architecture: Any) -> nn.Module:
+        """Untrained surrogate theta -> u (the paper's decoder).
+
+        ``data`` (an :class:`amorsyn.data.Dataset` of training samples) lets the network set its
+        normalization; it is None when a checkpoint is about to be loaded into the module.
+        ``architecture`` holds problem-specific variants; it is saved in the checkpoint.
+        """
+
+    @abstractmethod
+    def make_encoder(self, data: Any | None = None, **architecture: Any) -> nn.Module:
+        """Untrained network g -> theta, used by the encoder and by direct-learning."""
+
+    def initial_design(self, g: Tensor) -> Tensor:
+        """Starting designs for per-goal optimization, ``(n, *design_shape)``."""
+        bounds = self.design_bounds()
+        if bounds is None:
+            return g.new_zeros((g.shape[0], *self.design_shape))
+        low, high = (torch.as_tensor(b, dtype=g.dtype) for b in bounds)
+        return ((low + high) / 2).expand(g.shape[0], *self.design_shape).clone()
+
+    def true_realization_model(self) -> Any | None:
+        """The true simulator as a differentiable torch map theta -> u, if the problem has one.
+
+        Problems with exact sensitivities (adjoints) return it; ``true-optimization`` then runs BFGS
+        through the physics itself. Default: None.
+        """
+        return None
+
+    def to_design_space(self, theta: Tensor) -> Tensor:
+        """Map unconstrained optimization variables to designs (identity; bounded problems may clamp)."""
+        return theta
+
+    # ---- plotting -------------------------------------------------------------------------------
+    def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
+        """Draw one (design, realization, goal) on a matplotlib axis; optional."""
+        ax.text(0.5, 0.5, f"{self.name}: no drawing", ha="center", va="center")
+
+    def report_section(self, reproduction: Any, results: dict[str, Any]) -> str:
+        """Extra markdown for ``results.md`` (problem-specific tables or figures); default none."""
+        return ""
+
+    # ---- input validation (used by the CLI and the pipeline) ------------------------------------
+    def check_designs(self, theta: np.ndarray) -> np.ndarray:
+        theta = _check_array(theta, self.design_shape, "designs")
+        bounds = self.design_bounds()
+        if bounds is not None:
+            low, high = bounds
+            tol = 1e-6 * np.maximum(1.0, np.abs(np.asarray(high) - np.asarray(low)))  # float32 outputs
+            outside = np.any((theta < low - tol) | (theta > high + tol), axis=tuple(range(1, theta.ndim)))
+            if outside.any():
+                raise ProblemError(
+                    f"{int(outside.sum())} of {len(theta)} designs lie outside the design space of "
+                    f"{self.name} (first: row {int(np.argmax(outside))})"
+                )
+        return theta
+
+    def check_goals(self, g: np.ndarray) -> np.ndarray:
+        return _check_array(g, self.goal_shape, "goals")
+
+
+def _check_array(x: np.ndarray, shape: tuple[int, ...], what: str) -> np.ndarray:
+    x = np.asarray(x)
+    if x.dtype.kind not in "fiu":
+        raise ProblemError(f"{what} must be numeric, got dtype {x.dtype}")
+    if x.shape[1:] != tuple(shape) and x.shape == tuple(shape):
+        x = x[None]  # a single sample
+    if x.ndim != len(shape) + 1 or x.shape[1:] != tuple(shape):
+        raise ProblemError(f"{what} must have shape (n, {', '.join(map(str, shape))}), got {x.shape}")
+    x = x.astype(np.float64)
+    bad = ~np.isfinite(x).reshape(len(x), -1).all(axis=1)
+    if bad.any():
+        raise ProblemError(
+            f"{what} contain NaN or infinite values in {int(bad.sum())} rows (first: row {int(np.argmax(bad))})"
+        )
+    return x

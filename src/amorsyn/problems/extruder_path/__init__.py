@@ -1,0 +1,1 @@
+"""Extruder path planning for continuous-fiber 3D printing (paper Sec. 5)."""

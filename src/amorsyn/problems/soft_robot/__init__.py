@@ -1,0 +1,1 @@
+"""Soft-robot inverse kinematics with obstacle avoidance (paper Sec. 6)."""

@@ -1,0 +1,182 @@
+"""Tables and figures of a reproduce run; the only module that imports matplotlib (Agg backend)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .data import atomic_write_text
+from .problem import AbstractProblem
+
+if TYPE_CHECKING:
+    from .pipeline import Reproduction
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def fmt(value: float | None, se: float | None = None) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "–"
+    a = abs(value)
+    text = f"{value:.3g}" if a >= 100 else (f"{value:.4f}" if a >= 1e-3 or a == 0 else f"{value:.2e}")
+    if a >= 100 and float(value).is_integer():
+        text = f"{value:.0f}"
+    if se is not None and not math.isnan(se):
+        text += f" ± {se:.2g}"
+    return text
+
+
+def methods_table(
+    methods: dict[str, dict[str, Any]], paper: dict[str, dict[str, float]] | None = None
+) -> str:
+    """Markdown table: one row per method, each metric as ours (mean ± s.e.) and the paper's."""
+    paper = paper or {}
+    names = []
+    for m in methods.values():
+        for k in m["metrics"]:
+            if k not in names and k != "simulation_failures":
+                names.append(k)
+    header = ["method"]
+    for k in names:
+        header.append(k)
+        if any(k in paper.get(m, {}) for m in methods):
+            header.append(f"{k} (paper)")
+    header += ["s / design (batch 1)", "designs / s"]
+    if any("seconds_per_design" in paper.get(m, {}) for m in methods):
+        header.append("s / design (paper)")
+    header.append("seeds")
+    rows = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for method, m in methods.items():
+        cells = [f"`{method}`"]
+        for k in names:
+            cells.append(fmt(m["metrics"].get(k), m.get("metrics_se", {}).get(k)))
+            if f"{k} (paper)" in header:
+                cells.append(fmt(paper.get(method, {}).get(k)))
+        cells += [fmt(m["seconds_per_design"]), fmt(m["designs_per_second"])]
+        if "s / design (paper)" in header:
+            cells.append(fmt(paper.get(method, {}).get("seconds_per_design")))
+        cells.append(str(len(m.get("seeds", [0]))))
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows)
+
+
+def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[str, Any]) -> Path:
+    """Write ``results.md`` and the figures of a reproduce directory."""
+    out = repro.out
+    paper = problem.paper_results or {}
+    lines = [
+        f"# {results['problem']} — preset `{results['preset']}`",
+        "",
+        f"Command: `amorsyn reproduce {results['problem']} --preset {results['preset']} --out {out}`",
+        "",
+        "Every figure below comes from re-simulating each method's designs with the **true simulator** "
+        f"on {results['n_test_goals']} held-out test goals (direct-optimization: the first "
+        f"{repro.preset.n_optimize or results['n_test_goals']}), mean ± standard error over seeds.",
+        "",
+    ]
+    try:
+        full = repro.splits()
+        n_failed = full[0].n_failed
+        lines.append(f"Data: {repro.preset.n_samples} samples generated (seed {repro.preset.data_seed}), "
+                     f"split {tuple(len(s) for s in full)}, simulation failures: {n_failed}.")
+        lines.append("")
+    except Exception:
+        pass
+    lines += [f"## Methods at regularizer weight {fmt(results['reg_weight'])}", "",
+              methods_table(results["methods"], paper.get("methods")), ""]
+    if paper.get("source"):
+        lines += [f"Paper figures: {paper['source']}.", ""]
+    by_reg = results["tables"]["by_reg_weight"]
+    if len(by_reg) > 1:
+        lines += ["## Sweep over the regularizer weight", ""]
+        for reg, methods in by_reg.items():
+            lines += [f"### weight {reg}", "",
+                      methods_table(methods, paper.get("by_reg_weight", {}).get(reg)), ""]
+    for note in paper.get("notes", []):
+        lines.append(f"- {note}")
+    extra = problem.report_section(repro, results)
+    if extra:
+        lines += ["", extra]
+    figures = write_figures(repro, problem)
+    if figures:
+        lines += ["", "## Figures", ""] + [f"![{f.stem}](figures/{f.name})" for f in figures]
+    path = out / "results.md"
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
+def _designs(repro: Reproduction, method: str) -> np.ndarray | None:
+    seed = repro.preset.seeds[0]
+    from .pipeline import _fmt_reg
+
+    path = repro.out / "parts" / f"seed-{seed}" / f"reg-{_fmt_reg(repro.default_reg)}" / f"{method}.theta.npy"
+    return np.load(path) if path.exists() else None
+
+
+def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
+    """Figures of the first seed at the default weight: goal -> design curves or drawn samples."""
+    try:
+        _, _, test = repro.splits()
+    except Exception:
+        return []
+    designs = {m: d for m in ("encoder", "direct-learning", "direct-optimization", "true-optimization")
+               if (d := _designs(repro, m)) is not None}
+    if not designs:
+        return []
+    fig_dir = repro.out / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    if problem.design_shape == (1,) and problem.goal_shape == (1,):
+        return [plot_scalar_inverse(problem, repro.splits()[0], test, designs, fig_dir / "goal_to_design.png")]
+    return [plot_samples(problem, test, designs, fig_dir / "samples.png")]
+
+
+def plot_scalar_inverse(problem: AbstractProblem, train, test, designs: dict[str, np.ndarray], path: Path) -> Path:
+    """The paper's Fig. 1a: data (goal vs design) and each method's goal -> design curve."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    k = min(len(train), 2000)
+    ax.scatter(train.g[:k, 0], train.theta[:k, 0], s=3, c="0.7", label="data (true simulator)")
+    styles = {"encoder": "C0", "direct-learning": "C3", "direct-optimization": "C2", "true-optimization": "C4"}
+    for method, theta in designs.items():
+        g = test.g[: len(theta), 0]
+        o = np.argsort(g)
+        ls = "-" if method != "direct-optimization" else "none"
+        ax.plot(g[o], theta[o, 0], ls=ls, marker="." if ls == "none" else None, ms=3,
+                color=styles.get(method), label=method, lw=2)
+    ax.set_xlabel("goal")
+    ax.set_ylabel("design")
+    ax.set_title(f"{problem.name}: goal -> design")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def plot_samples(problem: AbstractProblem, test, designs: dict[str, np.ndarray], path: Path, n: int = 4) -> Path:
+    """A grid of test goals (rows) by method (columns), each drawn from its true realization."""
+    plt = _pyplot()
+    methods = list(designs)
+    fig, axes = plt.subplots(n, len(methods), figsize=(3.2 * len(methods), 3.2 * n), squeeze=False)
+    for j, method in enumerate(methods):
+        theta = designs[method]
+        u = problem.simulate(theta[:n])
+        for i in range(min(n, len(theta))):
+            ax = axes[i, j]
+            problem.draw(ax, theta[i], u[i], test.g[i])
+            if i == 0:
+                ax.set_title(method)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,133 @@
+"""Self-describing checkpoints: weights plus everything needed to rebuild the model, no pickles."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from .data import atomic_write_bytes, atomic_write_text
+from .problem import AbstractProblem
+
+FORMAT = "amorsyn-checkpoint-1"
+MODEL_FILE = "model.pt"
+ROLES = ("surrogate", "encoder", "direct-learning")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is missing, tampered with, foreign or for another problem."""
+
+
+def save_model(
+    run_dir: Path,
+    model: nn.Module,
+    *,
+    problem: AbstractProblem,
+    role: str,
+    train_config: dict[str, Any],
+    history: dict[str, Any] | None = None,
+    architecture: dict[str, Any] | None = None,
+) -> Path:
+    """Write ``run_dir/model.pt`` (weights + description) and ``run_dir/run.json`` (human-readable)."""
+    from . import __version__
+    from .registry import problem_reference
+
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+    meta = {
+        "format": FORMAT,
+        "role": role,
+        "problem": problem_reference(problem),
+        "problem_config": problem.config(),
+        "architecture": architecture or {},
+        "train_config": train_config,
+        "amorsyn_version": __version__,
+    }
+    state = model.state_dict()
+    meta["sha256"] = state_digest(state)
+    buf = io.BytesIO()
+    torch.save({"meta": json.dumps(meta), "state_dict": state}, buf)
+    run_dir = Path(run_dir)
+    atomic_write_bytes(run_dir / MODEL_FILE, buf.getvalue())
+    atomic_write_text(run_dir / "run.json", json.dumps({**meta, "history": history or {}}, indent=2))
+    return run_dir / MODEL_FILE
+
+
+def read_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    """(description, state_dict) of a checkpoint file or run directory, loaded without unpickling."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / MODEL_FILE
+    if not path.is_file():
+        raise CheckpointError(f"no model checkpoint at {path}")
+    try:
+        raw = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"{path} is not a readable amorsyn checkpoint ({first[:160]})") from None
+    try:
+        meta = json.loads(raw["meta"])
+        state = raw["state_dict"]
+        assert meta["format"] == FORMAT and isinstance(state, dict)
+    except Exception:
+        raise CheckpointError(f"{path} is not an amorsyn checkpoint") from None
+    if meta.get("sha256") != state_digest(state):
+        raise CheckpointError(f"{path} has been modified or damaged (weights do not match their checksum)")
+    return meta, state
+
+
+def state_digest(state: dict[str, torch.Tensor]) -> str:
+    """SHA-256 over names, dtypes, shapes and bytes of every tensor, in name order."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in sorted(state):
+        t = state[name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def load_model(
+    path: Path, problem: AbstractProblem | None = None, *, role: str | tuple[str, ...] | None = None
+) -> tuple[nn.Module, AbstractProblem, dict[str, Any]]:
+    """Rebuild a model from its checkpoint: (module in eval mode, its problem, description).
+
+    If ``problem`` is given, the checkpoint must belong to a problem of the same name.
+    """
+    from .registry import make_problem, problem_reference
+
+    meta, state = read_checkpoint(path)
+    roles = (role,) if isinstance(role, str) else role
+    if roles and meta["role"] not in roles:
+        raise CheckpointError(f"{path} holds a {meta['role']} model, expected {' or '.join(roles)}")
+    if problem is not None and problem_reference(problem) != meta["problem"]:
+        raise CheckpointError(f"{path} was trained for problem {meta['problem']!r}, not {problem_reference(problem)!r}")
+    built = make_problem(meta["problem"], **meta["problem_config"])
+    arch = meta.get("architecture") or {}
+    if meta["role"] == "surrogate":
+        model = built.make_surrogate(None, **arch)
+    else:
+        model = built.make_encoder(None, **arch)
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as e:
+        raise CheckpointError(f"{path} does not match the {meta['role']} network of {meta['problem']}: "
+                              f"{str(e).splitlines()[0]}") from None
+    model.eval()
+    return model, (problem if problem is not None else built), meta
+
+
+SHIPPED = Path(__file__).parent / "models"
+
+
+def shipped_model(problem_name: str, role: str = "encoder") -> Path:
+    """The trained model that ships with amorsyn for a problem (see docs/shipped-models.md)."""
+    path = SHIPPED / problem_name / role / MODEL_FILE
+    if not path.is_file():
+        raise CheckpointError(f"amorsyn ships no {role} model for {problem_name!r}; pass --model RUN_DIR")
+    return path

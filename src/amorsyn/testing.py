@@ -1,0 +1,106 @@
+"""The public contract every problem must meet: ``check_problem(problem)`` raises on a violation.
+
+Third-party problems prove conformance with one call in their own test suite::
+
+    from amorsyn.testing import check_problem
+    check_problem(MyProblem())
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from .problem import AbstractProblem
+
+
+class ContractError(AssertionError):
+    """A problem breaks the amorsyn problem contract."""
+
+
+def _require(condition: bool, message: str) -> None:
+    if not condition:
+        raise ContractError(message)
+
+
+def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: float = 1e-8) -> None:
+    """Check shapes, seeded determinism, batch consistency, finite costs, gradients and networks.
+
+    Args:
+        problem: the problem instance to check (small settings keep this fast).
+        n: batch size used throughout.
+        atol: tolerance of "batch simulate equals stacked single simulations".
+    """
+    name = type(problem).__name__
+    for attr in ("design_shape", "realization_shape", "goal_shape"):
+        shape = getattr(problem, attr)
+        _require(isinstance(shape, tuple) and all(isinstance(s, int) and s > 0 for s in shape),
+                 f"{name}.{attr} must be a tuple of positive ints, got {shape!r}")
+    metric, sense = problem.primary_metric
+    _require(sense in ("min", "max"), f"{name}.primary_metric sense must be 'min' or 'max'")
+
+    # configuration round trip
+    rebuilt = type(problem)(**problem.config())
+    _require(rebuilt.config() == problem.config(), f"{name}(**config()) does not rebuild the same config")
+
+    # sampling: shape, determinism, inside the design space
+    theta = problem.sample(n, np.random.default_rng(seed))
+    _require(theta.shape == (n, *problem.design_shape), f"sample gave shape {theta.shape}")
+    again = problem.sample(n, np.random.default_rng(seed))
+    _require(np.array_equal(theta, again), "sample is not deterministic for a given generator seed")
+    problem.check_designs(theta)
+
+    # simulation: shape, finite, batch == stacked singles
+    u = np.asarray(problem.simulate(theta))
+    _require(u.shape == (n, *problem.realization_shape), f"simulate gave shape {u.shape}")
+    _require(bool(np.isfinite(u).all()), "simulate returned non-finite values for sampled designs")
+    singles = np.concatenate([np.asarray(problem.simulate(theta[i : i + 1])) for i in range(n)])
+    _require(np.allclose(u, singles, rtol=0, atol=atol),
+             f"simulate(batch) differs from stacked single simulations by {np.abs(u - singles).max():.3g}")
+
+    # goals
+    g = problem.goal(theta, u, np.random.default_rng(seed))
+    _require(g.shape == (n, *problem.goal_shape), f"goal gave shape {g.shape}")
+    _require(np.array_equal(g, problem.goal(theta, u, np.random.default_rng(seed))),
+             "goal is not deterministic for a given generator seed")
+    problem.check_goals(g)
+
+    # cost: shape, finite, gradients reach theta and u
+    t = torch.tensor(theta, dtype=torch.float64, requires_grad=True)
+    ut = torch.tensor(u, dtype=torch.float64, requires_grad=True)
+    gt = torch.tensor(g, dtype=torch.float64)
+    cost = problem.cost(t, ut, gt)
+    _require(cost.shape == (n,), f"cost must have shape ({n},), got {tuple(cost.shape)}")
+    _require(bool(torch.isfinite(cost).all()), "cost is not finite on sampled data")
+    perturbed = ut.detach() + 0.1 * torch.randn(ut.shape, generator=torch.Generator().manual_seed(seed),
+                                                 dtype=torch.float64)
+    perturbed.requires_grad_(True)
+    grad_t, grad_u = torch.autograd.grad(problem.cost(t, perturbed, gt).sum(), (t, perturbed), allow_unused=True)
+    _require(grad_u is not None and bool(torch.isfinite(grad_u).all()) and bool(grad_u.abs().sum() > 0),
+             "the cost's gradient does not reach the realization u")
+    _require(grad_t is None or bool(torch.isfinite(grad_t).all()), "the cost's gradient in theta is not finite")
+    if problem.reg_weight:
+        _require(grad_t is not None and bool(grad_t.abs().sum() > 0),
+                 "with a regularizer weight the cost's gradient must reach theta")
+
+    # metrics
+    metrics = problem.metrics(theta, u, g)
+    _require(metric in metrics, f"metrics lack the primary metric {metric!r}")
+    _require(all(np.isfinite(float(v)) for v in metrics.values()), f"metrics not finite: {metrics}")
+
+    # networks
+    from .data import Dataset
+
+    dataset = Dataset(theta, u, g, np.arange(n))
+    torch.manual_seed(seed)
+    surrogate = problem.make_surrogate(dataset)
+    with torch.no_grad():
+        pred = surrogate(torch.as_tensor(theta, dtype=torch.get_default_dtype()))
+    _require(tuple(pred.shape) == (n, *problem.realization_shape), f"surrogate output shape {tuple(pred.shape)}")
+    encoder = problem.make_encoder(dataset)
+    with torch.no_grad():
+        designs = encoder(torch.as_tensor(g, dtype=torch.get_default_dtype()))
+    _require(tuple(designs.shape) == (n, *problem.design_shape), f"encoder output shape {tuple(designs.shape)}")
+    problem.check_designs(designs.double().numpy())
+    start = problem.initial_design(torch.as_tensor(g))
+    _require(tuple(start.shape) == (n, *problem.design_shape), f"initial_design shape {tuple(start.shape)}")

@@ -1,0 +1,209 @@
+"""The paper's three learned maps: surrogate (Eq. 2), encoder (Eq. 3), direct-learning (Eq. 4)."""
+
+from __future__ import annotations
+
+import copy
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from .data import Dataset
+from .nets import frozen
+from .problem import AbstractProblem
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Optimization settings of one fit.
+
+    Attributes:
+        epochs: passes over the training set.
+        batch_size: samples per Adam step.
+        lr: Adam learning rate (paper: 1e-3).
+        lr_decay: factor applied to the learning rate after every epoch (paper: 0.95 / 0.98).
+        seed: seeds the network initialization, the shuffling and any goal redraws.
+        weight_decay: Adam's L2 penalty.
+        architecture: problem-specific network variant passed to ``make_surrogate``/``make_encoder``.
+    """
+
+    epochs: int = 100
+    batch_size: int = 64
+    lr: float = 1e-3
+    lr_decay: float = 1.0
+    seed: int = 0
+    weight_decay: float = 0.0
+    architecture: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        return TrainConfig(**{**self.to_dict(), **changes})
+
+
+@dataclass
+class FitResult:
+    """A trained module (eval mode, best validation epoch) and its per-epoch history."""
+
+    model: nn.Module
+    history: dict[str, list[float]]
+    best_epoch: int
+    seconds: float
+
+
+def _tensors(data: Dataset) -> tuple[Tensor, Tensor, Tensor]:
+    f = torch.get_default_dtype()
+    return (torch.as_tensor(data.theta, dtype=f), torch.as_tensor(data.u, dtype=f),
+            torch.as_tensor(data.g, dtype=f))
+
+
+def _fit(
+    model: nn.Module,
+    loss: Callable[[Tensor, torch.Generator], Tensor],
+    n_train: int,
+    val_loss: Callable[[], float],
+    config: TrainConfig,
+    desc: str,
+    progress: bool,
+) -> FitResult:
+    """Adam with an exponential schedule; validate every epoch and keep the best state.
+
+    ``loss(rows, generator)`` returns the mean loss of the training rows ``rows``.
+    """
+    from tqdm.auto import tqdm
+
+    generator = torch.Generator().manual_seed(config.seed)
+    params = [p for p in model.parameters() if p.requires_grad]
+    opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
+    sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=config.lr_decay)
+    history: dict[str, list[float]] = {"train": [], "val": [], "lr": []}
+    best, best_state, best_epoch = math.inf, copy.deepcopy(model.state_dict()), -1
+    t0 = time.perf_counter()
+    bar = tqdm(range(config.epochs), desc=desc, unit="epoch", disable=not progress, dynamic_ncols=True)
+    for epoch in bar:
+        model.train()
+        order = torch.randperm(n_train, generator=generator)
+        total, count = 0.0, 0
+        for start in range(0, n_train, config.batch_size):
+            rows = order[start : start + config.batch_size]
+            value = loss(rows, generator)
+            opt.zero_grad(set_to_none=True)
+            value.backward()
+            opt.step()
+            total += float(value.detach()) * len(rows)
+            count += len(rows)
+        history["lr"].append(opt.param_groups[0]["lr"])
+        sched.step()
+        model.eval()
+        with torch.no_grad():
+            val = float(val_loss())
+        history["train"].append(total / max(count, 1))
+        history["val"].append(val)
+        if val < best:  # NaN never counts as better
+            best, best_state, best_epoch = val, copy.deepcopy(model.state_dict()), epoch
+        bar.set_postfix(train=f"{history['train'][-1]:.3g}", val=f"{val:.3g}")
+    model.load_state_dict(best_state)
+    model.eval()
+    return FitResult(model, history, best_epoch, time.perf_counter() - t0)
+
+
+def _batched_mean(fn: Callable[[slice], Tensor], n: int, batch: int = 4096) -> float:
+    total = 0.0
+    for start in range(0, n, batch):
+        rows = slice(start, min(n, start + batch))
+        total += float(fn(rows).sum())
+    return total / max(n, 1)
+
+
+def fit_surrogate(
+    problem: AbstractProblem, train: Dataset, val: Dataset, config: TrainConfig, *, progress: bool = True
+) -> FitResult:
+    """Eq. (2): fit U_hat(theta) ~ u by least squares on the true simulator's data."""
+    torch.manual_seed(config.seed)
+    model = problem.make_surrogate(train, **config.architecture)
+    theta, u, _ = _tensors(train)
+    vtheta, vu, _ = _tensors(val)
+
+    def sq_error(model_theta: Tensor, target: Tensor) -> Tensor:  # per-sample mean squared error
+        return (model(model_theta) - target).pow(2).flatten(1).mean(1)
+
+    return _fit(
+        model,
+        lambda rows, _: sq_error(theta[rows], u[rows]).mean(),
+        len(train),
+        lambda: _batched_mean(lambda r: sq_error(vtheta[r], vu[r]), len(val)),
+        config,
+        "surrogate",
+        progress,
+    )
+
+
+def fit_encoder(
+    problem: AbstractProblem,
+    surrogate: nn.Module,
+    train: Dataset,
+    val: Dataset,
+    config: TrainConfig,
+    *,
+    progress: bool = True,
+) -> FitResult:
+    """Eq. (3): fit phi(g) minimizing L_g(phi(g), U_hat(phi(g))) through the frozen surrogate.
+
+    The surrogate's parameters are never updated (gradients flow through it to the encoder only).
+    """
+    torch.manual_seed(config.seed)
+    frozen(surrogate)
+    model = problem.make_encoder(train, **config.architecture)
+    theta, u, g = _tensors(train)
+    vtheta, vu, vg = _tensors(val)
+    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1),
+                                       supervised=False)
+
+    def cost(goals: Tensor) -> Tensor:
+        designs = model(goals)
+        return problem.cost(designs, surrogate(designs), goals)
+
+    def loss(rows: Tensor, generator: torch.Generator) -> Tensor:
+        goals = problem.training_goals(theta[rows], u[rows], g[rows], generator, supervised=False)
+        return cost(goals).mean()
+
+    return _fit(model, loss, len(train), lambda: _batched_mean(lambda r: cost(val_goals[r]), len(val)),
+                config, "encoder", progress)
+
+
+def fit_direct(
+    problem: AbstractProblem, train: Dataset, val: Dataset, config: TrainConfig, *, progress: bool = True
+) -> FitResult:
+    """Eq. (4): direct-learning, supervised g -> theta with ||theta - phi(g)||^2 + reg_weight R(phi(g))."""
+    torch.manual_seed(config.seed)
+    model = problem.make_encoder(train, **config.architecture)
+    theta, u, g = _tensors(train)
+    vtheta, vu, vg = _tensors(val)
+    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1),
+                                       supervised=True)
+
+    def supervised_cost(goals: Tensor, target: Tensor) -> Tensor:
+        designs = model(goals)
+        cost = (designs - target).pow(2).flatten(1).sum(1)
+        if problem.reg_weight:
+            cost = cost + problem.reg_weight * problem.regularizer(designs)
+        return cost
+
+    def loss(rows: Tensor, generator: torch.Generator) -> Tensor:
+        goals = problem.training_goals(theta[rows], u[rows], g[rows], generator, supervised=True)
+        return supervised_cost(goals, theta[rows]).mean()
+
+    return _fit(model, loss, len(train),
+                lambda: _batched_mean(lambda r: supervised_cost(val_goals[r], vtheta[r]), len(val)),
+                config, "direct-learning", progress)
+
+
+def parameters_snapshot(module: nn.Module) -> dict[str, np.ndarray]:
+    """Copies of every parameter and buffer, for bit-identity checks."""
+    return {k: v.detach().cpu().numpy().copy() for k, v in module.state_dict().items()}

@@ -1,0 +1,95 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from amorsyn.data import Dataset
+from amorsyn.evaluate import evaluate, network_method, optimization_method
+from amorsyn.optimize import direct_optimize
+from amorsyn.problems.ballistic import Ballistic
+from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate, parameters_snapshot
+
+
+def make_data(problem, n, seed):
+    rng = np.random.default_rng(seed)
+    theta = problem.sample(n, rng)
+    u = problem.simulate(theta)
+    return Dataset(theta, u, problem.goal(theta, u, rng), np.arange(n))
+
+
+@pytest.fixture(scope="module")
+def trained():
+    p = Ballistic()
+    train, val, test = make_data(p, 1500, 0), make_data(p, 200, 1), make_data(p, 200, 2)
+    cfg = TrainConfig(epochs=30, batch_size=32, lr=3e-3, lr_decay=0.95)
+    surrogate = fit_surrogate(p, train, val, cfg, progress=False).model
+    before = parameters_snapshot(surrogate)
+    encoder = fit_encoder(p, surrogate, train, val, cfg, progress=False).model
+    after = parameters_snapshot(surrogate)
+    direct = fit_direct(p, train, val, cfg, progress=False).model
+    return p, test, surrogate, encoder, direct, before, after
+
+
+def test_closed_form_known_values():
+    p = Ballistic(speed=10.0, gravity=9.81)
+    angles = np.array([[math.pi / 4], [math.pi / 6], [math.pi / 3]])
+    d = p.simulate(angles)[:, 0]
+    assert d[0] == pytest.approx(100 / 9.81)
+    assert d[1] == pytest.approx(d[2])  # complementary angles land together
+    low, high = p.analytic_angles(d)
+    np.testing.assert_allclose(low[1:], [math.pi / 6] * 2)
+    np.testing.assert_allclose(high[1:], [math.pi / 3] * 2)
+
+
+def test_drag_simulator_converges_to_closed_form_without_drag_and_falls_short_with_it():
+    angles = np.array([[0.3], [0.7], [1.2]])
+    free = Ballistic().simulate(angles)
+    np.testing.assert_allclose(Ballistic(simulator="drag", drag=0.0).simulate(angles), free, rtol=1e-7)
+    dragged = Ballistic(simulator="drag", drag=0.05).simulate(angles)
+    assert (dragged < free).all()
+    # with drag the longest throw is flatter than 45 degrees
+    grid = np.linspace(0.3, 1.2, 91)[:, None]
+    best = grid[np.argmax(Ballistic(simulator="drag", drag=0.05).simulate(grid)[:, 0]), 0]
+    assert best < math.pi / 4
+
+
+def test_unknown_simulator_is_rejected():
+    with pytest.raises(ValueError, match="simulators"):
+        Ballistic(simulator="warp")
+
+
+def test_encoder_training_leaves_surrogate_bit_identical(trained):
+    *_, before, after = trained
+    assert before.keys() == after.keys()
+    for k in before:
+        assert np.array_equal(before[k], after[k]), k
+
+
+def test_direct_optimization_lands_on_an_analytic_angle(trained):
+    p, test, surrogate, *_ = trained
+    goals = np.array([[2.0], [5.0], [8.0]])
+    res = direct_optimize(p, surrogate, goals)
+    low, high = p.analytic_angles(goals[:, 0])
+    nearest = np.minimum(np.abs(res.theta[:, 0] - low), np.abs(res.theta[:, 0] - high))
+    assert (nearest < 0.02).all(), (res.theta, low, high)
+    # through the exact simulator (autograd of the closed form) BFGS reaches gtol precisely
+    exact = direct_optimize(p, lambda th: p.speed**2 * torch.sin(2 * th) / p.gravity, goals)
+    assert exact.converged.all()
+    np.testing.assert_allclose(exact.theta[:, 0], low, atol=1e-6)
+
+
+def test_encoder_hits_targets_while_direct_learning_regresses_to_the_mean(trained):
+    p, test, surrogate, encoder, direct, *_ = trained
+    inside = test.g[:, 0] < 0.95 * p.max_distance
+    goals = test.g[inside]
+    enc = evaluate(p, network_method(encoder), goals)
+    dl = evaluate(p, network_method(direct), goals)
+    do = evaluate(p, optimization_method(p, surrogate), goals[:40], batched=False)
+    span = p.max_distance
+    assert enc.metrics["mean_abs_error"] < 0.01 * span
+    assert do.metrics["mean_abs_error"] < 0.01 * span
+    assert enc.metrics["mean_abs_error"] < 0.1 * dl.metrics["mean_abs_error"]
+    # direct-learning averages the two branches: its angles sit near pi/4
+    assert np.abs(dl.theta[:, 0] - math.pi / 4).mean() < 0.15
+    assert enc.seconds_per_design > 0 and enc.designs_per_second > 0

@@ -1,0 +1,136 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from amorsyn.cli import main
+
+ROOT = Path(__file__).parents[1]
+
+
+def run(capsys, *argv):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.fixture(scope="module")
+def pipeline(tmp_path_factory):
+    """generate -> train surrogate, encoder, direct-learning on ballistic through the CLI."""
+    d = tmp_path_factory.mktemp("cli")
+    data, sur, enc, dl = d / "data", d / "sur", d / "enc", d / "dl"
+    fast = ["--epochs", "15", "--batch-size", "32", "--lr", "3e-3", "--quiet"]
+    assert main(["generate", "ballistic", "--n", "1200", "--out", str(data), "--seed", "0", "--workers", "2",
+                 "--quiet"]) == 0
+    assert main(["train", "ballistic", "--method", "surrogate", "--data", str(data), "--out", str(sur), *fast]) == 0
+    assert main(["train", "ballistic", "--method", "encoder", "--data", str(data), "--out", str(enc),
+                 "--surrogate", str(sur), *fast]) == 0
+    assert main(["train", "ballistic", "--method", "direct-learning", "--data", str(data), "--out", str(dl),
+                 *fast]) == 0
+    return d
+
+
+def test_problems_lists_the_builtins(capsys):
+    code, out, _ = run(capsys, "problems")
+    assert code == 0 and "ballistic" in out
+
+
+def test_python_m_and_version():
+    out = subprocess.run([sys.executable, "-m", "amorsyn", "--version"], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.startswith("amorsyn ")
+
+
+def test_evaluate_every_method(pipeline, capsys):
+    d = pipeline
+    results = {}
+    for method, model in [("encoder", "enc"), ("direct-learning", "dl"), ("direct-optimization", "sur")]:
+        out = d / f"{method}.json"
+        code, _, err = run(capsys, "evaluate", "ballistic", "--method", method, "--model", d / model,
+                           "--data", d / "data", "--out", out, "--n-goals", "40")
+        assert code == 0, err
+        results[method] = json.loads(out.read_text())
+        assert set(results[method]) >= {"metrics", "seconds_per_design", "designs_per_second", "n_goals"}
+    err = {m: r["metrics"]["mean_abs_error"] for m, r in results.items()}
+    assert err["encoder"] < 0.3 * err["direct-learning"]
+    assert err["direct-optimization"] < 0.3 * err["direct-learning"]
+
+
+def test_simulate_and_synthesize(pipeline, capsys, tmp_path):
+    goals = np.array([[3.0], [6.0], [9.0]])
+    np.save(tmp_path / "g.npy", goals)
+    code, _, err = run(capsys, "synthesize", "ballistic", "--model", pipeline / "enc", "--goals",
+                       tmp_path / "g.npy", "--out", tmp_path / "theta.npy")
+    assert code == 0, err
+    theta = np.load(tmp_path / "theta.npy")
+    assert theta.shape == (3, 1)
+    code, _, err = run(capsys, "simulate", "ballistic", "--designs", tmp_path / "theta.npy", "--out",
+                       tmp_path / "u.npy")
+    assert code == 0, err
+    np.testing.assert_allclose(np.load(tmp_path / "u.npy"), goals, atol=0.3)
+
+
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["generate", "no-such-problem", "--n", "3", "--out", "{tmp}/x"], "unknown problem"),
+        (["generate", "ballistic", "--n", "0", "--out", "{tmp}/x"], "must be positive"),
+        (["generate", "ballistic", "--n", "3", "--out", "{tmp}/x", "--simulator", "warp"], "simulators"),
+        (["simulate", "ballistic", "--designs", "{tmp}/missing.npy", "--out", "{tmp}/u.npy"], "does not exist"),
+        (["simulate", "ballistic", "--designs", "{tmp}/text.npy", "--out", "{tmp}/u.npy"], "cannot read"),
+        (["simulate", "ballistic", "--designs", "{tmp}/wide.npy", "--out", "{tmp}/u.npy"], "must have shape"),
+        (["simulate", "ballistic", "--designs", "{tmp}/outside.npy", "--out", "{tmp}/u.npy"], "outside the design"),
+        (["synthesize", "ballistic", "--model", "{enc}", "--goals", "{tmp}/nan.npy", "--out", "{tmp}/t.npy"],
+         "NaN or infinite"),
+        (["synthesize", "ballistic", "--model", "{tmp}", "--goals", "{tmp}/ok.npy", "--out", "{tmp}/t.npy"],
+         "no model checkpoint"),
+        (["synthesize", "ballistic", "--model", "{sur}", "--goals", "{tmp}/ok.npy", "--out", "{tmp}/t.npy"],
+         "holds a surrogate"),
+        (["train", "ballistic", "--method", "encoder", "--data", "{data}", "--out", "{tmp}/r"], "needs --surrogate"),
+        (["train", "ballistic", "--method", "surrogate", "--data", "{tmp}", "--out", "{tmp}/r"],
+         "not an amorsyn dataset"),
+        (["reproduce", "ballistic", "--preset", "nope", "--out", "{tmp}/r"], "no preset"),
+    ],
+)
+def test_bad_input_gives_one_line_error_and_nonzero_exit(pipeline, capsys, tmp_path, argv, message):
+    np.save(tmp_path / "wide.npy", np.zeros((3, 2)))
+    np.save(tmp_path / "outside.npy", np.array([[0.3], [2.0]]))
+    np.save(tmp_path / "nan.npy", np.array([[1.0], [np.nan]]))
+    np.save(tmp_path / "ok.npy", np.array([[1.0]]))
+    (tmp_path / "text.npy").write_text("not an array")
+    subs = {"tmp": tmp_path, "enc": pipeline / "enc", "sur": pipeline / "sur", "data": pipeline / "data"}
+    code, out, err = run(capsys, *[a.format(**subs) for a in argv])
+    assert code != 0
+    assert message in err, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_reproduce_quick_meets_the_foundation_targets(tmp_path, capsys):
+    code, out, err = run(capsys, "reproduce", "ballistic", "--preset", "quick", "--out", tmp_path, "--quiet")
+    assert code == 0, err
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["problem"] == "ballistic" and results["preset"] == "quick"
+    m = {k: v["metrics"]["mean_abs_error"] for k, v in results["methods"].items()}
+    goal_range = 100 / 9.81
+    assert m["encoder"] < 0.01 * goal_range and m["direct-optimization"] < 0.01 * goal_range
+    assert m["encoder"] <= 0.1 * m["direct-learning"] and m["direct-optimization"] <= 0.1 * m["direct-learning"]
+    for v in results["methods"].values():
+        assert v["seconds_per_design"] > 0 and v["designs_per_second"] > 0
+    assert (tmp_path / "results.md").read_text().count("|") > 10
+    assert (tmp_path / "figures" / "goal_to_design.png").stat().st_size > 10_000
+    # rerunning resumes: nothing is retrained, the same numbers come back
+    code, _, _ = run(capsys, "reproduce", "ballistic", "--preset", "quick", "--out", tmp_path, "--quiet")
+    assert code == 0
+    assert json.loads((tmp_path / "results.json").read_text())["methods"] == results["methods"]
+
+
+def test_same_seed_same_trained_model(pipeline, tmp_path):
+    from amorsyn.runs import read_checkpoint
+
+    fast = ["--epochs", "15", "--batch-size", "32", "--lr", "3e-3", "--quiet"]
+    assert main(["train", "ballistic", "--method", "surrogate", "--data", str(pipeline / "data"),
+                 "--out", str(tmp_path / "again"), *fast]) == 0
+    a, b = read_checkpoint(pipeline / "sur")[1], read_checkpoint(tmp_path / "again")[1]
+    assert all(np.array_equal(a[k].numpy(), b[k].numpy()) for k in a)

@@ -1,0 +1,26 @@
+import pytest
+
+from amorsyn.registry import make_problem, problem_references
+from amorsyn.testing import ContractError, check_problem
+from toy_problems import FlakyBallistic
+
+# Small settings per problem keep the contract check fast; defaults otherwise.
+SMALL = {"extruder-path": {"n_points": 64}}
+
+
+@pytest.mark.parametrize("name", sorted(problem_references()))
+def test_every_registered_problem_meets_the_contract(name):
+    check_problem(make_problem(name, **SMALL.get(name, {})))
+
+
+def test_ballistic_with_drag_meets_the_contract():
+    check_problem(make_problem("ballistic", simulator="drag"))
+
+
+def test_contract_catches_a_broken_problem():
+    class Inconsistent(FlakyBallistic):
+        def simulate(self, theta):
+            return super().simulate(theta) + (len(theta) > 1)  # batch differs from singles
+
+    with pytest.raises(ContractError, match="stacked single"):
+        check_problem(Inconsistent())

@@ -1,0 +1,34 @@
+"""Test-only problems: a slow simulator (for kill-and-resume) and a flaky one (for failures)."""
+
+import time
+
+import numpy as np
+
+from amorsyn.problems.ballistic import Ballistic
+
+
+class SlowBallistic(Ballistic):
+    """Ballistic whose simulator takes ``delay`` seconds per sample."""
+
+    def __init__(self, reg_weight=None, *, delay: float = 0.02, **kw):
+        super().__init__(reg_weight, **kw)
+        self.delay = float(delay)
+        self.options["delay"] = self.delay
+
+    def simulate(self, theta):
+        time.sleep(self.delay * len(theta))
+        return super().simulate(theta)
+
+
+class FlakyBallistic(Ballistic):
+    """Ballistic whose simulator fails for launch angles in a band: NaN rows or an exception."""
+
+    def simulate(self, theta):
+        theta = np.asarray(theta)
+        if len(theta) == 1 and 0.50 < theta[0, 0] < 0.52:
+            raise RuntimeError("solver diverged")
+        u = super().simulate(theta)
+        u[(theta[:, 0] > 0.40) & (theta[:, 0] < 0.42)] = np.nan
+        if ((theta[:, 0] > 0.50) & (theta[:, 0] < 0.52)).any():
+            raise RuntimeError("solver diverged")
+        return u
