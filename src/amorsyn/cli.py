@@ -162,7 +162,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     problem = _make_problem(args.problem, {**data_problem.config(), **meta["problem_config"]}, args)
     dataset = load(Path(args.data))
     _, _, test = dataset.split(_split_sizes(args, len(dataset)))
-    goals = test.g[: args.n_goals]
+    goals = problem.evaluation_goals(test)[: args.n_goals]
     if len(goals) == 0:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples)")
     if args.method == "direct-optimization":
@@ -211,22 +211,9 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .pipeline import Reproduction
-    from .registry import make_problem, problem_class
 
-    cls = problem_class(args.problem)
-    if args.preset not in cls.presets:
-        raise UsageError(f"{args.problem} has no preset {args.preset!r} (has: {', '.join(cls.presets)})")
-    overrides = _problem_overrides(args)
-
-    def factory(reg_weight: float | None = None, **options: Any):
-        merged = {**options, **overrides}
-        if reg_weight is not None:
-            merged["reg_weight"] = reg_weight
-        return make_problem(args.problem, **merged)
-
-    repro = Reproduction(args.problem, args.preset, cls.presets[args.preset], Path(args.out),
-                         make_problem=factory, workers=args.workers, scheduler=args.scheduler,
-                         progress=not args.quiet)
+    repro = Reproduction(args.problem, args.preset, Path(args.out), overrides=_problem_overrides(args),
+                         workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
     regs = [float(r) for r in args.reg_weights.split(",")] if args.reg_weights else None
     if args.aggregate_only:

@@ -190,7 +190,7 @@ def open_executor(workers: int = 1, scheduler: str | None = None) -> Iterator[Ex
         except ImportError as e:  # pragma: no cover - dask is a dependency
             raise DataError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from e
         try:
-            client = Client(scheduler, timeout="10s")
+            client = Client(scheduler, timeout="5s")
         except (OSError, TimeoutError) as e:
             raise DataError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
         try:
@@ -367,7 +367,11 @@ def load(directory: Path) -> Dataset:
         index = np.arange(start, start + size)[ok]
         parts.append(Dataset(theta[ok], u[ok], g[ok], index, int((~ok).sum())))
         start += size
-    return Dataset.concatenate(parts)
+    dataset = Dataset.concatenate(parts)
+    if len(dataset) == 0:
+        raise DataError(f"every one of the {dataset.n_failed} simulations in {directory} failed "
+                        "(amorsyn.data.failures lists why)")
+    return dataset
 
 
 def failures(directory: Path) -> list[tuple[int, str]]:

@@ -54,6 +54,7 @@ def direct_optimize(
             e.g. the true simulator with adjoint gradients (true-optimization).
         g: goals ``(n, *goal_shape)``.
         theta0: starting designs ``(n, *design_shape)``; default ``problem.initial_design``.
+            The optimization runs over ``z`` with ``theta = problem.to_design_space(z)``.
         gtol, maxiter, method: passed to ``scipy.optimize.minimize`` (paper: BFGS, gtol 1e-7).
     """
     from tqdm.auto import tqdm
@@ -61,10 +62,9 @@ def direct_optimize(
     if isinstance(realize, nn.Module):
         realize = frozen(as_float64(realize))
     goals = torch.as_tensor(np.asarray(g), dtype=torch.float64)
-    if theta0 is None:
-        start = problem.initial_design(goals).detach().numpy()
-    else:
-        start = np.asarray(theta0, dtype=np.float64)
+    designs0 = problem.initial_design(goals) if theta0 is None else torch.as_tensor(theta0, dtype=torch.float64)
+    with torch.no_grad():
+        start = problem.from_design_space(designs0.to(torch.float64)).numpy()
     shape = problem.design_shape
     out_theta = np.empty((len(goals), *shape))
     out_cost = np.empty(len(goals))
@@ -77,10 +77,10 @@ def direct_optimize(
         gi = goals[i : i + 1]
 
         def value_and_grad(x: np.ndarray, gi: Tensor = gi) -> tuple[float, np.ndarray]:
-            theta = torch.tensor(x.reshape(1, *shape), dtype=torch.float64, requires_grad=True)
-            design = problem.to_design_space(theta)
+            z = torch.tensor(x.reshape(1, *shape), dtype=torch.float64, requires_grad=True)
+            design = problem.to_design_space(z)
             cost = problem.cost(design, realize(design), gi).sum()
-            (grad,) = torch.autograd.grad(cost, theta)
+            (grad,) = torch.autograd.grad(cost, z)
             return float(cost.detach()), grad.numpy().ravel()
 
         res = scipy.optimize.minimize(value_and_grad, start[i].ravel(), jac=True, method=method,

@@ -28,6 +28,7 @@ from . import data as datamod
 from .data import Dataset, atomic_save_npy, atomic_write_text
 from .evaluate import Evaluation, evaluate, network_method, optimization_method
 from .problem import AbstractProblem
+from .refine import RefinementConfig, refine_with_true_simulations, refined_method
 from .train import TrainConfig
 
 METHODS = ("encoder", "direct-learning", "direct-optimization")
@@ -46,6 +47,8 @@ class Preset:
         optimize: options of ``direct_optimize`` (paper: BFGS, gtol 1e-7).
         ablations: extra encoders ``name -> (reg_weight, TrainConfig)``, e.g. a linear encoder.
         n_true_optimize: test goals for ``true-optimization`` where the problem offers it (0: skip).
+        refinement: surrogate refinement rounds after the encoder (row ``encoder-refined``); None: skip.
+        refine_steps: BFGS steps from the (refined) encoder's designs (row ``...+bfgsN``); 0: skip.
     """
 
     n_samples: int
@@ -61,6 +64,8 @@ class Preset:
     n_true_optimize: int = 0
     data_seed: int = 0
     problem_options: dict[str, Any] = field(default_factory=dict)
+    refinement: RefinementConfig | None = None
+    refine_steps: int = 0
 
 
 def _fmt_reg(r: float) -> str:
@@ -83,32 +88,47 @@ def _finite_or_null(obj: Any) -> Any:
 
 
 class Reproduction:
-    """One reproduce run of ``problem_cls`` with ``preset`` in directory ``out``."""
+    """One reproduce run of a registered problem with one of its presets, in directory ``out``.
+
+    Args:
+        problem_name: registry name or ``module:Class``.
+        overrides: problem options that override the preset's (e.g. ``simulator``).
+        workers: processes for simulation; several seeds also train in parallel processes.
+        scheduler: Dask scheduler address for data generation and re-simulation.
+    """
 
     def __init__(
         self,
         problem_name: str,
         preset_name: str,
-        preset: Preset,
         out: Path,
         *,
-        make_problem: Callable[..., AbstractProblem],
+        overrides: dict[str, Any] | None = None,
         workers: int = 1,
         scheduler: str | None = None,
         progress: bool = True,
         log: Callable[[str], None] = print,
     ):
-        self.problem_name, self.preset_name, self.preset = problem_name, preset_name, preset
+        from .registry import problem_class
+
+        cls = problem_class(problem_name)
+        if preset_name not in cls.presets:
+            raise ValueError(f"{problem_name} has no preset {preset_name!r} (has: {', '.join(cls.presets)})")
+        self.problem_name, self.preset_name, self.preset = problem_name, preset_name, cls.presets[preset_name]
         self.out = Path(out)
-        self.make_problem = make_problem
+        self.overrides = dict(overrides or {})
         self.workers, self.scheduler, self.progress, self.log = workers, scheduler, progress, log
-        base = make_problem(**preset.problem_options)
-        self.default_reg = base.reg_weight
-        self.reg_weights = tuple(preset.reg_weights) if preset.reg_weights else (self.default_reg,)
+        self.default_reg = self.problem().reg_weight
+        self.reg_weights = tuple(self.preset.reg_weights) if self.preset.reg_weights else (self.default_reg,)
         self._splits: tuple[Dataset, Dataset, Dataset] | None = None
 
     def problem(self, reg_weight: float | None = None) -> AbstractProblem:
-        return self.make_problem(reg_weight=reg_weight, **self.preset.problem_options)
+        from .registry import make_problem
+
+        options = {**self.preset.problem_options, **self.overrides}
+        if reg_weight is not None:
+            options["reg_weight"] = reg_weight
+        return make_problem(self.problem_name, **options)
 
     # ---- parts ----------------------------------------------------------------------------------
     def generate(self) -> None:
@@ -161,8 +181,8 @@ class Reproduction:
         if path.exists():
             return json.loads(path.read_text())
         synthesize, batched, n_goals = make()
-        goals = self.splits()[2].g[:n_goals]
         problem = self.problem(reg)
+        goals = problem.evaluation_goals(self.splits()[2])[:n_goals]
         result: Evaluation = evaluate(problem, synthesize, goals, batched=batched, workers=self.workers,
                                       scheduler=self.scheduler)
         summary = {"method": method, "seed": seed, "reg_weight": reg, "n_goals": len(goals),
@@ -197,6 +217,7 @@ class Reproduction:
             self.evaluate_part(seed, reg, "encoder", encoder)
             self.evaluate_part(seed, reg, "direct-learning", direct)
             self.evaluate_part(seed, reg, "direct-optimization", optimization)
+            self.refinement_parts(seed, reg, surrogate)
         for name, (reg, cfg) in self.preset.ablations.items():
             if reg_filter is not None and not any(math.isclose(reg, r) for r in reg_filter):
                 continue
@@ -209,6 +230,51 @@ class Reproduction:
             self.evaluate_part(seed, reg, name, ablation)
         if self.preset.n_true_optimize and seed == self.preset.seeds[0]:
             self.true_optimization()
+
+    def refined(self, seed: int, reg: float, surrogate: Any):
+        """(surrogate, encoder) after the preset's refinement rounds, trained once and then loaded."""
+        from .runs import load_model, save_model
+
+        run_dir = self._run_dir(seed, reg, "encoder-refined")
+        problem = self.problem(reg)
+        if (run_dir / "model.pt").exists():
+            return load_model(run_dir / "surrogate", problem)[0], load_model(run_dir, problem)[0]
+        config = self.preset.refinement
+        encoder = self.train(problem, "encoder", self.preset.encoder.replace(seed=seed),
+                             self._run_dir(seed, reg, "encoder"), surrogate)
+        train, val, _ = self.splits()
+        new_surrogate, new_encoder, reports = refine_with_true_simulations(
+            problem, surrogate, encoder, train, val, config, seed=seed, workers=self.workers,
+            scheduler=self.scheduler, progress=self.progress, log=self.log)
+        history = {"rounds": [r.to_dict() for r in reports]}
+        save_model(run_dir / "surrogate", new_surrogate, problem=problem, role="surrogate",
+                   train_config=config.surrogate.to_dict(), history=history)
+        save_model(run_dir, new_encoder, problem=problem, role="encoder", train_config=config.encoder.to_dict(),
+                   history=history)
+        return new_surrogate, new_encoder
+
+    def refinement_parts(self, seed: int, reg: float, surrogate: Any) -> None:
+        preset = self.preset
+        if preset.refinement is None and not preset.refine_steps:
+            return
+        name = "encoder-refined" if preset.refinement else "encoder"
+        problem = self.problem(reg)
+
+        def models():
+            if preset.refinement:
+                return self.refined(seed, reg, surrogate)
+            enc = self.train(problem, "encoder", preset.encoder.replace(seed=seed),
+                             self._run_dir(seed, reg, "encoder"), surrogate)
+            return surrogate, enc
+
+        if preset.refinement:
+            self.evaluate_part(seed, reg, name, lambda: (network_method(models()[1]), True, None))
+        if preset.refine_steps:
+            def make():
+                sur, enc = models()
+                return refined_method(problem, network_method(enc), sur, preset.refine_steps), False, None
+
+            self.evaluate_part(seed, reg, f"{name}+bfgs{preset.refine_steps}", make)
 
     def true_optimization(self) -> None:
         """The physical reference: BFGS through the true simulator, where the problem has gradients."""
@@ -259,10 +325,22 @@ class Reproduction:
     def run(self, seeds: Sequence[int] | None = None, reg_weights: Sequence[float] | None = None,
             aggregate: bool = True) -> dict[str, Any] | None:
         self.generate()
-        for seed in self.preset.seeds:
-            if seeds is None or seed in seeds:
+        todo = [s for s in self.preset.seeds if seeds is None or s in seeds]
+        if self.workers > 1 and len(todo) > 1:
+            self._run_seeds_in_processes(todo, reg_weights)
+        else:
+            for seed in todo:
                 self.run_seed(seed, reg_weights)
         return self.aggregate() if aggregate else None
+
+    def _run_seeds_in_processes(self, seeds: list[int], reg_weights: Sequence[float] | None) -> None:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        args = (self.problem_name, self.preset_name, str(self.out), self.overrides)
+        with ProcessPoolExecutor(min(self.workers, len(seeds)), mp_context=mp.get_context("spawn")) as pool:
+            for future in [pool.submit(_run_seed_job, *args, seed, reg_weights) for seed in seeds]:
+                future.result()
 
 
 def _mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
@@ -281,3 +359,13 @@ def _mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
     return {"metrics": metrics, "metrics_se": metrics_se, "seconds_per_design": spd,
             "designs_per_second": dps, "seeds": sorted(p["seed"] for p in parts),
             "n_goals": parts[0]["n_goals"]}
+
+
+def _run_seed_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], seed: int,
+                  reg_weights: Sequence[float] | None) -> None:
+    """One seed in its own process (one thread; simulations in this process)."""
+    import torch
+
+    torch.set_num_threads(1)
+    Reproduction(problem_name, preset_name, Path(out), overrides=overrides, progress=False,
+                 log=lambda m: print(m, flush=True)).run_seed(seed, reg_weights)

@@ -124,7 +124,7 @@ class AbstractProblem(ABC):
         """Untrained network g -> theta, used by the encoder and by direct-learning."""
 
     def initial_design(self, g: Tensor) -> Tensor:
-        """Starting designs for per-goal optimization, ``(n, *design_shape)``."""
+        """Designs where per-goal optimization starts, ``(n, *design_shape)``."""
         bounds = self.design_bounds()
         if bounds is None:
             return g.new_zeros((g.shape[0], *self.design_shape))
@@ -139,9 +139,21 @@ class AbstractProblem(ABC):
         """
         return None
 
-    def to_design_space(self, theta: Tensor) -> Tensor:
-        """Map unconstrained optimization variables to designs (identity; bounded problems may clamp)."""
+    def to_design_space(self, z: Tensor) -> Tensor:
+        """Map per-goal optimization variables to designs (identity; e.g. a sigmoid onto a box)."""
+        return z
+
+    def from_design_space(self, theta: Tensor) -> Tensor:
+        """Inverse of :meth:`to_design_space`: where optimization starts for a given design."""
         return theta
+
+    def evaluation_goals(self, test: Any) -> np.ndarray:
+        """Goals on which methods are compared, from the test split (default: its stored goals).
+
+        A problem whose goals hold randomly drawn parts (obstacles) fixes them here, so every
+        method sees the same goals.
+        """
+        return test.g
 
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:

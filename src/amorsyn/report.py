@@ -28,9 +28,12 @@ def fmt(value: float | None, se: float | None = None) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "–"
     a = abs(value)
-    text = f"{value:.3g}" if a >= 100 else (f"{value:.4f}" if a >= 1e-3 or a == 0 else f"{value:.2e}")
-    if a >= 100 and float(value).is_integer():
+    if float(value).is_integer() and a < 1e7:
         text = f"{value:.0f}"
+    elif a >= 100:
+        text = f"{value:.3g}"
+    else:
+        text = f"{value:.4f}" if a >= 1e-3 else f"{value:.2e}"
     if se is not None and not math.isnan(se):
         text += f" ± {se:.2g}"
     return text
@@ -167,13 +170,14 @@ def plot_samples(problem: AbstractProblem, test, designs: dict[str, np.ndarray],
     """A grid of test goals (rows) by method (columns), each drawn from its true realization."""
     plt = _pyplot()
     methods = list(designs)
+    goals = problem.evaluation_goals(test)
     fig, axes = plt.subplots(n, len(methods), figsize=(3.2 * len(methods), 3.2 * n), squeeze=False)
     for j, method in enumerate(methods):
         theta = designs[method]
         u = problem.simulate(theta[:n])
         for i in range(min(n, len(theta))):
             ax = axes[i, j]
-            problem.draw(ax, theta[i], u[i], test.g[i])
+            problem.draw(ax, theta[i], u[i], goals[i])
             if i == 0:
                 ax.set_title(method)
     fig.tight_layout()

@@ -121,12 +121,31 @@ def _batched_mean(fn: Callable[[slice], Tensor], n: int, batch: int = 4096) -> f
     return total / max(n, 1)
 
 
+def _start(init: nn.Module | None, make: Callable[[], nn.Module]) -> nn.Module:
+    """A fresh network, or a trainable copy of ``init`` to fine-tune (``init`` is not modified)."""
+    if init is None:
+        return make()
+    model = copy.deepcopy(init)
+    for p in model.parameters():
+        p.requires_grad_(True)
+    return model
+
+
 def fit_surrogate(
-    problem: AbstractProblem, train: Dataset, val: Dataset, config: TrainConfig, *, progress: bool = True
+    problem: AbstractProblem,
+    train: Dataset,
+    val: Dataset,
+    config: TrainConfig,
+    *,
+    init: nn.Module | None = None,
+    progress: bool = True,
 ) -> FitResult:
-    """Eq. (2): fit U_hat(theta) ~ u by least squares on the true simulator's data."""
+    """Eq. (2): fit U_hat(theta) ~ u by least squares on the true simulator's data.
+
+    ``init``: fine-tune a copy of this surrogate instead of starting from scratch.
+    """
     torch.manual_seed(config.seed)
-    model = problem.make_surrogate(train, **config.architecture)
+    model = _start(init, lambda: problem.make_surrogate(train, **config.architecture))
     theta, u, _ = _tensors(train)
     vtheta, vu, _ = _tensors(val)
 
@@ -151,15 +170,17 @@ def fit_encoder(
     val: Dataset,
     config: TrainConfig,
     *,
+    init: nn.Module | None = None,
     progress: bool = True,
 ) -> FitResult:
     """Eq. (3): fit phi(g) minimizing L_g(phi(g), U_hat(phi(g))) through the frozen surrogate.
 
     The surrogate's parameters are never updated (gradients flow through it to the encoder only).
+    ``init``: fine-tune a copy of this encoder instead of starting from scratch.
     """
     torch.manual_seed(config.seed)
     frozen(surrogate)
-    model = problem.make_encoder(train, **config.architecture)
+    model = _start(init, lambda: problem.make_encoder(train, **config.architecture))
     theta, u, g = _tensors(train)
     vtheta, vu, vg = _tensors(val)
     val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1),

@@ -1,0 +1,142 @@
+"""Closing the gaps a feed-forward encoder leaves: surrogate refinement rounds and refine-after-amortize.
+
+An encoder trained through a surrogate drifts to designs unlike the training data (smoother, say)
+where the surrogate was never fitted, and exploits its errors there. A *refinement round*
+re-simulates the encoder's own designs for a sample of training goals with the true simulator,
+adds them to the surrogate's data, fine-tunes the surrogate, then fine-tunes the encoder through
+it. This uses the true simulator during training, which the paper does not.
+
+*Refine after amortize* starts per-goal BFGS from the encoder's design for a few steps.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import torch
+from torch import nn
+
+from . import data as datamod
+from .data import Dataset
+from .evaluate import Synthesize, network_method
+from .optimize import clip_to_design_space, direct_optimize
+from .problem import AbstractProblem
+from .train import TrainConfig, fit_encoder, fit_surrogate
+
+
+@dataclass(frozen=True)
+class RefinementConfig:
+    """Settings of surrogate refinement rounds.
+
+    Attributes:
+        rounds: number of rounds K.
+        samples: training goals whose designs are re-simulated per round.
+        repeat: how many times the new samples are repeated in the surrogate's data (their weight).
+        holdout: fraction of the new samples kept for validating the fine-tuned surrogate.
+        surrogate, encoder: fine-tuning schedules.
+    """
+
+    rounds: int = 1
+    samples: int = 6000
+    repeat: int = 3
+    holdout: float = 0.1
+    surrogate: TrainConfig = field(default_factory=lambda: TrainConfig(epochs=10, batch_size=64, lr=3e-4,
+                                                                       lr_decay=0.9))
+    encoder: TrainConfig = field(default_factory=lambda: TrainConfig(epochs=10, batch_size=64, lr=3e-4,
+                                                                     lr_decay=0.9))
+
+
+@dataclass
+class RoundReport:
+    """What one refinement round cost and bought."""
+
+    round: int
+    simulations: int
+    failed_simulations: int
+    simulate_seconds: float
+    surrogate_seconds: float
+    encoder_seconds: float
+    surrogate_mse_at_new_designs_before: float
+    surrogate_mse_at_new_designs_after: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _mse(surrogate: nn.Module, theta: np.ndarray, u: np.ndarray) -> float:
+    with torch.no_grad():
+        pred = surrogate(torch.as_tensor(theta, dtype=torch.get_default_dtype())).double().numpy()
+    return float(np.mean((pred - u) ** 2))
+
+
+def sample_training_goals(problem: AbstractProblem, train: Dataset, n: int, seed: int) -> np.ndarray:
+    """``n`` training goals, with their random parts redrawn as during encoder training."""
+    generator = torch.Generator().manual_seed(seed)
+    rows = torch.randperm(len(train), generator=generator)[: min(n, len(train))].numpy()
+    f = torch.float64
+    goals = problem.training_goals(torch.as_tensor(train.theta[rows], dtype=f), torch.as_tensor(train.u[rows], dtype=f),
+                                   torch.as_tensor(train.g[rows], dtype=f), generator, supervised=False)
+    return goals.numpy()
+
+
+def refine_with_true_simulations(
+    problem: AbstractProblem,
+    surrogate: nn.Module,
+    encoder: nn.Module,
+    train: Dataset,
+    val: Dataset,
+    config: RefinementConfig,
+    *,
+    seed: int = 0,
+    workers: int = 1,
+    scheduler: str | None = None,
+    progress: bool = True,
+    log: Callable[[str], None] = lambda message: None,
+) -> tuple[nn.Module, nn.Module, list[RoundReport]]:
+    """K refinement rounds; returns the fine-tuned (surrogate, encoder) and one report per round.
+
+    The inputs are not modified. New designs are simulated through the same parallel path as
+    dataset generation (local processes or a Dask cluster).
+    """
+    reports: list[RoundReport] = []
+    surrogate_data = train
+    for k in range(config.rounds):
+        goals = sample_training_goals(problem, train, config.samples, seed=seed * 1000 + k)
+        theta = clip_to_design_space(problem, network_method(encoder)(goals))
+        t0 = time.perf_counter()
+        u = datamod.simulate(problem, theta, workers=workers, scheduler=scheduler)
+        simulate_seconds = time.perf_counter() - t0
+        ok = np.isfinite(u.reshape(len(u), -1)).all(axis=1)
+        theta, u, goals = theta[ok], u[ok], goals[ok]
+        n_hold = max(1, int(config.holdout * len(theta)))
+        new = Dataset(theta[n_hold:], u[n_hold:], goals[n_hold:], np.arange(n_hold, len(theta)))
+        held = Dataset(theta[:n_hold], u[:n_hold], goals[:n_hold], np.arange(n_hold))
+        before = _mse(surrogate, held.theta, held.u)
+        surrogate_data = Dataset.concatenate([surrogate_data, *[new] * config.repeat])
+        fit_s = fit_surrogate(problem, surrogate_data, Dataset.concatenate([val, held]),
+                              config.surrogate.replace(seed=seed * 1000 + k), init=surrogate, progress=progress)
+        surrogate = fit_s.model
+        after = _mse(surrogate, held.theta, held.u)
+        fit_e = fit_encoder(problem, surrogate, train, val, config.encoder.replace(seed=seed * 1000 + k),
+                            init=encoder, progress=progress)
+        encoder = fit_e.model
+        report = RoundReport(k + 1, len(ok), int((~ok).sum()), simulate_seconds, fit_s.seconds, fit_e.seconds,
+                             before, after)
+        reports.append(report)
+        log(f"refinement round {k + 1}: {len(ok)} true simulations in {simulate_seconds:.1f} s; surrogate MSE at "
+            f"the encoder's designs {before:.3g} -> {after:.3g}")
+    return surrogate, encoder, reports
+
+
+def refined_method(problem: AbstractProblem, method: Synthesize, surrogate: nn.Module, steps: int,
+                   *, gtol: float = 1e-7) -> Synthesize:
+    """Refine after amortize: ``steps`` BFGS iterations through ``surrogate`` from ``method``'s design."""
+
+    def synthesize(g: np.ndarray) -> np.ndarray:
+        start = clip_to_design_space(problem, method(g))
+        return direct_optimize(problem, surrogate, g, theta0=start, maxiter=steps, gtol=gtol).theta
+
+    return synthesize
