@@ -123,3 +123,10 @@ def test_dask_local_cluster_gives_the_same_dataset(tmp_path):
 def test_unreachable_scheduler_is_a_clear_error(tmp_path):
     with pytest.raises(data.DataError, match="cannot reach the Dask scheduler"):
         data.generate(Ballistic(), 5, tmp_path, scheduler="tcp://127.0.0.1:1", progress=False)
+
+
+def test_default_shard_size_ignores_the_worker_count(tmp_path):
+    p = Ballistic()
+    data.generate(p, 230, tmp_path / "one", seed=2, workers=1, progress=False)
+    data.generate(p, 230, tmp_path / "two", seed=2, workers=2, progress=False)
+    np.testing.assert_array_equal(data.load(tmp_path / "one").theta, data.load(tmp_path / "two").theta)

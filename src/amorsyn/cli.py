@@ -117,7 +117,7 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from .data import load
-    from .runs import load_model, save_model
+    from .runs import load_model, save_companion_surrogate, save_model
     from .train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
 
     problem = _dataset_problem(args.problem, Path(args.data), args)
@@ -138,40 +138,88 @@ def cmd_train(args: argparse.Namespace) -> int:
         if not args.surrogate:
             raise UsageError("--method encoder needs --surrogate RUN_DIR (a trained surrogate)")
         surrogate, _, _ = load_model(Path(args.surrogate), problem, role="surrogate")
-        fit = fit_encoder(problem, surrogate, train, val, config, progress=progress)
+        if args.candidates and args.candidates > 1:
+            from .candidates import fit_candidates
+
+            config = config.replace(architecture={**config.architecture, "candidates": args.candidates})
+            arch = {k: v for k, v in config.architecture.items() if k != "candidates"}
+            fit = fit_candidates(problem, surrogate, train, val, config.replace(architecture=arch),
+                                 k=args.candidates, progress=progress)
+        else:
+            fit = fit_encoder(problem, surrogate, train, val, config, progress=progress)
     else:
+        if args.candidates and args.candidates > 1:
+            raise UsageError("--candidates applies to --method encoder only")
         fit = fit_direct(problem, train, val, config, progress=progress)
     save_model(Path(args.out), fit.model, problem=problem, role=args.method, train_config=config.to_dict(),
                architecture=config.architecture,
                history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds})
+    if args.method == "encoder":
+        save_companion_surrogate(Path(args.out), Path(args.surrogate))
     print(f"{args.out}: {args.method} trained in {fit.seconds:.1f} s, best validation loss "
           f"{min(fit.history['val']):.4g} (epoch {fit.best_epoch + 1} of {config.epochs})")
     return 0
 
 
+def _method_surrogate(args: argparse.Namespace, problem):
+    from .runs import load_companion_surrogate, load_model
+
+    if getattr(args, "surrogate", None):
+        return load_model(Path(args.surrogate), problem, role="surrogate")[0]
+    return load_companion_surrogate(Path(args.model), problem)
+
+
+def _network_synthesizer(args: argparse.Namespace, problem, model):
+    """The goal -> design map of a trained network with the --candidates / --refine-steps options."""
+    from .candidates import CandidateEncoder
+    from .evaluate import candidates_method, network_method
+    from .refine import refined_method
+
+    k = getattr(args, "candidates", None)
+    is_multi = isinstance(model, CandidateEncoder)
+    if k and k > 1 and not is_multi:
+        raise UsageError(f"{args.model} holds a single-design model; train it with --candidates {k}")
+    if is_multi and k and k > model.k:
+        raise UsageError(f"{args.model} has {model.k} candidate heads, fewer than --candidates {k}")
+    surrogate = _method_surrogate(args, problem) if (is_multi or args.refine_steps) else None
+    method = candidates_method(problem, model, surrogate) if is_multi else network_method(model)
+    if args.refine_steps:
+        method = refined_method(problem, method, surrogate, args.refine_steps)
+    return method, surrogate
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import atomic_write_text, load
-    from .evaluate import evaluate, network_method, optimization_method
+    from .evaluate import evaluate, nearest_neighbour_method, optimization_method
     from .runs import load_model
 
-    model_role = "surrogate" if args.method == "direct-optimization" else ("encoder", "direct-learning")
     data_problem = _dataset_problem(args.problem, Path(args.data), args)
-    model, _, meta = load_model(Path(args.model), data_problem, role=model_role)
+    dataset = load(Path(args.data))
+    train, _, test = dataset.split(_split_sizes(args, len(dataset)))
+    meta: dict[str, Any] = {"problem_config": {}}
+    model = None
+    if args.method != "nearest-neighbour":
+        if not args.model:
+            raise UsageError(f"--method {args.method} needs --model RUN_DIR")
+        model_role = "surrogate" if args.method == "direct-optimization" else ("encoder", "direct-learning")
+        model, _, meta = load_model(Path(args.model), data_problem, role=model_role)
     # The design-side options (e.g. the regularizer weight) are those the model was trained with;
     # command-line options override them.
     problem = _make_problem(args.problem, {**data_problem.config(), **meta["problem_config"]}, args)
-    dataset = load(Path(args.data))
-    _, _, test = dataset.split(_split_sizes(args, len(dataset)))
     goals = problem.evaluation_goals(test)[: args.n_goals]
     if len(goals) == 0:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples)")
+    batched = True
     if args.method == "direct-optimization":
-        synthesize = optimization_method(problem, model, gtol=args.gtol, maxiter=args.maxiter)
-        result = evaluate(problem, synthesize, goals, batched=False, workers=args.workers)
+        synthesize, batched = optimization_method(problem, model, gtol=args.gtol, maxiter=args.maxiter), False
+    elif args.method == "nearest-neighbour":
+        synthesize = nearest_neighbour_method(problem, train)
     else:
-        result = evaluate(problem, network_method(model), goals, workers=args.workers)
+        synthesize, _ = _network_synthesizer(args, problem, model)
+        batched = not args.refine_steps
+    result = evaluate(problem, synthesize, goals, batched=batched, workers=args.workers)
     summary = {"problem": args.problem, "method": args.method, "model": str(args.model),
-               "n_goals": len(goals), **result.summary()}
+               "refine_steps": args.refine_steps, "n_goals": len(goals), **result.summary()}
     atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
     return 0
@@ -193,16 +241,28 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def cmd_synthesize(args: argparse.Namespace) -> int:
     from .data import atomic_save_npy
-    from .evaluate import network_method
     from .optimize import clip_to_design_space
     from .runs import load_model, shipped_model
 
+    from .candidates import CandidateEncoder, ranked_candidates
+
     problem = _make_problem(args.problem, None, args)
-    model_path = Path(args.model) if args.model else shipped_model(args.problem)
+    model_path = Path(args.model) if args.model else shipped_model(args.problem, "encoder")
+    args.model = str(model_path.parent if model_path.name == "model.pt" else model_path)
     model, problem, meta = load_model(model_path, problem, role=("encoder", "direct-learning"))
     goals = problem.check_goals(_load_npy(Path(args.goals), "goals"))
     t0 = time.perf_counter()
-    theta = clip_to_design_space(problem, network_method(model)(goals))
+    if args.candidates and args.candidates > 1:
+        if not isinstance(model, CandidateEncoder) or model.k < args.candidates:
+            raise UsageError(f"{args.model} does not have {args.candidates} candidate heads; "
+                             f"train it with --candidates {args.candidates}")
+        theta = ranked_candidates(problem, model, _method_surrogate(args, problem), goals)[0][:, : args.candidates]
+        if args.refine_steps:
+            raise UsageError("--refine-steps refines one design per goal; use it without --candidates")
+    else:
+        synthesize, _ = _network_synthesizer(args, problem, model)
+        theta = synthesize(goals)
+    theta = clip_to_design_space(problem, theta)
     atomic_save_npy(Path(args.out), theta)
     print(f"{args.out}: {len(theta)} designs {tuple(theta.shape)} from {meta['role']} at {model_path} "
           f"in {time.perf_counter() - t0:.3f} s")
@@ -246,6 +306,14 @@ def _add_problem_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--option", action="append", metavar="KEY=VALUE", help="problem option (repeatable)")
 
 
+def _add_network_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--refine-steps", type=int, default=0,
+                   help="refine each design by N BFGS steps through the surrogate (refine after amortize)")
+    p.add_argument("--candidates", type=int, help="K designs per goal from a multi-head encoder, best first")
+    p.add_argument("--surrogate", help="surrogate run directory for ranking/refining "
+                                       "(default: the one stored beside the encoder)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="amorsyn", description=__doc__)
     parser.add_argument("--version", action="version", version=f"amorsyn {__version__}")
@@ -278,6 +346,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", required=True, help="dataset directory")
     p.add_argument("--out", required=True, help="run directory to write")
     p.add_argument("--surrogate", help="trained surrogate run directory (for --method encoder)")
+    p.add_argument("--candidates", type=int, help="encoder with K heads: several solutions per goal")
     p.add_argument("--preset", help="take the training schedule from this preset")
     p.add_argument("--split", help="TRAIN,VAL,TEST sample counts (default: 90/5/5 %% by position)")
     for flag, typ in [("--epochs", int), ("--batch-size", int), ("--lr", float), ("--lr-decay", float),
@@ -289,14 +358,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="score a method with the true simulator on the test goals")
     p.add_argument("problem")
-    p.add_argument("--method", required=True, choices=["encoder", "direct-learning", "direct-optimization"])
-    p.add_argument("--model", required=True, help="run directory (the surrogate for direct-optimization)")
+    p.add_argument("--method", required=True,
+                   choices=["encoder", "direct-learning", "direct-optimization", "nearest-neighbour"])
+    p.add_argument("--model", help="run directory (the surrogate for direct-optimization; "
+                                   "not needed for nearest-neighbour)")
     p.add_argument("--data", required=True, help="dataset directory")
     p.add_argument("--out", required=True, help="results JSON file")
     p.add_argument("--split", help="TRAIN,VAL,TEST sample counts (default: 90/5/5 %% by position)")
     p.add_argument("--n-goals", type=int, help="evaluate only the first N test goals")
     p.add_argument("--gtol", type=float, default=1e-7, help="BFGS gradient tolerance")
     p.add_argument("--maxiter", type=int, help="BFGS iteration limit")
+    _add_network_options(p)
     p.add_argument("--workers", type=int, default=1)
     _add_problem_options(p)
     p.set_defaults(func=cmd_evaluate)
@@ -314,6 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--goals", required=True, help="goals .npy, shape (n, *goal_shape)")
     p.add_argument("--out", required=True, help="designs .npy to write")
     p.add_argument("--model", help="encoder run directory (default: the model shipped with amorsyn)")
+    _add_network_options(p)
     _add_problem_options(p)
     p.set_defaults(func=cmd_synthesize)
 

@@ -239,6 +239,12 @@ def read_manifest(directory: Path) -> dict[str, Any]:
     return manifest
 
 
+def default_shard_size(n: int) -> int:
+    """About 100 shards, 10 to 1000 samples each. It depends on ``n`` only, never on the number of
+    workers, because the shard size fixes how the seed's random streams are cut."""
+    return int(min(1000, max(10, -(-n // 100))))
+
+
 def _shard_path(directory: Path, k: int) -> Path:
     return Path(directory) / f"shard-{k:06d}.npz"
 
@@ -271,7 +277,7 @@ def generate(
         raise DataError(f"--n must be positive, got {n}")
     out = Path(out)
     if shard_size is None:
-        shard_size = max(1, min(1000, -(-n // max(4 * workers, 1))))
+        shard_size = default_shard_size(n)
     manifest = _manifest(problem, n, seed, shard_size)
     if (out / MANIFEST).exists():
         old = read_manifest(out)

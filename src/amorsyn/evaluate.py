@@ -35,15 +35,22 @@ class Evaluation:
     designs_per_second: float
     theta: np.ndarray = field(repr=False)
     u: np.ndarray = field(repr=False)
-    extra: dict[str, Any] = field(default_factory=dict)
+    surrogate_metrics: dict[str, float] | None = None
+    surrogate_cost: np.ndarray | None = field(default=None, repr=False)
+    true_cost: np.ndarray | None = field(default=None, repr=False)
 
     def summary(self) -> dict[str, Any]:
-        return {
+        out: dict[str, Any] = {
             "metrics": {k: float(v) for k, v in self.metrics.items()},
             "seconds_per_design": float(self.seconds_per_design),
             "designs_per_second": float(self.designs_per_second),
-            **({"extra": self.extra} if self.extra else {}),
         }
+        if self.true_cost is not None:
+            out["true_cost"] = float(np.nanmean(self.true_cost))
+        if self.surrogate_metrics is not None:
+            out["surrogate_metrics"] = {k: float(v) for k, v in self.surrogate_metrics.items()}
+            out["surrogate_cost"] = float(np.mean(self.surrogate_cost))
+        return out
 
 
 def network_method(model: nn.Module) -> Synthesize:
@@ -63,6 +70,41 @@ def optimization_method(problem: AbstractProblem, realize: Any, **options: Any) 
 
     def synthesize(g: np.ndarray) -> np.ndarray:
         return direct_optimize(problem, realize, g, **options).theta
+
+    return synthesize
+
+
+def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 16) -> Synthesize:
+    """The stored design whose goal is nearest the target, among ``k`` neighbours the one of lowest
+    true cost on its stored (true-simulator) realization, so goal-dependent constraints such as an
+    obstacle are checked. An honest lookup baseline: no model, no new simulation."""
+    from scipy.spatial import cKDTree
+
+    keys = problem.goal_key(train.g)
+    scale = keys.std(0)
+    scale[scale == 0] = 1.0
+    tree = cKDTree(keys / scale)
+    k = min(k, len(train))
+
+    def synthesize(g: np.ndarray) -> np.ndarray:
+        g = np.asarray(g, dtype=np.float64)
+        _, idx = tree.query(problem.goal_key(g) / scale, k=k)
+        idx = idx.reshape(len(g), k)
+        flat = idx.ravel()
+        with torch.no_grad():
+            cost = problem.cost(torch.as_tensor(train.theta[flat]), torch.as_tensor(train.u[flat]),
+                                torch.as_tensor(np.repeat(g, k, axis=0))).numpy().reshape(len(g), k)
+        return train.theta[idx[np.arange(len(g)), cost.argmin(1)]]
+
+    return synthesize
+
+
+def candidates_method(problem: AbstractProblem, model: nn.Module, surrogate: nn.Module) -> Synthesize:
+    """The best-ranked (lowest surrogate cost) candidate of a multi-head encoder."""
+    from .candidates import ranked_candidates
+
+    def synthesize(g: np.ndarray) -> np.ndarray:
+        return ranked_candidates(problem, model, surrogate, g)[0][:, 0]
 
     return synthesize
 
@@ -87,12 +129,15 @@ def evaluate(
     workers: int = 1,
     scheduler: str | None = None,
     timing_repeats: int = 50,
+    surrogate: nn.Module | None = None,
 ) -> Evaluation:
     """Designs for ``goals`` from ``synthesize``, re-simulated with the true U and scored.
 
     Args:
         batched: the method handles a batch at once (networks). If False (per-goal optimization),
             goals are solved one at a time and the mean time per goal is both latency and 1/throughput.
+        surrogate: if given, also report what the surrogate predicts for the same designs (the gap
+            between surrogate and true metrics shows where a method exploits surrogate error).
     """
     goals = np.asarray(goals, dtype=np.float64)
     if batched:
@@ -108,7 +153,21 @@ def evaluate(
         throughput = 1.0 / seconds
     theta = clip_to_design_space(problem, np.asarray(theta, dtype=np.float64))
     u = data.simulate(problem, theta, workers=workers, scheduler=scheduler)
-    return Evaluation(score(problem, theta, u, goals), seconds, throughput, theta, u)
+    result = Evaluation(score(problem, theta, u, goals), seconds, throughput, theta, u,
+                        true_cost=_cost(problem, theta, u, goals))
+    if surrogate is not None:
+        with torch.no_grad():
+            dtype = next(iter(surrogate.parameters())).dtype
+            u_hat = surrogate(torch.as_tensor(theta, dtype=dtype)).double().numpy()
+        result.surrogate_metrics = score(problem, theta, u_hat, goals)
+        result.surrogate_cost = _cost(problem, theta, u_hat, goals)
+    return result
+
+
+def _cost(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """Per-goal L_g on the given realizations (NaN where the simulation failed)."""
+    with torch.no_grad():
+        return problem.cost(torch.as_tensor(theta), torch.as_tensor(u), torch.as_tensor(goals)).numpy()
 
 
 def score(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray) -> dict[str, float]:

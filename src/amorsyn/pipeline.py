@@ -49,6 +49,7 @@ class Preset:
         n_true_optimize: test goals for ``true-optimization`` where the problem offers it (0: skip).
         refinement: surrogate refinement rounds after the encoder (row ``encoder-refined``); None: skip.
         refine_steps: BFGS steps from the (refined) encoder's designs (row ``...+bfgsN``); 0: skip.
+        candidates: K > 1 adds a K-head encoder ranked by the (refined) surrogate (row ``...-candidatesK``).
     """
 
     n_samples: int
@@ -66,6 +67,18 @@ class Preset:
     problem_options: dict[str, Any] = field(default_factory=dict)
     refinement: RefinementConfig | None = None
     refine_steps: int = 0
+    candidates: int = 0
+
+
+@dataclass
+class MethodSpec:
+    """How to run one method: its goal -> design map, whether it batches, on how many test goals
+    (None: all), and the surrogate whose predictions are reported beside the true metrics."""
+
+    synthesize: Callable[[np.ndarray], np.ndarray]
+    batched: bool = True
+    n_goals: int | None = None
+    surrogate: Any = None
 
 
 def _fmt_reg(r: float) -> str:
@@ -170,66 +183,130 @@ class Reproduction:
                    architecture=config.architecture,
                    history={**fit.history, "best_epoch": fit.best_epoch,
                             "seconds": time.perf_counter() - t0})
+        if role == "encoder":  # self-contained run: the surrogate it was trained through
+            save_model(run_dir / "surrogate", surrogate, problem=problem, role="surrogate", train_config={})
         return fit.model
 
     def surrogate(self, seed: int):
         cfg = self.preset.surrogate.replace(seed=seed)
         return self.train(self.problem(), "surrogate", cfg, self._run_dir(seed, None, "surrogate"))
 
-    def evaluate_part(self, seed: int, reg: float, method: str, make: Callable[[], tuple[Any, bool, int | None]]) -> dict:
+    def evaluate_part(self, seed: int, reg: float, method: str, make: Callable[[], MethodSpec]) -> dict:
+        """Evaluate one method once; its JSON (and designs, per-goal costs) make the part resumable."""
         path = self._part(seed, reg, method)
         if path.exists():
             return json.loads(path.read_text())
-        synthesize, batched, n_goals = make()
+        spec = make()
         problem = self.problem(reg)
-        goals = problem.evaluation_goals(self.splits()[2])[:n_goals]
-        result: Evaluation = evaluate(problem, synthesize, goals, batched=batched, workers=self.workers,
-                                      scheduler=self.scheduler)
+        goals = problem.evaluation_goals(self.splits()[2])[: spec.n_goals]
+        result: Evaluation = evaluate(problem, spec.synthesize, goals, batched=spec.batched, workers=self.workers,
+                                      scheduler=self.scheduler, surrogate=spec.surrogate)
         summary = {"method": method, "seed": seed, "reg_weight": reg, "n_goals": len(goals),
                    **result.summary()}
-        _write_json(path, summary)
         atomic_save_npy(path.with_suffix(".theta.npy"), result.theta)
+        if result.surrogate_cost is not None:
+            atomic_save_npy(path.with_suffix(".surrogate_cost.npy"), result.surrogate_cost)
+        _write_json(path, summary)  # last: its existence marks the part done
         self.log(f"seed {seed} reg {_fmt_reg(reg)} {method}: "
                  + ", ".join(f"{k}={v:.4g}" for k, v in result.metrics.items())
                  + f", {result.seconds_per_design:.2e} s/design")
         return summary
 
     def run_seed(self, seed: int, reg_filter: Sequence[float] | None = None) -> None:
+        """Every method of the preset for one network seed (skipping finished parts)."""
         surrogate = self.surrogate(seed)
-        for reg in self.reg_weights:
-            if reg_filter is not None and not any(math.isclose(reg, r) for r in reg_filter):
-                continue
-            problem = self.problem(reg)
-            enc_cfg = self.preset.encoder.replace(seed=seed)
-            dir_cfg = self.preset.direct.replace(seed=seed)
+        preset = self.preset
 
-            def encoder(problem=problem, enc_cfg=enc_cfg, reg=reg):
-                model = self.train(problem, "encoder", enc_cfg, self._run_dir(seed, reg, "encoder"), surrogate)
-                return network_method(model), True, None
+        def wanted(reg: float) -> bool:
+            return reg_filter is None or any(math.isclose(reg, r) for r in reg_filter)
 
-            def direct(problem=problem, dir_cfg=dir_cfg, reg=reg):
-                model = self.train(problem, "direct-learning", dir_cfg, self._run_dir(seed, reg, "direct-learning"))
-                return network_method(model), True, None
+        for reg in filter(wanted, self.reg_weights):
+            for name, make in self.methods(seed, reg, surrogate).items():
+                self.evaluate_part(seed, reg, name, make)
+        for name, (reg, cfg) in preset.ablations.items():
+            if wanted(reg):
+                def ablation(cfg=cfg.replace(seed=seed), name=name, reg=reg) -> MethodSpec:
+                    model = self.train(self.problem(reg), "encoder", cfg, self._run_dir(seed, reg, name), surrogate)
+                    return MethodSpec(network_method(model), surrogate=surrogate)
 
-            def optimization(problem=problem):
-                return optimization_method(problem, surrogate, **self.preset.optimize), False, self.preset.n_optimize
+                self.evaluate_part(seed, reg, name, ablation)
+        if preset.n_true_optimize and seed == preset.seeds[0]:
+            self.true_optimization(reg_filter)
 
-            self.evaluate_part(seed, reg, "encoder", encoder)
-            self.evaluate_part(seed, reg, "direct-learning", direct)
-            self.evaluate_part(seed, reg, "direct-optimization", optimization)
-            self.refinement_parts(seed, reg, surrogate)
-        for name, (reg, cfg) in self.preset.ablations.items():
-            if reg_filter is not None and not any(math.isclose(reg, r) for r in reg_filter):
-                continue
-            problem = self.problem(reg)
+    def methods(self, seed: int, reg: float, surrogate: Any) -> dict[str, Callable[[], MethodSpec]]:
+        """The preset's methods at one weight, in report order, each as a lazy MethodSpec."""
+        from .evaluate import candidates_method, nearest_neighbour_method
 
-            def ablation(problem=problem, cfg=cfg.replace(seed=seed), name=name, reg=reg):
-                model = self.train(problem, "encoder", cfg, self._run_dir(seed, reg, name), surrogate)
-                return network_method(model), True, None
+        preset, problem = self.preset, self.problem(reg)
 
-            self.evaluate_part(seed, reg, name, ablation)
-        if self.preset.n_true_optimize and seed == self.preset.seeds[0]:
-            self.true_optimization()
+        def encoder() -> MethodSpec:
+            model = self.train(problem, "encoder", preset.encoder.replace(seed=seed),
+                               self._run_dir(seed, reg, "encoder"), surrogate)
+            return MethodSpec(network_method(model), surrogate=surrogate)
+
+        def direct() -> MethodSpec:
+            model = self.train(problem, "direct-learning", preset.direct.replace(seed=seed),
+                               self._run_dir(seed, reg, "direct-learning"))
+            return MethodSpec(network_method(model), surrogate=surrogate)
+
+        def optimization() -> MethodSpec:
+            return MethodSpec(optimization_method(problem, surrogate, **preset.optimize), batched=False,
+                              n_goals=preset.n_optimize, surrogate=surrogate)
+
+        def lookup() -> MethodSpec:
+            return MethodSpec(nearest_neighbour_method(problem, self.splits()[0]), surrogate=surrogate)
+
+        out: dict[str, Callable[[], MethodSpec]] = {
+            "encoder": encoder, "direct-learning": direct, "direct-optimization": optimization,
+            "nearest-neighbour": lookup,
+        }
+        # the best surrogate this preset trains: the refined one when refinement rounds are on
+        base = "encoder-refined" if preset.refinement else "encoder"
+
+        def models() -> tuple[Any, Any]:
+            if preset.refinement:
+                return self.refined(seed, reg, surrogate)
+            return surrogate, encoder().synthesize
+
+        if preset.refinement:
+            def refined() -> MethodSpec:
+                sur, enc = self.refined(seed, reg, surrogate)
+                return MethodSpec(network_method(enc), surrogate=sur)
+
+            out["encoder-refined"] = refined
+        if preset.refine_steps:
+            def refined_steps() -> MethodSpec:
+                sur, enc = models()
+                start = network_method(enc) if preset.refinement else enc
+                return MethodSpec(refined_method(problem, start, sur, preset.refine_steps), batched=False,
+                                  surrogate=sur)
+
+            out[f"{base}+bfgs{preset.refine_steps}"] = refined_steps
+        if preset.candidates > 1:
+            def candidates() -> MethodSpec:
+                sur = self.refined(seed, reg, surrogate)[0] if preset.refinement else surrogate
+                model = self.train_candidates(problem, seed, reg, sur)
+                return MethodSpec(candidates_method(problem, model, sur), surrogate=sur)
+
+            out[f"{base}-candidates{preset.candidates}"] = candidates
+        return out
+
+    def train_candidates(self, problem: AbstractProblem, seed: int, reg: float, surrogate: Any):
+        from .candidates import fit_candidates
+        from .runs import load_model, save_model
+
+        k = self.preset.candidates
+        run_dir = self._run_dir(seed, reg, f"encoder-candidates{k}")
+        if (run_dir / "model.pt").exists():
+            return load_model(run_dir, problem)[0]
+        train, val, _ = self.splits()
+        cfg = self.preset.encoder.replace(seed=seed)
+        fit = fit_candidates(problem, surrogate, train, val, cfg, k=k, progress=self.progress)
+        save_model(run_dir, fit.model, problem=problem, role="encoder", train_config=cfg.to_dict(),
+                   architecture={**cfg.architecture, "candidates": k},
+                   history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds})
+        save_model(run_dir / "surrogate", surrogate, problem=problem, role="surrogate", train_config={})
+        return fit.model
 
     def refined(self, seed: int, reg: float, surrogate: Any):
         """(surrogate, encoder) after the preset's refinement rounds, trained once and then loaded."""
@@ -253,40 +330,19 @@ class Reproduction:
                    history=history)
         return new_surrogate, new_encoder
 
-    def refinement_parts(self, seed: int, reg: float, surrogate: Any) -> None:
-        preset = self.preset
-        if preset.refinement is None and not preset.refine_steps:
-            return
-        name = "encoder-refined" if preset.refinement else "encoder"
-        problem = self.problem(reg)
-
-        def models():
-            if preset.refinement:
-                return self.refined(seed, reg, surrogate)
-            enc = self.train(problem, "encoder", preset.encoder.replace(seed=seed),
-                             self._run_dir(seed, reg, "encoder"), surrogate)
-            return surrogate, enc
-
-        if preset.refinement:
-            self.evaluate_part(seed, reg, name, lambda: (network_method(models()[1]), True, None))
-        if preset.refine_steps:
-            def make():
-                sur, enc = models()
-                return refined_method(problem, network_method(enc), sur, preset.refine_steps), False, None
-
-            self.evaluate_part(seed, reg, f"{name}+bfgs{preset.refine_steps}", make)
-
-    def true_optimization(self) -> None:
+    def true_optimization(self, reg_filter: Sequence[float] | None = None) -> None:
         """The physical reference: BFGS through the true simulator, where the problem has gradients."""
         for reg in self.reg_weights:
+            if reg_filter is not None and not any(math.isclose(reg, r) for r in reg_filter):
+                continue
             problem = self.problem(reg)
             realize = problem.true_realization_model()
             if realize is None:
                 return
 
-            def make(problem=problem, realize=realize):
-                return (optimization_method(problem, realize, **self.preset.optimize), False,
-                        self.preset.n_true_optimize)
+            def make(problem=problem, realize=realize) -> MethodSpec:
+                return MethodSpec(optimization_method(problem, realize, **self.preset.optimize), batched=False,
+                                  n_goals=self.preset.n_true_optimize)
 
             self.evaluate_part(self.preset.seeds[0], reg, "true-optimization", make)
 
@@ -305,7 +361,9 @@ class Reproduction:
             for p in parts:
                 if math.isclose(p["reg_weight"], reg):
                     by_method.setdefault(p["method"], []).append(p)
-            table[key] = {m: _mean_over_seeds(ps) for m, ps in by_method.items()}
+            table[key] = {m: _mean_over_seeds(by_method[m]) for m in sorted(by_method, key=_method_order)}
+            for method, gap in self._amortization_gaps(reg).items():
+                table[key][method]["amortization_gap"] = gap
         default = table.get(_fmt_reg(self.default_reg), {})
         results = {
             "problem": self.problem_name,
@@ -321,6 +379,26 @@ class Reproduction:
 
         write_report(self, problem, results)
         return results
+
+    def _amortization_gaps(self, reg: float) -> dict[str, float]:
+        """Mean over seeds of (method's surrogate cost - direct-optimization's) on the same goals.
+
+        Only methods judged by the same (unrefined) surrogate as direct-optimization are comparable.
+        """
+        gaps: dict[str, list[float]] = {}
+        for seed in self.preset.seeds:
+            root = self.out / "parts" / f"seed-{seed}" / f"reg-{_fmt_reg(reg)}"
+            do_path = root / "direct-optimization.surrogate_cost.npy"
+            if not do_path.exists():
+                continue
+            optimum = np.load(do_path)
+            for path in root.glob("*.surrogate_cost.npy"):
+                method = path.name.removesuffix(".surrogate_cost.npy")
+                if method == "direct-optimization" or "refined" in method:
+                    continue
+                cost = np.load(path)[: len(optimum)]
+                gaps.setdefault(method, []).append(float(np.mean(cost - optimum[: len(cost)])))
+        return {m: float(np.mean(v)) for m, v in gaps.items()}
 
     def run(self, seeds: Sequence[int] | None = None, reg_weights: Sequence[float] | None = None,
             aggregate: bool = True) -> dict[str, Any] | None:
@@ -343,6 +421,13 @@ class Reproduction:
                 future.result()
 
 
+def _method_order(method: str) -> tuple[int, str]:
+    """Report order: the paper's method and its variants, the paper's baselines, then references."""
+    ranks = ["encoder", "direct-learning", "direct-optimization", "true-optimization", "nearest-neighbour"]
+    head = method if method in ranks else ("encoder" if method.startswith("encoder") else "")
+    return (ranks.index(head) if head in ranks else len(ranks), method)
+
+
 def _mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
     """Mean and standard error over seeds of every metric and timing."""
     def stats(values: list[float]) -> tuple[float, float]:
@@ -356,9 +441,16 @@ def _mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
         metrics[name], metrics_se[name] = stats([p["metrics"][name] for p in parts if name in p["metrics"]])
     spd, _ = stats([p["seconds_per_design"] for p in parts])
     dps, _ = stats([p["designs_per_second"] for p in parts])
-    return {"metrics": metrics, "metrics_se": metrics_se, "seconds_per_design": spd,
-            "designs_per_second": dps, "seeds": sorted(p["seed"] for p in parts),
-            "n_goals": parts[0]["n_goals"]}
+    out = {"metrics": metrics, "metrics_se": metrics_se, "seconds_per_design": spd,
+           "designs_per_second": dps, "seeds": sorted(p["seed"] for p in parts),
+           "n_goals": parts[0]["n_goals"]}
+    if all("surrogate_metrics" in p for p in parts):
+        out["surrogate_metrics"] = {name: stats([p["surrogate_metrics"][name] for p in parts])[0]
+                                    for name in parts[0]["surrogate_metrics"]}
+        out["surrogate_cost"] = stats([p["surrogate_cost"] for p in parts])[0]
+    if all(p.get("true_cost") is not None for p in parts):
+        out["true_cost"] = stats([p["true_cost"] for p in parts])[0]
+    return out
 
 
 def _run_seed_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], seed: int,

@@ -147,6 +147,14 @@ class AbstractProblem(ABC):
         """Inverse of :meth:`to_design_space`: where optimization starts for a given design."""
         return theta
 
+    def goal_key(self, g: np.ndarray) -> np.ndarray:
+        """The part of a goal that a nearest-neighbour lookup matches on, ``(n, k)`` (default: all of it).
+
+        Parts drawn at random per use (obstacles) are left out; the lookup checks them through the
+        cost on the stored true realization instead.
+        """
+        return np.asarray(g).reshape(len(g), -1)
+
     def evaluation_goals(self, test: Any) -> np.ndarray:
         """Goals on which methods are compared, from the test split (default: its stored goals).
 

@@ -73,6 +73,26 @@ def methods_table(
     return "\n".join(rows)
 
 
+def gap_table(methods: dict[str, dict[str, Any]], metric_names: list[str]) -> str:
+    """True-simulator figures beside what the surrogate predicts for the same designs."""
+    rows = []
+    header = ["method"] + [f"{k} (true / surrogate)" for k in metric_names] + [
+        "cost L_g (true / surrogate)", "amortization gap"]
+    rows.append("| " + " | ".join(header) + " |")
+    rows.append("|" + "---|" * len(header))
+    for method, m in methods.items():
+        sm = m.get("surrogate_metrics")
+        if sm is None:
+            continue
+        cells = [f"`{method}`"]
+        for k in metric_names:
+            cells.append(f"{fmt(m['metrics'].get(k))} / {fmt(sm.get(k))}")
+        cells.append(f"{fmt(m.get('true_cost'))} / {fmt(m.get('surrogate_cost'))}")
+        cells.append(fmt(m.get("amortization_gap")))
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows) if len(rows) > 2 else ""
+
+
 def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[str, Any]) -> Path:
     """Write ``results.md`` and the figures of a reproduce directory."""
     out = repro.out
@@ -99,6 +119,15 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
               methods_table(results["methods"], paper.get("methods")), ""]
     if paper.get("source"):
         lines += [f"Paper figures: {paper['source']}.", ""]
+    names = [k for k in next(iter(results["methods"].values()), {}).get("metrics", {})
+             if k not in ("simulation_failures", "n_goals")][:2]
+    gaps = gap_table(results["methods"], names)
+    if gaps:
+        lines += ["### Surrogate versus true simulator", "",
+                  "What the surrogate a method was judged by predicts for the same designs, beside the "
+                  "true-simulator figures; the amortization gap is the method's surrogate cost minus "
+                  "direct-optimization's per-goal optimum on the same surrogate and goals (methods on the "
+                  "refined surrogate are not comparable and left blank).", "", gaps, ""]
     by_reg = results["tables"]["by_reg_weight"]
     if len(by_reg) > 1:
         lines += ["## Sweep over the regularizer weight", ""]

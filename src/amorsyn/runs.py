@@ -109,10 +109,7 @@ def load_model(
         raise CheckpointError(f"{path} was trained for problem {meta['problem']!r}, not {problem_reference(problem)!r}")
     built = make_problem(meta["problem"], **meta["problem_config"])
     arch = meta.get("architecture") or {}
-    if meta["role"] == "surrogate":
-        model = built.make_surrogate(None, **arch)
-    else:
-        model = built.make_encoder(None, **arch)
+    model = build_model(built, meta["role"], arch)
     try:
         model.load_state_dict(state)
     except RuntimeError as e:
@@ -120,6 +117,38 @@ def load_model(
                               f"{str(e).splitlines()[0]}") from None
     model.eval()
     return model, (problem if problem is not None else built), meta
+
+
+def build_model(problem: AbstractProblem, role: str, architecture: dict[str, Any], data: Any = None) -> nn.Module:
+    """An untrained network for ``role``; ``architecture["candidates"] = K`` builds K encoder heads."""
+    arch = dict(architecture)
+    if role == "surrogate":
+        return problem.make_surrogate(data, **arch)
+    k = arch.pop("candidates", None)
+    if k is not None:
+        from .candidates import make_candidate_encoder
+
+        return make_candidate_encoder(problem, data, int(k), **arch)
+    return problem.make_encoder(data, **arch)
+
+
+COMPANION = "surrogate"
+
+
+def save_companion_surrogate(run_dir: Path, surrogate_checkpoint: Path) -> None:
+    """Copy the surrogate an encoder was trained through into ``run_dir/surrogate`` (self-contained runs)."""
+    src = Path(surrogate_checkpoint)
+    src = src / MODEL_FILE if src.is_dir() else src
+    atomic_write_bytes(Path(run_dir) / COMPANION / MODEL_FILE, src.read_bytes())
+
+
+def load_companion_surrogate(run_dir: Path, problem: AbstractProblem | None = None) -> nn.Module:
+    """The surrogate stored beside an encoder (needed to rank candidates or refine designs)."""
+    path = Path(run_dir)
+    path = path.parent if path.is_file() else path
+    if not (path / COMPANION / MODEL_FILE).is_file():
+        raise CheckpointError(f"{path} holds no surrogate beside its encoder; pass --surrogate RUN_DIR")
+    return load_model(path / COMPANION, problem, role="surrogate")[0]
 
 
 SHIPPED = Path(__file__).parent / "models"

@@ -19,6 +19,7 @@ from torch import Tensor, nn
 from ...nets import BoxOutput, standardized_mlp
 from ...pipeline import Preset
 from ...problem import AbstractProblem, ProblemError
+from ...refine import RefinementConfig
 from ...train import TrainConfig
 from . import fem
 from .mesh import BOTTOM_MIDPOINT, TOP_MIDPOINT, make_mesh
@@ -65,12 +66,17 @@ class SoftRobot(AbstractProblem):
         ),
         "fast": Preset(
             n_samples=40000, split=(36000, 3000, 1000), seeds=(0, 1, 2),
-            surrogate=TrainConfig(epochs=60, batch_size=64, lr=1e-3, lr_decay=0.95),
-            encoder=TrainConfig(epochs=40, batch_size=64, lr=1e-3, lr_decay=0.95),
-            direct=TrainConfig(epochs=20, batch_size=64, lr=1e-3, lr_decay=0.9),
+            surrogate=TrainConfig(epochs=80, batch_size=64, lr=1e-3, lr_decay=0.96),
+            encoder=TrainConfig(epochs=50, batch_size=64, lr=1e-3, lr_decay=0.95),
+            direct=TrainConfig(epochs=25, batch_size=64, lr=1e-3, lr_decay=0.9),
             n_optimize=1000, n_true_optimize=50,
-            ablations={"encoder-linear": (0.05, TrainConfig(epochs=20, batch_size=64, lr=1e-3, lr_decay=0.9,
+            ablations={"encoder-linear": (0.05, TrainConfig(epochs=25, batch_size=64, lr=1e-3, lr_decay=0.9,
                                                             architecture={"kind": "linear"}))},
+            refinement=RefinementConfig(
+                rounds=2, samples=6000, repeat=3,
+                surrogate=TrainConfig(epochs=15, batch_size=64, lr=3e-4, lr_decay=0.9),
+                encoder=TrainConfig(epochs=15, batch_size=64, lr=3e-4, lr_decay=0.9)),
+            refine_steps=30,
         ),
         "paper": Preset(
             n_samples=40000, split=(36000, 3000, 1000), seeds=(0, 1, 2),
@@ -153,6 +159,9 @@ class SoftRobot(AbstractProblem):
 
     def goal(self, theta: np.ndarray, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return np.concatenate([u[:, TOP_MIDPOINT], self.draw_obstacles(len(u), rng)], axis=1)
+
+    def goal_key(self, g: np.ndarray) -> np.ndarray:
+        return np.asarray(g)[:, :2]  # the target; the obstacle is checked on the stored shape
 
     def evaluation_goals(self, test: Any) -> np.ndarray:
         """Test targets with the paper's fixed obstacles: legacy seed 0, all angles, then all radii."""
