@@ -134,3 +134,34 @@ def test_same_seed_same_trained_model(pipeline, tmp_path):
                  "--out", str(tmp_path / "again"), *fast]) == 0
     a, b = read_checkpoint(pipeline / "sur")[1], read_checkpoint(tmp_path / "again")[1]
     assert all(np.array_equal(a[k].numpy(), b[k].numpy()) for k in a)
+
+
+def test_refine_after_amortize_and_nearest_neighbour(pipeline, capsys):
+    d = pipeline
+    base = ["--data", d / "data", "--n-goals", "30"]
+    run(capsys, "evaluate", "ballistic", "--method", "encoder", "--model", d / "enc", "--out", d / "e.json", *base)
+    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "encoder", "--model", d / "enc",
+                       "--refine-steps", "10", "--out", d / "er.json", *base)
+    assert code == 0, err
+    plain, refined = (json.loads((d / f).read_text()) for f in ("e.json", "er.json"))
+    assert refined["refine_steps"] == 10
+    assert refined["metrics"]["mean_abs_error"] <= plain["metrics"]["mean_abs_error"] + 1e-9
+    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "nearest-neighbour", "--out", d / "nn.json",
+                       *base)
+    assert code == 0, err
+    assert json.loads((d / "nn.json").read_text())["metrics"]["mean_abs_error"] < 0.1
+
+
+def test_candidates_through_the_cli(pipeline, capsys, tmp_path):
+    d = pipeline
+    np.save(tmp_path / "g.npy", np.array([[3.0], [6.0]]))
+    code, _, err = run(capsys, "synthesize", "ballistic", "--model", d / "enc", "--goals", tmp_path / "g.npy",
+                       "--out", tmp_path / "t.npy", "--candidates", "2")
+    assert code == 2 and "candidate heads" in err
+    code, _, err = run(capsys, "train", "ballistic", "--method", "encoder", "--candidates", "2", "--data", d / "data",
+                       "--surrogate", d / "sur", "--out", tmp_path / "enc2", "--epochs", "3", "--quiet")
+    assert code == 0, err
+    code, _, err = run(capsys, "synthesize", "ballistic", "--model", tmp_path / "enc2", "--goals",
+                       tmp_path / "g.npy", "--out", tmp_path / "t.npy", "--candidates", "2")
+    assert code == 0, err
+    assert np.load(tmp_path / "t.npy").shape == (2, 2, 1)

@@ -82,7 +82,7 @@ def fit_candidates(
     k: int,
     margin: float = 0.1,
     spread_weight: float = 1.0,
-    relax: float = 0.5,
+    relax: float = 1.0,
     init: nn.Module | None = None,
     progress: bool = True,
 ) -> FitResult:
@@ -128,3 +128,18 @@ def ranked_candidates(problem: AbstractProblem, model: nn.Module, surrogate: nn.
         designs = torch.take_along_dim(designs, order.reshape(*order.shape, *[1] * len(problem.design_shape)), 1)
         costs = torch.take_along_dim(costs, order, 1)
     return designs.double().numpy(), costs.double().numpy()
+
+
+def refine_candidates(problem: AbstractProblem, surrogate: nn.Module, g: np.ndarray, candidates: np.ndarray,
+                      steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """``steps`` BFGS iterations through the surrogate from every candidate; re-ranked, best first."""
+    from .optimize import clip_to_design_space, direct_optimize
+
+    n, k = candidates.shape[:2]
+    flat = clip_to_design_space(problem, candidates.reshape(n * k, *candidates.shape[2:]))
+    result = direct_optimize(problem, surrogate, np.repeat(g, k, axis=0), theta0=flat, maxiter=steps)
+    theta = result.theta.reshape(candidates.shape)
+    cost = result.cost.reshape(n, k)
+    order = np.argsort(cost, axis=1)
+    return (np.take_along_axis(theta, order.reshape(n, k, *[1] * (theta.ndim - 2)), 1),
+            np.take_along_axis(cost, order, 1))

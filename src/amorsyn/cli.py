@@ -244,7 +244,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
     from .optimize import clip_to_design_space
     from .runs import load_model, shipped_model
 
-    from .candidates import CandidateEncoder, ranked_candidates
+    from .candidates import CandidateEncoder, ranked_candidates, refine_candidates
 
     problem = _make_problem(args.problem, None, args)
     model_path = Path(args.model) if args.model else shipped_model(args.problem, "encoder")
@@ -256,9 +256,10 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         if not isinstance(model, CandidateEncoder) or model.k < args.candidates:
             raise UsageError(f"{args.model} does not have {args.candidates} candidate heads; "
                              f"train it with --candidates {args.candidates}")
-        theta = ranked_candidates(problem, model, _method_surrogate(args, problem), goals)[0][:, : args.candidates]
+        surrogate = _method_surrogate(args, problem)
+        theta = ranked_candidates(problem, model, surrogate, goals)[0][:, : args.candidates]
         if args.refine_steps:
-            raise UsageError("--refine-steps refines one design per goal; use it without --candidates")
+            theta = refine_candidates(problem, surrogate, goals, theta, args.refine_steps)[0]
     else:
         synthesize, _ = _network_synthesizer(args, problem, model)
         theta = synthesize(goals)
@@ -283,6 +284,26 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if results is not None:
         _print_table(results)
         print(f"\nwrote {Path(args.out) / 'results.md'} and {Path(args.out) / 'results.json'}")
+    return 0
+
+
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    problem = _make_problem(args.problem, None, args)
+    path = Path(args.measurements)
+    if not path.is_file():
+        raise UsageError(f"measurements file {path} does not exist")
+    summary = problem.calibrate(path, Path(args.out))
+    print(json.dumps(summary, indent=2, default=float))
+    return 0
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from .problems.extruder_path.plan import plan
+
+    summary = plan(Path(args.target), Path(args.out), material=args.material,
+                   model_dir=Path(args.model) if args.model else None, refine_steps=args.refine_steps,
+                   simulator=args.simulator)
+    print(json.dumps(summary, indent=2, default=float))
     return 0
 
 
@@ -390,6 +411,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_problem_options(p)
     p.set_defaults(func=cmd_synthesize)
 
+    p = sub.add_parser("calibrate", help="fit a simulator's parameters to measurements (extruder-path)")
+    p.add_argument("problem")
+    p.add_argument("--measurements", required=True, help="CSV of measurements")
+    p.add_argument("--out", required=True, help="preset file to write (TOML)")
+    _add_problem_options(p)
+    p.set_defaults(func=cmd_calibrate)
+
+    p = sub.add_parser("plan", help="plan an extruder path that lays fiber along a target shape")
+    p.add_argument("target", help="target shape: CSV of x,y points or an SVG file (its first path)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--material", default="carbon-fiber", help="carbon-fiber, kevlar or a preset .toml")
+    p.add_argument("--model", help="encoder run directory (default: the model shipped for the material)")
+    p.add_argument("--refine-steps", type=int, default=0, help="BFGS steps through the surrogate after the encoder")
+    p.add_argument("--simulator", default="leash", help="true simulator used to lay the fibers (leash or bullet)")
+    p.set_defaults(func=cmd_plan)
+
     p = sub.add_parser("reproduce", help="the paper's pipeline and tables for a problem")
     p.add_argument("problem")
     p.add_argument("--preset", required=True)
@@ -409,6 +446,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    import torch
+
+    # One thread per process (AMORSYN_THREADS overrides): parallelism comes from processes.
+    torch.set_num_threads(int(os.environ.get("AMORSYN_THREADS", "1")))
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

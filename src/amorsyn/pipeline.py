@@ -144,6 +144,23 @@ class Reproduction:
         return make_problem(self.problem_name, **options)
 
     # ---- parts ----------------------------------------------------------------------------------
+    def check_preset(self) -> None:
+        """Record the preset in ``out/preset.json``; refuse to mix parts made under another one."""
+        from dataclasses import asdict
+
+        record = json.loads(json.dumps(_finite_or_null({"problem": self.problem_name, "preset": self.preset_name,
+                                                        "overrides": self.overrides, **asdict(self.preset)}),
+                                       default=str))
+        path = self.out / "preset.json"
+        if path.exists():
+            old = json.loads(path.read_text())
+            if old != record:
+                changed = sorted(k for k in set(old) | set(record) if old.get(k) != record.get(k))
+                raise ValueError(f"{self.out} was made with other settings ({', '.join(changed)} differ); "
+                                 "use another --out")
+        else:
+            _write_json(path, record)
+
     def generate(self) -> None:
         summary = datamod.generate(self.problem(), self.preset.n_samples, self.out / "data",
                                    seed=self.preset.data_seed, workers=self.workers,
@@ -204,6 +221,8 @@ class Reproduction:
         summary = {"method": method, "seed": seed, "reg_weight": reg, "n_goals": len(goals),
                    **result.summary()}
         atomic_save_npy(path.with_suffix(".theta.npy"), result.theta)
+        if result.true_cost is not None:
+            atomic_save_npy(path.with_suffix(".true_cost.npy"), result.true_cost)
         if result.surrogate_cost is not None:
             atomic_save_npy(path.with_suffix(".surrogate_cost.npy"), result.surrogate_cost)
         _write_json(path, summary)  # last: its existence marks the part done
@@ -402,6 +421,7 @@ class Reproduction:
 
     def run(self, seeds: Sequence[int] | None = None, reg_weights: Sequence[float] | None = None,
             aggregate: bool = True) -> dict[str, Any] | None:
+        self.check_preset()
         self.generate()
         todo = [s for s in self.preset.seeds if seeds is None or s in seeds]
         if self.workers > 1 and len(todo) > 1:

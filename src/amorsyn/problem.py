@@ -163,6 +163,13 @@ class AbstractProblem(ABC):
         """
         return test.g
 
+    def calibrate(self, measurements: Any, out: Any) -> dict[str, Any]:
+        """Fit the simulator's parameters to physical measurements and write a preset file.
+
+        Returns a summary for the command line. Problems without a calibration procedure raise.
+        """
+        raise ProblemError(f"problem {self.name!r} has no calibration procedure")
+
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
         """Draw one (design, realization, goal) on a matplotlib axis; optional."""

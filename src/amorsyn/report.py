@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -147,12 +148,17 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
     return path
 
 
-def _designs(repro: Reproduction, method: str) -> np.ndarray | None:
-    seed = repro.preset.seeds[0]
+def _part_array(repro: Reproduction, method: str, kind: str = "theta") -> np.ndarray | None:
+    """An array saved beside a part (designs ``theta``, ``true_cost``) of the first seed, default weight."""
     from .pipeline import _fmt_reg
 
-    path = repro.out / "parts" / f"seed-{seed}" / f"reg-{_fmt_reg(repro.default_reg)}" / f"{method}.theta.npy"
+    seed = repro.preset.seeds[0]
+    path = repro.out / "parts" / f"seed-{seed}" / f"reg-{_fmt_reg(repro.default_reg)}" / f"{method}.{kind}.npy"
     return np.load(path) if path.exists() else None
+
+
+def _designs(repro: Reproduction, method: str) -> np.ndarray | None:
+    return _part_array(repro, method, "theta")
 
 
 def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
@@ -169,7 +175,13 @@ def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
     fig_dir.mkdir(parents=True, exist_ok=True)
     if problem.design_shape == (1,) and problem.goal_shape == (1,):
         return [plot_scalar_inverse(problem, repro.splits()[0], test, designs, fig_dir / "goal_to_design.png")]
-    return [plot_samples(problem, test, designs, fig_dir / "samples.png")]
+    figures = [plot_samples(problem, test, designs, fig_dir / "samples.png", rows=range(4))]
+    cost = _part_array(repro, "encoder", "true_cost")
+    if cost is not None:  # failure cases: the encoder's worst goals, beside the other methods
+        worst = [int(i) for i in np.argsort(np.nan_to_num(cost, nan=np.inf))[::-1][:4]]
+        covering = {m: d for m, d in designs.items() if len(d) > max(worst)}
+        figures.append(plot_samples(problem, test, covering, fig_dir / "encoder_worst_cases.png", rows=worst))
+    return figures
 
 
 def plot_scalar_inverse(problem: AbstractProblem, train, test, designs: dict[str, np.ndarray], path: Path) -> Path:
@@ -195,20 +207,20 @@ def plot_scalar_inverse(problem: AbstractProblem, train, test, designs: dict[str
     return path
 
 
-def plot_samples(problem: AbstractProblem, test, designs: dict[str, np.ndarray], path: Path, n: int = 4) -> Path:
+def plot_samples(problem: AbstractProblem, test, designs: dict[str, np.ndarray], path: Path,
+                 rows: Sequence[int] = range(4)) -> Path:
     """A grid of test goals (rows) by method (columns), each drawn from its true realization."""
     plt = _pyplot()
-    methods = list(designs)
+    methods, rows = list(designs), list(rows)
     goals = problem.evaluation_goals(test)
-    fig, axes = plt.subplots(n, len(methods), figsize=(3.2 * len(methods), 3.2 * n), squeeze=False)
+    fig, axes = plt.subplots(len(rows), len(methods), figsize=(3.2 * len(methods), 3.2 * len(rows)), squeeze=False)
     for j, method in enumerate(methods):
-        theta = designs[method]
-        u = problem.simulate(theta[:n])
-        for i in range(min(n, len(theta))):
+        theta = designs[method][rows]
+        u = problem.simulate(theta)
+        for i, row in enumerate(rows):
             ax = axes[i, j]
-            problem.draw(ax, theta[i], u[i], goals[i])
-            if i == 0:
-                ax.set_title(method)
+            problem.draw(ax, theta[i], u[i], goals[row])
+            ax.set_title(f"{method}, goal {row}" if i == 0 else f"goal {row}", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

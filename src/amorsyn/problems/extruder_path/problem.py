@@ -1,0 +1,681 @@
+"""Extruder path planning for continuous-fiber printing (paper Sec. 5, Eqs. 6-8, appendix A).
+
+A stiff fiber is dragged out of the nozzle and bonds to the bed behind it, so the laid fiber is a
+smoothed, corner-cutting version of the extruder path. Given a target fiber shape g, find an
+extruder path theta whose printed fiber u follows g.
+
+**Fixed-size arrays.** Every array has ``n_points`` rows (default 146) so that samples batch:
+
+* design theta ``(n_points, 2)``: an extruder path (a polyline, printed in order from row 0, where
+  the fiber is anchored);
+* realization u ``(n_points, 2)``: the true simulator's output in the fixed-size pairing contract
+  of :func:`~amorsyn.problems.extruder_path.leash.simulate_paths`: u_i is the fiber's touchdown
+  (bonding) point at the moment the nozzle is at theta_i; u_{n-1} is the end of the laid fiber;
+* goal g ``(n_points, 2)``: the target fiber, a polyline resampled uniformly by arc length (the data's
+  goal is the realized fiber u resampled so). 146 points put the goal points 0.03 = s0 apart on a
+  4.35-long fiber, as the authors' targets (the laid fiber resampled at 0.03, about 146 points).
+
+**Design sampler.** A random loop from the authors' GP + elliptical-slice-sampling generator
+(:func:`~amorsyn.problems.extruder_path.sampling.sample_paths`, ``iterations`` updates) is laid
+once by the leash with the material's parameters; the design points are the nozzle positions at
+which the fiber reaches arc lengths 0, L/(n-1), ..., L (L the laid length, 4.35 when the budget
+runs out), read off the commanded path at the interpolated nozzle arc length. This is the
+authors' data convention ("rope-initial" point i = where the nozzle was when fiber element i was
+laid; their decoder and direct-learning were trained on those points, never on the commanded
+1,000-point loop), made fixed-size; it differs from resampling the printed prefix uniformly in
+nozzle arc length, which the brief suggested, because on these wiggly loops the leash skips the
+return legs of hairpins (4.35 of fiber takes about 8.2 units of nozzle travel for carbon fiber),
+so uniform nozzle spacing would pair g_i with an extruder point far along the path from where
+g_i bonds and make direct-learning's supervised pairs (g_i, theta_i) meaningless. The design is
+then re-simulated as it is: u = U(theta) exactly, so every stored sample is a true (design,
+realization) pair. The first design segment is about l + s0 long (the slack span), the rest are
+roughly the fiber spacing; the leash defines this reparametrization whichever simulator is selected.
+
+**Pairing in the cost.** The cost compares index by index, ||g - u||^2 = sum_i |g_i - u_i|^2
+(Eq. 6; a sum over points, as the authors' losses): "when the nozzle is at theta_i the fiber
+should be bonding at g_i". That is the authors' encoder loss (their decoder pairs extruder and
+fiber points per fiber element, and their encoder compares its output point i with target point i
+after the sliding windows), it is exactly achievable by a design parametrized like the data's
+(design point i = where the nozzle is when target point i bonds), and it gives the encoder a
+dense, well-conditioned gradient. The paper notes that g_i and u_i "might not be synchronized" on
+the true printer; that is why evaluation uses the Chamfer distance, which ignores the pairing.
+
+**Cost.** L_g(theta, u) = sum_i |g_i - u_i|^2 + lambda R(theta) with the smoothing regularizer
+of Eq. (7) at the authors' scale (s0^4 times Eq. (7), :func:`geometry.smoothness`), so the paper's
+grid lambda in {0.1, 0.3, 0.6, 1.0, 1.5} applies; the default lambda = 1.5 is the paper's best
+encoder (Table 1: 0.0156). Option ``objective="do"`` switches to the appendix's direct-optimization
+objective L_do = d_do(g, u) + lambda_do R_do(theta), the exact arc-length distance and the
+even-spacing regularizer (authors' normalization), with ``reg_weight`` playing lambda_do
+(:meth:`ExtruderPath.direct_optimization_problem`; the paper tuned lambda_do = 6e-4, Table 6).
+
+**Metric.** Chamfer distance of Eq. (8), plain distances, mean of both directional means, between
+the target points g and the fiber laid by the true simulator: the polyline through u sampled every
+0.01 (the leash's element length, like the authors' simulator points); the headline ``chamfer`` is
+its mean over goals. Two point sets this dense cannot reach 0 even for identical curves (about
+s/4 per direction for spacing s); the report lists the floor that the data's own designs reach.
+
+**Simulators.** ``simulator="leash"`` (default, :mod:`.leash`) or ``"bullet"`` (the optional
+pybullet engine, imported only when selected). Designs are translated to start at the origin for
+the engine and the fiber translated back, as the authors did. The paper's simulator, a closed
+C++ Bullet program calibrated on a Markforged Mark Two, cannot be obtained: our figures come from
+our own simulator and are not comparable to the paper's in absolute terms.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from ...pipeline import Preset
+from ...problem import AbstractProblem, ProblemError
+from ...refine import RefinementConfig
+from ...train import TrainConfig
+from . import geometry
+from .leash import LeashParams, lay_fibers, simulate_paths
+from .nets import HIDDEN, window_mlp
+from .sampling import DEFAULT_ITERATIONS
+from .sampling import DEFAULT_N_POINTS as GP_POINTS
+
+DEFAULT_N_POINTS = 146
+"""Points per design, realization and goal: s0 = 0.03 apart on a 4.35-long target."""
+
+REG_WEIGHTS = (0.1, 0.3, 0.6, 1.0, 1.5)
+"""The paper's grid of smoothing weights lambda (at the authors' s0^4 scale)."""
+
+DO_WEIGHTS = (1e-4, 3e-4, 6e-4, 1e-3)
+"""The paper's grid of direct-optimization weights lambda_do (Table 6)."""
+
+DEFAULT_DO_WEIGHT = 6e-4
+"""lambda_do the paper selected on the first 40 test paths."""
+
+CHAMFER_SPACING = 0.01
+"""Arc length between the fiber points compared with the target (the leash's element length)."""
+
+OBJECTIVES = ("train", "do")
+
+_PAPER_SETTINGS = {"n_tune": 40, "n_do": 100, "do_maxiter": None, "figure_goals": 4}
+REPORT_SETTINGS: dict[str, dict[str, Any]] = {
+    "quick": {"n_tune": 2, "n_do": 3, "do_maxiter": 30, "figure_goals": 3},
+    "fast": _PAPER_SETTINGS,
+    "paper": _PAPER_SETTINGS,
+}
+"""Per preset: test goals for the lambda_do tuning (paper: 40) and for direct-optimization with
+L_do, BFGS iteration cap (None: to gtol), test goals drawn in the figures."""
+
+
+def _paper_config(batch_size: int = 1) -> TrainConfig:
+    # Adam 1e-3, decay 0.95 per epoch, 10 epochs, 1 path per step (paper appendix A.4).
+    return TrainConfig(epochs=10, batch_size=batch_size, lr=1e-3, lr_decay=0.95)
+
+
+class ExtruderPath(AbstractProblem):
+    """Continuous-fiber extruder path planning: extruder path -> laid fiber; match a target fiber.
+
+    Options:
+        n_points: points per design, realization and goal (default 146).
+        material: ``"carbon-fiber"``, ``"kevlar"`` or a preset TOML file (``amorsyn calibrate``).
+        simulator: ``"leash"`` (default) or ``"bullet"`` (optional pybullet engine).
+        iterations: elliptical slice sampling updates per random loop (paper: 1,000).
+        gp_points: vertices of each random loop (paper: 1,000).
+        objective: ``"train"`` (Eq. 6 with R of Eq. 7) or ``"do"`` (d_do + lambda_do R_do, the
+            appendix's direct-optimization objective; ``reg_weight`` is then lambda_do).
+    """
+
+    name = "extruder-path"
+    design_shape = (DEFAULT_N_POINTS, 2)
+    realization_shape = (DEFAULT_N_POINTS, 2)
+    goal_shape = (DEFAULT_N_POINTS, 2)
+    default_reg_weight = 1.5
+    primary_metric = ("chamfer", "min")
+    simulators: ClassVar[tuple[str, ...]] = ("leash", "bullet")
+
+    presets: ClassVar[dict[str, Preset]] = {
+        # End to end in about a minute on one core: a few hundred short-ESS loops, tiny schedules.
+        "quick": Preset(
+            n_samples=240, split=(200, 20, 20), seeds=(0,),
+            surrogate=TrainConfig(epochs=4, batch_size=4, lr=1e-3, lr_decay=0.95),
+            encoder=TrainConfig(epochs=3, batch_size=4, lr=1e-3, lr_decay=0.95),
+            direct=TrainConfig(epochs=3, batch_size=4, lr=1e-3, lr_decay=0.95),
+            n_optimize=2, optimize={"gtol": 1e-7, "maxiter": 30},
+            problem_options={"iterations": 100},
+            refine_steps=5,
+        ),
+        # The paper's recipe at its default weight only, plus the issue-6 additions (surrogate
+        # refinement rounds and BFGS refinement after the encoder).
+        "fast": Preset(
+            n_samples=10000, split=(9000, 500, 500), seeds=(0, 1, 2),
+            surrogate=_paper_config(), encoder=_paper_config(), direct=_paper_config(),
+            n_optimize=40,
+            refinement=RefinementConfig(
+                rounds=1, samples=3000, repeat=2,
+                surrogate=TrainConfig(epochs=3, batch_size=1, lr=3e-4, lr_decay=0.9),
+                encoder=TrainConfig(epochs=3, batch_size=1, lr=3e-4, lr_decay=0.9)),
+            refine_steps=20,
+        ),
+        # The paper: 10,000 paths split 9,000 / 500 / 500, 3 seeds, the lambda grid, Adam 1e-3 with
+        # decay 0.95 per epoch, 10 epochs, one path per step. Per-goal BFGS is slow, so the core's
+        # direct-optimization row runs on the first 40 test goals at every weight; the report adds
+        # L_do on the first 100 (REPORT_SETTINGS). Split it with --seeds / --reg-weights.
+        "paper": Preset(
+            n_samples=10000, split=(9000, 500, 500), seeds=(0, 1, 2), reg_weights=REG_WEIGHTS,
+            surrogate=_paper_config(), encoder=_paper_config(), direct=_paper_config(),
+            n_optimize=40,
+        ),
+    }
+
+    paper_results: ClassVar[dict[str, Any]] = {
+        "source": "Sun et al. 2021, Tables 1, 2 and 6 (carbon fiber, 500 test paths, mean over 3 runs; "
+                  "direct-optimization with the appendix's L_do at lambda_do = 6e-4)",
+        "methods": {  # at the default weight lambda = 1.5
+            "encoder": {"chamfer": 0.0156, "seconds_per_design": 7.96e-4},
+            "direct-learning": {"chamfer": 0.1457, "seconds_per_design": 7.96e-4},
+            "direct-optimization": {"chamfer": 0.0155, "seconds_per_design": 1.17e4},
+        },
+        "by_reg_weight": {
+            "0.1": {"direct-learning": {"chamfer": 0.0314}, "encoder": {"chamfer": 0.0180},
+                    "direct-optimization": {"chamfer": 0.0155}},
+            "0.3": {"direct-learning": {"chamfer": 0.0319}, "encoder": {"chamfer": 0.0157},
+                    "direct-optimization": {"chamfer": 0.0155}},
+            "0.6": {"direct-learning": {"chamfer": 0.0502}, "encoder": {"chamfer": 0.0164},
+                    "direct-optimization": {"chamfer": 0.0155}},
+            "1": {"direct-learning": {"chamfer": 0.1007}, "encoder": {"chamfer": 0.0158},
+                  "direct-optimization": {"chamfer": 0.0155}},
+            "1.5": {"direct-learning": {"chamfer": 0.1457}, "encoder": {"chamfer": 0.0156},
+                    "direct-optimization": {"chamfer": 0.0155}},
+        },
+        "best": {"encoder": (1.5, 0.0156), "direct-learning": (0.1, 0.0314), "direct-optimization": (6e-4, 0.0155)},
+        "direct_optimization_tuning": {"0.0001": 0.0171, "0.0003": 0.0161, "0.0006": 0.0153, "0.001": 0.0167},
+        "notes": [
+            "Our true simulator is the taut-fiber leash of `leash.py`, a kinematic model of our own whose "
+            "material presets are assumptions, not calibrations; the paper's is a closed C++ Bullet program "
+            "calibrated on a Markforged Mark Two, which cannot be obtained. Absolute Chamfer distances are "
+            "therefore not comparable with the paper's; the ordering of the methods and their ratios are.",
+            "The paper's direct-optimization column is its appendix objective L_do (lambda_do = 6e-4). Our "
+            "`direct-optimization` row is per-goal BFGS on the training cost L_g of the same weight (Eq. 5), "
+            "started at the target; L_do itself, with the paper's Table 6 tuning, is in the extruder-path "
+            "section below.",
+            "Inference times are measured on this machine (2-core CPU, one thread); the paper's on two Xeon "
+            "E5-2699 v3.",
+        ],
+    }
+
+    def __init__(
+        self,
+        reg_weight: float | None = None,
+        *,
+        n_points: int = DEFAULT_N_POINTS,
+        material: str = "carbon-fiber",
+        simulator: str = "leash",
+        iterations: int = DEFAULT_ITERATIONS,
+        gp_points: int = GP_POINTS,
+        objective: str = "train",
+    ):
+        from .materials import load_material
+
+        if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 4:
+            raise ProblemError(f"extruder-path needs an integer n_points >= 4, got {n_points!r}")
+        if simulator not in self.simulators:
+            raise ProblemError(f"extruder-path has simulators {', '.join(self.simulators)}, not {simulator!r}")
+        if objective not in OBJECTIVES:
+            raise ProblemError(f"extruder-path objective must be one of {', '.join(OBJECTIVES)}, not {objective!r}")
+        if int(iterations) < 0 or int(gp_points) < 3:
+            raise ProblemError("extruder-path needs iterations >= 0 and gp_points >= 3")
+        try:
+            params = load_material(str(material))
+        except ValueError as e:
+            raise ProblemError(str(e)) from None
+        super().__init__(reg_weight, n_points=int(n_points), material=str(material), simulator=simulator,
+                         iterations=int(iterations), gp_points=int(gp_points), objective=objective)
+        self.n_points = int(n_points)
+        self.material = str(material)
+        self.params: LeashParams = params
+        self.simulator = simulator
+        self.iterations = int(iterations)
+        self.gp_points = int(gp_points)
+        self.objective = objective
+        shape = (self.n_points, 2)
+        self.design_shape = self.realization_shape = self.goal_shape = shape
+
+    def direct_optimization_problem(self, weight: float = DEFAULT_DO_WEIGHT) -> ExtruderPath:
+        """The same problem with the appendix's direct-optimization objective L_do at lambda_do = ``weight``."""
+        return type(self)(**{**self.config(), "objective": "do", "reg_weight": float(weight)})
+
+    def training_problem(self, reg_weight: float | None = None) -> ExtruderPath:
+        """The same problem with the training objective (Eq. 6) at ``reg_weight`` (default: the default)."""
+        return type(self)(**{**self.config(), "objective": "train", "reg_weight": reg_weight})
+
+    # ---- data side ------------------------------------------------------------------------------
+    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        from .sampling import sample_paths
+
+        loops = sample_paths(n, rng, n_points=self.gp_points, iterations=self.iterations)
+        return self.designs_from_paths(loops)
+
+    def designs_from_paths(self, paths: np.ndarray) -> np.ndarray:
+        """Fixed-size designs from commanded extruder paths ``(b, k, 2)`` (see the module docstring).
+
+        Design point i is where the nozzle is when the leash has laid i/(n-1) of the fiber; a path
+        on which no fiber can be laid is resampled uniformly by arc length instead.
+        """
+        paths = np.asarray(paths, dtype=np.float64)
+        laid = lay_fibers(paths - paths[:, :1], self.params)
+        arc = np.empty((len(paths), self.n_points))
+        for p, fiber in enumerate(laid):
+            count = len(fiber.fiber) - 1
+            if count < 1:
+                arc[p] = np.linspace(0.0, 1.0, self.n_points) * _lengths(paths[p : p + 1])[0]
+                continue
+            fiber_arc = np.arange(count + 1) * self.params.element_length
+            wanted = np.linspace(0.0, fiber_arc[-1], self.n_points)
+            arc[p] = np.interp(wanted, fiber_arc, fiber.extruder_arclength)
+        with torch.no_grad():
+            return geometry.resample_by_arc_length(torch.as_tensor(paths), torch.as_tensor(arc)).numpy()
+
+    def simulate(self, theta: np.ndarray) -> np.ndarray:
+        return self.lay(np.asarray(theta, dtype=np.float64))
+
+    def lay(self, paths: np.ndarray) -> np.ndarray:
+        """The true simulator on extruder paths of any length ``(b, k, 2)`` -> paired fiber points.
+
+        Paths are moved to start at the origin for the engine and the fiber moved back.
+        """
+        paths = np.asarray(paths, dtype=np.float64)
+        start = paths[:, :1].copy()
+        start[~np.isfinite(start)] = 0.0
+        if self.simulator == "bullet":
+            u = _bullet_engine(self.material)(paths - start)
+        else:
+            u = simulate_paths(paths - start, self.params)
+        return np.asarray(u, dtype=np.float64) + start
+
+    def goal(self, theta: np.ndarray, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        return uniform_resample(u, self.n_points)
+
+    # ---- cost side ------------------------------------------------------------------------------
+    def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
+        if self.objective == "do":
+            return geometry.arc_length_distance(g, u)
+        return (g - u).pow(2).sum((1, 2))
+
+    def regularizer(self, theta: Tensor) -> Tensor:
+        if self.objective == "do":
+            return geometry.direct_optimization_regularizer(theta, "code")
+        return geometry.smoothness(theta)
+
+    def initial_design(self, g: Tensor) -> Tensor:
+        return g.clone()  # no planning: print the target itself
+
+    # ---- evaluation -----------------------------------------------------------------------------
+    def chamfers(self, u: np.ndarray, g: np.ndarray) -> dict[str, np.ndarray]:
+        """Per-goal Chamfer distance (Eq. 8) and its two halves between targets and laid fibers, ``(n,)`` each."""
+        fibers = fiber_points(u)
+        targets = np.asarray(g, dtype=np.float64)
+        to_target = np.array([geometry.directional_chamfer(f, t) for f, t in zip(fibers, targets)])
+        to_fiber = np.array([geometry.directional_chamfer(t, f) for f, t in zip(fibers, targets)])
+        return {"chamfer": 0.5 * (to_target + to_fiber), "fiber_to_target": to_target, "target_to_fiber": to_fiber}
+
+    def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:
+        c = self.chamfers(u, g)
+        pointwise = np.linalg.norm(np.asarray(u) - np.asarray(g), axis=-1).mean(1)
+        ratio = _lengths(u) / np.maximum(_lengths(g), 1e-12)
+        return {
+            "chamfer": float(c["chamfer"].mean()),
+            "pointwise_error": float(pointwise.mean()),
+            "chamfer_median": float(np.median(c["chamfer"])),
+            "fiber_to_target": float(c["fiber_to_target"].mean()),
+            "target_to_fiber": float(c["target_to_fiber"].mean()),
+            "fiber_length_ratio": float(ratio.mean()),
+        }
+
+    # ---- models ---------------------------------------------------------------------------------
+    def make_surrogate(self, data: Any | None = None, **architecture: Any) -> nn.Module:
+        """Windows of the extruder path -> fiber offset from each extruder point (the paper's decoder)."""
+        hidden = tuple(architecture.get("hidden", HIDDEN))
+        return window_mlp(None if data is None else data.theta, None if data is None else data.u, hidden)
+
+    def make_encoder(self, data: Any | None = None, **architecture: Any) -> nn.Module:
+        """Windows of the target fiber -> extruder offset from each target point (encoder, direct-learning)."""
+        hidden = tuple(architecture.get("hidden", HIDDEN))
+        return window_mlp(None if data is None else data.g, None if data is None else data.theta, hidden)
+
+    # ---- calibration (``amorsyn calibrate extruder-path``) --------------------------------------
+    def calibrate(self, measurements: Path, out: Path) -> dict[str, Any]:
+        """Fit the leash to printed sine amplitudes (paper appendix) and write the preset TOML ``out``."""
+        from .calibrate import calibrate
+        from .materials import save_preset
+
+        result = calibrate(Path(measurements), element_length=self.params.element_length,
+                           fiber_limit=self.params.fiber_limit)
+        save_preset(Path(out), result.params, name=Path(out).stem,
+                    source=f"calibrated by amorsyn calibrate on {Path(measurements).name}")
+        return {
+            "preset": str(out),
+            "free_length": result.params.free_length,
+            "bending_length": result.params.bending_length,
+            "objective": result.objective,
+            "lines": [{"wavelength": line.wavelength, "slope": line.slope, "intercept": line.intercept}
+                      for line in result.lines],
+        }
+
+    # ---- plotting -------------------------------------------------------------------------------
+    def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
+        """The target (dashed), the extruder path (red) and the laid fiber coloured by the distance of each
+        of its points to the nearest target point (the per-point Chamfer term of Fig. 3)."""
+        from scipy.spatial import cKDTree
+
+        g = np.asarray(g, dtype=np.float64)
+        ax.plot(*g.T, color="k", lw=1.0, ls="--", alpha=0.6, label="target")
+        ax.plot(*np.asarray(theta).T, color="C3", lw=0.7, alpha=0.8, label="extruder path")
+        fiber = fiber_points(np.asarray(u)[None])[0]
+        distance, _ = cKDTree(g).query(fiber)
+        points = ax.scatter(*fiber.T, c=distance, s=2, cmap="viridis", vmin=0.0, vmax=style.get("vmax", 0.05),
+                            zorder=3)
+        title = style.get("title")
+        if title is not None:
+            chamfer = geometry.chamfer_distance(fiber, g)
+            ax.set_title(f"{title}\nChamfer {chamfer:.4f}", fontsize=8)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        if style.get("colorbar"):
+            ax.figure.colorbar(points, ax=ax, shrink=0.7, label="distance to target")
+
+    def report_section(self, reproduction: Any, results: dict[str, Any]) -> str:
+        return ExtruderReport(self, reproduction).markdown(results)
+
+
+# ---- helpers ------------------------------------------------------------------------------------
+def _lengths(paths: np.ndarray) -> np.ndarray:
+    """Polyline lengths ``(b,)`` of paths ``(b, k, 2)``."""
+    return np.hypot(*np.moveaxis(np.diff(np.asarray(paths, dtype=np.float64), axis=1), -1, 0)).sum(1)
+
+
+def uniform_resample(paths: np.ndarray, n: int) -> np.ndarray:
+    """Resample polylines ``(b, k, 2)`` to ``n`` points uniformly spaced in arc length, ``(b, n, 2)``."""
+    paths = torch.as_tensor(np.asarray(paths, dtype=np.float64))
+    total = geometry.arc_lengths(paths)[:, -1:]
+    s = torch.linspace(0.0, 1.0, n, dtype=paths.dtype) * total
+    with torch.no_grad():
+        return geometry.resample_by_arc_length(paths, s).numpy()
+
+
+def fiber_points(u: np.ndarray, spacing: float = CHAMFER_SPACING) -> list[np.ndarray]:
+    """The laid fibers as point sets: each polyline ``u[p]`` sampled every ``spacing`` and at its end."""
+    out = []
+    for path in np.asarray(u, dtype=np.float64):
+        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+        s = np.append(np.arange(0.0, arc[-1], spacing), arc[-1])
+        out.append(np.stack([np.interp(s, arc, path[:, 0]), np.interp(s, arc, path[:, 1])], axis=1))
+    return out
+
+
+def _bullet_engine(material: str):
+    """The optional pybullet engine with the material's settings, as ``paths -> u`` (imported lazily)."""
+    try:
+        from . import bullet
+    except ImportError as e:
+        raise ProblemError(f"simulator 'bullet' needs pybullet (pip install 'amorsyn[bullet]'): {e}") from None
+    params = bullet.BulletParams()
+    return lambda paths: bullet.simulate_paths_bullet(paths, params)
+
+
+# ---- the extruder-path section of results.md -----------------------------------------------------
+class ExtruderReport:
+    """The paper's extra tables for a reproduce directory: no-planning baseline, Table 6 (lambda_do
+    tuning), direct-optimization with L_do, the shape test, best-over-lambda, and Fig. 3-like figures.
+
+    Slow parts (per-goal BFGS) are cached under ``DIR/extruder/`` goal by goal, so rerunning the
+    aggregation resumes them.
+    """
+
+    def __init__(self, problem: ExtruderPath, reproduction: Any):
+        self.problem = problem.training_problem(problem.reg_weight)
+        self.repro = reproduction
+        self.settings = dict(REPORT_SETTINGS.get(reproduction.preset_name, _PAPER_SETTINGS))
+        self.dir = Path(reproduction.out) / "extruder"
+        self.log = getattr(reproduction, "log", print)
+
+    # -- models and designs of the reproduce run --
+    def _load(self, run_dir: Path):
+        from ...runs import load_model
+
+        return load_model(run_dir, self.problem)[0] if (run_dir / "model.pt").exists() else None
+
+    def surrogate(self, seed: int):
+        return self._load(self.repro._run_dir(seed, None, "surrogate"))
+
+    def network(self, seed: int, method: str):
+        return self._load(self.repro._run_dir(seed, self.repro.default_reg, method))
+
+    def stored_designs(self, seed: int, method: str) -> np.ndarray | None:
+        path = (Path(self.repro.out) / "parts" / f"seed-{seed}" / f"reg-{self.repro.default_reg:g}"
+                / f"{method}.theta.npy")
+        return np.load(path) if path.exists() else None
+
+    # -- direct-optimization with L_do, cached goal by goal --
+    def direct_optimization(self, seed: int, weight: float, goals: np.ndarray, tag: str) -> dict[str, Any] | None:
+        """L_do BFGS designs for ``goals`` through seed ``seed``'s surrogate, their true Chamfer and time."""
+        from ...optimize import direct_optimize
+
+        surrogate = self.surrogate(seed)
+        if surrogate is None or not len(goals):
+            return None
+        path = self.dir / "direct-optimization" / f"{tag}-seed-{seed}-do-{weight:g}.npz"
+        cached = dict(np.load(path)) if path.exists() else {}
+        theta = list(cached.get("theta", np.empty((0, *self.problem.design_shape))))
+        seconds = list(cached.get("seconds", []))
+        todo = range(len(theta), len(goals))
+        if len(todo):
+            problem = self.problem.direct_optimization_problem(weight)
+            self.log(f"extruder: direct-optimization (L_do, lambda_do {weight:g}, seed {seed}) on "
+                     f"{len(todo)} {tag} goals")
+            for i in todo:
+                t0 = time.perf_counter()
+                result = direct_optimize(problem, surrogate, goals[i : i + 1], gtol=1e-7,
+                                         maxiter=self.settings["do_maxiter"])
+                seconds.append(time.perf_counter() - t0)
+                theta.append(result.theta[0])
+                _save_npz(path, theta=np.array(theta), seconds=np.array(seconds))
+        theta_arr = np.array(theta[: len(goals)])
+        u = self.problem.simulate(theta_arr)
+        return {"theta": theta_arr, "u": u, "chamfer": self.problem.chamfers(u, goals)["chamfer"],
+                "seconds": float(np.mean(seconds[: len(goals)]))}
+
+    def tuning(self, goals: np.ndarray) -> dict[float, float]:
+        """Table 6: mean true Chamfer of L_do designs on the first test goals for every lambda_do."""
+        seed = self.repro.preset.seeds[0]
+        out = {}
+        for weight in DO_WEIGHTS:
+            run = self.direct_optimization(seed, weight, goals[: self.settings["n_tune"]], "test")
+            if run is not None:
+                out[weight] = float(run["chamfer"].mean())
+        return out
+
+    # -- the section --
+    def markdown(self, results: dict[str, Any]) -> str:
+        from ...report import fmt
+
+        try:
+            _, _, test = self.repro.splits()
+        except Exception:
+            return ""
+        goals = self.problem.evaluation_goals(test)
+        paper = self.problem.paper_results
+        lines = ["## Extruder path: baselines, Table 6, direct-optimization with L_do, shape test", "",
+                 paper["notes"][0], ""]
+
+        # no-planning and the data's own designs, on every test goal
+        no_plan = self.problem.chamfers(self.problem.simulate(goals), goals)["chamfer"]
+        own = self.problem.chamfers(self.problem.simulate(test.theta), goals)["chamfer"]
+        lines += ["### Baselines on the test goals", "",
+                  "| design | chamfer (mean ± s.d. over goals) | goals |", "|---|---|---|",
+                  f"| `no-planning` (print the target itself) | {fmt(no_plan.mean(), no_plan.std())} | {len(goals)} |",
+                  f"| the design that made the target (floor of the point-set metric) | "
+                  f"{fmt(own.mean(), own.std())} | {len(goals)} |", ""]
+
+        # Table 6
+        tuning = self.tuning(goals)
+        chosen = min(tuning, key=tuning.get) if tuning else DEFAULT_DO_WEIGHT
+        if tuning:
+            n_tune = min(self.settings["n_tune"], len(goals))
+            header = " | ".join(f"{w:g}" for w in DO_WEIGHTS)
+            lines += [f"### Table 6: tuning lambda_do on the first {n_tune} test goals (seed "
+                      f"{self.repro.preset.seeds[0]})", "",
+                      f"| lambda_do | {header} |", "|---|" + "---|" * len(DO_WEIGHTS),
+                      "| ours | " + " | ".join(fmt(tuning.get(w)) for w in DO_WEIGHTS) + " |",
+                      "| paper | " + " | ".join(fmt(paper["direct_optimization_tuning"][f"{w:g}"])
+                                              for w in DO_WEIGHTS) + " |",
+                      "", f"Selected lambda_do = {chosen:g} (paper: 6e-4).", ""]
+
+        # L_do on more test goals, every seed
+        n_do = min(self.settings["n_do"], len(goals))
+        runs = [r for s in self.repro.preset.seeds
+                if (r := self.direct_optimization(s, chosen, goals[:n_do], "test")) is not None]
+        do_row = None
+        if runs:
+            means = np.array([r["chamfer"].mean() for r in runs])
+            se = means.std(ddof=1) / math.sqrt(len(means)) if len(means) > 1 else None
+            do_row = (float(means.mean()), se, float(np.mean([r["seconds"] for r in runs])))
+            lines += [f"### Direct-optimization with L_do (lambda_do = {chosen:g}) on the first {n_do} test goals",
+                      "", "| method | chamfer | chamfer (paper) | s / design | s / design (paper) | seeds |",
+                      "|---|---|---|---|---|---|",
+                      f"| `direct-optimization (L_do)` | {fmt(do_row[0], do_row[1])} | 0.0155 | {fmt(do_row[2])} | "
+                      f"1.17e+04 | {len(runs)} |", ""]
+
+        lines += self._best_table(results, do_row)
+        lines += self._shape_test(chosen)
+        lines += self._figures(test, goals, runs[0] if runs else None)
+        return "\n".join(lines)
+
+    def _best_table(self, results: dict[str, Any], do_row: tuple | None) -> list[str]:
+        """Each method at its best weight, beside the paper's best (Table 1's bold entries)."""
+        from ...report import fmt
+
+        table = results.get("tables", {}).get("by_reg_weight", {})
+        rows = []
+        for method in ("encoder", "direct-learning", "direct-optimization"):
+            scored = [(float(reg), m[method]["metrics"]["chamfer"], m[method].get("metrics_se", {}).get("chamfer"))
+                      for reg, m in table.items() if method in m and "chamfer" in m[method]["metrics"]]
+            if not scored:
+                continue
+            reg, value, se = min(scored, key=lambda r: r[1])
+            weight, paper_value = self.problem.paper_results["best"][method]
+            rows.append(f"| `{method}` | {reg:g} | {fmt(value, se)} | {weight:g} | {fmt(paper_value)} |")
+        if do_row is not None:
+            rows.append(f"| `direct-optimization (L_do)` | – | {fmt(do_row[0], do_row[1])} | 6e-4 | 0.0155 |")
+        if not rows:
+            return []
+        return ["### Each method at its best weight", "",
+                "| method | best weight (ours) | chamfer (ours) | best weight (paper) | chamfer (paper) |",
+                "|---|---|---|---|---|", *rows, ""]
+
+    def _shape_test(self, weight: float) -> list[str]:
+        """Square, star and H: no-planning vs the networks vs L_do, laid by the true simulator."""
+        from ...evaluate import network_method
+        from ...refine import refined_method
+        from ...report import fmt
+        from .shapes import SHAPES, shape
+
+        goals = uniform_resample(np.stack([uniform_resample(shape(s)[None], 2000)[0] for s in SHAPES]),
+                                 self.problem.n_points)
+        seed = self.repro.preset.seeds[0]
+        designs: dict[str, np.ndarray] = {"no-planning": goals}
+        for method in ("direct-learning", "encoder", "encoder-refined"):
+            model = self.network(seed, method)
+            if model is not None:
+                designs[method] = network_method(model)(goals)
+        steps = self.repro.preset.refine_steps
+        encoder, surrogate = self.network(seed, "encoder"), self.surrogate(seed)
+        if steps and encoder is not None and surrogate is not None:
+            designs[f"encoder+bfgs{steps}"] = refined_method(self.problem, network_method(encoder), surrogate,
+                                                             steps)(goals)
+        do = self.direct_optimization(seed, weight, goals, "shapes")
+        if do is not None:
+            designs["direct-optimization (L_do)"] = do["theta"]
+        self.shape_designs = (goals, designs)
+        scores = {m: self.problem.chamfers(self.problem.simulate(d), goals)["chamfer"] for m, d in designs.items()}
+        names = list(SHAPES)
+        lines = ["### Shape test (appendix): Chamfer distance of the fiber laid by the true simulator", "",
+                 f"Seed {seed}, lambda = {self.repro.default_reg:g}, lambda_do = {weight:g}; in brackets the ratio "
+                 "to no-planning (target: at most 0.5 for the encoder).", "",
+                 "| method | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        for method, values in scores.items():
+            cells = [fmt(v) if method == "no-planning" else f"{fmt(v)} ({v / scores['no-planning'][i]:.2f})"
+                     for i, v in enumerate(values)]
+            lines.append(f"| `{method}` | " + " | ".join(cells) + " |")
+        _save_json(self.dir / "shapes.json", {m: dict(zip(names, v.tolist())) for m, v in scores.items()})
+        return [*lines, ""]
+
+    def _figures(self, test: Any, goals: np.ndarray, do_run: dict | None) -> list[str]:
+        """Fig. 3-like panels: target, planned extruder path, fiber coloured by per-point Chamfer."""
+        seed = self.repro.preset.seeds[0]
+        k = min(self.settings["figure_goals"], len(goals))
+        cases: dict[str, np.ndarray] = {"no-planning": goals[:k]}
+        for method in ("direct-learning", "encoder", "direct-optimization"):
+            theta = self.stored_designs(seed, method)
+            if theta is not None and len(theta) >= k:
+                cases[method] = theta[:k]
+        if do_run is not None and len(do_run["theta"]) >= k:
+            cases["direct-optimization (L_do)"] = do_run["theta"][:k]
+        fig_dir = Path(self.repro.out) / "figures"
+        paths = [_panel_figure(self.problem, goals[:k], cases, fig_dir / "fig3_test_paths.png")]
+        shape_goals, shape_designs = getattr(self, "shape_designs", (None, None))
+        if shape_goals is not None:
+            paths.append(_panel_figure(self.problem, shape_goals, shape_designs, fig_dir / "fig3_shapes.png"))
+        return ["### Figures (Fig. 3 style: fiber points coloured by their distance to the target)", "",
+                *[f"![{p.stem}](figures/{p.name})" for p in paths], ""]
+
+
+def _panel_figure(problem: ExtruderPath, goals: np.ndarray, designs: dict[str, np.ndarray], path: Path) -> Path:
+    from ...report import _pyplot
+
+    plt = _pyplot()
+    methods = list(designs)
+    fig, axes = plt.subplots(len(goals), len(methods), figsize=(2.8 * len(methods), 2.8 * len(goals)),
+                             squeeze=False)
+    for j, method in enumerate(methods):
+        u = problem.simulate(designs[method])
+        for i in range(len(goals)):
+            problem.draw(axes[i, j], designs[method][i], u[i], goals[i], title=method if i == 0 else "",
+                         colorbar=j == len(methods) - 1)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _save_npz(path: Path, **arrays: np.ndarray) -> None:
+    import io
+
+    from ...data import atomic_write_bytes
+
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def _save_json(path: Path, obj: Any) -> None:
+    from ...data import atomic_write_text
+
+    atomic_write_text(path, json.dumps(obj, indent=2))
+
+
+__all__ = [
+    "CHAMFER_SPACING",
+    "DEFAULT_DO_WEIGHT",
+    "DEFAULT_N_POINTS",
+    "DO_WEIGHTS",
+    "REG_WEIGHTS",
+    "ExtruderPath",
+    "ExtruderReport",
+    "fiber_points",
+    "uniform_resample",
+]

@@ -1,0 +1,86 @@
+"""The shape test of the paper's appendix: a square, a five-point star and an "H" (facts 2.12).
+
+Each shape is a closed polyline, shifted so that its first point is the origin and scaled to total
+length exactly 4.35, the fiber one print lays (``leash.FIBER_LIMIT``). The exact vertices follow
+the authors' test code:
+
+* square: (0, 0) -> (1.1, 0) -> (1.1, 1.1) -> (0, 1.1) -> (0, 0);
+* star: 10 vertices alternating between (1, cot 36 deg) and (0, cot 36 deg + cot 18 deg), each pair
+  rotated by 72 deg from the previous (a regular pentagram outline, inner/outer radius 0.382),
+  closed;
+* "H": from (0, 3), eight quarter/half arcs of radius 0.5 (50 points each) joined by straight
+  lines and back to (0, 3): centred (-5, 2.5) 90 -> 270 deg, (-1, 1.5) 90 -> 0, (-1, -1.5)
+  0 -> -90, (-5, -2.5) 90 -> 270, (5, -2.5) -90 -> 90, (1, -1.5) 270 -> 180, (1, 1.5) 180 -> 90,
+  (5, 2.5) -90 -> 90. (It is an H lying on its side: two bars joined by a narrow waist.)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .leash import FIBER_LIMIT
+
+__all__ = ["SHAPES", "h_shape", "normalize_shape", "shape", "square", "star"]
+
+
+def normalize_shape(points: np.ndarray, length: float = FIBER_LIMIT) -> np.ndarray:
+    """Shift a polyline so that it starts at the origin and scale it to total ``length``."""
+    points = np.asarray(points, dtype=np.float64)
+    points = points - points[0]
+    total = float(np.hypot(*np.diff(points, axis=0).T).sum())
+    return points * (length / total)
+
+
+def square(length: float = FIBER_LIMIT) -> np.ndarray:
+    """The square of side 1.1, counter-clockwise from the origin, ``(5, 2)``."""
+    side = 1.1
+    return normalize_shape(np.array([[0, 0], [side, 0], [side, side], [0, side], [0, 0]]), length)
+
+
+def star(length: float = FIBER_LIMIT, points: int = 5) -> np.ndarray:
+    """The five-point star outline, closed, ``(11, 2)``."""
+    inner = np.array([1.0, 1.0 / math.tan(math.radians(36))])
+    outer = np.array([0.0, 1.0 / math.tan(math.radians(36)) + 1.0 / math.tan(math.radians(18))])
+    vertices = []
+    for k in range(points):
+        a = math.radians(360.0 / points * k)
+        rotation = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        vertices += [rotation @ inner, rotation @ outer]
+    vertices.append(vertices[0])
+    return normalize_shape(np.array(vertices), length)
+
+
+_H_ARCS = (  # (centre x, centre y, start deg, end deg)
+    (-5.0, 2.5, 90.0, 270.0),
+    (-1.0, 1.5, 90.0, 0.0),
+    (-1.0, -1.5, 0.0, -90.0),
+    (-5.0, -2.5, 90.0, 270.0),
+    (5.0, -2.5, -90.0, 90.0),
+    (1.0, -1.5, 270.0, 180.0),
+    (1.0, 1.5, 180.0, 90.0),
+    (5.0, 2.5, -90.0, 90.0),
+)
+
+
+def h_shape(length: float = FIBER_LIMIT, arc_points: int = 50, radius: float = 0.5) -> np.ndarray:
+    """The "H" outline: arcs of radius 0.5 joined by straight lines, closed at (0, 3)."""
+    parts = [np.array([[0.0, 3.0]])]
+    for cx, cy, start, end in _H_ARCS:
+        a = np.radians(np.linspace(start, end, arc_points))
+        parts.append(np.stack([cx + radius * np.cos(a), cy + radius * np.sin(a)], axis=1))
+    parts.append(np.array([[0.0, 3.0]]))
+    return normalize_shape(np.concatenate(parts), length)
+
+
+SHAPES = {"square": square, "star": star, "H": h_shape}
+"""The shape test's shapes by name, each a function of the total length (default 4.35)."""
+
+
+def shape(name: str, length: float = FIBER_LIMIT) -> np.ndarray:
+    """A shape of the shape test by name (``square``, ``star`` or ``H``)."""
+    try:
+        return SHAPES[name](length)
+    except KeyError:
+        raise ValueError(f"unknown shape {name!r}; known: {', '.join(SHAPES)}") from None
