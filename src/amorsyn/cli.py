@@ -217,7 +217,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     else:
         synthesize, _ = _network_synthesizer(args, problem, model)
         batched = not args.refine_steps
-    result = evaluate(problem, synthesize, goals, batched=batched, workers=args.workers)
+    result = evaluate(problem, synthesize, goals, batched=batched, workers=args.workers, progress=True)
     summary = {"problem": args.problem, "method": args.method, "model": str(args.model),
                "refine_steps": args.refine_steps, "n_goals": len(goals), **result.summary()}
     atomic_write_text(Path(args.out), json.dumps(summary, indent=2))

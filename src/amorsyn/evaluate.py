@@ -130,6 +130,7 @@ def evaluate(
     scheduler: str | None = None,
     timing_repeats: int = 50,
     surrogate: nn.Module | None = None,
+    progress: bool = False,
 ) -> Evaluation:
     """Designs for ``goals`` from ``synthesize``, re-simulated with the true U and scored.
 
@@ -146,9 +147,12 @@ def evaluate(
         theta = synthesize(goals)
         throughput = len(goals) / max(time.perf_counter() - t0, 1e-12)
     else:
+        from tqdm.auto import tqdm
+
         synthesize(goals[:1])  # warm-up
         t0 = time.perf_counter()
-        theta = np.concatenate([synthesize(goals[i : i + 1]) for i in range(len(goals))])
+        theta = np.concatenate([synthesize(goals[i : i + 1]) for i in
+                                tqdm(range(len(goals)), desc="per-goal", unit="goal", disable=not progress)])
         seconds = (time.perf_counter() - t0) / len(goals)
         throughput = 1.0 / seconds
     theta = clip_to_design_space(problem, np.asarray(theta, dtype=np.float64))

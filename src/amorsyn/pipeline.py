@@ -217,7 +217,7 @@ class Reproduction:
         problem = self.problem(reg)
         goals = problem.evaluation_goals(self.splits()[2])[: spec.n_goals]
         result: Evaluation = evaluate(problem, spec.synthesize, goals, batched=spec.batched, workers=self.workers,
-                                      scheduler=self.scheduler, surrogate=spec.surrogate)
+                                      scheduler=self.scheduler, surrogate=spec.surrogate, progress=self.progress)
         summary = {"method": method, "seed": seed, "reg_weight": reg, "n_goals": len(goals),
                    **result.summary()}
         atomic_save_npy(path.with_suffix(".theta.npy"), result.theta)

@@ -67,15 +67,15 @@ class SoftRobot(AbstractProblem):
         "fast": Preset(
             n_samples=40000, split=(36000, 3000, 1000), seeds=(0, 1, 2),
             surrogate=TrainConfig(epochs=80, batch_size=64, lr=1e-3, lr_decay=0.96),
-            encoder=TrainConfig(epochs=50, batch_size=64, lr=1e-3, lr_decay=0.95),
+            encoder=TrainConfig(epochs=100, batch_size=64, lr=1e-3, lr_decay=0.97),
             direct=TrainConfig(epochs=25, batch_size=64, lr=1e-3, lr_decay=0.9),
-            n_optimize=1000, n_true_optimize=50,
+            n_optimize=1000, n_true_optimize=20,
             ablations={"encoder-linear": (0.05, TrainConfig(epochs=25, batch_size=64, lr=1e-3, lr_decay=0.9,
                                                             architecture={"kind": "linear"}))},
             refinement=RefinementConfig(
                 rounds=2, samples=6000, repeat=3,
                 surrogate=TrainConfig(epochs=15, batch_size=64, lr=3e-4, lr_decay=0.9),
-                encoder=TrainConfig(epochs=15, batch_size=64, lr=3e-4, lr_decay=0.9)),
+                encoder=TrainConfig(epochs=20, batch_size=64, lr=3e-4, lr_decay=0.9)),
             refine_steps=30,
         ),
         "paper": Preset(
