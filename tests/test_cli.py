@@ -165,3 +165,16 @@ def test_candidates_through_the_cli(pipeline, capsys, tmp_path):
                        tmp_path / "g.npy", "--out", tmp_path / "t.npy", "--candidates", "2")
     assert code == 0, err
     assert np.load(tmp_path / "t.npy").shape == (2, 2, 1)
+
+
+def test_shipped_soft_robot_model_synthesizes_without_training(capsys, tmp_path):
+    goals = np.array([[0.8, 9.6, -1.0, 4.5], [-2.0, 9.0, 1.5, 4.2]])
+    np.save(tmp_path / "g.npy", goals)
+    code, _, err = run(capsys, "synthesize", "soft-robot", "--goals", tmp_path / "g.npy", "--out", tmp_path / "t.npy")
+    assert code == 0, err
+    theta = np.load(tmp_path / "t.npy")
+    assert theta.shape == (2, 40) and (theta >= 0.8).all() and (theta <= 1.2).all()
+    code, _, err = run(capsys, "simulate", "soft-robot", "--designs", tmp_path / "t.npy", "--out", tmp_path / "u.npy")
+    assert code == 0, err
+    tip = np.load(tmp_path / "u.npy")[:, 61]
+    assert (np.linalg.norm(tip - goals[:, :2], axis=1) < 0.1).all()
