@@ -300,9 +300,16 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 def cmd_plan(args: argparse.Namespace) -> int:
     from .problems.extruder_path.plan import plan
 
+    origin = None
+    if args.origin:
+        try:
+            origin = [float(v) for v in args.origin.split(",")]
+            assert len(origin) == 2
+        except (ValueError, AssertionError):
+            raise UsageError(f"--origin expects X,Y, got {args.origin!r}") from None
     summary = plan(Path(args.target), Path(args.out), material=args.material,
                    model_dir=Path(args.model) if args.model else None, refine_steps=args.refine_steps,
-                   simulator=args.simulator)
+                   simulator=args.simulator, units=args.units, feed_rate=args.feed_rate, origin=origin)
     print(json.dumps(summary, indent=2, default=float))
     return 0
 
@@ -425,6 +432,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", help="encoder run directory (default: the model shipped for the material)")
     p.add_argument("--refine-steps", type=int, default=0, help="BFGS steps through the surrogate after the encoder")
     p.add_argument("--simulator", default="leash", help="true simulator used to lay the fibers (leash or bullet)")
+    p.add_argument("--units", default="mm", help="units of the target and the outputs: mm, cm, in or unit (10 cm)")
+    p.add_argument("--feed-rate", type=float, help="G-code feed rate F (units per minute)")
+    p.add_argument("--origin", help="X,Y bed position of the first point in the G-code (default: as in the target)")
     p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("reproduce", help="the paper's pipeline and tables for a problem")
