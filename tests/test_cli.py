@@ -178,3 +178,13 @@ def test_shipped_soft_robot_model_synthesizes_without_training(capsys, tmp_path)
     assert code == 0, err
     tip = np.load(tmp_path / "u.npy")[:, 61]
     assert (np.linalg.norm(tip - goals[:, :2], axis=1) < 0.1).all()
+
+
+def test_calibrate_extruder_path_through_the_cli(capsys, tmp_path):
+    csv = ROOT / "src" / "amorsyn" / "problems" / "extruder_path" / "data" / "example_sine_measurements.csv"
+    code, out, err = run(capsys, "calibrate", "extruder-path", "--measurements", csv, "--out", tmp_path / "p.toml")
+    assert code == 0, err
+    assert "free_length" in (tmp_path / "p.toml").read_text()
+    code, _, err = run(capsys, "calibrate", "extruder-path", "--measurements", tmp_path / "nope.csv",
+                       "--out", tmp_path / "q.toml")
+    assert code == 2 and "does not exist" in err

@@ -459,7 +459,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     import torch
 
     # One thread per process (AMORSYN_THREADS overrides): parallelism comes from processes.
-    torch.set_num_threads(int(os.environ.get("AMORSYN_THREADS", "1")))
+    threads = int(os.environ.get("AMORSYN_THREADS", "1"))
+    torch.set_num_threads(threads)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(threads)  # NumPy's BLAS too: per-goal BFGS updates are dense matrix products
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

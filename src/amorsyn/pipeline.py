@@ -269,8 +269,8 @@ class Reproduction:
             return MethodSpec(network_method(model), surrogate=surrogate)
 
         def optimization() -> MethodSpec:
-            return MethodSpec(optimization_method(problem, surrogate, **preset.optimize), batched=False,
-                              n_goals=preset.n_optimize, surrogate=surrogate)
+            return MethodSpec(optimization_method(problem.optimization_problem(), surrogate, **preset.optimize),
+                              batched=False, n_goals=preset.n_optimize, surrogate=surrogate)
 
         def lookup() -> MethodSpec:
             return MethodSpec(nearest_neighbour_method(problem, self.splits()[0]), surrogate=surrogate)
@@ -279,6 +279,8 @@ class Reproduction:
             "encoder": encoder, "direct-learning": direct, "direct-optimization": optimization,
             "nearest-neighbour": lookup,
         }
+        for name, baseline in problem.baselines().items():
+            out[name] = lambda baseline=baseline: MethodSpec(baseline, surrogate=surrogate)
         # the best surrogate this preset trains: the refined one when refinement rounds are on
         base = "encoder-refined" if preset.refinement else "encoder"
 
@@ -360,8 +362,8 @@ class Reproduction:
                 return
 
             def make(problem=problem, realize=realize) -> MethodSpec:
-                return MethodSpec(optimization_method(problem, realize, **self.preset.optimize), batched=False,
-                                  n_goals=self.preset.n_true_optimize)
+                return MethodSpec(optimization_method(problem.optimization_problem(), realize, **self.preset.optimize),
+                                  batched=False, n_goals=self.preset.n_true_optimize)
 
             self.evaluate_part(self.preset.seeds[0], reg, "true-optimization", make)
 
@@ -443,7 +445,8 @@ class Reproduction:
 
 def _method_order(method: str) -> tuple[int, str]:
     """Report order: the paper's method and its variants, the paper's baselines, then references."""
-    ranks = ["encoder", "direct-learning", "direct-optimization", "true-optimization", "nearest-neighbour"]
+    ranks = ["encoder", "direct-learning", "direct-optimization", "true-optimization", "nearest-neighbour",
+             "no-planning"]
     head = method if method in ranks else ("encoder" if method.startswith("encoder") else "")
     return (ranks.index(head) if head in ranks else len(ranks), method)
 

@@ -131,6 +131,18 @@ class AbstractProblem(ABC):
         low, high = (torch.as_tensor(b, dtype=g.dtype) for b in bounds)
         return ((low + high) / 2).expand(g.shape[0], *self.design_shape).clone()
 
+    def optimization_problem(self) -> AbstractProblem:
+        """The problem whose cost per-goal optimization minimizes (default: this one).
+
+        A problem whose paper optimizes a different objective per goal than the training cost
+        (e.g. an arc-length distance) returns a variant here; evaluation still uses ``self``.
+        """
+        return self
+
+    def baselines(self) -> dict[str, Any]:
+        """Extra goal -> design baselines without a model, by name (e.g. ``no-planning``)."""
+        return {}
+
     def true_realization_model(self) -> Any | None:
         """The true simulator as a differentiable torch map theta -> u, if the problem has one.
 

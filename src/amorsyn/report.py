@@ -175,7 +175,8 @@ def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
     fig_dir.mkdir(parents=True, exist_ok=True)
     if problem.design_shape == (1,) and problem.goal_shape == (1,):
         return [plot_scalar_inverse(problem, repro.splits()[0], test, designs, fig_dir / "goal_to_design.png")]
-    figures = [plot_samples(problem, test, designs, fig_dir / "samples.png", rows=range(4))]
+    first = {m: d for m, d in designs.items() if len(d) >= 4}
+    figures = [plot_samples(problem, test, first, fig_dir / "samples.png", rows=range(4))] if first else []
     cost = _part_array(repro, "encoder", "true_cost")
     if cost is not None:  # failure cases: the encoder's worst goals, beside the other methods
         worst = [int(i) for i in np.argsort(np.nan_to_num(cost, nan=np.inf))[::-1][:4]]

@@ -1,98 +1,133 @@
 """Bullet (pybullet) fiber-laying simulator: a second true simulator U of the extruder-path problem.
 
 This is a rigid-body re-creation of the authors' closed Bullet "3D printing" simulator, built
-from what their configuration files reveal (``original-code-facts.md`` sections 2.3-2.5). The
-source of their simulator is not public, so the mechanisms below are inferred; each parameter's
-provenance is listed in ``PARAM_SOURCES``. It is far slower than the leash model (seconds per
-print instead of milliseconds) and is meant for cross-checks and small datasets.
+from what their configuration files reveal (``original-code-facts.md`` sections 2.3-2.5). Its
+source is not public, so the mechanisms below are inferred, and ``PARAM_SOURCES`` gives each
+parameter's provenance. It costs seconds per print, where the leash model costs milliseconds.
+It is meant for cross-checks and small datasets.
 
-**World.** Headless (``pybullet.DIRECT``), z up, the design plane is the bed's x-y plane (the
-authors' Bullet world is y up with the design in x-z; only the naming differs). Gravity is 10
-(Bullet's example-framework default; the authors' value is not in their config).
+**World.** Headless (``pybullet.DIRECT``), z up, design plane = the bed's x-y plane (the
+authors' world is y up with the design in x-z; only the naming differs). Gravity is 10,
+Bullet's example-framework default; the authors' config does not set it.
 
-**Fiber.** A chain of capsule links of length ``link_length`` and diameter ``link_thickness``,
-mass ``link_mass`` each. Neighbours are joined end to end by point-to-point constraints (ERP
-``joint_erp``). The links collide with the bed only: link-link pairs are filtered out, since a
-self-colliding chain stalls (``fiber-simulator-notes.md``, section 2).
+**Fiber.** A chain of capsule links of length ``link_length``, diameter ``link_thickness`` and
+mass ``link_mass``, joined end to end by ball (point-to-point) joints. The links collide with
+the bed, never with each other: a self-colliding chain stalls (``fiber-simulator-notes.md``,
+section 2). The chain is one reduced-coordinate multibody with spherical joints, so the joints
+are exact. With separate bodies and point-to-point constraints, Bullet's iterative solver let
+the chain stretch by 2-40 % under the feed tension, depending on the solver iterations.
 
-**Bending.** Each joint carries an elastic restoring torque -k phi, where phi is the rotation
-vector of one link relative to its neighbour (k = ``spring_stiffness``, torque per radian per
-joint; this is also the torsional stiffness), plus relative damping -c omega_rel
-(c = ``spring_damping``). The torques are explicit: pybullet's user constraints have no angular
-springs, and force-clamped constraints used as springs (the authors' Bullet 6-DoF "spring",
-a motor whose force limit is k |phi|) did not converge to the elastic statics in Bullet's
-iterative solver in our tests. Explicit springs are stable only if the fastest bending mode
-(neighbouring links rotating in opposite directions, omega^2 = 4 k / J) is resolved by the
-time step, so each link's rotational inertia is raised to J = max(J_capsule, 8 k dt^2), which
-gives omega dt <= 0.71. This slows only the link-scale zigzag mode: the free span's own
-modes keep most of their speed, and the nozzle stays far slower than transverse waves on the
-span. The damping is evaluated semi-implicitly for the same mode,
-c_eff = c / (1 + 4 c dt / J), so it cannot destabilize either. On a cantilever of 10-20
-links these torques reproduce the discrete elastica (tip within 2 %).
+**Bending.** Each joint carries an elastic torque -k phi, where phi is the rotation vector of a
+link relative to its neighbour (k = ``spring_stiffness``, per joint, per radian; it also sets
+the torsion). A relative damping torque -c omega_rel is added (c = ``spring_damping``). These
+torques are applied explicitly, because pybullet offers no angular spring constraints. Two
+constraint-based substitutes failed in our tests: force-limited constraints used as springs
+(the authors' Bullet 6-DoF "spring" is such a motor), and soft constraints. Neither converged
+to the elastic statics. An explicit spring is stable only if the time step resolves the fastest
+bending mode, neighbouring links rotating in opposite directions (omega^2 = 4 k / J). So each
+link's rotational inertia is raised to J = max(J_capsule, 8 k dt^2), i.e. omega dt <= 0.71.
+This slows only that link-scale zigzag. The free span's own modes keep most of their speed, and
+the nozzle stays far slower than transverse waves on the span. The damping is evaluated
+semi-implicitly for the same mode, c_eff = c / (1 + 4 c dt / J), so it cannot destabilize. On
+cantilevers of 10-20 links these torques reproduce the discrete elastica (tip within 2 %).
 
-**Bed.** A static plane. Bullet multiplies the two bodies' friction coefficients and caps the
-product at 10 (``btManifoldResult``, MAX_FRICTION), so the authors' bed friction of 100
-(link friction 1) acts as 10.
+**Bed.** A static plane. Bullet multiplies the friction coefficients of the two bodies and
+caps the product at 10 (``btManifoldResult``, MAX_FRICTION). So the authors' bed friction of
+100, against link friction 1, acts as 10.
 
-**Print head and feed.** The head is kinematic: its nozzle tip moves along the extruder path
-at constant height ``head_height`` and constant speed ``speed``. The fiber passes through the
-nozzle: the top link is pinned to the nozzle tip by a point-to-point constraint whose pivot
-slides along the link as fiber is pulled out, and the nozzle holds the fiber vertical with the
-same joint spring as between links. The fiber slides out when the tension at the nozzle (the
-pin's force) exceeds the feed friction T, at ``slip_ratio`` times the print speed; otherwise
-it is held. Once a link has slid out completely, a new link is spawned above it, inside the
-nozzle.
+**Print head and feed.** The head is kinematic. Its nozzle tip moves along the extruder path at
+constant height ``head_height`` and constant speed ``speed``. The fiber inside the head runs
+down a vertical feed tube: the joint spring holds the nozzle link vertical. The fiber leaves
+the tube over the nozzle's lip as over a pulley. It slides out while the tension at the lip,
+of any direction, exceeds the feed friction T, and is held otherwise; pushing never extrudes.
 
-The authors' parameters imply T. Their fiber is dragged by friction against the head (head
-friction mu_h = 1.81 carbon fiber / 1.51 Kevlar), and their initial rope lies over the head
-along a horizontal feed of 0.15. So T = mu_h x the weight of that feed,
-T = mu_h (feed_length / link_length) link_mass g. With T per fiber weight per length w,
-T / w = mu_h feed_length = 0.27 (carbon fiber) and 0.23 (Kevlar). These are the catenary
-lengths of the free span. A heavy fiber hanging from the nozzle under that tension touches down
-about 0.14 / 0.12 behind it (catenary from height 0.041, ignoring bending). This is the same
-lag as the leash presets' free lengths (0.15 / 0.12), which were chosen independently.
+This is implemented as Coulomb friction, solved implicitly by Bullet:
+- The nozzle link is pinned by a point-to-point constraint (ERP ``joint_erp``), at the point
+  that has slid out so far, to a slider on a prismatic joint of the head along the tube.
+- The slider's velocity motor (target 0, force limit T cos(angle between the pull and the
+  tube)) is the friction.
+- Each step, the slider's travel is paid out as fiber. The pin moves up the nozzle link.
+- When that link has slid out, the next one takes its place.
+- The links above the nozzle link are the fiber still in the head: light, and held straight
+  by joint motors.
 
-**Start.** As in the authors' initial rope, the fiber is anchored at the path start on the bed
-(a free pin) and rises vertically to the nozzle directly above it.
+An explicit slip rule, letting fiber out at a fixed rate while the tension exceeds T, had no
+converged limit: the lag fell from 0.10 to 0.06 as the rate went from 2 to 16 times the print
+speed.
 
-**Bonding and retirement.** A link bonds when it touches down and stops: its centre is within
-1e-4 of its resting height (the authors' ``simulationStopHeightThreshold`` = thickness / 2 +
-1e-4), its speed is below ``bond_speed``, and every earlier link has bonded. Bonded links stay
-dynamic while they are among the last ``keep_bonded`` bonded links, so the fiber behind the
-touchdown can still be dragged. Older links are removed from the world. The next link is then
-pinned where it lies, and held straight relative to the removed link's final orientation. This
-keeps the cost per step flat: about 15-30 live links, whatever the fiber length.
+The authors' parameters imply T. Their fiber is dragged by friction against the head, with
+head friction mu_h = 1.81 (carbon fiber) or 1.51 (Kevlar). Their initial rope lies over the
+head along a horizontal feed of 0.15. So T = mu_h x the weight of that feed,
+T = mu_h (feed_length / link_length) link_mass g. Per fiber weight per length w,
+T / w = mu_h feed_length = 0.27 (carbon fiber) and 0.23 (Kevlar); this is the catenary length
+of the free span. A limp fiber hanging from the 0.041-high nozzle under that tension would
+touch down about 0.14 (carbon fiber) or 0.12 (Kevlar) behind the nozzle. These figures match
+the leash presets' free lengths (0.15 / 0.12), which were chosen independently. The stiff fiber
+leaving a vertical tube touches down closer: about 0.07 (carbon fiber) and 0.066 (Kevlar) on a
+straight line. So a higher head friction lengthens the lag and cuts corners more, while a
+stiffer fiber shortens it.
 
-**End.** Printing stops when ``fiber_limit`` of fiber has bonded (floor(fiber_limit /
-link_length) links; authors' ``simulationLengthLimit`` = 4.35). The rest of the fiber is cut
-off. If the nozzle reaches the end of the path first, the fiber is cut at the nozzle and the
-free span falls onto the bed; its links bond with the nozzle at the path end.
+**Start.** As in the authors' initial rope, the fiber is pinned on the bed at the path start
+(a free pin) and rises vertically into the nozzle directly above it.
 
-**Pairing (same data contract as ``leash.lay_fiber``).** Row 0 is (path start, path start),
-the anchor. Row j >= 1 pairs the nozzle position when link j - 1 bonded (extruder point) with
-that link's far end where it finally lies (fiber point). Consecutive fiber points are about
-``link_length`` apart (the point-to-point constraints stretch slightly under tension). Paths
-are translated to start at the origin and back, so any start works.
+**Bonding and retirement.** A link bonds when it has touched down and stopped: its centre is
+within ``bond_height`` of its resting height and its speed is below ``bond_speed``. It bonds
+together with every earlier link that has not bonded yet, since those are now held at both ends
+(for example an elastic arch at the start that never touches down).
 
-**Fixed-size contract (``simulate_paths_bullet``).** Identical to ``leash.simulate_paths``:
-``u[p, i]`` is the touchdown point when the nozzle is at ``paths[p, i]``. It is interpolated
-linearly in nozzle arc length between bonding events. It is the start point until the span
-first goes taut, i.e. until fiber is first pulled out of the nozzle; that moment is the
-anchor's knot. After the last event it is the fiber end. Rows with non-finite input, with a path
-shorter than one link, or whose simulation failed are NaN.
+The last ``keep_bonded`` bonded links stay dynamic. At corners the tension drags the freshly
+laid fiber inward: the bed friction, capped at 10, holds T only over several links. On an L
+with legs of 0.6 the corner cut is 0.063, 0.082 and 0.081 with 3, 8 and 12 such links, hence
+the default of 8.
 
-**Failure.** A run fails (``BulletSimulationError``; a NaN row in ``simulate_paths_bullet``)
-when it exceeds ``time_limit`` seconds of simulated time (the authors' ``simulationTimeLimit``
-= 200, their "Time limit exceeded."), exceeds ``wall_time_limit`` seconds of wall-clock time,
-or produces non-finite states. A failed run never returns a fiber.
+Older links are retired. The chain's fixed base moves to the far end of the retired link, and
+the next link is held straight relative to the retired link's final orientation. The cost per
+step therefore stays flat, at about 15-20 live links whatever the fiber length.
 
-**Determinism.** Each print runs in a fresh DIRECT client with a fixed time step, fixed solver
-iterations and a deterministic broadphase pair order, so the same path and parameters give a
-bit-identical fiber within one pybullet build and machine.
+**End.** Printing stops once ``fiber_limit`` of fiber has bonded (floor(fiber_limit /
+link_length) links; the authors' ``simulationLengthLimit`` is 4.35). The rest of the fiber is
+cut off. If the nozzle reaches the end of the path first, the fiber is cut at the nozzle and
+the free span falls onto the bed. Its links then bond with the nozzle standing at the path end.
 
-**Cost.** One step costs about 0.2-0.3 ms: one pybullet step of ~20 live links plus ~3 API
-calls per link from Python. A 4.35-fiber print needs 5-9 units of nozzle travel at 0.06 per
-second, i.e. 17k-30k steps.
+**Pairing.** This is the same data contract as ``leash.lay_fiber``. Row 0 is (path start,
+path start), the anchor. Row j >= 1 pairs two points:
+- the extruder point: the nozzle position when link j - 1 bonded;
+- the fiber point: that link's far end, where it finally lies.
+Consecutive fiber points are ``link_length`` apart. Paths are translated to start at the origin
+and back, so any start works.
+
+**Fixed-size contract (``simulate_paths_bullet``).** Identical to ``leash.simulate_paths``.
+``u[p, i]`` is the touchdown point when the nozzle is at ``paths[p, i]``, interpolated linearly
+in nozzle arc length between bonding events. Before the span first goes taut (the first slip
+of fiber out of the nozzle, which is the anchor's knot), it is the start point. After the last
+event, it is the fiber end. A row is NaN if its input is non-finite, its path is shorter than
+one link, or its simulation failed.
+
+**Failure.** A run fails (``BulletSimulationError``; a NaN row in ``simulate_paths_bullet``) if
+it exceeds ``time_limit`` seconds of simulated time, exceeds ``wall_time_limit`` seconds of
+wall-clock time, produces non-finite states, or piles up more live links than the chain can
+hold. The simulated-time limit is the authors' ``simulationTimeLimit`` = 200, their "Time
+limit exceeded." A failed run never returns a fiber.
+
+**Determinism.** Each print runs in a fresh DIRECT client. The time step, the solver iterations
+and the broadphase pair order are fixed. So the same path and parameters give a bit-identical
+fiber within one pybullet build and machine.
+
+**Cost.** A 4.35-fiber print needs 4.4-9 units of nozzle travel at 0.06 per second, i.e.
+15k-30k steps of 0.005 s. Each step takes about 0.5 ms of CPU (0.8 ms wall on a loaded 2-core
+machine), so 8-12 s per print. About half of that is Bullet's multibody step, whose cost grows with live links x (contact + pin +
+motor) rows x solver iterations. The rest is Python: one state read, the spring torques, one
+torque call per live link, and the nozzle update.
+
+**Numerical convergence** (corner cut on the L of 0.6 legs, 0.082 with the defaults):
+- solver iterations 10 / 20 / 40: within 0.001;
+- time step 0.0025: within 0.004;
+- ``keep_bonded`` 12: within 0.002;
+- ``bond_speed`` 0.003 and ``bond_height`` 2e-4: within 0.001;
+- print speed 0.03-0.12: within 0.005, so the laying is quasi-static.
+Each of these fibers is within Chamfer 0.005 of the default one. A physical parameter moves the
+corner cut 2-4 times more: head friction 1.2 / 2.4 gives 0.064 / 0.095, and stiffness 5 / 30
+gives 0.085 / 0.072.
 """
 
 from __future__ import annotations
@@ -103,6 +138,7 @@ import functools
 import math
 import os
 import sys
+import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, fields
@@ -126,12 +162,11 @@ __all__ = [
 
 _MISSING_PYBULLET = "the bullet simulator needs pybullet: pip install amorsyn[bullet]"
 _FIBER_GROUP, _BED_GROUP = 1, 2  # collision filter bits: fiber links touch the bed only
-_STOP_HEIGHT_MARGIN = 1e-4  # authors' simulationStopHeightThreshold = thickness / 2 + 1e-4
 _INERTIA_FACTOR = 8.0  # J >= 8 k dt^2 keeps the zigzag mode at omega dt <= 1 / sqrt(2)
 
 
 class BulletSimulationError(RuntimeError):
-    """A Bullet run failed: time limit, wall-clock limit or non-finite state."""
+    """A Bullet run failed: a time limit, non-finite states, or a fiber pile-up."""
 
 
 @dataclass(frozen=True)
@@ -148,7 +183,7 @@ class BulletParams:
         link_length: length of one link (the fiber resolution).
         link_thickness: link diameter.
         link_mass: mass of one link.
-        joint_erp: error-reduction parameter of the point-to-point joints.
+        joint_erp: error-reduction parameter of the nozzle pin (the fiber's joints are exact).
         bed_friction: bed friction coefficient (Bullet caps the combined value at 10).
         feed_length: length of fiber lying on the head whose weight presses it against the head.
         head_height: height of the nozzle tip above the bed.
@@ -160,8 +195,9 @@ class BulletParams:
         time_limit: simulated seconds before a run fails.
         wall_time_limit: wall-clock seconds before a run fails.
         keep_bonded: bonded links kept dynamic behind the touchdown before they are retired.
+        bond_height: a link has touched down when its centre is within this of its resting
+            height (thickness / 2).
         bond_speed: speed below which a touched-down link counts as stopped (bonded).
-        slip_ratio: fiber pull-out speed while slipping, in multiples of ``speed``.
     """
 
     spring_stiffness: float = 15.2
@@ -177,13 +213,13 @@ class BulletParams:
     speed: float = 0.06
     time_step: float = 0.005
     gravity: float = 10.0
-    solver_iterations: int = 50
+    solver_iterations: int = 10
     fiber_limit: float = FIBER_LIMIT
     time_limit: float = 200.0
     wall_time_limit: float = 120.0
-    keep_bonded: int = 5
+    keep_bonded: int = 8
+    bond_height: float = 5e-4
     bond_speed: float = 0.01
-    slip_ratio: float = 2.0
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -215,7 +251,7 @@ class BulletParams:
     @property
     def max_links(self) -> int:
         """Links bonded before the fiber budget runs out."""
-        return int(math.floor(self.fiber_limit / self.link_length + 1e-9))
+        return math.floor(self.fiber_limit / self.link_length + 1e-9)
 
     @property
     def feed_tension(self) -> float:
@@ -247,7 +283,7 @@ PARAM_SOURCES: Mapping[str, str] = MappingProxyType(
         "points per 4.35 print, as the paper says, and matches the leash element",
         "link_thickness": "authors' ropeBodyHeight",
         "link_mass": "authors' ropeIndividualMass",
-        "joint_erp": "authors' ropeP2PERP",
+        "joint_erp": "authors' ropeP2PERP (applied to the nozzle pin)",
         "bed_friction": "authors' groundFrictionCoefficient (Bullet caps the product at 10)",
         "feed_length": "authors' initial rope: 0.15 horizontal run over the head",
         "head_height": "authors' simulationInitHeightThreshold = printerOriginY - "
@@ -255,13 +291,16 @@ PARAM_SOURCES: Mapping[str, str] = MappingProxyType(
         "speed": "authors' simulationPrintingSpeed",
         "time_step": "authors' simulationTimeStepSize",
         "gravity": "inferred: Bullet example-framework default (not in the authors' config)",
-        "solver_iterations": "numerical: pybullet default",
+        "solver_iterations": "inferred: Bullet's default (btContactSolverInfo); the fiber's "
+        "joints are exact, so only contacts and the nozzle pin are iterated",
         "fiber_limit": "authors' simulationLengthLimit",
         "time_limit": "authors' simulationTimeLimit",
         "wall_time_limit": "numerical safeguard",
-        "keep_bonded": "numerical: links behind the touchdown kept dynamic",
+        "keep_bonded": "numerical: bonded links kept dynamic, so fresh fiber can be dragged at "
+        "corners; the corner cut converges by about 8 (see the module docstring)",
+        "bond_height": "numerical: 'touched down' threshold (the authors' stop threshold is "
+        "1e-4; a link pressed up by the incoming span sits a little higher)",
         "bond_speed": "numerical: 'stopped' threshold for bonding",
-        "slip_ratio": "numerical: fiber pull-out speed while the nozzle friction slips",
     }
 )
 """Where each ``BulletParams`` value comes from."""
@@ -291,27 +330,60 @@ def bullet_material(name: str) -> BulletParams:
 # ---- pybullet access ----------------------------------------------------------------------------
 
 
+_QUIET_LOCK = threading.Lock()
+_quiet_state = {"depth": 0, "saved": None}  # fds 1 and 2 are process-wide: count the users
+
+
 @contextlib.contextmanager
-def _quiet_stdout() -> Iterator[None]:
-    """Send the process's C-level stdout (fd 1) to /dev/null; pybullet prints there."""
-    with contextlib.suppress(Exception):
-        sys.stdout.flush()
-    saved = os.dup(1)
-    devnull = os.open(os.devnull, os.O_WRONLY)
+def _quiet_output() -> Iterator[None]:
+    """Send the process's C-level stdout and stderr (fds 1, 2) to /dev/null.
+
+    pybullet prints its build banner and warnings from C, which ``contextlib.redirect_stdout``
+    does not catch (depending on the build, on stdout or on stderr). Nested or concurrent
+    uses share one redirection, restored when the last one exits.
+    """
+    with _QUIET_LOCK:
+        if _quiet_state["depth"] == 0:
+            _quiet_state["saved"] = _redirect_to_devnull()
+        _quiet_state["depth"] += 1
     try:
-        os.dup2(devnull, 1)
         yield
     finally:
-        # C stdio buffers when stdout is not a terminal: flush it while fd 1 is /dev/null.
-        with contextlib.suppress(Exception):
-            ctypes.CDLL(None).fflush(None)
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(devnull)
+        with _QUIET_LOCK:
+            _quiet_state["depth"] -= 1
+            if _quiet_state["depth"] == 0:
+                _restore(_quiet_state["saved"])
+                _quiet_state["saved"] = None
+
+
+def _redirect_to_devnull() -> list[int] | None:
+    with contextlib.suppress(Exception):
+        sys.stdout.flush()
+        sys.stderr.flush()
+    try:
+        saved = [os.dup(1), os.dup(2)]
+    except OSError:  # no usable fds (e.g. closed): nothing to protect
+        return None
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.dup2(devnull, 2)
+    os.close(devnull)
+    return saved
+
+
+def _restore(saved: list[int] | None) -> None:
+    if saved is None:
+        return
+    # C stdio buffers output to pipes and files: flush it while it still goes nowhere.
+    with contextlib.suppress(Exception):
+        ctypes.CDLL(None).fflush(None)
+    for fd, copy in zip((1, 2), saved, strict=True):
+        os.dup2(copy, fd)
+        os.close(copy)
 
 
 def import_pybullet():
-    """Import pybullet without its build banner on stdout.
+    """Import pybullet without its build banner on stdout or stderr.
 
     Returns:
         The ``pybullet`` module.
@@ -319,10 +391,10 @@ def import_pybullet():
     Raises:
         ImportError: with an install hint if pybullet is missing.
     """
-    if "pybullet" in sys.modules:
+    if sys.modules.get("pybullet") is not None:
         return sys.modules["pybullet"]
     try:
-        with _quiet_stdout():
+        with _quiet_output():
             import pybullet
     except ImportError:
         raise ImportError(_MISSING_PYBULLET) from None
@@ -345,313 +417,516 @@ class _Client:
         self._pb.disconnect(physicsClientId=self.id)
 
 
-# ---- rotations ----------------------------------------------------------------------------------
+# ---- quaternions (pybullet order x, y, z, w) ------------------------------------------------------
+
+_IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
-def _quat_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrices `(k, 3, 3)` from pybullet quaternions (x, y, z, w) `(k, 4)`."""
-    x, y, z, w = q.T
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton products a b, `(k, 4)`."""
+    ax, ay, az, aw = a.T
+    bx, by, bz, bw = b.T
     return np.stack(
         [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
-            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
-            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
         ],
-        -2,
+        axis=-1,
     )
 
 
-def _rotation_vector(r: np.ndarray) -> np.ndarray:
-    """Rotation vectors (axis x angle) `(k, 3)` of rotation matrices `(k, 3, 3)`."""
-    cos = np.clip((np.trace(r, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
-    skew = np.stack([r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]], -1)
-    sin = np.sin(angle)
-    # angle / (2 sin angle), with its series near 0 where the ratio is 0/0.
-    scale = np.where(angle < 1e-4, 0.5 + angle**2 / 12.0, angle / (2.0 * np.maximum(sin, 1e-300)))
-    return skew * scale[:, None]
+def _qconj(q: np.ndarray) -> np.ndarray:
+    return q * np.array([-1.0, -1.0, -1.0, 1.0])
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of `(k, 3)` arrays (``np.cross`` is slow on small arrays)."""
+    ax, ay, az = a.T
+    bx, by, bz = b.T
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+
+
+def _qrotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Vectors v `(k, 3)` rotated by unit quaternions q `(k, 4)`."""
+    u, w = q[:, :3], q[:, 3:]
+    t = 2.0 * _cross(u, v)
+    return v + w * t + _cross(u, t)
+
+
+def _qaxis(q: np.ndarray) -> np.ndarray:
+    """The rotated z axis of unit quaternions, `(k, 3)`: the links' fiber direction."""
+    x, y, z, w = q.T
+    return np.stack([2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)], -1)
+
+
+def _quat_from_z(direction: np.ndarray) -> np.ndarray:
+    """The shortest rotation taking +z to a unit vector, `(4,)`."""
+    x, y, z = direction
+    if z < -1.0 + 1e-9:  # opposite to +z: any half turn about a horizontal axis
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    q = np.array([-y, x, 0.0, 1.0 + z])
+    return q / np.linalg.norm(q)
+
+
+def _rotvec(q: np.ndarray) -> np.ndarray:
+    """Rotation vectors (axis x angle, angle in [0, pi]) of unit quaternions, `(k, 3)`."""
+    q = q * np.sign(q[:, 3:] + 0.5 * (q[:, 3:] == 0.0))  # w >= 0: the short way round
+    v = q[:, :3]
+    sin_half = np.sqrt((v * v).sum(axis=1))
+    # angle / sin(angle / 2) -> 2 as the angle -> 0.
+    safe = np.maximum(sin_half, 1e-300)
+    scale = np.where(sin_half > 1e-12, 2.0 * np.arctan2(sin_half, q[:, 3]) / safe, 2.0)
+    return v * scale[:, None]
 
 
 # ---- the simulation -----------------------------------------------------------------------------
 
+# pybullet's multi-joint calls carry at most 128 coordinates (a spherical joint has 4).
+_JOINTS_PER_CALL = 24
+# and joint resets silently fail beyond 31 spherical joints of one body.
+_MAX_CHAIN = 31
+# Reserve links kept above the nozzle. The multibody solver's cost grows with links x rows, so
+# the reserve stays small: refilled by a rebuild when empty, trimmed when too large.
+_RESERVE_START, _RESERVE_REFILL, _RESERVE_MAX = 16, 4, 8
+_RESERVE_MASS = 1e-3  # fraction of a link's mass and inertia
+_RESERVE_MOTOR_FORCE = 50.0  # far above what the light reserve needs
+_PIN_CLEARANCE = 1e-4  # the start pin's height above a resting link (authors' stop margin)
+# The nozzle's slider weighs one link: a much lighter one keeps the pin from converging (a
+# 0.01 slider let it drift by 0.16 under the feed tension).
+_SLIDER_MASS_LINKS = 1.0
+_PIN_MAX_FORCE = 1e9
+_INNER_ITERATIONS = 3  # extra solver sweeps over the pin and motors (not the contacts)
+
+
+def _chunks(indices: Sequence[int]) -> Iterator[list[int]]:
+    indices = list(indices)
+    for lo in range(0, len(indices), _JOINTS_PER_CALL):
+        yield indices[lo : lo + _JOINTS_PER_CALL]
+
 
 class _Nozzle:
-    """The nozzle's plan-view position at arc length sigma along the (origin-based) path."""
+    """The nozzle's plan-view position at arc length sigma along an origin-based path."""
 
     def __init__(self, path: np.ndarray):
         self.path = path
-        seg = np.hypot(*np.diff(path, axis=0).T)
-        self.cum = np.concatenate([[0.0], np.cumsum(seg)])
+        self.cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
         self.length = float(self.cum[-1])
 
     def at(self, sigma: float) -> np.ndarray:
-        sigma = min(max(sigma, 0.0), self.length)
-        return np.array([np.interp(sigma, self.cum, self.path[:, 0]),
-                         np.interp(sigma, self.cum, self.path[:, 1])])
+        x = np.interp(sigma, self.cum, self.path[:, 0])
+        y = np.interp(sigma, self.cum, self.path[:, 1])
+        return np.array([x, y])
 
 
-@dataclass
-class _Record:
-    """Bonding events and final fiber points, one entry per bonded link."""
+@dataclass(frozen=True, eq=False)
+class _State:
+    """World state of links 0..top, in fiber order."""
 
-    extruder: list
-    arclength: list
-    fiber: dict  # global link index -> far end (x, y)
-    taut_arclength: float | None = None
+    pos: np.ndarray  # (k, 3) centres of mass
+    quat: np.ndarray  # (k, 4); each link's local z runs along the fiber, toward the nozzle
+    axis: np.ndarray  # (k, 3) local z in the world
+    lin: np.ndarray  # (k, 3) linear velocities
+    ang: np.ndarray  # (k, 3) angular velocities
+    bend: np.ndarray  # (k, 3) rotation vector of each link relative to its parent, world frame
+    bend_rate: np.ndarray  # (k, 3) angular velocity relative to the parent, world frame
 
 
 class _FiberWorld:
-    """The pybullet scene of one print and its stepping loop."""
+    """The pybullet scene of one print and its stepping loop.
+
+    The fiber is one fixed-base multibody: a chain of spherical joints whose base sits at the
+    rear end of the oldest live link. Link ``top`` is pinned in the nozzle. The links beyond
+    it are the reserve. Pulling fiber out moves the pin one link up. Retiring the oldest
+    link shifts every joint state down by one index and moves the base forward. So the chain
+    is rebuilt only to refill or trim the reserve, and once, without the reserve, at the cut.
+    """
 
     def __init__(self, pb, params: BulletParams, nozzle: _Nozzle):
-        self.pb = pb
-        self.p = params
-        self.nozzle = nozzle
-        self.sim = _Client(pb)
-        sim = self.sim
+        self.pb, self.p, self.nozzle = pb, params, nozzle
+        self.sim = sim = _Client(pb)
         sim.setGravity(0.0, 0.0, -params.gravity)
         sim.setTimeStep(params.time_step)
         sim.setPhysicsEngineParameter(
-            numSolverIterations=params.solver_iterations, deterministicOverlappingPairs=1
+            numSolverIterations=params.solver_iterations,
+            numNonContactInnerIterations=_INNER_ITERATIONS,
+            erp=params.joint_erp,
+            deterministicOverlappingPairs=1,
         )
-        self.radius = params.link_thickness / 2.0
         self.half = params.link_length / 2.0
+        self.radius = params.link_thickness / 2.0
+        # Collision shapes are placed in the link frame, which sits at the link's rear end.
         self.shape = sim.createCollisionShape(
-            pb.GEOM_CAPSULE, radius=self.radius, height=params.link_length
+            pb.GEOM_CAPSULE, radius=self.radius, height=params.link_length,
+            collisionFramePosition=[0.0, 0.0, self.half],
         )
         bed = sim.createMultiBody(0.0, sim.createCollisionShape(pb.GEOM_PLANE))
         sim.changeDynamics(bed, -1, lateralFriction=params.bed_friction)
         sim.setCollisionFilterGroupMask(bed, -1, _BED_GROUP, _FIBER_GROUP)
-        self.head = sim.createMultiBody(0.0, -1, -1, [0.0, 0.0, params.head_height])
+        self.head = self._build_head()
 
-        self.anchor = -1  # static body the oldest live link is pinned to
-        self.links: list[int] = []  # live links in fiber order
-        self.joints: list[int] = []  # joints[i]: constraint at the rear end of links[i]
-        self.first = 0  # global index of links[0]
-        self.spawned = 0  # links created so far
-        self.bonded = 0  # links bonded so far (a prefix of the fiber)
-        self.frozen: np.ndarray | None = None  # orientation of the last retired link
-        self.slid = 0.0  # fiber pulled out of the nozzle along the top link
+        self.body = -1  # the fiber multibody
+        self.size = 0  # its links
+        self.top = 0  # index of the nozzle link
         self.pin: int | None = None
+        self.slid = 0.0  # length of the nozzle link already out of the nozzle
+        self.first = 0  # global index of link 0
+        self.bonded = 0  # links bonded so far, always a prefix of the fiber
+        self.base_pos = np.array([0.0, 0.0, self.radius + _PIN_CLEARANCE])
+        self.base_quat = np.array(_IDENTITY)
+        self.free_start = True  # link 0 hangs on the free start pin (nothing retired yet)
         self.sigma = 0.0  # nozzle arc length
-        self.time = 0.0
-        self.record = _Record(extruder=[], arclength=[], fiber={})
+        self.extruder: list[np.ndarray] = []  # nozzle position at each link's bonding
+        self.arclength: list[float] = []
+        self.fiber: dict[int, np.ndarray] = {}  # global link index -> far end where it lies
+        self.taut_arclength: float | None = None
+        self.pull_direction = np.array([0.0, 0.0, 1.0])  # into the nozzle
+        self.steps = 0
+        self.rebuilds = 0
+        self.live_links_sum = 0  # sum over steps of the links up to the nozzle link
+        self.live_links_max = 0
         self._build_initial_rope()
 
-    # -- scene edits --
+    # -- building --
 
-    def _new_link(self, centre, quat, lin=(0.0, 0.0, 0.0), ang=(0.0, 0.0, 0.0)) -> int:
-        sim, p = self.sim, self.p
-        body = sim.createMultiBody(p.link_mass, self.shape, -1, list(centre), list(quat))
-        j = p.rotational_inertia
-        sim.changeDynamics(body, -1, lateralFriction=1.0, localInertiaDiagonal=[j, j, j])
-        sim.setCollisionFilterGroupMask(body, -1, _FIBER_GROUP, _BED_GROUP)
-        sim.resetBaseVelocity(body, list(lin), list(ang))
-        self.spawned += 1
-        return body
+    def _build_head(self) -> int:
+        """The nozzle: a fixed base at the tip carrying a light slider on a prismatic joint.
 
-    def _p2p(self, parent: int, child: int, parent_pivot, child_pivot) -> int:
-        cid = self.sim.createConstraint(
-            parent, -1, child, -1, self.pb.JOINT_POINT2POINT, [0.0, 0.0, 0.0],
-            list(parent_pivot), list(child_pivot),
+        The joint's axis is kept along the fiber in the head (the feed tube). Its velocity
+        motor, with target 0 and a force limit, is Coulomb friction: the fiber end rides the
+        slider, and slides out only while it pulls harder than the limit. The solver handles
+        this implicitly, so no slip rate has to be chosen. See ``_move_nozzle`` for the limit.
+        """
+        sim, pb = self.sim, self.pb
+        mass = _SLIDER_MASS_LINKS * self.p.link_mass
+        head = sim.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=-1,
+            basePosition=[0.0, 0.0, self.p.head_height], baseOrientation=_IDENTITY,
+            linkMasses=[mass], linkCollisionShapeIndices=[-1],
+            linkVisualShapeIndices=[-1], linkPositions=[[0.0, 0.0, 0.0]],
+            linkOrientations=[_IDENTITY], linkInertialFramePositions=[[0.0, 0.0, 0.0]],
+            linkInertialFrameOrientations=[_IDENTITY], linkParentIndices=[0],
+            linkJointTypes=[pb.JOINT_PRISMATIC], linkJointAxis=[[0.0, 0.0, 1.0]],
         )
-        self.sim.changeConstraint(cid, erp=self.p.joint_erp)
-        return cid
+        sim.changeDynamics(head, 0, localInertiaDiagonal=[self.p.rotational_inertia] * 3)
+        sim.setJointMotorControl2(
+            head, 0, pb.VELOCITY_CONTROL, targetVelocity=0.0, force=self.p.feed_tension
+        )
+        return head
 
     def _build_initial_rope(self) -> None:
-        """Anchor on the bed at the origin, rising vertically into the nozzle."""
-        p = self.p
-        rise = p.head_height - self.radius  # anchor (centre line on the bed) to nozzle tip
-        count = max(1, math.ceil(rise / p.link_length - 1e-9))
-        self.slid = rise - (count - 1) * p.link_length  # top link's length below the tip
-        identity = (0.0, 0.0, 0.0, 1.0)
-        for i in range(count):
-            centre = (0.0, 0.0, self.radius + (i + 0.5) * p.link_length)
-            body = self._new_link(centre, identity)
-            if i == 0:
-                # A free pin to a static anchor body: the fiber is glued at its start.
-                self.anchor = self.sim.createMultiBody(0.0, -1, -1, [0.0, 0.0, self.radius])
-                joint = self._p2p(self.anchor, body, (0.0, 0.0, 0.0), (0.0, 0.0, -self.half))
-            else:
-                joint = self._p2p(self.links[-1], body, (0, 0, self.half), (0, 0, -self.half))
-            self.links.append(body)
-            self.joints.append(joint)
-        self.pin = self._p2p(self.head, self.links[-1], (0.0, 0.0, 0.0), self._pin_pivot())
+        """The authors' initial rope: pinned at the start, rising vertically into the nozzle."""
+        rise = self.p.head_height - self.base_pos[2]
+        count = max(1, math.ceil(rise / self.p.link_length - 1e-9))
+        self.slid = rise - (count - 1) * self.p.link_length
+        size = count + _RESERVE_START  # the free span grows before the first link bonds
+        self._rebuild(np.tile(_IDENTITY, (size, 1)), np.zeros((size, 3)), active=count, pinned=True)
 
-    def _pin_pivot(self) -> tuple[float, float, float]:
-        return (0.0, 0.0, self.slid - self.half)
+    def _rebuild(self, quats: np.ndarray, vels: np.ndarray, active: int, pinned: bool) -> None:
+        """(Re)create the chain from joint states `(n, 4)`, `(n, 3)`; links >= active are
+        the reserve."""
+        sim, n = self.sim, quats.shape[0]
+        if self.body >= 0:
+            if self.pin is not None:
+                sim.removeConstraint(self.pin)
+            sim.removeBody(self.body)
+        self.body = sim.createMultiBody(
+            baseMass=0.0,
+            baseCollisionShapeIndex=-1,
+            basePosition=self.base_pos.tolist(),
+            baseOrientation=self.base_quat.tolist(),
+            linkMasses=[self.p.link_mass] * n,
+            linkCollisionShapeIndices=[self.shape] * n,
+            linkVisualShapeIndices=[-1] * n,
+            linkPositions=[[0.0, 0.0, 0.0]] + [[0.0, 0.0, self.p.link_length]] * (n - 1),
+            linkOrientations=[_IDENTITY] * n,
+            linkInertialFramePositions=[[0.0, 0.0, self.half]] * n,
+            linkInertialFrameOrientations=[_IDENTITY] * n,
+            linkParentIndices=list(range(n)),
+            linkJointTypes=[self.pb.JOINT_SPHERICAL] * n,
+            linkJointAxis=[[0.0, 0.0, 1.0]] * n,
+        )
+        self.size = n
+        self.rebuilds += 1
+        self._reset_joints(quats, vels)
+        for i in range(n):
+            sim.changeDynamics(self.body, i, linearDamping=0.04, angularDamping=0.04)
+            # Filters must be final now: Bullet never re-pairs proxies that already overlap
+            # (the bed plane overlaps everything) when a filter changes later.
+            sim.setCollisionFilterGroupMask(self.body, i, _FIBER_GROUP, _BED_GROUP)
+        self._set_roles(range(active), active=True)
+        self._set_roles(range(active, n), active=False)
+        self.top = active - 1
+        self.pin = self._pin() if pinned else None
 
-    def _spawn(self, state: _State) -> None:
-        """A link has slid out of the nozzle: spawn the next one above it, inside the nozzle."""
-        top = len(self.links) - 1
-        axis = state.rot[top][:, 2]
-        centre = state.pos[top] + self.p.link_length * axis
-        lin = state.lin[top] + np.cross(state.ang[top], self.p.link_length * axis)
-        body = self._new_link(centre, state.quat[top], lin, state.ang[top])
-        joint = self._p2p(self.links[-1], body, (0, 0, self.half), (0, 0, -self.half))
-        self.links.append(body)
-        self.joints.append(joint)
+    def _set_roles(self, links: range, active: bool) -> None:
+        """Fiber links are full links with free joints (their springs are torques). Reserve
+        links are light and held straight on the nozzle link by joint motors. (Light links
+        with free joints break Bullet's multibody contact solve.)"""
+        scale = 1.0 if active else _RESERVE_MASS
+        inertia = [self.p.rotational_inertia * scale] * 3
+        for i in links:
+            self.sim.changeDynamics(
+                self.body, i, mass=self.p.link_mass * scale, localInertiaDiagonal=inertia
+            )
+        gain, force = (0.0, 0.0) if active else (1.0, _RESERVE_MOTOR_FORCE)
+        for chunk in _chunks(links):
+            n = len(chunk)
+            self.sim.setJointMotorControlMultiDofArray(
+                self.body, chunk, self.pb.POSITION_CONTROL,
+                targetPositions=[_IDENTITY] * n, targetVelocities=[[0.0, 0.0, 0.0]] * n,
+                positionGains=[gain] * n, velocityGains=[gain] * n, forces=[[force] * 3] * n,
+            )
+
+    def _pin(self) -> int:
+        """Pin the nozzle link to the nozzle tip at the point that has slid out so far."""
+        cid = self.sim.createConstraint(
+            self.head, 0, self.body, self.top, self.pb.JOINT_POINT2POINT, [0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0], self._pin_pivot(),
+        )
+        # pybullet caps user constraints at 500 by default; the pin must never give way.
+        self.sim.changeConstraint(cid, maxForce=_PIN_MAX_FORCE)
+        return cid
+
+    def _pin_pivot(self) -> list[float]:
+        """The nozzle tip in the nozzle link's centre-of-mass frame."""
+        return [0.0, 0.0, self.slid - self.half]
+
+    def _link_states(self, count: int) -> tuple[np.ndarray, ...]:
+        """Centres, quaternions, linear and angular velocities of links 0..count-1."""
+        states = self.sim.getLinkStates(
+            self.body, list(range(count)), computeLinkVelocity=1, computeForwardKinematics=1
+        )
+        flat = np.array([s[0] + s[1] + s[6] + s[7] for s in states])  # one array: cheaper
+        return flat[:, 0:3], flat[:, 3:7], flat[:, 7:10], flat[:, 10:13]
+
+    def _joint_states(self, quat: np.ndarray, ang: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Joint quaternions (child relative to parent) `(k, 4)` and relative angular
+        velocities in the child frame `(k, 3)`, from the links' world states.
+
+        pybullet reports joint states only for a body's first 128 coordinates, so they are
+        derived here.
+        """
+        parent = np.concatenate([self.base_quat[None], quat[:-1]])
+        parent_ang = np.concatenate([np.zeros((1, 3)), ang[:-1]])
+        relative = _qmul(_qconj(parent), quat)
+        return relative, _qrotate(_qconj(quat), ang - parent_ang)
+
+    def _reset_joints(self, quats: np.ndarray, vels: np.ndarray) -> None:
+        for chunk in _chunks(range(quats.shape[0])):
+            self.sim.resetJointStatesMultiDof(
+                self.body, chunk, targetValues=quats[chunk].tolist(),
+                targetVelocities=vels[chunk].tolist(),
+            )
+
+    def _resize(self, size: int) -> None:
+        """Rebuild the chain with ``size`` links, adding or dropping reserve at the top."""
+        keep = min(size, self.size)
+        _, quat, _, ang = self._link_states(keep)
+        quats, vels = self._joint_states(quat, ang)
+        extra = size - keep
+        quats = np.concatenate([quats, np.tile(_IDENTITY, (extra, 1))])
+        vels = np.concatenate([vels, np.zeros((extra, 3))])
+        self._rebuild(quats, vels, active=self.top + 1, pinned=self.pin is not None)
+
+    # -- events --
+
+    def _spawn(self) -> None:
+        """The nozzle link has slid out: the next link, inside the head, takes its place."""
+        if self.top + 1 >= self.size:
+            if self.size + _RESERVE_REFILL > _MAX_CHAIN:
+                raise BulletSimulationError(
+                    f"more than {_MAX_CHAIN} live links: the fiber piles up instead of bonding"
+                )
+            self._resize(self.size + _RESERVE_REFILL)
         self.sim.removeConstraint(self.pin)
+        self._set_roles(range(self.top + 1, self.top + 2), active=True)
+        self.top += 1
         self.slid -= self.p.link_length
-        self.pin = self._p2p(self.head, body, (0.0, 0.0, 0.0), self._pin_pivot())
+        self.pin = self._pin()
 
-    def _retire_oldest(self, state: _State) -> None:
-        """Remove links[0] from the world and pin links[1] where it lies."""
-        far_end = state.pos[0] + self.half * state.rot[0][:, 2]
-        self.record.fiber[self.first] = far_end[:2].copy()
-        self.frozen = state.rot[0].copy()
-        self.sim.removeConstraint(self.joints[0])
-        self.sim.removeConstraint(self.joints[1])
-        self.sim.removeBody(self.links[0])
-        rear = state.pos[1] - self.half * state.rot[1][:, 2]
-        self.sim.removeBody(self.anchor)
-        self.anchor = self.sim.createMultiBody(0.0, -1, -1, list(rear))
-        self.joints[1] = self._p2p(self.anchor, self.links[1], (0, 0, 0), (0, 0, -self.half))
-        del self.links[0], self.joints[0]
+    def _retire_oldest(self) -> None:
+        """Take link 0 out of the world: the base moves to its far end, the joints shift."""
+        pos, quat, _, ang = self._link_states(self.size)
+        quats, vels = self._joint_states(quat, ang)
+        far_end = pos[0] + self.half * _qaxis(quat[:1])[0]
+        self.fiber[self.first] = far_end[:2].copy()
+        self.base_pos, self.base_quat = far_end, quat[0]
+        if self.pin is not None:
+            self.sim.removeConstraint(self.pin)
+        self.sim.resetBasePositionAndOrientation(
+            self.body, self.base_pos.tolist(), self.base_quat.tolist()
+        )
+        self._reset_joints(
+            np.concatenate([quats[1:], [_IDENTITY]]), np.concatenate([vels[1:], np.zeros((1, 3))])
+        )
+        # Roles stay with the indices, except that the old nozzle link's index now holds the
+        # first reserve link (after the cut, the index freed at the end).
+        self.top -= 1
+        self._set_roles(range(self.top + 1, self.top + 2), active=False)
+        if self.pin is not None:
+            self.pin = self._pin()
         self.first += 1
+        self.free_start = False
+        if self.size - 1 - self.top > _RESERVE_MAX:
+            self._resize(self.top + 1 + _RESERVE_REFILL)
 
     def _cut(self) -> None:
-        """The nozzle reached the path end: cut the fiber there and let the span fall."""
-        self.sim.removeConstraint(self.pin)
-        self.pin = None
+        """The nozzle reached the path end: cut the fiber there, without the reserve."""
+        active = self.top + 1
+        _, quat, _, ang = self._link_states(active)
+        self._rebuild(*self._joint_states(quat, ang), active=active, pinned=False)
 
     # -- stepping --
 
     def read_state(self) -> _State:
-        poses = [self.sim.getBasePositionAndOrientation(b) for b in self.links]
-        vels = [self.sim.getBaseVelocity(b) for b in self.links]
-        quat = np.array([q for _, q in poses])
-        state = _State(
-            pos=np.array([x for x, _ in poses]),
-            quat=quat,
-            rot=_quat_to_matrix(quat),
-            lin=np.array([v for v, _ in vels]),
-            ang=np.array([w for _, w in vels]),
-        )
-        if not (np.isfinite(state.pos).all() and np.isfinite(state.lin).all()):
+        pos, quat, lin, ang = self._link_states(self.top + 1)
+        if not (np.isfinite(pos).all() and np.isfinite(lin).all()):
             raise BulletSimulationError("the simulation produced non-finite states")
-        return state
+        parent = np.concatenate([self.base_quat[None], quat[:-1]])
+        parent_ang = np.concatenate([np.zeros((1, 3)), ang[:-1]])
+        # A joint's rotation vector is the same in the parent and the child frame.
+        bend = _qrotate(quat, _rotvec(_qmul(_qconj(parent), quat)))
+        return _State(
+            pos=pos, quat=quat, axis=_qaxis(quat), lin=lin, ang=ang,
+            bend=bend, bend_rate=ang - parent_ang,
+        )
 
     def bending_torques(self, state: _State) -> np.ndarray:
-        """Joint spring and damper torques on every live link, world frame, `(k, 3)`."""
+        """Joint spring and damper torques on links 0..top, world frame, `(k, 3)`."""
         k, c = self.p.spring_stiffness, self.p.effective_damping
-        n = len(self.links)
-        # Rear-side frame of each joint: the previous link, or the retired link, or none.
-        prev_rot = np.concatenate([np.eye(3)[None], state.rot[:-1]])
-        prev_ang = np.concatenate([np.zeros((1, 3)), state.ang[:-1]])
-        has_rear = np.ones(n, dtype=bool)
-        if self.frozen is not None:
-            prev_rot[0] = self.frozen
-        else:
-            has_rear[0] = False  # the free anchor pin at the fiber's start
-        relative = np.einsum("kji,kjl->kil", prev_rot, state.rot)  # R_prev^T R
-        phi = np.einsum("kij,kj->ki", prev_rot, _rotation_vector(relative))
-        on_link = -k * phi - c * (state.ang - prev_ang)  # torque of joint i on links[i]
-        on_link[~has_rear] = 0.0
-        total = on_link.copy()
-        total[:-1] -= on_link[1:]  # reaction on the link behind each joint
-        if self.pin is not None:
-            # The nozzle holds the top link vertical (identity orientation).
-            total[-1] += -k * _rotation_vector(state.rot[-1:])[0] - c * state.ang[-1]
+        on_child = -k * state.bend - c * state.bend_rate
+        if self.free_start:
+            on_child[0] = 0.0
+        total = on_child.copy()
+        total[:-1] -= on_child[1:]  # each joint's reaction on its parent (the base: none)
+        if self.pin is not None:  # the feed tube holds the fiber in the head vertical
+            total[-1] -= k * _rotvec(state.quat[-1:])[0] + c * state.ang[-1]
         return total
 
     def step(self) -> None:
-        """Advance one time step: read, bond, retire, drive the nozzle, push torques, step."""
+        """One time step: bond, retire, push torques, move the nozzle, step, feed."""
         p, sim = self.p, self.sim
         state = self.read_state()
         self._bond(state)
         if self.done:
             return
-        if self.bonded - self.first > p.keep_bonded and len(self.links) > 2:
-            self._retire_oldest(state)
-            state = self.read_state()
+        changed = False
+        if self.bonded - self.first > p.keep_bonded and self.top >= 2:
+            self._retire_oldest()
+            changed = True
         if self.pin is not None and self.sigma >= self.nozzle.length:
             self._cut()
-        torques = self.bending_torques(state)
-        for body, torque in zip(self.links, torques, strict=True):
-            sim.applyExternalTorque(body, -1, torque.tolist(), self.pb.WORLD_FRAME)
+            changed = True
+        if changed:
+            state = self.read_state()
+        for i, torque in enumerate(self.bending_torques(state)):
+            sim.applyExternalTorque(self.body, i, torque.tolist(), self.pb.WORLD_FRAME)
         if self.pin is not None:
-            self.sigma = min(self.sigma + p.speed * p.time_step, self.nozzle.length)
-            xy = self.nozzle.at(self.sigma)
-            sim.resetBasePositionAndOrientation(
-                self.head, [xy[0], xy[1], p.head_height], [0.0, 0.0, 0.0, 1.0]
-            )
+            self._move_nozzle(state.axis[-1])
         sim.stepSimulation()
-        self.time += p.time_step
+        self.steps += 1
+        self.live_links_sum += self.top + 1
+        self.live_links_max = max(self.live_links_max, self.top + 1)
         if self.pin is not None:
             self._feed()
 
+    def _move_nozzle(self, tube: np.ndarray) -> None:
+        """Advance the nozzle along the path, its slider along the fiber in the head.
+
+        The fiber leaves the nozzle over its lip like over a pulley: it slides once the
+        tension there, of any direction, exceeds T. The slider only feels the tension's
+        component along the tube, so its friction limit is T cos(angle between the last pull
+        and the tube). A push into the nozzle is held at T.
+        """
+        self.sigma = min(self.sigma + self.p.speed * self.p.time_step, self.nozzle.length)
+        x, y = self.nozzle.at(self.sigma)
+        self.sim.resetBasePositionAndOrientation(
+            self.head, [x, y, self.p.head_height], _quat_from_z(tube).tolist()
+        )
+        velocity = self.sim.getJointState(self.head, 0)[1]
+        self.sim.resetJointState(self.head, 0, 0.0, targetVelocity=velocity)
+        cosine = float(self.pull_direction @ tube)
+        limit = self.p.feed_tension * (cosine if cosine > 0.0 else 1.0)
+        self.sim.setJointMotorControl2(
+            self.head, 0, self.pb.VELOCITY_CONTROL, targetVelocity=0.0, force=limit
+        )
+
     def _feed(self) -> None:
-        """Let fiber slide out of the nozzle while the pull exceeds the feed friction."""
-        force = np.linalg.norm(self.sim.getConstraintState(self.pin))
-        if force <= self.p.feed_tension:
-            return
-        if self.record.taut_arclength is None:
-            self.record.taut_arclength = self.sigma
-        self.slid += self.p.slip_ratio * self.p.speed * self.p.time_step
-        if self.slid >= self.p.link_length:
-            self._spawn(self.read_state())
-        else:
-            self.sim.changeConstraint(self.pin, jointChildPivot=list(self._pin_pivot()))
+        """Pay out the fiber the slider let slide out of the nozzle in this step."""
+        force = self.sim.getConstraintState(self.pin)  # the nozzle's pull on the fiber
+        magnitude = math.hypot(*force)
+        if magnitude > 1e-6 * self.p.feed_tension:
+            self.pull_direction = np.array(force) / magnitude
+        out = -self.sim.getJointState(self.head, 0)[0]  # the fiber slides along -axis
+        if out <= 0.0:
+            return  # held by friction (pushing the fiber back in never retracts it)
+        if self.taut_arclength is None:
+            self.taut_arclength = self.sigma
+        # The fiber point at the nozzle tip moves up the link; the slider is re-zeroed in
+        # the next step, so the pin stays where it is in the world.
+        self.slid += out
+        while self.slid >= self.p.link_length:
+            self._spawn()
+        self.sim.changeConstraint(self.pin, jointChildPivot=self._pin_pivot())
 
     def _bond(self, state: _State) -> None:
-        """Bond touched-down, stopped links in fiber order."""
-        rest = self.radius + _STOP_HEIGHT_MARGIN
-        while self.bonded < self.p.max_links:
-            i = self.bonded - self.first
-            if i >= len(self.links) or (self.pin is not None and i == len(self.links) - 1):
-                return  # the link in the nozzle never bonds
-            if state.pos[i, 2] > rest or np.linalg.norm(state.lin[i]) > self.p.bond_speed:
-                return
-            self.record.extruder.append(self.nozzle.at(self.sigma))
-            self.record.arclength.append(self.sigma)
-            self.bonded += 1
+        """Bond the links that touched down and stopped, each with all links before it."""
+        lo = self.bonded - self.first
+        hi = self.top if self.pin is not None else self.top + 1  # the nozzle link never bonds
+        hi = min(hi, lo + self.p.max_links - self.bonded)
+        if hi <= lo:
+            return
+        down = state.pos[lo:hi, 2] <= self.radius + self.p.bond_height
+        lin = state.lin[lo:hi]
+        stopped = (lin * lin).sum(axis=1) <= self.p.bond_speed**2
+        landed = np.flatnonzero(down & stopped)
+        if landed.size:
+            count = int(landed[-1]) + 1
+            self.extruder.extend([self.nozzle.at(self.sigma)] * count)
+            self.arclength.extend([self.sigma] * count)
+            self.bonded += count
 
     @property
     def done(self) -> bool:
-        if self.bonded >= self.p.max_links:
-            return True
-        return self.pin is None and self.bonded == self.first + len(self.links)
+        return self.bonded >= self.p.max_links or self.finished
 
-    def finish(self) -> LaidFiber:
-        """Collect the fiber: retired links' recorded ends plus the live bonded links."""
+    @property
+    def finished(self) -> bool:
+        """The fiber was cut at the path end and all of it has bonded."""
+        return self.pin is None and self.bonded == self.first + self.top + 1
+
+    def laid_fiber(self) -> LaidFiber:
+        """The laid fiber: the retired links' recorded far ends, then the live bonded ones."""
         state = self.read_state()
-        for i in range(self.bonded - self.first):
-            far_end = state.pos[i] + self.half * state.rot[i][:, 2]
-            self.record.fiber[self.first + i] = far_end[:2].copy()
-        count = self.bonded
+        live = self.bonded - self.first
+        far_ends = state.pos[:live, :2] + self.half * state.axis[:live, :2]
+        for i in range(live):
+            self.fiber[self.first + i] = far_ends[i]
         start = np.zeros((1, 2))
-        fiber = np.concatenate([start, np.array([self.record.fiber[i] for i in range(count)])])
-        extruder = np.concatenate([start, np.array(self.record.extruder).reshape(-1, 2)])
-        arclength = np.concatenate([[0.0], np.array(self.record.arclength)])
-        finished = self.pin is None and self.bonded == self.first + len(self.links)
+        points = np.array([self.fiber[i] for i in range(self.bonded)]).reshape(-1, 2)
         return LaidFiber(
-            extruder=extruder,
-            fiber=fiber,
-            extruder_arclength=arclength,
-            ran_out_of_fiber=not finished,
+            extruder=np.concatenate([start, np.array(self.extruder).reshape(-1, 2)]),
+            fiber=np.concatenate([start, points]),
+            extruder_arclength=np.concatenate([[0.0], np.array(self.arclength)]),
+            ran_out_of_fiber=not self.finished,
         )
 
 
-@dataclass(frozen=True, eq=False)
-class _State:
-    """Live links' state, fiber order: positions, quaternions, rotations, velocities."""
+def _run(
+    path: np.ndarray, params: BulletParams, stats: dict | None = None
+) -> tuple[LaidFiber, float]:
+    """Simulate one origin-based path; fill ``stats`` if given.
 
-    pos: np.ndarray  # (k, 3)
-    quat: np.ndarray  # (k, 4)
-    rot: np.ndarray  # (k, 3, 3)
-    lin: np.ndarray  # (k, 3)
-    ang: np.ndarray  # (k, 3)
-
-
-def _run(path: np.ndarray, params: BulletParams) -> tuple[LaidFiber, float]:
-    """Simulate one origin-based path. Returns the laid fiber and the anchor's knot."""
+    Returns:
+        The laid fiber and the anchor's knot: the nozzle arc length of the first slip.
+    """
     pb = import_pybullet()
-    nozzle = _Nozzle(path)
     deadline = time.monotonic() + params.wall_time_limit
-    max_steps = int(math.ceil(params.time_limit / params.time_step))
-    with _quiet_stdout():
-        world = _FiberWorld(pb, params, nozzle)
+    max_steps = math.ceil(params.time_limit / params.time_step - 1e-9)
+    with _quiet_output():
+        world = _FiberWorld(pb, params, _Nozzle(path))
         try:
             for count in range(max_steps + 1):
                 if world.done:
@@ -665,13 +940,23 @@ def _run(path: np.ndarray, params: BulletParams) -> tuple[LaidFiber, float]:
                         f"wall-clock limit exceeded: {params.wall_time_limit} s"
                     )
                 world.step()
-            laid = world.finish()
+            laid = world.laid_fiber()
         finally:
             world.sim.close()
-    taut = world.record.taut_arclength
-    if taut is None:
-        taut = laid.extruder_arclength[1] if len(laid.extruder_arclength) > 1 else 0.0
-    return laid, min(taut, float(laid.extruder_arclength[min(1, laid.fiber.shape[0] - 1)]))
+            if stats is not None:
+                stats.update(
+                    steps=world.steps,
+                    simulated_seconds=world.steps * params.time_step,
+                    live_links_mean=world.live_links_sum / max(world.steps, 1),
+                    live_links_max=world.live_links_max,
+                    chain_builds=world.rebuilds,
+                    solver_iterations=params.solver_iterations,
+                )
+    if laid.fiber.shape[0] < 2:
+        raise BulletSimulationError("no link bonded")
+    first_bond = float(laid.extruder_arclength[1])
+    taut = first_bond if world.taut_arclength is None else world.taut_arclength
+    return laid, min(taut, first_bond)
 
 
 def _check_path(extruder_path: np.ndarray, params: BulletParams) -> np.ndarray:
@@ -685,11 +970,12 @@ def _check_path(extruder_path: np.ndarray, params: BulletParams) -> np.ndarray:
     return path
 
 
-def _lay(path: np.ndarray, params: BulletParams) -> tuple[LaidFiber, float]:
+def _lay(
+    path: np.ndarray, params: BulletParams, stats: dict | None = None
+) -> tuple[LaidFiber, float]:
+    """Translate to the origin, simulate, translate back. Returns the fiber and its knot."""
     start = path[0].copy()
-    laid, taut = _run(path - start, params)
-    if laid.fiber.shape[0] < 2:
-        raise BulletSimulationError("no link bonded")
+    laid, taut = _run(path - start, params, stats)
     shifted = LaidFiber(
         extruder=laid.extruder + start,
         fiber=laid.fiber + start,
@@ -699,24 +985,29 @@ def _lay(path: np.ndarray, params: BulletParams) -> tuple[LaidFiber, float]:
     return shifted, taut
 
 
-def lay_fiber_bullet(extruder_path: np.ndarray, params: BulletParams) -> LaidFiber:
+def lay_fiber_bullet(
+    extruder_path: np.ndarray, params: BulletParams, *, stats: dict | None = None
+) -> LaidFiber:
     """Lay fiber along one commanded extruder path with the Bullet simulator.
 
     Args:
         extruder_path: commanded nozzle path, `(n, 2)`, n >= 2. It is translated to start at
-            the origin for the simulation and the result is translated back.
+            the origin for the simulation, and the result is translated back.
         params: simulator parameters.
+        stats: if given, filled with the run's cost figures (also when it fails): ``steps``,
+            ``simulated_seconds``, ``live_links_mean`` and ``live_links_max`` (links up to
+            the nozzle link), ``chain_builds`` and ``solver_iterations``.
 
     Returns:
-        The laid fiber, index-paired with the nozzle positions at which each link bonded
-        (see the module docstring).
+        The laid fiber: k rows pairing the nozzle position when each link bonded with where
+        that link lies (row 0 the anchor; see the module docstring).
 
     Raises:
         ValueError: if the path is not `(n, 2)`, not finite, or shorter than one link.
-        BulletSimulationError: if the run exceeds its time limits or goes non-finite.
+        BulletSimulationError: if the run fails (time limits, non-finite states, pile-up).
         ImportError: if pybullet is not installed.
     """
-    return _lay(_check_path(extruder_path, params), params)[0]
+    return _lay(_check_path(extruder_path, params), params, stats)[0]
 
 
 def touchdown_at_design_points(
@@ -725,22 +1016,20 @@ def touchdown_at_design_points(
     """Touchdown point at each design point's nozzle arc length (the fixed-size contract).
 
     Args:
-        laid: a laid fiber with k rows (row 0 the anchor).
-        taut_arclength: nozzle arc length at which the anchor stops being the touchdown.
+        laid: a laid fiber with k >= 2 rows (row 0 the anchor).
+        taut_arclength: nozzle arc length up to which the anchor is the touchdown point.
         design_arclength: nozzle arc length of each design point, `(n,)`.
 
     Returns:
-        Touchdown points `(n, 2)`, interpolated linearly in nozzle arc length between the
-        bonding events; the anchor before ``taut_arclength`` and the fiber end after the last
-        event.
+        Touchdown points `(n, 2)`: linear in nozzle arc length between bonding events, the
+        anchor before ``taut_arclength``, and the fiber end after the last event.
     """
     knots = laid.extruder_arclength.copy()
-    knots[0] = min(taut_arclength, knots[1]) if knots.size > 1 else taut_arclength
+    knots[0] = min(taut_arclength, knots[1])
     last = knots.size - 1
-    # side="right": at a knot shared by several events, take the latest event.
+    # side="right": at a knot shared by several events, the latest event applies.
     after = np.searchsorted(knots, design_arclength, side="right")
-    lo = np.clip(after - 1, 0, last)
-    hi = np.clip(after, 0, last)
+    lo, hi = np.clip(after - 1, 0, last), np.clip(after, 0, last)
     gap = knots[hi] - knots[lo]
     frac = np.clip((design_arclength - knots[lo]) / np.where(gap > 0, gap, 1.0), 0.0, 1.0)
     frac = np.where(gap > 0, frac, 0.0)[:, None]
@@ -752,8 +1041,8 @@ def simulate_paths_bullet(
 ) -> np.ndarray:
     """The Bullet realization U: extruder paths -> paired fiber points (fixed-size contract).
 
-    The contract is that of ``leash.simulate_paths``; paths run one after another in this
-    process.
+    The contract is that of ``leash.simulate_paths``. Paths run one after another in this
+    process; parallelize over processes (one pybullet client each).
 
     Args:
         paths: commanded extruder paths, `(b, n, 2)`, n >= 2. Each row is one complete print.
@@ -761,7 +1050,7 @@ def simulate_paths_bullet(
 
     Returns:
         u, `(b, n, 2)`: ``u[p, i]`` is the touchdown point when the nozzle is at
-        ``paths[p, i]`` and ``u[p, -1]`` is the end of the laid fiber. Rows with non-finite
+        ``paths[p, i]``, and ``u[p, -1]`` is the end of the laid fiber. Rows with non-finite
         input, a path shorter than one link, or a failed simulation are NaN.
 
     Raises:
@@ -779,12 +1068,11 @@ def simulate_paths_bullet(
             raise ValueError(f"got {len(params_list)} BulletParams for {paths.shape[0]} paths")
         if not all(isinstance(p, BulletParams) for p in params_list):
             raise ValueError("params must be BulletParams or a sequence of BulletParams")
-    import_pybullet()  # fail early with the install hint
+    import_pybullet()  # fail early, with the install hint
     u = np.full(paths.shape, np.nan)
     for row, (path, p) in enumerate(zip(paths, params_list, strict=True)):
         try:
-            path = _check_path(path, p)
-            laid, taut = _lay(path, p)
+            laid, taut = _lay(_check_path(path, p), p)
         except (ValueError, BulletSimulationError):
             continue  # no realization: the row stays NaN
         arclength = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])

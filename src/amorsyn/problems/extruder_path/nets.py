@@ -14,9 +14,15 @@ The same module serves as
 * encoder and direct-learning: windows of the target fiber g -> extruder offset theta_i - g_i.
 
 The MLP is the paper's Table 5, 122 -> 500 -> 200 -> 100 -> 50 -> 25 -> 2 with ReLU and a linear
-output. Inputs are standardized and outputs de-standardized with statistics fitted on training
-data and stored as buffers, so a checkpoint rebuilds the network without data (the authors fed raw
-offsets; standardizing only rescales the first and last layers' parametrization).
+output. One addition (``anchor=True``, the default): the offset of the first point is fixed at 0. The
+fiber is anchored where the print starts, so u_0 = theta_0 for every design, and the best design
+starts where the target starts (theta_0 = g_0); the networks need not learn either (an encoder that
+misses it starts the whole fiber in the wrong place, as a model trained without it did on the
+square; with it, validation and test figures were unchanged).
+
+Inputs are standardized and outputs de-standardized with statistics fitted on training data and
+stored as buffers, so a checkpoint rebuilds the network without data (the authors fed raw offsets;
+standardizing only rescales the first and last layers' parametrization).
 """
 
 from __future__ import annotations
@@ -44,13 +50,15 @@ class WindowMLP(nn.Module):
         hidden: hidden layer sizes.
         half_length: m, half the window (2m + 1 points).
         step: s0, arc length between window points.
+        anchor: keep the first point where it is (its offset is 0).
     """
 
     def __init__(self, hidden: Sequence[int] = HIDDEN, *, half_length: int = WINDOW_HALF_LENGTH,
-                 step: float = WINDOW_STEP):
+                 step: float = WINDOW_STEP, anchor: bool = True):
         super().__init__()
         self.half_length = int(half_length)
         self.step = float(step)
+        self.anchor = bool(anchor)
         n_in = 2 * (2 * self.half_length + 1)
         self.inp = Standardize((n_in,))
         self.mlp = mlp(n_in, 2, tuple(int(h) for h in hidden))
@@ -62,8 +70,11 @@ class WindowMLP(nn.Module):
         return sliding_windows(paths, self.half_length, self.step).reshape(b, n, -1)
 
     def offsets(self, paths: Tensor) -> Tensor:
-        """Predicted offsets from each input point, ``(b, n, 2)``."""
-        return self.out(self.mlp(self.inp(self.windows(paths))))
+        """Predicted offsets from each input point, ``(b, n, 2)`` (0 at the first point if ``anchor``)."""
+        offsets = self.out(self.mlp(self.inp(self.windows(paths))))
+        if self.anchor:
+            offsets = torch.cat([torch.zeros_like(offsets[:, :1]), offsets[:, 1:]], dim=1)
+        return offsets
 
     def forward(self, paths: Tensor) -> Tensor:
         return paths + self.offsets(paths)
@@ -81,9 +92,9 @@ class WindowMLP(nn.Module):
 
 
 def window_mlp(inputs: np.ndarray | None = None, outputs: np.ndarray | None = None,
-               hidden: Sequence[int] = HIDDEN) -> WindowMLP:
+               hidden: Sequence[int] = HIDDEN, *, anchor: bool = True) -> WindowMLP:
     """A :class:`WindowMLP`, normalized on ``(inputs, outputs)`` when given (else left for a checkpoint)."""
-    net = WindowMLP(hidden)
+    net = WindowMLP(hidden, anchor=anchor)
     if inputs is not None and outputs is not None and len(inputs):
         net.fit_normalization(inputs, outputs)
     return net

@@ -22,9 +22,9 @@ which the fiber reaches arc lengths 0, L/(n-1), ..., L (L the laid length, 4.35 
 runs out), read off the commanded path at the interpolated nozzle arc length. This is the
 authors' data convention ("rope-initial" point i = where the nozzle was when fiber element i was
 laid; their decoder and direct-learning were trained on those points, never on the commanded
-1,000-point loop), made fixed-size; it differs from resampling the printed prefix uniformly in
-nozzle arc length, which the brief suggested, because on these wiggly loops the leash skips the
-return legs of hairpins (4.35 of fiber takes about 8.2 units of nozzle travel for carbon fiber),
+1,000-point loop), made fixed-size. The obvious alternative, the printed prefix resampled
+uniformly in nozzle arc length (option ``spacing="nozzle"``), is worse: on these wiggly loops the
+leash skips the return legs of hairpins (4.35 of fiber takes 8-9.5 units of nozzle travel for carbon fiber),
 so uniform nozzle spacing would pair g_i with an extruder point far along the path from where
 g_i bonds and make direct-learning's supervised pairs (g_i, theta_i) meaningless. The design is
 then re-simulated as it is: u = U(theta) exactly, so every stored sample is a true (design,
@@ -99,10 +99,13 @@ CHAMFER_SPACING = 0.01
 """Arc length between the fiber points compared with the target (the leash's element length)."""
 
 OBJECTIVES = ("train", "do")
+SPACINGS = ("fiber", "nozzle")
 
-_PAPER_SETTINGS = {"n_tune": 40, "n_do": 100, "do_maxiter": None, "figure_goals": 4}
+# BFGS to gtol 1e-7 on 292 variables ends on precision loss after ~3,000 iterations (about 2 min per
+# path here) with the Chamfer distance flat after a few hundred; 1,000 iterations keep it under a minute.
+_PAPER_SETTINGS = {"n_tune": 40, "n_do": 50, "do_maxiter": 1000, "figure_goals": 4}
 REPORT_SETTINGS: dict[str, dict[str, Any]] = {
-    "quick": {"n_tune": 2, "n_do": 3, "do_maxiter": 30, "figure_goals": 3},
+    "quick": {"n_tune": 1, "n_do": 1, "do_maxiter": 15, "figure_goals": 2},
     "fast": _PAPER_SETTINGS,
     "paper": _PAPER_SETTINGS,
 }
@@ -126,6 +129,9 @@ class ExtruderPath(AbstractProblem):
         gp_points: vertices of each random loop (paper: 1,000).
         objective: ``"train"`` (Eq. 6 with R of Eq. 7) or ``"do"`` (d_do + lambda_do R_do, the
             appendix's direct-optimization objective; ``reg_weight`` is then lambda_do).
+        spacing: where the sampled designs put their points along a random loop: ``"fiber"``
+            (default: where the nozzle is as each 1/(n-1) of the fiber bonds) or ``"nozzle"``
+            (uniformly in nozzle arc length over the printed prefix; for comparison).
     """
 
     name = "extruder-path"
@@ -137,22 +143,22 @@ class ExtruderPath(AbstractProblem):
     simulators: ClassVar[tuple[str, ...]] = ("leash", "bullet")
 
     presets: ClassVar[dict[str, Preset]] = {
-        # End to end in about a minute on one core: a few hundred short-ESS loops, tiny schedules.
+        # End to end in about half a minute on one core: 160 short-ESS loops, tiny schedules.
         "quick": Preset(
-            n_samples=240, split=(200, 20, 20), seeds=(0,),
-            surrogate=TrainConfig(epochs=4, batch_size=4, lr=1e-3, lr_decay=0.95),
-            encoder=TrainConfig(epochs=3, batch_size=4, lr=1e-3, lr_decay=0.95),
-            direct=TrainConfig(epochs=3, batch_size=4, lr=1e-3, lr_decay=0.95),
-            n_optimize=2, optimize={"gtol": 1e-7, "maxiter": 30},
-            problem_options={"iterations": 100},
-            refine_steps=5,
+            n_samples=160, split=(136, 12, 12), seeds=(0,),
+            surrogate=TrainConfig(epochs=3, batch_size=4, lr=1e-3, lr_decay=0.95),
+            encoder=TrainConfig(epochs=2, batch_size=4, lr=1e-3, lr_decay=0.95),
+            direct=TrainConfig(epochs=2, batch_size=4, lr=1e-3, lr_decay=0.95),
+            n_optimize=4, optimize={"gtol": 1e-7, "maxiter": 15},
+            problem_options={"iterations": 60},
+            refine_steps=3,
         ),
         # The paper's recipe at its default weight only, plus the issue-6 additions (surrogate
         # refinement rounds and BFGS refinement after the encoder).
         "fast": Preset(
             n_samples=10000, split=(9000, 500, 500), seeds=(0, 1, 2),
             surrogate=_paper_config(), encoder=_paper_config(), direct=_paper_config(),
-            n_optimize=40,
+            n_optimize=40, optimize={"gtol": 1e-7, "maxiter": 1000},
             refinement=RefinementConfig(
                 rounds=1, samples=3000, repeat=2,
                 surrogate=TrainConfig(epochs=3, batch_size=1, lr=3e-4, lr_decay=0.9),
@@ -161,12 +167,13 @@ class ExtruderPath(AbstractProblem):
         ),
         # The paper: 10,000 paths split 9,000 / 500 / 500, 3 seeds, the lambda grid, Adam 1e-3 with
         # decay 0.95 per epoch, 10 epochs, one path per step. Per-goal BFGS is slow, so the core's
-        # direct-optimization row runs on the first 40 test goals at every weight; the report adds
-        # L_do on the first 100 (REPORT_SETTINGS). Split it with --seeds / --reg-weights.
+        # direct-optimization row runs on the first 40 test goals at every weight (at most 1,000 BFGS
+        # iterations); the report adds L_do on the first 50 (REPORT_SETTINGS, the paper's timing set).
+        # Split it with --seeds / --reg-weights.
         "paper": Preset(
             n_samples=10000, split=(9000, 500, 500), seeds=(0, 1, 2), reg_weights=REG_WEIGHTS,
             surrogate=_paper_config(), encoder=_paper_config(), direct=_paper_config(),
-            n_optimize=40,
+            n_optimize=40, optimize={"gtol": 1e-7, "maxiter": 1000},
         ),
     }
 
@@ -190,7 +197,7 @@ class ExtruderPath(AbstractProblem):
             "1.5": {"direct-learning": {"chamfer": 0.1457}, "encoder": {"chamfer": 0.0156},
                     "direct-optimization": {"chamfer": 0.0155}},
         },
-        "best": {"encoder": (1.5, 0.0156), "direct-learning": (0.1, 0.0314), "direct-optimization": (6e-4, 0.0155)},
+        "best": {"encoder": [1.5, 0.0156], "direct-learning": [0.1, 0.0314], "direct-optimization": [6e-4, 0.0155]},
         "direct_optimization_tuning": {"0.0001": 0.0171, "0.0003": 0.0161, "0.0006": 0.0153, "0.001": 0.0167},
         "notes": [
             "Our true simulator is the taut-fiber leash of `leash.py`, a kinematic model of our own whose "
@@ -216,6 +223,7 @@ class ExtruderPath(AbstractProblem):
         iterations: int = DEFAULT_ITERATIONS,
         gp_points: int = GP_POINTS,
         objective: str = "train",
+        spacing: str = "fiber",
     ):
         from .materials import load_material
 
@@ -225,6 +233,8 @@ class ExtruderPath(AbstractProblem):
             raise ProblemError(f"extruder-path has simulators {', '.join(self.simulators)}, not {simulator!r}")
         if objective not in OBJECTIVES:
             raise ProblemError(f"extruder-path objective must be one of {', '.join(OBJECTIVES)}, not {objective!r}")
+        if spacing not in SPACINGS:
+            raise ProblemError(f"extruder-path spacing must be one of {', '.join(SPACINGS)}, not {spacing!r}")
         if int(iterations) < 0 or int(gp_points) < 3:
             raise ProblemError("extruder-path needs iterations >= 0 and gp_points >= 3")
         try:
@@ -232,7 +242,8 @@ class ExtruderPath(AbstractProblem):
         except ValueError as e:
             raise ProblemError(str(e)) from None
         super().__init__(reg_weight, n_points=int(n_points), material=str(material), simulator=simulator,
-                         iterations=int(iterations), gp_points=int(gp_points), objective=objective)
+                         iterations=int(iterations), gp_points=int(gp_points), objective=objective,
+                         spacing=spacing)
         self.n_points = int(n_points)
         self.material = str(material)
         self.params: LeashParams = params
@@ -240,12 +251,21 @@ class ExtruderPath(AbstractProblem):
         self.iterations = int(iterations)
         self.gp_points = int(gp_points)
         self.objective = objective
+        self.spacing = spacing
         shape = (self.n_points, 2)
         self.design_shape = self.realization_shape = self.goal_shape = shape
 
     def direct_optimization_problem(self, weight: float = DEFAULT_DO_WEIGHT) -> ExtruderPath:
         """The same problem with the appendix's direct-optimization objective L_do at lambda_do = ``weight``."""
         return type(self)(**{**self.config(), "objective": "do", "reg_weight": float(weight)})
+
+    def optimization_problem(self) -> ExtruderPath:
+        """Per-goal direct-optimization minimizes the appendix's L_do (d_do + lambda_do R_do), as in the paper."""
+        return self if self.objective == "do" else self.direct_optimization_problem()
+
+    def baselines(self) -> dict[str, Any]:
+        """``no-planning``: print the target itself (the designs are the goals)."""
+        return {"no-planning": lambda g: np.asarray(g, dtype=np.float64).copy()}
 
     def training_problem(self, reg_weight: float | None = None) -> ExtruderPath:
         """The same problem with the training objective (Eq. 6) at ``reg_weight`` (default: the default)."""
@@ -261,8 +281,9 @@ class ExtruderPath(AbstractProblem):
     def designs_from_paths(self, paths: np.ndarray) -> np.ndarray:
         """Fixed-size designs from commanded extruder paths ``(b, k, 2)`` (see the module docstring).
 
-        Design point i is where the nozzle is when the leash has laid i/(n-1) of the fiber; a path
-        on which no fiber can be laid is resampled uniformly by arc length instead.
+        Design point i is where the nozzle is when the leash has laid i/(n-1) of the fiber (option
+        ``spacing="nozzle"``: the printed prefix resampled uniformly in nozzle arc length); a path on
+        which no fiber can be laid is resampled uniformly by arc length instead.
         """
         paths = np.asarray(paths, dtype=np.float64)
         laid = lay_fibers(paths - paths[:, :1], self.params)
@@ -271,6 +292,9 @@ class ExtruderPath(AbstractProblem):
             count = len(fiber.fiber) - 1
             if count < 1:
                 arc[p] = np.linspace(0.0, 1.0, self.n_points) * _lengths(paths[p : p + 1])[0]
+                continue
+            if self.spacing == "nozzle":
+                arc[p] = np.linspace(0.0, fiber.extruder_arclength[-1], self.n_points)
                 continue
             fiber_arc = np.arange(count + 1) * self.params.element_length
             wanted = np.linspace(0.0, fiber_arc[-1], self.n_points)
@@ -336,14 +360,22 @@ class ExtruderPath(AbstractProblem):
 
     # ---- models ---------------------------------------------------------------------------------
     def make_surrogate(self, data: Any | None = None, **architecture: Any) -> nn.Module:
-        """Windows of the extruder path -> fiber offset from each extruder point (the paper's decoder)."""
+        """Windows of the extruder path -> fiber offset from each extruder point (the paper's decoder).
+
+        ``architecture``: ``hidden`` sizes (default the paper's), ``anchor`` (default True: u_0 = theta_0).
+        """
         hidden = tuple(architecture.get("hidden", HIDDEN))
-        return window_mlp(None if data is None else data.theta, None if data is None else data.u, hidden)
+        return window_mlp(None if data is None else data.theta, None if data is None else data.u, hidden,
+                          anchor=bool(architecture.get("anchor", True)))
 
     def make_encoder(self, data: Any | None = None, **architecture: Any) -> nn.Module:
-        """Windows of the target fiber -> extruder offset from each target point (encoder, direct-learning)."""
+        """Windows of the target fiber -> extruder offset from each target point (encoder, direct-learning).
+
+        ``architecture`` as for the surrogate; ``anchor`` makes the design start where the target starts.
+        """
         hidden = tuple(architecture.get("hidden", HIDDEN))
-        return window_mlp(None if data is None else data.g, None if data is None else data.theta, hidden)
+        return window_mlp(None if data is None else data.g, None if data is None else data.theta, hidden,
+                          anchor=bool(architecture.get("anchor", True)))
 
     # ---- calibration (``amorsyn calibrate extruder-path``) --------------------------------------
     def calibrate(self, measurements: Path, out: Path) -> dict[str, Any]:
@@ -417,12 +449,17 @@ def fiber_points(u: np.ndarray, spacing: float = CHAMFER_SPACING) -> list[np.nda
 
 
 def _bullet_engine(material: str):
-    """The optional pybullet engine with the material's settings, as ``paths -> u`` (imported lazily)."""
+    """The optional pybullet engine with the material's Bullet preset, as ``paths -> u`` (imported lazily)."""
+    from . import bullet
+
     try:
-        from . import bullet
+        bullet.import_pybullet()
     except ImportError as e:
         raise ProblemError(f"simulator 'bullet' needs pybullet (pip install 'amorsyn[bullet]'): {e}") from None
-    params = bullet.BulletParams()
+    try:
+        params = bullet.bullet_material(material)
+    except ValueError as e:
+        raise ProblemError(f"simulator 'bullet' has no preset for material {material!r}: {e}") from None
     return lambda paths: bullet.simulate_paths_bullet(paths, params)
 
 
@@ -509,7 +546,9 @@ class ExtruderReport:
         goals = self.problem.evaluation_goals(test)
         paper = self.problem.paper_results
         lines = ["## Extruder path: baselines, Table 6, direct-optimization with L_do, shape test", "",
-                 paper["notes"][0], ""]
+                 "All figures: Chamfer distance (Eq. 8) between the target and the fiber laid by the true "
+                 f"simulator ({self.problem.simulator}, {self.problem.material}); see the notes above on how our "
+                 "simulator differs from the paper's.", ""]
 
         # no-planning and the data's own designs, on every test goal
         no_plan = self.problem.chamfers(self.problem.simulate(goals), goals)["chamfer"]
@@ -567,9 +606,10 @@ class ExtruderReport:
                 continue
             reg, value, se = min(scored, key=lambda r: r[1])
             weight, paper_value = self.problem.paper_results["best"][method]
-            rows.append(f"| `{method}` | {reg:g} | {fmt(value, se)} | {weight:g} | {fmt(paper_value)} |")
+            paper_weight = f"{weight:g}" + (" (L_do)" if method == "direct-optimization" else "")
+            rows.append(f"| `{method}` | {reg:g} | {fmt(value, se)} | {paper_weight} | {fmt(paper_value)} |")
         if do_row is not None:
-            rows.append(f"| `direct-optimization (L_do)` | – | {fmt(do_row[0], do_row[1])} | 6e-4 | 0.0155 |")
+            rows.append(f"| `direct-optimization (L_do)` | – | {fmt(do_row[0], do_row[1])} | 6e-4 (L_do) | 0.0155 |")
         if not rows:
             return []
         return ["### Each method at its best weight", "",

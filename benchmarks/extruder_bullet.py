@@ -1,0 +1,191 @@
+"""Cost of the Bullet fiber simulator (extruder-path problem), and its ratio to the leash.
+
+Run from the repository root (needs ``pip install amorsyn[bullet]``):
+
+    python benchmarks/extruder_bullet.py [--paths 3] [--seed 0] [--material carbon-fiber]
+                                         [--dask] [--crosscheck]
+
+Designs are seeded smooth closed curves: a radial Fourier series with 1/k^2-decaying
+harmonics, scaled to perimeter 10 and started at the origin, like the problem's GP loops
+(perimeter 8-11). Each is cut to the part the nozzle travels while laying 4.35 units of fiber
+(``leash.printed_prefix`` with the leash preset of the same material). Both simulators lay the
+same cut paths in this run, on one thread, and the script prints seconds per path for each and
+their ratio. It also prints what limits the Bullet speed: steps per path, live links, chain
+rebuilds and solver iterations.
+
+``--dask`` runs the same paths through a ``distributed.LocalCluster(n_workers=2,
+threads_per_worker=1)``. Each path is one ``client.map`` task calling
+``simulate_paths_bullet`` (the problem wiring is not needed), and the script reports paths per
+second.
+
+``--crosscheck`` lays the paper's square, star and H shapes (length 4.35) with both simulators.
+It prints the Chamfer distance between the two fibers for the leash preset, then fits the
+leash's (l, lambda_b) to the Bullet fibers of the three shapes.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Pin BLAS/OpenMP pools to one thread before NumPy loads, so the figures are single-core.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse
+import time
+
+import numpy as np
+
+from amorsyn.problems.extruder_path.bullet import (
+    BulletParams,
+    bullet_material,
+    lay_fiber_bullet,
+    simulate_paths_bullet,
+)
+from amorsyn.problems.extruder_path.leash import (
+    lay_fiber,
+    printed_prefix,
+    simulate_paths,
+)
+from amorsyn.problems.extruder_path.materials import material
+
+
+def smooth_closed_curves(
+    count: int, points: int, rng: np.random.Generator, *, perimeter: float = 10.0
+) -> list[np.ndarray]:
+    """Closed curves r(phi) = 1 + sum_k (a_k cos k phi + b_k sin k phi) / k^2, from the origin."""
+    harmonics = np.arange(2, 13)
+    phi = np.linspace(0.0, 2.0 * np.pi, points)  # the last angle closes the loop
+    curves = []
+    for _ in range(count):
+        a, b = rng.normal(size=(2, harmonics.size)) * (0.35 / harmonics**2)
+        radius = 1.0 + a @ np.cos(np.outer(harmonics, phi)) + b @ np.sin(np.outer(harmonics, phi))
+        curve = np.stack([radius * np.cos(phi), radius * np.sin(phi)], axis=1)
+        curve *= perimeter / np.hypot(*np.diff(curve, axis=0).T).sum()
+        curves.append(curve - curve[0])
+    return curves
+
+
+def _timed(fn):
+    """(result, wall seconds, CPU seconds) of one call."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = fn()
+    return result, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def _best_wall(fn, repeats: int = 5) -> float:
+    return min(_timed(fn)[1] for _ in range(repeats))
+
+
+def serial(
+    paths: list[np.ndarray], curves: list[np.ndarray], bullet: BulletParams, leash
+) -> float:
+    """Time both simulators on each path; returns the mean Bullet wall seconds per path.
+
+    The leash's batched figure lays the uncut curves in one ``simulate_paths`` call (the
+    fiber limit stops it at the same place), since the cut paths differ in length.
+    """
+    print(f"{'path':>4} {'travel':>6} {'Bullet s':>8} {'CPU s':>6} {'steps':>6} {'ms/step':>7} "
+          f"{'live':>9} {'builds':>6} {'leash ms':>8} {'ratio':>6}")
+    walls, leash_walls = [], []
+    for i, path in enumerate(paths):
+        stats: dict = {}
+        laid, wall, cpu = _timed(lambda p=path, s=stats: lay_fiber_bullet(p, bullet, stats=s))
+        leash_wall = _best_wall(lambda p=path: lay_fiber(p, leash))
+        walls.append(wall)
+        leash_walls.append(leash_wall)
+        print(
+            f"{i:4d} {laid.extruder_arclength[-1]:6.2f} {wall:8.2f} {cpu:6.2f} "
+            f"{stats['steps']:6d} {1e3 * wall / stats['steps']:7.3f} "
+            f"{stats['live_links_mean']:5.1f}/{stats['live_links_max']:<3d} "
+            f"{stats['chain_builds']:6d} {1e3 * leash_wall:8.1f} {wall / leash_wall:6.0f}"
+        )
+    mean, leash_mean = float(np.mean(walls)), float(np.mean(leash_walls))
+    batch = _best_wall(lambda: simulate_paths(np.stack(curves), leash)) / len(curves)
+    print(
+        f"mean: Bullet {mean:.2f} s/path; leash {1e3 * leash_mean:.1f} ms/path one path per "
+        f"call (ratio {mean / leash_mean:.0f}x), {1e3 * batch:.2f} ms/path batched "
+        f"(ratio {mean / batch:.0f}x); solver iterations {bullet.solver_iterations}, "
+        f"time step {bullet.time_step}"
+    )
+    return mean
+
+
+def with_dask(paths: list[np.ndarray], bullet: BulletParams, serial_seconds: float) -> None:
+    """The same paths as one-path tasks on a 2-worker, 1-thread-each local cluster."""
+    from distributed import Client, LocalCluster
+
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True) as cluster,
+        Client(cluster) as client,
+    ):
+        client.run(lambda: __import__("amorsyn.problems.extruder_path.bullet"))  # warm up
+        start = time.perf_counter()
+        futures = client.map(
+            simulate_paths_bullet, [p[None] for p in paths], [bullet] * len(paths), pure=False
+        )
+        rows = client.gather(futures)
+        wall = time.perf_counter() - start
+    failed = sum(int(np.isnan(r).any()) for r in rows)
+    print(
+        f"dask LocalCluster(2 workers x 1 thread): {len(paths)} paths in {wall:.1f} s = "
+        f"{len(paths) / wall:.3f} paths/s ({failed} failed); serial {1 / serial_seconds:.3f} "
+        f"paths/s -> speed-up {serial_seconds * len(paths) / wall:.2f}x"
+    )
+
+
+def crosscheck(bullet: BulletParams, leash) -> None:
+    """Chamfer Bullet vs leash on the paper's shapes, and the best-fitting leash."""
+    from amorsyn.problems.extruder_path.crosscheck import (
+        cross_check,
+        fit_leash_to_bullet,
+        lay_bullet_fibers,
+    )
+    from amorsyn.problems.extruder_path.shapes import shape
+
+    names = ("square", "star", "H")
+    shapes = [shape(name) for name in names]
+    start = time.perf_counter()
+    fibers = lay_bullet_fibers(shapes, bullet)
+    print(f"crosscheck: laid {len(shapes)} shapes with Bullet in {time.perf_counter() - start:.0f} s")
+    preset = cross_check(shapes, bullet, leash, bullet_fibers=fibers)
+    fitted = fit_leash_to_bullet(shapes, bullet, bullet_fibers=fibers)
+    best = cross_check(shapes, bullet, fitted, bullet_fibers=fibers)
+    print(f"{'shape':>6} {'Bullet raw':>10} {'leash raw':>9} {'B-vs-leash':>10} {'B-vs-fit':>8}")
+    for i, name in enumerate(names):
+        print(
+            f"{name:>6} {preset['bullet_deformation'][i]:10.4f} "
+            f"{preset['leash_deformation'][i]:9.4f} {preset['chamfer'][i]:10.4f} "
+            f"{best['chamfer'][i]:8.4f}"
+        )
+    print(
+        f"mean Chamfer Bullet vs leash preset (l={leash.free_length}, "
+        f"lambda_b={leash.bending_length}): {preset['mean_chamfer']:.4f}; best-fit leash "
+        f"l={fitted.free_length:.4f}, lambda_b={fitted.bending_length:.4f}: "
+        f"{best['mean_chamfer']:.4f}"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--paths", type=int, default=3, help="random curves to lay")
+    parser.add_argument("--points", type=int, default=1000, help="points per closed curve")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--material", default="carbon-fiber", choices=("carbon-fiber", "kevlar"))
+    parser.add_argument("--dask", action="store_true", help="also run on a 2-worker cluster")
+    parser.add_argument("--crosscheck", action="store_true", help="square/star/H vs the leash")
+    args = parser.parse_args()
+
+    bullet, leash = bullet_material(args.material), material(args.material)
+    curves = smooth_closed_curves(args.paths, args.points, np.random.default_rng(args.seed))
+    paths = [printed_prefix(c, leash) for c in curves]
+    print(f"{args.paths} curves (perimeter 10), cut to 4.35 of fiber; material {args.material}")
+    seconds = serial(paths, curves, bullet, leash)
+    if args.dask:
+        with_dask(paths, bullet, seconds)
+    if args.crosscheck:
+        crosscheck(bullet, leash)
+
+
+if __name__ == "__main__":
+    main()

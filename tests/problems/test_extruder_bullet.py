@@ -1,0 +1,192 @@
+"""Bullet (pybullet) fiber-laying simulator: physics, contracts, failure and determinism.
+
+A few short prints (a straight line of length 1 and an L of two 0.6 legs), each a few seconds.
+"""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from amorsyn.problems.extruder_path.bullet import (
+    BulletParams,
+    BulletSimulationError,
+    bullet_material,
+    lay_fiber_bullet,
+    simulate_paths_bullet,
+)
+from amorsyn.problems.extruder_path.crosscheck import (
+    chamfer,
+    cross_check,
+    fit_leash_to_bullet,
+)
+from amorsyn.problems.extruder_path.leash import LeashParams
+
+PARAMS = bullet_material("carbon-fiber")
+CORNER = np.array([0.6, 0.0])
+
+
+def line(length=1.0, points=101):
+    return np.stack([np.linspace(0.0, length, points), np.zeros(points)], axis=1)
+
+
+def l_path():
+    leg = np.linspace(0.0, 0.6, 61)
+    first = np.stack([leg, np.zeros_like(leg)], axis=1)
+    second = np.stack([np.full(60, 0.6), leg[1:]], axis=1)
+    return np.concatenate([first, second])
+
+
+@pytest.fixture(scope="module")
+def laid_line():
+    return lay_fiber_bullet(line(), PARAMS)
+
+
+@pytest.fixture(scope="module")
+def laid_l():
+    # Translated away from the origin: the simulator must translate in and out.
+    return lay_fiber_bullet(l_path() + [0.3, -0.2], PARAMS)
+
+
+def polyline_distance(points, polyline):
+    """Distance of each point to a polyline, `(k,)`."""
+    a, b = polyline[:-1], polyline[1:]
+    ab = b - a
+    t = np.clip(((points[:, None] - a) * ab).sum(-1) / (ab * ab).sum(-1).clip(1e-300), 0, 1)
+    nearest = a + t[..., None] * ab
+    return np.linalg.norm(points[:, None] - nearest, axis=-1).min(axis=1)
+
+
+def test_straight_line_is_laid_almost_unchanged(laid_line):
+    fiber, extruder = laid_line.fiber, laid_line.extruder
+    assert not laid_line.ran_out_of_fiber
+    assert fiber.shape == extruder.shape and fiber.shape[0] > 80
+    assert np.array_equal(fiber[0], [0.0, 0.0]) and np.array_equal(extruder[0], [0.0, 0.0])
+    assert np.abs(fiber[:, 1]).max() < 1e-3  # stays on the line
+    steps = np.hypot(*np.diff(fiber, axis=0).T)
+    np.testing.assert_allclose(steps, PARAMS.link_length, rtol=2e-3)  # exact joints
+    assert 0.9 < fiber[-1, 0] < 1.1  # the cut tail lies near the path end
+    # The fiber touches down a lag behind the nozzle, as a dragged fiber does.
+    lag = extruder[20:-20, 0] - fiber[20:-20, 0]
+    assert 0.03 < np.median(lag) < 0.2
+    assert np.all(np.diff(laid_line.extruder_arclength) >= 0)
+
+
+def test_corner_is_cut_inside(laid_l):
+    fiber = laid_l.fiber - [0.3, -0.2]
+    np.testing.assert_allclose(fiber[0], [0.0, 0.0], atol=1e-12)
+    # Inside the corner, never bulging out of it.
+    assert fiber[:, 0].max() < 0.6 + 0.01 and fiber[:, 1].min() > -0.01
+    cut = np.hypot(*(fiber - CORNER).T).min()
+    assert 0.03 < cut < 0.2
+    assert np.hypot(*(fiber[-1] - [0.6, 0.6]).T) < 0.1
+
+
+def test_bit_identical_reruns(laid_l):
+    again = lay_fiber_bullet(l_path() + [0.3, -0.2], PARAMS)
+    assert np.array_equal(again.fiber, laid_l.fiber)
+    assert np.array_equal(again.extruder, laid_l.extruder)
+    assert np.array_equal(again.extruder_arclength, laid_l.extruder_arclength)
+
+
+def test_fixed_size_contract(laid_line):
+    good = line()
+    bad = good.copy()
+    bad[5, 0] = np.nan
+    paths = np.stack([good, bad, np.zeros_like(good)])  # the last never moves the nozzle
+    u = simulate_paths_bullet(paths, PARAMS)
+    assert u.shape == paths.shape
+    assert np.isfinite(u[0]).all() and np.isnan(u[1:]).all()
+    np.testing.assert_array_equal(u[0, 0], good[0])  # the anchor before the span is taut
+    np.testing.assert_allclose(u[0, -1], laid_line.fiber[-1])  # the fiber end at the end
+    assert polyline_distance(u[0], laid_line.fiber).max() < 1e-9  # on the laid fiber
+    assert np.all(np.diff(u[0, :, 0]) >= -1e-12)  # never runs backward along the line
+    with pytest.raises(ValueError, match="shape"):
+        simulate_paths_bullet(good, PARAMS)
+    with pytest.raises(ValueError, match="BulletParams"):
+        simulate_paths_bullet(paths, [PARAMS])
+
+
+def test_time_limits_report_failure():
+    path = line(0.5, 51)
+    short = BulletParams(time_limit=1.0)  # 200 steps: the nozzle cannot finish
+    with pytest.raises(BulletSimulationError, match="time limit"):
+        lay_fiber_bullet(path, short)
+    assert np.isnan(simulate_paths_bullet(path[None], short)).all()
+    with pytest.raises(BulletSimulationError, match="wall-clock"):
+        lay_fiber_bullet(path, BulletParams(wall_time_limit=1e-9))
+
+
+def test_no_pybullet_banner(capfd):
+    code = (
+        "from amorsyn.problems.extruder_path.bullet import import_pybullet; "
+        "import_pybullet(); print('ok')"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code], check=False, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == "ok\n" and "pybullet" not in done.stderr
+    lay_fiber_bullet(line(0.05, 6), BulletParams(time_limit=20.0))
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_missing_pybullet_says_how_to_install(monkeypatch):
+    from amorsyn.problems.extruder_path.bullet import import_pybullet
+
+    monkeypatch.setitem(sys.modules, "pybullet", None)  # makes `import pybullet` fail
+    with pytest.raises(ImportError, match=r"pip install amorsyn\[bullet\]"):
+        import_pybullet()
+
+
+def test_params_presets_and_validation():
+    carbon, kevlar = bullet_material("carbon-fiber"), bullet_material("kevlar")
+    # T = mu_h x the weight of the 0.15 feed on the head (15 links of mass 1, g = 10).
+    assert carbon.feed_tension == pytest.approx(1.81 * 15 * 10)
+    assert kevlar.feed_tension < carbon.feed_tension
+    assert kevlar.spring_stiffness == 15.0 and carbon.max_links == 435
+    # The explicit springs must resolve the zigzag mode: omega dt = sqrt(4 k / J) dt < 1.
+    assert np.sqrt(4 * carbon.spring_stiffness / carbon.rotational_inertia) * 0.005 < 1
+    for bad in ({"link_length": 0.0}, {"speed": float("nan")}, {"keep_bonded": 1.5}):
+        with pytest.raises(ValueError):
+            BulletParams(**bad)
+    with pytest.raises(ValueError, match="unknown material"):
+        bullet_material("glass")
+
+
+def test_cross_check_and_leash_fit(laid_l):
+    path = l_path() + [0.3, -0.2]
+    fibers = [laid_l]
+    report = cross_check([path], PARAMS, LeashParams(0.15, 0.05), bullet_fibers=fibers)
+    assert report["failed"] == 0 and np.isfinite(report["chamfer"]).all()
+    assert report["mean_bullet_deformation"] > 0.005  # the corner cut shows up
+    fitted = fit_leash_to_bullet([path], PARAMS, bullet_fibers=fibers)
+    fit = cross_check([path], PARAMS, fitted, bullet_fibers=fibers)["mean_chamfer"]
+    # The fitted leash is closer to the Bullet fiber than laying the fiber on the path.
+    unsmoothed = cross_check([path], PARAMS, LeashParams(0.0), bullet_fibers=fibers)
+    assert fit < 0.5 * unsmoothed["mean_chamfer"]
+    assert chamfer(laid_l.fiber, laid_l.fiber) == 0.0
+
+
+@pytest.mark.slow
+def test_calibration_recovers_the_generating_setting():
+    # Short, low sines (wavelength 0.4) keep this to a few seconds per run.
+    from amorsyn.problems.extruder_path.calibrate_bullet import (
+        BulletGrid,
+        bullet_sine_response,
+        calibrate_bullet,
+    )
+
+    amplitudes, wavelength = np.array([0.06, 0.1]), 0.4
+    truth = bullet_material("kevlar")
+    printed = bullet_sine_response(truth, amplitudes, wavelength)
+    assert np.all((printed > 0) & (printed < amplitudes)) and printed[1] > printed[0]
+    measurements = np.stack([amplitudes, printed, np.full(2, wavelength)], axis=1)
+    grid = BulletGrid({"head_friction": (1.51, 2.1)})
+    best, report = calibrate_bullet(measurements, grid=grid, base=truth)
+    assert best.head_friction == 1.51 and report.objective < 1e-20  # deterministic runs
+    assert report.objectives.shape == (2,) and report.objectives[1] > 0
