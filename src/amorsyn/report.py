@@ -32,10 +32,10 @@ def fmt(value: float | None, se: float | None = None) -> str:
     if float(value).is_integer() and a < 1e7:
         text = f"{value:.0f}"
     elif a >= 100:
-        text = f"{value:.3g}"
+        text = f"{value:.1f}"
     else:
         text = f"{value:.4f}" if a >= 1e-3 else f"{value:.2e}"
-    if se is not None and not math.isnan(se):
+    if se is not None and not math.isnan(se) and se != 0:
         text += f" ± {se:.2g}"
     return text
 

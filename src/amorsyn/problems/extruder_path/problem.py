@@ -536,6 +536,29 @@ class ExtruderReport:
         return out
 
     # -- the section --
+    def crosscheck_lines(self) -> list[str]:
+        """The Bullet-vs-leash cross-check written by scripts/extruder_crosscheck.py, if it was run."""
+        path = self.repro.out / "extruder" / "crosscheck.json"
+        if not path.exists():
+            return ["### Cross-check of the two simulators", "",
+                    f"Not run for this directory: `python scripts/extruder_crosscheck.py {self.repro.out}`.", ""]
+        from ...report import fmt
+
+        c = json.loads(path.read_text())
+        rows = ["| case | Chamfer Bullet vs leash preset | Chamfer Bullet vs best-fit leash |", "|---|---|---|"]
+        for name in c["chamfer_vs_preset"]:
+            if not name.startswith("random-"):
+                rows.append(f"| {name} | {fmt(c['chamfer_vs_preset'][name])} | {fmt(c['chamfer_vs_best_fit'][name])} |")
+        if c["n_random_paths"]:
+            rows.append(f"| {c['n_random_paths']} random paths (mean) | {fmt(c['random_mean_vs_preset'])} | "
+                        f"{fmt(c['random_mean_vs_best_fit'])} |")
+        return ["### Cross-check of the two simulators (`scripts/extruder_crosscheck.py`)", "",
+                f"Material {c['material']}; leash preset l = {c['leash_preset']['free_length']:.3f}, "
+                f"lambda_b = {c['leash_preset']['bending_length']:.3f}; the leash that best fits the Bullet "
+                f"fibers: l = {c['best_fit_leash']['free_length']:.3f}, lambda_b = "
+                f"{c['best_fit_leash']['bending_length']:.4f}. Bullet: {c['seconds_per_path_bullet']:.1f} s per "
+                f"path; failed runs: {c['failed']}.", "", *rows, ""]
+
     def markdown(self, results: dict[str, Any]) -> str:
         from ...report import fmt
 
@@ -591,6 +614,7 @@ class ExtruderReport:
         lines += self._best_table(results, do_row)
         lines += self._shape_test(chosen)
         lines += self._figures(test, goals, runs[0] if runs else None)
+        lines += self.crosscheck_lines()
         return "\n".join(lines)
 
     def _best_table(self, results: dict[str, Any], do_row: tuple | None) -> list[str]:
