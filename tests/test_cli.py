@@ -188,3 +188,13 @@ def test_calibrate_extruder_path_through_the_cli(capsys, tmp_path):
     code, _, err = run(capsys, "calibrate", "extruder-path", "--measurements", tmp_path / "nope.csv",
                        "--out", tmp_path / "q.toml")
     assert code == 2 and "does not exist" in err
+
+
+def test_plan_with_the_shipped_carbon_fiber_model(capsys, tmp_path):
+    (tmp_path / "t.csv").write_text("x,y\n0,0\n10,0\n20,5\n30,0\n40,-5\n50,0\n60,5\n")
+    code, out, err = run(capsys, "plan", tmp_path / "t.csv", "--out", tmp_path / "plan")
+    assert code == 0, err
+    summary = json.loads((tmp_path / "plan" / "plan.json").read_text())
+    assert summary["chamfer_planned"] < summary["chamfer_unplanned"]
+    for name in ["extruder_path.csv", "extruder_path.gcode", "plan.png", "fiber_planned.csv", "fiber_unplanned.csv"]:
+        assert (tmp_path / "plan" / name).stat().st_size > 0
