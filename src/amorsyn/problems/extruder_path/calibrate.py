@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -417,27 +417,9 @@ def calibrate(
         cost = ((printed - target) ** 2 / (1.0 + slope**2)).sum(axis=1)
         return np.where(np.isfinite(cost), cost, np.inf)
 
-    free_axis = np.array(grid.free_lengths)
-    ratio_axis = np.array(grid.bending_ratios)
-    grid_objective = objective(
-        [(f, r) for f in free_axis for r in ratio_axis]
-    ).reshape(free_axis.size, ratio_axis.size)
-    i, j = np.unravel_index(np.argmin(grid_objective), grid_objective.shape)
-    best, best_cost = (free_axis[i], ratio_axis[j]), grid_objective[i, j]
-
-    step = (_local_spacing(free_axis, i), _local_spacing(ratio_axis, j))
-    box = ((free_axis[0], free_axis[-1]), (ratio_axis[0], ratio_axis[-1]))
-    for _ in range(refine):
-        axes = [
-            np.unique(np.clip(np.linspace(c - s, c + s, _ZOOM_POINTS), lo, hi))
-            for c, s, (lo, hi) in zip(best, step, box, strict=True)
-        ]
-        settings = [(f, r) for f in axes[0] for r in axes[1]]
-        costs = objective(settings)
-        k = int(np.argmin(costs))
-        if costs[k] < best_cost:
-            best, best_cost = settings[k], costs[k]
-        step = tuple(2.0 * s / (_ZOOM_POINTS - 1) for s in step)
+    best, best_cost, grid_objective = zoom_search(
+        objective, (np.array(grid.free_lengths), np.array(grid.bending_ratios)), refine
+    )
 
     free, ratio = (float(v) for v in best)
     params = LeashParams(free, min(ratio, _MAX_RATIO) * free, element_length, fiber_limit)
@@ -451,6 +433,39 @@ def calibrate(
         grid=grid,
         grid_objective=grid_objective,
     )
+
+
+def zoom_search(
+    objective: Callable[[list[tuple[float, float]]], np.ndarray],
+    axes: tuple[np.ndarray, np.ndarray],
+    rounds: int,
+) -> tuple[tuple[float, float], float, np.ndarray]:
+    """Minimize ``objective`` over a 2-D grid, then zoom ``rounds`` times around the best point.
+
+    Each zoom is a 7 x 7 grid spanning one spacing of the previous grid on either side, clipped
+    to the first grid's box. ``objective`` maps a list of settings to their costs ``(s,)``.
+
+    Returns:
+        The best setting, its cost, and the costs on the first grid ``(len(axes[0]), len(axes[1]))``.
+    """
+    a0, a1 = (np.asarray(a, dtype=float) for a in axes)
+    first = objective([(f, r) for f in a0 for r in a1]).reshape(a0.size, a1.size)
+    i, j = np.unravel_index(np.argmin(first), first.shape)
+    best, best_cost = (float(a0[i]), float(a1[j])), float(first[i, j])
+    step = (_local_spacing(a0, i), _local_spacing(a1, j))
+    box = ((a0[0], a0[-1]), (a1[0], a1[-1]))
+    for _ in range(rounds):
+        zoom = [
+            np.unique(np.clip(np.linspace(c - s, c + s, _ZOOM_POINTS), lo, hi))
+            for c, s, (lo, hi) in zip(best, step, box, strict=True)
+        ]
+        settings = [(f, r) for f in zoom[0] for r in zoom[1]]
+        costs = objective(settings)
+        k = int(np.argmin(costs))
+        if costs[k] < best_cost:
+            best, best_cost = settings[k], float(costs[k])
+        step = tuple(2.0 * s / (_ZOOM_POINTS - 1) for s in step)
+    return best, best_cost, first
 
 
 def _local_spacing(axis: np.ndarray, i: int) -> float:

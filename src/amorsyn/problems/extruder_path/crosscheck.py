@@ -22,13 +22,14 @@ from amorsyn.problems.extruder_path.bullet import (
     BulletSimulationError,
     lay_fiber_bullet,
 )
+from amorsyn.problems.extruder_path.calibrate import zoom_search
 from amorsyn.problems.extruder_path.leash import LaidFiber, LeashParams, lay_fibers
 
 __all__ = ["chamfer", "cross_check", "fit_leash_to_bullet", "lay_bullet_fibers"]
 
 _FREE_LENGTHS = tuple(round(0.02 * i, 10) for i in range(1, 16))  # 0.02 ... 0.30
 _BENDING_RATIOS = (0.0, 1 / 12, 1 / 6, 1 / 4, 1 / 3)  # lambda_b / l, the leash allows <= 1/3
-_ZOOM_POINTS, _ZOOM_ROUNDS = 7, 2
+_ZOOM_ROUNDS = 2
 _DENSE_STEP = 0.0025  # resampling of the path for the raw-deformation figures
 
 
@@ -193,29 +194,7 @@ def fit_leash_to_bullet(
     axes = [np.array(sorted(free_lengths), dtype=float), np.array(sorted(bending_ratios))]
     if axes[0][0] <= 0 or axes[1][0] < 0 or axes[1][-1] > 1 / 3 + 1e-9:
         raise ValueError("free_lengths must be > 0 and bending_ratios in [0, 1/3]")
-    grid = [(f, r) for f in axes[0] for r in axes[1]]
-    costs = objective(grid)
-    k = int(np.argmin(costs))
-    best, best_cost = grid[k], costs[k]
-    i, j = divmod(k, axes[1].size)
-    step = [_spacing(axes[0], i), _spacing(axes[1], j)]
-    box = [(axes[0][0], axes[0][-1]), (axes[1][0], axes[1][-1])]
-    for _ in range(_ZOOM_ROUNDS):
-        zoom = [
-            np.unique(np.clip(np.linspace(c - s, c + s, _ZOOM_POINTS), lo, hi))
-            for c, s, (lo, hi) in zip(best, step, box, strict=True)
-        ]
-        grid = [(f, r) for f in zoom[0] for r in zoom[1]]
-        costs = objective(grid)
-        k = int(np.argmin(costs))
-        if costs[k] < best_cost:
-            best, best_cost = grid[k], costs[k]
-        step = [2.0 * s / (_ZOOM_POINTS - 1) for s in step]
+    best, _, _ = zoom_search(objective, (axes[0], axes[1]), _ZOOM_ROUNDS)
     return params(*best)
 
 
-def _spacing(axis: np.ndarray, i: int) -> float:
-    """Largest gap from axis[i] to its neighbours; 0 for a single value."""
-    gaps = np.diff(axis)
-    around = [gaps[k] for k in (i - 1, i) if 0 <= k < gaps.size]
-    return float(max(around)) if around else 0.0
