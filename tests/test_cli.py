@@ -198,3 +198,11 @@ def test_plan_with_the_shipped_carbon_fiber_model(capsys, tmp_path):
     assert summary["chamfer_planned"] < summary["chamfer_unplanned"]
     for name in ["extruder_path.csv", "extruder_path.gcode", "plan.png", "fiber_planned.csv", "fiber_unplanned.csv"]:
         assert (tmp_path / "plan" / name).stat().st_size > 0
+
+
+def test_plan_with_the_shipped_kevlar_model(capsys, tmp_path):
+    (tmp_path / "t.csv").write_text("0,0\n10,0\n20,5\n30,0\n40,-5\n50,0\n60,5\n")
+    code, _, err = run(capsys, "plan", tmp_path / "t.csv", "--out", tmp_path / "plan", "--material", "kevlar")
+    assert code == 0, err
+    summary = json.loads((tmp_path / "plan" / "plan.json").read_text())
+    assert summary["chamfer_planned"] < summary["chamfer_unplanned"]
