@@ -117,12 +117,13 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from .data import load
-    from .runs import load_model, save_companion_surrogate, save_model
+    from .runs import load_model, save_model
     from .train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
 
     problem = _dataset_problem(args.problem, Path(args.data), args)
     dataset = load(Path(args.data))
     train, val, _ = dataset.split(_split_sizes(args, len(dataset)))
+    surrogate = None
     preset = problem.presets.get(args.preset) if args.preset else None
     if args.preset and preset is None:
         raise UsageError(f"{args.problem} has no preset {args.preset!r} (has: {', '.join(problem.presets)})")
@@ -153,9 +154,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         fit = fit_direct(problem, train, val, config, progress=progress)
     save_model(Path(args.out), fit.model, problem=problem, role=args.method, train_config=config.to_dict(),
                architecture=config.architecture,
-               history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds})
-    if args.method == "encoder":
-        save_companion_surrogate(Path(args.out), Path(args.surrogate))
+               history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds},
+               companion=surrogate)
     print(f"{args.out}: {args.method} trained in {fit.seconds:.1f} s, best validation loss "
           f"{min(fit.history['val']):.4g} (epoch {fit.best_epoch + 1} of {config.epochs})")
     return 0

@@ -178,8 +178,9 @@ class Reproduction:
         base = self.out / "runs" / f"seed-{seed}"
         return base / method if reg is None else base / f"reg-{_fmt_reg(reg)}" / method
 
-    def _part(self, seed: int, reg: float, method: str) -> Path:
-        return self.out / "parts" / f"seed-{seed}" / f"reg-{_fmt_reg(reg)}" / f"{method}.json"
+    def part_file(self, seed: int, reg: float, method: str, kind: str = "json") -> Path:
+        """A part's file: its evaluation (``json``) or an array beside it (``theta.npy``, ...)."""
+        return self.out / "parts" / f"seed-{seed}" / f"reg-{_fmt_reg(reg)}" / f"{method}.{kind}"
 
     def train(self, problem: AbstractProblem, role: str, config: TrainConfig, run_dir: Path,
               surrogate: Any = None):
@@ -199,9 +200,8 @@ class Reproduction:
         save_model(run_dir, fit.model, problem=problem, role=role, train_config=config.to_dict(),
                    architecture=config.architecture,
                    history={**fit.history, "best_epoch": fit.best_epoch,
-                            "seconds": time.perf_counter() - t0})
-        if role == "encoder":  # self-contained run: the surrogate it was trained through
-            save_model(run_dir / "surrogate", surrogate, problem=problem, role="surrogate", train_config={})
+                            "seconds": time.perf_counter() - t0},
+                   companion=surrogate if role == "encoder" else None)
         return fit.model
 
     def surrogate(self, seed: int):
@@ -210,7 +210,7 @@ class Reproduction:
 
     def evaluate_part(self, seed: int, reg: float, method: str, make: Callable[[], MethodSpec]) -> dict:
         """Evaluate one method once; its JSON (and designs, per-goal costs) make the part resumable."""
-        path = self._part(seed, reg, method)
+        path = self.part_file(seed, reg, method)
         if path.exists():
             return json.loads(path.read_text())
         spec = make()
@@ -220,11 +220,11 @@ class Reproduction:
                                       scheduler=self.scheduler, surrogate=spec.surrogate, progress=self.progress)
         summary = {"method": method, "seed": seed, "reg_weight": reg, "n_goals": len(goals),
                    **result.summary()}
-        atomic_save_npy(path.with_suffix(".theta.npy"), result.theta)
+        atomic_save_npy(self.part_file(seed, reg, method, "theta.npy"), result.theta)
         if result.true_cost is not None:
-            atomic_save_npy(path.with_suffix(".true_cost.npy"), result.true_cost)
+            atomic_save_npy(self.part_file(seed, reg, method, "true_cost.npy"), result.true_cost)
         if result.surrogate_cost is not None:
-            atomic_save_npy(path.with_suffix(".surrogate_cost.npy"), result.surrogate_cost)
+            atomic_save_npy(self.part_file(seed, reg, method, "surrogate_cost.npy"), result.surrogate_cost)
         _write_json(path, summary)  # last: its existence marks the part done
         self.log(f"seed {seed} reg {_fmt_reg(reg)} {method}: "
                  + ", ".join(f"{k}={v:.4g}" for k, v in result.metrics.items())
@@ -325,8 +325,8 @@ class Reproduction:
         fit = fit_candidates(problem, surrogate, train, val, cfg, k=k, progress=self.progress)
         save_model(run_dir, fit.model, problem=problem, role="encoder", train_config=cfg.to_dict(),
                    architecture={**cfg.architecture, "candidates": k},
-                   history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds})
-        save_model(run_dir / "surrogate", surrogate, problem=problem, role="surrogate", train_config={})
+                   history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds},
+                   companion=surrogate)
         return fit.model
 
     def refined(self, seed: int, reg: float, surrogate: Any):
@@ -408,12 +408,11 @@ class Reproduction:
         """
         gaps: dict[str, list[float]] = {}
         for seed in self.preset.seeds:
-            root = self.out / "parts" / f"seed-{seed}" / f"reg-{_fmt_reg(reg)}"
-            do_path = root / "direct-optimization.surrogate_cost.npy"
+            do_path = self.part_file(seed, reg, "direct-optimization", "surrogate_cost.npy")
             if not do_path.exists():
                 continue
             optimum = np.load(do_path)
-            for path in root.glob("*.surrogate_cost.npy"):
+            for path in do_path.parent.glob("*.surrogate_cost.npy"):
                 method = path.name.removesuffix(".surrogate_cost.npy")
                 if method == "direct-optimization" or "refined" in method:
                     continue

@@ -150,10 +150,7 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
 
 def _part_array(repro: Reproduction, method: str, kind: str = "theta") -> np.ndarray | None:
     """An array saved beside a part (designs ``theta``, ``true_cost``) of the first seed, default weight."""
-    from .pipeline import _fmt_reg
-
-    seed = repro.preset.seeds[0]
-    path = repro.out / "parts" / f"seed-{seed}" / f"reg-{_fmt_reg(repro.default_reg)}" / f"{method}.{kind}.npy"
+    path = repro.part_file(repro.preset.seeds[0], repro.default_reg, method, f"{kind}.npy")
     return np.load(path) if path.exists() else None
 
 

@@ -31,8 +31,13 @@ def save_model(
     train_config: dict[str, Any],
     history: dict[str, Any] | None = None,
     architecture: dict[str, Any] | None = None,
+    companion: nn.Module | None = None,
 ) -> Path:
-    """Write ``run_dir/model.pt`` (weights + description) and ``run_dir/run.json`` (human-readable)."""
+    """Write ``run_dir/model.pt`` (weights + description) and ``run_dir/run.json`` (human-readable).
+
+    ``companion``: the surrogate an encoder was trained through, saved in ``run_dir/surrogate`` so
+    the run is self-contained (ranking candidates and refining designs need it).
+    """
     from . import __version__
     from .registry import problem_reference
 
@@ -54,6 +59,8 @@ def save_model(
     run_dir = Path(run_dir)
     atomic_write_bytes(run_dir / MODEL_FILE, buf.getvalue())
     atomic_write_text(run_dir / "run.json", json.dumps({**meta, "history": history or {}}, indent=2))
+    if companion is not None:
+        save_model(run_dir / COMPANION, companion, problem=problem, role="surrogate", train_config={})
     return run_dir / MODEL_FILE
 
 
@@ -133,13 +140,6 @@ def build_model(problem: AbstractProblem, role: str, architecture: dict[str, Any
 
 
 COMPANION = "surrogate"
-
-
-def save_companion_surrogate(run_dir: Path, surrogate_checkpoint: Path) -> None:
-    """Copy the surrogate an encoder was trained through into ``run_dir/surrogate`` (self-contained runs)."""
-    src = Path(surrogate_checkpoint)
-    src = src / MODEL_FILE if src.is_dir() else src
-    atomic_write_bytes(Path(run_dir) / COMPANION / MODEL_FILE, src.read_bytes())
 
 
 def load_companion_surrogate(run_dir: Path, problem: AbstractProblem | None = None) -> nn.Module:

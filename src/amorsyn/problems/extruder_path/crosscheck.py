@@ -15,7 +15,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from amorsyn.problems.extruder_path.bullet import (
     BulletParams,
@@ -23,6 +22,7 @@ from amorsyn.problems.extruder_path.bullet import (
     lay_fiber_bullet,
 )
 from amorsyn.problems.extruder_path.calibrate import zoom_search
+from amorsyn.problems.extruder_path.geometry import chamfer_distance as chamfer
 from amorsyn.problems.extruder_path.leash import LaidFiber, LeashParams, lay_fibers
 
 __all__ = ["chamfer", "cross_check", "fit_leash_to_bullet", "lay_bullet_fibers"]
@@ -31,18 +31,6 @@ _FREE_LENGTHS = tuple(round(0.02 * i, 10) for i in range(1, 16))  # 0.02 ... 0.3
 _BENDING_RATIOS = (0.0, 1 / 12, 1 / 6, 1 / 4, 1 / 3)  # lambda_b / l, the leash allows <= 1/3
 _ZOOM_ROUNDS = 2
 _DENSE_STEP = 0.0025  # resampling of the path for the raw-deformation figures
-
-
-def chamfer(a: np.ndarray, b: np.ndarray) -> float:
-    """Chamfer distance: mean of the two directional mean nearest-neighbour distances.
-
-    Args:
-        a: points `(n, 2)`.
-        b: points `(k, 2)`.
-    """
-    to_b, _ = cKDTree(b).query(a)
-    to_a, _ = cKDTree(a).query(b)
-    return 0.5 * (float(to_b.mean()) + float(to_a.mean()))
 
 
 def _as_path_list(paths: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
