@@ -106,7 +106,7 @@ SPACINGS = ("fiber", "nozzle")
 _PAPER_SETTINGS = {"n_tune": 40, "n_do": 50, "do_maxiter": 1000, "figure_goals": 4}
 REPORT_SETTINGS: dict[str, dict[str, Any]] = {
     "quick": {"n_tune": 1, "n_do": 1, "do_maxiter": 15, "figure_goals": 2},
-    "fast": _PAPER_SETTINGS,
+    "fast": {**_PAPER_SETTINGS, "n_tune": 20},
     "paper": _PAPER_SETTINGS,
 }
 """Per preset: test goals for the lambda_do tuning (paper: 40) and for direct-optimization with
@@ -153,16 +153,17 @@ class ExtruderPath(AbstractProblem):
             problem_options={"iterations": 60},
             refine_steps=3,
         ),
-        # The paper's recipe at its default weight only, plus the issue-6 additions (surrogate
-        # refinement rounds and BFGS refinement after the encoder).
+        # The paper's data and schedule at its default weight only, 8 paths per step instead of 1
+        # (about 4x less time; on 1,800 paths the encoder's Chamfer went 0.0096 -> 0.0102-0.0106),
+        # plus the issue-6 additions (a surrogate refinement round, BFGS after the encoder).
         "fast": Preset(
             n_samples=10000, split=(9000, 500, 500), seeds=(0, 1, 2),
-            surrogate=_paper_config(), encoder=_paper_config(), direct=_paper_config(),
+            surrogate=_paper_config(8), encoder=_paper_config(8), direct=_paper_config(8),
             n_optimize=40, optimize={"gtol": 1e-7, "maxiter": 1000},
             refinement=RefinementConfig(
                 rounds=1, samples=3000, repeat=2,
-                surrogate=TrainConfig(epochs=3, batch_size=1, lr=3e-4, lr_decay=0.9),
-                encoder=TrainConfig(epochs=3, batch_size=1, lr=3e-4, lr_decay=0.9)),
+                surrogate=TrainConfig(epochs=3, batch_size=8, lr=3e-4, lr_decay=0.9),
+                encoder=TrainConfig(epochs=3, batch_size=8, lr=3e-4, lr_decay=0.9)),
             refine_steps=20,
         ),
         # The paper: 10,000 paths split 9,000 / 500 / 500, 3 seeds, the lambda grid, Adam 1e-3 with
