@@ -14,16 +14,8 @@ split="$train,$val,$test"
 mkdir -p "$out"
 rm -f "$out/scheduler.txt"
 
-# A 2-process LocalCluster (one thread each) kept alive in the background; its address goes to a file.
-python - "$out/scheduler.txt" <<'PY' &
-import sys, time
-from distributed import LocalCluster
-from amorsyn.data import atomic_write_text
-cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
-atomic_write_text(__import__("pathlib").Path(sys.argv[1]), cluster.scheduler_address)
-while True:
-    time.sleep(60)
-PY
+# A 2-process LocalCluster (one thread each) kept alive in the background.
+python "$(dirname "$0")/dask_local_cluster.py" "$out/scheduler.txt" --workers 2 &
 cluster_pid=$!
 trap 'kill $cluster_pid 2>/dev/null || true' EXIT
 for _ in $(seq 120); do [ -s "$out/scheduler.txt" ] && break; sleep 0.5; done
@@ -43,9 +35,9 @@ t2=$(date +%s)
 eval_args=(--data "$out/data" --split "$split" --workers 2)
 amorsyn evaluate "${common[@]}" --method encoder --model "$out/encoder" "${eval_args[@]}" \
     --out "$out/eval-encoder.json" > /dev/null
-amorsyn evaluate "${common[@]}" --method encoder \
-    --model "$(python -c 'from amorsyn.runs import shipped_model; print(shipped_model("extruder-path-carbon-fiber").parent)')" \
-    "${eval_args[@]}" --out "$out/eval-shipped-leash-encoder.json" > /dev/null
+shipped=$(python -c "from amorsyn.runs import shipped_model; print(shipped_model('extruder-path-carbon-fiber').parent)")
+amorsyn evaluate "${common[@]}" --method encoder --model "$shipped" "${eval_args[@]}" \
+    --out "$out/eval-shipped-leash-encoder.json" > /dev/null
 amorsyn evaluate "${common[@]}" --method nearest-neighbour "${eval_args[@]}" \
     --out "$out/eval-nearest-neighbour.json" > /dev/null
 t3=$(date +%s)

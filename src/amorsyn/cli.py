@@ -201,7 +201,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.method != "nearest-neighbour":
         if not args.model:
             raise UsageError(f"--method {args.method} needs --model RUN_DIR")
-        model_role = "surrogate" if args.method == "direct-optimization" else ("encoder", "direct-learning")
+        model_role = "surrogate" if args.method.startswith("direct-optimization") else ("encoder", "direct-learning")
         model, _, meta = load_model(Path(args.model), data_problem, role=model_role)
     # The design-side options (e.g. the regularizer weight) are those the model was trained with;
     # command-line options override them.
@@ -210,14 +210,19 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if len(goals) == 0:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples)")
     batched = True
+    timing_repeats = 50
     if args.method == "direct-optimization":
         synthesize, batched = optimization_method(problem, model, gtol=args.gtol, maxiter=args.maxiter), False
+    elif args.method == "direct-optimization-batched":
+        synthesize = optimization_method(problem, model, batched=True, gtol=args.gtol, maxiter=args.maxiter)
+        timing_repeats = 3  # each batch-1 latency sample is a whole BFGS run
     elif args.method == "nearest-neighbour":
         synthesize = nearest_neighbour_method(problem, train)
     else:
         synthesize, _ = _network_synthesizer(args, problem, model)
         batched = not args.refine_steps
-    result = evaluate(problem, synthesize, goals, batched=batched, workers=args.workers, progress=True)
+    result = evaluate(problem, synthesize, goals, batched=batched, workers=args.workers, progress=True,
+                      timing_repeats=timing_repeats)
     summary = {"problem": args.problem, "method": args.method, "model": str(args.model),
                "refine_steps": args.refine_steps, "n_goals": len(goals), **result.summary()}
     atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
@@ -387,7 +392,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("evaluate", help="score a method with the true simulator on the test goals")
     p.add_argument("problem")
     p.add_argument("--method", required=True,
-                   choices=["encoder", "direct-learning", "direct-optimization", "nearest-neighbour"])
+                   choices=["encoder", "direct-learning", "direct-optimization", "direct-optimization-batched",
+                            "nearest-neighbour"])
     p.add_argument("--model", help="run directory (the surrogate for direct-optimization; "
                                    "not needed for nearest-neighbour)")
     p.add_argument("--data", required=True, help="dataset directory")

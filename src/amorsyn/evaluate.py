@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from . import data
-from .optimize import clip_to_design_space, direct_optimize
+from .optimize import clip_to_design_space, direct_optimize, direct_optimize_batched
 from .problem import AbstractProblem
 
 Synthesize = Callable[[np.ndarray], np.ndarray]
@@ -65,11 +65,14 @@ def network_method(model: nn.Module) -> Synthesize:
     return synthesize
 
 
-def optimization_method(problem: AbstractProblem, realize: Any, **options: Any) -> Synthesize:
-    """Per-goal BFGS through ``realize`` (direct-optimization when it is the surrogate)."""
+def optimization_method(problem: AbstractProblem, realize: Any, *, batched: bool = False,
+                        **options: Any) -> Synthesize:
+    """Per-goal BFGS through ``realize`` (direct-optimization when it is the surrogate); with
+    ``batched`` all goals of a call are optimized together (:func:`direct_optimize_batched`)."""
+    solve = direct_optimize_batched if batched else direct_optimize
 
     def synthesize(g: np.ndarray) -> np.ndarray:
-        return direct_optimize(problem, realize, g, **options).theta
+        return solve(problem, realize, g, **options).theta
 
     return synthesize
 

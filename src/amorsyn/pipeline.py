@@ -50,6 +50,8 @@ class Preset:
         refinement: surrogate refinement rounds after the encoder (row ``encoder-refined``); None: skip.
         refine_steps: BFGS steps from the (refined) encoder's designs (row ``...+bfgsN``); 0: skip.
         candidates: K > 1 adds a K-head encoder ranked by the (refined) surrogate (row ``...-candidatesK``).
+        batched_optimize: also run direct-optimization with every goal's BFGS evaluated in one batch
+            (row ``direct-optimization-batched``: same optimum per goal, less overhead per goal).
     """
 
     n_samples: int
@@ -68,6 +70,7 @@ class Preset:
     refinement: RefinementConfig | None = None
     refine_steps: int = 0
     candidates: int = 0
+    batched_optimize: bool = False
 
 
 @dataclass
@@ -79,6 +82,11 @@ class MethodSpec:
     batched: bool = True
     n_goals: int | None = None
     surrogate: Any = None
+    timing_repeats: int = 50
+
+
+ADDITIVE_SETTINGS = ("batched_optimize",)
+"""Preset fields that only add rows: switching them on keeps a directory's finished parts valid."""
 
 
 def _fmt_reg(r: float) -> str:
@@ -152,13 +160,14 @@ class Reproduction:
                                                         "overrides": self.overrides, **asdict(self.preset)}),
                                        default=str))
         path = self.out / "preset.json"
-        if path.exists():
-            old = json.loads(path.read_text())
-            if old != record:
-                changed = sorted(k for k in set(old) | set(record) if old.get(k) != record.get(k))
+        old = json.loads(path.read_text()) if path.exists() else None
+        if old is not None:
+            changed = sorted(k for k in set(old) | set(record)
+                             if k not in ADDITIVE_SETTINGS and old.get(k) != record.get(k))
+            if changed:
                 raise ValueError(f"{self.out} was made with other settings ({', '.join(changed)} differ); "
                                  "use another --out")
-        else:
+        if old != record:
             _write_json(path, record)
 
     def generate(self) -> None:
@@ -217,7 +226,8 @@ class Reproduction:
         problem = self.problem(reg)
         goals = problem.evaluation_goals(self.splits()[2])[: spec.n_goals]
         result: Evaluation = evaluate(problem, spec.synthesize, goals, batched=spec.batched, workers=self.workers,
-                                      scheduler=self.scheduler, surrogate=spec.surrogate, progress=self.progress)
+                                      scheduler=self.scheduler, surrogate=spec.surrogate, progress=self.progress,
+                                      timing_repeats=spec.timing_repeats)
         summary = {"method": method, "seed": seed, "reg_weight": reg, "n_goals": len(goals),
                    **result.summary()}
         atomic_save_npy(self.part_file(seed, reg, method, "theta.npy"), result.theta)
@@ -272,6 +282,12 @@ class Reproduction:
             return MethodSpec(optimization_method(problem.optimization_problem(), surrogate, **preset.optimize),
                               batched=False, n_goals=preset.n_optimize, surrogate=surrogate)
 
+        def batched_optimization() -> MethodSpec:
+            # Latency at batch 1 costs a full BFGS run per repeat: a few repeats suffice.
+            return MethodSpec(optimization_method(problem.optimization_problem(), surrogate, batched=True,
+                                                  **preset.optimize),
+                              n_goals=preset.n_optimize, surrogate=surrogate, timing_repeats=3)
+
         def lookup() -> MethodSpec:
             return MethodSpec(nearest_neighbour_method(problem, self.splits()[0]), surrogate=surrogate)
 
@@ -279,6 +295,8 @@ class Reproduction:
             "encoder": encoder, "direct-learning": direct, "direct-optimization": optimization,
             "nearest-neighbour": lookup,
         }
+        if preset.batched_optimize:
+            out["direct-optimization-batched"] = batched_optimization
         for name, baseline in problem.baselines().items():
             out[name] = lambda baseline=baseline: MethodSpec(baseline, surrogate=surrogate)
         # the best surrogate this preset trains: the refined one when refinement rounds are on
@@ -404,8 +422,12 @@ class Reproduction:
     def _amortization_gaps(self, reg: float) -> dict[str, float]:
         """Mean over seeds of (method's surrogate cost - direct-optimization's) on the same goals.
 
-        Only methods judged by the same (unrefined) surrogate as direct-optimization are comparable.
+        Only methods judged by the same (unrefined) surrogate as direct-optimization are comparable,
+        and only when direct-optimization minimizes the training cost itself.
         """
+        problem = self.problem(reg)
+        if problem.optimization_problem() is not problem:
+            return {}  # per-goal optimization minimizes another objective: no optimum of L_g to compare
         gaps: dict[str, list[float]] = {}
         for seed in self.preset.seeds:
             do_path = self.part_file(seed, reg, "direct-optimization", "surrogate_cost.npy")
@@ -446,7 +468,8 @@ def _method_order(method: str) -> tuple[int, str]:
     """Report order: the paper's method and its variants, the paper's baselines, then references."""
     ranks = ["encoder", "direct-learning", "direct-optimization", "true-optimization", "nearest-neighbour",
              "no-planning"]
-    head = method if method in ranks else ("encoder" if method.startswith("encoder") else "")
+    head = method if method in ranks else next((r for r in ("encoder", "direct-optimization")
+                                                if method.startswith(r)), "")
     return (ranks.index(head) if head in ranks else len(ranks), method)
 
 

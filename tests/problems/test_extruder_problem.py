@@ -189,7 +189,8 @@ def test_quick_preset_runs_end_to_end(tmp_path):
     repro = Reproduction("extruder-path", "quick", tmp_path / "q", progress=False, log=lambda m: None)
     results = repro.run()
     methods = results["methods"]
-    for method in ("encoder", "direct-learning", "direct-optimization", "nearest-neighbour", "encoder+bfgs3"):
+    for method in ("encoder", "direct-learning", "direct-optimization", "direct-optimization-batched",
+                   "nearest-neighbour", "encoder+bfgs3"):
         assert math.isfinite(methods[method]["metrics"]["chamfer"])
     text = (tmp_path / "q" / "results.md").read_text()
     for heading in ("Baselines on the test goals", "Table 6", "Shape test", "L_do"):

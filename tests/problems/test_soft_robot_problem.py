@@ -93,3 +93,27 @@ def test_linear_ablation_is_one_affine_layer(problem):
     assert out.shape == (5, 40) and (out >= 0.8).all() and (out <= 1.2).all()
     with pytest.raises(ValueError, match="kind"):
         problem.make_encoder(None, kind="transformer")
+
+
+def test_quick_preset_runs_end_to_end(tmp_path):
+    """`amorsyn reproduce soft-robot --preset quick`: every method, the report and its figures."""
+    import json
+    import math
+
+    from amorsyn.pipeline import Reproduction
+
+    out = tmp_path / "q"
+    results = Reproduction("soft-robot", "quick", out, progress=False, log=lambda m: None).run()
+    methods = results["methods"]
+    for method in ("encoder", "direct-learning", "direct-optimization", "direct-optimization-batched",
+                   "true-optimization", "nearest-neighbour", "encoder-linear"):
+        metrics = methods[method]["metrics"]
+        assert metrics["n_goals"] > 0 and math.isfinite(metrics["successes"]), method
+    # The exact adjoint-gradient reference reaches its targets; the surrogate methods succeed mostly.
+    assert methods["true-optimization"]["metrics"]["mean_distance"] < 1e-3
+    assert methods["direct-optimization-batched"]["metrics"]["successes"] >= 0.8 * methods[
+        "direct-optimization-batched"]["metrics"]["n_goals"]
+    assert json.loads((out / "results.json").read_text())["preset"] == "quick"
+    text = (out / "results.md").read_text()
+    assert "successes (paper)" in text and "amortization gap" in text
+    assert all(p.stat().st_size > 10_000 for p in (out / "figures").glob("*.png"))

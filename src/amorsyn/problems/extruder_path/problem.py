@@ -152,6 +152,7 @@ class ExtruderPath(AbstractProblem):
             n_optimize=4, optimize={"gtol": 1e-7, "maxiter": 15},
             problem_options={"iterations": 60},
             refine_steps=3,
+            batched_optimize=True,
         ),
         # The paper's data and schedule at its default weight only, 8 paths per step instead of 1
         # (about 4x less time; on 1,800 paths the encoder's Chamfer went 0.0096 -> 0.0102-0.0106),
@@ -165,6 +166,7 @@ class ExtruderPath(AbstractProblem):
                 surrogate=TrainConfig(epochs=3, batch_size=8, lr=3e-4, lr_decay=0.9),
                 encoder=TrainConfig(epochs=3, batch_size=8, lr=3e-4, lr_decay=0.9)),
             refine_steps=20,
+            batched_optimize=True,
         ),
         # The paper: 10,000 paths split 9,000 / 500 / 500, 3 seeds, the lambda grid, Adam 1e-3 with
         # decay 0.95 per epoch, 10 epochs, one path per step. Per-goal BFGS is slow, so the core's
@@ -175,6 +177,7 @@ class ExtruderPath(AbstractProblem):
             n_samples=10000, split=(9000, 500, 500), seeds=(0, 1, 2), reg_weights=REG_WEIGHTS,
             surrogate=_paper_config(), encoder=_paper_config(), direct=_paper_config(),
             n_optimize=40, optimize={"gtol": 1e-7, "maxiter": 1000},
+            batched_optimize=True,
         ),
     }
 
@@ -205,10 +208,11 @@ class ExtruderPath(AbstractProblem):
             "material presets are assumptions, not calibrations; the paper's is a closed C++ Bullet program "
             "calibrated on a Markforged Mark Two, which cannot be obtained. Absolute Chamfer distances are "
             "therefore not comparable with the paper's; the ordering of the methods and their ratios are.",
-            "The paper's direct-optimization column is its appendix objective L_do (lambda_do = 6e-4). Our "
-            "`direct-optimization` row is per-goal BFGS on the training cost L_g of the same weight (Eq. 5), "
-            "started at the target; L_do itself, with the paper's Table 6 tuning, is in the extruder-path "
-            "section below.",
+            "`direct-optimization` is, as in the paper, per-goal BFGS through the surrogate on the appendix's "
+            "objective L_do (arc-length distance + lambda_do R_do, lambda_do = 6e-4), started at the target; "
+            "its pointwise error and L_g are therefore not what it minimizes, and it has no amortization gap "
+            "(that needs the per-goal optimum of L_g). The Table 6 tuning of lambda_do is in the "
+            "extruder-path section below.",
             "Inference times are measured on this machine (2-core CPU, one thread); the paper's on two Xeon "
             "E5-2699 v3.",
         ],

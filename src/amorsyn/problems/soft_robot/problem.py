@@ -63,6 +63,7 @@ class SoftRobot(AbstractProblem):
             optimize={"gtol": 1e-7, "maxiter": 200},
             ablations={"encoder-linear": (0.05, TrainConfig(epochs=12, batch_size=32, lr=1e-3, lr_decay=0.95,
                                                             architecture={"kind": "linear"}))},
+            batched_optimize=True,
         ),
         "fast": Preset(
             n_samples=40000, split=(36000, 3000, 1000), seeds=(0, 1, 2),
@@ -77,6 +78,7 @@ class SoftRobot(AbstractProblem):
                 surrogate=TrainConfig(epochs=15, batch_size=64, lr=3e-4, lr_decay=0.9),
                 encoder=TrainConfig(epochs=20, batch_size=64, lr=3e-4, lr_decay=0.9)),
             refine_steps=30,
+            batched_optimize=True,
         ),
         "paper": Preset(
             n_samples=40000, split=(36000, 3000, 1000), seeds=(0, 1, 2),
@@ -85,6 +87,7 @@ class SoftRobot(AbstractProblem):
             n_optimize=None, n_true_optimize=100,
             ablations={"encoder-linear": (0.05, TrainConfig(epochs=200, batch_size=8, lr=1e-3, lr_decay=0.98,
                                                             architecture={"kind": "linear"}))},
+            batched_optimize=True,
         ),
     }
 
