@@ -211,10 +211,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples)")
     batched = True
     timing_repeats = 50
+    # Per-goal optimization minimizes the problem's optimization objective (extruder-path: L_do),
+    # as in `reproduce`; the designs are still scored on `problem`.
     if args.method == "direct-optimization":
-        synthesize, batched = optimization_method(problem, model, gtol=args.gtol, maxiter=args.maxiter), False
+        synthesize = optimization_method(problem.optimization_problem(), model, gtol=args.gtol, maxiter=args.maxiter)
+        batched = False
     elif args.method == "direct-optimization-batched":
-        synthesize = optimization_method(problem, model, batched=True, gtol=args.gtol, maxiter=args.maxiter)
+        synthesize = optimization_method(problem.optimization_problem(), model, batched=True, gtol=args.gtol,
+                                         maxiter=args.maxiter)
         timing_repeats = 3  # each batch-1 latency sample is a whole BFGS run
     elif args.method == "nearest-neighbour":
         synthesize = nearest_neighbour_method(problem, train)
