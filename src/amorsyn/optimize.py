@@ -59,12 +59,8 @@ def direct_optimize(
     """
     from tqdm.auto import tqdm
 
-    if isinstance(realize, nn.Module):
-        realize = frozen(as_float64(realize))
-    goals = torch.as_tensor(np.asarray(g), dtype=torch.float64)
-    designs0 = problem.initial_design(goals) if theta0 is None else torch.as_tensor(theta0, dtype=torch.float64)
-    with torch.no_grad():
-        start = problem.from_design_space(designs0.to(torch.float64)).numpy()
+    realize, goals, start = _setup(problem, realize, g, theta0)
+    start = start.numpy()
     shape = problem.design_shape
     out_theta = np.empty((len(goals), *shape))
     out_cost = np.empty(len(goals))
@@ -92,6 +88,18 @@ def direct_optimize(
         iterations[i] = int(res.nit)
         converged[i] = bool(res.success)
     return OptimizationResult(clip_to_design_space(problem, out_theta), out_cost, iterations, converged)
+
+
+def _setup(problem: AbstractProblem, realize: nn.Module | Callable[[Tensor], Tensor], g: np.ndarray,
+           theta0: np.ndarray | None) -> tuple[Callable[[Tensor], Tensor], Tensor, Tensor]:
+    """(float64 frozen realization model, goals, starting point in optimization variables z)."""
+    if isinstance(realize, nn.Module):
+        realize = frozen(as_float64(realize))
+    goals = torch.as_tensor(np.asarray(g), dtype=torch.float64)
+    designs0 = problem.initial_design(goals) if theta0 is None else torch.as_tensor(theta0, dtype=torch.float64)
+    with torch.no_grad():
+        start = problem.from_design_space(designs0.to(torch.float64))
+    return realize, goals, start
 
 
 def clip_to_design_space(problem: AbstractProblem, theta: np.ndarray) -> np.ndarray:
@@ -123,13 +131,9 @@ def direct_optimize_batched(
     differ slightly from :func:`direct_optimize`, which stays the paper's per-goal reference.
     ``maxiter`` None means SciPy's default, 200 x the number of variables.
     """
-    if isinstance(realize, nn.Module):
-        realize = frozen(as_float64(realize))
-    goals = torch.as_tensor(np.asarray(g), dtype=torch.float64)
+    realize, goals, start = _setup(problem, realize, g, theta0)
     n, shape = len(goals), problem.design_shape
-    designs0 = problem.initial_design(goals) if theta0 is None else torch.as_tensor(theta0, dtype=torch.float64)
-    with torch.no_grad():
-        x = problem.from_design_space(designs0.to(torch.float64)).reshape(n, -1).clone()
+    x = start.reshape(n, -1).clone()
     d = x.shape[1]
     maxiter = 200 * d if maxiter is None else int(maxiter)
 
