@@ -190,7 +190,7 @@ def _network_synthesizer(args: argparse.Namespace, problem, model):
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import atomic_write_text, load
-    from .evaluate import evaluate, nearest_neighbour_method, optimization_method
+    from .evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, evaluate, nearest_neighbour_method, optimization_method
     from .runs import load_model
 
     data_problem = _dataset_problem(args.problem, Path(args.data), args)
@@ -211,15 +211,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples)")
     batched = True
     timing_repeats = 50
-    # Per-goal optimization minimizes the problem's optimization objective (extruder-path: L_do),
-    # as in `reproduce`; the designs are still scored on `problem`.
     if args.method == "direct-optimization":
-        synthesize = optimization_method(problem.optimization_problem(), model, gtol=args.gtol, maxiter=args.maxiter)
-        batched = False
+        synthesize, batched = optimization_method(problem, model, gtol=args.gtol, maxiter=args.maxiter), False
     elif args.method == "direct-optimization-batched":
-        synthesize = optimization_method(problem.optimization_problem(), model, batched=True, gtol=args.gtol,
-                                         maxiter=args.maxiter)
-        timing_repeats = 3  # each batch-1 latency sample is a whole BFGS run
+        synthesize = optimization_method(problem, model, batched=True, gtol=args.gtol, maxiter=args.maxiter)
+        timing_repeats = BATCHED_OPTIMIZATION_TIMING_REPEATS
     elif args.method == "nearest-neighbour":
         synthesize = nearest_neighbour_method(problem, train)
     else:

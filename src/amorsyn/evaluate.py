@@ -65,14 +65,21 @@ def network_method(model: nn.Module) -> Synthesize:
     return synthesize
 
 
+BATCHED_OPTIMIZATION_TIMING_REPEATS = 3
+"""Batch-1 latency samples for batched optimization: each one is a whole BFGS run."""
+
+
 def optimization_method(problem: AbstractProblem, realize: Any, *, batched: bool = False,
                         **options: Any) -> Synthesize:
-    """Per-goal BFGS through ``realize`` (direct-optimization when it is the surrogate); with
-    ``batched`` all goals of a call are optimized together (:func:`direct_optimize_batched`)."""
+    """Per-goal BFGS through ``realize`` (direct-optimization when it is the surrogate) on the
+    problem's optimization objective (``problem.optimization_problem()``, e.g. extruder-path's
+    L_do); with ``batched`` all goals of a call are optimized together
+    (:func:`direct_optimize_batched`)."""
     solve = direct_optimize_batched if batched else direct_optimize
+    objective = problem.optimization_problem()
 
     def synthesize(g: np.ndarray) -> np.ndarray:
-        return solve(problem, realize, g, **options).theta
+        return solve(objective, realize, g, **options).theta
 
     return synthesize
 

@@ -26,7 +26,7 @@ import numpy as np
 
 from . import data as datamod
 from .data import Dataset, atomic_save_npy, atomic_write_text
-from .evaluate import Evaluation, evaluate, network_method, optimization_method
+from .evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, Evaluation, evaluate, network_method, optimization_method
 from .problem import AbstractProblem
 from .refine import RefinementConfig, refine_with_true_simulations, refined_method
 from .train import TrainConfig
@@ -279,14 +279,13 @@ class Reproduction:
             return MethodSpec(network_method(model), surrogate=surrogate)
 
         def optimization() -> MethodSpec:
-            return MethodSpec(optimization_method(problem.optimization_problem(), surrogate, **preset.optimize),
+            return MethodSpec(optimization_method(problem, surrogate, **preset.optimize),
                               batched=False, n_goals=preset.n_optimize, surrogate=surrogate)
 
         def batched_optimization() -> MethodSpec:
-            # Latency at batch 1 costs a full BFGS run per repeat: a few repeats suffice.
-            return MethodSpec(optimization_method(problem.optimization_problem(), surrogate, batched=True,
-                                                  **preset.optimize),
-                              n_goals=preset.n_optimize, surrogate=surrogate, timing_repeats=3)
+            return MethodSpec(optimization_method(problem, surrogate, batched=True, **preset.optimize),
+                              n_goals=preset.n_optimize, surrogate=surrogate,
+                              timing_repeats=BATCHED_OPTIMIZATION_TIMING_REPEATS)
 
         def lookup() -> MethodSpec:
             return MethodSpec(nearest_neighbour_method(problem, self.splits()[0]), surrogate=surrogate)
@@ -380,7 +379,7 @@ class Reproduction:
                 return
 
             def make(problem=problem, realize=realize) -> MethodSpec:
-                return MethodSpec(optimization_method(problem.optimization_problem(), realize, **self.preset.optimize),
+                return MethodSpec(optimization_method(problem, realize, **self.preset.optimize),
                                   batched=False, n_goals=self.preset.n_true_optimize)
 
             self.evaluate_part(self.preset.seeds[0], reg, "true-optimization", make)
