@@ -120,9 +120,13 @@ def test_reproduce_quick_meets_the_foundation_targets(tmp_path, capsys):
         assert v["seconds_per_design"] > 0 and v["designs_per_second"] > 0
     assert (tmp_path / "results.md").read_text().count("|") > 10
     assert (tmp_path / "figures" / "goal_to_design.png").stat().st_size > 10_000
-    # rerunning resumes: nothing is retrained, the same numbers come back
-    code, _, _ = run(capsys, "reproduce", "ballistic", "--preset", "quick", "--out", tmp_path, "--quiet")
-    assert code == 0
+    # rerunning resumes: nothing is retrained, the same numbers come back, also in a directory made
+    # before a preset field existed (a missing field counts as its default)
+    record = json.loads((tmp_path / "preset.json").read_text())
+    del record["encoder_options"], record["n_optimize_batched"]
+    (tmp_path / "preset.json").write_text(json.dumps(record))
+    code, _, err = run(capsys, "reproduce", "ballistic", "--preset", "quick", "--out", tmp_path, "--quiet")
+    assert code == 0, err
     assert json.loads((tmp_path / "results.json").read_text())["methods"] == results["methods"]
 
 

@@ -18,7 +18,7 @@ import json
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,7 @@ class Preset:
         surrogate, encoder, direct: training schedules.
         reg_weights: regularizer weights swept (None: the problem's default only).
         n_optimize: test goals solved by direct-optimization (None: all).
+        n_optimize_batched: test goals of ``direct-optimization-batched`` (None: as ``n_optimize``).
         optimize: options of ``direct_optimize`` (paper: BFGS, gtol 1e-7).
         ablations: extra encoders ``name -> (reg_weight, TrainConfig)``, e.g. a linear encoder.
         n_true_optimize: test goals for ``true-optimization`` where the problem offers it (0: skip).
@@ -52,6 +53,9 @@ class Preset:
         candidates: K > 1 adds a K-head encoder ranked by the (refined) surrogate (row ``...-candidatesK``).
         batched_optimize: also run direct-optimization with every goal's BFGS evaluated in one batch
             (row ``direct-optimization-batched``: same optimum per goal, less overhead per goal).
+        encoder_options: problem options of the encoders' *training* cost only (e.g. a stronger
+            obstacle barrier). Evaluation, direct-optimization and refine-after-amortize keep the
+            problem's own cost; the trained checkpoints record the options they were trained with.
     """
 
     n_samples: int
@@ -62,6 +66,7 @@ class Preset:
     direct: TrainConfig = field(default_factory=TrainConfig)
     reg_weights: tuple[float, ...] | None = None
     n_optimize: int | None = None
+    n_optimize_batched: int | None = None
     optimize: dict[str, Any] = field(default_factory=lambda: {"gtol": 1e-7, "maxiter": None})
     ablations: dict[str, tuple[float, TrainConfig]] = field(default_factory=dict)
     n_true_optimize: int = 0
@@ -71,6 +76,7 @@ class Preset:
     refine_steps: int = 0
     candidates: int = 0
     batched_optimize: bool = False
+    encoder_options: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -143,13 +149,17 @@ class Reproduction:
         self.reg_weights = tuple(self.preset.reg_weights) if self.preset.reg_weights else (self.default_reg,)
         self._splits: tuple[Dataset, Dataset, Dataset] | None = None
 
-    def problem(self, reg_weight: float | None = None) -> AbstractProblem:
+    def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem:
         from .registry import make_problem
 
-        options = {**self.preset.problem_options, **self.overrides}
+        options = {**self.preset.problem_options, **self.overrides, **extra}
         if reg_weight is not None:
             options["reg_weight"] = reg_weight
         return make_problem(self.problem_name, **options)
+
+    def encoder_problem(self, reg_weight: float) -> AbstractProblem:
+        """The problem whose cost trains the encoders (the preset's ``encoder_options`` applied)."""
+        return self.problem(reg_weight, **self.preset.encoder_options)
 
     # ---- parts ----------------------------------------------------------------------------------
     def check_preset(self) -> None:
@@ -162,8 +172,12 @@ class Reproduction:
         path = self.out / "preset.json"
         old = json.loads(path.read_text()) if path.exists() else None
         if old is not None:
+            # a field added to Preset after the directory was made counts as its default there
+            defaults = {f.name: json.loads(json.dumps(_finite_or_null(
+                f.default if f.default is not MISSING else f.default_factory()), default=str))
+                for f in fields(Preset) if f.default is not MISSING or f.default_factory is not MISSING}
             changed = sorted(k for k in set(old) | set(record)
-                             if k not in ADDITIVE_SETTINGS and old.get(k) != record.get(k))
+                             if k not in ADDITIVE_SETTINGS and old.get(k, defaults.get(k)) != record.get(k))
             if changed:
                 raise ValueError(f"{self.out} was made with other settings ({', '.join(changed)} differ); "
                                  "use another --out")
@@ -255,7 +269,8 @@ class Reproduction:
         for name, (reg, cfg) in preset.ablations.items():
             if wanted(reg):
                 def ablation(cfg=cfg.replace(seed=seed), name=name, reg=reg) -> MethodSpec:
-                    model = self.train(self.problem(reg), "encoder", cfg, self._run_dir(seed, reg, name), surrogate)
+                    model = self.train(self.encoder_problem(reg), "encoder", cfg, self._run_dir(seed, reg, name),
+                                       surrogate)
                     return MethodSpec(network_method(model), surrogate=surrogate)
 
                 self.evaluate_part(seed, reg, name, ablation)
@@ -266,10 +281,10 @@ class Reproduction:
         """The preset's methods at one weight, in report order, each as a lazy MethodSpec."""
         from .evaluate import candidates_method, nearest_neighbour_method
 
-        preset, problem = self.preset, self.problem(reg)
+        preset, problem, training = self.preset, self.problem(reg), self.encoder_problem(reg)
 
         def encoder() -> MethodSpec:
-            model = self.train(problem, "encoder", preset.encoder.replace(seed=seed),
+            model = self.train(training, "encoder", preset.encoder.replace(seed=seed),
                                self._run_dir(seed, reg, "encoder"), surrogate)
             return MethodSpec(network_method(model), surrogate=surrogate)
 
@@ -283,8 +298,9 @@ class Reproduction:
                               batched=False, n_goals=preset.n_optimize, surrogate=surrogate)
 
         def batched_optimization() -> MethodSpec:
+            n_goals = preset.n_optimize if preset.n_optimize_batched is None else preset.n_optimize_batched
             return MethodSpec(optimization_method(problem, surrogate, batched=True, **preset.optimize),
-                              n_goals=preset.n_optimize, surrogate=surrogate,
+                              n_goals=n_goals, surrogate=surrogate,
                               timing_repeats=BATCHED_OPTIMIZATION_TIMING_REPEATS)
 
         def lookup() -> MethodSpec:
@@ -323,7 +339,7 @@ class Reproduction:
         if preset.candidates > 1:
             def candidates() -> MethodSpec:
                 sur = self.refined(seed, reg, surrogate)[0] if preset.refinement else surrogate
-                model = self.train_candidates(problem, seed, reg, sur)
+                model = self.train_candidates(training, seed, reg, sur)
                 return MethodSpec(candidates_method(problem, model, sur), surrogate=sur)
 
             out[f"{base}-candidates{preset.candidates}"] = candidates
@@ -351,7 +367,7 @@ class Reproduction:
         from .runs import load_model, save_model
 
         run_dir = self._run_dir(seed, reg, "encoder-refined")
-        problem = self.problem(reg)
+        problem = self.encoder_problem(reg)
         if (run_dir / "model.pt").exists():
             return load_model(run_dir / "surrogate", problem)[0], load_model(run_dir, problem)[0]
         config = self.preset.refinement

@@ -105,9 +105,18 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
         "",
         "Every figure below comes from re-simulating each method's designs with the **true simulator** "
         f"on {results['n_test_goals']} held-out test goals (direct-optimization: the first "
-        f"{repro.preset.n_optimize or results['n_test_goals']}), mean ± standard error over seeds.",
+        f"{repro.preset.n_optimize or results['n_test_goals']}"
+        + (f", direct-optimization-batched: the first {repro.preset.n_optimize_batched}"
+           if repro.preset.batched_optimize and repro.preset.n_optimize_batched else "")
+        + "), mean ± standard error over seeds.",
         "",
     ]
+    if repro.preset.encoder_options:
+        options = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
+                            for k, v in repro.preset.encoder_options.items())
+        lines += [f"Encoders (and their refinement and candidates) are trained with {options} in their "
+                  "training cost only; every method is judged by the true simulator, and direct-optimization "
+                  "and the BFGS refinement steps minimize the problem's own cost.", ""]
     try:
         full = repro.splits()
         n_failed = full[0].n_failed

@@ -33,6 +33,14 @@ HIDDEN = (128, 256, 128)
 MAX_REDRAWS = 100
 
 
+# The fast and quick presets train encoders with a 10x stronger obstacle barrier (lambda1 = 5 instead
+# of 0.5) in their training cost only. At 0.5 a design that passes through the obstacle costs about as
+# much as missing the target by 0.15, so where the robot must switch sides the encoder accepts the
+# collision; at 5 it does not (seed 0, 100 epochs: 959 -> 996 successes; with the refinement rounds
+# 998 at distance 0.015). Evaluation and direct-optimization keep the paper's lambda1 = 0.5.
+TRAINING_BARRIER = {"barrier_weight": 5.0}
+
+
 def _paper_config(epochs: int, batch: int) -> TrainConfig:
     return TrainConfig(epochs=epochs, batch_size=batch, lr=1e-3, lr_decay=0.98)
 
@@ -64,13 +72,14 @@ class SoftRobot(AbstractProblem):
             ablations={"encoder-linear": (0.05, TrainConfig(epochs=12, batch_size=32, lr=1e-3, lr_decay=0.95,
                                                             architecture={"kind": "linear"}))},
             batched_optimize=True,
+            encoder_options=TRAINING_BARRIER,
         ),
         "fast": Preset(
             n_samples=40000, split=(36000, 3000, 1000), seeds=(0, 1, 2),
             surrogate=TrainConfig(epochs=80, batch_size=64, lr=1e-3, lr_decay=0.96),
             encoder=TrainConfig(epochs=100, batch_size=64, lr=1e-3, lr_decay=0.97),
             direct=TrainConfig(epochs=25, batch_size=64, lr=1e-3, lr_decay=0.9),
-            n_optimize=1000, n_true_optimize=20,
+            n_optimize=100, n_optimize_batched=1000, n_true_optimize=10,
             ablations={"encoder-linear": (0.05, TrainConfig(epochs=25, batch_size=64, lr=1e-3, lr_decay=0.9,
                                                             architecture={"kind": "linear"}))},
             refinement=RefinementConfig(
@@ -79,6 +88,7 @@ class SoftRobot(AbstractProblem):
                 encoder=TrainConfig(epochs=20, batch_size=64, lr=3e-4, lr_decay=0.9)),
             refine_steps=30,
             batched_optimize=True,
+            encoder_options=TRAINING_BARRIER,
         ),
         "paper": Preset(
             n_samples=40000, split=(36000, 3000, 1000), seeds=(0, 1, 2),
