@@ -52,7 +52,8 @@ class Preset:
         refine_steps: BFGS steps from the (refined) encoder's designs (row ``...+bfgsN``); 0: skip.
         candidates: K > 1 adds a K-head encoder ranked by the (refined) surrogate (row ``...-candidatesK``).
         batched_optimize: also run direct-optimization with every goal's BFGS evaluated in one batch
-            (row ``direct-optimization-batched``: same optimum per goal, less overhead per goal).
+            (row ``direct-optimization-batched``: same optimum per goal, less overhead per goal;
+            with ``refinement`` also ``direct-optimization-refined``, through the refined surrogate).
         encoder_options: problem options of the encoders' *training* cost only (e.g. a stronger
             obstacle barrier). Evaluation, direct-optimization and refine-after-amortize keep the
             problem's own cost; the trained checkpoints record the options they were trained with.
@@ -282,6 +283,7 @@ class Reproduction:
         from .evaluate import candidates_method, nearest_neighbour_method
 
         preset, problem, training = self.preset, self.problem(reg), self.encoder_problem(reg)
+        n_batched = preset.n_optimize if preset.n_optimize_batched is None else preset.n_optimize_batched
 
         def encoder() -> MethodSpec:
             model = self.train(training, "encoder", preset.encoder.replace(seed=seed),
@@ -298,9 +300,8 @@ class Reproduction:
                               batched=False, n_goals=preset.n_optimize, surrogate=surrogate)
 
         def batched_optimization() -> MethodSpec:
-            n_goals = preset.n_optimize if preset.n_optimize_batched is None else preset.n_optimize_batched
             return MethodSpec(optimization_method(problem, surrogate, batched=True, **preset.optimize),
-                              n_goals=n_goals, surrogate=surrogate,
+                              n_goals=n_batched, surrogate=surrogate,
                               timing_repeats=BATCHED_OPTIMIZATION_TIMING_REPEATS)
 
         def lookup() -> MethodSpec:
@@ -328,6 +329,16 @@ class Reproduction:
                 return MethodSpec(network_method(enc), surrogate=sur)
 
             out["encoder-refined"] = refined
+            if preset.batched_optimize:
+                def refined_optimization() -> MethodSpec:
+                    sur = self.refined(seed, reg, surrogate)[0]
+                    return MethodSpec(optimization_method(problem, sur, batched=True, **preset.optimize),
+                                      n_goals=n_batched, surrogate=sur,
+                                      timing_repeats=BATCHED_OPTIMIZATION_TIMING_REPEATS)
+
+                # surrogate refinement offered to direct-optimization: the same batched BFGS through
+                # the refined surrogate (its rounds re-simulated the encoder's designs)
+                out["direct-optimization-refined"] = refined_optimization
         if preset.refine_steps:
             def refined_steps() -> MethodSpec:
                 sur, enc = models()

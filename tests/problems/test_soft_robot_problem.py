@@ -116,4 +116,10 @@ def test_quick_preset_runs_end_to_end(tmp_path):
     assert json.loads((out / "results.json").read_text())["preset"] == "quick"
     text = (out / "results.md").read_text()
     assert "successes (paper)" in text and "amortization gap" in text
+    # encoders train with the stronger barrier; everything is judged with the paper's cost
+    record = json.loads((out / "runs/seed-0/reg-0.05/encoder/run.json").read_text())
+    assert record["problem_config"]["barrier_weight"] == 5.0
+    assert "barrier_weight = 5 in their training cost only" in text
+    assert json.loads((out / "runs/seed-0/reg-0.05/direct-learning/run.json").read_text())[
+        "problem_config"]["barrier_weight"] == 0.5
     assert all(p.stat().st_size > 10_000 for p in (out / "figures").glob("*.png"))

@@ -1,0 +1,56 @@
+"""Surrogate refinement rounds (issue 6.1), in the core and through a reproduce preset."""
+
+import json
+
+import numpy as np
+import pytest
+
+from amorsyn import data as datamod
+from amorsyn.pipeline import Preset, Reproduction
+from amorsyn.problems.ballistic import Ballistic
+from amorsyn.refine import RefinementConfig, refine_with_true_simulations
+from amorsyn.registry import make_problem
+from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
+
+SHORT = TrainConfig(epochs=8, batch_size=32, lr=3e-3, lr_decay=0.95)
+
+
+@pytest.fixture(scope="module")
+def splits(tmp_path_factory):
+    d = tmp_path_factory.mktemp("refine") / "data"
+    datamod.generate(make_problem("ballistic"), 800, d, seed=0, progress=False)
+    return datamod.load(d).split((600, 100, 100))
+
+
+def test_a_round_fits_the_surrogate_where_the_encoder_designs(splits):
+    train, val, _ = splits
+    problem = make_problem("ballistic")
+    surrogate = fit_surrogate(problem, train, val, SHORT, progress=False).model
+    encoder = fit_encoder(problem, surrogate, train, val, SHORT, progress=False).model
+    config = RefinementConfig(rounds=2, samples=300, repeat=3, surrogate=SHORT, encoder=SHORT)
+    new_surrogate, new_encoder, reports = refine_with_true_simulations(
+        problem, surrogate, encoder, train, val, config, seed=0, progress=False)
+    assert [r.round for r in reports] == [1, 2]
+    assert all(r.simulations == 300 and r.failed_simulations == 0 for r in reports)
+    # every round's fine-tuned surrogate predicts the encoder's own (re-simulated) designs better
+    for r in reports:
+        assert r.surrogate_mse_at_new_designs_after < r.surrogate_mse_at_new_designs_before
+    assert new_surrogate is not surrogate and new_encoder is not encoder  # inputs untouched
+
+
+def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):
+    preset = Preset(n_samples=800, split=(600, 100, 100), surrogate=SHORT, encoder=SHORT, direct=SHORT,
+                    n_optimize=5, n_optimize_batched=20, batched_optimize=True, refine_steps=3,
+                    refinement=RefinementConfig(rounds=1, samples=200, surrogate=SHORT, encoder=SHORT))
+    monkeypatch.setitem(Ballistic.presets, "refine-test", preset)
+    results = Reproduction("ballistic", "refine-test", tmp_path, progress=False, log=lambda m: None).run()
+    methods = results["methods"]
+    for name in ("encoder-refined", "encoder-refined+bfgs3", "direct-optimization-refined"):
+        assert np.isfinite(methods[name]["metrics"]["mean_abs_error"]), name
+    assert methods["direct-optimization"]["n_goals"] == 5
+    assert methods["direct-optimization-batched"]["n_goals"] == 20
+    assert methods["direct-optimization-refined"]["n_goals"] == 20
+    rounds = json.loads((tmp_path / "runs/seed-0/reg-0/encoder-refined/run.json").read_text())["history"]["rounds"]
+    assert len(rounds) == 1 and rounds[0]["simulations"] == 200
+    # refined rows are judged by their own surrogate, so they get no amortization gap
+    assert "amortization_gap" not in methods["encoder-refined"]
