@@ -1,0 +1,59 @@
+"""The shipped soft-robot model on the 1,000 test goals, judged by the true FEM.
+
+    python benchmarks/soft_robot_shipped.py [--data runs/sr-fast/data] [--refine-steps 30]
+
+Prints successes, mean distance over the successes and seconds per goal for the encoder alone and
+with ``--refine-steps`` BFGS steps through its surrogate, against the targets of issues 3 and 6
+(encoder alone >= 986 at <= 0.025; with refinement >= 998 at <= 0.022 under 0.1 s per goal).
+The test goals are the last 1,000 of the seed-0 dataset (`amorsyn generate soft-robot --n 40000
+--out DIR --seed 0`) with the paper's seed-0 obstacles, as in the reproduce runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import torch
+
+from amorsyn import data as datamod
+from amorsyn.evaluate import evaluate, network_method
+from amorsyn.refine import refined_method
+from amorsyn.registry import make_problem
+from amorsyn.runs import load_companion_surrogate, load_model, shipped_model
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", default="runs/sr-fast/data", help="the seed-0 40,000-sample dataset")
+    parser.add_argument("--refine-steps", type=int, default=30)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    if not Path(args.data).is_dir():
+        raise SystemExit(f"no dataset at {args.data}: run `amorsyn generate soft-robot --n 40000 --out {args.data}`")
+    problem = make_problem("soft-robot")
+    test = datamod.load(Path(args.data)).split((36000, 3000, 1000))[2]
+    goals = problem.evaluation_goals(test)
+    path = shipped_model("soft-robot")
+    encoder, problem, _ = load_model(path, problem)
+    surrogate = load_companion_surrogate(path, problem)
+    plain = network_method(encoder)
+    rows = [("encoder alone", evaluate(problem, plain, goals, workers=args.workers), (986, 0.025, None))]
+    if args.refine_steps:
+        method = refined_method(problem, plain, surrogate, args.refine_steps)
+        rows.append((f"encoder + {args.refine_steps} BFGS steps",
+                     evaluate(problem, method, goals, batched=False, workers=args.workers), (998, 0.022, 0.1)))
+    print(f"shipped model {path}, {len(goals)} test goals, true FEM")
+    for name, result, (successes, distance, seconds) in rows:
+        m = result.metrics
+        met = m["successes"] >= successes and m["mean_distance_success"] <= distance and (
+            seconds is None or result.seconds_per_design < seconds)
+        target = f">= {successes}, <= {distance}" + (f", < {seconds} s" if seconds else "")
+        print(f"  {name}: successes {m['successes']:.0f}/{m['n_goals']:.0f}, mean distance "
+              f"{m['mean_distance_success']:.4f}, {result.seconds_per_design:.2e} s per goal "
+              f"(target {target}: {'met' if met else 'MISSED'})")
+
+
+if __name__ == "__main__":
+    main()
