@@ -137,7 +137,8 @@ def refine_candidates(problem: AbstractProblem, surrogate: nn.Module, g: np.ndar
 
     n, k = candidates.shape[:2]
     flat = clip_to_design_space(problem, candidates.reshape(n * k, *candidates.shape[2:]))
-    result = direct_optimize(problem, surrogate, np.repeat(g, k, axis=0), theta0=flat, maxiter=steps)
+    result = direct_optimize(problem.refinement_problem(), surrogate, np.repeat(g, k, axis=0), theta0=flat,
+                             maxiter=steps)
     theta = result.theta.reshape(candidates.shape)
     cost = result.cost.reshape(n, k)
     order = np.argsort(cost, axis=1)

@@ -139,6 +139,12 @@ class AbstractProblem(ABC):
         """
         return self
 
+    def refinement_problem(self) -> AbstractProblem:
+        """The problem whose cost refine-after-amortize (a few BFGS steps from a method's design)
+        minimizes (default: this one). A problem whose training cost is only a proxy of its metric
+        may return a variant that minimizes the metric itself."""
+        return self
+
     def baselines(self) -> dict[str, Any]:
         """Extra goal -> design baselines without a model, by name (e.g. ``no-planning``)."""
         return {}

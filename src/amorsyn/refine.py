@@ -133,10 +133,12 @@ def refine_with_true_simulations(
 
 def refined_method(problem: AbstractProblem, method: Synthesize, surrogate: nn.Module, steps: int,
                    *, gtol: float = 1e-7) -> Synthesize:
-    """Refine after amortize: ``steps`` BFGS iterations through ``surrogate`` from ``method``'s design."""
+    """Refine after amortize: ``steps`` BFGS iterations through ``surrogate`` from ``method``'s design,
+    on the problem's refinement objective (``problem.refinement_problem()``, usually L_g itself)."""
+    objective = problem.refinement_problem()
 
     def synthesize(g: np.ndarray) -> np.ndarray:
         start = clip_to_design_space(problem, method(g))
-        return direct_optimize(problem, surrogate, g, theta0=start, maxiter=steps, gtol=gtol).theta
+        return direct_optimize(objective, surrogate, g, theta0=start, maxiter=steps, gtol=gtol).theta
 
     return synthesize

@@ -152,6 +152,23 @@ def test_networks_are_normalized_from_data_and_round_trip_through_checkpoints(tm
     assert loaded_problem.config() == p.config()
 
 
+def test_refine_after_amortize_minimizes_the_unpaired_chamfer_metric(problem):
+    refinement = problem.refinement_problem()
+    assert refinement.objective == "chamfer" and refinement.reg_weight == problem.reg_weight
+    assert refinement.refinement_problem() is refinement
+    assert problem.direct_optimization_problem().refinement_problem().reg_weight == ExtruderPath.default_reg_weight
+    g = torch.as_tensor(uniform_resample(shape("star")[None], problem.n_points))
+    u = g + torch.tensor([0.01, 0.005], dtype=g.dtype)  # a smooth fiber, off the target
+    theta = g.clone()
+    reordered = u[:, torch.randperm(u.shape[1], generator=torch.Generator().manual_seed(1))]
+    # the metric does not pair points; the training cost does
+    torch.testing.assert_close(refinement.goal_cost(theta, reordered, g), refinement.goal_cost(theta, u, g))
+    assert problem.goal_cost(theta, reordered, g) > 10 * problem.goal_cost(theta, u, g)
+    expected = problem.chamfers(u.numpy(), g.numpy())["chamfer"]
+    # close to the metric, which measures to densely resampled fibers (point-to-curve, slightly less)
+    assert expected[0] < float(refinement.goal_cost(theta, u, g)) < 1.2 * expected[0]
+
+
 def test_direct_optimization_with_l_do_lowers_its_objective():
     p = ExtruderPath(n_points=40, iterations=20)
     data = small_dataset(p)

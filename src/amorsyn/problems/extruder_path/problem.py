@@ -98,7 +98,7 @@ DEFAULT_DO_WEIGHT = 6e-4
 CHAMFER_SPACING = 0.01
 """Arc length between the fiber points compared with the target (the leash's element length)."""
 
-OBJECTIVES = ("train", "do")
+OBJECTIVES = ("train", "do", "chamfer")
 SPACINGS = ("fiber", "nozzle")
 
 # BFGS to gtol 1e-7 on 292 variables ends on precision loss after ~3,000 iterations (about 2 min per
@@ -127,8 +127,10 @@ class ExtruderPath(AbstractProblem):
         simulator: ``"leash"`` (default) or ``"bullet"`` (optional pybullet engine).
         iterations: elliptical slice sampling updates per random loop (paper: 1,000).
         gp_points: vertices of each random loop (paper: 1,000).
-        objective: ``"train"`` (Eq. 6 with R of Eq. 7) or ``"do"`` (d_do + lambda_do R_do, the
-            appendix's direct-optimization objective; ``reg_weight`` is then lambda_do).
+        objective: ``"train"`` (Eq. 6 with R of Eq. 7), ``"do"`` (d_do + lambda_do R_do, the
+            appendix's direct-optimization objective; ``reg_weight`` is then lambda_do) or
+            ``"chamfer"`` (Eq. 8 between the n fiber and target points, + lambda R of Eq. 7: what
+            refine-after-amortize minimizes; the metric measures to densely resampled fibers).
         spacing: where the sampled designs put their points along a random loop: ``"fiber"``
             (default: where the nozzle is as each 1/(n-1) of the fiber bonds) or ``"nozzle"``
             (uniformly in nozzle arc length over the printed prefix; for comparison).
@@ -268,6 +270,19 @@ class ExtruderPath(AbstractProblem):
         """Per-goal direct-optimization minimizes the appendix's L_do (d_do + lambda_do R_do), as in the paper."""
         return self if self.objective == "do" else self.direct_optimization_problem()
 
+    def refinement_problem(self) -> ExtruderPath:
+        """Refine-after-amortize minimizes the Chamfer distance itself (+ the training smoothness).
+
+        The training cost pairs fiber point i with target point i, so lowering it can move a fiber
+        that already covers the target along itself and raise the (unpaired) Chamfer metric: BFGS
+        steps on the training cost gave 0.0081 -> 0.0082 on the fast run's 500 test paths, on the
+        Chamfer objective 0.0080 -> 0.0079 on its first 40 and lower on all three shapes.
+        """
+        if self.objective == "chamfer":
+            return self
+        weight = self.reg_weight if self.objective == "train" else None
+        return type(self)(**{**self.config(), "objective": "chamfer", "reg_weight": weight})
+
     def baselines(self) -> dict[str, Any]:
         """``no-planning``: print the target itself (the designs are the goals)."""
         return {"no-planning": lambda g: np.asarray(g, dtype=np.float64).copy()}
@@ -331,6 +346,8 @@ class ExtruderPath(AbstractProblem):
     def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
         if self.objective == "do":
             return geometry.arc_length_distance(g, u)
+        if self.objective == "chamfer":
+            return geometry.batched_chamfer_distance(u, g)
         return (g - u).pow(2).sum((1, 2))
 
     def regularizer(self, theta: Tensor) -> Tensor:
