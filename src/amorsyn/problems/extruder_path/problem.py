@@ -153,6 +153,9 @@ class ExtruderPath(AbstractProblem):
             direct=TrainConfig(epochs=2, batch_size=4, lr=1e-3, lr_decay=0.95),
             n_optimize=4, optimize={"gtol": 1e-7, "maxiter": 15},
             problem_options={"iterations": 60},
+            refinement=RefinementConfig(rounds=1, samples=24, repeat=1,
+                                        surrogate=TrainConfig(epochs=1, batch_size=4, lr=3e-4),
+                                        encoder=TrainConfig(epochs=1, batch_size=4, lr=3e-4)),
             refine_steps=3,
             batched_optimize=True,
         ),
@@ -682,6 +685,11 @@ class ExtruderReport:
         if steps and encoder is not None and surrogate is not None:
             designs[f"encoder+bfgs{steps}"] = refined_method(self.problem, network_method(encoder), surrogate,
                                                              steps)(goals)
+        refined_dir = self.repro._run_dir(seed, self.repro.default_reg, "encoder-refined")
+        refined, refined_surrogate = self._load(refined_dir), self._load(refined_dir / "surrogate")
+        if steps and refined is not None and refined_surrogate is not None:
+            designs[f"encoder-refined+bfgs{steps}"] = refined_method(
+                self.problem, network_method(refined), refined_surrogate, steps)(goals)
         do = self.direct_optimization(seed, weight, goals, "shapes")
         if do is not None:
             designs["direct-optimization (L_do)"] = do["theta"]
