@@ -36,7 +36,7 @@ MAX_REDRAWS = 100
 # The fast and quick presets train encoders with a 10x stronger obstacle barrier (lambda1 = 5 instead
 # of 0.5) in their training cost only. At 0.5 a design that passes through the obstacle costs about as
 # much as missing the target by 0.15, so where the robot must switch sides the encoder accepts the
-# collision; at 5 it does not (seed 0, 100 epochs: 959 -> 996 successes; with the refinement rounds
+# collision; at 5 it does not (fast preset, seed 0: 959 -> 996 successes; with the refinement rounds
 # 998 at distance 0.015). Evaluation and direct-optimization keep the paper's lambda1 = 0.5.
 TRAINING_BARRIER = {"barrier_weight": 5.0}
 
