@@ -218,6 +218,9 @@ class ExtruderPath(AbstractProblem):
             "its pointwise error and L_g are therefore not what it minimizes, and it has no amortization gap "
             "(that needs the per-goal optimum of L_g). The Table 6 tuning of lambda_do is in the "
             "extruder-path section below.",
+            "The `...+bfgsN` rows (refine after amortize) take N BFGS steps through the surrogate on the "
+            "Chamfer distance itself (+ the training smoothness), not on the paired training cost, so their "
+            "Chamfer falls while their pointwise error and L_g may rise.",
             "Inference times are measured on this machine (2-core CPU, one thread); the paper's on two Xeon "
             "E5-2699 v3.",
         ],
