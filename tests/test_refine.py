@@ -54,3 +54,38 @@ def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):
     assert len(rounds) == 1 and rounds[0]["simulations"] == 200
     # refined rows are judged by their own surrogate, so they get no amortization gap
     assert "amortization_gap" not in methods["encoder-refined"]
+
+
+def test_an_interrupted_fit_resumes_to_the_same_model(splits, tmp_path, monkeypatch):
+    """Training state is written after every epoch; a killed fit resumes where it stopped, bit for bit."""
+    import torch
+
+    import amorsyn.train as train_module
+
+    train, val, _ = splits
+    problem = make_problem("ballistic")
+    config = TrainConfig(epochs=4, batch_size=32, lr=3e-3, lr_decay=0.9, seed=3)
+    surrogate = fit_surrogate(problem, train, val, SHORT, progress=False).model
+    whole = fit_encoder(problem, surrogate, train, val, config, progress=False)
+
+    real_save = train_module._save_training_state
+
+    def save_then_die(path, state):
+        real_save(path, state)
+        if state["epoch"] == 1:
+            raise KeyboardInterrupt  # the session ends after epoch 2 of 4
+
+    state_file = tmp_path / "training-state.pt"
+    monkeypatch.setattr(train_module, "_save_training_state", save_then_die)
+    with pytest.raises(KeyboardInterrupt):
+        fit_encoder(problem, surrogate, train, val, config, progress=False, checkpoint=state_file)
+    monkeypatch.setattr(train_module, "_save_training_state", real_save)
+    resumed = fit_encoder(problem, surrogate, train, val, config, progress=False, checkpoint=state_file)
+    assert resumed.history["val"][:2] == whole.history["val"][:2] and len(resumed.history["val"]) == 4
+    assert resumed.history == whole.history and resumed.best_epoch == whole.best_epoch
+    for name, value in whole.model.state_dict().items():
+        assert torch.equal(value, resumed.model.state_dict()[name]), name
+    # a state file of another fit is not used
+    other = fit_encoder(problem, surrogate, train, val, config.replace(seed=4), progress=False,
+                        checkpoint=state_file)
+    assert other.history != whole.history

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
@@ -91,6 +90,9 @@ class MethodSpec:
     surrogate: Any = None
     timing_repeats: int = 50
 
+
+TRAINING_STATE = "training-state.pt"
+"""Per-epoch resume file of a model being trained, beside where its checkpoint will be."""
 
 ADDITIVE_SETTINGS = ("batched_optimize",)
 """Preset fields that only add rows: switching them on keeps a directory's finished parts valid."""
@@ -214,18 +216,19 @@ class Reproduction:
         if (run_dir / "model.pt").exists():
             return load_model(run_dir, problem)[0]
         train, val, _ = self.splits()
-        t0 = time.perf_counter()
+        # Long fits write their state after every epoch, so a killed run resumes mid-model.
+        resume = run_dir / TRAINING_STATE
         if role == "surrogate":
-            fit = fit_surrogate(problem, train, val, config, progress=self.progress)
+            fit = fit_surrogate(problem, train, val, config, progress=self.progress, checkpoint=resume)
         elif role == "encoder":
-            fit = fit_encoder(problem, surrogate, train, val, config, progress=self.progress)
+            fit = fit_encoder(problem, surrogate, train, val, config, progress=self.progress, checkpoint=resume)
         else:
-            fit = fit_direct(problem, train, val, config, progress=self.progress)
+            fit = fit_direct(problem, train, val, config, progress=self.progress, checkpoint=resume)
         save_model(run_dir, fit.model, problem=problem, role=role, train_config=config.to_dict(),
                    architecture=config.architecture,
-                   history={**fit.history, "best_epoch": fit.best_epoch,
-                            "seconds": time.perf_counter() - t0},
+                   history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds},
                    companion=surrogate if role == "encoder" else None)
+        resume.unlink(missing_ok=True)
         return fit.model
 
     def surrogate(self, seed: int):

@@ -7,6 +7,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -71,10 +72,14 @@ def _fit(
     config: TrainConfig,
     desc: str,
     progress: bool,
+    checkpoint: Path | None = None,
 ) -> FitResult:
     """Adam with an exponential schedule; validate every epoch and keep the best state.
 
     ``loss(rows, generator)`` returns the mean loss of the training rows ``rows``.
+    ``checkpoint``: a file where the whole training state (weights, optimizer, schedule, random
+    stream, history, best state) is written atomically after every epoch; if it exists, training
+    resumes after its last epoch, and the result is the same as an uninterrupted run's.
     """
     from tqdm.auto import tqdm
 
@@ -84,8 +89,20 @@ def _fit(
     sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=config.lr_decay)
     history: dict[str, list[float]] = {"train": [], "val": [], "lr": []}
     best, best_state, best_epoch = math.inf, copy.deepcopy(model.state_dict()), -1
-    t0 = time.perf_counter()
-    bar = tqdm(range(config.epochs), desc=desc, unit="epoch", disable=not progress, dynamic_ncols=True)
+    identity = {"desc": desc, "n_train": n_train, "config": config.to_dict()}
+    first_epoch, elapsed = 0, 0.0
+    if checkpoint is not None and Path(checkpoint).is_file():
+        state = torch.load(checkpoint, map_location="cpu", weights_only=True)
+        if state.get("identity") == identity:  # a checkpoint of another fit is ignored and replaced
+            model.load_state_dict(state["model"])
+            opt.load_state_dict(state["optimizer"])
+            sched.load_state_dict(state["schedule"])
+            generator.set_state(state["generator"])
+            history, best, best_state = state["history"], state["best"], state["best_state"]
+            best_epoch, first_epoch, elapsed = state["best_epoch"], state["epoch"] + 1, state["seconds"]
+    t0 = time.perf_counter() - elapsed
+    bar = tqdm(range(first_epoch, config.epochs), desc=desc, unit="epoch", disable=not progress,
+               dynamic_ncols=True, initial=first_epoch, total=config.epochs)
     for epoch in bar:
         model.train()
         order = torch.randperm(n_train, generator=generator)
@@ -108,9 +125,25 @@ def _fit(
         if val < best:  # NaN never counts as better
             best, best_state, best_epoch = val, copy.deepcopy(model.state_dict()), epoch
         bar.set_postfix(train=f"{history['train'][-1]:.3g}", val=f"{val:.3g}")
+        if checkpoint is not None:
+            _save_training_state(Path(checkpoint), {
+                "identity": identity, "epoch": epoch, "seconds": time.perf_counter() - t0,
+                "model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": sched.state_dict(),
+                "generator": generator.get_state(), "history": history, "best": best,
+                "best_state": best_state, "best_epoch": best_epoch})
     model.load_state_dict(best_state)
     model.eval()
     return FitResult(model, history, best_epoch, time.perf_counter() - t0)
+
+
+def _save_training_state(path: Path, state: dict[str, Any]) -> None:
+    import io
+
+    from .data import atomic_write_bytes
+
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def _batched_mean(fn: Callable[[slice], Tensor], n: int, batch: int = 4096) -> float:
@@ -139,10 +172,12 @@ def fit_surrogate(
     *,
     init: nn.Module | None = None,
     progress: bool = True,
+    checkpoint: Path | None = None,
 ) -> FitResult:
     """Eq. (2): fit U_hat(theta) ~ u by least squares on the true simulator's data.
 
     ``init``: fine-tune a copy of this surrogate instead of starting from scratch.
+    ``checkpoint``: resume file, written after every epoch (see :func:`_fit`).
     """
     torch.manual_seed(config.seed)
     model = _start(init, lambda: problem.make_surrogate(train, **config.architecture))
@@ -160,6 +195,7 @@ def fit_surrogate(
         config,
         "surrogate",
         progress,
+        checkpoint,
     )
 
 
@@ -172,6 +208,7 @@ def fit_encoder(
     *,
     init: nn.Module | None = None,
     progress: bool = True,
+    checkpoint: Path | None = None,
 ) -> FitResult:
     """Eq. (3): fit phi(g) minimizing L_g(phi(g), U_hat(phi(g))) through the frozen surrogate.
 
@@ -195,11 +232,12 @@ def fit_encoder(
         return cost(goals).mean()
 
     return _fit(model, loss, len(train), lambda: _batched_mean(lambda r: cost(val_goals[r]), len(val)),
-                config, "encoder", progress)
+                config, "encoder", progress, checkpoint)
 
 
 def fit_direct(
-    problem: AbstractProblem, train: Dataset, val: Dataset, config: TrainConfig, *, progress: bool = True
+    problem: AbstractProblem, train: Dataset, val: Dataset, config: TrainConfig, *, progress: bool = True,
+    checkpoint: Path | None = None,
 ) -> FitResult:
     """Eq. (4): direct-learning, supervised g -> theta with ||theta - phi(g)||^2 + reg_weight R(phi(g))."""
     torch.manual_seed(config.seed)
@@ -222,7 +260,7 @@ def fit_direct(
 
     return _fit(model, loss, len(train),
                 lambda: _batched_mean(lambda r: supervised_cost(val_goals[r], vtheta[r]), len(val)),
-                config, "direct-learning", progress)
+                config, "direct-learning", progress, checkpoint)
 
 
 def parameters_snapshot(module: nn.Module) -> dict[str, np.ndarray]:
