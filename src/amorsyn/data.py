@@ -116,6 +116,17 @@ def atomic_save_npy(path: Path, array: np.ndarray) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
+def atomic_torch_save(path: Path, obj: object) -> None:
+    """``torch.save`` of ``obj`` to ``path``, atomically (checkpoints, training state)."""
+    import io
+
+    import torch
+
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    atomic_write_bytes(path, buf.getvalue())
+
+
 def _save_shard(path: Path, **arrays: np.ndarray) -> None:
     import io
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import MISSING, asdict, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Any
 
@@ -106,6 +106,13 @@ def _write_json(path: Path, obj: Any) -> None:
     atomic_write_text(path, json.dumps(_finite_or_null(obj), indent=2, default=float))
 
 
+def _as_record(obj: Any) -> Any:
+    """``obj`` as it reads back from ``preset.json`` (dataclasses as dicts, tuples as lists)."""
+    if is_dataclass(obj) and not isinstance(obj, type):
+        obj = asdict(obj)
+    return json.loads(json.dumps(_finite_or_null(obj), default=str))
+
+
 def _finite_or_null(obj: Any) -> Any:
     """NaN and infinities become null: strict JSON has no NaN."""
     if isinstance(obj, float):
@@ -167,18 +174,14 @@ class Reproduction:
     # ---- parts ----------------------------------------------------------------------------------
     def check_preset(self) -> None:
         """Record the preset in ``out/preset.json``; refuse to mix parts made under another one."""
-        from dataclasses import asdict
-
-        record = json.loads(json.dumps(_finite_or_null({"problem": self.problem_name, "preset": self.preset_name,
-                                                        "overrides": self.overrides, **asdict(self.preset)}),
-                                       default=str))
+        record = _as_record({"problem": self.problem_name, "preset": self.preset_name,
+                             "overrides": self.overrides, **asdict(self.preset)})
         path = self.out / "preset.json"
         old = json.loads(path.read_text()) if path.exists() else None
         if old is not None:
             # a field added to Preset after the directory was made counts as its default there
-            defaults = {f.name: json.loads(json.dumps(_finite_or_null(
-                f.default if f.default is not MISSING else f.default_factory()), default=str))
-                for f in fields(Preset) if f.default is not MISSING or f.default_factory is not MISSING}
+            defaults = {f.name: _as_record(f.default if f.default is not MISSING else f.default_factory())
+                        for f in fields(Preset) if f.default is not MISSING or f.default_factory is not MISSING}
             changed = sorted(k for k in set(old) | set(record)
                              if k not in ADDITIVE_SETTINGS and old.get(k, defaults.get(k)) != record.get(k))
             if changed:
@@ -302,9 +305,9 @@ class Reproduction:
             return MethodSpec(optimization_method(problem, surrogate, **preset.optimize),
                               batched=False, n_goals=preset.n_optimize, surrogate=surrogate)
 
-        def batched_optimization() -> MethodSpec:
-            return MethodSpec(optimization_method(problem, surrogate, batched=True, **preset.optimize),
-                              n_goals=n_batched, surrogate=surrogate,
+        def batched_optimization(through: Any = surrogate) -> MethodSpec:
+            return MethodSpec(optimization_method(problem, through, batched=True, **preset.optimize),
+                              n_goals=n_batched, surrogate=through,
                               timing_repeats=BATCHED_OPTIMIZATION_TIMING_REPEATS)
 
         def lookup() -> MethodSpec:
@@ -333,15 +336,10 @@ class Reproduction:
 
             out["encoder-refined"] = refined
             if preset.batched_optimize:
-                def refined_optimization() -> MethodSpec:
-                    sur = self.refined(seed, reg, surrogate)[0]
-                    return MethodSpec(optimization_method(problem, sur, batched=True, **preset.optimize),
-                                      n_goals=n_batched, surrogate=sur,
-                                      timing_repeats=BATCHED_OPTIMIZATION_TIMING_REPEATS)
-
                 # surrogate refinement offered to direct-optimization: the same batched BFGS through
                 # the refined surrogate (its rounds re-simulated the encoder's designs)
-                out["direct-optimization-refined"] = refined_optimization
+                out["direct-optimization-refined"] = lambda: batched_optimization(
+                    self.refined(seed, reg, surrogate)[0])
         if preset.refine_steps:
             def refined_steps() -> MethodSpec:
                 sur, enc = models()

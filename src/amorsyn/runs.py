@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 from pathlib import Path
 from typing import Any
@@ -10,7 +9,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from .data import atomic_write_bytes, atomic_write_text
+from .data import atomic_torch_save, atomic_write_text
 from .problem import AbstractProblem
 
 FORMAT = "amorsyn-checkpoint-1"
@@ -54,10 +53,8 @@ def save_model(
     }
     state = model.state_dict()
     meta["sha256"] = state_digest(state)
-    buf = io.BytesIO()
-    torch.save({"meta": json.dumps(meta), "state_dict": state}, buf)
     run_dir = Path(run_dir)
-    atomic_write_bytes(run_dir / MODEL_FILE, buf.getvalue())
+    atomic_torch_save(run_dir / MODEL_FILE, {"meta": json.dumps(meta), "state_dict": state})
     atomic_write_text(run_dir / "run.json", json.dumps({**meta, "history": history or {}}, indent=2))
     if companion is not None:
         save_model(run_dir / COMPANION, companion, problem=problem, role="surrogate", train_config={})

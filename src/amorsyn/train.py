@@ -137,13 +137,9 @@ def _fit(
 
 
 def _save_training_state(path: Path, state: dict[str, Any]) -> None:
-    import io
+    from .data import atomic_torch_save
 
-    from .data import atomic_write_bytes
-
-    buf = io.BytesIO()
-    torch.save(state, buf)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_torch_save(path, state)
 
 
 def _batched_mean(fn: Callable[[slice], Tensor], n: int, batch: int = 4096) -> float:

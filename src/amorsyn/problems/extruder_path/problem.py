@@ -281,8 +281,8 @@ class ExtruderPath(AbstractProblem):
 
         The training cost pairs fiber point i with target point i, so lowering it can move a fiber
         that already covers the target along itself and raise the (unpaired) Chamfer metric: BFGS
-        steps on the training cost gave 0.0081 -> 0.0082 on the fast run's 500 test paths, on the
-        Chamfer objective 0.0080 -> 0.0079 on its first 40 and lower on all three shapes.
+        20 steps from the fast run's refined encoder gave 0.0081 -> 0.0082 on its 500 test paths on
+        the training cost, 0.0081 -> 0.0079 on this objective (and lower on all three shapes).
         """
         if self.objective == "chamfer":
             return self
@@ -688,8 +688,9 @@ class ExtruderReport:
         if steps and encoder is not None and surrogate is not None:
             designs[f"encoder+bfgs{steps}"] = refined_method(self.problem, network_method(encoder), surrogate,
                                                              steps)(goals)
-        refined_dir = self.repro._run_dir(seed, self.repro.default_reg, "encoder-refined")
-        refined, refined_surrogate = self._load(refined_dir), self._load(refined_dir / "surrogate")
+        refined = self.network(seed, "encoder-refined")
+        refined_surrogate = self._load(self.repro._run_dir(seed, self.repro.default_reg, "encoder-refined")
+                                       / "surrogate")
         if steps and refined is not None and refined_surrogate is not None:
             designs[f"encoder-refined+bfgs{steps}"] = refined_method(
                 self.problem, network_method(refined), refined_surrogate, steps)(goals)
