@@ -1,9 +1,12 @@
 """The shipped soft-robot model on the 1,000 test goals, judged by the true FEM.
 
     python benchmarks/soft_robot_shipped.py [--data runs/sr-fast/data] [--refine-steps 30]
+                                            [--corrections 2 --correction-steps 10]
 
-Prints successes, mean distance over the successes and seconds per goal for the encoder alone and
-with ``--refine-steps`` BFGS steps through its surrogate, against the targets of issues 3 and 6
+Prints successes, mean distance over the successes and seconds per goal for the encoder alone,
+with ``--refine-steps`` BFGS steps through its surrogate, and with ``--corrections`` rounds of
+``--correction-steps`` steps each checked and corrected by the true FEM (one FEM solve per goal and
+round, plus one), against the targets of issues 3 and 6
 (encoder alone >= 986 at <= 0.025; with refinement >= 998 at <= 0.022 under 0.1 s per goal).
 The test goals are the last 1,000 of the seed-0 dataset (`amorsyn generate soft-robot --n 40000
 --out DIR --seed 0`) with the paper's seed-0 obstacles, as in the reproduce runs.
@@ -27,6 +30,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", default="runs/sr-fast/data", help="the seed-0 40,000-sample dataset")
     parser.add_argument("--refine-steps", type=int, default=30)
+    parser.add_argument("--corrections", type=int, default=0)
+    parser.add_argument("--correction-steps", type=int, default=10)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     torch.set_num_threads(1)
@@ -43,6 +48,10 @@ def main() -> None:
     if args.refine_steps:
         method = refined_method(problem, plain, surrogate, args.refine_steps)
         rows.append((f"encoder + {args.refine_steps} BFGS steps",
+                     evaluate(problem, method, goals, batched=False, workers=args.workers), (998, 0.022, 0.1)))
+    if args.corrections:
+        method = refined_method(problem, plain, surrogate, args.correction_steps, corrections=args.corrections)
+        rows.append((f"encoder + {args.corrections} x {args.correction_steps} corrected BFGS steps",
                      evaluate(problem, method, goals, batched=False, workers=args.workers), (998, 0.022, 0.1)))
     print(f"shipped model {path}, {len(goals)} test goals, true FEM")
     for name, result, (successes, distance, seconds) in rows:

@@ -150,6 +150,15 @@ def test_refine_after_amortize_and_nearest_neighbour(pipeline, capsys):
     plain, refined = (json.loads((d / f).read_text()) for f in ("e.json", "er.json"))
     assert refined["refine_steps"] == 10
     assert refined["metrics"]["mean_abs_error"] <= plain["metrics"]["mean_abs_error"] + 1e-9
+    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "encoder", "--model", d / "enc",
+                       "--refine-steps", "10", "--corrections", "2", "--out", d / "ec.json", *base)
+    assert code == 0, err
+    corrected = json.loads((d / "ec.json").read_text())
+    assert corrected["corrections"] == 2
+    assert corrected["metrics"]["mean_abs_error"] <= plain["metrics"]["mean_abs_error"] + 1e-12
+    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "encoder", "--model", d / "enc",
+                       "--corrections", "2", "--out", d / "bad.json", *base)
+    assert code == 2 and "--corrections needs --refine-steps" in err and not (d / "bad.json").exists()
     code, _, err = run(capsys, "evaluate", "ballistic", "--method", "nearest-neighbour", "--out", d / "nn.json",
                        *base)
     assert code == 0, err

@@ -41,12 +41,17 @@ def test_a_round_fits_the_surrogate_where_the_encoder_designs(splits):
 def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):
     preset = Preset(n_samples=800, split=(600, 100, 100), surrogate=SHORT, encoder=SHORT, direct=SHORT,
                     n_optimize=5, n_optimize_batched=20, batched_optimize=True, refine_steps=3,
+                    refine_corrections=(2, 3),
                     refinement=RefinementConfig(rounds=1, samples=200, surrogate=SHORT, encoder=SHORT))
     monkeypatch.setitem(Ballistic.presets, "refine-test", preset)
     results = Reproduction("ballistic", "refine-test", tmp_path, progress=False, log=lambda m: None).run()
     methods = results["methods"]
-    for name in ("encoder-refined", "encoder-refined+bfgs3", "direct-optimization-refined"):
+    for name in ("encoder-refined", "encoder-refined+bfgs3", "encoder-refined+corrected2x3",
+                 "direct-optimization-refined"):
         assert np.isfinite(methods[name]["metrics"]["mean_abs_error"]), name
+    # checked by the true simulator, the corrected designs are never worse than the encoder's
+    assert (methods["encoder-refined+corrected2x3"]["metrics"]["mean_abs_error"]
+            <= methods["encoder-refined"]["metrics"]["mean_abs_error"] + 1e-12)
     assert methods["direct-optimization"]["n_goals"] == 5
     assert methods["direct-optimization-batched"]["n_goals"] == 20
     assert methods["direct-optimization-refined"]["n_goals"] == 20
@@ -89,3 +94,46 @@ def test_an_interrupted_fit_resumes_to_the_same_model(splits, tmp_path, monkeypa
     other = fit_encoder(problem, surrogate, train, val, config.replace(seed=4), progress=False,
                         checkpoint=state_file)
     assert other.history != whole.history
+
+
+def _ballistic_distance(theta):
+    """The closed-form landing distance of the default ballistic problem, in torch."""
+    import torch
+
+    return 10.0**2 * torch.sin(2 * theta) / 9.81
+
+
+def test_corrections_remove_a_constant_surrogate_bias_exactly():
+    # a surrogate that is the true simulator shifted by 0.5 m: BFGS through it lands 0.5 m short,
+    # one correction (shift by the misfit at the current design) makes it exact
+    from amorsyn.refine import corrected_designs, refined_method
+
+    problem = make_problem("ballistic")
+    goals = np.array([[3.0], [6.0], [9.0]])
+    start = np.full((3, 1), 0.3)
+    biased = lambda theta: _ballistic_distance(theta) + 0.5  # noqa: E731
+    plain = refined_method(problem, lambda g: start, biased, 50)(goals)
+    assert np.allclose(problem.simulate(plain), goals - 0.5, atol=1e-4)
+    corrected = corrected_designs(problem, biased, goals, start, steps=50, corrections=1)
+    assert np.allclose(problem.simulate(corrected), goals, atol=1e-6)
+
+
+def test_corrections_never_accept_a_design_the_true_simulator_rejects(splits):
+    # an untrained surrogate misleads BFGS; the corrections keep each goal's start unless the
+    # true simulator confirms the new design is better
+    import torch
+
+    from amorsyn.refine import corrected_designs
+
+    train, _, test = splits
+    problem = make_problem("ballistic")
+    torch.manual_seed(0)
+    untrained = problem.make_surrogate(train)
+    goals = test.g[:20]
+    start = np.full((20, 1), 0.3)
+    out = corrected_designs(problem, untrained, goals, start, steps=5, corrections=3)
+    before = np.abs(problem.simulate(start) - goals)[:, 0]
+    after = np.abs(problem.simulate(out) - goals)[:, 0]
+    assert np.all(after <= before + 1e-12)
+    assert np.all((after < before) | np.all(out == start, axis=1))  # changed only when better
+    assert 0 < np.any(out != start, axis=1).sum() < len(goals)  # both branches are exercised

@@ -181,11 +181,21 @@ def _network_synthesizer(args: argparse.Namespace, problem, model):
         raise UsageError(f"{args.model} holds a single-design model; train it with --candidates {k}")
     if is_multi and k and k > model.k:
         raise UsageError(f"{args.model} has {model.k} candidate heads, fewer than --candidates {k}")
+    _check_refine_options(args)
     surrogate = _method_surrogate(args, problem) if (is_multi or args.refine_steps) else None
     method = candidates_method(problem, model, surrogate) if is_multi else network_method(model)
     if args.refine_steps:
-        method = refined_method(problem, method, surrogate, args.refine_steps)
+        method = refined_method(problem, method, surrogate, args.refine_steps, corrections=args.corrections)
     return method, surrogate
+
+
+def _check_refine_options(args: argparse.Namespace) -> None:
+    if args.refine_steps < 0:
+        raise UsageError(f"--refine-steps must be >= 0, got {args.refine_steps}")
+    if args.corrections < 0:
+        raise UsageError(f"--corrections must be >= 0, got {args.corrections}")
+    if args.corrections and not args.refine_steps:
+        raise UsageError("--corrections needs --refine-steps N (the BFGS steps of each correction)")
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -224,7 +234,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     result = evaluate(problem, synthesize, goals, batched=batched, workers=args.workers, progress=True,
                       timing_repeats=timing_repeats)
     summary = {"problem": args.problem, "method": args.method, "model": str(args.model),
-               "refine_steps": args.refine_steps, "n_goals": len(goals), **result.summary()}
+               "refine_steps": args.refine_steps, "corrections": args.corrections, "n_goals": len(goals),
+               **result.summary()}
     atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
     return 0
@@ -261,6 +272,9 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         if not isinstance(model, CandidateEncoder) or model.k < args.candidates:
             raise UsageError(f"{args.model} does not have {args.candidates} candidate heads; "
                              f"train it with --candidates {args.candidates}")
+        _check_refine_options(args)
+        if args.corrections:
+            raise UsageError("--corrections refines one design per goal; it does not combine with --candidates")
         surrogate = _method_surrogate(args, problem)
         theta = ranked_candidates(problem, model, surrogate, goals)[0][:, : args.candidates]
         if args.refine_steps:
@@ -314,7 +328,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
             raise UsageError(f"--origin expects X,Y, got {args.origin!r}") from None
     summary = plan(Path(args.target), Path(args.out), material=args.material,
                    model_dir=Path(args.model) if args.model else None, refine_steps=args.refine_steps,
-                   simulator=args.simulator, units=args.units, feed_rate=args.feed_rate, origin=origin)
+                   corrections=args.corrections, simulator=args.simulator, units=args.units,
+                   feed_rate=args.feed_rate, origin=origin)
     print(json.dumps(summary, indent=2, default=float))
     return 0
 
@@ -342,6 +357,9 @@ def _add_problem_options(p: argparse.ArgumentParser) -> None:
 def _add_network_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--refine-steps", type=int, default=0,
                    help="refine each design by N BFGS steps through the surrogate (refine after amortize)")
+    p.add_argument("--corrections", type=int, default=0, metavar="K",
+                   help="repeat the --refine-steps K times, each checked by the true simulator and through the "
+                        "surrogate shifted by its misfit there (K + 1 true simulations per goal)")
     p.add_argument("--candidates", type=int, help="K designs per goal from a multi-head encoder, best first")
     p.add_argument("--surrogate", help="surrogate run directory for ranking/refining "
                                        "(default: the one stored beside the encoder)")
@@ -437,6 +455,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--material", default="carbon-fiber", help="carbon-fiber, kevlar or a preset .toml")
     p.add_argument("--model", help="encoder run directory (default: the model shipped for the material)")
     p.add_argument("--refine-steps", type=int, default=0, help="BFGS steps through the surrogate after the encoder")
+    p.add_argument("--corrections", type=int, default=0, metavar="K",
+                   help="repeat the --refine-steps K times, each checked by laying the fiber with the true "
+                        "simulator (K + 1 simulations)")
     p.add_argument("--simulator", default="leash", help="true simulator used to lay the fibers (leash or bullet)")
     p.add_argument("--units", default="mm", help="units of the target and the outputs: mm, cm, in or unit (10 cm)")
     p.add_argument("--feed-rate", type=float, help="G-code feed rate F (units per minute)")

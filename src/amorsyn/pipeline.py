@@ -49,6 +49,9 @@ class Preset:
         n_true_optimize: test goals for ``true-optimization`` where the problem offers it (0: skip).
         refinement: surrogate refinement rounds after the encoder (row ``encoder-refined``); None: skip.
         refine_steps: BFGS steps from the (refined) encoder's designs (row ``...+bfgsN``); 0: skip.
+        refine_corrections: (K, N): K rounds of N BFGS steps from the (refined) encoder's designs,
+            each checked and corrected by the true simulator (row ``...+correctedKxN``; K + 1 true
+            simulations per goal); None: skip.
         candidates: K > 1 adds a K-head encoder ranked by the (refined) surrogate (row ``...-candidatesK``).
         batched_optimize: also run direct-optimization with every goal's BFGS evaluated in one batch
             (row ``direct-optimization-batched``: same optimum per goal, less overhead per goal;
@@ -74,6 +77,7 @@ class Preset:
     problem_options: dict[str, Any] = field(default_factory=dict)
     refinement: RefinementConfig | None = None
     refine_steps: int = 0
+    refine_corrections: tuple[int, int] | None = None
     candidates: int = 0
     batched_optimize: bool = False
     encoder_options: dict[str, Any] = field(default_factory=dict)
@@ -94,7 +98,7 @@ class MethodSpec:
 TRAINING_STATE = "training-state.pt"
 """Per-epoch resume file of a model being trained, beside where its checkpoint will be."""
 
-ADDITIVE_SETTINGS = ("batched_optimize",)
+ADDITIVE_SETTINGS = ("batched_optimize", "refine_corrections")
 """Preset fields that only add rows: switching them on keeps a directory's finished parts valid."""
 
 
@@ -340,14 +344,20 @@ class Reproduction:
                 # the refined surrogate (its rounds re-simulated the encoder's designs)
                 out["direct-optimization-refined"] = lambda: batched_optimization(
                     self.refined(seed, reg, surrogate)[0])
-        if preset.refine_steps:
-            def refined_steps() -> MethodSpec:
+        def from_encoder(steps: int, corrections: int = 0) -> Callable[[], MethodSpec]:
+            def make() -> MethodSpec:
                 sur, enc = models()
                 start = network_method(enc) if preset.refinement else enc
-                return MethodSpec(refined_method(problem, start, sur, preset.refine_steps), batched=False,
-                                  surrogate=sur)
+                return MethodSpec(refined_method(problem, start, sur, steps, corrections=corrections),
+                                  batched=False, surrogate=sur)
 
-            out[f"{base}+bfgs{preset.refine_steps}"] = refined_steps
+            return make
+
+        if preset.refine_steps:
+            out[f"{base}+bfgs{preset.refine_steps}"] = from_encoder(preset.refine_steps)
+        if preset.refine_corrections:
+            rounds, steps = preset.refine_corrections
+            out[f"{base}+corrected{rounds}x{steps}"] = from_encoder(steps, rounds)
         if preset.candidates > 1:
             def candidates() -> MethodSpec:
                 sur = self.refined(seed, reg, surrogate)[0] if preset.refinement else surrogate

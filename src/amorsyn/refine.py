@@ -6,7 +6,11 @@ re-simulates the encoder's own designs for a sample of training goals with the t
 adds them to the surrogate's data, fine-tunes the surrogate, then fine-tunes the encoder through
 it. This uses the true simulator during training, which the paper does not.
 
-*Refine after amortize* starts per-goal BFGS from the encoder's design for a few steps.
+*Refine after amortize* starts per-goal BFGS from the encoder's design for a few steps. Where
+the surrogate is wrong at those designs, BFGS follows its error; *corrections* then check each
+step against the true simulator and shift the surrogate by the misfit it shows (defect
+correction, as in space mapping and trust-region model management), one true simulation per goal
+and correction.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from torch import nn
 from . import data as datamod
 from .data import Dataset
 from .evaluate import Synthesize, network_method
+from .nets import as_float64, frozen
 from .optimize import clip_to_design_space, direct_optimize
 from .problem import AbstractProblem
 from .train import TrainConfig, fit_encoder, fit_surrogate
@@ -132,13 +137,62 @@ def refine_with_true_simulations(
 
 
 def refined_method(problem: AbstractProblem, method: Synthesize, surrogate: nn.Module, steps: int,
-                   *, gtol: float = 1e-7) -> Synthesize:
+                   *, corrections: int = 0, gtol: float = 1e-7) -> Synthesize:
     """Refine after amortize: ``steps`` BFGS iterations through ``surrogate`` from ``method``'s design,
-    on the problem's refinement objective (``problem.refinement_problem()``, usually L_g itself)."""
+    on the problem's refinement objective (``problem.refinement_problem()``, usually L_g itself).
+
+    With ``corrections`` K > 0 the steps are instead taken K times through the surrogate shifted by
+    its misfit at the current design (see :func:`corrected_designs`): K + 1 true simulations per goal.
+    """
+    if steps < 1:
+        raise ValueError(f"refine-after-amortize needs at least one BFGS step, got {steps}")
+    if corrections < 0:
+        raise ValueError(f"corrections must be >= 0, got {corrections}")
     objective = problem.refinement_problem()
 
     def synthesize(g: np.ndarray) -> np.ndarray:
         start = clip_to_design_space(problem, method(g))
+        if corrections:
+            return corrected_designs(problem, surrogate, g, start, steps, corrections, gtol=gtol)
         return direct_optimize(objective, surrogate, g, theta0=start, maxiter=steps, gtol=gtol).theta
 
     return synthesize
+
+
+def corrected_designs(problem: AbstractProblem, surrogate: nn.Module | Callable, g: np.ndarray, theta: np.ndarray,
+                      steps: int, corrections: int, *, gtol: float = 1e-7) -> np.ndarray:
+    """Refine designs through the surrogate, checked and corrected by the true simulator.
+
+    Each correction simulates the current design theta_c of every goal, shifts the surrogate by its
+    misfit there, U_hat'(theta) = U_hat(theta) + U(theta_c) - U_hat(theta_c) (so it is exact at
+    theta_c), takes ``steps`` BFGS steps on the refinement objective through U_hat', and keeps the
+    new design only where the true simulator confirms a lower cost. The result is never worse on
+    the true simulator than ``theta`` (ties and failed simulations keep the current design).
+    """
+    objective = problem.refinement_problem()
+    base = frozen(as_float64(surrogate)) if isinstance(surrogate, nn.Module) else surrogate
+    theta = np.array(theta, dtype=np.float64)
+    u = datamod.simulate(problem, theta)
+    cost = _true_cost(objective, theta, u, g)
+    for _ in range(corrections):
+        with torch.no_grad():
+            misfit = torch.nan_to_num(torch.as_tensor(u) - base(torch.as_tensor(theta)), nan=0.0)
+        trial = np.stack([
+            direct_optimize(objective, lambda d, m=misfit[i : i + 1]: base(d) + m, g[i : i + 1],
+                            theta0=theta[i : i + 1], maxiter=steps, gtol=gtol).theta[0]
+            for i in range(len(g))
+        ]) if len(g) else theta
+        u_trial = datamod.simulate(problem, trial)
+        cost_trial = _true_cost(objective, trial, u_trial, g)
+        better = cost_trial < cost
+        theta[better], u[better], cost[better] = trial[better], u_trial[better], cost_trial[better]
+    return theta
+
+
+def _true_cost(objective: AbstractProblem, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """The objective on true realizations; +inf where the simulation failed."""
+    with torch.no_grad():
+        f = torch.float64
+        cost = objective.cost(torch.as_tensor(theta, dtype=f), torch.as_tensor(u, dtype=f),
+                              torch.as_tensor(np.asarray(g), dtype=f)).numpy()
+    return np.where(np.isfinite(cost), cost, np.inf)

@@ -80,10 +80,10 @@ def test_plan_an_svg_with_refinement_steps(tmp_path, run_dir):
     points = read_target(svg)
     np.testing.assert_allclose(points[0], [10.0, -100.0])  # transform applied, y flipped
     np.testing.assert_allclose(points[-1], [290.0, -100.0], atol=1e-9)
-    summary = plan(svg, tmp_path / "out", model_dir=run_dir, refine_steps=2, material="kevlar",
+    summary = plan(svg, tmp_path / "out", model_dir=run_dir, refine_steps=2, corrections=1, material="kevlar",
                    origin=(100.0, 50.0), feed_rate=600.0)
     check_outputs(tmp_path / "out", summary)
-    assert summary["refine_steps"] == 2 and summary["material"] == "kevlar"
+    assert summary["refine_steps"] == 2 and summary["corrections"] == 1 and summary["material"] == "kevlar"
     first_move = next(line for line in (tmp_path / "out" / "extruder_path.gcode").read_text().splitlines()
                       if line.startswith("G0"))
     assert first_move == "G0 X100.0000 Y50.0000"

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from ...data import atomic_write_text
 from .intersect import is_simple
 from .leash import LeashParams
 
@@ -175,13 +176,14 @@ def check_target(points: np.ndarray, params: LeashParams, units: str = "mm") -> 
 
 # ---- models -------------------------------------------------------------------------------------
 def load_planner(material: str = "carbon-fiber", model_dir: str | Path | None = None, *,
-                 simulator: str = "leash", refine_steps: int = 0):
+                 simulator: str = "leash", refine_steps: int = 0, corrections: int = 0):
     """(synthesize, problem, model_dir): the encoder as a goals -> designs map and the problem that lays
     fibers with ``material`` and ``simulator``.
 
     Without ``model_dir`` the encoder shipped for the material is used
     (``amorsyn/models/extruder-path-<material>/encoder``). A multi-head encoder is ranked by its
-    companion surrogate; ``refine_steps`` adds BFGS steps through that surrogate.
+    companion surrogate; ``refine_steps`` adds BFGS steps through that surrogate, ``corrections``
+    K repeats them K times, each checked and corrected by laying the fiber with ``simulator``.
     """
     from ...evaluate import candidates_method, network_method
     from ...refine import refined_method
@@ -206,7 +208,7 @@ def load_planner(material: str = "carbon-fiber", model_dir: str | Path | None = 
     surrogate = load_companion_surrogate(model_dir, problem) if (multi or refine_steps) else None
     synthesize = candidates_method(problem, model, surrogate) if multi else network_method(model)
     if refine_steps:
-        synthesize = refined_method(problem, synthesize, surrogate, int(refine_steps))
+        synthesize = refined_method(problem, synthesize, surrogate, int(refine_steps), corrections=int(corrections))
     return synthesize, problem, model_dir
 
 
@@ -218,6 +220,7 @@ def plan(
     material: str = "carbon-fiber",
     model_dir: str | Path | None = None,
     refine_steps: int = 0,
+    corrections: int = 0,
     simulator: str = "leash",
     units: str = "mm",
     feed_rate: float | None = None,
@@ -231,6 +234,8 @@ def plan(
         material: ``carbon-fiber``, ``kevlar`` or a preset TOML file: the fiber the check simulates.
         model_dir: encoder run directory (default: the encoder shipped for ``material``).
         refine_steps: BFGS steps through the surrogate after the encoder (refine after amortize).
+        corrections: rounds of ``refine_steps`` steps, each checked by laying the fiber with the true
+            simulator and through the surrogate shifted by its misfit (needs ``refine_steps``).
         simulator: true simulator laying the fibers (``leash`` or ``bullet``).
         units: unit of the target: ``mm``, ``cm``, ``in`` or ``unit`` (1 unit = 10 cm).
         feed_rate: G-code feed rate, G-code units per minute (default 360 mm/min or 14.17 in/min).
@@ -247,6 +252,9 @@ def plan(
         raise ValueError(f"units must be one of {', '.join(UNITS)}, got {units!r}")
     if refine_steps < 0:
         raise ValueError(f"refine_steps must be >= 0, got {refine_steps}")
+    if corrections < 0 or (corrections and not refine_steps):
+        raise ValueError(f"corrections must be >= 0 and need refine_steps > 0, got {corrections} "
+                         f"with refine_steps {refine_steps}")
     from . import geometry
     from .materials import load_material
     from .problem import uniform_resample
@@ -254,7 +262,7 @@ def plan(
     raw = read_target(target) if isinstance(target, (str, Path)) else np.asarray(target, dtype=np.float64)
     points = check_target(raw, load_material(str(material)), units)  # model units
     synthesize, problem, model_dir = load_planner(material, model_dir, simulator=simulator,
-                                                  refine_steps=refine_steps)
+                                                  refine_steps=refine_steps, corrections=corrections)
     start = points[0].copy()
     goal = uniform_resample((points - start)[None], problem.n_points)  # (1, n, 2)
     t0 = time.perf_counter()
@@ -289,9 +297,10 @@ def plan(
         "material": str(material),
         "model": str(model_dir),
         "refine_steps": int(refine_steps),
+        "corrections": int(corrections),
         "target_length": float(np.hypot(*np.diff(points, axis=0).T).sum() / scale),
     }
-    (out / "plan.json").write_text(json.dumps(summary, indent=2) + "\n")
+    atomic_write_text(out / "plan.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
 
@@ -329,7 +338,7 @@ def _fiber_points(fiber: np.ndarray, spacing: float | None = None) -> np.ndarray
 
 def _write_csv(path: Path, points: np.ndarray) -> None:
     lines = ["x,y"] + [f"{x:.6f},{y:.6f}" for x, y in points]
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def write_gcode(path: str | Path, points: np.ndarray, *, units: str = "mm", feed_rate: float | None = None,
@@ -359,7 +368,7 @@ def write_gcode(path: str | Path, points: np.ndarray, *, units: str = "mm", feed
     lines.append(f"G1 X{xy[1, 0]:.4f} Y{xy[1, 1]:.4f} F{feed_rate:g}")
     lines += [f"G1 X{x:.4f} Y{y:.4f}" for x, y in xy[2:]]
     path = Path(path)
-    path.write_text("\n".join(lines) + "\n")
+    atomic_write_text(Path(path), "\n".join(lines) + "\n")
     return path
 
 

@@ -157,6 +157,7 @@ class ExtruderPath(AbstractProblem):
                                         surrogate=TrainConfig(epochs=1, batch_size=4, lr=3e-4),
                                         encoder=TrainConfig(epochs=1, batch_size=4, lr=3e-4)),
             refine_steps=3,
+            refine_corrections=(1, 2),
             batched_optimize=True,
         ),
         # The paper's data and schedule at its default weight only, 8 paths per step instead of 1
@@ -171,6 +172,7 @@ class ExtruderPath(AbstractProblem):
                 surrogate=TrainConfig(epochs=3, batch_size=8, lr=3e-4, lr_decay=0.9),
                 encoder=TrainConfig(epochs=3, batch_size=8, lr=3e-4, lr_decay=0.9)),
             refine_steps=20,
+            refine_corrections=(4, 10),
             batched_optimize=True,
         ),
         # The paper: 10,000 paths split 9,000 / 500 / 500, 3 seeds, the lambda grid, Adam 1e-3 with
@@ -683,17 +685,20 @@ class ExtruderReport:
             model = self.network(seed, method)
             if model is not None:
                 designs[method] = network_method(model)(goals)
-        steps = self.repro.preset.refine_steps
-        encoder, surrogate = self.network(seed, "encoder"), self.surrogate(seed)
-        if steps and encoder is not None and surrogate is not None:
-            designs[f"encoder+bfgs{steps}"] = refined_method(self.problem, network_method(encoder), surrogate,
-                                                             steps)(goals)
-        refined = self.network(seed, "encoder-refined")
-        refined_surrogate = self._load(self.repro._run_dir(seed, self.repro.default_reg, "encoder-refined")
-                                       / "surrogate")
-        if steps and refined is not None and refined_surrogate is not None:
-            designs[f"encoder-refined+bfgs{steps}"] = refined_method(
-                self.problem, network_method(refined), refined_surrogate, steps)(goals)
+        preset = self.repro.preset
+        refined_dir = self.repro._run_dir(seed, self.repro.default_reg, "encoder-refined")
+        starts = {"encoder": (self.network(seed, "encoder"), self.surrogate(seed)),
+                  "encoder-refined": (self.network(seed, "encoder-refined"), self._load(refined_dir / "surrogate"))}
+        for name, (model, surrogate) in starts.items():
+            if model is None or surrogate is None:
+                continue
+            if preset.refine_steps:
+                designs[f"{name}+bfgs{preset.refine_steps}"] = refined_method(
+                    self.problem, network_method(model), surrogate, preset.refine_steps)(goals)
+            if preset.refine_corrections:
+                rounds, steps = preset.refine_corrections
+                designs[f"{name}+corrected{rounds}x{steps}"] = refined_method(
+                    self.problem, network_method(model), surrogate, steps, corrections=rounds)(goals)
         do = self.direct_optimization(seed, weight, goals, "shapes")
         if do is not None:
             designs["direct-optimization (L_do)"] = do["theta"]
