@@ -207,13 +207,15 @@ def test_quick_preset_runs_end_to_end(tmp_path):
     results = repro.run()
     methods = results["methods"]
     for method in ("encoder", "direct-learning", "direct-optimization", "direct-optimization-batched",
-                   "nearest-neighbour", "encoder-refined", "encoder-refined+bfgs3", "direct-optimization-refined"):
+                   "nearest-neighbour", "encoder-refined", "encoder-refined+bfgs3", "encoder-refined+corrected1x2",
+                   "direct-optimization-refined"):
         assert math.isfinite(methods[method]["metrics"]["chamfer"])
     text = (tmp_path / "q" / "results.md").read_text()
     for heading in ("Baselines on the test goals", "Table 6", "Shape test", "L_do"):
         assert heading in text
-    shapes = json.loads((tmp_path / "q" / "extruder" / "shapes.json").read_text())
+    shapes = json.loads((tmp_path / "q" / "extruder" / "shapes.json").read_text())["seed-0"]
     assert set(shapes["no-planning"]) == set(SHAPES)
-    assert {"encoder", "encoder-refined", "encoder+bfgs3", "encoder-refined+bfgs3"} <= set(shapes)
+    assert {"encoder", "encoder-refined", "encoder+bfgs3", "encoder-refined+bfgs3", "encoder+corrected1x2",
+            "encoder-refined+corrected1x2"} <= set(shapes)
     for figure in ("fig3_test_paths.png", "fig3_shapes.png"):
         assert (tmp_path / "q" / "figures" / figure).stat().st_size > 10_000

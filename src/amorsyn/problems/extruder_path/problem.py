@@ -671,21 +671,51 @@ class ExtruderReport:
                 "|---|---|---|---|---|", *rows, ""]
 
     def _shape_test(self, weight: float) -> list[str]:
-        """Square, star and H: no-planning vs the networks vs L_do, laid by the true simulator."""
-        from ...evaluate import network_method
-        from ...refine import refined_method
+        """Square, star and H: no-planning vs the networks vs L_do, laid by the true simulator, on every seed."""
         from ...report import fmt
         from .shapes import SHAPES, shape
 
         goals = uniform_resample(np.stack([uniform_resample(shape(s)[None], 2000)[0] for s in SHAPES]),
                                  self.problem.n_points)
-        seed = self.repro.preset.seeds[0]
+        seeds = list(self.repro.preset.seeds)
+        per_seed = {}
+        for seed in seeds:
+            designs = self._shape_designs(seed, weight, goals)
+            if seed == seeds[0]:
+                self.shape_designs = (goals, designs)  # drawn in the figure
+            per_seed[seed] = {m: self.problem.chamfers(self.problem.simulate(d), goals)["chamfer"]
+                              for m, d in designs.items()}
+        methods = [m for m in per_seed[seeds[0]] if all(m in scores for scores in per_seed.values())]
+        names = list(SHAPES)
+        mean = {m: np.mean([per_seed[s][m] for s in seeds], axis=0) for m in methods}
+        se = {m: (np.std([per_seed[s][m] for s in seeds], axis=0, ddof=1) / np.sqrt(len(seeds))
+                  if len(seeds) > 1 else np.full(len(names), np.nan)) for m in methods}
+        lines = ["### Shape test (appendix): Chamfer distance of the fiber laid by the true simulator", "",
+                 f"Mean ± standard error over seeds {', '.join(map(str, seeds))} (one design per shape and seed), "
+                 f"lambda = {self.repro.default_reg:g}, lambda_do = {weight:g}; in brackets the ratio of the "
+                 "mean to no-planning (target: at most 0.5 for the encoder). Single shapes are single "
+                 "samples: a method's rank can change from seed to seed (`shapes.json` has every seed).", "",
+                 "| method | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
+        for method in methods:
+            cells = [fmt(float(v)) if method == "no-planning" else
+                     f"{fmt(float(v), float(e))} ({v / mean['no-planning'][i]:.2f})"
+                     for i, (v, e) in enumerate(zip(mean[method], se[method]))]
+            lines.append(f"| `{method}` | " + " | ".join(cells) + " |")
+        _save_json(self.dir / "shapes.json", {f"seed-{s}": {m: dict(zip(names, v.tolist())) for m, v in scores.items()}
+                                              for s, scores in per_seed.items()})
+        return [*lines, ""]
+
+    def _shape_designs(self, seed: int, weight: float, goals: np.ndarray) -> dict[str, np.ndarray]:
+        """Every method's designs for the shapes from seed ``seed``'s models."""
+        from ...evaluate import network_method
+        from ...refine import refined_method
+
+        preset = self.repro.preset
         designs: dict[str, np.ndarray] = {"no-planning": goals}
         for method in ("direct-learning", "encoder", "encoder-refined"):
             model = self.network(seed, method)
             if model is not None:
                 designs[method] = network_method(model)(goals)
-        preset = self.repro.preset
         refined_dir = self.repro._run_dir(seed, self.repro.default_reg, "encoder-refined")
         starts = {"encoder": (self.network(seed, "encoder"), self.surrogate(seed)),
                   "encoder-refined": (self.network(seed, "encoder-refined"), self._load(refined_dir / "surrogate"))}
@@ -702,19 +732,7 @@ class ExtruderReport:
         do = self.direct_optimization(seed, weight, goals, "shapes")
         if do is not None:
             designs["direct-optimization (L_do)"] = do["theta"]
-        self.shape_designs = (goals, designs)
-        scores = {m: self.problem.chamfers(self.problem.simulate(d), goals)["chamfer"] for m, d in designs.items()}
-        names = list(SHAPES)
-        lines = ["### Shape test (appendix): Chamfer distance of the fiber laid by the true simulator", "",
-                 f"Seed {seed}, lambda = {self.repro.default_reg:g}, lambda_do = {weight:g}; in brackets the ratio "
-                 "to no-planning (target: at most 0.5 for the encoder).", "",
-                 "| method | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
-        for method, values in scores.items():
-            cells = [fmt(v) if method == "no-planning" else f"{fmt(v)} ({v / scores['no-planning'][i]:.2f})"
-                     for i, v in enumerate(values)]
-            lines.append(f"| `{method}` | " + " | ".join(cells) + " |")
-        _save_json(self.dir / "shapes.json", {m: dict(zip(names, v.tolist())) for m, v in scores.items()})
-        return [*lines, ""]
+        return designs
 
     def _figures(self, test: Any, goals: np.ndarray, do_run: dict | None) -> list[str]:
         """Fig. 3-like panels: target, planned extruder path, fiber coloured by per-point Chamfer."""

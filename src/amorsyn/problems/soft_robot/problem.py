@@ -87,6 +87,7 @@ class SoftRobot(AbstractProblem):
                 surrogate=TrainConfig(epochs=15, batch_size=64, lr=3e-4, lr_decay=0.9),
                 encoder=TrainConfig(epochs=20, batch_size=64, lr=3e-4, lr_decay=0.9)),
             refine_steps=30,
+            refine_corrections=(2, 10),
             batched_optimize=True,
             encoder_options=TRAINING_BARRIER,
         ),
