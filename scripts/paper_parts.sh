@@ -1,0 +1,21 @@
+#!/bin/sh
+# Run a `paper` preset one (seed, weight) part after another, then nothing else: rerun the same
+# command to resume (finished parts are skipped, a model in training resumes from its last epoch).
+# Run one such loop per core with different seeds; assemble with `--aggregate-only` at the end.
+#
+#   scripts/paper_parts.sh PROBLEM OUT "SEEDS" "WEIGHTS"
+#   scripts/paper_parts.sh soft-robot runs/sr-paper "0" "0.05 0.03 0.07 0.09"
+set -eu
+if [ $# -ne 4 ]; then
+    echo "usage: $0 PROBLEM OUT \"SEEDS\" \"WEIGHTS\"" >&2
+    exit 2
+fi
+problem=$1 out=$2 seeds=$3 weights=$4
+amorsyn=${AMORSYN:-amorsyn}
+for seed in $seeds; do
+    for weight in $weights; do
+        echo "$(date -u +%H:%M:%S) $problem paper part: seed $seed, weight $weight"
+        "$amorsyn" reproduce "$problem" --preset paper --out "$out" --seeds "$seed" --reg-weights "$weight" \
+            --no-aggregate --quiet
+    done
+done
