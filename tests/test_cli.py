@@ -128,6 +128,25 @@ def test_reproduce_quick_meets_the_foundation_targets(tmp_path, capsys):
     code, _, err = run(capsys, "reproduce", "ballistic", "--preset", "quick", "--out", tmp_path, "--quiet")
     assert code == 0, err
     assert json.loads((tmp_path / "results.json").read_text())["methods"] == results["methods"]
+    # --status reads the directory without changing it: everything done, then one part undone
+    code, out, err = run(capsys, "reproduce", "ballistic", "--preset", "quick", "--out", tmp_path, "--status")
+    n_parts = len(results["methods"])
+    assert code == 0, err
+    assert f"{n_parts} of {n_parts} evaluations done" in out and "to do" not in out
+    (tmp_path / "parts/seed-0/reg-0/encoder.json").unlink()
+    code, out, err = run(capsys, "reproduce", "ballistic", "--preset", "quick", "--out", tmp_path, "--status")
+    assert f"{n_parts - 1} of {n_parts} evaluations done" in out
+    assert [line.split()[-1] for line in out.splitlines() if " encoder " in line] == ["trained"]
+    assert not (tmp_path / "parts/seed-0/reg-0/encoder.json").exists()
+    import torch
+
+    direct = tmp_path / "runs/seed-0/reg-0/direct-learning"
+    (tmp_path / "parts/seed-0/reg-0/direct-learning.json").unlink()
+    (direct / "model.pt").unlink()
+    torch.save({"epoch": 3}, direct / "training-state.pt")
+    code, out, err = run(capsys, "reproduce", "ballistic", "--preset", "quick", "--out", tmp_path, "--status")
+    assert [line.split(" direct-learning ")[1].strip() for line in out.splitlines()
+            if " direct-learning " in line] == ["training  epoch 3/40"]
 
 
 def test_same_seed_same_trained_model(pipeline, tmp_path):

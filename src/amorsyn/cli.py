@@ -296,6 +296,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                          workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
     regs = [float(r) for r in args.reg_weights.split(",")] if args.reg_weights else None
+    if args.status:
+        _print_status(repro)
+        return 0
     if args.aggregate_only:
         results = repro.aggregate()
     else:
@@ -304,6 +307,23 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         _print_table(results)
         print(f"\nwrote {Path(args.out) / 'results.md'} and {Path(args.out) / 'results.json'}")
     return 0
+
+
+def _print_status(repro) -> None:
+    if not repro.out.is_dir():
+        raise UsageError(f"{repro.out} does not exist: nothing has been run there yet")
+    rows = repro.status()
+    done = sum(r["state"] == "done" for r in rows if r["method"] != "surrogate")
+    parts = sum(r["method"] != "surrogate" for r in rows)
+    print(f"{repro.out} ({repro.problem_name}, preset {repro.preset_name}): {done} of {parts} evaluations done")
+    for r in rows:
+        where = f"seed {r['seed']}" + ("" if r["reg_weight"] is None else f"  reg {r['reg_weight']:g}")
+        state = r["state"]
+        if state == "done" and r.get("value") is not None:
+            state += f"  {r['metric']} = {r['value']:.4g}"
+        elif state == "training":
+            state += f"  epoch {r['epoch']}/{r['epochs']}"
+        print(f"  {where:<16} {r['method']:<34} {state}")
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
@@ -474,6 +494,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reg-weights", help="run only these regularizer weights (comma-separated)")
     p.add_argument("--no-aggregate", action="store_true", help="skip writing results.md/json")
     p.add_argument("--aggregate-only", action="store_true", help="only aggregate finished parts")
+    p.add_argument("--status", action="store_true",
+                   help="list every part and where it stands (done, training epoch k/N, to do); changes nothing")
     p.add_argument("--quiet", action="store_true")
     _add_problem_options(p)
     p.set_defaults(func=cmd_reproduce)

@@ -422,6 +422,54 @@ class Reproduction:
 
             self.evaluate_part(self.preset.seeds[0], reg, "true-optimization", make)
 
+    # ---- progress -------------------------------------------------------------------------------
+    def status(self) -> list[dict[str, Any]]:
+        """Every part of the preset and where it stands, read from the directory without changing it.
+
+        One row per seed's surrogate and per (seed, weight, method): ``state`` is ``done`` (with the
+        primary metric), ``training`` (with ``epoch`` / ``epochs`` of the model being fitted),
+        ``trained`` (model saved, evaluation pending) or ``to do``.
+        """
+        import torch
+
+        metric = self.problem().primary_metric[0]
+        preset = self.preset
+        has_true_optimization = bool(preset.n_true_optimize) and self.problem().true_realization_model() is not None
+
+        def model_state(run_dir: Path, epochs: int) -> dict[str, Any]:
+            if (run_dir / "model.pt").exists():
+                return {"state": "trained"}
+            if (run_dir / TRAINING_STATE).exists():
+                saved = torch.load(run_dir / TRAINING_STATE, map_location="cpu", weights_only=False)
+                return {"state": "training", "epoch": int(saved["epoch"]), "epochs": epochs}
+            return {"state": "to do"}
+
+        rows: list[dict[str, Any]] = []
+        for seed in preset.seeds:
+            rows.append({"seed": seed, "reg_weight": None, "method": "surrogate",
+                         **model_state(self._run_dir(seed, None, "surrogate"), preset.surrogate.epochs)})
+            parts: list[tuple[float, str, TrainConfig | None]] = []
+            for reg in self.reg_weights:
+                for name in self.methods(seed, reg, None):
+                    config = {"encoder": preset.encoder, "direct-learning": preset.direct}.get(name)
+                    if name == "encoder-refined" and preset.refinement:
+                        config = preset.refinement.encoder
+                    parts.append((reg, name, config))
+            parts += [(reg, name, cfg) for name, (reg, cfg) in preset.ablations.items()]
+            if has_true_optimization and seed == preset.seeds[0]:
+                parts += [(reg, "true-optimization", None) for reg in self.reg_weights]
+            for reg, name, config in sorted(parts, key=lambda part: part[0]):  # stable: report order per weight
+                row: dict[str, Any] = {"seed": seed, "reg_weight": reg, "method": name}
+                part = self.part_file(seed, reg, name)
+                if part.exists():
+                    row.update(state="done", metric=metric, value=json.loads(part.read_text())["metrics"].get(metric))
+                elif config is not None:
+                    row.update(model_state(self._run_dir(seed, reg, name), config.epochs))
+                else:
+                    row["state"] = "to do"
+                rows.append(row)
+        return rows
+
     # ---- aggregation ----------------------------------------------------------------------------
     def parts(self) -> list[dict]:
         root = self.out / "parts"
