@@ -184,6 +184,21 @@ def test_refine_after_amortize_and_nearest_neighbour(pipeline, capsys):
     assert json.loads((d / "nn.json").read_text())["metrics"]["mean_abs_error"] < 0.1
 
 
+def test_evaluate_judges_by_the_data_problem_at_the_models_weight(pipeline, capsys, tmp_path):
+    # options a model was trained with (here a drag the closed-form simulator ignores, and a
+    # regularizer weight) do not change the physics or cost it is judged by, except the weight
+    d = pipeline
+    code, _, err = run(capsys, "train", "ballistic", "--method", "encoder", "--data", d / "data", "--surrogate",
+                       d / "sur", "--out", tmp_path / "enc", "--epochs", "2", "--quiet", "--option", "drag=0.2",
+                       "--reg-weight", "0.01")
+    assert code == 0, err
+    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "encoder", "--model", tmp_path / "enc",
+                       "--data", d / "data", "--n-goals", "5", "--out", tmp_path / "e.json")
+    assert code == 0, err
+    config = json.loads((tmp_path / "e.json").read_text())["problem_config"]
+    assert config["drag"] == 0.05 and config["reg_weight"] == 0.01
+
+
 def test_candidates_through_the_cli(pipeline, capsys, tmp_path):
     d = pipeline
     np.save(tmp_path / "g.npy", np.array([[3.0], [6.0]]))

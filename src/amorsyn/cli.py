@@ -213,9 +213,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise UsageError(f"--method {args.method} needs --model RUN_DIR")
         model_role = "surrogate" if args.method.startswith("direct-optimization") else ("encoder", "direct-learning")
         model, _, meta = load_model(Path(args.model), data_problem, role=model_role)
-    # The design-side options (e.g. the regularizer weight) are those the model was trained with;
-    # command-line options override them.
-    problem = _make_problem(args.problem, {**data_problem.config(), **meta["problem_config"]}, args)
+    # Judged as reproduce judges it: the data's problem (its physics and cost) at the regularizer
+    # weight the model was trained with. Other options of the checkpoint are not carried over: they
+    # may be training-only (the soft-robot fast encoders' stronger barrier), and --refine-steps must
+    # minimize the problem's own cost. Command-line options override both.
+    config = data_problem.config()
+    if meta["problem_config"].get("reg_weight") is not None:
+        config["reg_weight"] = meta["problem_config"]["reg_weight"]
+    problem = _make_problem(args.problem, config, args)
     goals = problem.evaluation_goals(test)[: args.n_goals]
     if len(goals) == 0:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples)")
@@ -234,6 +239,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     result = evaluate(problem, synthesize, goals, batched=batched, workers=args.workers, progress=True,
                       timing_repeats=timing_repeats)
     summary = {"problem": args.problem, "method": args.method, "model": str(args.model),
+               "problem_config": problem.config(),
                "refine_steps": args.refine_steps, "corrections": args.corrections, "n_goals": len(goals),
                **result.summary()}
     atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
