@@ -524,6 +524,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("amorsyn: interrupted (finished shards and parts are kept; rerun to resume)", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (`amorsyn ... | head`): not an error; silence the flush at exit
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except (ValueError, OSError) as e:
         if os.environ.get("AMORSYN_DEBUG"):
             raise
