@@ -149,6 +149,15 @@ def test_reproduce_quick_meets_the_foundation_targets(tmp_path, capsys):
             if " direct-learning " in line] == ["training  epoch 3/40"]
 
 
+def test_the_demo_runs_end_to_end(tmp_path, capsys):
+    # the README's first command
+    code, out, err = run(capsys, "demo", "--out", tmp_path / "demo", "--quiet")
+    assert code == 0, err
+    assert "demo finished" in out
+    assert (tmp_path / "demo" / "figures" / "goal_to_design.png").stat().st_size > 10_000
+    assert json.loads((tmp_path / "demo" / "results.json").read_text())["problem"] == "ballistic"
+
+
 def test_same_seed_same_trained_model(pipeline, tmp_path):
     from amorsyn.runs import read_checkpoint
 

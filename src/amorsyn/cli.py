@@ -363,7 +363,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 def cmd_demo(args: argparse.Namespace) -> int:
     args.problem, args.preset = "ballistic", "quick"
     args.seeds = args.reg_weights = None
-    args.aggregate_only = args.no_aggregate = False
+    args.aggregate_only = args.no_aggregate = args.status = False
     args.scheduler = None
     args.option, args.simulator, args.reg_weight = [], None, None
     t0 = time.perf_counter()
