@@ -4,7 +4,7 @@
 
 Prints milliseconds per step for the problem's surrogate, encoder (through a frozen surrogate) and
 direct-learning network at ``--batch``, the projected minutes per model for the `paper` preset's
-200 epochs, and, as the baseline it was measured against, ms per model-step when several
+200 epochs, the same step with PyTorch's fused Adam beside it, and, as the baseline it was measured against, ms per model-step when several
 surrogates are trained as one ensemble: ``torch.func.vmap`` over stacked copies and hand-stacked
 ``baddbmm`` layers. The soft-robot networks are tiny, so a step costs per-call overhead more than
 arithmetic; the ensemble rows show how much of it batching models together recovers.
@@ -55,8 +55,8 @@ def main() -> None:
     def rows() -> torch.Tensor:
         return torch.randint(0, len(th), (args.batch,), generator=gen)
 
-    def trainer(model, loss):
-        opt = torch.optim.Adam(model.parameters(), 1e-3)
+    def trainer(model, loss, fused=False):
+        opt = torch.optim.Adam(model.parameters(), 1e-3, fused=fused)
 
         def step():
             value = loss()
@@ -90,7 +90,10 @@ def main() -> None:
                               ("direct-learning", direct, direct_loss)):
         ms = _steps(trainer(model, loss), args.steps)
         projection = f", {ms * steps_per_model / 6e4:.0f} min per paper-preset model" if steps_per_model else ""
-        print(f"  {name}: {ms:.2f} ms per step{projection}")
+        # the candidate speed-up, measured beside the baseline in the same run (amorsyn trains with
+        # the default single-tensor Adam; fused Adam changes the trained weights' rounding)
+        fused = _steps(trainer(copy.deepcopy(model), loss, fused=True), args.steps)
+        print(f"  {name}: {ms:.2f} ms per step{projection}; with fused Adam {fused:.2f} ms ({fused / ms:.2f}x)")
 
     from torch.func import functional_call, stack_module_state, vmap
 
