@@ -73,7 +73,7 @@ def test_an_interrupted_fit_resumes_to_the_same_model(splits, tmp_path, monkeypa
     surrogate = fit_surrogate(problem, train, val, SHORT, progress=False).model
     whole = fit_encoder(problem, surrogate, train, val, config, progress=False)
 
-    real_save = train_module._save_training_state
+    real_save = train_module.atomic_torch_save
 
     def save_then_die(path, state):
         real_save(path, state)
@@ -81,10 +81,10 @@ def test_an_interrupted_fit_resumes_to_the_same_model(splits, tmp_path, monkeypa
             raise KeyboardInterrupt  # the session ends after epoch 2 of 4
 
     state_file = tmp_path / "training-state.pt"
-    monkeypatch.setattr(train_module, "_save_training_state", save_then_die)
+    monkeypatch.setattr(train_module, "atomic_torch_save", save_then_die)
     with pytest.raises(KeyboardInterrupt):
         fit_encoder(problem, surrogate, train, val, config, progress=False, checkpoint=state_file)
-    monkeypatch.setattr(train_module, "_save_training_state", real_save)
+    monkeypatch.setattr(train_module, "atomic_torch_save", real_save)
     resumed = fit_encoder(problem, surrogate, train, val, config, progress=False, checkpoint=state_file)
     assert resumed.history["val"][:2] == whole.history["val"][:2] and len(resumed.history["val"]) == 4
     assert resumed.history == whole.history and resumed.best_epoch == whole.best_epoch

@@ -168,17 +168,17 @@ def evaluate(
     theta = clip_to_design_space(problem, np.asarray(theta, dtype=np.float64))
     u = data.simulate(problem, theta, workers=workers, scheduler=scheduler)
     result = Evaluation(score(problem, theta, u, goals), seconds, throughput, theta, u,
-                        true_cost=_cost(problem, theta, u, goals))
+                        true_cost=per_goal_cost(problem, theta, u, goals))
     if surrogate is not None:
         with torch.no_grad():
             dtype = next(iter(surrogate.parameters())).dtype
             u_hat = surrogate(torch.as_tensor(theta, dtype=dtype)).double().numpy()
         result.surrogate_metrics = score(problem, theta, u_hat, goals)
-        result.surrogate_cost = _cost(problem, theta, u_hat, goals)
+        result.surrogate_cost = per_goal_cost(problem, theta, u_hat, goals)
     return result
 
 
-def _cost(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray) -> np.ndarray:
+def per_goal_cost(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """Per-goal L_g on the given realizations (NaN where the simulation failed)."""
     with torch.no_grad():
         return problem.cost(torch.as_tensor(theta), torch.as_tensor(u), torch.as_tensor(goals)).numpy()

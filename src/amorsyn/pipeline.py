@@ -82,6 +82,14 @@ class Preset:
     batched_optimize: bool = False
     encoder_options: dict[str, Any] = field(default_factory=dict)
 
+    def refine_variants(self) -> list[tuple[str, int, int]]:
+        """The refine-after-amortize rows: (suffix of the start method's name, BFGS steps, corrections)."""
+        rows = [(f"+bfgs{self.refine_steps}", self.refine_steps, 0)] if self.refine_steps else []
+        if self.refine_corrections:
+            rounds, steps = self.refine_corrections
+            rows.append((f"+corrected{rounds}x{steps}", steps, rounds))
+        return rows
+
 
 @dataclass
 class MethodSpec:
@@ -353,11 +361,8 @@ class Reproduction:
 
             return make
 
-        if preset.refine_steps:
-            out[f"{base}+bfgs{preset.refine_steps}"] = from_encoder(preset.refine_steps)
-        if preset.refine_corrections:
-            rounds, steps = preset.refine_corrections
-            out[f"{base}+corrected{rounds}x{steps}"] = from_encoder(steps, rounds)
+        for suffix, steps, corrections in preset.refine_variants():
+            out[base + suffix] = from_encoder(steps, corrections)
         if preset.candidates > 1:
             def candidates() -> MethodSpec:
                 sur = self.refined(seed, reg, surrogate)[0] if preset.refinement else surrogate
@@ -432,12 +437,14 @@ class Reproduction:
         """
         import torch
 
+        from .runs import MODEL_FILE
+
         metric = self.problem().primary_metric[0]
         preset = self.preset
         has_true_optimization = bool(preset.n_true_optimize) and self.problem().true_realization_model() is not None
 
         def model_state(run_dir: Path, epochs: int) -> dict[str, Any]:
-            if (run_dir / "model.pt").exists():
+            if (run_dir / MODEL_FILE).exists():
                 return {"state": "trained"}
             if (run_dir / TRAINING_STATE).exists():
                 saved = torch.load(run_dir / TRAINING_STATE, map_location="cpu", weights_only=False)
@@ -560,10 +567,11 @@ def _method_order(method: str) -> tuple[int, str]:
 
 def _mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
     """Mean and standard error over seeds of every metric and timing."""
+    from .report import mean_and_se
+
     def stats(values: list[float]) -> tuple[float, float]:
-        a = np.asarray(values, dtype=float)
-        se = float(a.std(ddof=1) / np.sqrt(len(a))) if len(a) > 1 else float("nan")
-        return float(a.mean()), se
+        mean, se = mean_and_se(values)
+        return float(mean), float(se)
 
     metrics = {}
     metrics_se = {}

@@ -25,7 +25,7 @@ from torch import nn
 
 from . import data as datamod
 from .data import Dataset
-from .evaluate import Synthesize, network_method
+from .evaluate import Synthesize, network_method, per_goal_cost
 from .nets import as_float64, frozen
 from .optimize import clip_to_design_space, direct_optimize
 from .problem import AbstractProblem
@@ -191,8 +191,5 @@ def corrected_designs(problem: AbstractProblem, surrogate: nn.Module | Callable,
 
 def _true_cost(objective: AbstractProblem, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> np.ndarray:
     """The objective on true realizations; +inf where the simulation failed."""
-    with torch.no_grad():
-        f = torch.float64
-        cost = objective.cost(torch.as_tensor(theta, dtype=f), torch.as_tensor(u, dtype=f),
-                              torch.as_tensor(np.asarray(g), dtype=f)).numpy()
+    cost = per_goal_cost(objective, theta, u, np.asarray(g, dtype=np.float64))
     return np.where(np.isfinite(cost), cost, np.inf)

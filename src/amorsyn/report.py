@@ -25,6 +25,13 @@ def _pyplot():
     return plt
 
 
+def mean_and_se(values: Any) -> tuple[Any, Any]:
+    """Mean and standard error over the first axis (the seeds); the error is NaN for one value."""
+    a = np.asarray(values, dtype=float)
+    se = a.std(axis=0, ddof=1) / np.sqrt(len(a)) if len(a) > 1 else np.full(a.shape[1:], np.nan)
+    return a.mean(axis=0), se
+
+
 def fmt(value: float | None, se: float | None = None) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "–"

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from .data import Dataset
+from .data import Dataset, atomic_torch_save
 from .nets import frozen
 from .problem import AbstractProblem
 
@@ -126,7 +126,7 @@ def _fit(
             best, best_state, best_epoch = val, copy.deepcopy(model.state_dict()), epoch
         bar.set_postfix(train=f"{history['train'][-1]:.3g}", val=f"{val:.3g}")
         if checkpoint is not None:
-            _save_training_state(Path(checkpoint), {
+            atomic_torch_save(Path(checkpoint), {
                 "identity": identity, "epoch": epoch, "seconds": time.perf_counter() - t0,
                 "model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": sched.state_dict(),
                 "generator": generator.get_state(), "history": history, "best": best,
@@ -134,12 +134,6 @@ def _fit(
     model.load_state_dict(best_state)
     model.eval()
     return FitResult(model, history, best_epoch, time.perf_counter() - t0)
-
-
-def _save_training_state(path: Path, state: dict[str, Any]) -> None:
-    from .data import atomic_torch_save
-
-    atomic_torch_save(path, state)
 
 
 def _batched_mean(fn: Callable[[slice], Tensor], n: int, batch: int = 4096) -> float:

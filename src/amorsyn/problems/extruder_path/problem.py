@@ -64,7 +64,6 @@ our own simulator and are not comparable to the paper's in absolute terms.
 from __future__ import annotations
 
 import json
-import math
 import time
 from pathlib import Path
 from typing import Any, ClassVar
@@ -590,7 +589,7 @@ class ExtruderReport:
                 f"path; failed runs: {c['failed']}.", "", *rows, ""]
 
     def markdown(self, results: dict[str, Any]) -> str:
-        from ...report import fmt
+        from ...report import fmt, mean_and_se
 
         try:
             _, _, test = self.repro.splits()
@@ -632,9 +631,8 @@ class ExtruderReport:
                 if (r := self.direct_optimization(s, chosen, goals[:n_do], "test")) is not None]
         do_row = None
         if runs:
-            means = np.array([r["chamfer"].mean() for r in runs])
-            se = means.std(ddof=1) / math.sqrt(len(means)) if len(means) > 1 else None
-            do_row = (float(means.mean()), se, float(np.mean([r["seconds"] for r in runs])))
+            mean, se = mean_and_se([r["chamfer"].mean() for r in runs])
+            do_row = (float(mean), float(se), float(np.mean([r["seconds"] for r in runs])))
             lines += [f"### Direct-optimization with L_do (lambda_do = {chosen:g}) on the first {n_do} test goals",
                       "", "| method | chamfer | chamfer (paper) | s / design | s / design (paper) | seeds |",
                       "|---|---|---|---|---|---|",
@@ -672,7 +670,7 @@ class ExtruderReport:
 
     def _shape_test(self, weight: float) -> list[str]:
         """Square, star and H: no-planning vs the networks vs L_do, laid by the true simulator, on every seed."""
-        from ...report import fmt
+        from ...report import fmt, mean_and_se
         from .shapes import SHAPES, shape
 
         goals = uniform_resample(np.stack([uniform_resample(shape(s)[None], 2000)[0] for s in SHAPES]),
@@ -687,9 +685,9 @@ class ExtruderReport:
                               for m, d in designs.items()}
         methods = [m for m in per_seed[seeds[0]] if all(m in scores for scores in per_seed.values())]
         names = list(SHAPES)
-        mean = {m: np.mean([per_seed[s][m] for s in seeds], axis=0) for m in methods}
-        se = {m: (np.std([per_seed[s][m] for s in seeds], axis=0, ddof=1) / np.sqrt(len(seeds))
-                  if len(seeds) > 1 else np.full(len(names), np.nan)) for m in methods}
+        mean, se = {}, {}
+        for m in methods:
+            mean[m], se[m] = mean_and_se([per_seed[s][m] for s in seeds])
         lines = ["### Shape test (appendix): Chamfer distance of the fiber laid by the true simulator", "",
                  f"Mean ± standard error over seeds {', '.join(map(str, seeds))} (one design per shape and seed), "
                  f"lambda = {self.repro.default_reg:g}, lambda_do = {weight:g}; in brackets the ratio of the "
@@ -710,7 +708,6 @@ class ExtruderReport:
         from ...evaluate import network_method
         from ...refine import refined_method
 
-        preset = self.repro.preset
         designs: dict[str, np.ndarray] = {"no-planning": goals}
         for method in ("direct-learning", "encoder", "encoder-refined"):
             model = self.network(seed, method)
@@ -722,13 +719,9 @@ class ExtruderReport:
         for name, (model, surrogate) in starts.items():
             if model is None or surrogate is None:
                 continue
-            if preset.refine_steps:
-                designs[f"{name}+bfgs{preset.refine_steps}"] = refined_method(
-                    self.problem, network_method(model), surrogate, preset.refine_steps)(goals)
-            if preset.refine_corrections:
-                rounds, steps = preset.refine_corrections
-                designs[f"{name}+corrected{rounds}x{steps}"] = refined_method(
-                    self.problem, network_method(model), surrogate, steps, corrections=rounds)(goals)
+            for suffix, steps, corrections in self.repro.preset.refine_variants():
+                designs[name + suffix] = refined_method(self.problem, network_method(model), surrogate, steps,
+                                                        corrections=corrections)(goals)
         do = self.direct_optimization(seed, weight, goals, "shapes")
         if do is not None:
             designs["direct-optimization (L_do)"] = do["theta"]
