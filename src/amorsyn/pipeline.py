@@ -59,6 +59,10 @@ class Preset:
         encoder_options: problem options of the encoders' *training* cost only (e.g. a stronger
             obstacle barrier). Evaluation, direct-optimization and refine-after-amortize keep the
             problem's own cost; the trained checkpoints record the options they were trained with.
+        ensembles: train the encoders, the direct-learning networks and each ablation of the
+            requested seeds and weights as one ensemble per method (:mod:`amorsyn.ensemble`: each
+            fit as it would be alone, in less time per fit when steps are overhead-bound);
+            surrogates are always fitted alone, one per seed.
     """
 
     n_samples: int
@@ -81,6 +85,7 @@ class Preset:
     candidates: int = 0
     batched_optimize: bool = False
     encoder_options: dict[str, Any] = field(default_factory=dict)
+    ensembles: bool = False
 
     def refine_variants(self) -> list[tuple[str, int, int]]:
         """The refine-after-amortize rows: (suffix of the start method's name, BFGS steps, corrections)."""
@@ -105,6 +110,9 @@ class MethodSpec:
 
 TRAINING_STATE = "training-state.pt"
 """Per-epoch resume file of a model being trained, beside where its checkpoint will be."""
+
+ENSEMBLES = "ensembles"
+"""Under DIR/runs/: each ensemble's resume file NAME.pt and its member list NAME.json."""
 
 ADDITIVE_SETTINGS = ("batched_optimize", "refine_corrections")
 """Preset fields that only add rows: switching them on keeps a directory's finished parts valid."""
@@ -427,6 +435,95 @@ class Reproduction:
 
             self.evaluate_part(self.preset.seeds[0], reg, "true-optimization", make)
 
+    # ---- ensembles ------------------------------------------------------------------------------
+    def _wanted_weights(self, reg_filter: Sequence[float] | None) -> list[float]:
+        return [r for r in self.reg_weights if reg_filter is None or any(math.isclose(r, f) for f in reg_filter)]
+
+    def ensemble_groups(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
+                        ) -> list[tuple[str, list[tuple[int, float]]]]:
+        """(method, [(seed, weight)]) of every network still to train, one group per method."""
+        pairs: dict[str, list[tuple[int, float]]] = {"direct-learning": [], "encoder": []}
+        for name, (reg, _) in self.preset.ablations.items():
+            pairs[name] = [] if reg_filter is None or any(math.isclose(reg, f) for f in reg_filter) else None
+        for seed in seeds:
+            for method in pairs:
+                if pairs[method] is None:
+                    continue
+                regs = [self.preset.ablations[method][0]] if method in self.preset.ablations else \
+                    self._wanted_weights(reg_filter)
+                for reg in regs:
+                    if not ((self._run_dir(seed, reg, method) / "model.pt").exists()
+                            or self.part_file(seed, reg, method).exists()):
+                        pairs[method].append((seed, reg))
+        return [(method, keys) for method, keys in pairs.items() if keys]
+
+    def _ensemble_name(self, method: str, keys: Sequence[tuple[int, float]]) -> str:
+        return method + "".join(f"-s{seed}r{_fmt_reg(reg)}" for seed, reg in keys)
+
+    def train_ensemble(self, method: str, keys: Sequence[tuple[int, float]]) -> None:
+        """Fit the networks of one method at these (seed, weight) pairs as one ensemble; save each
+        where :meth:`train` would have saved it (so the evaluation parts load it)."""
+        from .ensemble import Member, fit_ensemble
+        from .runs import save_model
+
+        preset = self.preset
+        members, roles = [], set()
+        for seed, reg in keys:
+            if method == "direct-learning":
+                role, problem, config, surrogate = method, self.problem(reg), preset.direct, None
+            else:
+                config = preset.ablations[method][1] if method in preset.ablations else preset.encoder
+                role, problem, surrogate = "encoder", self.encoder_problem(reg), self.surrogate(seed)
+            members.append(Member(problem, config.replace(seed=seed), surrogate))
+            roles.add(role)
+        (role,) = roles
+        name = self._ensemble_name(method, keys)
+        where = self.out / "runs" / ENSEMBLES
+        _write_json(where / f"{name}.json", {"method": method, "epochs": members[0].config.epochs, "members": [
+            self._run_dir(seed, reg, method).relative_to(self.out).as_posix() for seed, reg in keys]})
+        train, val, _ = self.splits()
+        self.log(f"training {len(members)} {method} networks as one ensemble ({name})")
+        fits = fit_ensemble(role, members, train, val, progress=self.progress, checkpoint=where / f"{name}.pt")
+        for (seed, reg), member, fit in zip(keys, members, fits):
+            save_model(self._run_dir(seed, reg, method), fit.model, problem=member.problem, role=role,
+                       train_config=member.config.to_dict(), architecture=member.config.architecture,
+                       history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds,
+                                "ensemble": name},
+                       companion=member.surrogate)
+        (where / f"{name}.pt").unlink(missing_ok=True)
+        (where / f"{name}.json").unlink(missing_ok=True)
+
+    def train_ensembles(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None) -> None:
+        """Every network the requested parts still need, one ensemble per method; with several
+        workers, the methods' ensembles in parallel processes."""
+        groups = self.ensemble_groups(seeds, reg_filter)
+        if self.workers > 1 and len(groups) > 1:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            args = (self.problem_name, self.preset_name, str(self.out), self.overrides)
+            with ProcessPoolExecutor(min(self.workers, len(groups)), mp_context=mp.get_context("spawn")) as pool:
+                for future in [pool.submit(_train_ensemble_job, *args, method, keys) for method, keys in groups]:
+                    future.result()
+        else:
+            for method, keys in groups:
+                self.train_ensemble(method, keys)
+
+    def _ensemble_progress(self) -> dict[str, dict[str, int]]:
+        """Run directory (relative) -> {epoch, epochs} of every member of an ensemble in training."""
+        import torch
+
+        progress: dict[str, dict[str, int]] = {}
+        for record in sorted((self.out / "runs" / ENSEMBLES).glob("*.json")):
+            info = json.loads(record.read_text())
+            state = record.with_suffix(".pt")
+            if not state.exists():  # started, no epoch finished yet
+                continue
+            epoch = int(torch.load(state, map_location="cpu", weights_only=False)["epoch"])
+            for member in info["members"]:
+                progress[member] = {"epoch": epoch, "epochs": int(info["epochs"])}
+        return progress
+
     # ---- progress -------------------------------------------------------------------------------
     def status(self) -> list[dict[str, Any]]:
         """Every part of the preset and where it stands, read from the directory without changing it.
@@ -443,12 +540,16 @@ class Reproduction:
         preset = self.preset
         has_true_optimization = bool(preset.n_true_optimize) and self.problem().true_realization_model() is not None
 
+        in_ensembles = self._ensemble_progress()
+
         def model_state(run_dir: Path, epochs: int) -> dict[str, Any]:
             if (run_dir / MODEL_FILE).exists():
                 return {"state": "trained"}
             if (run_dir / TRAINING_STATE).exists():
                 saved = torch.load(run_dir / TRAINING_STATE, map_location="cpu", weights_only=False)
                 return {"state": "training", "epoch": int(saved["epoch"]), "epochs": epochs}
+            if run_dir.relative_to(self.out).as_posix() in in_ensembles:
+                return {"state": "training", **in_ensembles[run_dir.relative_to(self.out).as_posix()]}
             return {"state": "to do"}
 
         rows: list[dict[str, Any]] = []
@@ -539,6 +640,8 @@ class Reproduction:
         self.check_preset()
         self.generate()
         todo = [s for s in self.preset.seeds if seeds is None or s in seeds]
+        if self.preset.ensembles:
+            self.train_ensembles(todo, reg_weights)
         if self.workers > 1 and len(todo) > 1:
             self._run_seeds_in_processes(todo, reg_weights)
         else:
@@ -589,6 +692,16 @@ def _mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
     if all(p.get("true_cost") is not None for p in parts):
         out["true_cost"] = stats([p["true_cost"] for p in parts])[0]
     return out
+
+
+def _train_ensemble_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], method: str,
+                        keys: list[tuple[int, float]]) -> None:
+    """One method's ensemble in its own process (one thread)."""
+    import torch
+
+    torch.set_num_threads(1)
+    Reproduction(problem_name, preset_name, Path(out), overrides=overrides, progress=False,
+                 log=lambda m: print(m, flush=True)).train_ensemble(method, keys)
 
 
 def _run_seed_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], seed: int,

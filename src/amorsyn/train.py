@@ -31,6 +31,9 @@ class TrainConfig:
         seed: seeds the network initialization, the shuffling and any goal redraws.
         weight_decay: Adam's L2 penalty.
         architecture: problem-specific network variant passed to ``make_surrogate``/``make_encoder``.
+        fused_adam: PyTorch's fused Adam kernel: the same update in one call per step instead of
+            a few per parameter, 1.4-2x faster steps for small networks at small batches
+            (``benchmarks/training_step.py``); rounding differs, so it is a recorded setting.
     """
 
     epochs: int = 100
@@ -40,9 +43,13 @@ class TrainConfig:
     seed: int = 0
     weight_decay: float = 0.0
     architecture: dict[str, Any] = field(default_factory=dict)
+    fused_adam: bool = False
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        record = asdict(self)
+        if not self.fused_adam:  # added later: records made before it, and their resume files, stay valid
+            del record["fused_adam"]
+        return record
 
     def replace(self, **changes: Any) -> TrainConfig:
         return TrainConfig(**{**self.to_dict(), **changes})
@@ -85,7 +92,8 @@ def _fit(
 
     generator = torch.Generator().manual_seed(config.seed)
     params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
+    opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay,
+                           fused=config.fused_adam or None)
     sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=config.lr_decay)
     history: dict[str, list[float]] = {"train": [], "val": [], "lr": []}
     best, best_state, best_epoch = math.inf, copy.deepcopy(model.state_dict()), -1

@@ -41,8 +41,10 @@ MAX_REDRAWS = 100
 TRAINING_BARRIER = {"barrier_weight": 5.0}
 
 
-def _paper_config(epochs: int, batch: int) -> TrainConfig:
-    return TrainConfig(epochs=epochs, batch_size=batch, lr=1e-3, lr_decay=0.98)
+def _paper_config(epochs: int, batch: int, **architecture: Any) -> TrainConfig:
+    # fused Adam: the paper's optimizer, ~15-30% less time per step at batch 8 (benchmarks/training_step.py)
+    return TrainConfig(epochs=epochs, batch_size=batch, lr=1e-3, lr_decay=0.98, fused_adam=True,
+                       architecture=architecture)
 
 
 class SoftRobot(AbstractProblem):
@@ -96,9 +98,9 @@ class SoftRobot(AbstractProblem):
             reg_weights=(0.03, 0.05, 0.07, 0.09),
             surrogate=_paper_config(200, 8), encoder=_paper_config(200, 8), direct=_paper_config(200, 8),
             n_optimize=None, n_true_optimize=100,
-            ablations={"encoder-linear": (0.05, TrainConfig(epochs=200, batch_size=8, lr=1e-3, lr_decay=0.98,
-                                                            architecture={"kind": "linear"}))},
+            ablations={"encoder-linear": (0.05, _paper_config(200, 8, kind="linear"))},
             batched_optimize=True,
+            ensembles=True,
         ),
     }
 
