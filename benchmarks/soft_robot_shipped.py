@@ -1,6 +1,6 @@
 """The shipped soft-robot model on the 1,000 test goals, judged by the true FEM.
 
-    python benchmarks/soft_robot_shipped.py [--data runs/sr-fast/data] [--refine-steps 30]
+    python benchmarks/soft_robot_shipped.py [--data results/soft-robot-paper/data] [--refine-steps 30]
                                             [--corrections 2 --correction-steps 10]
 
 Prints successes, mean distance over the successes and seconds per goal for the encoder alone,
@@ -28,7 +28,8 @@ from amorsyn.runs import load_companion_surrogate, load_model, shipped_model
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default="runs/sr-fast/data", help="the seed-0 40,000-sample dataset")
+    parser.add_argument("--data", default="results/soft-robot-paper/data",
+                        help="the seed-0 40,000-sample dataset (the soft robot's reproduce runs all use it)")
     parser.add_argument("--refine-steps", type=int, default=30)
     parser.add_argument("--corrections", type=int, default=0)
     parser.add_argument("--correction-steps", type=int, default=10)
@@ -50,9 +51,14 @@ def main() -> None:
         rows.append((f"encoder + {args.refine_steps} BFGS steps",
                      evaluate(problem, method, goals, batched=False, workers=args.workers), (998, 0.022, 0.1)))
     if args.corrections:
-        method = refined_method(problem, plain, surrogate, args.correction_steps, corrections=args.corrections)
-        rows.append((f"encoder + {args.corrections} x {args.correction_steps} corrected BFGS steps",
-                     evaluate(problem, method, goals, batched=False, workers=args.workers), (998, 0.022, 0.1)))
+        # the corrections as shipped (a rejected step is retried at half length) beside the earlier
+        # scheme without that line search, measured in the same run
+        for backtrack in (False, True):
+            method = refined_method(problem, plain, surrogate, args.correction_steps, corrections=args.corrections,
+                                    backtrack=backtrack)
+            rows.append((f"encoder + {args.corrections} x {args.correction_steps} corrected BFGS steps"
+                         + ("" if backtrack else " (no backtracking)"),
+                         evaluate(problem, method, goals, batched=False, workers=args.workers), (998, 0.022, 0.1)))
     print(f"shipped model {path}, {len(goals)} test goals, true FEM")
     for name, result, (successes, distance, seconds) in rows:
         m = result.metrics

@@ -1,13 +1,13 @@
-"""Cost of one Adam step at the paper's batch size, and whether training models as one ensemble helps.
+"""Cost of one Adam step at the paper's batch size, and what fused Adam and ensembles save.
 
-    python benchmarks/training_step.py [soft-robot] [--batch 8] [--steps 1000] [--members 1,3,12]
+    python benchmarks/training_step.py [soft-robot] [--batch 8] [--steps 1000] [--members 1,4,12]
 
 Prints milliseconds per step for the problem's surrogate, encoder (through a frozen surrogate) and
-direct-learning network at ``--batch``, the projected minutes per model for the `paper` preset's
-200 epochs, the same step with PyTorch's fused Adam beside it, and, as the baseline it was measured against, ms per model-step when several
-surrogates are trained as one ensemble: ``torch.func.vmap`` over stacked copies and hand-stacked
-``baddbmm`` layers. The soft-robot networks are tiny, so a step costs per-call overhead more than
-arithmetic; the ensemble rows show how much of it batching models together recovers.
+direct-learning network at ``--batch`` with the projected minutes per model for the `paper`
+preset's 200 epochs, the same step with PyTorch's fused Adam beside it; then whole one-epoch
+encoder fits: the lone fit (plain and fused Adam: the baseline, measured in the same run) and
+``amorsyn.ensemble.fit_ensemble`` with M members, in ms per model-step. The soft-robot networks
+are tiny, so a lone step costs per-call overhead more than arithmetic; an ensemble shares it.
 """
 
 from __future__ import annotations
@@ -38,8 +38,9 @@ def main() -> None:
     parser.add_argument("problem", nargs="?", default="soft-robot")
     parser.add_argument("--batch", type=int, default=8)
     parser.add_argument("--steps", type=int, default=1000)
-    parser.add_argument("--samples", type=int, default=512, help="simulated samples to draw batches from")
-    parser.add_argument("--members", default="1,3,12")
+    parser.add_argument("--samples", type=int, default=4352, help="simulated samples (fits: train + rest as val)")
+    parser.add_argument("--members", default="1,4,12")
+    parser.add_argument("--fit-samples", type=int, default=4096, help="training samples of the whole-fit rows")
     args = parser.parse_args()
     torch.set_num_threads(1)
     problem = make_problem(args.problem)
@@ -95,46 +96,33 @@ def main() -> None:
         fused = _steps(trainer(copy.deepcopy(model), loss, fused=True), args.steps)
         print(f"  {name}: {ms:.2f} ms per step{projection}; with fused Adam {fused:.2f} ms ({fused / ms:.2f}x)")
 
-    from torch.func import functional_call, stack_module_state, vmap
+    # The engine the `paper` preset trains with: whole one-epoch fits, lone (the baseline, plain and
+    # fused Adam) and as ensembles of M encoders through their surrogates (amorsyn.ensemble).
+    from amorsyn.ensemble import Member, fit_ensemble
+    from amorsyn.train import TrainConfig, fit_encoder
 
-    linear = [m for m in surrogate.modules() if isinstance(m, torch.nn.Linear)]
-    print("  ensembles of surrogates (ms per model-step; plain training is the surrogate row above):")
+    n_fit = min(len(data), args.fit_samples)
+    train, val = data.subset(slice(0, n_fit)), data.subset(slice(n_fit, len(data)))
+    steps = int(np.ceil(n_fit / args.batch))
+    config = TrainConfig(epochs=1, batch_size=args.batch, lr=1e-3, lr_decay=0.98)
+
+    def per_step(fit) -> float:
+        t0 = time.perf_counter()
+        fit()
+        return (time.perf_counter() - t0) / steps * 1e3
+
+    print(f"  whole encoder fits, one epoch of {n_fit} samples ({steps} steps), ms per model-step:")
+    lone = per_step(lambda: fit_encoder(problem, fixed, train, val, config, progress=False))
+    lone_fused = per_step(lambda: fit_encoder(problem, fixed, train, val, config.replace(fused_adam=True),
+                                              progress=False))
+    print(f"    lone fit: {lone:.2f} (plain Adam), {lone_fused:.2f} (fused Adam, {lone_fused / lone:.2f}x)")
+    weights = (0.03, 0.05, 0.07, 0.09)
     for k in (int(m) for m in args.members.split(",")):
-        copies = [problem.make_surrogate(data) for _ in range(k)]
-        params, buffers = stack_module_state(copies)
-        skeleton = copy.deepcopy(copies[0]).to("meta")
-
-        def member(p, b, x, y):
-            return (functional_call(skeleton, (p, b), (x,)) - y).pow(2).flatten(1).mean(1)
-
-        opt = torch.optim.Adam(list(params.values()), 1e-3)
-
-        def vmapped(k=k, params=params, buffers=buffers, opt=opt):
-            r = torch.randint(0, len(th), (k, args.batch), generator=gen)
-            value = vmap(member)(params, buffers, th[r], uu[r]).mean(1).sum()
-            opt.zero_grad(set_to_none=True)
-            value.backward()
-            opt.step()
-
-        weights = [torch.randn(k, m.in_features, m.out_features, requires_grad=True) for m in linear]
-        biases = [torch.zeros(k, 1, m.out_features, requires_grad=True) for m in linear]
-        opt2 = torch.optim.Adam(weights + biases, 1e-3)
-        flat_u = uu.reshape(len(uu), -1)
-
-        def stacked(k=k, weights=weights, biases=biases, opt2=opt2):
-            r = torch.randint(0, len(th), (k, args.batch), generator=gen)
-            x = th[r].reshape(k, args.batch, -1)
-            for i, (w, b) in enumerate(zip(weights, biases)):
-                x = torch.baddbmm(b, x, w)
-                if i < len(weights) - 1:
-                    x = torch.relu(x)
-            value = (x - flat_u[r]).pow(2).mean((1, 2)).sum()
-            opt2.zero_grad(set_to_none=True)
-            value.backward()
-            opt2.step()
-
-        print(f"    {k:>2} models: vmap {_steps(vmapped, args.steps) / k:.2f}, "
-              f"baddbmm {_steps(stacked, args.steps) / k:.2f}")
+        members = [Member(problem.__class__(reg_weight=weights[i % 4]), config.replace(seed=i, fused_adam=True),
+                          fixed) for i in range(k)]
+        ms = per_step(lambda: fit_ensemble("encoder", members, train, val, progress=False)) / k
+        projection = f", {ms * steps_per_model / 6e4:.0f} min per paper-preset model" if steps_per_model else ""
+        print(f"    ensemble of {k:>2}: {ms:.2f} ({ms / lone:.2f}x the plain lone fit){projection}")
 
 
 if __name__ == "__main__":

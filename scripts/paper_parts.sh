@@ -4,7 +4,7 @@
 # Run one such loop per core with different seeds; assemble with `--aggregate-only` at the end.
 #
 #   scripts/paper_parts.sh PROBLEM OUT "SEEDS" "WEIGHTS"
-#   scripts/paper_parts.sh soft-robot runs/sr-paper "0" "0.05 0.03 0.07 0.09"
+#   scripts/paper_parts.sh extruder-path runs/ep-paper "0" "0.1 0.3 0.6 1 1.5"
 set -eu
 if [ $# -ne 4 ]; then
     echo "usage: $0 PROBLEM OUT \"SEEDS\" \"WEIGHTS\"" >&2

@@ -137,3 +137,21 @@ def test_corrections_never_accept_a_design_the_true_simulator_rejects(splits):
     assert np.all(after <= before + 1e-12)
     assert np.all((after < before) | np.all(out == start, axis=1))  # changed only when better
     assert 0 < np.any(out != start, axis=1).sum() < len(goals)  # both branches are exercised
+
+
+def test_a_rejected_correction_is_retried_with_half_the_step():
+    # a surrogate with 0.4x the true slope: corrected at the current design it is exact there, but
+    # BFGS through it overshoots 2.5x, which the true simulator rejects; half that step lands
+    # within 0.25x of the start's error, so two rounds must cut the error by more than half
+    from amorsyn.refine import corrected_designs
+
+    problem = make_problem("ballistic")
+    goals = np.array([[5.0], [4.5]])
+    start = np.full((2, 1), 0.3)
+    flat = lambda theta: 0.4 * _ballistic_distance(theta)  # noqa: E731
+    before = np.abs(problem.simulate(start) - goals)[:, 0]
+    one = corrected_designs(problem, flat, goals, start, steps=50, corrections=1)
+    assert np.array_equal(one, start)  # the full step overshoots: rejected
+    two = corrected_designs(problem, flat, goals, start, steps=50, corrections=2)
+    after = np.abs(problem.simulate(two) - goals)[:, 0]
+    assert np.all(after < 0.5 * before)

@@ -137,7 +137,7 @@ def refine_with_true_simulations(
 
 
 def refined_method(problem: AbstractProblem, method: Synthesize, surrogate: nn.Module, steps: int,
-                   *, corrections: int = 0, gtol: float = 1e-7) -> Synthesize:
+                   *, corrections: int = 0, gtol: float = 1e-7, backtrack: bool = True) -> Synthesize:
     """Refine after amortize: ``steps`` BFGS iterations through ``surrogate`` from ``method``'s design,
     on the problem's refinement objective (``problem.refinement_problem()``, usually L_g itself).
 
@@ -153,39 +153,48 @@ def refined_method(problem: AbstractProblem, method: Synthesize, surrogate: nn.M
     def synthesize(g: np.ndarray) -> np.ndarray:
         start = clip_to_design_space(problem, method(g))
         if corrections:
-            return corrected_designs(problem, surrogate, g, start, steps, corrections, gtol=gtol)
+            return corrected_designs(problem, surrogate, g, start, steps, corrections, gtol=gtol, backtrack=backtrack)
         return direct_optimize(objective, surrogate, g, theta0=start, maxiter=steps, gtol=gtol).theta
 
     return synthesize
 
 
 def corrected_designs(problem: AbstractProblem, surrogate: nn.Module | Callable, g: np.ndarray, theta: np.ndarray,
-                      steps: int, corrections: int, *, gtol: float = 1e-7) -> np.ndarray:
+                      steps: int, corrections: int, *, gtol: float = 1e-7, backtrack: bool = True) -> np.ndarray:
     """Refine designs through the surrogate, checked and corrected by the true simulator.
 
     Each correction simulates the current design theta_c of every goal, shifts the surrogate by its
     misfit there, U_hat'(theta) = U_hat(theta) + U(theta_c) - U_hat(theta_c) (so it is exact at
-    theta_c), takes ``steps`` BFGS steps on the refinement objective through U_hat', and keeps the
-    new design only where the true simulator confirms a lower cost. The result is never worse on
-    the true simulator than ``theta`` (ties and failed simulations keep the current design).
+    theta_c), takes ``steps`` BFGS steps on the refinement objective through U_hat' to a proposal,
+    and keeps the new design only where the true simulator confirms a lower cost. Where it does not,
+    the next round tries half the step towards the same proposal (a backtracking line search judged
+    by the true simulator: the corrected surrogate is exact at theta_c but only approximately right
+    around it, so its full step can overshoot); an accepted design gets a fresh proposal and a full
+    step. The result is never worse on the true simulator than ``theta`` (ties and failed
+    simulations keep the current design). ``backtrack=False``: the scheme before the line search,
+    where a rejected goal keeps its design for good (its next proposal would be the same).
     """
     objective = problem.refinement_problem()
     base = frozen(as_float64(surrogate)) if isinstance(surrogate, nn.Module) else surrogate
     theta = np.array(theta, dtype=np.float64)
     u = datamod.simulate(problem, theta)
     cost = _true_cost(objective, theta, u, g)
+    proposal, fresh = theta.copy(), np.ones(len(g), dtype=bool)
+    step = np.ones((len(g),) + (1,) * (theta.ndim - 1))
     for _ in range(corrections):
-        with torch.no_grad():
-            misfit = torch.nan_to_num(torch.as_tensor(u) - base(torch.as_tensor(theta)), nan=0.0)
-        trial = np.stack([
-            direct_optimize(objective, lambda d, m=misfit[i : i + 1]: base(d) + m, g[i : i + 1],
-                            theta0=theta[i : i + 1], maxiter=steps, gtol=gtol).theta[0]
-            for i in range(len(g))
-        ]) if len(g) else theta
+        if fresh.any():
+            with torch.no_grad():
+                misfit = torch.nan_to_num(torch.as_tensor(u) - base(torch.as_tensor(theta)), nan=0.0)
+            for i in np.flatnonzero(fresh):
+                proposal[i] = direct_optimize(objective, lambda d, m=misfit[i : i + 1]: base(d) + m, g[i : i + 1],
+                                              theta0=theta[i : i + 1], maxiter=steps, gtol=gtol).theta[0]
+        trial = theta + step * (proposal - theta)
         u_trial = datamod.simulate(problem, trial)
         cost_trial = _true_cost(objective, trial, u_trial, g)
         better = cost_trial < cost
         theta[better], u[better], cost[better] = trial[better], u_trial[better], cost_trial[better]
+        step[better], step[~better] = 1.0, 0.5 * step[~better] if backtrack else 0.0
+        fresh = better
     return theta
 
 
