@@ -155,3 +155,10 @@ def test_a_preset_with_ensembles_trains_each_method_once_and_evaluates_every_par
     from amorsyn.runs import load_model
 
     same(alone.model, load_model(tmp_path / "runs/seed-1/reg-0.05/encoder", repro.problem(0.05))[0], atol=1e-6)
+
+
+def test_fused_adam_is_recorded_only_when_on():
+    # records made before the setting existed (checkpoints, preset.json, resume files) stay valid
+    assert "fused_adam" not in TrainConfig().to_dict()
+    on = TrainConfig(fused_adam=True)
+    assert on.to_dict()["fused_adam"] is True and TrainConfig(**on.to_dict()) == on
