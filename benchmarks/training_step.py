@@ -8,6 +8,8 @@ preset's 200 epochs, the same step with PyTorch's fused Adam beside it; then who
 encoder fits: the lone fit (plain and fused Adam: the baseline, measured in the same run) and
 ``amorsyn.ensemble.fit_ensemble`` with M members, in ms per model-step. The soft-robot networks
 are tiny, so a lone step costs per-call overhead more than arithmetic; an ensemble shares it.
+Last, one fused Adam step on a state most of which has decayed to subnormal floats, as happens
+late in a 200-epoch schedule, without and with subnormals flushed to zero.
 """
 
 from __future__ import annotations
@@ -123,6 +125,32 @@ def main() -> None:
         ms = per_step(lambda: fit_ensemble("encoder", members, train, val, progress=False)) / k
         projection = f", {ms * steps_per_model / 6e4:.0f} min per paper-preset model" if steps_per_model else ""
         print(f"    ensemble of {k:>2}: {ms:.2f} ({ms / lone:.2f}x the plain lone fit){projection}")
+
+    # Late in a long schedule: Adam's moments of inactive weights have decayed below float32's
+    # normal range (71 % of a paper-preset surrogate's Adam state after 164 epochs, zero gradients
+    # keep decaying them); one fused step on such a state, without and with subnormals flushed.
+    from amorsyn.train import denormals_flushed
+
+    params = [torch.zeros(p.shape, requires_grad=True) for p in problem.make_encoder(data).parameters()
+              for _ in range(12)]
+    opt = torch.optim.Adam(params, 1e-3, fused=True)
+    for p in params:
+        p.grad = torch.zeros_like(p)
+    opt.step()
+    generator = torch.Generator().manual_seed(0)
+    for state in opt.state.values():
+        for key in ("exp_avg", "exp_avg_sq"):
+            decayed = torch.rand(state[key].shape, generator=generator) < 0.7
+            state[key][decayed] = 1e-39  # subnormal
+    timing = {}
+    for flush in (False, True):
+        with denormals_flushed(flush):
+            timing[flush] = _steps(opt.step, max(args.steps // 10, 20))
+            for state in opt.state.values():  # the flushed run zeroes them: restore for the next
+                for key in ("exp_avg", "exp_avg_sq"):
+                    state[key][state[key] == 0] = 1e-39
+    print(f"  fused Adam step on 12 encoders' state, 70 % of it subnormal: {timing[False]:.2f} ms, "
+          f"{timing[True]:.2f} ms with subnormals flushed ({timing[True] / timing[False]:.2f}x)")
 
 
 if __name__ == "__main__":

@@ -162,3 +162,16 @@ def test_fused_adam_is_recorded_only_when_on():
     assert "fused_adam" not in TrainConfig().to_dict()
     on = TrainConfig(fused_adam=True)
     assert on.to_dict()["fused_adam"] is True and TrainConfig(**on.to_dict()) == on
+
+
+def test_flushing_subnormals_is_recorded_and_scoped():
+    from amorsyn.train import denormals_flushed
+
+    assert "flush_denormal" not in TrainConfig().to_dict()
+    assert TrainConfig(flush_denormal=True).to_dict()["flush_denormal"] is True
+    tiny = torch.tensor([1e-39], dtype=torch.float32)  # subnormal in float32
+    with denormals_flushed(True):
+        assert float(tiny * 1.0) == 0.0
+    assert float(tiny * 1.0) > 0.0  # restored afterwards
+    with denormals_flushed(False):
+        assert float(tiny * 1.0) > 0.0

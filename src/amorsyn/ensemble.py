@@ -26,10 +26,11 @@ from torch.func import functional_call, stack_module_state, vmap
 
 from .data import Dataset, atomic_torch_save
 from .problem import AbstractProblem
-from .train import FitResult, TrainConfig, _tensors
+from .train import FitResult, TrainConfig, _tensors, denormals_flushed
 
 ROLES = ("surrogate", "encoder", "direct-learning")
-SHARED_SETTINGS = ("epochs", "batch_size", "lr", "lr_decay", "weight_decay", "architecture", "fused_adam")
+SHARED_SETTINGS = ("epochs", "batch_size", "lr", "lr_decay", "weight_decay", "architecture", "fused_adam",
+                   "flush_denormal")
 
 
 @dataclass
@@ -167,42 +168,43 @@ def fit_ensemble(
     bar = tqdm(range(first_epoch, config.epochs), desc=f"{role} x{n_members}", unit="epoch",
                disable=not progress, dynamic_ncols=True, initial=first_epoch, total=config.epochs)
     n = len(train)
-    for epoch in bar:
-        orders = [torch.randperm(n, generator=gen) for gen in generators]
-        total = torch.zeros(n_members, dtype=theta.dtype)
-        for start in range(0, n, config.batch_size):
-            rows = [order[start : start + config.batch_size] for order in orders]
-            if role == "surrogate":
-                inputs, target = torch.stack([theta[r] for r in rows]), torch.stack([u[r] for r in rows])
-            else:
-                inputs = torch.stack([m.problem.training_goals(theta[r], u[r], g[r], gen, supervised=supervised)
-                                      for m, r, gen in zip(members, rows, generators)])
-                target = torch.stack([theta[r] for r in rows]) if supervised else None
-            # the sum's gradient with respect to a member's weights is that member's own loss gradient
-            losses = per_sample_loss(inputs, target).mean(1)
-            opt.zero_grad(set_to_none=True)
-            losses.sum().backward()
-            opt.step()
-            total += losses.detach() * len(rows[0])
-        lr = opt.param_groups[0]["lr"]
-        sched.step()
-        with torch.no_grad():
-            epoch_val = val_losses()
-        for i, history in enumerate(histories):
-            history["lr"].append(lr)
-            history["train"].append(float(total[i]) / n)
-            history["val"].append(float(epoch_val[i]))
-            if float(epoch_val[i]) < best[i]:  # NaN never counts as better
-                best[i], best_epoch[i] = float(epoch_val[i]), epoch
-                for k, v in params.items():
-                    best_state[k][i] = v.detach()[i]
-        bar.set_postfix(val=f"{float(epoch_val.mean()):.3g}")
-        if checkpoint is not None:
-            atomic_torch_save(Path(checkpoint), {
-                "identity": identity, "epoch": epoch, "seconds": time.perf_counter() - t0,
-                "params": {k: v.detach() for k, v in params.items()}, "optimizer": opt.state_dict(),
-                "schedule": sched.state_dict(), "generators": [gen.get_state() for gen in generators],
-                "histories": histories, "best": best, "best_state": best_state, "best_epoch": best_epoch})
+    with denormals_flushed(config.flush_denormal):
+        for epoch in bar:
+            orders = [torch.randperm(n, generator=gen) for gen in generators]
+            total = torch.zeros(n_members, dtype=theta.dtype)
+            for start in range(0, n, config.batch_size):
+                rows = [order[start : start + config.batch_size] for order in orders]
+                if role == "surrogate":
+                    inputs, target = torch.stack([theta[r] for r in rows]), torch.stack([u[r] for r in rows])
+                else:
+                    inputs = torch.stack([m.problem.training_goals(theta[r], u[r], g[r], gen, supervised=supervised)
+                                          for m, r, gen in zip(members, rows, generators)])
+                    target = torch.stack([theta[r] for r in rows]) if supervised else None
+                # the sum's gradient with respect to a member's weights is that member's own loss gradient
+                losses = per_sample_loss(inputs, target).mean(1)
+                opt.zero_grad(set_to_none=True)
+                losses.sum().backward()
+                opt.step()
+                total += losses.detach() * len(rows[0])
+            lr = opt.param_groups[0]["lr"]
+            sched.step()
+            with torch.no_grad():
+                epoch_val = val_losses()
+            for i, history in enumerate(histories):
+                history["lr"].append(lr)
+                history["train"].append(float(total[i]) / n)
+                history["val"].append(float(epoch_val[i]))
+                if float(epoch_val[i]) < best[i]:  # NaN never counts as better
+                    best[i], best_epoch[i] = float(epoch_val[i]), epoch
+                    for k, v in params.items():
+                        best_state[k][i] = v.detach()[i]
+            bar.set_postfix(val=f"{float(epoch_val.mean()):.3g}")
+            if checkpoint is not None:
+                atomic_torch_save(Path(checkpoint), {
+                    "identity": identity, "epoch": epoch, "seconds": time.perf_counter() - t0,
+                    "params": {k: v.detach() for k, v in params.items()}, "optimizer": opt.state_dict(),
+                    "schedule": sched.state_dict(), "generators": [gen.get_state() for gen in generators],
+                    "histories": histories, "best": best, "best_state": best_state, "best_epoch": best_epoch})
     seconds = time.perf_counter() - t0
     results = []
     for i, m in enumerate(members):

@@ -5,7 +5,8 @@ from __future__ import annotations
 import copy
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,6 +35,11 @@ class TrainConfig:
         fused_adam: PyTorch's fused Adam kernel: the same update in one call per step instead of
             a few per parameter, 1.4-2x faster steps for small networks at small batches
             (``benchmarks/training_step.py``); rounding differs, so it is a recorded setting.
+        flush_denormal: train with the CPU flushing subnormal floats (below 1.2e-38) to zero.
+            Over long schedules Adam's moment estimates of inactive weights decay into that range,
+            where CPU arithmetic is tens of times slower (the soft robot's paper preset: 71 % of a
+            surrogate's Adam state subnormal after 164 epochs, its fused Adam step 20 ms instead
+            of 0.8). Values that small change no update that matters, but bits do: recorded.
     """
 
     epochs: int = 100
@@ -44,11 +50,13 @@ class TrainConfig:
     weight_decay: float = 0.0
     architecture: dict[str, Any] = field(default_factory=dict)
     fused_adam: bool = False
+    flush_denormal: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         record = asdict(self)
-        if not self.fused_adam:  # added later: records made before it, and their resume files, stay valid
-            del record["fused_adam"]
+        for later in ("fused_adam", "flush_denormal"):  # added later: older records and resume files stay valid
+            if not record[later]:
+                del record[later]
         return record
 
     def replace(self, **changes: Any) -> TrainConfig:
@@ -63,6 +71,19 @@ class FitResult:
     history: dict[str, list[float]]
     best_epoch: int
     seconds: float
+
+
+@contextmanager
+def denormals_flushed(on: bool) -> Iterator[None]:
+    """Within the block, subnormal floats are flushed to zero if ``on`` (see ``TrainConfig``)."""
+    if not on:
+        yield
+        return
+    torch.set_flush_denormal(True)
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
 
 
 def _tensors(data: Dataset) -> tuple[Tensor, Tensor, Tensor]:
@@ -111,34 +132,35 @@ def _fit(
     t0 = time.perf_counter() - elapsed
     bar = tqdm(range(first_epoch, config.epochs), desc=desc, unit="epoch", disable=not progress,
                dynamic_ncols=True, initial=first_epoch, total=config.epochs)
-    for epoch in bar:
-        model.train()
-        order = torch.randperm(n_train, generator=generator)
-        total, count = 0.0, 0
-        for start in range(0, n_train, config.batch_size):
-            rows = order[start : start + config.batch_size]
-            value = loss(rows, generator)
-            opt.zero_grad(set_to_none=True)
-            value.backward()
-            opt.step()
-            total += float(value.detach()) * len(rows)
-            count += len(rows)
-        history["lr"].append(opt.param_groups[0]["lr"])
-        sched.step()
-        model.eval()
-        with torch.no_grad():
-            val = float(val_loss())
-        history["train"].append(total / max(count, 1))
-        history["val"].append(val)
-        if val < best:  # NaN never counts as better
-            best, best_state, best_epoch = val, copy.deepcopy(model.state_dict()), epoch
-        bar.set_postfix(train=f"{history['train'][-1]:.3g}", val=f"{val:.3g}")
-        if checkpoint is not None:
-            atomic_torch_save(Path(checkpoint), {
-                "identity": identity, "epoch": epoch, "seconds": time.perf_counter() - t0,
-                "model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": sched.state_dict(),
-                "generator": generator.get_state(), "history": history, "best": best,
-                "best_state": best_state, "best_epoch": best_epoch})
+    with denormals_flushed(config.flush_denormal):
+        for epoch in bar:
+            model.train()
+            order = torch.randperm(n_train, generator=generator)
+            total, count = 0.0, 0
+            for start in range(0, n_train, config.batch_size):
+                rows = order[start : start + config.batch_size]
+                value = loss(rows, generator)
+                opt.zero_grad(set_to_none=True)
+                value.backward()
+                opt.step()
+                total += float(value.detach()) * len(rows)
+                count += len(rows)
+            history["lr"].append(opt.param_groups[0]["lr"])
+            sched.step()
+            model.eval()
+            with torch.no_grad():
+                val = float(val_loss())
+            history["train"].append(total / max(count, 1))
+            history["val"].append(val)
+            if val < best:  # NaN never counts as better
+                best, best_state, best_epoch = val, copy.deepcopy(model.state_dict()), epoch
+            bar.set_postfix(train=f"{history['train'][-1]:.3g}", val=f"{val:.3g}")
+            if checkpoint is not None:
+                atomic_torch_save(Path(checkpoint), {
+                    "identity": identity, "epoch": epoch, "seconds": time.perf_counter() - t0,
+                    "model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": sched.state_dict(),
+                    "generator": generator.get_state(), "history": history, "best": best,
+                    "best_state": best_state, "best_epoch": best_epoch})
     model.load_state_dict(best_state)
     model.eval()
     return FitResult(model, history, best_epoch, time.perf_counter() - t0)

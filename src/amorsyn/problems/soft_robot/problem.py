@@ -42,9 +42,10 @@ TRAINING_BARRIER = {"barrier_weight": 5.0}
 
 
 def _paper_config(epochs: int, batch: int, **architecture: Any) -> TrainConfig:
-    # fused Adam: the paper's optimizer, ~15-30% less time per step at batch 8 (benchmarks/training_step.py)
+    # the paper's optimizer in fused form with subnormals flushed: the same recipe in less time per
+    # step at batch 8 (see TrainConfig)
     return TrainConfig(epochs=epochs, batch_size=batch, lr=1e-3, lr_decay=0.98, fused_adam=True,
-                       architecture=architecture)
+                       flush_denormal=True, architecture=architecture)
 
 
 class SoftRobot(AbstractProblem):
