@@ -178,10 +178,13 @@ class ExtruderPath(AbstractProblem):
         # decay 0.95 per epoch, 10 epochs, one path per step. Per-goal BFGS is slow, so the core's
         # direct-optimization row runs on the first 40 test goals at every weight (at most 1,000 BFGS
         # iterations); the report adds L_do on the first 50 (REPORT_SETTINGS, the paper's timing set).
-        # Split it with --seeds / --reg-weights.
+        # Split it with --seeds / --reg-weights. Subnormals are flushed in training (TrainConfig: they
+        # made the soft robot's long schedules many times slower); the fast preset predates that.
         "paper": Preset(
             n_samples=10000, split=(9000, 500, 500), seeds=(0, 1, 2), reg_weights=REG_WEIGHTS,
-            surrogate=_paper_config(), encoder=_paper_config(), direct=_paper_config(),
+            surrogate=_paper_config().replace(flush_denormal=True),
+            encoder=_paper_config().replace(flush_denormal=True),
+            direct=_paper_config().replace(flush_denormal=True),
             n_optimize=40, optimize={"gtol": 1e-7, "maxiter": 1000},
             batched_optimize=True,
         ),
