@@ -53,6 +53,12 @@ def main() -> None:
                                            corrections=args.corrections, backtrack=backtrack)
     print(f"shipped model {path}; Chamfer distance of the fiber laid by the true simulator")
     print(f"  {'method':<48} " + " ".join(f"{s:>8}" for s in SHAPES) + "   s per path")
+    # no plan can beat a fiber lying exactly on the target: the metric's floor (its two point sets
+    # are sampled differently), and so the lowest planned / unplanned ratio any method can reach
+    floor = problem.chamfers(goals, goals)["chamfer"]
+    unplanned = problem.chamfers(problem.simulate(goals), goals)["chamfer"]
+    print(f"  {'(a fiber exactly on the target: the floor)':<48} " + " ".join(f"{v:8.5f}" for v in floor)
+          + "   lowest ratio to no-planning: " + ", ".join(f"{v:.2f}" for v in floor / unplanned))
     scores = {}
     for name, method in methods.items():
         t0 = time.perf_counter()
