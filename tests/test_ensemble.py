@@ -139,6 +139,11 @@ def test_a_preset_with_ensembles_trains_each_method_once_and_evaluates_every_par
     assert row == {"seed": 1, "reg_weight": 0.05, "method": "encoder", "state": "training", "epoch": 0, "epochs": 2}
     for f in ensembles.iterdir():
         f.unlink()
+    # the parts that need no trained network can run beside the ensembles
+    repro.run_job(("network-free", 0, None))
+    done = {(r["reg_weight"], r["method"]) for r in repro.status() if r["seed"] == 0 and r["state"] == "done"}
+    assert done == {(w, m) for w in (0.03, 0.05) for m in ("direct-optimization", "nearest-neighbour")}
+    assert not (tmp_path / "runs/seed-0/reg-0.05/encoder").exists()
 
     repro.run(aggregate=False)
     assert repro.ensemble_groups([0, 1]) == []
@@ -175,3 +180,23 @@ def test_flushing_subnormals_is_recorded_and_scoped():
     assert float(tiny * 1.0) > 0.0  # restored afterwards
     with denormals_flushed(False):
         assert float(tiny * 1.0) > 0.0
+
+
+def test_worker_processes_give_the_same_models_and_parts(tmp_path):
+    """`--workers 2` runs surrogates, ensembles and network-free parts in parallel processes."""
+    import json
+
+    from amorsyn.pipeline import Reproduction
+    from amorsyn.runs import read_checkpoint
+
+    outs = {}
+    for workers in (1, 2):
+        out = tmp_path / f"w{workers}"
+        Reproduction("toy_problems:EnsembleBallistic", "ensembles", out, workers=workers, progress=False,
+                     log=lambda m: None).run(aggregate=False)
+        outs[workers] = out
+    for rel in ("runs/seed-1/surrogate", "runs/seed-1/reg-0/encoder", "runs/seed-0/reg-0/direct-learning"):
+        assert read_checkpoint(outs[1] / rel)[0]["sha256"] == read_checkpoint(outs[2] / rel)[0]["sha256"], rel
+    for part in ("encoder", "direct-optimization", "nearest-neighbour", "direct-optimization-batched"):
+        a, b = (json.loads((o / f"parts/seed-1/reg-0/{part}.json").read_text()) for o in (outs[1], outs[2]))
+        assert a["metrics"] == b["metrics"], part

@@ -32,3 +32,16 @@ class FlakyBallistic(Ballistic):
         if ((theta[:, 0] > 0.50) & (theta[:, 0] < 0.52)).any():
             raise RuntimeError("solver diverged")
         return u
+
+
+class EnsembleBallistic(Ballistic):
+    """Ballistic with a small preset that trains its networks as ensembles (for worker processes,
+    which find presets by class, not by a test's monkeypatch)."""
+
+    from amorsyn.pipeline import Preset as _Preset
+    from amorsyn.train import TrainConfig as _Config
+
+    presets = {"ensembles": _Preset(
+        n_samples=300, split=(200, 50, 50), seeds=(0, 1),
+        surrogate=_Config(epochs=3, batch_size=16), encoder=_Config(epochs=3, batch_size=16),
+        direct=_Config(epochs=3, batch_size=16), n_optimize=3, batched_optimize=True, ensembles=True)}

@@ -282,19 +282,28 @@ class Reproduction:
                  + f", {result.seconds_per_design:.2e} s/design")
         return summary
 
-    def run_seed(self, seed: int, reg_filter: Sequence[float] | None = None) -> None:
-        """Every method of the preset for one network seed (skipping finished parts)."""
+    def network_free_methods(self) -> set[str]:
+        """Methods whose parts need no trained encoder or direct-learning network."""
+        return {"direct-optimization", "direct-optimization-batched", "nearest-neighbour",
+                *self.problem().baselines()}
+
+    def run_seed(self, seed: int, reg_filter: Sequence[float] | None = None, *,
+                 network_free_only: bool = False) -> None:
+        """Every method of the preset for one network seed (skipping finished parts); with
+        ``network_free_only``, only the parts of :meth:`network_free_methods` and true-optimization."""
         surrogate = self.surrogate(seed)
         preset = self.preset
+        free = self.network_free_methods()
 
         def wanted(reg: float) -> bool:
             return reg_filter is None or any(math.isclose(reg, r) for r in reg_filter)
 
         for reg in filter(wanted, self.reg_weights):
             for name, make in self.methods(seed, reg, surrogate).items():
-                self.evaluate_part(seed, reg, name, make)
+                if not network_free_only or name in free:
+                    self.evaluate_part(seed, reg, name, make)
         for name, (reg, cfg) in preset.ablations.items():
-            if wanted(reg):
+            if wanted(reg) and not network_free_only:
                 def ablation(cfg=cfg.replace(seed=seed), name=name, reg=reg) -> MethodSpec:
                     model = self.train(self.encoder_problem(reg), "encoder", cfg, self._run_dir(seed, reg, name),
                                        surrogate)
@@ -494,20 +503,43 @@ class Reproduction:
         (where / f"{name}.json").unlink(missing_ok=True)
 
     def train_ensembles(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None) -> None:
-        """Every network the requested parts still need, one ensemble per method; with several
-        workers, the methods' ensembles in parallel processes."""
-        groups = self.ensemble_groups(seeds, reg_filter)
-        if self.workers > 1 and len(groups) > 1:
+        """Every network the requested parts still need: missing surrogates (lone fits, one per
+        seed), then one ensemble per method. With several workers these run in parallel processes,
+        and the parts that need no trained network (per-goal optimization, lookups,
+        true-optimization) are queued behind the ensembles, so no core idles while the last
+        ensemble finishes."""
+        missing = [s for s in seeds if not (self._run_dir(s, None, "surrogate") / "model.pt").exists()]
+        self._run_jobs([("surrogate", seed) for seed in missing])
+        jobs: list[tuple] = [("ensemble", method, keys) for method, keys in self.ensemble_groups(seeds, reg_filter)]
+        if self.workers > 1 and jobs:
+            jobs += [("network-free", seed, reg_filter) for seed in seeds]
+        self._run_jobs(jobs)
+
+    def run_job(self, job: tuple) -> None:
+        """One unit of :meth:`train_ensembles`: ``("surrogate", seed)``, ``("ensemble", method,
+        keys)`` or ``("network-free", seed, reg_filter)``."""
+        kind, *args = job
+        if kind == "surrogate":
+            self.surrogate(*args)
+        elif kind == "ensemble":
+            self.train_ensemble(*args)
+        elif kind == "network-free":
+            self.run_seed(*args, network_free_only=True)
+        else:
+            raise ValueError(f"unknown job {kind!r}")
+
+    def _run_jobs(self, jobs: list[tuple]) -> None:
+        if self.workers > 1 and len(jobs) > 1:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
 
             args = (self.problem_name, self.preset_name, str(self.out), self.overrides)
-            with ProcessPoolExecutor(min(self.workers, len(groups)), mp_context=mp.get_context("spawn")) as pool:
-                for future in [pool.submit(_train_ensemble_job, *args, method, keys) for method, keys in groups]:
+            with ProcessPoolExecutor(min(self.workers, len(jobs)), mp_context=mp.get_context("spawn")) as pool:
+                for future in [pool.submit(_pipeline_job, *args, job) for job in jobs]:
                     future.result()
         else:
-            for method, keys in groups:
-                self.train_ensemble(method, keys)
+            for job in jobs:
+                self.run_job(job)
 
     def _ensemble_progress(self) -> dict[str, dict[str, int]]:
         """Run directory (relative) -> {epoch, epochs} of every member of an ensemble in training."""
@@ -694,14 +726,13 @@ def _mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
     return out
 
 
-def _train_ensemble_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], method: str,
-                        keys: list[tuple[int, float]]) -> None:
-    """One method's ensemble in its own process (one thread)."""
+def _pipeline_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], job: tuple) -> None:
+    """One job of :meth:`Reproduction.train_ensembles` in its own process (one thread)."""
     import torch
 
     torch.set_num_threads(1)
     Reproduction(problem_name, preset_name, Path(out), overrides=overrides, progress=False,
-                 log=lambda m: print(m, flush=True)).train_ensemble(method, keys)
+                 log=lambda m: print(m, flush=True)).run_job(job)
 
 
 def _run_seed_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], seed: int,
