@@ -149,6 +149,8 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
     if len(by_reg) > 1:
         lines += ["## Sweep over the regularizer weight", ""]
         for reg, methods in by_reg.items():
+            if not methods:  # a weight with no finished part yet
+                continue
             lines += [f"### weight {reg}", "",
                       methods_table(methods, paper.get("by_reg_weight", {}).get(reg)), ""]
     for note in paper.get("notes", []):
