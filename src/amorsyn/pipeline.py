@@ -233,7 +233,7 @@ class Reproduction:
 
     def train(self, problem: AbstractProblem, role: str, config: TrainConfig, run_dir: Path,
               surrogate: Any = None):
-        from .runs import load_model, save_model
+        from .runs import load_model
         from .train import fit_direct, fit_encoder, fit_surrogate
 
         if (run_dir / "model.pt").exists():
@@ -247,10 +247,7 @@ class Reproduction:
             fit = fit_encoder(problem, surrogate, train, val, config, progress=self.progress, checkpoint=resume)
         else:
             fit = fit_direct(problem, train, val, config, progress=self.progress, checkpoint=resume)
-        save_model(run_dir, fit.model, problem=problem, role=role, train_config=config.to_dict(),
-                   architecture=config.architecture,
-                   history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds},
-                   companion=surrogate if role == "encoder" else None)
+        _save_fit(run_dir, fit, problem, role, config, surrogate if role == "encoder" else None)
         resume.unlink(missing_ok=True)
         return fit.model
 
@@ -473,7 +470,6 @@ class Reproduction:
         """Fit the networks of one method at these (seed, weight) pairs as one ensemble; save each
         where :meth:`train` would have saved it (so the evaluation parts load it)."""
         from .ensemble import Member, fit_ensemble
-        from .runs import save_model
 
         preset = self.preset
         members, roles = [], set()
@@ -494,11 +490,8 @@ class Reproduction:
         self.log(f"training {len(members)} {method} networks as one ensemble ({name})")
         fits = fit_ensemble(role, members, train, val, progress=self.progress, checkpoint=where / f"{name}.pt")
         for (seed, reg), member, fit in zip(keys, members, fits):
-            save_model(self._run_dir(seed, reg, method), fit.model, problem=member.problem, role=role,
-                       train_config=member.config.to_dict(), architecture=member.config.architecture,
-                       history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds,
-                                "ensemble": name},
-                       companion=member.surrogate)
+            _save_fit(self._run_dir(seed, reg, method), fit, member.problem, role, member.config,
+                      member.surrogate, ensemble=name)
         (where / f"{name}.pt").unlink(missing_ok=True)
         (where / f"{name}.json").unlink(missing_ok=True)
 
@@ -724,6 +717,17 @@ def _mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
     if all(p.get("true_cost") is not None for p in parts):
         out["true_cost"] = stats([p["true_cost"] for p in parts])[0]
     return out
+
+
+def _save_fit(run_dir: Path, fit: Any, problem: AbstractProblem, role: str, config: TrainConfig,
+              companion: Any = None, **history: Any) -> None:
+    """Save a fitted model where its parts load it, with its schedule and history."""
+    from .runs import save_model
+
+    save_model(run_dir, fit.model, problem=problem, role=role, train_config=config.to_dict(),
+               architecture=config.architecture,
+               history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds, **history},
+               companion=companion)
 
 
 def _pipeline_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], job: tuple) -> None:
