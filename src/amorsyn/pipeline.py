@@ -284,31 +284,36 @@ class Reproduction:
         return {"direct-optimization", "direct-optimization-batched", "nearest-neighbour",
                 *self.problem().baselines()}
 
-    def run_seed(self, seed: int, reg_filter: Sequence[float] | None = None, *,
-                 network_free_only: bool = False) -> None:
-        """Every method of the preset for one network seed (skipping finished parts); with
-        ``network_free_only``, only the parts of :meth:`network_free_methods` and true-optimization."""
+    def run_seed(self, seed: int, reg_filter: Sequence[float] | None = None) -> None:
+        """Every method of the preset for one network seed, skipping finished parts."""
         surrogate = self.surrogate(seed)
-        preset = self.preset
-        free = self.network_free_methods()
-
-        def wanted(reg: float) -> bool:
-            return reg_filter is None or any(math.isclose(reg, r) for r in reg_filter)
-
-        for reg in filter(wanted, self.reg_weights):
-            for name, make in self.methods(seed, reg, surrogate).items():
-                if not network_free_only or name in free:
-                    self.evaluate_part(seed, reg, name, make)
-        for name, (reg, cfg) in preset.ablations.items():
-            if wanted(reg) and not network_free_only:
-                def ablation(cfg=cfg.replace(seed=seed), name=name, reg=reg) -> MethodSpec:
-                    model = self.train(self.encoder_problem(reg), "encoder", cfg, self._run_dir(seed, reg, name),
-                                       surrogate)
-                    return MethodSpec(network_method(model), surrogate=surrogate)
-
-                self.evaluate_part(seed, reg, name, ablation)
-        if preset.n_true_optimize and seed == preset.seeds[0]:
+        for _, reg, name in self.part_keys([seed], reg_filter):
+            self.evaluate_part(seed, reg, name, self.part_maker(seed, reg, name, surrogate))
+        if self.preset.n_true_optimize and seed == self.preset.seeds[0]:
             self.true_optimization(reg_filter)
+
+    def part_keys(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
+              ) -> list[tuple[int, float, str]]:
+        """(seed, weight, method) of every part of the preset (true-optimization aside), in report order."""
+        out = []
+        for seed in seeds:
+            for reg in self._wanted_weights(reg_filter):
+                out += [(seed, reg, name) for name in self.methods(seed, reg, None)]
+            out += [(seed, reg, name) for name, (reg, _) in self.preset.ablations.items()
+                    if _wanted(reg, reg_filter)]
+        return out
+
+    def part_maker(self, seed: int, reg: float, name: str, surrogate: Any = None) -> Callable[[], MethodSpec]:
+        """The lazy MethodSpec of one part: a method of :meth:`methods` or an ablation."""
+        surrogate = self.surrogate(seed) if surrogate is None else surrogate
+        if name in self.preset.ablations:
+            def ablation(cfg: TrainConfig = self.preset.ablations[name][1].replace(seed=seed)) -> MethodSpec:
+                model = self.train(self.encoder_problem(reg), "encoder", cfg, self._run_dir(seed, reg, name),
+                                   surrogate)
+                return MethodSpec(network_method(model), surrogate=surrogate)
+
+            return ablation
+        return self.methods(seed, reg, surrogate)[name]
 
     def methods(self, seed: int, reg: float, surrogate: Any) -> dict[str, Callable[[], MethodSpec]]:
         """The preset's methods at one weight, in report order, each as a lazy MethodSpec."""
@@ -427,9 +432,7 @@ class Reproduction:
 
     def true_optimization(self, reg_filter: Sequence[float] | None = None) -> None:
         """The physical reference: BFGS through the true simulator, where the problem has gradients."""
-        for reg in self.reg_weights:
-            if reg_filter is not None and not any(math.isclose(reg, r) for r in reg_filter):
-                continue
+        for reg in self._wanted_weights(reg_filter):
             problem = self.problem(reg)
             realize = problem.true_realization_model()
             if realize is None:
@@ -443,14 +446,14 @@ class Reproduction:
 
     # ---- ensembles ------------------------------------------------------------------------------
     def _wanted_weights(self, reg_filter: Sequence[float] | None) -> list[float]:
-        return [r for r in self.reg_weights if reg_filter is None or any(math.isclose(r, f) for f in reg_filter)]
+        return [r for r in self.reg_weights if _wanted(r, reg_filter)]
 
     def ensemble_groups(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
                         ) -> list[tuple[str, list[tuple[int, float]]]]:
         """(method, [(seed, weight)]) of every network still to train, one group per method."""
         pairs: dict[str, list[tuple[int, float]]] = {"direct-learning": [], "encoder": []}
         for name, (reg, _) in self.preset.ablations.items():
-            pairs[name] = [] if reg_filter is None or any(math.isclose(reg, f) for f in reg_filter) else None
+            pairs[name] = [] if _wanted(reg, reg_filter) else None
         for seed in seeds:
             for method in pairs:
                 if pairs[method] is None:
@@ -497,42 +500,71 @@ class Reproduction:
 
     def train_ensembles(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None) -> None:
         """Every network the requested parts still need: missing surrogates (lone fits, one per
-        seed), then one ensemble per method. With several workers these run in parallel processes,
-        and the parts that need no trained network (per-goal optimization, lookups,
-        true-optimization) are queued behind the ensembles, so no core idles while the last
-        ensemble finishes."""
+        seed), then one ensemble per method. With several workers these run in parallel processes;
+        each finished ensemble's parts are evaluated next, and the parts that need no trained
+        network (per-goal optimization, lookups, true-optimization) fill the cores meanwhile, so
+        no core idles and no finished network waits behind hours of per-goal optimization."""
         missing = [s for s in seeds if not (self._run_dir(s, None, "surrogate") / "model.pt").exists()]
         self._run_jobs([("surrogate", seed) for seed in missing])
-        jobs: list[tuple] = [("ensemble", method, keys) for method, keys in self.ensemble_groups(seeds, reg_filter)]
+        jobs: list[tuple] = [("ensemble", method, tuple(keys)) for method, keys in self.ensemble_groups(seeds, reg_filter)]
         if self.workers > 1 and jobs:
-            jobs += [("network-free", seed, reg_filter) for seed in seeds]
+            free = self.network_free_methods()
+            jobs += [("part", seed, reg, name) for seed, reg, name in self.part_keys(seeds, reg_filter)
+                     if name in free and not self.part_file(seed, reg, name).exists()]
+            if self.preset.n_true_optimize and self.preset.seeds[0] in seeds:
+                jobs += [("true-optimization", reg) for reg in self._wanted_weights(reg_filter)
+                         if not self.part_file(self.preset.seeds[0], reg, "true-optimization").exists()]
         self._run_jobs(jobs)
+
+    @staticmethod
+    def follow_ups(job: tuple) -> list[tuple]:
+        """Jobs a finished job makes ready: an ensemble's evaluation parts, one per member."""
+        if job[0] != "ensemble":
+            return []
+        _, method, keys = job
+        return [("part", seed, reg, method) for seed, reg in keys]
 
     def run_job(self, job: tuple) -> None:
         """One unit of :meth:`train_ensembles`: ``("surrogate", seed)``, ``("ensemble", method,
-        keys)`` or ``("network-free", seed, reg_filter)``."""
+        keys)``, ``("part", seed, weight, method)`` or ``("true-optimization", weight)``."""
         kind, *args = job
         if kind == "surrogate":
             self.surrogate(*args)
         elif kind == "ensemble":
             self.train_ensemble(*args)
-        elif kind == "network-free":
-            self.run_seed(*args, network_free_only=True)
+        elif kind == "part":
+            seed, reg, name = args
+            self.evaluate_part(seed, reg, name, self.part_maker(seed, reg, name))
+        elif kind == "true-optimization":
+            self.true_optimization(args)
         else:
             raise ValueError(f"unknown job {kind!r}")
 
     def _run_jobs(self, jobs: list[tuple]) -> None:
-        if self.workers > 1 and len(jobs) > 1:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
-
-            args = (self.problem_name, self.preset_name, str(self.out), self.overrides)
-            with ProcessPoolExecutor(min(self.workers, len(jobs)), mp_context=mp.get_context("spawn")) as pool:
-                for future in [pool.submit(_pipeline_job, *args, job) for job in jobs]:
-                    future.result()
-        else:
-            for job in jobs:
+        """Run jobs (each followed by its :meth:`follow_ups`, which go first in the queue), in up to
+        ``workers`` processes."""
+        queue = list(jobs)
+        if self.workers <= 1 or len(queue) <= 1:
+            while queue:
+                job = queue.pop(0)
                 self.run_job(job)
+                queue[:0] = self.follow_ups(job)
+            return
+        import multiprocessing as mp
+        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+        # our own queue rather than the pool's: follow-ups must overtake jobs submitted earlier
+        args = (self.problem_name, self.preset_name, str(self.out), self.overrides)
+        with ProcessPoolExecutor(self.workers, mp_context=mp.get_context("spawn")) as pool:
+            running: dict[Any, tuple] = {}
+            while queue or running:
+                while queue and len(running) < self.workers:
+                    job = queue.pop(0)
+                    running[pool.submit(_pipeline_job, *args, job)] = job
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for future in done:
+                    future.result()
+                    queue[:0] = self.follow_ups(running.pop(future))
 
     def _ensemble_progress(self) -> dict[str, dict[str, int]]:
         """Run directory (relative) -> {epoch, epochs} of every member of an ensemble in training."""
@@ -682,6 +714,10 @@ class Reproduction:
         with ProcessPoolExecutor(min(self.workers, len(seeds)), mp_context=mp.get_context("spawn")) as pool:
             for future in [pool.submit(_run_seed_job, *args, seed, reg_weights) for seed in seeds]:
                 future.result()
+
+
+def _wanted(reg: float, reg_filter: Sequence[float] | None) -> bool:
+    return reg_filter is None or any(math.isclose(reg, f) for f in reg_filter)
 
 
 def _method_order(method: str) -> tuple[int, str]:

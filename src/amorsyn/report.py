@@ -42,7 +42,8 @@ def fmt(value: float | None, se: float | None = None) -> str:
         text = f"{value:.1f}"
     else:
         text = f"{value:.4f}" if a >= 1e-3 else f"{value:.2e}"
-    if se is not None and not math.isnan(se) and se != 0:
+    # an error at rounding level (identical values over seeds, e.g. a lookup) is no error
+    if se is not None and not math.isnan(se) and se > 1e-9 * a:
         text += f" ± {se:.2g}"
     return text
 
