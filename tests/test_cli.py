@@ -236,6 +236,19 @@ def test_shipped_soft_robot_model_synthesizes_without_training(capsys, tmp_path)
     assert (np.linalg.norm(tip - goals[:, :2], axis=1) < 0.1).all()
 
 
+def test_a_shipped_model_is_chosen_by_name(capsys, tmp_path):
+    np.save(tmp_path / "g.npy", np.array([[0.8, 9.6, -1.0, 4.5]]))
+    code, out, err = run(capsys, "synthesize", "soft-robot", "--model", "soft-robot", "--goals", tmp_path / "g.npy",
+                         "--out", tmp_path / "t.npy")
+    assert code == 0 and "models/soft-robot/encoder" in out, err
+    code, _, err = run(capsys, "synthesize", "soft-robot", "--model", "extruder-path-carbon-fiber",
+                       "--goals", tmp_path / "g.npy", "--out", tmp_path / "t.npy")
+    assert code == 2 and "trained for problem 'extruder-path'" in err and len(err.strip().splitlines()) == 1
+    code, _, err = run(capsys, "synthesize", "soft-robot", "--model", "nonesuch", "--goals", tmp_path / "g.npy",
+                       "--out", tmp_path / "t.npy")
+    assert code == 2 and "nor a shipped model" in err and "extruder-path-kevlar" in err
+
+
 def test_calibrate_extruder_path_through_the_cli(capsys, tmp_path):
     csv = ROOT / "src" / "amorsyn" / "problems" / "extruder_path" / "data" / "example_sine_measurements.csv"
     code, out, err = run(capsys, "calibrate", "extruder-path", "--measurements", csv, "--out", tmp_path / "p.toml")

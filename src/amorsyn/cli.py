@@ -264,12 +264,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_synthesize(args: argparse.Namespace) -> int:
     from .data import atomic_save_npy
     from .optimize import clip_to_design_space
-    from .runs import load_model, shipped_model
+    from .runs import load_model, resolve_model
 
     from .candidates import CandidateEncoder, ranked_candidates, refine_candidates
 
     problem = _make_problem(args.problem, None, args)
-    model_path = Path(args.model) if args.model else shipped_model(args.problem, "encoder")
+    model_path = resolve_model(args.model, args.problem)
     args.model = str(model_path.parent if model_path.name == "model.pt" else model_path)
     model, problem, meta = load_model(model_path, problem, role=("encoder", "direct-learning"))
     goals = problem.check_goals(_load_npy(Path(args.goals), "goals"))
@@ -463,7 +463,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("problem")
     p.add_argument("--goals", required=True, help="goals .npy, shape (n, *goal_shape)")
     p.add_argument("--out", required=True, help="designs .npy to write")
-    p.add_argument("--model", help="encoder run directory (default: the model shipped with amorsyn)")
+    p.add_argument("--model", help="encoder run directory, or the name of a shipped model (default: the model "
+                                   "shipped for the problem; see docs/shipped-models.md)")
     _add_network_options(p)
     _add_problem_options(p)
     p.set_defaults(func=cmd_synthesize)

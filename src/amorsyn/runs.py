@@ -157,3 +157,21 @@ def shipped_model(problem_name: str, role: str = "encoder") -> Path:
     if not path.is_file():
         raise CheckpointError(f"amorsyn ships no {role} model for {problem_name!r}; pass --model RUN_DIR")
     return path
+
+
+def shipped_names() -> list[str]:
+    """Names of the models that ship with amorsyn (folders of ``amorsyn/models``)."""
+    return sorted(p.name for p in SHIPPED.iterdir() if (p / "encoder" / MODEL_FILE).is_file())
+
+
+def resolve_model(model: str | None, problem_name: str, role: str = "encoder") -> Path:
+    """``--model``: a run directory or checkpoint, else the name of a shipped model; none: the
+    problem's default shipped model."""
+    if model is None:
+        return shipped_model(problem_name, role)
+    if Path(model).exists():
+        return Path(model)
+    if (SHIPPED / model / role / MODEL_FILE).is_file():
+        return SHIPPED / model / role / MODEL_FILE
+    raise CheckpointError(f"no model checkpoint at {model}, nor a shipped model of that name "
+                          f"(shipped: {', '.join(shipped_names())})")
