@@ -1,12 +1,15 @@
 """Cost of one Adam step at the paper's batch size, and what fused Adam and ensembles save.
 
     python benchmarks/training_step.py [soft-robot] [--batch 8] [--steps 1000] [--members 1,4,12]
+    python benchmarks/training_step.py extruder-path --option iterations=60 --samples 600 \
+        --fit-samples 512 --steps 200 --members 1,5,15
 
 Prints milliseconds per step for the problem's surrogate, encoder (through a frozen surrogate) and
 direct-learning network at ``--batch`` with the projected minutes per model for the `paper`
 preset's 200 epochs, the same step with PyTorch's fused Adam beside it; then whole one-epoch
 encoder fits: the lone fit (plain and fused Adam: the baseline, measured in the same run) and
-``amorsyn.ensemble.fit_ensemble`` with M members, in ms per model-step. The soft-robot networks
+``amorsyn.ensemble.fit_ensemble`` with M members, in ms per model-step. Batch size, schedule and
+weights are the problem's `paper` preset's (``--batch`` overrides the batch). The soft-robot networks
 are tiny, so a lone step costs per-call overhead more than arithmetic; an ensemble shares it.
 Last, one fused Adam step on a state most of which has decayed to subnormal floats, as happens
 late in a 200-epoch schedule, without and with subnormals flushed to zero.
@@ -35,17 +38,31 @@ def _steps(step, n: int) -> float:
     return (time.perf_counter() - t0) / n * 1e3
 
 
+def _number(text: str):
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("problem", nargs="?", default="soft-robot")
-    parser.add_argument("--batch", type=int, default=8)
+    parser.add_argument("--batch", type=int, help="default: the paper preset's encoder batch size")
     parser.add_argument("--steps", type=int, default=1000)
     parser.add_argument("--samples", type=int, default=4352, help="simulated samples (fits: train + rest as val)")
     parser.add_argument("--members", default="1,4,12")
     parser.add_argument("--fit-samples", type=int, default=4096, help="training samples of the whole-fit rows")
+    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
+                        help="problem option (e.g. iterations=60: quick random extruder paths; speed only)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    problem = make_problem(args.problem)
+    options = {k: _number(v) for k, v in (o.split("=", 1) for o in args.option)}
+    problem = make_problem(args.problem, **options)
+    paper = problem.presets["paper"]
+    args.batch = args.batch or paper.encoder.batch_size
     rng = np.random.default_rng(0)
     theta = problem.sample(args.samples, rng)
     u = problem.simulate(theta)
@@ -87,7 +104,7 @@ def main() -> None:
         designs = direct(goals)
         return ((designs - th[r]).pow(2).flatten(1).sum(1) + problem.reg_weight * problem.regularizer(designs)).mean()
 
-    steps_per_model = 200 * int(np.ceil(36000 / args.batch)) if args.problem == "soft-robot" else None
+    steps_per_model = paper.encoder.epochs * int(np.ceil(paper.split[0] / args.batch))
     print(f"{args.problem}, batch {args.batch}, {args.steps} steps each, one thread")
     for name, model, loss in (("surrogate", surrogate, surrogate_loss), ("encoder", encoder, encoder_loss),
                               ("direct-learning", direct, direct_loss)):
@@ -118,10 +135,10 @@ def main() -> None:
     lone_fused = per_step(lambda: fit_encoder(problem, fixed, train, val, config.replace(fused_adam=True),
                                               progress=False))
     print(f"    lone fit: {lone:.2f} (plain Adam), {lone_fused:.2f} (fused Adam, {lone_fused / lone:.2f}x)")
-    weights = (0.03, 0.05, 0.07, 0.09)
+    weights = paper.reg_weights or (problem.default_reg_weight,)
     for k in (int(m) for m in args.members.split(",")):
-        members = [Member(problem.__class__(reg_weight=weights[i % 4]), config.replace(seed=i, fused_adam=True),
-                          fixed) for i in range(k)]
+        members = [Member(make_problem(args.problem, reg_weight=weights[i % len(weights)], **options),
+                          config.replace(seed=i, fused_adam=True), fixed) for i in range(k)]
         ms = per_step(lambda: fit_ensemble("encoder", members, train, val, progress=False)) / k
         projection = f", {ms * steps_per_model / 6e4:.0f} min per paper-preset model" if steps_per_model else ""
         print(f"    ensemble of {k:>2}: {ms:.2f} ({ms / lone:.2f}x the plain lone fit){projection}")
