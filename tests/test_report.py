@@ -19,3 +19,26 @@ def test_error_bars_are_printed_unless_at_rounding_level():
     assert fmt(*map(float, mean_and_se(values))) == "0.0211"
     assert fmt(820.0, 0.0) == "820" and fmt(820.0, float("nan")) == "820"
     assert fmt(None) == "–"
+
+
+def test_results_table_script_prints_ours_beside_the_papers(tmp_path, capsys, monkeypatch):
+    import json
+    import runpy
+    import sys
+    from pathlib import Path
+
+    import pytest
+
+    row = {"metrics": {"successes": 990.0}, "metrics_se": {"successes": 2.0}, "seconds_per_design": 1e-4,
+           "designs_per_second": 1e5, "seeds": [0, 1, 2]}
+    (tmp_path / "results.json").write_text(json.dumps({
+        "problem": "soft-robot", "methods": {"encoder": row},
+        "tables": {"by_reg_weight": {"0.03": {"encoder": row}, "0.05": {"encoder": row}}}}))
+    script = str(Path(__file__).parents[1] / "scripts" / "results_table.py")
+    monkeypatch.setattr(sys, "argv", [script, str(tmp_path), "successes", "--sweep"])
+    runpy.run_path(script, run_name="__main__")
+    out = capsys.readouterr().out
+    assert "| `encoder` | 990 ± 2 / 986.3 | 990 ± 2 / 975 |" in out  # the paper's encoder at 0.03 and 0.05
+    monkeypatch.setattr(sys, "argv", [script, str(tmp_path), "successes", "--reg-weight", "0.5"])
+    with pytest.raises(SystemExit, match="no weight 0.5"):
+        runpy.run_path(script, run_name="__main__")
