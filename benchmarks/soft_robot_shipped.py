@@ -1,7 +1,7 @@
 """The shipped soft-robot model on the 1,000 test goals, judged by the true FEM.
 
     python benchmarks/soft_robot_shipped.py [--data results/soft-robot-paper/data] [--refine-steps 30]
-                                            [--corrections 2 --correction-steps 10]
+                                            [--corrections 2 --correction-steps 10] [--model soft-robot-paper]
 
 Prints successes, mean distance over the successes and seconds per goal for the encoder alone,
 with ``--refine-steps`` BFGS steps through its surrogate, and with ``--corrections`` rounds of
@@ -23,7 +23,7 @@ from amorsyn import data as datamod
 from amorsyn.evaluate import evaluate, network_method
 from amorsyn.refine import refined_method
 from amorsyn.registry import make_problem
-from amorsyn.runs import load_companion_surrogate, load_model, shipped_model
+from amorsyn.runs import load_companion_surrogate, load_model, resolve_model
 
 
 def main() -> None:
@@ -34,6 +34,7 @@ def main() -> None:
     parser.add_argument("--corrections", type=int, default=0)
     parser.add_argument("--correction-steps", type=int, default=10)
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--model", default="soft-robot", help="shipped model name (or a run directory)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     if not Path(args.data).is_dir():
@@ -41,7 +42,7 @@ def main() -> None:
     problem = make_problem("soft-robot")
     test = datamod.load(Path(args.data)).split((36000, 3000, 1000))[2]
     goals = problem.evaluation_goals(test)
-    path = shipped_model("soft-robot")
+    path = resolve_model(args.model, "soft-robot")
     encoder, problem, _ = load_model(path, problem)
     surrogate = load_companion_surrogate(path, problem)
     plain = network_method(encoder)

@@ -234,6 +234,15 @@ def test_shipped_soft_robot_model_synthesizes_without_training(capsys, tmp_path)
     assert code == 0, err
     tip = np.load(tmp_path / "u.npy")[:, 61]
     assert (np.linalg.norm(tip - goals[:, :2], axis=1) < 0.1).all()
+    # the paper preset's encoder ships beside it, chosen by name
+    code, _, err = run(capsys, "synthesize", "soft-robot", "--model", "soft-robot-paper", "--goals", tmp_path / "g.npy",
+                       "--out", tmp_path / "p.npy")
+    assert code == 0, err
+    code, _, err = run(capsys, "simulate", "soft-robot", "--designs", tmp_path / "p.npy", "--out", tmp_path / "v.npy")
+    assert code == 0, err
+    shape = np.load(tmp_path / "v.npy")
+    assert (np.linalg.norm(shape[:, 61] - goals[:, :2], axis=1) < 0.1).all()
+    assert all(np.linalg.norm(shape[i] - goals[i, 2:], axis=1).min() > 0.9 for i in range(2))  # clear of the obstacle
 
 
 def test_a_shipped_model_is_chosen_by_name(capsys, tmp_path):
