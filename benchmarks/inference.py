@@ -1,9 +1,12 @@
 """Inference speed of a problem's encoder: seconds per design at batch 1 and designs/s batched.
 
-With --surrogate, also times direct-optimization (per-goal BFGS through that surrogate) on a few
-goals in the same run and prints the speed ratio, the paper's running-time comparison.
+With --surrogate, also times direct-optimization (per-goal BFGS through that surrogate, SciPy's
+and amorsyn's batched one, each goal alone) on a few goals in the same run and prints the speed
+ratios, the paper's running-time comparison.
 
     python benchmarks/inference.py soft-robot [--encoder RUN_DIR] [--surrogate RUN_DIR]
+    python benchmarks/inference.py soft-robot --encoder results/soft-robot-paper/runs/seed-0/reg-0.05/encoder \
+        --surrogate results/soft-robot-paper/runs/seed-0/surrogate --optimize-goals 50
 
 Without --encoder it times the shipped model if there is one, else an untrained network of the same
 architecture (speed does not depend on the weights).
@@ -63,6 +66,15 @@ def main() -> None:
         per_goal = (time.perf_counter() - t0) / args.optimize_goals
         print(f"  direct-optimization (BFGS, gtol 1e-7) seconds per goal: {per_goal:.3e}")
         print(f"  ratio direct-optimization / encoder latency: {per_goal / latency:,.0f}x")
+        # amorsyn's batched BFGS (the same per-goal algorithm in torch), one goal at a time
+        batched = optimization_method(problem, surrogate, batched=True)
+        batched(goals[:1])
+        t0 = time.perf_counter()
+        for i in range(args.optimize_goals):
+            batched(goals[i: i + 1])
+        alone = (time.perf_counter() - t0) / args.optimize_goals
+        print(f"  direct-optimization-batched, one goal at a time, seconds per goal: {alone:.3e} "
+              f"({alone / per_goal:.2f}x SciPy's)")
 
 
 if __name__ == "__main__":
