@@ -31,7 +31,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     repro = Reproduction("soft-robot", "paper", Path(args.run), progress=False, log=lambda m: None)
-    surrogate_dir = repro.out / "runs" / f"seed-{args.seed}" / "surrogate"
+    surrogate_dir = repro._run_dir(args.seed, None, "surrogate")
     if not (surrogate_dir / "model.pt").is_file() or not (repro.out / "data").is_dir():
         raise SystemExit(f"{args.run} lacks the seed-{args.seed} surrogate or the data: run "
                          f"`amorsyn reproduce soft-robot --preset paper --out {args.run} --seeds {args.seed}`")

@@ -24,6 +24,7 @@ import time
 import numpy as np
 import torch
 
+from amorsyn.cli import _parse_value  # the CLI's own --option parsing
 from amorsyn.data import Dataset
 from amorsyn.nets import frozen
 from amorsyn.registry import make_problem
@@ -38,15 +39,6 @@ def _steps(step, n: int) -> float:
     return (time.perf_counter() - t0) / n * 1e3
 
 
-def _number(text: str):
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("problem", nargs="?", default="soft-robot")
@@ -59,7 +51,7 @@ def main() -> None:
                         help="problem option (e.g. iterations=60: quick random extruder paths; speed only)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    options = {k: _number(v) for k, v in (o.split("=", 1) for o in args.option)}
+    options = {k: _parse_value(v) for k, v in (o.split("=", 1) for o in args.option)}
     problem = make_problem(args.problem, **options)
     paper = problem.presets["paper"]
     args.batch = args.batch or paper.encoder.batch_size

@@ -525,10 +525,13 @@ class Reproduction:
         return [("part", seed, reg, method) for seed, reg in keys]
 
     def run_job(self, job: tuple) -> None:
-        """One unit of :meth:`train_ensembles`: ``("surrogate", seed)``, ``("ensemble", method,
-        keys)``, ``("part", seed, weight, method)`` or ``("true-optimization", weight)``."""
+        """One unit of work: ``("surrogate", seed)``, ``("ensemble", method, keys)``, ``("part",
+        seed, weight, method)``, ``("true-optimization", weight)`` or ``("seed", seed, reg_filter)``
+        (every remaining part of one seed)."""
         kind, *args = job
-        if kind == "surrogate":
+        if kind == "seed":
+            self.run_seed(*args)
+        elif kind == "surrogate":
             self.surrogate(*args)
         elif kind == "ensemble":
             self.train_ensemble(*args)
@@ -609,18 +612,16 @@ class Reproduction:
                 return {"state": "training", **in_ensembles[run_dir.relative_to(self.out).as_posix()]}
             return {"state": "to do"}
 
+        # the schedule of each part's own network (for its epoch count), where it trains one
+        trained_by: dict[str, TrainConfig] = {"encoder": preset.encoder, "direct-learning": preset.direct,
+                                              **{name: cfg for name, (_, cfg) in preset.ablations.items()}}
+        if preset.refinement:
+            trained_by["encoder-refined"] = preset.refinement.encoder
         rows: list[dict[str, Any]] = []
         for seed in preset.seeds:
             rows.append({"seed": seed, "reg_weight": None, "method": "surrogate",
                          **model_state(self._run_dir(seed, None, "surrogate"), preset.surrogate.epochs)})
-            parts: list[tuple[float, str, TrainConfig | None]] = []
-            for reg in self.reg_weights:
-                for name in self.methods(seed, reg, None):
-                    config = {"encoder": preset.encoder, "direct-learning": preset.direct}.get(name)
-                    if name == "encoder-refined" and preset.refinement:
-                        config = preset.refinement.encoder
-                    parts.append((reg, name, config))
-            parts += [(reg, name, cfg) for name, (reg, cfg) in preset.ablations.items()]
+            parts = [(reg, name, trained_by.get(name)) for _, reg, name in self.part_keys([seed])]
             if has_true_optimization and seed == preset.seeds[0]:
                 parts += [(reg, "true-optimization", None) for reg in self.reg_weights]
             for reg, name, config in sorted(parts, key=lambda part: part[0]):  # stable: report order per weight
@@ -699,21 +700,8 @@ class Reproduction:
         todo = [s for s in self.preset.seeds if seeds is None or s in seeds]
         if self.preset.ensembles:
             self.train_ensembles(todo, reg_weights)
-        if self.workers > 1 and len(todo) > 1:
-            self._run_seeds_in_processes(todo, reg_weights)
-        else:
-            for seed in todo:
-                self.run_seed(seed, reg_weights)
+        self._run_jobs([("seed", seed, reg_weights) for seed in todo])  # seeds in parallel processes
         return self.aggregate() if aggregate else None
-
-    def _run_seeds_in_processes(self, seeds: list[int], reg_weights: Sequence[float] | None) -> None:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        args = (self.problem_name, self.preset_name, str(self.out), self.overrides)
-        with ProcessPoolExecutor(min(self.workers, len(seeds)), mp_context=mp.get_context("spawn")) as pool:
-            for future in [pool.submit(_run_seed_job, *args, seed, reg_weights) for seed in seeds]:
-                future.result()
 
 
 def _wanted(reg: float, reg_filter: Sequence[float] | None) -> bool:
@@ -767,19 +755,9 @@ def _save_fit(run_dir: Path, fit: Any, problem: AbstractProblem, role: str, conf
 
 
 def _pipeline_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], job: tuple) -> None:
-    """One job of :meth:`Reproduction.train_ensembles` in its own process (one thread)."""
+    """One job of :meth:`Reproduction.run_job` in its own process (one thread; simulations in this process)."""
     import torch
 
     torch.set_num_threads(1)
     Reproduction(problem_name, preset_name, Path(out), overrides=overrides, progress=False,
                  log=lambda m: print(m, flush=True)).run_job(job)
-
-
-def _run_seed_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], seed: int,
-                  reg_weights: Sequence[float] | None) -> None:
-    """One seed in its own process (one thread; simulations in this process)."""
-    import torch
-
-    torch.set_num_threads(1)
-    Reproduction(problem_name, preset_name, Path(out), overrides=overrides, progress=False,
-                 log=lambda m: print(m, flush=True)).run_seed(seed, reg_weights)
