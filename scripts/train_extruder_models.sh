@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # Train the extruder-path encoders that ship in the package (one per material), then copy them in.
 # Usage: scripts/train_extruder_models.sh [N_PATHS] [OUT]   (defaults: 2000 paths, runs/extruder-models)
+# MATERIALS="kevlar" trains only those materials (default: carbon-fiber kevlar); WORKERS=2 generates
+# the data on two processes.
 set -euo pipefail
 n=${1:-2000}
 out=${2:-runs/extruder-models}
 train=$((n * 9 / 10)); val=$((n / 20)); test=$((n - train - val))
-for material in carbon-fiber kevlar; do
+for material in ${MATERIALS:-carbon-fiber kevlar}; do
   d="$out/$material"
   amorsyn generate extruder-path --option material="$material" --n "$n" --out "$d/data" --seed 0 --workers "${WORKERS:-1}" --quiet
   amorsyn train extruder-path --method surrogate --data "$d/data" --out "$d/surrogate" --preset paper \
