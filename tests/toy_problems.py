@@ -45,3 +45,22 @@ class EnsembleBallistic(Ballistic):
         n_samples=300, split=(200, 50, 50), seeds=(0, 1),
         surrogate=_Config(epochs=3, batch_size=16), encoder=_Config(epochs=3, batch_size=16),
         direct=_Config(epochs=3, batch_size=16), n_optimize=3, batched_optimize=True, ensembles=True)}
+
+
+class FixedObjectiveBallistic(Ballistic):
+    """Ballistic whose per-goal optimization has its own fixed weight, as extruder-path's L_do does:
+    its direct-optimization designs do not depend on the grid's weight."""
+
+    from amorsyn.pipeline import Preset as _Preset
+    from amorsyn.train import TrainConfig as _Config
+
+    presets = {"grid": _Preset(
+        n_samples=300, split=(200, 50, 50), seeds=(0,), reg_weights=(0.01, 0.02, 0.03),
+        surrogate=_Config(epochs=2, batch_size=16), encoder=_Config(epochs=1, batch_size=16),
+        direct=_Config(epochs=1, batch_size=16), n_optimize=3, batched_optimize=True)}
+
+    def regularizer(self, theta):
+        return (theta**2).sum(-1)
+
+    def optimization_problem(self):
+        return Ballistic(0.0, **self.options)

@@ -166,8 +166,25 @@ def evaluate(
         seconds = (time.perf_counter() - t0) / len(goals)
         throughput = 1.0 / seconds
     theta = clip_to_design_space(problem, np.asarray(theta, dtype=np.float64))
+    return judge(problem, theta, goals, seconds, throughput, workers=workers, scheduler=scheduler,
+                 surrogate=surrogate)
+
+
+def judge(
+    problem: AbstractProblem,
+    theta: np.ndarray,
+    goals: np.ndarray,
+    seconds_per_design: float,
+    designs_per_second: float,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    surrogate: nn.Module | None = None,
+) -> Evaluation:
+    """Score designs already made (and timed) for ``goals``: re-simulate them with the true U and,
+    with ``surrogate``, also report what it predicts for them."""
     u = data.simulate(problem, theta, workers=workers, scheduler=scheduler)
-    result = Evaluation(score(problem, theta, u, goals), seconds, throughput, theta, u,
+    result = Evaluation(score(problem, theta, u, goals), seconds_per_design, designs_per_second, theta, u,
                         true_cost=per_goal_cost(problem, theta, u, goals))
     if surrogate is not None:
         with torch.no_grad():

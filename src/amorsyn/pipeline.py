@@ -25,12 +25,15 @@ import numpy as np
 
 from . import data as datamod
 from .data import Dataset, atomic_save_npy, atomic_write_text
-from .evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, Evaluation, evaluate, network_method, optimization_method
+from .evaluate import (BATCHED_OPTIMIZATION_TIMING_REPEATS, Evaluation, evaluate, judge, network_method,
+                       optimization_method)
 from .problem import AbstractProblem
 from .refine import RefinementConfig, refine_with_true_simulations, refined_method
 from .train import TrainConfig
 
 METHODS = ("encoder", "direct-learning", "direct-optimization")
+WEIGHT_SHARED_METHODS = ("direct-optimization", "direct-optimization-batched")
+"""Methods whose designs depend on the weight only through ``problem.optimization_problem()``."""
 
 
 @dataclass(frozen=True)
@@ -263,11 +266,20 @@ class Reproduction:
         spec = make()
         problem = self.problem(reg)
         goals = problem.evaluation_goals(self.splits()[2])[: spec.n_goals]
-        result: Evaluation = evaluate(problem, spec.synthesize, goals, batched=spec.batched, workers=self.workers,
-                                      scheduler=self.scheduler, surrogate=spec.surrogate, progress=self.progress,
-                                      timing_repeats=spec.timing_repeats)
+        source = self.designs_shared_with(reg, method)
+        if source is None:
+            result: Evaluation = evaluate(problem, spec.synthesize, goals, batched=spec.batched,
+                                          workers=self.workers, scheduler=self.scheduler, surrogate=spec.surrogate,
+                                          progress=self.progress, timing_repeats=spec.timing_repeats)
+            shared = {}
+        else:  # the same designs (and their timing) as at weight `source`, judged at this weight
+            made = self.evaluate_part(seed, source, method, self.part_maker(seed, source, method, spec.surrogate))
+            theta = np.load(self.part_file(seed, source, method, "theta.npy"))
+            result = judge(problem, theta, goals, made["seconds_per_design"], made["designs_per_second"],
+                           workers=self.workers, scheduler=self.scheduler, surrogate=spec.surrogate)
+            shared = {"designs_from_reg_weight": source}
         summary = {"method": method, "seed": seed, "reg_weight": reg, "n_goals": len(goals),
-                   **result.summary()}
+                   **shared, **result.summary()}
         atomic_save_npy(self.part_file(seed, reg, method, "theta.npy"), result.theta)
         if result.true_cost is not None:
             atomic_save_npy(self.part_file(seed, reg, method, "true_cost.npy"), result.true_cost)
@@ -278,6 +290,21 @@ class Reproduction:
                  + ", ".join(f"{k}={v:.4g}" for k, v in result.metrics.items())
                  + f", {result.seconds_per_design:.2e} s/design")
         return summary
+
+    def designs_shared_with(self, reg: float, method: str) -> float | None:
+        """The first weight of the grid whose ``method`` part makes the same designs as at ``reg``,
+        if it is another one. Per-goal optimization through the seed's surrogate sees the weight
+        only through its objective; where that ignores it (extruder-path's L_do has its own
+        lambda_do) one weight's BFGS runs serve the whole grid instead of repeating identically."""
+        if method not in WEIGHT_SHARED_METHODS:
+            return None
+        objective = self.problem(reg).optimization_problem().config()
+        for other in self.reg_weights:
+            if math.isclose(other, reg):
+                return None
+            if self.problem(other).optimization_problem().config() == objective:
+                return other
+        return None
 
     def network_free_methods(self) -> set[str]:
         """Methods whose parts need no trained encoder or direct-learning network."""

@@ -219,3 +219,14 @@ def test_quick_preset_runs_end_to_end(tmp_path):
             "encoder-refined+corrected1x2"} <= set(shapes)
     for figure in ("fig3_test_paths.png", "fig3_shapes.png"):
         assert (tmp_path / "q" / "figures" / figure).stat().st_size > 10_000
+    # the report's L_do run at the pipeline's lambda_do took the direct-optimization part's designs:
+    # they are what the same BFGS run gives
+    from amorsyn.optimize import direct_optimize
+    from amorsyn.runs import load_model
+
+    cached = np.load(tmp_path / "q" / "extruder" / "direct-optimization" / "test-seed-0-do-0.0006.npz")
+    problem = ExtruderPath(iterations=60)
+    surrogate = load_model(tmp_path / "q" / "runs" / "seed-0" / "surrogate", problem)[0]
+    goals = problem.evaluation_goals(repro.splits()[2])
+    fresh = direct_optimize(problem.direct_optimization_problem(6e-4), surrogate, goals[:1], gtol=1e-7, maxiter=15)
+    np.testing.assert_allclose(cached["theta"][0], fresh.theta[0], rtol=0, atol=1e-12)

@@ -537,7 +537,10 @@ class ExtruderReport:
         if surrogate is None or not len(goals):
             return None
         path = self.dir / "direct-optimization" / f"{tag}-seed-{seed}-do-{weight:g}.npz"
-        cached = dict(np.load(path)) if path.exists() else {}
+        if path.exists():
+            cached = dict(np.load(path))
+        elif cached := self._pipeline_designs(seed, weight, goals, tag):
+            _save_npz(path, **cached)
         theta = list(cached.get("theta", np.empty((0, *self.problem.design_shape))))
         seconds = list(cached.get("seconds", []))
         todo = range(len(theta), len(goals))
@@ -556,6 +559,22 @@ class ExtruderReport:
         u = self.problem.simulate(theta_arr)
         return {"theta": theta_arr, "u": u, "chamfer": self.problem.chamfers(u, goals)["chamfer"],
                 "seconds": float(np.mean(seconds[: len(goals)]))}
+
+    def _pipeline_designs(self, seed: int, weight: float, goals: np.ndarray, tag: str) -> dict[str, np.ndarray]:
+        """The reproduce run's own direct-optimization designs where they are this same run: BFGS on
+        the same first test goals, objective and options (the part's mean time stands for each goal)."""
+        options = self.repro.preset.optimize
+        same = (tag == "test" and options.get("gtol") == 1e-7 and options.get("maxiter") == self.settings["do_maxiter"]
+                and self.repro.problem().optimization_problem().config()
+                == self.problem.direct_optimization_problem(weight).config())
+        for reg in self.repro.reg_weights if same else ():
+            summary = self.repro.part_file(seed, reg, "direct-optimization")
+            designs = self.repro.part_file(seed, reg, "direct-optimization", "theta.npy")
+            if summary.exists() and designs.exists():
+                theta = np.load(designs)[: len(goals)]
+                seconds = json.loads(summary.read_text())["seconds_per_design"]
+                return {"theta": theta, "seconds": np.full(len(theta), seconds)}
+        return {}
 
     def tuning(self, goals: np.ndarray) -> dict[float, float]:
         """Table 6: mean true Chamfer of L_do designs on the first test goals for every lambda_do."""
@@ -734,13 +753,20 @@ class ExtruderReport:
         """Fig. 3-like panels: target, planned extruder path, fiber coloured by per-point Chamfer."""
         seed = self.repro.preset.seeds[0]
         k = min(self.settings["figure_goals"], len(goals))
+        from ...evaluate import network_method
+
         cases: dict[str, np.ndarray] = {"no-planning": goals[:k]}
-        for method in ("direct-learning", "encoder", "direct-optimization"):
-            theta = self.stored_designs(seed, method)
+        for method in ("direct-learning", "encoder"):
+            theta = self.stored_designs(seed, method)  # not kept in git: the networks remake them
+            if theta is None and (model := self.network(seed, method)) is not None:
+                theta = network_method(model)(goals[:k])
             if theta is not None and len(theta) >= k:
                 cases[method] = theta[:k]
-        if do_run is not None and len(do_run["theta"]) >= k:
+        stored = self.stored_designs(seed, "direct-optimization")
+        if do_run is not None and len(do_run["theta"]) >= k:  # usually the same BFGS run as the part's
             cases["direct-optimization (L_do)"] = do_run["theta"][:k]
+        elif stored is not None and len(stored) >= k:
+            cases["direct-optimization"] = stored[:k]
         fig_dir = Path(self.repro.out) / "figures"
         paths = [_panel_figure(self.problem, goals[:k], cases, fig_dir / "fig3_test_paths.png")]
         shape_goals, shape_designs = getattr(self, "shape_designs", (None, None))

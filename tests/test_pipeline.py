@@ -1,0 +1,39 @@
+"""The reproduce pipeline's bookkeeping across a weight grid."""
+
+import json
+
+import numpy as np
+
+from amorsyn.pipeline import Reproduction
+
+
+def _part(out, reg, method):
+    return json.loads((out / "parts" / "seed-0" / f"reg-{reg:g}" / f"{method}.json").read_text())
+
+
+def test_optimization_that_ignores_the_weight_runs_once_for_the_grid(tmp_path):
+    out = tmp_path / "grid"
+    repro = Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False, log=lambda m: None)
+    # run the last weight first: the shared designs still come from the grid's first weight
+    repro.run(reg_weights=[0.03], aggregate=False)
+    for method in ("direct-optimization", "direct-optimization-batched"):
+        first, last = _part(out, 0.01, method), _part(out, 0.03, method)
+        assert "designs_from_reg_weight" not in first and last["designs_from_reg_weight"] == 0.01
+        theta = [np.load(out / "parts" / "seed-0" / f"reg-{r}" / f"{method}.theta.npy") for r in ("0.01", "0.03")]
+        np.testing.assert_array_equal(theta[0], theta[1])
+        assert last["metrics"] == first["metrics"] and last["seconds_per_design"] == first["seconds_per_design"]
+        assert last["true_cost"] > first["true_cost"]  # judged by each weight's own cost
+    # only the shared parts were made at the first weight, no network
+    assert not (out / "parts" / "seed-0" / "reg-0.01" / "encoder.json").exists()
+    assert not (out / "parts" / "seed-0" / "reg-0.02").exists()
+
+
+def test_optimization_whose_objective_has_the_weight_runs_at_every_weight(tmp_path, monkeypatch):
+    from amorsyn.problems.ballistic import Ballistic
+    from toy_problems import FixedObjectiveBallistic
+
+    monkeypatch.setitem(Ballistic.presets, "grid", FixedObjectiveBallistic.presets["grid"])
+    out = tmp_path / "plain"
+    Reproduction("ballistic", "grid", out, progress=False, log=lambda m: None).run(reg_weights=[0.03], aggregate=False)
+    assert "designs_from_reg_weight" not in _part(out, 0.03, "direct-optimization")
+    assert not (out / "parts" / "seed-0" / "reg-0.01").exists()
