@@ -155,3 +155,21 @@ def test_a_rejected_correction_is_retried_with_half_the_step():
     two = corrected_designs(problem, flat, goals, start, steps=50, corrections=2)
     after = np.abs(problem.simulate(two) - goals)[:, 0]
     assert np.all(after < 0.5 * before)
+
+
+def test_a_correction_that_gains_only_through_the_regularizer_is_rejected():
+    # designs that land exactly on their goals, under a strong pull of the regularizer towards
+    # theta = 0: steps lower the objective by shooting short, which must not count as a correction
+    from toy_problems import FixedObjectiveBallistic
+
+    from amorsyn.refine import corrected_designs
+
+    problem = FixedObjectiveBallistic(reg_weight=5.0)
+    start = np.array([[0.3], [0.5]])
+    goals = problem.simulate(start)
+    out = corrected_designs(problem, _ballistic_distance, goals, start, steps=20, corrections=3)
+    np.testing.assert_array_equal(out, start)
+    # the same steps from a design that misses its goal are taken
+    short = np.array([[0.25], [0.45]])
+    out = corrected_designs(problem, _ballistic_distance, goals, short, steps=20, corrections=3)
+    assert np.all(np.abs(problem.simulate(out) - goals) < np.abs(problem.simulate(short) - goals))

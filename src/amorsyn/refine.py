@@ -166,19 +166,20 @@ def corrected_designs(problem: AbstractProblem, surrogate: nn.Module | Callable,
     Each correction simulates the current design theta_c of every goal, shifts the surrogate by its
     misfit there, U_hat'(theta) = U_hat(theta) + U(theta_c) - U_hat(theta_c) (so it is exact at
     theta_c), takes ``steps`` BFGS steps on the refinement objective through U_hat' to a proposal,
-    and keeps the new design only where the true simulator confirms a lower cost. Where it does not,
+    and keeps the new design only where the true simulator confirms a lower cost with a goal term
+    no higher (the regularizer alone cannot buy a step away from the target). Where it does not,
     the next round tries half the step towards the same proposal (a backtracking line search judged
     by the true simulator: the corrected surrogate is exact at theta_c but only approximately right
     around it, so its full step can overshoot); an accepted design gets a fresh proposal and a full
-    step. The result is never worse on the true simulator than ``theta`` (ties and failed
-    simulations keep the current design). ``backtrack=False``: the scheme before the line search,
+    step. The result is never worse on the true simulator than ``theta``, in the objective nor in
+    its goal term (ties and failed simulations keep the current design). ``backtrack=False``: the scheme before the line search,
     where a rejected goal keeps its design for good (its next proposal would be the same).
     """
     objective = problem.refinement_problem()
     base = frozen(as_float64(surrogate)) if isinstance(surrogate, nn.Module) else surrogate
     theta = np.array(theta, dtype=np.float64)
     u = datamod.simulate(problem, theta)
-    cost = _true_cost(objective, theta, u, g)
+    cost, goal_cost = _true_costs(objective, theta, u, g)
     proposal, fresh = theta.copy(), np.ones(len(g), dtype=bool)
     step = np.ones((len(g),) + (1,) * (theta.ndim - 1))
     for _ in range(corrections):
@@ -190,15 +191,23 @@ def corrected_designs(problem: AbstractProblem, surrogate: nn.Module | Callable,
                                               theta0=theta[i : i + 1], maxiter=steps, gtol=gtol).theta[0]
         trial = theta + step * (proposal - theta)
         u_trial = datamod.simulate(problem, trial)
-        cost_trial = _true_cost(objective, trial, u_trial, g)
-        better = cost_trial < cost
+        cost_trial, goal_trial = _true_costs(objective, trial, u_trial, g)
+        # lower objective, and no worse on the goal term: a step whose gain is all regularizer
+        # (a smoother extruder path laying a fiber further from the target) is no correction
+        better = (cost_trial < cost) & (goal_trial <= goal_cost)
         theta[better], u[better], cost[better] = trial[better], u_trial[better], cost_trial[better]
+        goal_cost[better] = goal_trial[better]
         step[better], step[~better] = 1.0, 0.5 * step[~better] if backtrack else 0.0
         fresh = better
     return theta
 
 
-def _true_cost(objective: AbstractProblem, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """The objective on true realizations; +inf where the simulation failed."""
+def _true_costs(objective: AbstractProblem, theta: np.ndarray, u: np.ndarray, g: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The objective and its goal term on true realizations, per goal; +inf where the simulation failed."""
     cost = per_goal_cost(objective, theta, u, np.asarray(g, dtype=np.float64))
-    return np.where(np.isfinite(cost), cost, np.inf)
+    with torch.no_grad():
+        goal = objective.goal_cost(torch.as_tensor(theta), torch.as_tensor(u),
+                                   torch.as_tensor(np.asarray(g, dtype=np.float64))).numpy()
+    ok = np.isfinite(cost) & np.isfinite(goal)
+    return np.where(ok, cost, np.inf), np.where(ok, goal, np.inf)
