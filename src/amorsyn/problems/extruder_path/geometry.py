@@ -127,32 +127,6 @@ def resample_by_arc_length(paths: Tensor, s: Tensor) -> Tensor:
     return _interpolate(paths, cumulative, lengths, s)
 
 
-def points_at_spacing(paths: Tensor, spacing: float) -> tuple[Tensor, Tensor]:
-    """Each polyline sampled every ``spacing`` from its start and at its end, differentiably.
-
-    The torch twin of the metric's fiber sampling (``problem.fiber_points``): the same points, so a
-    Chamfer distance on them is the metric itself. Paths differ in length, so the point sets are
-    padded (with the end point) to the longest.
-
-    Args:
-        paths: ``(b, n, 2)``.
-
-    Returns:
-        ``(points, mask)``: ``(b, m, 2)`` and ``(b, m)`` bool, True for real points.
-    """
-    _check_paths(paths)
-    lengths = segment_lengths(paths)
-    cumulative = torch.cat([lengths.new_zeros(lengths.shape[0], 1), lengths.cumsum(1)], dim=1)
-    total = cumulative[:, -1:]
-    # how many samples lie before the end: exactly as numpy's arange(0, S, spacing) counts them
-    counts = torch.tensor([len(np.arange(0.0, float(t), spacing)) for t in total.detach().cpu()],
-                          device=paths.device)
-    k = torch.arange(int(counts.max()) + 1, device=paths.device)
-    interior = k.unsqueeze(0) < counts.unsqueeze(1)
-    s = torch.where(interior, k.to(paths.dtype).unsqueeze(0) * spacing, total)
-    return _interpolate(paths, cumulative, lengths, s), k.unsqueeze(0) <= counts.unsqueeze(1)
-
-
 def resample_at_spacing(path: Tensor, step: float = WINDOW_STEP) -> Tensor:
     """Resample one path at uniform arc-length spacing, as the authors' ``resample(P, step)``.
 

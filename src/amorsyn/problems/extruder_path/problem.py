@@ -128,8 +128,8 @@ class ExtruderPath(AbstractProblem):
         gp_points: vertices of each random loop (paper: 1,000).
         objective: ``"train"`` (Eq. 6 with R of Eq. 7), ``"do"`` (d_do + lambda_do R_do, the
             appendix's direct-optimization objective; ``reg_weight`` is then lambda_do) or
-            ``"chamfer"`` (the metric itself, Eq. 8 between the fiber sampled every 0.01 and the
-            target points, + lambda R of Eq. 7: what refine-after-amortize minimizes).
+            ``"chamfer"`` (Eq. 8 between the n fiber and target points, + lambda R of Eq. 7: what
+            refine-after-amortize minimizes; the metric measures to densely resampled fibers).
         spacing: where the sampled designs put their points along a random loop: ``"fiber"``
             (default: where the nozzle is as each 1/(n-1) of the fiber bonds) or ``"nozzle"``
             (uniformly in nozzle arc length over the printed prefix; for comparison).
@@ -287,9 +287,6 @@ class ExtruderPath(AbstractProblem):
         that already covers the target along itself and raise the (unpaired) Chamfer metric: BFGS
         20 steps from the fast run's refined encoder gave 0.0081 -> 0.0082 on its 500 test paths on
         the training cost, 0.0081 -> 0.0079 on this objective (and lower on all three shapes).
-        Its goal term samples the fiber as the metric does (not at its n points), so the
-        corrections, which keep a step only where the true goal term does not rise, never raise
-        the metric.
         """
         if self.objective == "chamfer":
             return self
@@ -359,9 +356,8 @@ class ExtruderPath(AbstractProblem):
     def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
         if self.objective == "do":
             return geometry.arc_length_distance(g, u)
-        if self.objective == "chamfer":  # the metric itself: the fiber sampled as the metric samples it
-            fiber, mask = geometry.points_at_spacing(u, CHAMFER_SPACING)
-            return geometry.batched_chamfer_distance(fiber, g, a_mask=mask)
+        if self.objective == "chamfer":
+            return geometry.batched_chamfer_distance(u, g)
         return (g - u).pow(2).sum((1, 2))
 
     def regularizer(self, theta: Tensor) -> Tensor:
