@@ -172,8 +172,9 @@ def corrected_designs(problem: AbstractProblem, surrogate: nn.Module | Callable,
     by the true simulator: the corrected surrogate is exact at theta_c but only approximately right
     around it, so its full step can overshoot); an accepted design gets a fresh proposal and a full
     step. The result is never worse on the true simulator than ``theta``, in the objective nor in
-    its goal term (ties and failed simulations keep the current design). ``backtrack=False``: the scheme before the line search,
-    where a rejected goal keeps its design for good (its next proposal would be the same).
+    its goal term (ties and failed simulations keep the current design). ``backtrack=False``: the
+    scheme before the line search, where a rejected goal keeps its design for good (its next
+    proposal would be the same).
     """
     objective = problem.refinement_problem()
     base = frozen(as_float64(surrogate)) if isinstance(surrogate, nn.Module) else surrogate

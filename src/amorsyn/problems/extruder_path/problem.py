@@ -751,10 +751,10 @@ class ExtruderReport:
 
     def _figures(self, test: Any, goals: np.ndarray, do_run: dict | None) -> list[str]:
         """Fig. 3-like panels: target, planned extruder path, fiber coloured by per-point Chamfer."""
-        seed = self.repro.preset.seeds[0]
-        k = min(self.settings["figure_goals"], len(goals))
         from ...evaluate import network_method
 
+        seed = self.repro.preset.seeds[0]
+        k = min(self.settings["figure_goals"], len(goals))
         cases: dict[str, np.ndarray] = {"no-planning": goals[:k]}
         for method in ("direct-learning", "encoder"):
             theta = self.stored_designs(seed, method)  # not kept in git: the networks remake them
