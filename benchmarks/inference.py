@@ -59,22 +59,23 @@ def main() -> None:
     print(f"  designs per second, batch {args.batch}: {throughput:,.0f}")
     if args.surrogate:
         surrogate, _, _ = load_model(args.surrogate, problem, role="surrogate")
-        optimize = optimization_method(problem, surrogate)
-        optimize(goals[:1])
-        t0 = time.perf_counter()
-        optimize(goals[: args.optimize_goals])
-        per_goal = (time.perf_counter() - t0) / args.optimize_goals
+        per_goal = _seconds_per_goal(optimization_method(problem, surrogate), goals[: args.optimize_goals])
         print(f"  direct-optimization (BFGS, gtol 1e-7) seconds per goal: {per_goal:.3e}")
         print(f"  ratio direct-optimization / encoder latency: {per_goal / latency:,.0f}x")
         # amorsyn's batched BFGS (the same per-goal algorithm in torch), one goal at a time
-        batched = optimization_method(problem, surrogate, batched=True)
-        batched(goals[:1])
-        t0 = time.perf_counter()
-        for i in range(args.optimize_goals):
-            batched(goals[i: i + 1])
-        alone = (time.perf_counter() - t0) / args.optimize_goals
+        alone = _seconds_per_goal(optimization_method(problem, surrogate, batched=True), goals[: args.optimize_goals])
         print(f"  direct-optimization-batched, one goal at a time, seconds per goal: {alone:.3e} "
               f"({alone / per_goal:.2f}x SciPy's)")
+
+
+def _seconds_per_goal(method, goals: np.ndarray) -> float:
+    """Mean seconds of ``method`` on each goal alone, after one warm-up call (whole BFGS runs, so
+    the mean rather than time_per_design's median of many short calls)."""
+    method(goals[:1])
+    t0 = time.perf_counter()
+    for i in range(len(goals)):
+        method(goals[i : i + 1])
+    return (time.perf_counter() - t0) / len(goals)
 
 
 if __name__ == "__main__":

@@ -18,7 +18,6 @@ import torch
 
 from amorsyn.evaluate import evaluate, optimization_method
 from amorsyn.pipeline import Reproduction
-from amorsyn.runs import load_model
 
 
 def main() -> None:
@@ -36,7 +35,7 @@ def main() -> None:
         raise SystemExit(f"{args.run} lacks the seed-{args.seed} surrogate or the data: run "
                          f"`amorsyn reproduce soft-robot --preset paper --out {args.run} --seeds {args.seed}`")
     problem = repro.problem(0.05)
-    surrogate = load_model(surrogate_dir, problem, role="surrogate")[0]
+    surrogate = repro.surrogate(args.seed)  # trained: checked above
     goals = problem.evaluation_goals(repro.splits()[2])[: args.goals]
     print(f"direct-optimization through {surrogate_dir}, lambda2 0.05, {len(goals)} test goals, true FEM")
     base = None

@@ -24,7 +24,7 @@ import time
 import numpy as np
 import torch
 
-from amorsyn.cli import _parse_value  # the CLI's own --option parsing
+from amorsyn.cli import UsageError, _problem_overrides  # the CLI's own --option parsing
 from amorsyn.data import Dataset
 from amorsyn.nets import frozen
 from amorsyn.registry import make_problem
@@ -51,7 +51,10 @@ def main() -> None:
                         help="problem option (e.g. iterations=60: quick random extruder paths; speed only)")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    options = {k: _parse_value(v) for k, v in (o.split("=", 1) for o in args.option)}
+    try:
+        options = _problem_overrides(args)
+    except UsageError as e:
+        raise SystemExit(f"error: {e}") from None
     problem = make_problem(args.problem, **options)
     paper = problem.presets["paper"]
     args.batch = args.batch or paper.encoder.batch_size

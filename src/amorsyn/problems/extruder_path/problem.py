@@ -110,6 +110,8 @@ REPORT_SETTINGS: dict[str, dict[str, Any]] = {
 }
 """Per preset: test goals for the lambda_do tuning (paper: 40) and for direct-optimization with
 L_do, BFGS iteration cap (None: to gtol), test goals drawn in the figures."""
+REPORT_DO_GTOL = 1e-7
+"""BFGS gradient tolerance of the report's L_do runs."""
 
 
 def _paper_config(batch_size: int = 1) -> TrainConfig:
@@ -550,7 +552,7 @@ class ExtruderReport:
                      f"{len(todo)} {tag} goals")
             for i in todo:
                 t0 = time.perf_counter()
-                result = direct_optimize(problem, surrogate, goals[i : i + 1], gtol=1e-7,
+                result = direct_optimize(problem, surrogate, goals[i : i + 1], gtol=REPORT_DO_GTOL,
                                          maxiter=self.settings["do_maxiter"])
                 seconds.append(time.perf_counter() - t0)
                 theta.append(result.theta[0])
@@ -564,7 +566,8 @@ class ExtruderReport:
         """The reproduce run's own direct-optimization designs where they are this same run: BFGS on
         the same first test goals, objective and options (the part's mean time stands for each goal)."""
         options = self.repro.preset.optimize
-        same = (tag == "test" and options.get("gtol") == 1e-7 and options.get("maxiter") == self.settings["do_maxiter"]
+        same = (tag == "test" and options.get("gtol") == REPORT_DO_GTOL
+                and options.get("maxiter") == self.settings["do_maxiter"]
                 and self.repro.problem().optimization_problem().config()
                 == self.problem.direct_optimization_problem(weight).config())
         for reg in self.repro.reg_weights if same else ():
