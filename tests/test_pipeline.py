@@ -37,3 +37,18 @@ def test_optimization_whose_objective_has_the_weight_runs_at_every_weight(tmp_pa
     Reproduction("ballistic", "grid", out, progress=False, log=lambda m: None).run(reg_weights=[0.03], aggregate=False)
     assert "designs_from_reg_weight" not in _part(out, 0.03, "direct-optimization")
     assert not (out / "parts" / "seed-0" / "reg-0.01").exists()
+
+
+def test_shared_designs_missing_from_a_fresh_clone_are_remade(tmp_path):
+    # git keeps a part's JSON but not its design array: a later weight's part must remake them, not fail
+    out = tmp_path / "grid"
+    repro = Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False, log=lambda m: None)
+    repro.run(reg_weights=[0.02], aggregate=False)
+    parts = out / "parts" / "seed-0"
+    made = np.load(parts / "reg-0.01" / "direct-optimization.theta.npy")
+    (parts / "reg-0.01" / "direct-optimization.theta.npy").unlink()
+    Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False,
+                 log=lambda m: None).run(reg_weights=[0.03], aggregate=False)
+    np.testing.assert_array_equal(np.load(parts / "reg-0.01" / "direct-optimization.theta.npy"), made)
+    np.testing.assert_array_equal(np.load(parts / "reg-0.03" / "direct-optimization.theta.npy"), made)
+    assert _part(out, 0.03, "direct-optimization")["metrics"] == _part(out, 0.01, "direct-optimization")["metrics"]

@@ -273,8 +273,11 @@ class Reproduction:
                                           progress=self.progress, timing_repeats=spec.timing_repeats)
             shared = {}
         else:  # the same designs (and their timing) as at weight `source`, judged at this weight
+            designs = self.part_file(seed, source, method, "theta.npy")
+            if not designs.exists():  # a finished part whose designs were not kept (a fresh clone): remake it
+                self.part_file(seed, source, method).unlink(missing_ok=True)
             made = self.evaluate_part(seed, source, method, self.part_maker(seed, source, method, spec.surrogate))
-            theta = np.load(self.part_file(seed, source, method, "theta.npy"))
+            theta = np.load(designs)
             result = judge(problem, theta, goals, made["seconds_per_design"], made["designs_per_second"],
                            workers=self.workers, scheduler=self.scheduler, surrogate=spec.surrogate)
             shared = {"designs_from_reg_weight": source}
