@@ -52,3 +52,5 @@ def test_shared_designs_missing_from_a_fresh_clone_are_remade(tmp_path):
     np.testing.assert_array_equal(np.load(parts / "reg-0.01" / "direct-optimization.theta.npy"), made)
     np.testing.assert_array_equal(np.load(parts / "reg-0.03" / "direct-optimization.theta.npy"), made)
     assert _part(out, 0.03, "direct-optimization")["metrics"] == _part(out, 0.01, "direct-optimization")["metrics"]
+    # the rounding BFGS amplifies depends on the libraries: every part says which it ran on
+    assert set(_part(out, 0.03, "direct-optimization")["versions"]) == {"python", "numpy", "scipy", "torch"}

@@ -29,6 +29,7 @@ from .evaluate import (BATCHED_OPTIMIZATION_TIMING_REPEATS, Evaluation, evaluate
                        optimization_method)
 from .problem import AbstractProblem
 from .refine import RefinementConfig, refine_with_true_simulations, refined_method
+from .runs import library_versions
 from .train import TrainConfig
 
 METHODS = ("encoder", "direct-learning", "direct-optimization")
@@ -282,7 +283,7 @@ class Reproduction:
                            workers=self.workers, scheduler=self.scheduler, surrogate=spec.surrogate)
             shared = {"designs_from_reg_weight": source}
         summary = {"method": method, "seed": seed, "reg_weight": reg, "n_goals": len(goals),
-                   **shared, **result.summary()}
+                   **shared, **result.summary(), "versions": library_versions()}
         atomic_save_npy(self.part_file(seed, reg, method, "theta.npy"), result.theta)
         if result.true_cost is not None:
             atomic_save_npy(self.part_file(seed, reg, method, "true_cost.npy"), result.true_cost)

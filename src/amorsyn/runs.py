@@ -17,6 +17,18 @@ MODEL_FILE = "model.pt"
 ROLES = ("surrogate", "encoder", "direct-learning")
 
 
+def library_versions() -> dict[str, str]:
+    """Versions of what the numbers depend on: per-goal BFGS amplifies rounding differences between
+    NumPy / SciPy / PyTorch releases (and BLAS thread counts) into visibly different designs."""
+    import platform
+
+    import numpy
+    import scipy
+
+    return {"python": platform.python_version(), "numpy": numpy.__version__, "scipy": scipy.__version__,
+            "torch": torch.__version__}
+
+
 class CheckpointError(ValueError):
     """A checkpoint that is missing, tampered with, foreign or for another problem."""
 
@@ -50,6 +62,7 @@ def save_model(
         "architecture": architecture or {},
         "train_config": train_config,
         "amorsyn_version": __version__,
+        "versions": library_versions(),
     }
     state = model.state_dict()
     meta["sha256"] = state_digest(state)
