@@ -197,7 +197,8 @@ def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
     if cost is not None:  # failure cases: the encoder's worst goals, beside the other methods
         worst = [int(i) for i in np.argsort(np.nan_to_num(cost, nan=np.inf))[::-1][:4]]
         covering = {m: d for m, d in designs.items() if len(d) > max(worst)}
-        figures.append(plot_samples(problem, test, covering, fig_dir / "encoder_worst_cases.png", rows=worst))
+        if covering:  # designs for those goals may not be kept (a fresh clone keeps per-goal costs only)
+            figures.append(plot_samples(problem, test, covering, fig_dir / "encoder_worst_cases.png", rows=worst))
     return figures
 
 
