@@ -39,7 +39,8 @@ def main() -> None:
 
     out = Path(args.run)
     preset = json.loads((out / "preset.json").read_text())
-    repro = Reproduction(preset["problem"], preset["preset"], out, progress=False, log=lambda m: None)
+    repro = Reproduction(preset["problem"], preset["preset"], out, overrides=preset.get("overrides") or {},
+                         progress=False, log=lambda m: None)
     problem = repro.problem(args.reg_weight)
     goals = problem.evaluation_goals(repro.splits()[2])[: args.goals]
     solve = optimization_method(problem, repro.surrogate(args.seed), **repro.preset.optimize)
