@@ -2,6 +2,7 @@
 
     python benchmarks/extruder_shipped.py [--material carbon-fiber] [--refine-steps 20]
                                           [--corrections 4 --correction-steps 10]
+                                          [--model RUN_DIR ...] [--rotations N]
 
 Prints the Chamfer distance of the fiber laid by the true simulator for each shape and method, and
 seconds per path: no planning (print the target), the shipped encoder, ``--refine-steps`` BFGS
@@ -9,12 +10,20 @@ steps through its surrogate from the encoder's design, and ``--corrections`` rou
 ``--correction-steps`` steps checked and corrected by the true simulator, with the backtracking
 line search amorsyn uses and, as the baseline measured in the same run, without it. Issue 6's
 target: refinement lowers the encoder's Chamfer distance on the shapes.
+
+``--model`` judges trained encoders (run directories, repeatable; each refined through the
+surrogate stored beside it) instead of the shipped one, to compare, say, an encoder before and
+after a surrogate refinement round. One orientation of one shape is a single sample, and the
+networks, unlike the simulator, are not rotation-equivariant: ``--rotations N`` also lays each
+shape turned by 360/N degrees about its start N times and reports the mean over the turns
+(the first turn is the paper's orientation).
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -26,51 +35,77 @@ from amorsyn.refine import refined_method
 from amorsyn.runs import load_companion_surrogate, load_model, shipped_model
 
 
+def shape_goals(n_points: int, rotations: int) -> np.ndarray:
+    """The shapes scaled to the fiber length and resampled as the shape test does, ``rotations``
+    turns of each (shape-major), shaped (len(SHAPES) * rotations, n_points, 2)."""
+    base = np.stack([uniform_resample(shape(s)[None], 2000)[0] for s in SHAPES])
+    turns = 2 * np.pi * np.arange(rotations) / rotations
+    rot = np.stack([np.stack([np.cos(turns), -np.sin(turns)], -1), np.stack([np.sin(turns), np.cos(turns)], -1)], -2)
+    turned = np.einsum("rij,spj->srpi", rot, base).reshape(-1, *base.shape[1:])
+    return uniform_resample(turned, n_points)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--material", default="carbon-fiber", choices=("carbon-fiber", "kevlar"))
     parser.add_argument("--refine-steps", type=int, default=20)
     parser.add_argument("--corrections", type=int, default=4)
     parser.add_argument("--correction-steps", type=int, default=10)
+    parser.add_argument("--model", action="append", type=Path, default=[],
+                        help="encoder run directory instead of the shipped model (repeatable)")
+    parser.add_argument("--rotations", type=int, default=1, help="turns of each shape to average over")
     args = parser.parse_args()
+    if args.rotations < 1:
+        parser.error("--rotations must be at least 1")
     torch.set_num_threads(1)
-    path = shipped_model(f"extruder-path-{args.material}")
-    encoder, problem, _ = load_model(path)
-    surrogate = load_companion_surrogate(path, problem)
-    # each shape scaled to the fiber length and resampled to the problem's points, as the shape test does
-    goals = uniform_resample(np.stack([uniform_resample(shape(s)[None], 2000)[0] for s in SHAPES]),
-                             problem.n_points)
-    plain = network_method(encoder)
-    methods = {"no-planning": lambda g: g, "encoder": plain}
-    if args.refine_steps:
-        methods[f"encoder + {args.refine_steps} BFGS steps"] = refined_method(problem, plain, surrogate,
-                                                                            args.refine_steps)
-    if args.corrections:
-        for backtrack in (False, True):
-            name = f"encoder + {args.corrections} x {args.correction_steps} corrected" + (
+    paths = args.model or [shipped_model(f"extruder-path-{args.material}")]
+    loaded = [load_model(path) for path in paths]
+    problem = loaded[0][1]
+    if any(p.config() != problem.config() for _, p, _ in loaded):
+        raise SystemExit("error: the --model runs were trained on different problem settings")
+    goals = shape_goals(problem.n_points, args.rotations)
+    methods = {"no-planning": lambda g: g}
+    # the backtracking baseline only for the first model: it is a check of the line search, not of a model
+    for i, (path, (encoder, _, _)) in enumerate(zip(paths, loaded)):
+        tag = "encoder" if len(paths) == 1 else f"{path}"
+        surrogate = load_companion_surrogate(path, problem)
+        plain = network_method(encoder)
+        methods[tag] = plain
+        if args.refine_steps:
+            methods[f"{tag} + {args.refine_steps} BFGS steps"] = refined_method(problem, plain, surrogate,
+                                                                               args.refine_steps)
+        for backtrack in ((False, True) if i == 0 else (True,)) if args.corrections else ():
+            name = f"{tag} + {args.corrections} x {args.correction_steps} corrected" + (
                 "" if backtrack else " (no backtracking)")
             methods[name] = refined_method(problem, plain, surrogate, args.correction_steps,
                                            corrections=args.corrections, backtrack=backtrack)
-    print(f"shipped model {path}; Chamfer distance of the fiber laid by the true simulator")
-    print(f"  {'method':<48} " + " ".join(f"{s:>8}" for s in SHAPES) + "   s per path")
+    turns = "" if args.rotations == 1 else f", mean over {args.rotations} turns of each shape"
+    print(f"model(s) {', '.join(map(str, paths))}; Chamfer distance of the fiber laid by the true simulator{turns}")
+    width = max(48, *map(len, methods))
+    print(f"  {'method':<{width}} " + " ".join(f"{s:>8}" for s in SHAPES) + "   s per path")
     # no plan can beat a fiber lying exactly on the target: the metric's floor (its two point sets
     # are sampled differently), and so the lowest planned / unplanned ratio any method can reach
-    floor = problem.chamfers(goals, goals)["chamfer"]
-    unplanned = problem.chamfers(problem.simulate(goals), goals)["chamfer"]
-    print(f"  {'(a fiber exactly on the target: the floor)':<48} " + " ".join(f"{v:8.5f}" for v in floor)
+    def by_shape(per_goal: np.ndarray) -> np.ndarray:
+        return np.asarray(per_goal).reshape(len(SHAPES), args.rotations).mean(axis=1)
+
+    floor = by_shape(problem.chamfers(goals, goals)["chamfer"])
+    unplanned = by_shape(problem.chamfers(problem.simulate(goals), goals)["chamfer"])
+    print(f"  {'(a fiber exactly on the target: the floor)':<{width}} " + " ".join(f"{v:8.5f}" for v in floor)
           + "   lowest ratio to no-planning: " + ", ".join(f"{v:.2f}" for v in floor / unplanned))
     scores = {}
     for name, method in methods.items():
         t0 = time.perf_counter()
         theta = method(goals)
         seconds = (time.perf_counter() - t0) / len(goals)
-        scores[name] = problem.chamfers(problem.simulate(theta), goals)["chamfer"]
-        print(f"  {name:<48} " + " ".join(f"{v:8.5f}" for v in scores[name]) + f"   {seconds:.2f}")
-    best = min((n for n in scores if n not in ("no-planning", "encoder")), key=lambda n: scores[n].mean(), default=None)
-    if best is not None:
-        lowered = scores[best] < scores["encoder"]
-        print(f"  best refinement ({best}) lowers the encoder on {int(lowered.sum())} of {len(SHAPES)} shapes: "
-              + ", ".join(f"{s} {v / e:.2f}x" for s, v, e in zip(SHAPES, scores[best], scores["encoder"])))
+        scores[name] = by_shape(problem.chamfers(problem.simulate(theta), goals)["chamfer"])
+        print(f"  {name:<{width}} " + " ".join(f"{v:8.5f}" for v in scores[name]) + f"   {seconds:.2f}")
+    if len(paths) == 1:
+        best = min((n for n in scores if n not in ("no-planning", "encoder")), key=lambda n: scores[n].mean(),
+                   default=None)
+        if best is not None:
+            lowered = scores[best] < scores["encoder"]
+            print(f"  best refinement ({best}) lowers the encoder on {int(lowered.sum())} of {len(SHAPES)} shapes: "
+                  + ", ".join(f"{s} {v / e:.2f}x" for s, v, e in zip(SHAPES, scores[best], scores["encoder"])))
 
 
 if __name__ == "__main__":
