@@ -54,3 +54,24 @@ def test_shared_designs_missing_from_a_fresh_clone_are_remade(tmp_path):
     assert _part(out, 0.03, "direct-optimization")["metrics"] == _part(out, 0.01, "direct-optimization")["metrics"]
     # the rounding BFGS amplifies depends on the libraries: every part says which it ran on
     assert set(_part(out, 0.03, "direct-optimization")["versions"]) == {"python", "numpy", "scipy", "torch"}
+
+
+def test_a_directory_made_before_a_config_gained_a_field_stays_valid(tmp_path):
+    # parts made before TrainConfig (nested in the preset) gained a field with a default are still
+    # the same settings; a changed value is not
+    import pytest
+
+    out = tmp_path / "grid"
+    repro = Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False, log=lambda m: None)
+    repro.check_preset()
+    path = out / "preset.json"
+    record = json.loads(path.read_text())
+    for config in ("surrogate", "encoder"):
+        del record[config]["flush_denormal"]
+    del record["n_true_optimize"]
+    path.write_text(json.dumps(record))
+    repro.check_preset()
+    record["encoder"]["lr"] *= 2
+    path.write_text(json.dumps(record))
+    with pytest.raises(ValueError, match=r"other settings \(encoder differ\)"):
+        repro.check_preset()

@@ -137,6 +137,23 @@ def _as_record(obj: Any) -> Any:
     return json.loads(json.dumps(_finite_or_null(obj), default=str))
 
 
+def _with_defaults(record: Any, current: Any) -> Any:
+    """An older ``preset.json`` record with the fields it predates filled in by their defaults.
+
+    ``current`` is the dataclass the record was made from (as it is now); nested dataclasses are
+    filled the same way, so adding a field with a default to any config keeps old directories valid.
+    """
+    if not (is_dataclass(current) and isinstance(record, dict)):
+        return record
+    filled = dict(record)
+    for f in fields(current):
+        if f.name in filled:
+            filled[f.name] = _with_defaults(filled[f.name], getattr(current, f.name))
+        elif f.default is not MISSING or f.default_factory is not MISSING:
+            filled[f.name] = _as_record(f.default if f.default is not MISSING else f.default_factory())
+    return filled
+
+
 def _finite_or_null(obj: Any) -> Any:
     """NaN and infinities become null: strict JSON has no NaN."""
     if isinstance(obj, float):
@@ -203,11 +220,11 @@ class Reproduction:
         path = self.out / "preset.json"
         old = json.loads(path.read_text()) if path.exists() else None
         if old is not None:
-            # a field added to Preset after the directory was made counts as its default there
-            defaults = {f.name: _as_record(f.default if f.default is not MISSING else f.default_factory())
-                        for f in fields(Preset) if f.default is not MISSING or f.default_factory is not MISSING}
+            # a field added after the directory was made (to Preset or to a config inside it, such
+            # as TrainConfig) counts as its default there
+            old = _with_defaults(old, self.preset)
             changed = sorted(k for k in set(old) | set(record)
-                             if k not in ADDITIVE_SETTINGS and old.get(k, defaults.get(k)) != record.get(k))
+                             if k not in ADDITIVE_SETTINGS and old.get(k) != record.get(k))
             if changed:
                 raise ValueError(f"{self.out} was made with other settings ({', '.join(changed)} differ); "
                                  "use another --out")
