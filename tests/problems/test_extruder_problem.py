@@ -230,3 +230,20 @@ def test_quick_preset_runs_end_to_end(tmp_path):
     goals = problem.evaluation_goals(repro.splits()[2])
     fresh = direct_optimize(problem.direct_optimization_problem(6e-4), surrogate, goals[:1], gtol=1e-7, maxiter=15)
     np.testing.assert_allclose(cached["theta"][0], fresh.theta[0], rtol=0, atol=1e-12)
+
+
+def test_best_weight_table_gives_no_best_weight_to_designs_shared_by_the_grid():
+    from types import SimpleNamespace
+
+    from amorsyn.problems.extruder_path.problem import ExtruderReport
+
+    report = ExtruderReport(ExtruderPath(n_points=16), SimpleNamespace(preset_name="paper", out="unused"))
+
+    def row(chamfer):
+        return {"metrics": {"chamfer": chamfer}, "metrics_se": {"chamfer": 0.0}}
+
+    table = {"0.1": {"encoder": row(0.010), "direct-optimization": row(0.0099)},
+             "1.5": {"encoder": row(0.0088), "direct-optimization": row(0.0099)}}
+    lines = report._best_table({"tables": {"by_reg_weight": table}}, None)
+    assert "| `encoder` | 1.5 | 0.0088 |" in "\n".join(lines)
+    assert "| `direct-optimization` | any (one run for the grid) | 0.0099 |" in "\n".join(lines)

@@ -682,9 +682,11 @@ class ExtruderReport:
             if not scored:
                 continue
             reg, value, se = min(scored, key=lambda r: r[1])
+            # designs made once for the whole grid (an objective without the weight) have no best weight
+            ours = "any (one run for the grid)" if len({v for _, v, _ in scored}) == 1 < len(scored) else f"{reg:g}"
             weight, paper_value = self.problem.paper_results["best"][method]
             paper_weight = f"{weight:g}" + (" (L_do)" if method == "direct-optimization" else "")
-            rows.append(f"| `{method}` | {reg:g} | {fmt(value, se)} | {paper_weight} | {fmt(paper_value)} |")
+            rows.append(f"| `{method}` | {ours} | {fmt(value, se)} | {paper_weight} | {fmt(paper_value)} |")
         if do_row is not None:
             rows.append(f"| `direct-optimization (L_do)` | – | {fmt(do_row[0], do_row[1])} | 6e-4 (L_do) | 0.0155 |")
         if not rows:
