@@ -29,20 +29,10 @@ import numpy as np
 import torch
 
 from amorsyn.evaluate import network_method
-from amorsyn.problems.extruder_path.problem import uniform_resample
-from amorsyn.problems.extruder_path.shapes import SHAPES, shape
+from amorsyn.problems.extruder_path.problem import shape_goals
+from amorsyn.problems.extruder_path.shapes import SHAPES
 from amorsyn.refine import refined_method
 from amorsyn.runs import load_companion_surrogate, load_model, shipped_model
-
-
-def shape_goals(n_points: int, rotations: int) -> np.ndarray:
-    """The shapes scaled to the fiber length and resampled as the shape test does, ``rotations``
-    turns of each (shape-major), shaped (len(SHAPES) * rotations, n_points, 2)."""
-    base = np.stack([uniform_resample(shape(s)[None], 2000)[0] for s in SHAPES])
-    turns = 2 * np.pi * np.arange(rotations) / rotations
-    rot = np.stack([np.stack([np.cos(turns), -np.sin(turns)], -1), np.stack([np.sin(turns), np.cos(turns)], -1)], -2)
-    turned = np.einsum("rij,spj->srpi", rot, base).reshape(-1, *base.shape[1:])
-    return uniform_resample(turned, n_points)
 
 
 def main() -> None:

@@ -237,7 +237,10 @@ def test_best_weight_table_gives_no_best_weight_to_designs_shared_by_the_grid():
 
     from amorsyn.problems.extruder_path.problem import ExtruderReport
 
-    report = ExtruderReport(ExtruderPath(n_points=16), SimpleNamespace(preset_name="paper", out="unused"))
+    # the grid's direct-optimization runs once, at its first weight, and serves 1.5 too
+    repro = SimpleNamespace(preset_name="paper", out="unused",
+                            designs_shared_with=lambda reg, m: 0.1 if m == "direct-optimization" and reg > 0.1 else None)
+    report = ExtruderReport(ExtruderPath(n_points=16), repro)
 
     def row(chamfer):
         return {"metrics": {"chamfer": chamfer}, "metrics_se": {"chamfer": 0.0}}

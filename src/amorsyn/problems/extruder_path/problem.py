@@ -472,6 +472,19 @@ def uniform_resample(paths: np.ndarray, n: int) -> np.ndarray:
         return geometry.resample_by_arc_length(paths, s).numpy()
 
 
+def shape_goals(n_points: int, turns: int = 1) -> np.ndarray:
+    """The shape test's goals: each shape of ``shapes.SHAPES`` at the fiber length, resampled to
+    ``n_points``, and turned ``turns`` times by 360 / ``turns`` degrees about its start (shape-major;
+    the first turn is the paper's orientation), ``(len(SHAPES) * turns, n_points, 2)``."""
+    from .shapes import SHAPES, shape
+
+    base = np.stack([uniform_resample(shape(s)[None], 2000)[0] for s in SHAPES])
+    a = 2 * np.pi * np.arange(turns) / turns
+    rotations = np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
+    turned = np.einsum("rij,spj->srpi", rotations, base).reshape(-1, *base.shape[1:])
+    return uniform_resample(turned, n_points)
+
+
 def fiber_points(u: np.ndarray, spacing: float = CHAMFER_SPACING) -> list[np.ndarray]:
     """The laid fibers as point sets: each polyline ``u[p]`` sampled every ``spacing`` and at its end."""
     out = []
@@ -683,7 +696,8 @@ class ExtruderReport:
                 continue
             reg, value, se = min(scored, key=lambda r: r[1])
             # designs made once for the whole grid (an objective without the weight) have no best weight
-            ours = "any (one run for the grid)" if len({v for _, v, _ in scored}) == 1 < len(scored) else f"{reg:g}"
+            shared = any(self.repro.designs_shared_with(r, method) is not None for r, _, _ in scored)
+            ours = "any (one run for the grid)" if shared else f"{reg:g}"
             weight, paper_value = self.problem.paper_results["best"][method]
             paper_weight = f"{weight:g}" + (" (L_do)" if method == "direct-optimization" else "")
             rows.append(f"| `{method}` | {ours} | {fmt(value, se)} | {paper_weight} | {fmt(paper_value)} |")
@@ -698,10 +712,9 @@ class ExtruderReport:
     def _shape_test(self, weight: float) -> list[str]:
         """Square, star and H: no-planning vs the networks vs L_do, laid by the true simulator, on every seed."""
         from ...report import fmt, mean_and_se
-        from .shapes import SHAPES, shape
+        from .shapes import SHAPES
 
-        goals = uniform_resample(np.stack([uniform_resample(shape(s)[None], 2000)[0] for s in SHAPES]),
-                                 self.problem.n_points)
+        goals = shape_goals(self.problem.n_points)
         seeds = list(self.repro.preset.seeds)
         per_seed = {}
         for seed in seeds:
