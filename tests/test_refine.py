@@ -38,6 +38,37 @@ def test_a_round_fits_the_surrogate_where_the_encoder_designs(splits):
     assert new_surrogate is not surrogate and new_encoder is not encoder  # inputs untouched
 
 
+def test_a_pool_keeps_the_goals_where_the_encoder_does_worst(splits, monkeypatch):
+    import amorsyn.refine as refine
+    from amorsyn.evaluate import network_method, per_goal_cost
+    from amorsyn.optimize import clip_to_design_space
+
+    train, val, _ = splits
+    problem = make_problem("ballistic")
+    quick = TrainConfig(epochs=2, batch_size=32, lr=3e-3)
+    surrogate = fit_surrogate(problem, train, val, quick, progress=False).model
+    encoder = fit_encoder(problem, surrogate, train, val, quick, progress=False).model
+    seen = []
+    real_fit = refine.fit_surrogate
+    monkeypatch.setattr(refine, "fit_surrogate", lambda problem, data, *a, **k: seen.append(data) or
+                        real_fit(problem, data, *a, **k))
+    config = RefinementConfig(rounds=1, samples=200, repeat=1, pool=600, surrogate=quick, encoder=quick)
+    _, _, reports = refine_with_true_simulations(problem, surrogate, encoder, train, val, config, progress=False)
+    assert reports[0].simulations == 600  # the whole pool is paid for
+    # the encoder's true cost over the pool, as the round saw it: the rows added are its worst 200
+    goals = refine.sample_training_goals(problem, train, 600, seed=0)
+    theta = clip_to_design_space(problem, network_method(encoder)(goals))
+    pool_cost = per_goal_cost(problem, theta, datamod.simulate(problem, theta), goals)
+    added = seen[0].subset(np.arange(len(train), len(seen[0])))
+    assert len(added) == 200 - int(0.1 * 200)
+    added_cost = per_goal_cost(problem, added.theta, added.u, added.g)
+    assert added_cost.min() >= np.sort(pool_cost)[-200] - 1e-12
+    assert added_cost.mean() > 2 * pool_cost.mean()
+    with pytest.raises(ValueError, match="pool"):
+        refine_with_true_simulations(problem, surrogate, encoder, train, val,
+                                     RefinementConfig(samples=200, pool=100), progress=False)
+
+
 def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):
     preset = Preset(n_samples=800, split=(600, 100, 100), surrogate=SHORT, encoder=SHORT, direct=SHORT,
                     n_optimize=5, n_optimize_batched=20, batched_optimize=True, refine_steps=3,

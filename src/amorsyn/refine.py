@@ -41,6 +41,10 @@ class RefinementConfig:
         samples: training goals whose designs are re-simulated per round.
         repeat: how many times the new samples are repeated in the surrogate's data (their weight).
         holdout: fraction of the new samples kept for validating the fine-tuned surrogate.
+        pool: 0 draws the ``samples`` goals at random. A larger pool screens that many training
+            goals with the true simulator and keeps the ``samples`` where the current design's true
+            cost is highest (hard-goal mining: uniform draws put few samples where the encoder
+            fails, e.g. a path's sharp corners). Costs ``pool`` simulations instead of ``samples``.
         surrogate, encoder: fine-tuning schedules.
     """
 
@@ -48,6 +52,7 @@ class RefinementConfig:
     samples: int = 6000
     repeat: int = 3
     holdout: float = 0.1
+    pool: int = 0
     surrogate: TrainConfig = field(default_factory=lambda: TrainConfig(epochs=10, batch_size=64, lr=3e-4,
                                                                        lr_decay=0.9))
     encoder: TrainConfig = field(default_factory=lambda: TrainConfig(epochs=10, batch_size=64, lr=3e-4,
@@ -106,16 +111,23 @@ def refine_with_true_simulations(
     The inputs are not modified. New designs are simulated through the same parallel path as
     dataset generation (local processes or a Dask cluster).
     """
+    if config.pool and config.pool < config.samples:
+        raise ValueError(f"the refinement pool ({config.pool}) must hold at least its samples ({config.samples})")
     reports: list[RoundReport] = []
     surrogate_data = train
     for k in range(config.rounds):
-        goals = sample_training_goals(problem, train, config.samples, seed=seed * 1000 + k)
+        goals = sample_training_goals(problem, train, config.pool or config.samples, seed=seed * 1000 + k)
         theta = clip_to_design_space(problem, network_method(encoder)(goals))
         t0 = time.perf_counter()
         u = datamod.simulate(problem, theta, workers=workers, scheduler=scheduler)
         simulate_seconds = time.perf_counter() - t0
         ok = np.isfinite(u.reshape(len(u), -1)).all(axis=1)
+        simulated, failed = len(ok), int((~ok).sum())
         theta, u, goals = theta[ok], u[ok], goals[ok]
+        if config.pool:
+            hardest = np.argsort(-per_goal_cost(problem, theta, u, goals), kind="stable")[: config.samples]
+            hardest = np.sort(hardest)  # back to draw order, so the holdout is a random part of the hard set
+            theta, u, goals = theta[hardest], u[hardest], goals[hardest]
         n_hold = max(1, int(config.holdout * len(theta)))
         new = Dataset(theta[n_hold:], u[n_hold:], goals[n_hold:], np.arange(n_hold, len(theta)))
         held = Dataset(theta[:n_hold], u[:n_hold], goals[:n_hold], np.arange(n_hold))
@@ -128,7 +140,7 @@ def refine_with_true_simulations(
         fit_e = fit_encoder(problem, surrogate, train, val, config.encoder.replace(seed=seed * 1000 + k),
                             init=encoder, progress=progress)
         encoder = fit_e.model
-        report = RoundReport(k + 1, len(ok), int((~ok).sum()), simulate_seconds, fit_s.seconds, fit_e.seconds,
+        report = RoundReport(k + 1, simulated, failed, simulate_seconds, fit_s.seconds, fit_e.seconds,
                              before, after)
         reports.append(report)
         log(f"refinement round {k + 1}: {len(ok)} true simulations in {simulate_seconds:.1f} s; surrogate MSE at "

@@ -1,0 +1,92 @@
+"""Which training goals should a surrogate refinement round re-simulate? Random ones, or the hardest?
+
+    python benchmarks/refinement_selection.py PROBLEM RESULTS_DIR [--seed 0] [--pool 9000]
+                                              [--out runs/refinement-selection]
+
+Starts from a finished reproduce directory's encoder and surrogate (``RESULTS_DIR/runs/seed-S``,
+at the preset's default weight) and runs the preset's refinement round twice from them: once with
+its goals drawn at random (the preset's own round: the directory's ``encoder-refined`` where it
+is trained, made by the same code and seed), once screening ``--pool`` training goals with the true simulator and keeping the
+preset's ``samples`` where the encoder's true cost is highest. Prints each arm's true-simulator
+cost on the test goals, its simulations and seconds. Each arm's encoder and surrogate are saved
+under ``--out`` (``random/``, ``hardest/``) so that other benchmarks can judge them further, e.g.
+``benchmarks/extruder_shipped.py --model OUT/hardest --rotations 12`` on the extruder's shapes.
+A finished arm is loaded, not retrained.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from amorsyn.evaluate import evaluate, network_method
+from amorsyn.pipeline import Reproduction
+from amorsyn.refine import refine_with_true_simulations
+from amorsyn.runs import load_companion_surrogate, load_model, save_model
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("problem")
+    parser.add_argument("results", type=Path, help="a reproduce directory with the seed's encoder trained")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--pool", type=int, default=9000, help="training goals screened by the hardest arm")
+    parser.add_argument("--out", type=Path, default=Path("runs/refinement-selection"))
+    parser.add_argument("--workers", type=int, default=1)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    preset_name = json.loads((args.results / "preset.json").read_text())["preset"]
+    repro = Reproduction(args.problem, preset_name, args.results, workers=args.workers, progress=True,
+                         log=lambda message: None)
+    config = repro.preset.refinement
+    if config is None:
+        raise SystemExit(f"error: the {preset_name} preset of {args.problem} has no refinement round")
+    reg = repro.default_reg
+    problem = repro.encoder_problem(reg)
+    start = repro._run_dir(args.seed, reg, "encoder")
+    if not (start / "model.pt").exists():
+        raise SystemExit(f"error: {start} holds no trained encoder; run the reproduce command first")
+    encoder, surrogate = load_model(start, problem)[0], load_companion_surrogate(start, problem)
+    train, val, test = repro.splits()
+    arms = {"start": (surrogate, encoder, None)}
+    for name, pool in (("random", 0), ("hardest", args.pool)):
+        out = args.out / f"seed-{args.seed}" / name
+        if pool == 0 and (repro._run_dir(args.seed, reg, "encoder-refined") / "model.pt").exists():
+            out = repro._run_dir(args.seed, reg, "encoder-refined")
+        if (out / "model.pt").exists():
+            arms[name] = (load_companion_surrogate(out, problem), load_model(out, problem)[0], json.loads(
+                (out / "run.json").read_text())["history"]["rounds"])
+            continue
+        arm = dataclasses.replace(config, pool=pool)
+        new_surrogate, new_encoder, reports = refine_with_true_simulations(
+            problem, surrogate, encoder, train, val, arm, seed=args.seed, workers=args.workers)
+        history = {"rounds": [r.to_dict() for r in reports], "pool": pool}
+        save_model(out / "surrogate", new_surrogate, problem=problem, role="surrogate",
+                   train_config=arm.surrogate.to_dict(), history=history)
+        save_model(out, new_encoder, problem=problem, role="encoder", train_config=arm.encoder.to_dict(),
+                   history=history)
+        arms[name] = (new_surrogate, new_encoder, history["rounds"])
+
+    judged = repro.problem(reg)
+    print(f"{args.problem} ({preset_name}), seed {args.seed}, {len(test)} test goals, true simulator")
+    metric = None
+    for name, (arm_surrogate, arm_encoder, rounds) in arms.items():
+        t0 = time.perf_counter()
+        result = evaluate(judged, network_method(arm_encoder), test.g, workers=args.workers, timing_repeats=1,
+                          surrogate=arm_surrogate)
+        metric = metric or next(iter(result.metrics))
+        cost = "" if rounds is None else (
+            f"   {sum(r['simulations'] for r in rounds)} simulations, "
+            f"{sum(r['simulate_seconds'] + r['surrogate_seconds'] + r['encoder_seconds'] for r in rounds):.0f} s")
+        print(f"  {name:<8} {metric} {result.metrics[metric]:.5f}  mean L_g {np.nanmean(result.true_cost):.5f}"
+              f"{cost}   (judged in {time.perf_counter() - t0:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
