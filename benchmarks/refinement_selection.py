@@ -1,15 +1,20 @@
 """Which training goals should a surrogate refinement round re-simulate? Random ones, or the hardest?
 
     python benchmarks/refinement_selection.py PROBLEM RESULTS_DIR [--seed 0] [--pool 9000]
-                                              [--out runs/refinement-selection]
+                                              [--out runs/refinement-selection] [--arms A,B,...]
 
 Starts from a finished reproduce directory's encoder and surrogate (``RESULTS_DIR/runs/seed-S``,
 at the preset's default weight) and runs the preset's refinement round twice from them: once with
 its goals drawn at random (the preset's own round: the directory's ``encoder-refined`` where it
 is trained, made by the same code and seed), once screening ``--pool`` training goals with the true simulator and keeping the
-preset's ``samples`` where the encoder's true cost is highest. Prints each arm's true-simulator
-cost on the test goals, its simulations and seconds. Each arm's encoder and surrogate are saved
-under ``--out`` (``random/``, ``hardest/``) so that other benchmarks can judge them further, e.g.
+preset's ``samples`` where the encoder's true cost is highest. A control arm fine-tunes the
+encoder on the same schedule through the unchanged surrogate (no simulations): what the round's
+encoder fine-tuning alone does. Prints each arm's true-simulator cost on the test goals, its
+simulations and seconds. ``random-2`` and ``hardest-2`` run two such rounds (the second re-simulates
+the designs of the encoder after the first). ``deployment`` adds as many goals from the problem's
+``deployment_goals`` sampler (for the extruder, random closed polygons) to the round's random
+ones, for the surrogate and the encoder. Each arm's encoder and surrogate are saved
+under ``--out`` (``random/``, ``hardest/``, ...) so that other benchmarks can judge them further, e.g.
 ``benchmarks/extruder_shipped.py --model OUT/hardest --rotations 12`` on the extruder's shapes.
 A finished arm is loaded, not retrained.
 """
@@ -29,6 +34,13 @@ from amorsyn.evaluate import evaluate, network_method
 from amorsyn.pipeline import Reproduction
 from amorsyn.refine import refine_with_true_simulations
 from amorsyn.runs import load_companion_surrogate, load_model, save_model
+from amorsyn.train import fit_encoder
+
+
+ARMS = {"random": {}, "hardest": {"pool": "pool"}, "no-new-data": None, "random-2": {"rounds": 2},
+        "hardest-2": {"pool": "pool", "rounds": 2}, "deployment": {"deployment": "samples"}}
+"""Arm name -> changes to the preset's refinement round ("pool": --pool; "samples": as many as the
+round's samples); None: the control, no simulations."""
 
 
 def main() -> None:
@@ -39,7 +51,12 @@ def main() -> None:
     parser.add_argument("--pool", type=int, default=9000, help="training goals screened by the hardest arm")
     parser.add_argument("--out", type=Path, default=Path("runs/refinement-selection"))
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--arms", default="random,hardest,no-new-data",
+                        help=f"comma-separated, from {','.join(ARMS)}")
     args = parser.parse_args()
+    wanted = args.arms.split(",")
+    if unknown := set(wanted) - set(ARMS):
+        parser.error(f"unknown arm(s) {', '.join(sorted(unknown))}; choose from {', '.join(ARMS)}")
     torch.set_num_threads(1)
     preset_name = json.loads((args.results / "preset.json").read_text())["preset"]
     repro = Reproduction(args.problem, preset_name, args.results, workers=args.workers, progress=True,
@@ -55,18 +72,28 @@ def main() -> None:
     encoder, surrogate = load_model(start, problem)[0], load_companion_surrogate(start, problem)
     train, val, test = repro.splits()
     arms = {"start": (surrogate, encoder, None)}
-    for name, pool in (("random", 0), ("hardest", args.pool)):
+    for name in wanted:
+        changes = ARMS[name]
         out = args.out / f"seed-{args.seed}" / name
-        if pool == 0 and (repro._run_dir(args.seed, reg, "encoder-refined") / "model.pt").exists():
+        if (name == "random"
+                and (repro._run_dir(args.seed, reg, "encoder-refined") / "model.pt").exists()):
             out = repro._run_dir(args.seed, reg, "encoder-refined")
         if (out / "model.pt").exists():
             arms[name] = (load_companion_surrogate(out, problem), load_model(out, problem)[0], json.loads(
                 (out / "run.json").read_text())["history"]["rounds"])
             continue
-        arm = dataclasses.replace(config, pool=pool)
-        new_surrogate, new_encoder, reports = refine_with_true_simulations(
-            problem, surrogate, encoder, train, val, arm, seed=args.seed, workers=args.workers)
-        history = {"rounds": [r.to_dict() for r in reports], "pool": pool}
+        sizes = {"pool": args.pool, "samples": config.samples}
+        arm = dataclasses.replace(config, **{k: sizes.get(v, v) for k, v in (changes or {}).items()})
+        if changes is None:  # the control: the round's encoder fine-tuning alone, same seed
+            fit = fit_encoder(problem, surrogate, train, val, arm.encoder.replace(seed=args.seed * 1000),
+                              init=encoder)
+            new_surrogate, new_encoder = surrogate, fit.model
+            history = {"rounds": [{"simulations": 0, "simulate_seconds": 0.0, "surrogate_seconds": 0.0,
+                                   "encoder_seconds": fit.seconds}], "changes": None}
+        else:
+            new_surrogate, new_encoder, reports = refine_with_true_simulations(
+                problem, surrogate, encoder, train, val, arm, seed=args.seed, workers=args.workers)
+            history = {"rounds": [r.to_dict() for r in reports], "changes": changes}
         save_model(out / "surrogate", new_surrogate, problem=problem, role="surrogate",
                    train_config=arm.surrogate.to_dict(), history=history)
         save_model(out, new_encoder, problem=problem, role="encoder", train_config=arm.encoder.to_dict(),

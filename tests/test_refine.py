@@ -69,6 +69,37 @@ def test_a_pool_keeps_the_goals_where_the_encoder_does_worst(splits, monkeypatch
                                      RefinementConfig(samples=200, pool=100), progress=False)
 
 
+class _WithDeployment(Ballistic):
+    """Ballistic with goals 'met in use' beyond any throw in the data, so they can be told apart."""
+
+    def deployment_goals(self, n, rng):
+        return rng.uniform(1.5, 2.0, (n, 1)) * self.max_distance
+
+
+def test_deployment_goals_are_simulated_and_join_the_encoder_goals(splits, monkeypatch):
+    import amorsyn.refine as refine
+    from amorsyn.problem import ProblemError
+
+    train, val, _ = splits
+    problem = _WithDeployment()
+    quick = TrainConfig(epochs=1, batch_size=32, lr=3e-3)
+    surrogate = fit_surrogate(problem, train, val, quick, progress=False).model
+    encoder = fit_encoder(problem, surrogate, train, val, quick, progress=False).model
+    seen = []
+    real_fit = refine.fit_encoder
+    monkeypatch.setattr(refine, "fit_encoder", lambda problem, s, data, v, *a, **k: seen.append((data, v)) or
+                        real_fit(problem, s, data, v, *a, **k))
+    config = RefinementConfig(rounds=2, samples=100, deployment=50, repeat=1, surrogate=quick, encoder=quick)
+    _, _, reports = refine_with_true_simulations(problem, surrogate, encoder, train, val, config, progress=False)
+    assert [r.simulations for r in reports] == [150, 150]
+    flagged = [int((d.g > 1.2 * problem.max_distance).sum()) for d, _ in seen]
+    assert flagged == [45, 90]  # each round adds its 50 goals less the 10 % held out, and keeps them
+    assert [len(v) for _, v in seen] == [len(val) + 5, len(val) + 10]
+    with pytest.raises(ProblemError, match="deployment"):
+        refine_with_true_simulations(make_problem("ballistic"), surrogate, encoder, train, val, config,
+                                     progress=False)
+
+
 def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):
     preset = Preset(n_samples=800, split=(600, 100, 100), surrogate=SHORT, encoder=SHORT, direct=SHORT,
                     n_optimize=5, n_optimize_batched=20, batched_optimize=True, refine_steps=3,

@@ -104,6 +104,12 @@ class AbstractProblem(ABC):
         """
         return g
 
+    def deployment_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` goals of a kind the method will meet in use but the data's goals do not cover
+        (extruder paths with sharp corners, say), for refinement rounds to train and re-simulate on
+        (``RefinementConfig.deployment``). Optional: the default has none."""
+        raise ProblemError(f"{type(self).__name__} has no deployment-goal sampler (deployment_goals)")
+
     # ---- evaluation -----------------------------------------------------------------------------
     @abstractmethod
     def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:

@@ -45,6 +45,10 @@ class RefinementConfig:
             goals with the true simulator and keeps the ``samples`` where the current design's true
             cost is highest (hard-goal mining: uniform draws put few samples where the encoder
             fails, e.g. a path's sharp corners). Costs ``pool`` simulations instead of ``samples``.
+        deployment: goals per round from the problem's ``deployment_goals`` sampler (goals of a
+            kind met in use that the data's goals do not cover), re-simulated like the others
+            and added to the encoder's fine-tuning goals too, since the encoder never saw such
+            goals. 0: none.
         surrogate, encoder: fine-tuning schedules.
     """
 
@@ -53,6 +57,7 @@ class RefinementConfig:
     repeat: int = 3
     holdout: float = 0.1
     pool: int = 0
+    deployment: int = 0
     surrogate: TrainConfig = field(default_factory=lambda: TrainConfig(epochs=10, batch_size=64, lr=3e-4,
                                                                        lr_decay=0.9))
     encoder: TrainConfig = field(default_factory=lambda: TrainConfig(epochs=10, batch_size=64, lr=3e-4,
@@ -114,38 +119,61 @@ def refine_with_true_simulations(
     if config.pool and config.pool < config.samples:
         raise ValueError(f"the refinement pool ({config.pool}) must hold at least its samples ({config.samples})")
     reports: list[RoundReport] = []
-    surrogate_data = train
+    surrogate_data, encoder_goals, encoder_val = train, train, val
     for k in range(config.rounds):
-        goals = sample_training_goals(problem, train, config.pool or config.samples, seed=seed * 1000 + k)
-        theta = clip_to_design_space(problem, network_method(encoder)(goals))
+        round_seed = seed * 1000 + k
         t0 = time.perf_counter()
-        u = datamod.simulate(problem, theta, workers=workers, scheduler=scheduler)
+        goals = sample_training_goals(problem, train, config.pool or config.samples, seed=round_seed)
+        new, held, simulated, failed = _simulate_designs(problem, encoder, goals, config.pool and config.samples,
+                                                         config.holdout, workers, scheduler)
+        parts = [(new, held)]
+        if config.deployment:
+            extra = problem.deployment_goals(config.deployment, np.random.default_rng([round_seed, 7]))
+            new_d, held_d, n_d, failed_d = _simulate_designs(problem, encoder, extra, 0, config.holdout,
+                                                             workers, scheduler)
+            parts.append((new_d, held_d))
+            simulated, failed = simulated + n_d, failed + failed_d
+            # the encoder trains on these goals from now on; their designs are the encoder's own,
+            # but an unsupervised encoder only reads the goals
+            encoder_goals = Dataset.concatenate([encoder_goals, new_d])
+            encoder_val = Dataset.concatenate([encoder_val, held_d])
         simulate_seconds = time.perf_counter() - t0
-        ok = np.isfinite(u.reshape(len(u), -1)).all(axis=1)
-        simulated, failed = len(ok), int((~ok).sum())
-        theta, u, goals = theta[ok], u[ok], goals[ok]
-        if config.pool:
-            hardest = np.argsort(-per_goal_cost(problem, theta, u, goals), kind="stable")[: config.samples]
-            hardest = np.sort(hardest)  # back to draw order, so the holdout is a random part of the hard set
-            theta, u, goals = theta[hardest], u[hardest], goals[hardest]
-        n_hold = max(1, int(config.holdout * len(theta)))
-        new = Dataset(theta[n_hold:], u[n_hold:], goals[n_hold:], np.arange(n_hold, len(theta)))
-        held = Dataset(theta[:n_hold], u[:n_hold], goals[:n_hold], np.arange(n_hold))
+        new = Dataset.concatenate([n for n, _ in parts])
+        held = Dataset.concatenate([h for _, h in parts])
         before = _mse(surrogate, held.theta, held.u)
         surrogate_data = Dataset.concatenate([surrogate_data, *[new] * config.repeat])
         fit_s = fit_surrogate(problem, surrogate_data, Dataset.concatenate([val, held]),
-                              config.surrogate.replace(seed=seed * 1000 + k), init=surrogate, progress=progress)
+                              config.surrogate.replace(seed=round_seed), init=surrogate, progress=progress)
         surrogate = fit_s.model
         after = _mse(surrogate, held.theta, held.u)
-        fit_e = fit_encoder(problem, surrogate, train, val, config.encoder.replace(seed=seed * 1000 + k),
+        fit_e = fit_encoder(problem, surrogate, encoder_goals, encoder_val, config.encoder.replace(seed=round_seed),
                             init=encoder, progress=progress)
         encoder = fit_e.model
         report = RoundReport(k + 1, simulated, failed, simulate_seconds, fit_s.seconds, fit_e.seconds,
                              before, after)
         reports.append(report)
-        log(f"refinement round {k + 1}: {len(ok)} true simulations in {simulate_seconds:.1f} s; surrogate MSE at "
+        log(f"refinement round {k + 1}: {simulated} true simulations in {simulate_seconds:.1f} s; surrogate MSE at "
             f"the encoder's designs {before:.3g} -> {after:.3g}")
     return surrogate, encoder, reports
+
+
+def _simulate_designs(problem: AbstractProblem, encoder: nn.Module, goals: np.ndarray, keep_hardest: int,
+                      holdout: float, workers: int, scheduler: str | None) -> tuple[Dataset, Dataset, int, int]:
+    """The encoder's designs for ``goals`` with their true realizations, as (new, held-out) samples,
+    the simulations run and how many failed. ``keep_hardest`` > 0 keeps only the goals where the
+    designs' true cost is highest."""
+    theta = clip_to_design_space(problem, network_method(encoder)(goals))
+    u = datamod.simulate(problem, theta, workers=workers, scheduler=scheduler)
+    ok = np.isfinite(u.reshape(len(u), -1)).all(axis=1)
+    theta, u, goals = theta[ok], u[ok], goals[ok]
+    if keep_hardest:
+        hardest = np.argsort(-per_goal_cost(problem, theta, u, goals), kind="stable")[:keep_hardest]
+        hardest = np.sort(hardest)  # back to draw order, so the holdout is a random part of the hard set
+        theta, u, goals = theta[hardest], u[hardest], goals[hardest]
+    n_hold = max(1, int(holdout * len(theta)))
+    new = Dataset(theta[n_hold:], u[n_hold:], goals[n_hold:], np.arange(n_hold, len(theta)))
+    held = Dataset(theta[:n_hold], u[:n_hold], goals[:n_hold], np.arange(n_hold))
+    return new, held, len(ok), int((~ok).sum())
 
 
 def refined_method(problem: AbstractProblem, method: Synthesize, surrogate: nn.Module, steps: int,

@@ -191,6 +191,24 @@ def test_shapes_start_at_the_origin_are_closed_simple_and_4_35_long(name):
     assert is_simple(points, closed=True)
 
 
+def test_deployment_goals_are_seeded_closed_simple_polygons_unlike_the_open_data_goals(problem):
+    from amorsyn.problems.extruder_path.shapes import random_polygons
+
+    goals = problem.deployment_goals(20, np.random.default_rng(3))
+    assert goals.shape == (20, problem.n_points, 2)
+    assert np.array_equal(goals, problem.deployment_goals(20, np.random.default_rng(3)))
+    assert np.allclose(goals[:, 0], 0.0) and np.allclose(goals[:, -1], 0.0, atol=1e-9)  # closed, from the origin
+    polygons = random_polygons(20, np.random.default_rng(3))
+    assert all(is_simple(p, closed=True) for p in polygons)  # corners at increasing angles: no crossing
+    assert all(np.hypot(*np.diff(p, axis=0).T).sum() == pytest.approx(4.35) for p in polygons)
+    d = np.diff(goals, axis=1)
+    turns = np.abs((np.diff(np.arctan2(d[..., 1], d[..., 0]), axis=1) + np.pi) % (2 * np.pi) - np.pi)
+    assert (turns.max(axis=1) > math.radians(30)).all()  # corners, not a smooth loop
+    # the data's goals are fibers laid along random nozzle loops; more than half end away from their start
+    laid = uniform_resample(problem.simulate(problem.sample(20, np.random.default_rng(0))), problem.n_points)
+    assert np.median(np.linalg.norm(laid[:, -1] - laid[:, 0], axis=1)) > 0.1
+
+
 def test_star_and_h_vertices_follow_the_authors_construction():
     star = shape("star", 1.0)
     radii = np.linalg.norm(star[:-1] - star[:-1].mean(0), axis=1)

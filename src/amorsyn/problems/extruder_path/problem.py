@@ -354,6 +354,16 @@ class ExtruderPath(AbstractProblem):
     def goal(self, theta: np.ndarray, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return uniform_resample(u, self.n_points)
 
+    def deployment_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """Random closed polygons (``shapes.random_polygons``): outlines of straight sides and corners,
+        as printed parts have. The data's goals are fibers laid along random smooth nozzle loops:
+        curved throughout, and more than half of them ending away from their start."""
+        from .shapes import random_polygons
+
+        # through 2,000 points first, as the shape test's goals are made, so corners sit where they fall
+        return np.concatenate([uniform_resample(uniform_resample(p[None], 2000), self.n_points)
+                               for p in random_polygons(n, rng)])
+
     # ---- cost side ------------------------------------------------------------------------------
     def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
         if self.objective == "do":

@@ -22,7 +22,7 @@ import numpy as np
 
 from .leash import FIBER_LIMIT
 
-__all__ = ["SHAPES", "h_shape", "normalize_shape", "shape", "square", "star"]
+__all__ = ["SHAPES", "h_shape", "normalize_shape", "random_polygons", "shape", "square", "star"]
 
 
 def normalize_shape(points: np.ndarray, length: float = FIBER_LIMIT) -> np.ndarray:
@@ -84,3 +84,20 @@ def shape(name: str, length: float = FIBER_LIMIT) -> np.ndarray:
         return SHAPES[name](length)
     except KeyError:
         raise ValueError(f"unknown shape {name!r}; known: {', '.join(SHAPES)}") from None
+
+
+def random_polygons(n: int, rng: np.random.Generator, length: float = FIBER_LIMIT,
+                    vertices: tuple[int, int] = (3, 12)) -> list[np.ndarray]:
+    """``n`` random closed polygons with sharp corners, a family the shape test's outlines belong to
+    (none of them is one of its shapes): between ``vertices`` corners at evenly spaced angles
+    about a centre, each jittered by up to a third of the spacing, and random radii in [0.3, 1] (so star-like spikes as well as convex
+    corners), turned at random, starting at a random corner, each of total ``length``."""
+    polygons = []
+    for _ in range(n):
+        k = int(rng.integers(vertices[0], vertices[1] + 1))
+        angles = 2 * np.pi * (np.arange(k) + rng.uniform(-1 / 3, 1 / 3, k)) / k
+        radii = rng.uniform(0.3, 1.0, k)
+        corners = np.stack([radii * np.cos(angles), radii * np.sin(angles)], axis=1)
+        corners = np.roll(corners, -int(rng.integers(k)), axis=0)
+        polygons.append(normalize_shape(np.concatenate([corners, corners[:1]]), length))
+    return polygons
