@@ -198,8 +198,9 @@ def test_deployment_goals_are_seeded_closed_simple_polygons_unlike_the_open_data
     assert goals.shape == (20, problem.n_points, 2)
     assert np.array_equal(goals, problem.deployment_goals(20, np.random.default_rng(3)))
     assert np.allclose(goals[:, 0], 0.0) and np.allclose(goals[:, -1], 0.0, atol=1e-9)  # closed, from the origin
-    polygons = random_polygons(20, np.random.default_rng(3))
+    polygons = random_polygons(20, np.random.default_rng(3), rounded=0.5)
     assert all(is_simple(p, closed=True) for p in polygons)  # corners at increasing angles: no crossing
+    assert 3 <= sum(len(p) > 14 for p in polygons) <= 17  # filleted ones carry arcs (12 points a corner)
     assert all(np.hypot(*np.diff(p, axis=0).T).sum() == pytest.approx(4.35) for p in polygons)
     d = np.diff(goals, axis=1)
     turns = np.abs((np.diff(np.arctan2(d[..., 1], d[..., 0]), axis=1) + np.pi) % (2 * np.pi) - np.pi)
@@ -207,6 +208,17 @@ def test_deployment_goals_are_seeded_closed_simple_polygons_unlike_the_open_data
     # the data's goals are fibers laid along random nozzle loops; more than half end away from their start
     laid = uniform_resample(problem.simulate(problem.sample(20, np.random.default_rng(0))), problem.n_points)
     assert np.median(np.linalg.norm(laid[:, -1] - laid[:, 0], axis=1)) > 0.1
+
+
+def test_a_filleted_unit_square_has_the_length_of_its_straight_parts_and_quarter_circles():
+    from amorsyn.problems.extruder_path.shapes import _filleted
+
+    r = 0.1
+    outline = _filleted(np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]), np.full(4, r))
+    closed = np.concatenate([outline, outline[:1]])
+    assert np.hypot(*np.diff(closed, axis=0).T).sum() == pytest.approx(4 - 8 * r + 2 * math.pi * r, rel=1e-3)
+    # every arc point lies on its corner's fillet circle, e.g. the first corner's centred at (r, r)
+    assert np.allclose(np.linalg.norm(outline[:12] - [r, r], axis=1), r)
 
 
 def test_star_and_h_vertices_follow_the_authors_construction():

@@ -355,14 +355,14 @@ class ExtruderPath(AbstractProblem):
         return uniform_resample(u, self.n_points)
 
     def deployment_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """Random closed polygons (``shapes.random_polygons``): outlines of straight sides and corners,
-        as printed parts have. The data's goals are fibers laid along random smooth nozzle loops:
+        """Random closed polygons (``shapes.random_polygons``), half of them with filleted corners:
+        outlines of straight sides and corners, as printed parts have. The data's goals are fibers laid along random smooth nozzle loops:
         curved throughout, and more than half of them ending away from their start."""
         from .shapes import random_polygons
 
         # through 2,000 points first, as the shape test's goals are made, so corners sit where they fall
         return np.concatenate([uniform_resample(uniform_resample(p[None], 2000), self.n_points)
-                               for p in random_polygons(n, rng)])
+                               for p in random_polygons(n, rng, rounded=0.5)])
 
     # ---- cost side ------------------------------------------------------------------------------
     def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:

@@ -87,11 +87,13 @@ def shape(name: str, length: float = FIBER_LIMIT) -> np.ndarray:
 
 
 def random_polygons(n: int, rng: np.random.Generator, length: float = FIBER_LIMIT,
-                    vertices: tuple[int, int] = (3, 12)) -> list[np.ndarray]:
-    """``n`` random closed polygons with sharp corners, a family the shape test's outlines belong to
-    (none of them is one of its shapes): between ``vertices`` corners at evenly spaced angles
-    about a centre, each jittered by up to a third of the spacing, and random radii in [0.3, 1] (so star-like spikes as well as convex
-    corners), turned at random, starting at a random corner, each of total ``length``."""
+                    vertices: tuple[int, int] = (3, 12), rounded: float = 0.0) -> list[np.ndarray]:
+    """``n`` random closed polygons, a family the shape test's outlines belong to (none of them is
+    one of its shapes): between ``vertices`` corners at evenly spaced angles about a centre, each
+    jittered by up to a third of the spacing, at random radii in [0.3, 1] (so star-like spikes as
+    well as convex corners), starting at a random corner, each of total ``length``. A fraction
+    ``rounded`` of them have about half their corners filleted, with radii log-uniform in
+    [0.02, 0.2] (printed outlines' fillets, and U-turns tighter than a fiber can bend)."""
     polygons = []
     for _ in range(n):
         k = int(rng.integers(vertices[0], vertices[1] + 1))
@@ -99,5 +101,34 @@ def random_polygons(n: int, rng: np.random.Generator, length: float = FIBER_LIMI
         radii = rng.uniform(0.3, 1.0, k)
         corners = np.stack([radii * np.cos(angles), radii * np.sin(angles)], axis=1)
         corners = np.roll(corners, -int(rng.integers(k)), axis=0)
-        polygons.append(normalize_shape(np.concatenate([corners, corners[:1]]), length))
+        outline = normalize_shape(np.concatenate([corners, corners[:1]]), length)[:-1]
+        if rng.uniform() < rounded:
+            fillets = np.where(rng.uniform(size=k) < 0.5, np.exp(rng.uniform(np.log(0.02), np.log(0.2), k)), 0.0)
+            outline = _filleted(outline, fillets)
+        polygons.append(normalize_shape(np.concatenate([outline, outline[:1]]), length))
     return polygons
+
+
+def _filleted(corners: np.ndarray, radii: np.ndarray, arc_points: int = 12) -> np.ndarray:
+    """A closed polygon's corners (without the repeated first) with corner i replaced by a circular
+    arc of radius ``radii[i]`` tangent to both sides (0: kept sharp; shrunk where a side is short)."""
+    out = []
+    k = len(corners)
+    for i, (p, r) in enumerate(zip(corners, radii)):
+        a, b = corners[i - 1], corners[(i + 1) % k]
+        la, lb = np.linalg.norm(a - p), np.linalg.norm(b - p)
+        ua, ub = (a - p) / la, (b - p) / lb
+        half = 0.5 * math.acos(float(np.clip(ua @ ub, -1.0, 1.0)))
+        if r == 0.0 or half > math.radians(89):
+            out.append(p[None])
+            continue
+        t = min(r / math.tan(half), 0.45 * la, 0.45 * lb)  # tangent points stay on the sides
+        r = t * math.tan(half)
+        bisector = (ua + ub) / np.linalg.norm(ua + ub)
+        centre = p + bisector * (r / math.sin(half))
+        start, end = p + t * ua - centre, p + t * ub - centre
+        a0 = math.atan2(start[1], start[0])
+        sweep = (math.atan2(end[1], end[0]) - a0 + math.pi) % (2 * math.pi) - math.pi
+        s = a0 + sweep * np.linspace(0.0, 1.0, arc_points)
+        out.append(centre + r * np.stack([np.cos(s), np.sin(s)], axis=1))
+    return np.concatenate(out)
