@@ -24,3 +24,21 @@ def test_contract_catches_a_broken_problem():
 
     with pytest.raises(ContractError, match="stacked single"):
         check_problem(Inconsistent())
+
+
+def test_contract_checks_a_deployment_goal_sampler_where_there_is_one():
+    import numpy as np
+
+    class WrongShape(FlakyBallistic):
+        def deployment_goals(self, n, rng):
+            return rng.uniform(0.0, 1.0, (n, 2))
+
+    with pytest.raises(ContractError, match="deployment_goals gave shape"):
+        check_problem(WrongShape())
+
+    class Unseeded(FlakyBallistic):
+        def deployment_goals(self, n, rng):
+            return np.random.default_rng().uniform(0.0, 1.0, (n, 1))
+
+    with pytest.raises(ContractError, match="deployment_goals is not deterministic"):
+        check_problem(Unseeded())
