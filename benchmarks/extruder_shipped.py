@@ -2,7 +2,7 @@
 
     python benchmarks/extruder_shipped.py [--material carbon-fiber] [--refine-steps 20]
                                           [--corrections 4 --correction-steps 10]
-                                          [--model RUN_DIR ...] [--rotations N]
+                                          [--model RUN_DIR ...] [--rotations N] [--predicted]
 
 Prints the Chamfer distance of the fiber laid by the true simulator for each shape and method, and
 seconds per path: no planning (print the target), the shipped encoder, ``--refine-steps`` BFGS
@@ -16,7 +16,9 @@ surrogate stored beside it) instead of the shipped one, to compare, say, an enco
 after a surrogate refinement round. One orientation of one shape is a single sample, and the
 networks, unlike the simulator, are not rotation-equivariant: ``--rotations N`` also lays each
 shape turned by 360/N degrees about its start N times and reports the mean over the turns
-(the first turn is the paper's orientation).
+(the first turn is the paper's orientation). ``--predicted`` adds, under each encoder, what its
+own surrogate predicts for the same designs: where the two differ the encoder is exploiting the
+surrogate's error there.
 """
 
 from __future__ import annotations
@@ -44,6 +46,8 @@ def main() -> None:
     parser.add_argument("--model", action="append", type=Path, default=[],
                         help="encoder run directory instead of the shipped model (repeatable)")
     parser.add_argument("--rotations", type=int, default=1, help="turns of each shape to average over")
+    parser.add_argument("--predicted", action="store_true",
+                        help="also print what each encoder's surrogate predicts for its designs")
     args = parser.parse_args()
     if args.rotations < 1:
         parser.error("--rotations must be at least 1")
@@ -55,12 +59,14 @@ def main() -> None:
         raise SystemExit("error: the --model runs were trained on different problem settings")
     goals = shape_goals(problem.n_points, args.rotations)
     methods = {"no-planning": lambda g: g}
+    surrogates = {}  # method name -> the surrogate whose prediction --predicted prints
     # the backtracking baseline only for the first model: it is a check of the line search, not of a model
     for i, (path, (encoder, _, _)) in enumerate(zip(paths, loaded)):
         tag = "encoder" if len(paths) == 1 else f"{path}"
         surrogate = load_companion_surrogate(path, problem)
         plain = network_method(encoder)
         methods[tag] = plain
+        surrogates[tag] = surrogate
         if args.refine_steps:
             methods[f"{tag} + {args.refine_steps} BFGS steps"] = refined_method(problem, plain, surrogate,
                                                                                args.refine_steps)
@@ -89,6 +95,12 @@ def main() -> None:
         seconds = (time.perf_counter() - t0) / len(goals)
         scores[name] = by_shape(problem.chamfers(problem.simulate(theta), goals)["chamfer"])
         print(f"  {name:<{width}} " + " ".join(f"{v:8.5f}" for v in scores[name]) + f"   {seconds:.2f}")
+        if args.predicted and name in surrogates:
+            with torch.no_grad():
+                dtype = next(iter(surrogates[name].parameters())).dtype
+                u_hat = surrogates[name](torch.as_tensor(theta, dtype=dtype)).double().numpy()
+            predicted = by_shape(problem.chamfers(u_hat, goals)["chamfer"])
+            print(f"  {'  (its surrogate predicts)':<{width}} " + " ".join(f"{v:8.5f}" for v in predicted))
     if len(paths) == 1:
         best = min((n for n in scores if n not in ("no-planning", "encoder")), key=lambda n: scores[n].mean(),
                    default=None)
