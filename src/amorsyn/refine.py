@@ -42,9 +42,9 @@ class RefinementConfig:
         repeat: how many times the new samples are repeated in the surrogate's data (their weight).
         holdout: fraction of the new samples kept for validating the fine-tuned surrogate.
         pool: 0 draws the ``samples`` goals at random. A larger pool screens that many training
-            goals with the true simulator and keeps the ``samples`` where the current design's true
-            cost is highest (hard-goal mining: uniform draws put few samples where the encoder
-            fails, e.g. a path's sharp corners). Costs ``pool`` simulations instead of ``samples``.
+            goals (at most the training set) with the true simulator and keeps the ``samples``
+            where the current design's true cost is highest (hard-goal mining: uniform draws put
+            few samples where the encoder does worst). Costs ``pool`` simulations, not ``samples``.
         deployment: goals per round from the problem's ``deployment_goals`` sampler (goals of a
             kind met in use that the data's goals do not cover), re-simulated like the others
             and added to the encoder's fine-tuning goals too, since the encoder never saw such
@@ -66,7 +66,8 @@ class RefinementConfig:
 
 @dataclass
 class RoundReport:
-    """What one refinement round cost and bought."""
+    """What one refinement round cost and bought (``simulate_seconds``: making the round's designs and
+    simulating them)."""
 
     round: int
     simulations: int
@@ -124,10 +125,12 @@ def refine_with_true_simulations(
         round_seed = seed * 1000 + k
         t0 = time.perf_counter()
         goals = sample_training_goals(problem, train, config.pool or config.samples, seed=round_seed)
-        new, held, simulated, failed = _simulate_designs(problem, encoder, goals, config.pool and config.samples,
-                                                         config.holdout, workers, scheduler)
+        keep_hardest = config.samples if config.pool else 0
+        new, held, simulated, failed = _simulate_designs(problem, encoder, goals, keep_hardest, config.holdout,
+                                                         workers, scheduler)
         parts = [(new, held)]
         if config.deployment:
+            # a random stream of its own, apart from the torch generator drawing the training goals
             extra = problem.deployment_goals(config.deployment, np.random.default_rng([round_seed, 7]))
             new_d, held_d, n_d, failed_d = _simulate_designs(problem, encoder, extra, 0, config.holdout,
                                                              workers, scheduler)
