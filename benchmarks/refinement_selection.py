@@ -4,18 +4,24 @@
                                               [--out runs/refinement-selection] [--arms A,B,...]
 
 Starts from a finished reproduce directory's encoder and surrogate (``RESULTS_DIR/runs/seed-S``,
-at the preset's default weight) and runs the preset's refinement round twice from them: once with
-its goals drawn at random (the preset's own round: the directory's ``encoder-refined`` where it
-is trained, made by the same code and seed), once screening ``--pool`` training goals with the true simulator and keeping the
-preset's ``samples`` where the encoder's true cost is highest. A control arm fine-tunes the
-encoder on the same schedule through the unchanged surrogate (no simulations): what the round's
-encoder fine-tuning alone does. Prints each arm's true-simulator cost on the test goals, its
-simulations and seconds. ``random-2`` and ``hardest-2`` run two such rounds (the second re-simulates
-the designs of the encoder after the first). ``deployment`` adds as many goals from the problem's
-``deployment_goals`` sampler (for the extruder, random closed polygons) to the round's random
-ones, for the surrogate and the encoder. Each arm's encoder and surrogate are saved
-under ``--out`` (``random/``, ``hardest/``, ...) so that other benchmarks can judge them further, e.g.
-``benchmarks/extruder_shipped.py --model OUT/hardest --rotations 12`` on the extruder's shapes.
+at the preset's default weight) and runs the preset's refinement round several ways (``--arms``):
+
+* ``random``: the preset's own round, goals drawn at random (the directory's ``encoder-refined``
+  where it is trained: the same code and seed);
+* ``hardest``: ``--pool`` training goals screened with the true simulator, the preset's
+  ``samples`` kept where the encoder's true cost is highest (``RefinementConfig.pool``);
+* ``random-2``, ``hardest-2``: two such rounds (the second re-simulates the designs of the
+  encoder after the first);
+* ``deployment``: as many goals again from the problem's ``deployment_goals`` sampler (for the
+  extruder, random closed polygons), for the surrogate and the encoder
+  (``RefinementConfig.deployment``);
+* ``no-new-data``: the control, the round's encoder fine-tuning alone through the unchanged
+  surrogate (no simulations).
+
+Prints each arm's true-simulator primary metric and mean L_g on the test goals, with its true
+simulations and seconds. Each arm's encoder and surrogate are saved under
+``--out/seed-S/ARM`` so that other benchmarks can judge them further, e.g.
+``benchmarks/extruder_shipped.py --model OUT/seed-0/hardest --rotations 12`` on the extruder's shapes.
 A finished arm is loaded, not retrained.
 """
 
@@ -58,9 +64,14 @@ def main() -> None:
     if unknown := set(wanted) - set(ARMS):
         parser.error(f"unknown arm(s) {', '.join(sorted(unknown))}; choose from {', '.join(ARMS)}")
     torch.set_num_threads(1)
+    if not (args.results / "preset.json").exists():
+        raise SystemExit(f"error: {args.results} is not a reproduce directory (no preset.json)")
     preset_name = json.loads((args.results / "preset.json").read_text())["preset"]
-    repro = Reproduction(args.problem, preset_name, args.results, workers=args.workers, progress=True,
-                         log=lambda message: None)
+    try:
+        repro = Reproduction(args.problem, preset_name, args.results, workers=args.workers, progress=True,
+                             log=lambda message: None)
+    except (KeyError, ValueError) as e:
+        raise SystemExit(f"error: {e}") from None
     config = repro.preset.refinement
     if config is None:
         raise SystemExit(f"error: the {preset_name} preset of {args.problem} has no refinement round")
@@ -101,13 +112,12 @@ def main() -> None:
         arms[name] = (new_surrogate, new_encoder, history["rounds"])
 
     judged = repro.problem(reg)
-    print(f"{args.problem} ({preset_name}), seed {args.seed}, {len(test)} test goals, true simulator")
-    metric = None
+    metric, goals = judged.primary_metric[0], judged.evaluation_goals(test)
+    print(f"{args.problem} ({preset_name}), seed {args.seed}, {len(goals)} test goals, true simulator")
     for name, (arm_surrogate, arm_encoder, rounds) in arms.items():
         t0 = time.perf_counter()
-        result = evaluate(judged, network_method(arm_encoder), test.g, workers=args.workers, timing_repeats=1,
+        result = evaluate(judged, network_method(arm_encoder), goals, workers=args.workers, timing_repeats=1,
                           surrogate=arm_surrogate)
-        metric = metric or next(iter(result.metrics))
         cost = "" if rounds is None else (
             f"   {sum(r['simulations'] for r in rounds)} simulations, "
             f"{sum(r['simulate_seconds'] + r['surrogate_seconds'] + r['encoder_seconds'] for r in rounds):.0f} s")
