@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 from amorsyn.evaluate import network_method
+from amorsyn.nets import predict
 from amorsyn.problems.extruder_path.problem import shape_goals
 from amorsyn.problems.extruder_path.shapes import SHAPES
 from amorsyn.refine import refined_method
@@ -96,10 +97,7 @@ def main() -> None:
         scores[name] = by_shape(problem.chamfers(problem.simulate(theta), goals)["chamfer"])
         print(f"  {name:<{width}} " + " ".join(f"{v:8.5f}" for v in scores[name]) + f"   {seconds:.2f}")
         if args.predicted and name in surrogates:
-            with torch.no_grad():
-                dtype = next(iter(surrogates[name].parameters())).dtype
-                u_hat = surrogates[name](torch.as_tensor(theta, dtype=dtype)).double().numpy()
-            predicted = by_shape(problem.chamfers(u_hat, goals)["chamfer"])
+            predicted = by_shape(problem.chamfers(predict(surrogates[name], theta), goals)["chamfer"])
             print(f"  {'  (its surrogate predicts)':<{width}} " + " ".join(f"{v:8.5f}" for v in predicted))
     if len(paths) == 1:
         best = min((n for n in scores if n not in ("no-planning", "encoder")), key=lambda n: scores[n].mean(),

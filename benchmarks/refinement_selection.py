@@ -38,15 +38,18 @@ import torch
 
 from amorsyn.evaluate import evaluate, network_method
 from amorsyn.pipeline import Reproduction
-from amorsyn.refine import refine_with_true_simulations
+from amorsyn.refine import RefinementConfig, refine_with_true_simulations
 from amorsyn.runs import load_companion_surrogate, load_model, save_model
 from amorsyn.train import fit_encoder
 
 
-ARMS = {"random": {}, "hardest": {"pool": "pool"}, "no-new-data": None, "random-2": {"rounds": 2},
-        "hardest-2": {"pool": "pool", "rounds": 2}, "deployment": {"deployment": "samples"}}
-"""Arm name -> changes to the preset's refinement round ("pool": --pool; "samples": as many as the
-round's samples); None: the control, no simulations."""
+ARMS = ("random", "hardest", "no-new-data", "random-2", "hardest-2", "deployment")
+
+
+def arm_changes(name: str, config: RefinementConfig, pool: int) -> dict | None:
+    """How arm ``name`` changes the preset's refinement round; None for the control (no simulations)."""
+    return {"random": {}, "hardest": {"pool": pool}, "no-new-data": None, "random-2": {"rounds": 2},
+            "hardest-2": {"pool": pool, "rounds": 2}, "deployment": {"deployment": config.samples}}[name]
 
 
 def main() -> None:
@@ -84,7 +87,7 @@ def main() -> None:
     train, val, test = repro.splits()
     arms = {"start": (surrogate, encoder, None)}
     for name in wanted:
-        changes = ARMS[name]
+        changes = arm_changes(name, config, args.pool)
         out = args.out / f"seed-{args.seed}" / name
         if (name == "random"
                 and (repro._run_dir(args.seed, reg, "encoder-refined") / "model.pt").exists()):
@@ -93,8 +96,7 @@ def main() -> None:
             arms[name] = (load_companion_surrogate(out, problem), load_model(out, problem)[0], json.loads(
                 (out / "run.json").read_text())["history"]["rounds"])
             continue
-        sizes = {"pool": args.pool, "samples": config.samples}
-        arm = dataclasses.replace(config, **{k: sizes.get(v, v) for k, v in (changes or {}).items()})
+        arm = dataclasses.replace(config, **(changes or {}))
         if changes is None:  # the control: the round's encoder fine-tuning alone, same seed
             fit = fit_encoder(problem, surrogate, train, val, arm.encoder.replace(seed=args.seed * 1000),
                               init=encoder)

@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from . import data
+from .nets import predict
 from .optimize import clip_to_design_space, direct_optimize, direct_optimize_batched
 from .problem import AbstractProblem
 
@@ -187,9 +188,7 @@ def judge(
     result = Evaluation(score(problem, theta, u, goals), seconds_per_design, designs_per_second, theta, u,
                         true_cost=per_goal_cost(problem, theta, u, goals))
     if surrogate is not None:
-        with torch.no_grad():
-            dtype = next(iter(surrogate.parameters())).dtype
-            u_hat = surrogate(torch.as_tensor(theta, dtype=dtype)).double().numpy()
+        u_hat = predict(surrogate, theta)
         result.surrogate_metrics = score(problem, theta, u_hat, goals)
         result.surrogate_cost = per_goal_cost(problem, theta, u_hat, goals)
     return result

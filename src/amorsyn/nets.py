@@ -119,6 +119,13 @@ def frozen(module: nn.Module) -> nn.Module:
     return module
 
 
+def predict(module: nn.Module, x: np.ndarray) -> np.ndarray:
+    """``module(x)`` without gradients, fed in the module's own dtype, as a float64 array."""
+    dtype = next(iter(module.parameters())).dtype
+    with torch.no_grad():
+        return module(torch.as_tensor(x, dtype=dtype)).double().numpy()
+
+
 def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
 
@@ -139,5 +146,6 @@ __all__ = [
     "flat_size",
     "frozen",
     "mlp",
+    "predict",
     "standardized_mlp",
 ]

@@ -26,7 +26,7 @@ from torch import nn
 from . import data as datamod
 from .data import Dataset
 from .evaluate import Synthesize, network_method, per_goal_cost
-from .nets import as_float64, frozen
+from .nets import as_float64, frozen, predict
 from .optimize import clip_to_design_space, direct_optimize
 from .problem import AbstractProblem
 from .train import TrainConfig, fit_encoder, fit_surrogate
@@ -83,9 +83,7 @@ class RoundReport:
 
 
 def _mse(surrogate: nn.Module, theta: np.ndarray, u: np.ndarray) -> float:
-    with torch.no_grad():
-        pred = surrogate(torch.as_tensor(theta, dtype=torch.get_default_dtype())).double().numpy()
-    return float(np.mean((pred - u) ** 2))
+    return float(np.mean((predict(surrogate, theta) - u) ** 2))
 
 
 def sample_training_goals(problem: AbstractProblem, train: Dataset, n: int, seed: int) -> np.ndarray:

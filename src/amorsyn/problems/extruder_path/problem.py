@@ -356,12 +356,12 @@ class ExtruderPath(AbstractProblem):
 
     def deployment_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """Random closed polygons (``shapes.random_polygons``), half of them with filleted corners:
-        outlines of straight sides and corners, as printed parts have. The data's goals are fibers laid along random smooth nozzle loops:
-        curved throughout, and more than half of them ending away from their start."""
+        outlines of straight sides and corners, as printed parts have. The data's goals are fibers
+        laid along random smooth nozzle loops: curved throughout, and more than half of them ending
+        away from their start. Made like the shape test's goals (``shape_goals``)."""
         from .shapes import random_polygons
 
-        # through 2,000 points first, as the shape test's goals are made, so corners sit where they fall
-        return np.concatenate([uniform_resample(uniform_resample(p[None], 2000), self.n_points)
+        return np.concatenate([uniform_resample(_dense_outline(p)[None], self.n_points)
                                for p in random_polygons(n, rng, rounded=0.5)])
 
     # ---- cost side ------------------------------------------------------------------------------
@@ -482,13 +482,19 @@ def uniform_resample(paths: np.ndarray, n: int) -> np.ndarray:
         return geometry.resample_by_arc_length(paths, s).numpy()
 
 
+def _dense_outline(points: np.ndarray) -> np.ndarray:
+    """A polyline given by its corners, resampled to 2,000 points uniform in arc length: resampled
+    from these to a goal's points, corners fall where the spacing puts them, not at a vertex."""
+    return uniform_resample(np.asarray(points)[None], 2000)[0]
+
+
 def shape_goals(n_points: int, turns: int = 1) -> np.ndarray:
     """The shape test's goals: each shape of ``shapes.SHAPES`` at the fiber length, resampled to
     ``n_points``, and turned ``turns`` times by 360 / ``turns`` degrees about its start (shape-major;
     the first turn is the paper's orientation), ``(len(SHAPES) * turns, n_points, 2)``."""
     from .shapes import SHAPES, shape
 
-    base = np.stack([uniform_resample(shape(s)[None], 2000)[0] for s in SHAPES])
+    base = np.stack([_dense_outline(shape(s)) for s in SHAPES])
     a = 2 * np.pi * np.arange(turns) / turns
     rotations = np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
     turned = np.einsum("rij,spj->srpi", rotations, base).reshape(-1, *base.shape[1:])
