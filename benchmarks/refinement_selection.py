@@ -14,7 +14,8 @@ at the preset's default weight) and runs the preset's refinement round several w
   encoder after the first);
 * ``deployment``: as many goals again from the problem's ``deployment_goals`` sampler (for the
   extruder, random closed polygons), for the surrogate and the encoder
-  (``RefinementConfig.deployment``);
+  (``RefinementConfig.deployment``); ``deployment-rectilinear``: the same from the problem's
+  ``rectilinear`` family (``RefinementConfig.deployment_family``);
 * ``no-new-data``: the control, the round's encoder fine-tuning alone through the unchanged
   surrogate (no simulations).
 
@@ -43,13 +44,14 @@ from amorsyn.runs import load_companion_surrogate, load_model, save_model
 from amorsyn.train import fit_encoder
 
 
-ARMS = ("random", "hardest", "no-new-data", "random-2", "hardest-2", "deployment")
+ARMS = ("random", "hardest", "no-new-data", "random-2", "hardest-2", "deployment", "deployment-rectilinear")
 
 
 def arm_changes(name: str, config: RefinementConfig, pool: int) -> dict | None:
     """How arm ``name`` changes the preset's refinement round; None for the control (no simulations)."""
     return {"random": {}, "hardest": {"pool": pool}, "no-new-data": None, "random-2": {"rounds": 2},
-            "hardest-2": {"pool": pool, "rounds": 2}, "deployment": {"deployment": config.samples}}[name]
+            "hardest-2": {"pool": pool, "rounds": 2}, "deployment": {"deployment": config.samples},
+            "deployment-rectilinear": {"deployment": config.samples, "deployment_family": "rectilinear"}}[name]
 
 
 def main() -> None:

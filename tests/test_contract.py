@@ -42,3 +42,13 @@ def test_contract_checks_a_deployment_goal_sampler_where_there_is_one():
 
     with pytest.raises(ContractError, match="deployment_goals is not deterministic"):
         check_problem(Unseeded())
+
+    class OneFamilyUnseeded(FlakyBallistic):
+        deployment_families = ("seeded", "unseeded")
+
+        def deployment_goals(self, n, rng, family="seeded"):
+            gen = rng if family == "seeded" else np.random.default_rng()
+            return gen.uniform(0.0, 1.0, (n, 1))
+
+    with pytest.raises(ContractError, match=r"deployment_goals\(family='unseeded'\) is not deterministic"):
+        check_problem(OneFamilyUnseeded())

@@ -1,5 +1,6 @@
 """Surrogate refinement rounds (issue 6.1), in the core and through a reproduce preset."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -72,8 +73,10 @@ def test_a_pool_keeps_the_goals_where_the_encoder_does_worst(splits, monkeypatch
 class _WithDeployment(Ballistic):
     """Ballistic with goals 'met in use' beyond any throw in the data, so they can be told apart."""
 
-    def deployment_goals(self, n, rng):
-        return rng.uniform(1.5, 2.0, (n, 1)) * self.max_distance
+    deployment_families = ("far", "farther")
+
+    def deployment_goals(self, n, rng, family="far"):
+        return rng.uniform(1.5, 2.0, (n, 1)) * self.max_distance * (2.0 if family == "farther" else 1.0)
 
 
 def test_deployment_goals_are_simulated_and_join_the_encoder_goals(splits, monkeypatch):
@@ -98,6 +101,10 @@ def test_deployment_goals_are_simulated_and_join_the_encoder_goals(splits, monke
     with pytest.raises(ProblemError, match="deployment"):
         refine_with_true_simulations(make_problem("ballistic"), surrogate, encoder, train, val, config,
                                      progress=False)
+    seen.clear()
+    farther = dataclasses.replace(config, rounds=1, deployment_family="farther")
+    refine_with_true_simulations(problem, surrogate, encoder, train, val, farther, progress=False)
+    assert int((seen[0][0].g > 2.5 * problem.max_distance).sum()) == 45  # the family asked for
 
 
 def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):

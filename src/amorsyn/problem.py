@@ -104,10 +104,15 @@ class AbstractProblem(ABC):
         """
         return g
 
+    deployment_families: tuple[str, ...] = ()
+    """Names of the kinds of deployment goals ``deployment_goals(n, rng, family=NAME)`` draws, the
+    first its default; empty where the sampler takes no ``family``."""
+
     def deployment_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` goals of a kind the method will meet in use but the data's goals do not cover
         (extruder paths with sharp corners, say), for refinement rounds to train and re-simulate on
-        (``RefinementConfig.deployment``). Optional: the default has none."""
+        (``RefinementConfig.deployment``). Optional: the default has none. A problem offering
+        several kinds takes a ``family`` keyword and names them in ``deployment_families``."""
         raise ProblemError(f"{type(self).__name__} has no deployment-goal sampler (deployment_goals)")
 
     # ---- evaluation -----------------------------------------------------------------------------

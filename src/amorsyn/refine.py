@@ -58,6 +58,7 @@ class RefinementConfig:
     holdout: float = 0.1
     pool: int = 0
     deployment: int = 0
+    deployment_family: str = ""
     surrogate: TrainConfig = field(default_factory=lambda: TrainConfig(epochs=10, batch_size=64, lr=3e-4,
                                                                        lr_decay=0.9))
     encoder: TrainConfig = field(default_factory=lambda: TrainConfig(epochs=10, batch_size=64, lr=3e-4,
@@ -129,7 +130,8 @@ def refine_with_true_simulations(
         parts = [(new, held)]
         if config.deployment:
             # a random stream of its own, apart from the torch generator drawing the training goals
-            extra = problem.deployment_goals(config.deployment, np.random.default_rng([round_seed, 7]))
+            family = {"family": config.deployment_family} if config.deployment_family else {}
+            extra = problem.deployment_goals(config.deployment, np.random.default_rng([round_seed, 7]), **family)
             new_d, held_d, n_d, failed_d = _simulate_designs(problem, encoder, extra, 0, config.holdout,
                                                              workers, scheduler)
             parts.append((new_d, held_d))

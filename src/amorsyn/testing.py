@@ -65,11 +65,14 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
              "goal is not deterministic for a given generator seed")
     problem.check_goals(g)
     if type(problem).deployment_goals is not AbstractProblem.deployment_goals:
-        extra = problem.deployment_goals(n, np.random.default_rng(seed))
-        _require(extra.shape == (n, *problem.goal_shape), f"deployment_goals gave shape {extra.shape}")
-        _require(np.array_equal(extra, problem.deployment_goals(n, np.random.default_rng(seed))),
-                 "deployment_goals is not deterministic for a given generator seed")
-        problem.check_goals(extra)
+        for family in problem.deployment_families or (None,):
+            kind = {} if family is None else {"family": family}
+            named = "deployment_goals" + ("" if family is None else f"(family={family!r})")
+            extra = problem.deployment_goals(n, np.random.default_rng(seed), **kind)
+            _require(extra.shape == (n, *problem.goal_shape), f"{named} gave shape {extra.shape}")
+            _require(np.array_equal(extra, problem.deployment_goals(n, np.random.default_rng(seed), **kind)),
+                     f"{named} is not deterministic for a given generator seed")
+            problem.check_goals(extra)
 
     # cost: shape, finite, gradients reach theta and u
     t = torch.tensor(theta, dtype=torch.float64, requires_grad=True)

@@ -210,6 +210,31 @@ def test_deployment_goals_are_seeded_closed_simple_polygons_unlike_the_open_data
     assert np.median(np.linalg.norm(laid[:, -1] - laid[:, 0], axis=1)) > 0.1
 
 
+def test_rectilinear_deployment_goals_have_right_angle_corners_slots_and_no_crossing(problem):
+    from amorsyn.problems.extruder_path.shapes import random_rectilinear
+
+    outlines = random_rectilinear(40, np.random.default_rng(5), rounded=0.0)
+    assert all(is_simple(p, closed=True) for p in outlines)
+    assert all(np.hypot(*np.diff(p, axis=0).T).sum() == pytest.approx(4.35) for p in outlines)
+    assert all(np.allclose(p[0], 0.0) and np.allclose(p[-1], p[0], atol=1e-12) for p in outlines)
+    concave = 0
+    for p in outlines:
+        d = np.diff(np.concatenate([p, p[1:2]]), axis=0)
+        cross = d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0]
+        dot = (d[:-1] * d[1:]).sum(1)
+        assert np.allclose(dot, 0.0, atol=1e-9)  # every corner a right angle, turned as a whole
+        turns = np.sign(cross)
+        assert turns.sum() in (4, -4)  # a simple closed rectilinear outline turns once around
+        concave += int((turns != np.sign(turns.sum())).any())
+    assert concave > 20  # most have notches or slots, unlike the convex and star-like polygons
+    goals = problem.deployment_goals(10, np.random.default_rng(5), family="rectilinear")
+    assert goals.shape == (10, problem.n_points, 2)
+    assert np.array_equal(goals, problem.deployment_goals(10, np.random.default_rng(5), family="rectilinear"))
+    assert not np.allclose(goals, problem.deployment_goals(10, np.random.default_rng(5)))
+    with pytest.raises(ProblemError, match="unknown deployment family 'letters'"):
+        problem.deployment_goals(2, np.random.default_rng(0), family="letters")
+
+
 def test_a_filleted_unit_square_has_the_length_of_its_straight_parts_and_quarter_circles():
     from amorsyn.problems.extruder_path.shapes import _filleted
 

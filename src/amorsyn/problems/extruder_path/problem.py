@@ -354,15 +354,22 @@ class ExtruderPath(AbstractProblem):
     def goal(self, theta: np.ndarray, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return uniform_resample(u, self.n_points)
 
-    def deployment_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """Random closed polygons (``shapes.random_polygons``), half of them with filleted corners:
-        outlines of straight sides and corners, as printed parts have. The data's goals are fibers
-        laid along random smooth nozzle loops: curved throughout, and more than half of them ending
-        away from their start. Made like the shape test's goals (``shape_goals``)."""
-        from .shapes import random_polygons
+    deployment_families = ("polygons", "rectilinear")
 
-        return np.concatenate([uniform_resample(_dense_outline(p)[None], self.n_points)
-                               for p in random_polygons(n, rng, rounded=0.5)])
+    def deployment_goals(self, n: int, rng: np.random.Generator, family: str = "polygons") -> np.ndarray:
+        """Closed outlines of straight sides and corners, as printed parts have, half of them with
+        filleted corners. ``polygons``: random polygons about a centre, convex corners and spikes
+        (``shapes.random_polygons``); ``rectilinear``: unions of cells of a random grid, with narrow
+        slots and waists and U-turns where they end (``shapes.random_rectilinear``). The data's
+        goals are fibers laid along random smooth nozzle loops: curved throughout, and more than
+        half of them ending away from their start. Made like the shape test's goals (``shape_goals``)."""
+        from .shapes import random_polygons, random_rectilinear
+
+        samplers = {"polygons": lambda: random_polygons(n, rng, rounded=0.5),
+                    "rectilinear": lambda: random_rectilinear(n, rng, rounded=0.5)}
+        if family not in samplers:
+            raise ProblemError(f"unknown deployment family {family!r}; choose from {', '.join(samplers)}")
+        return np.concatenate([uniform_resample(_dense_outline(p)[None], self.n_points) for p in samplers[family]()])
 
     # ---- cost side ------------------------------------------------------------------------------
     def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:

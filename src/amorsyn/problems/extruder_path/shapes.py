@@ -22,7 +22,7 @@ import numpy as np
 
 from .leash import FIBER_LIMIT
 
-__all__ = ["SHAPES", "h_shape", "normalize_shape", "random_polygons", "shape", "square", "star"]
+__all__ = ["SHAPES", "h_shape", "normalize_shape", "random_polygons", "random_rectilinear", "shape", "square", "star"]
 
 
 def normalize_shape(points: np.ndarray, length: float = FIBER_LIMIT) -> np.ndarray:
@@ -107,6 +107,91 @@ def random_polygons(n: int, rng: np.random.Generator, length: float = FIBER_LIMI
             outline = _filleted(outline, fillets)
         polygons.append(normalize_shape(np.concatenate([outline, outline[:1]]), length))
     return polygons
+
+
+def random_rectilinear(n: int, rng: np.random.Generator, length: float = FIBER_LIMIT,
+                       grid: tuple[int, int] = (3, 5), rounded: float = 0.5) -> list[np.ndarray]:
+    """``n`` random closed rectilinear outlines, turned by a random angle: unions of cells of a
+    random grid of 3-5 columns and rows whose widths vary 7-fold (log-uniform in [0.15, 1]), so
+    narrow slots and waists beside wide bars, U-turns where a slot ends. The cells are grown from
+    one at random through edge neighbours, holes filled; outlines that touch themselves at a corner
+    are drawn again. Starting at a random corner, each of total ``length``; a fraction ``rounded``
+    with fillets as in :func:`random_polygons`."""
+    polygons: list[np.ndarray] = []
+    while len(polygons) < n:
+        cols, rows = (int(rng.integers(grid[0], grid[1] + 1)) for _ in range(2))
+        xs = np.concatenate([[0.0], np.cumsum(np.exp(rng.uniform(np.log(0.15), 0.0, cols)))])
+        ys = np.concatenate([[0.0], np.cumsum(np.exp(rng.uniform(np.log(0.15), 0.0, rows)))])
+        cells = _grown_cells(cols, rows, int(rng.integers(3, cols * rows)), rng)
+        loop = _outline(cells)
+        if loop is None:
+            continue
+        corners = np.array([[xs[i], ys[j]] for i, j in loop])
+        a = rng.uniform(0.0, 2 * np.pi)
+        corners = corners @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
+        corners = np.roll(corners, -int(rng.integers(len(corners))), axis=0)
+        outline = normalize_shape(np.concatenate([corners, corners[:1]]), length)[:-1]
+        if rng.uniform() < rounded:
+            k = len(outline)
+            fillets = np.where(rng.uniform(size=k) < 0.5, np.exp(rng.uniform(np.log(0.02), np.log(0.2), k)), 0.0)
+            outline = _filleted(outline, fillets)
+        polygons.append(normalize_shape(np.concatenate([outline, outline[:1]]), length))
+    return polygons
+
+
+def _grown_cells(cols: int, rows: int, size: int, rng: np.random.Generator) -> np.ndarray:
+    """A ``(cols, rows)`` mask of ``size`` edge-connected cells grown from a random one, holes filled."""
+    mask = np.zeros((cols, rows), dtype=bool)
+    mask[int(rng.integers(cols)), int(rng.integers(rows))] = True
+    while mask.sum() < size:
+        grown = np.zeros_like(mask)
+        grown[1:] |= mask[:-1]
+        grown[:-1] |= mask[1:]
+        grown[:, 1:] |= mask[:, :-1]
+        grown[:, :-1] |= mask[:, 1:]
+        frontier = np.argwhere(grown & ~mask)
+        mask[tuple(frontier[int(rng.integers(len(frontier)))])] = True
+    # a hole is an empty cell the outside cannot reach through empty cells
+    outside = np.zeros((cols + 2, rows + 2), dtype=bool)
+    outside[0], outside[-1], outside[:, 0], outside[:, -1] = True, True, True, True
+    empty = np.pad(~mask, 1, constant_values=True)
+    while True:
+        spread = outside.copy()
+        spread[1:] |= outside[:-1]
+        spread[:-1] |= outside[1:]
+        spread[:, 1:] |= outside[:, :-1]
+        spread[:, :-1] |= outside[:, 1:]
+        spread &= empty
+        if (spread == outside).all():
+            break
+        outside = spread
+    return mask | ~outside[1:-1, 1:-1]
+
+
+def _outline(mask: np.ndarray) -> list[tuple[int, int]] | None:
+    """The counter-clockwise corners (grid vertex indices) of a hole-free cell mask's boundary, or
+    None where the boundary passes a vertex twice (cells touching only at a corner)."""
+    edges: dict[tuple[int, int], tuple[int, int]] = {}
+    cells = {tuple(c) for c in np.argwhere(mask)}
+    for i, j in cells:  # each cell's sides counter-clockwise; a side shared by two cells is inside
+        for a, b, neighbour in (((i, j), (i + 1, j), (i, j - 1)), ((i + 1, j), (i + 1, j + 1), (i + 1, j)),
+                                ((i + 1, j + 1), (i, j + 1), (i, j + 1)), ((i, j + 1), (i, j), (i - 1, j))):
+            if neighbour not in cells:
+                if a in edges:
+                    return None
+                edges[a] = b
+    start = next(iter(edges))
+    loop, v = [start], edges[start]
+    while v != start:
+        loop.append(v)
+        v = edges[v]
+    if len(loop) != len(edges):
+        return None
+    # keep the corners only
+    k = len(loop)
+    return [loop[m] for m in range(k)
+            if (loop[m][0] - loop[m - 1][0]) * (loop[(m + 1) % k][1] - loop[m][1])
+            != (loop[m][1] - loop[m - 1][1]) * (loop[(m + 1) % k][0] - loop[m][0])]
 
 
 def _filleted(corners: np.ndarray, radii: np.ndarray, arc_points: int = 12) -> np.ndarray:
