@@ -3,6 +3,7 @@
     python benchmarks/extruder_shipped.py [--material carbon-fiber] [--refine-steps 20]
                                           [--corrections 4 --correction-steps 10]
                                           [--model RUN_DIR ...] [--rotations N] [--predicted]
+                                          [--ensemble SURROGATE_DIR ...]
 
 Prints the Chamfer distance of the fiber laid by the true simulator for each shape and method, and
 seconds per path: no planning (print the target), the shipped encoder, ``--refine-steps`` BFGS
@@ -18,7 +19,10 @@ networks, unlike the simulator, are not rotation-equivariant: ``--rotations N`` 
 shape turned by 360/N degrees about its start N times and reports the mean over the turns
 (the first turn is the paper's orientation). ``--predicted`` adds, under each encoder, what its
 own surrogate predicts for the same designs: where the two differ the encoder is exploiting the
-surrogate's error there.
+surrogate's error there. ``--ensemble`` (repeatable, with ``--predicted``) adds, for the same designs,
+the mean squared error of the encoder's surrogate against the true fiber beside the spread of an
+ensemble of surrogates (the mean variance of their predicted fiber points): whether an ensemble's
+disagreement would flag where the surrogate is wrong.
 """
 
 from __future__ import annotations
@@ -49,7 +53,13 @@ def main() -> None:
     parser.add_argument("--rotations", type=int, default=1, help="turns of each shape to average over")
     parser.add_argument("--predicted", action="store_true",
                         help="also print what each encoder's surrogate predicts for its designs")
+    parser.add_argument("--ensemble", action="append", type=Path, default=[],
+                        help="surrogate run directory of an ensemble member (repeatable; with --predicted)")
     args = parser.parse_args()
+    if args.ensemble and not args.predicted:
+        parser.error("--ensemble needs --predicted")
+    if len(args.ensemble) == 1:
+        parser.error("--ensemble needs at least two surrogates")
     if args.rotations < 1:
         parser.error("--rotations must be at least 1")
     torch.set_num_threads(1)
@@ -58,6 +68,7 @@ def main() -> None:
     problem = loaded[0][1]
     if any(p.config() != problem.config() for _, p, _ in loaded):
         raise SystemExit("error: the --model runs were trained on different problem settings")
+    ensemble = [load_model(path, problem)[0] for path in args.ensemble]
     goals = shape_goals(problem.n_points, args.rotations)
     methods = {"no-planning": lambda g: g}
     surrogates = {}  # method name -> the surrogate whose prediction --predicted prints
@@ -99,6 +110,13 @@ def main() -> None:
         if args.predicted and name in surrogates:
             predicted = by_shape(problem.chamfers(predict(surrogates[name], theta), goals)["chamfer"])
             print(f"  {'  (its surrogate predicts)':<{width}} " + " ".join(f"{v:8.5f}" for v in predicted))
+            if ensemble:
+                laid = problem.simulate(theta)
+                error = by_shape(((predict(surrogates[name], theta) - laid) ** 2).reshape(len(goals), -1).mean(1))
+                spread = by_shape(np.stack([predict(m, theta) for m in ensemble]).var(0).reshape(len(goals), -1).mean(1))
+                print(f"  {'  (its surrogate: squared error, 1e-5)':<{width}} " + " ".join(f"{v * 1e5:8.2f}" for v in error))
+                print(f"  {f'  (ensemble of {len(ensemble)}: spread, 1e-5)':<{width}} "
+                      + " ".join(f"{v * 1e5:8.2f}" for v in spread))
     if len(paths) == 1:
         best = min((n for n in scores if n not in ("no-planning", "encoder")), key=lambda n: scores[n].mean(),
                    default=None)
