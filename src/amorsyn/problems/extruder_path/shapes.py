@@ -103,8 +103,7 @@ def random_polygons(n: int, rng: np.random.Generator, length: float = FIBER_LIMI
         corners = np.roll(corners, -int(rng.integers(k)), axis=0)
         outline = normalize_shape(np.concatenate([corners, corners[:1]]), length)[:-1]
         if rng.uniform() < rounded:
-            fillets = np.where(rng.uniform(size=k) < 0.5, np.exp(rng.uniform(np.log(0.02), np.log(0.2), k)), 0.0)
-            outline = _filleted(outline, fillets)
+            outline = _randomly_filleted(outline, rng)
         polygons.append(normalize_shape(np.concatenate([outline, outline[:1]]), length))
     return polygons
 
@@ -132,9 +131,7 @@ def random_rectilinear(n: int, rng: np.random.Generator, length: float = FIBER_L
         corners = np.roll(corners, -int(rng.integers(len(corners))), axis=0)
         outline = normalize_shape(np.concatenate([corners, corners[:1]]), length)[:-1]
         if rng.uniform() < rounded:
-            k = len(outline)
-            fillets = np.where(rng.uniform(size=k) < 0.5, np.exp(rng.uniform(np.log(0.02), np.log(0.2), k)), 0.0)
-            outline = _filleted(outline, fillets)
+            outline = _randomly_filleted(outline, rng)
         polygons.append(normalize_shape(np.concatenate([outline, outline[:1]]), length))
     return polygons
 
@@ -192,6 +189,13 @@ def _outline(mask: np.ndarray) -> list[tuple[int, int]] | None:
     return [loop[m] for m in range(k)
             if (loop[m][0] - loop[m - 1][0]) * (loop[(m + 1) % k][1] - loop[m][1])
             != (loop[m][1] - loop[m - 1][1]) * (loop[(m + 1) % k][0] - loop[m][0])]
+
+
+def _randomly_filleted(corners: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """About half the corners filleted, radii log-uniform in [0.02, 0.2]."""
+    k = len(corners)
+    radii = np.where(rng.uniform(size=k) < 0.5, np.exp(rng.uniform(np.log(0.02), np.log(0.2), k)), 0.0)
+    return _filleted(corners, radii)
 
 
 def _filleted(corners: np.ndarray, radii: np.ndarray, arc_points: int = 12) -> np.ndarray:
