@@ -105,6 +105,9 @@ def test_deployment_goals_are_simulated_and_join_the_encoder_goals(splits, monke
     farther = dataclasses.replace(config, rounds=1, deployment_family="farther")
     refine_with_true_simulations(problem, surrogate, encoder, train, val, farther, progress=False)
     assert int((seen[0][0].g > 2.5 * problem.max_distance).sum()) == 45  # the family asked for
+    with pytest.raises(ProblemError, match="no deployment family 'nearer' \\(it offers: far, farther\\)"):
+        refine_with_true_simulations(problem, surrogate, encoder, train, val,
+                                     dataclasses.replace(farther, deployment_family="nearer"), progress=False)
 
 
 def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):
