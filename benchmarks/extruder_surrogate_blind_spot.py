@@ -1,0 +1,134 @@
+"""Is the extruder surrogates' error at the H shape's designs the paper's window MLP's blind spot, or the data's?
+
+    python benchmarks/extruder_surrogate_blind_spot.py [--results results/extruder-path-fast] [--seed 0]
+                                                       [--encoder RUN_DIR] [--epochs 12] [--out runs/blind-spot]
+
+Trains a surrogate of a wholly different kind on the same data as the reproduce directory's: a
+two-layer bidirectional GRU that reads the whole design path (its point increments, so it is
+translation-invariant like the leash) and predicts every fiber point's offset. The window MLP sees
+30 points either side of a point; the GRU sees the whole path. Prints both surrogates' validation
+mean squared error, then, at the seed's encoder's designs for the three shapes over 12 turns,
+each one's squared error against the fiber the leash lays and the Chamfer distance it predicts,
+beside the true one. If the GRU misses the H as the window MLP does, the error comes from designs
+neither has seen, not from the window. About 20 minutes on one core; the trained GRU is kept in
+``--out`` and loaded when it is there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+from tqdm.auto import tqdm
+
+from amorsyn import data as datamod
+from amorsyn.data import atomic_torch_save
+from amorsyn.nets import predict
+from amorsyn.problems.extruder_path.problem import shape_goals
+from amorsyn.problems.extruder_path.shapes import SHAPES
+from amorsyn.runs import load_model
+
+TURNS = 12
+
+
+class GRUSurrogate(nn.Module):
+    """Design path ``(b, n, 2)`` -> fiber points: path + offsets read from both directions of the path."""
+
+    def __init__(self, hidden: int = 128, scale_in: float = 1.0, scale_out: float = 1.0):
+        super().__init__()
+        self.gru = nn.GRU(2, hidden, num_layers=2, batch_first=True, bidirectional=True)
+        self.head = nn.Sequential(nn.Linear(2 * hidden, 128), nn.ReLU(), nn.Linear(128, 2))
+        self.register_buffer("scale_in", torch.tensor(scale_in))
+        self.register_buffer("scale_out", torch.tensor(scale_out))
+
+    def forward(self, paths: torch.Tensor) -> torch.Tensor:
+        steps = torch.diff(paths, dim=1, prepend=paths[:, :1])
+        offsets = self.head(self.gru(steps / self.scale_in)[0]) * self.scale_out
+        # the fiber is anchored at the first point, as the window MLP's anchor=True
+        return paths + torch.cat([torch.zeros_like(offsets[:, :1]), offsets[:, 1:]], 1)
+
+
+def fit_gru(train: datamod.Dataset, val: datamod.Dataset, epochs: int) -> tuple[GRUSurrogate, float]:
+    """Adam 1e-3, schedule 0.8 per epoch, batches of 32, best validation epoch."""
+    f = torch.float32
+    theta, u = torch.as_tensor(train.theta, dtype=f), torch.as_tensor(train.u, dtype=f)
+    vtheta, vu = torch.as_tensor(val.theta, dtype=f), torch.as_tensor(val.u, dtype=f)
+    model = GRUSurrogate(scale_in=float(torch.diff(theta, dim=1).std()), scale_out=float((u - theta).std()))
+    opt = torch.optim.Adam(model.parameters(), 1e-3)
+    schedule = torch.optim.lr_scheduler.ExponentialLR(opt, 0.8)
+    best, best_state = float("inf"), None
+    bar = tqdm(range(epochs), desc="GRU surrogate", unit="epoch")
+    for _ in bar:
+        order = torch.randperm(len(theta))
+        for start in range(0, len(theta), 32):
+            rows = order[start : start + 32]
+            loss = (model(theta[rows]) - u[rows]).pow(2).mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        schedule.step()
+        with torch.no_grad():
+            v = float((model(vtheta) - vu).pow(2).mean())
+        if v < best:
+            best, best_state = v, {k: x.clone() for k, x in model.state_dict().items()}
+        bar.set_postfix(val=f"{v:.3g}")
+    model.load_state_dict(best_state)
+    return model.eval(), best
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--results", type=Path, default=Path("results/extruder-path-fast"))
+    parser.add_argument("--seed", type=int, default=0, help="whose window-MLP surrogate and encoder to compare")
+    parser.add_argument("--encoder", type=Path, help="encoder run directory (default: the seed's only one)")
+    parser.add_argument("--epochs", type=int, default=12)
+    parser.add_argument("--out", type=Path, default=Path("runs/blind-spot"))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    torch.manual_seed(0)
+    seed_dir = args.results / "runs" / f"seed-{args.seed}"
+    if not (args.results / "data").is_dir() or not (seed_dir / "surrogate" / "model.pt").exists():
+        raise SystemExit(f"error: {args.results} needs data/ and runs/seed-{args.seed}/surrogate "
+                         "(run or restore the reproduce directory first)")
+    preset = json.loads((args.results / "preset.json").read_text())
+    train, val, _ = datamod.load(args.results / "data").split(tuple(preset["split"]))
+    saved = args.out / f"gru-{args.epochs}-epochs.pt"
+    if saved.exists():
+        state = torch.load(saved, weights_only=True)
+        gru = GRUSurrogate()
+        gru.load_state_dict(state["model"])
+        gru.eval()
+    else:
+        gru, _ = fit_gru(train, val, args.epochs)
+        atomic_torch_save(saved, {"model": gru.state_dict()})
+    window = load_model(seed_dir / "surrogate")[0]
+    encoders = [args.encoder] if args.encoder else sorted(seed_dir.glob("reg-*/encoder"))
+    if len(encoders) != 1:
+        raise SystemExit(f"error: {seed_dir} holds {len(encoders)} encoders; name one with --encoder")
+    encoder, problem, _ = load_model(encoders[0])
+    goals = shape_goals(problem.n_points, TURNS)
+    theta = predict(encoder, goals)
+    laid = problem.simulate(theta)
+
+    def by_shape(per_goal: np.ndarray) -> np.ndarray:
+        return np.asarray(per_goal).reshape(len(SHAPES), TURNS).mean(axis=1)
+
+    print(f"{args.results}, seed {args.seed}: the encoder's designs for {', '.join(SHAPES)} over {TURNS} turns")
+    true = by_shape(problem.chamfers(laid, goals)["chamfer"])
+    print("  true Chamfer (the leash)                    " + " ".join(f"{v:8.5f}" for v in true))
+    for name, surrogate in (("window MLP (the paper's)", window), ("bidirectional GRU", gru)):
+        val_mse = float(np.mean((predict(surrogate, val.theta) - val.u) ** 2))
+        predicted = predict(surrogate, theta)
+        error = by_shape(((predicted - laid) ** 2).reshape(len(goals), -1).mean(1))
+        chamfer = by_shape(problem.chamfers(predicted, goals)["chamfer"])
+        print(f"  {name:<26} validation MSE {val_mse:.3g}")
+        print("    predicted Chamfer                         " + " ".join(f"{v:8.5f}" for v in chamfer))
+        print("    squared error at the designs (1e-5)       " + " ".join(f"{v * 1e5:8.2f}" for v in error))
+
+
+if __name__ == "__main__":
+    main()
