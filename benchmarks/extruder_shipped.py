@@ -105,14 +105,15 @@ def main() -> None:
         t0 = time.perf_counter()
         theta = method(goals)
         seconds = (time.perf_counter() - t0) / len(goals)
-        scores[name] = by_shape(problem.chamfers(problem.simulate(theta), goals)["chamfer"])
+        laid = problem.simulate(theta)
+        scores[name] = by_shape(problem.chamfers(laid, goals)["chamfer"])
         print(f"  {name:<{width}} " + " ".join(f"{v:8.5f}" for v in scores[name]) + f"   {seconds:.2f}")
         if args.predicted and name in surrogates:
-            predicted = by_shape(problem.chamfers(predict(surrogates[name], theta), goals)["chamfer"])
+            predicted_u = predict(surrogates[name], theta)
+            predicted = by_shape(problem.chamfers(predicted_u, goals)["chamfer"])
             print(f"  {'  (its surrogate predicts)':<{width}} " + " ".join(f"{v:8.5f}" for v in predicted))
             if ensemble:
-                laid = problem.simulate(theta)
-                error = by_shape(((predict(surrogates[name], theta) - laid) ** 2).reshape(len(goals), -1).mean(1))
+                error = by_shape(((predicted_u - laid) ** 2).reshape(len(goals), -1).mean(1))
                 spread = by_shape(np.stack([predict(m, theta) for m in ensemble]).var(0).reshape(len(goals), -1).mean(1))
                 print(f"  {'  (its surrogate: squared error, 1e-5)':<{width}} " + " ".join(f"{v * 1e5:8.2f}" for v in error))
                 print(f"  {f'  (ensemble of {len(ensemble)}: spread, 1e-5)':<{width}} "

@@ -141,28 +141,28 @@ def _grown_cells(cols: int, rows: int, size: int, rng: np.random.Generator) -> n
     mask = np.zeros((cols, rows), dtype=bool)
     mask[int(rng.integers(cols)), int(rng.integers(rows))] = True
     while mask.sum() < size:
-        grown = np.zeros_like(mask)
-        grown[1:] |= mask[:-1]
-        grown[:-1] |= mask[1:]
-        grown[:, 1:] |= mask[:, :-1]
-        grown[:, :-1] |= mask[:, 1:]
-        frontier = np.argwhere(grown & ~mask)
+        frontier = np.argwhere(_edge_neighbours(mask) & ~mask)
         mask[tuple(frontier[int(rng.integers(len(frontier)))])] = True
     # a hole is an empty cell the outside cannot reach through empty cells
     outside = np.zeros((cols + 2, rows + 2), dtype=bool)
     outside[0], outside[-1], outside[:, 0], outside[:, -1] = True, True, True, True
     empty = np.pad(~mask, 1, constant_values=True)
     while True:
-        spread = outside.copy()
-        spread[1:] |= outside[:-1]
-        spread[:-1] |= outside[1:]
-        spread[:, 1:] |= outside[:, :-1]
-        spread[:, :-1] |= outside[:, 1:]
-        spread &= empty
+        spread = (outside | _edge_neighbours(outside)) & empty
         if (spread == outside).all():
             break
         outside = spread
     return mask | ~outside[1:-1, 1:-1]
+
+
+def _edge_neighbours(mask: np.ndarray) -> np.ndarray:
+    """Cells sharing a side with a cell of ``mask``."""
+    out = np.zeros_like(mask)
+    out[1:] |= mask[:-1]
+    out[:-1] |= mask[1:]
+    out[:, 1:] |= mask[:, :-1]
+    out[:, :-1] |= mask[:, 1:]
+    return out
 
 
 def _outline(mask: np.ndarray) -> list[tuple[int, int]] | None:
