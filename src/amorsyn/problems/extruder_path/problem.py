@@ -78,6 +78,7 @@ from ...refine import RefinementConfig
 from ...train import TrainConfig
 from . import geometry
 from .leash import LeashParams, lay_fibers, simulate_paths
+from .shapes import random_polygons, random_rectilinear
 from .nets import HIDDEN, window_mlp
 from .sampling import DEFAULT_ITERATIONS
 from .sampling import DEFAULT_N_POINTS as GP_POINTS
@@ -117,6 +118,10 @@ REPORT_DO_GTOL = 1e-7
 def _paper_config(batch_size: int = 1) -> TrainConfig:
     # Adam 1e-3, decay 0.95 per epoch, 10 epochs, 1 path per step (paper appendix A.4).
     return TrainConfig(epochs=10, batch_size=batch_size, lr=1e-3, lr_decay=0.95)
+
+
+_DEPLOYMENT_SAMPLERS = {"polygons": random_polygons, "rectilinear": random_rectilinear}
+"""``ExtruderPath.deployment_goals``'s families, the first its default."""
 
 
 class ExtruderPath(AbstractProblem):
@@ -354,7 +359,7 @@ class ExtruderPath(AbstractProblem):
     def goal(self, theta: np.ndarray, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return uniform_resample(u, self.n_points)
 
-    deployment_families = ("polygons", "rectilinear")
+    deployment_families = tuple(_DEPLOYMENT_SAMPLERS)
 
     def deployment_goals(self, n: int, rng: np.random.Generator, family: str = "polygons") -> np.ndarray:
         """Closed outlines of straight sides and corners, as printed parts have, half of them with
@@ -363,13 +368,10 @@ class ExtruderPath(AbstractProblem):
         slots and waists and U-turns where they end (``shapes.random_rectilinear``). The data's
         goals are fibers laid along random smooth nozzle loops: curved throughout, and more than
         half of them ending away from their start. Made like the shape test's goals (``shape_goals``)."""
-        from .shapes import random_polygons, random_rectilinear
-
-        samplers = {"polygons": lambda: random_polygons(n, rng, rounded=0.5),
-                    "rectilinear": lambda: random_rectilinear(n, rng, rounded=0.5)}
-        if family not in samplers:
-            raise ProblemError(f"unknown deployment family {family!r}; choose from {', '.join(samplers)}")
-        return np.concatenate([uniform_resample(_dense_outline(p)[None], self.n_points) for p in samplers[family]()])
+        if family not in _DEPLOYMENT_SAMPLERS:
+            raise ProblemError(f"unknown deployment family {family!r}; choose from {', '.join(_DEPLOYMENT_SAMPLERS)}")
+        outlines = _DEPLOYMENT_SAMPLERS[family](n, rng, rounded=0.5)
+        return np.concatenate([uniform_resample(_dense_outline(p)[None], self.n_points) for p in outlines])
 
     # ---- cost side ------------------------------------------------------------------------------
     def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:

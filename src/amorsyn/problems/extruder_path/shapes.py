@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import ndimage
 
 from .leash import FIBER_LIMIT
 
@@ -100,11 +101,7 @@ def random_polygons(n: int, rng: np.random.Generator, length: float = FIBER_LIMI
         angles = 2 * np.pi * (np.arange(k) + rng.uniform(-1 / 3, 1 / 3, k)) / k
         radii = rng.uniform(0.3, 1.0, k)
         corners = np.stack([radii * np.cos(angles), radii * np.sin(angles)], axis=1)
-        corners = np.roll(corners, -int(rng.integers(k)), axis=0)
-        outline = normalize_shape(np.concatenate([corners, corners[:1]]), length)[:-1]
-        if rng.uniform() < rounded:
-            outline = _randomly_filleted(outline, rng)
-        polygons.append(normalize_shape(np.concatenate([outline, outline[:1]]), length))
+        polygons.append(_finished_outline(corners, rng, length, rounded))
     return polygons
 
 
@@ -128,11 +125,7 @@ def random_rectilinear(n: int, rng: np.random.Generator, length: float = FIBER_L
         corners = np.array([[xs[i], ys[j]] for i, j in loop])
         a = rng.uniform(0.0, 2 * np.pi)
         corners = corners @ np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])
-        corners = np.roll(corners, -int(rng.integers(len(corners))), axis=0)
-        outline = normalize_shape(np.concatenate([corners, corners[:1]]), length)[:-1]
-        if rng.uniform() < rounded:
-            outline = _randomly_filleted(outline, rng)
-        polygons.append(normalize_shape(np.concatenate([outline, outline[:1]]), length))
+        polygons.append(_finished_outline(corners, rng, length, rounded))
     return polygons
 
 
@@ -141,28 +134,9 @@ def _grown_cells(cols: int, rows: int, size: int, rng: np.random.Generator) -> n
     mask = np.zeros((cols, rows), dtype=bool)
     mask[int(rng.integers(cols)), int(rng.integers(rows))] = True
     while mask.sum() < size:
-        frontier = np.argwhere(_edge_neighbours(mask) & ~mask)
+        frontier = np.argwhere(ndimage.binary_dilation(mask) & ~mask)  # cells sharing a side with the mask
         mask[tuple(frontier[int(rng.integers(len(frontier)))])] = True
-    # a hole is an empty cell the outside cannot reach through empty cells
-    outside = np.zeros((cols + 2, rows + 2), dtype=bool)
-    outside[0], outside[-1], outside[:, 0], outside[:, -1] = True, True, True, True
-    empty = np.pad(~mask, 1, constant_values=True)
-    while True:
-        spread = (outside | _edge_neighbours(outside)) & empty
-        if (spread == outside).all():
-            break
-        outside = spread
-    return mask | ~outside[1:-1, 1:-1]
-
-
-def _edge_neighbours(mask: np.ndarray) -> np.ndarray:
-    """Cells sharing a side with a cell of ``mask``."""
-    out = np.zeros_like(mask)
-    out[1:] |= mask[:-1]
-    out[:-1] |= mask[1:]
-    out[:, 1:] |= mask[:, :-1]
-    out[:, :-1] |= mask[:, 1:]
-    return out
+    return ndimage.binary_fill_holes(mask)
 
 
 def _outline(mask: np.ndarray) -> list[tuple[int, int]] | None:
@@ -189,6 +163,16 @@ def _outline(mask: np.ndarray) -> list[tuple[int, int]] | None:
     return [loop[m] for m in range(k)
             if (loop[m][0] - loop[m - 1][0]) * (loop[(m + 1) % k][1] - loop[m][1])
             != (loop[m][1] - loop[m - 1][1]) * (loop[(m + 1) % k][0] - loop[m][0])]
+
+
+def _finished_outline(corners: np.ndarray, rng: np.random.Generator, length: float, rounded: float) -> np.ndarray:
+    """A closed outline through ``corners`` from a random one of them, of total ``length``; with
+    probability ``rounded`` about half its corners filleted."""
+    corners = np.roll(corners, -int(rng.integers(len(corners))), axis=0)
+    outline = normalize_shape(np.concatenate([corners, corners[:1]]), length)[:-1]
+    if rng.uniform() < rounded:
+        outline = _randomly_filleted(outline, rng)
+    return normalize_shape(np.concatenate([outline, outline[:1]]), length)
 
 
 def _randomly_filleted(corners: np.ndarray, rng: np.random.Generator) -> np.ndarray:
