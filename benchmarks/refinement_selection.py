@@ -32,6 +32,7 @@ import argparse
 import dataclasses
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -44,14 +45,16 @@ from amorsyn.runs import load_companion_surrogate, load_model, save_model
 from amorsyn.train import fit_encoder
 
 
-ARMS = ("random", "hardest", "no-new-data", "random-2", "hardest-2", "deployment", "deployment-rectilinear")
-
-
-def arm_changes(name: str, config: RefinementConfig, pool: int) -> dict | None:
-    """How arm ``name`` changes the preset's refinement round; None for the control (no simulations)."""
-    return {"random": {}, "hardest": {"pool": pool}, "no-new-data": None, "random-2": {"rounds": 2},
-            "hardest-2": {"pool": pool, "rounds": 2}, "deployment": {"deployment": config.samples},
-            "deployment-rectilinear": {"deployment": config.samples, "deployment_family": "rectilinear"}}[name]
+ARMS: dict[str, Callable[[RefinementConfig, int], dict | None]] = {
+    "random": lambda config, pool: {},
+    "hardest": lambda config, pool: {"pool": pool},
+    "no-new-data": lambda config, pool: None,  # the control: no simulations
+    "random-2": lambda config, pool: {"rounds": 2},
+    "hardest-2": lambda config, pool: {"pool": pool, "rounds": 2},
+    "deployment": lambda config, pool: {"deployment": config.samples},
+    "deployment-rectilinear": lambda config, pool: {"deployment": config.samples, "deployment_family": "rectilinear"},
+}
+"""Arm name -> its changes to the preset's refinement round (given the round and ``--pool``)."""
 
 
 def main() -> None:
@@ -89,7 +92,7 @@ def main() -> None:
     train, val, test = repro.splits()
     arms = {"start": (surrogate, encoder, None)}
     for name in wanted:
-        changes = arm_changes(name, config, args.pool)
+        changes = ARMS[name](config, args.pool)
         out = args.out / f"seed-{args.seed}" / name
         if (name == "random"
                 and (repro._run_dir(args.seed, reg, "encoder-refined") / "model.pt").exists()):
