@@ -10,8 +10,9 @@ translation-invariant like the leash) and predicts every fiber point's offset. T
 mean squared error, then, at the seed's encoder's designs for the three shapes over 12 turns,
 each one's squared error against the fiber the leash lays and the Chamfer distance it predicts,
 beside the true one. If the GRU misses the H as the window MLP does, the error comes from designs
-neither has seen, not from the window. About 20 minutes on one core; the trained GRU is kept in
-``--out`` and loaded when it is there.
+neither has seen, not from the window. The GRU is trained by the library's ``fit_surrogate`` (Adam
+1e-3 decayed 0.8 per epoch, batches of 32, best validation epoch), about 20 minutes on one core;
+its checkpoint in ``--out`` resumes an interrupted fit and is loaded when finished.
 """
 
 from __future__ import annotations
@@ -23,14 +24,13 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
-from tqdm.auto import tqdm
 
 from amorsyn import data as datamod
-from amorsyn.data import atomic_torch_save
 from amorsyn.nets import predict
-from amorsyn.problems.extruder_path.problem import shape_goals
+from amorsyn.problems.extruder_path.problem import ExtruderPath, shape_goals
 from amorsyn.problems.extruder_path.shapes import SHAPES
 from amorsyn.runs import load_model
+from amorsyn.train import TrainConfig, fit_surrogate
 
 TURNS = 12
 
@@ -52,32 +52,17 @@ class GRUSurrogate(nn.Module):
         return paths + torch.cat([torch.zeros_like(offsets[:, :1]), offsets[:, 1:]], 1)
 
 
-def fit_gru(train: datamod.Dataset, val: datamod.Dataset, epochs: int) -> tuple[GRUSurrogate, float]:
-    """Adam 1e-3, schedule 0.8 per epoch, batches of 32, best validation epoch."""
-    f = torch.float32
-    theta, u = torch.as_tensor(train.theta, dtype=f), torch.as_tensor(train.u, dtype=f)
-    vtheta, vu = torch.as_tensor(val.theta, dtype=f), torch.as_tensor(val.u, dtype=f)
-    model = GRUSurrogate(scale_in=float(torch.diff(theta, dim=1).std()), scale_out=float((u - theta).std()))
-    opt = torch.optim.Adam(model.parameters(), 1e-3)
-    schedule = torch.optim.lr_scheduler.ExponentialLR(opt, 0.8)
-    best, best_state = float("inf"), None
-    bar = tqdm(range(epochs), desc="GRU surrogate", unit="epoch")
-    for _ in bar:
-        order = torch.randperm(len(theta))
-        for start in range(0, len(theta), 32):
-            rows = order[start : start + 32]
-            loss = (model(theta[rows]) - u[rows]).pow(2).mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        schedule.step()
-        with torch.no_grad():
-            v = float((model(vtheta) - vu).pow(2).mean())
-        if v < best:
-            best, best_state = v, {k: x.clone() for k, x in model.state_dict().items()}
-        bar.set_postfix(val=f"{v:.3g}")
-    model.load_state_dict(best_state)
-    return model.eval(), best
+class GRUExtruder(ExtruderPath):
+    """The extruder-path problem with the GRU as its surrogate, so the library's ``fit_surrogate`` trains it."""
+
+    def make_surrogate(self, data=None, **architecture) -> nn.Module:
+        if data is None:
+            return GRUSurrogate()
+        theta, u = torch.as_tensor(data.theta), torch.as_tensor(data.u)
+        return GRUSurrogate(scale_in=float(torch.diff(theta, dim=1).std()), scale_out=float((u - theta).std()))
+
+
+GRU_TRAINING = TrainConfig(epochs=12, batch_size=32, lr=1e-3, lr_decay=0.8)
 
 
 def main() -> None:
@@ -89,27 +74,20 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=Path("runs/blind-spot"))
     args = parser.parse_args()
     torch.set_num_threads(1)
-    torch.manual_seed(0)
     seed_dir = args.results / "runs" / f"seed-{args.seed}"
     if not (args.results / "data").is_dir() or not (seed_dir / "surrogate" / "model.pt").exists():
         raise SystemExit(f"error: {args.results} needs data/ and runs/seed-{args.seed}/surrogate "
                          "(run or restore the reproduce directory first)")
     preset = json.loads((args.results / "preset.json").read_text())
     train, val, _ = datamod.load(args.results / "data").split(tuple(preset["split"]))
-    saved = args.out / f"gru-{args.epochs}-epochs.pt"
-    if saved.exists():
-        state = torch.load(saved, weights_only=True)
-        gru = GRUSurrogate()
-        gru.load_state_dict(state["model"])
-        gru.eval()
-    else:
-        gru, _ = fit_gru(train, val, args.epochs)
-        atomic_torch_save(saved, {"model": gru.state_dict()})
     window = load_model(seed_dir / "surrogate")[0]
     encoders = [args.encoder] if args.encoder else sorted(seed_dir.glob("reg-*/encoder"))
     if len(encoders) != 1:
         raise SystemExit(f"error: {seed_dir} holds {len(encoders)} encoders; name one with --encoder")
     encoder, problem, _ = load_model(encoders[0])
+    # the checkpoint resumes an interrupted fit and, once finished, is the trained GRU
+    gru = fit_surrogate(GRUExtruder(**problem.config()), train, val, GRU_TRAINING.replace(epochs=args.epochs),
+                        checkpoint=args.out / f"gru-{args.epochs}-epochs.pt").model
     goals = shape_goals(problem.n_points, TURNS)
     theta = predict(encoder, goals)
     laid = problem.simulate(theta)
