@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import MISSING, asdict, dataclass, field, fields, is_dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,76 +28,14 @@ from .data import Dataset, atomic_save_npy, atomic_write_text
 from .evaluate import (BATCHED_OPTIMIZATION_TIMING_REPEATS, Evaluation, evaluate, judge, network_method,
                        optimization_method)
 from .problem import AbstractProblem
-from .refine import RefinementConfig, refine_with_true_simulations, refined_method
+from .config import (ADDITIVE_SETTINGS, TrainConfig, finite_or_null, migrate_record,
+                     preset_record, without_runtime)
+from .refine import refine_with_true_simulations, refined_method
 from .runs import library_versions
-from .train import TrainConfig
 
 METHODS = ("encoder", "direct-learning", "direct-optimization")
 WEIGHT_SHARED_METHODS = ("direct-optimization", "direct-optimization-batched")
 """Methods whose designs depend on the weight only through ``problem.optimization_problem()``."""
-
-
-@dataclass(frozen=True)
-class Preset:
-    """Sizes and schedules of one reproduce run.
-
-    Attributes:
-        n_samples: dataset size; split by position into ``split`` = (train, val, test).
-        seeds: network seeds; the dataset is shared (data seed ``data_seed``).
-        surrogate, encoder, direct: training schedules.
-        reg_weights: regularizer weights swept (None: the problem's default only).
-        n_optimize: test goals solved by direct-optimization (None: all).
-        n_optimize_batched: test goals of ``direct-optimization-batched`` (None: as ``n_optimize``).
-        optimize: options of ``direct_optimize`` (paper: BFGS, gtol 1e-7).
-        ablations: extra encoders ``name -> (reg_weight, TrainConfig)``, e.g. a linear encoder.
-        n_true_optimize: test goals for ``true-optimization`` where the problem offers it (0: skip).
-        refinement: surrogate refinement rounds after the encoder (row ``encoder-refined``); None: skip.
-        refine_steps: BFGS steps from the (refined) encoder's designs (row ``...+bfgsN``); 0: skip.
-        refine_corrections: (K, N): K rounds of N BFGS steps from the (refined) encoder's designs,
-            each checked and corrected by the true simulator (row ``...+correctedKxN``; K + 1 true
-            simulations per goal); None: skip.
-        candidates: K > 1 adds a K-head encoder ranked by the (refined) surrogate (row ``...-candidatesK``).
-        batched_optimize: also run direct-optimization with every goal's BFGS evaluated in one batch
-            (row ``direct-optimization-batched``: same optimum per goal, less overhead per goal;
-            with ``refinement`` also ``direct-optimization-refined``, through the refined surrogate).
-        encoder_options: problem options of the encoders' *training* cost only (e.g. a stronger
-            obstacle barrier). Evaluation, direct-optimization and refine-after-amortize keep the
-            problem's own cost; the trained checkpoints record the options they were trained with.
-        ensembles: train the encoders, the direct-learning networks and each ablation of the
-            requested seeds and weights as one ensemble per method (:mod:`amorsyn.ensemble`: each
-            fit as it would be alone, in less time per fit when steps are overhead-bound);
-            surrogates are always fitted alone, one per seed.
-    """
-
-    n_samples: int
-    split: tuple[int, int, int]
-    seeds: tuple[int, ...] = (0,)
-    surrogate: TrainConfig = field(default_factory=TrainConfig)
-    encoder: TrainConfig = field(default_factory=TrainConfig)
-    direct: TrainConfig = field(default_factory=TrainConfig)
-    reg_weights: tuple[float, ...] | None = None
-    n_optimize: int | None = None
-    n_optimize_batched: int | None = None
-    optimize: dict[str, Any] = field(default_factory=lambda: {"gtol": 1e-7, "maxiter": None})
-    ablations: dict[str, tuple[float, TrainConfig]] = field(default_factory=dict)
-    n_true_optimize: int = 0
-    data_seed: int = 0
-    problem_options: dict[str, Any] = field(default_factory=dict)
-    refinement: RefinementConfig | None = None
-    refine_steps: int = 0
-    refine_corrections: tuple[int, int] | None = None
-    candidates: int = 0
-    batched_optimize: bool = False
-    encoder_options: dict[str, Any] = field(default_factory=dict)
-    ensembles: bool = False
-
-    def refine_variants(self) -> list[tuple[str, int, int]]:
-        """The refine-after-amortize rows: (suffix of the start method's name, BFGS steps, corrections)."""
-        rows = [(f"+bfgs{self.refine_steps}", self.refine_steps, 0)] if self.refine_steps else []
-        if self.refine_corrections:
-            rounds, steps = self.refine_corrections
-            rows.append((f"+corrected{rounds}x{steps}", steps, rounds))
-        return rows
 
 
 @dataclass
@@ -118,51 +56,12 @@ TRAINING_STATE = "training-state.pt"
 ENSEMBLES = "ensembles"
 """Under DIR/runs/: each ensemble's resume file NAME.pt and its member list NAME.json."""
 
-ADDITIVE_SETTINGS = ("batched_optimize", "refine_corrections")
-"""Preset fields that only add rows: switching them on keeps a directory's finished parts valid."""
-
-
 def _fmt_reg(r: float) -> str:
     return f"{r:g}"
 
 
 def _write_json(path: Path, obj: Any) -> None:
-    atomic_write_text(path, json.dumps(_finite_or_null(obj), indent=2, default=float))
-
-
-def _as_record(obj: Any) -> Any:
-    """``obj`` as it reads back from ``preset.json`` (dataclasses as dicts, tuples as lists)."""
-    if is_dataclass(obj) and not isinstance(obj, type):
-        obj = asdict(obj)
-    return json.loads(json.dumps(_finite_or_null(obj), default=str))
-
-
-def _with_defaults(record: Any, current: Any) -> Any:
-    """An older ``preset.json`` record with the fields it predates filled in by their defaults.
-
-    ``current`` is the dataclass the record was made from (as it is now); nested dataclasses are
-    filled the same way, so adding a field with a default to any config keeps old directories valid.
-    """
-    if not (is_dataclass(current) and isinstance(record, dict)):
-        return record
-    filled = dict(record)
-    for f in fields(current):
-        if f.name in filled:
-            filled[f.name] = _with_defaults(filled[f.name], getattr(current, f.name))
-        elif f.default is not MISSING or f.default_factory is not MISSING:
-            filled[f.name] = _as_record(f.default if f.default is not MISSING else f.default_factory())
-    return filled
-
-
-def _finite_or_null(obj: Any) -> Any:
-    """NaN and infinities become null: strict JSON has no NaN."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite_or_null(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite_or_null(v) for v in obj]
-    return obj
+    atomic_write_text(path, json.dumps(finite_or_null(obj), indent=2, default=float))
 
 
 class Reproduction:
@@ -215,16 +114,17 @@ class Reproduction:
     # ---- parts ----------------------------------------------------------------------------------
     def check_preset(self) -> None:
         """Record the preset in ``out/preset.json``; refuse to mix parts made under another one."""
-        record = _as_record({"problem": self.problem_name, "preset": self.preset_name,
-                             "overrides": self.overrides, **asdict(self.preset)})
+        record = preset_record(self.preset, problem=self.problem_name, preset=self.preset_name,
+                               overrides=self.overrides)
         path = self.out / "preset.json"
         old = json.loads(path.read_text()) if path.exists() else None
         if old is not None:
             # a field added after the directory was made (to Preset or to a config inside it, such
-            # as TrainConfig) counts as its default there
-            old = _with_defaults(old, self.preset)
-            changed = sorted(k for k in set(old) | set(record)
-                             if k not in ADDITIVE_SETTINGS and old.get(k) != record.get(k))
+            # as TrainConfig) counts as its default there; where a fit runs is not compared
+            old = migrate_record(old, self.preset)
+            mine, theirs = without_runtime(record), without_runtime(old)
+            changed = sorted(k for k in set(theirs) | set(mine)
+                             if k not in ADDITIVE_SETTINGS and theirs.get(k) != mine.get(k))
             if changed:
                 raise ValueError(f"{self.out} was made with other settings ({', '.join(changed)} differ); "
                                  "use another --out")

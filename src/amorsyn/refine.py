@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
@@ -29,40 +29,8 @@ from .evaluate import Synthesize, network_method, per_goal_cost
 from .nets import as_float64, frozen, predict
 from .optimize import clip_to_design_space, direct_optimize
 from .problem import AbstractProblem, ProblemError
-from .train import TrainConfig, fit_encoder, fit_surrogate
-
-
-@dataclass(frozen=True)
-class RefinementConfig:
-    """Settings of surrogate refinement rounds.
-
-    Attributes:
-        rounds: number of rounds K.
-        samples: training goals whose designs are re-simulated per round.
-        repeat: how many times the new samples are repeated in the surrogate's data (their weight).
-        holdout: fraction of the new samples kept for validating the fine-tuned surrogate.
-        pool: 0 draws the ``samples`` goals at random. A larger pool screens that many training
-            goals (at most the training set) with the true simulator and keeps the ``samples``
-            where the current design's true cost is highest (hard-goal mining: uniform draws put
-            few samples where the encoder does worst). Costs ``pool`` simulations, not ``samples``.
-        deployment: goals per round from the problem's ``deployment_goals`` sampler (goals of a
-            kind met in use that the data's goals do not cover), re-simulated like the others
-            and added to the encoder's fine-tuning goals too, since the encoder never saw such
-            goals. 0: none.
-        surrogate, encoder: fine-tuning schedules.
-    """
-
-    rounds: int = 1
-    samples: int = 6000
-    repeat: int = 3
-    holdout: float = 0.1
-    pool: int = 0
-    deployment: int = 0
-    deployment_family: str = ""
-    surrogate: TrainConfig = field(default_factory=lambda: TrainConfig(epochs=10, batch_size=64, lr=3e-4,
-                                                                       lr_decay=0.9))
-    encoder: TrainConfig = field(default_factory=lambda: TrainConfig(epochs=10, batch_size=64, lr=3e-4,
-                                                                     lr_decay=0.9))
+from .config import RefinementConfig
+from .train import fit_encoder, fit_surrogate
 
 
 @dataclass

@@ -7,60 +7,17 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 
+from .config import TrainConfig
 from .data import Dataset, atomic_torch_save
 from .nets import frozen
 from .problem import AbstractProblem
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    """Optimization settings of one fit.
-
-    Attributes:
-        epochs: passes over the training set.
-        batch_size: samples per Adam step.
-        lr: Adam learning rate (paper: 1e-3).
-        lr_decay: factor applied to the learning rate after every epoch (paper: 0.95 / 0.98).
-        seed: seeds the network initialization, the shuffling and any goal redraws.
-        weight_decay: Adam's L2 penalty.
-        architecture: problem-specific network variant passed to ``make_surrogate``/``make_encoder``.
-        fused_adam: PyTorch's fused Adam kernel: the same update in one call per step instead of
-            a few per parameter, 1.4-2x faster steps for small networks at small batches
-            (``benchmarks/training_step.py``); rounding differs, so it is a recorded setting.
-        flush_denormal: train with the CPU flushing subnormal floats (below 1.2e-38) to zero.
-            Over long schedules Adam's moment estimates of inactive weights decay into that range,
-            where CPU arithmetic is tens of times slower (the soft robot's paper preset: 71 % of a
-            surrogate's Adam state subnormal after 164 epochs, its fused Adam step 20 ms instead
-            of 0.8). Values that small change no update that matters, but bits do: recorded.
-    """
-
-    epochs: int = 100
-    batch_size: int = 64
-    lr: float = 1e-3
-    lr_decay: float = 1.0
-    seed: int = 0
-    weight_decay: float = 0.0
-    architecture: dict[str, Any] = field(default_factory=dict)
-    fused_adam: bool = False
-    flush_denormal: bool = False
-
-    def to_dict(self) -> dict[str, Any]:
-        record = asdict(self)
-        for later in ("fused_adam", "flush_denormal"):  # added later: older records and resume files stay valid
-            if not record[later]:
-                del record[later]
-        return record
-
-    def replace(self, **changes: Any) -> TrainConfig:
-        return TrainConfig(**{**self.to_dict(), **changes})
 
 
 @dataclass

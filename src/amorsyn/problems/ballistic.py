@@ -12,6 +12,7 @@ The ``drag`` simulator adds quadratic air drag ``-k |v| v`` and integrates the f
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -19,9 +20,8 @@ import torch
 from torch import Tensor, nn
 
 from ..nets import BoxOutput, standardized_mlp
-from ..pipeline import Preset
+from ..config import Preset, load_presets
 from ..problem import AbstractProblem, ProblemError
-from ..train import TrainConfig
 
 ANGLE_EPS = 1e-3  # keep samples off the degenerate angles 0 and pi/2
 
@@ -44,22 +44,7 @@ class Ballistic(AbstractProblem):
     primary_metric = ("mean_abs_error", "min")
     simulators: ClassVar[tuple[str, ...]] = ("closed-form", "drag")
 
-    presets: ClassVar[dict[str, Preset]] = {
-        "quick": Preset(
-            n_samples=2400, split=(2000, 200, 200), seeds=(0,),
-            surrogate=TrainConfig(epochs=60, batch_size=32, lr=3e-3, lr_decay=0.95),
-            encoder=TrainConfig(epochs=40, batch_size=32, lr=3e-3, lr_decay=0.95),
-            direct=TrainConfig(epochs=40, batch_size=32, lr=3e-3, lr_decay=0.95),
-            n_optimize=200,
-        ),
-        "paper": Preset(
-            n_samples=12000, split=(10000, 1000, 1000), seeds=(0, 1, 2),
-            surrogate=TrainConfig(epochs=100, batch_size=32, lr=1e-3, lr_decay=0.97),
-            encoder=TrainConfig(epochs=60, batch_size=32, lr=1e-3, lr_decay=0.97),
-            direct=TrainConfig(epochs=60, batch_size=32, lr=1e-3, lr_decay=0.97),
-            n_optimize=1000,
-        ),
-    }
+    presets: ClassVar[dict[str, Preset]] = load_presets(Path(__file__).parent / "presets" / "ballistic.toml")
 
     def __init__(
         self,

@@ -72,10 +72,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ...pipeline import Preset
+from ...config import Preset, load_presets
 from ...problem import AbstractProblem, ProblemError
-from ...refine import RefinementConfig
-from ...train import TrainConfig
 from . import geometry
 from .leash import LeashParams, lay_fibers, simulate_paths
 from .shapes import random_polygons, random_rectilinear
@@ -115,11 +113,6 @@ REPORT_DO_GTOL = 1e-7
 """BFGS gradient tolerance of the report's L_do runs."""
 
 
-def _paper_config(batch_size: int = 1) -> TrainConfig:
-    # Adam 1e-3, decay 0.95 per epoch, 10 epochs, 1 path per step (paper appendix A.4).
-    return TrainConfig(epochs=10, batch_size=batch_size, lr=1e-3, lr_decay=0.95)
-
-
 _DEPLOYMENT_SAMPLERS = {"polygons": random_polygons, "rectilinear": random_rectilinear}
 """``ExtruderPath.deployment_goals``'s families, the first its default."""
 
@@ -150,52 +143,7 @@ class ExtruderPath(AbstractProblem):
     primary_metric = ("chamfer", "min")
     simulators: ClassVar[tuple[str, ...]] = ("leash", "bullet")
 
-    presets: ClassVar[dict[str, Preset]] = {
-        # End to end in about half a minute on one core: 160 short-ESS loops, tiny schedules.
-        "quick": Preset(
-            n_samples=160, split=(136, 12, 12), seeds=(0,),
-            surrogate=TrainConfig(epochs=3, batch_size=4, lr=1e-3, lr_decay=0.95),
-            encoder=TrainConfig(epochs=2, batch_size=4, lr=1e-3, lr_decay=0.95),
-            direct=TrainConfig(epochs=2, batch_size=4, lr=1e-3, lr_decay=0.95),
-            n_optimize=4, optimize={"gtol": 1e-7, "maxiter": 15},
-            problem_options={"iterations": 60},
-            refinement=RefinementConfig(rounds=1, samples=24, repeat=1,
-                                        surrogate=TrainConfig(epochs=1, batch_size=4, lr=3e-4),
-                                        encoder=TrainConfig(epochs=1, batch_size=4, lr=3e-4)),
-            refine_steps=3,
-            refine_corrections=(1, 2),
-            batched_optimize=True,
-        ),
-        # The paper's data and schedule at its default weight only, 8 paths per step instead of 1
-        # (about 4x less time; on 1,800 paths the encoder's Chamfer went 0.0096 -> 0.0102-0.0106),
-        # plus the issue-6 additions (a surrogate refinement round, BFGS after the encoder).
-        "fast": Preset(
-            n_samples=10000, split=(9000, 500, 500), seeds=(0, 1, 2),
-            surrogate=_paper_config(8), encoder=_paper_config(8), direct=_paper_config(8),
-            n_optimize=40, optimize={"gtol": 1e-7, "maxiter": 1000},
-            refinement=RefinementConfig(
-                rounds=1, samples=3000, repeat=2,
-                surrogate=TrainConfig(epochs=3, batch_size=8, lr=3e-4, lr_decay=0.9),
-                encoder=TrainConfig(epochs=3, batch_size=8, lr=3e-4, lr_decay=0.9)),
-            refine_steps=20,
-            refine_corrections=(4, 10),
-            batched_optimize=True,
-        ),
-        # The paper: 10,000 paths split 9,000 / 500 / 500, 3 seeds, the lambda grid, Adam 1e-3 with
-        # decay 0.95 per epoch, 10 epochs, one path per step. Per-goal BFGS is slow, so the core's
-        # direct-optimization row runs on the first 40 test goals at every weight (at most 1,000 BFGS
-        # iterations); the report adds L_do on the first 50 (REPORT_SETTINGS, the paper's timing set).
-        # Split it with --seeds / --reg-weights. Subnormals are flushed in training (TrainConfig: they
-        # made the soft robot's long schedules many times slower); the fast preset predates that.
-        "paper": Preset(
-            n_samples=10000, split=(9000, 500, 500), seeds=(0, 1, 2), reg_weights=REG_WEIGHTS,
-            surrogate=_paper_config().replace(flush_denormal=True),
-            encoder=_paper_config().replace(flush_denormal=True),
-            direct=_paper_config().replace(flush_denormal=True),
-            n_optimize=40, optimize={"gtol": 1e-7, "maxiter": 1000},
-            batched_optimize=True,
-        ),
-    }
+    presets: ClassVar[dict[str, Preset]] = load_presets(Path(__file__).parent / "presets.toml")
 
     paper_results: ClassVar[dict[str, Any]] = {
         "source": "Sun et al. 2021, Tables 1, 2 and 6 (carbon fiber, 500 test paths, mean over 3 runs; "

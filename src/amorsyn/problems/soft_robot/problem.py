@@ -10,6 +10,7 @@ Cost: 1/2 |g1 - u_tm|^2 + lambda1 B(u, g2) + lambda2 R(theta), with the barrier 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -17,10 +18,8 @@ import torch
 from torch import Tensor, nn
 
 from ...nets import BoxOutput, standardized_mlp
-from ...pipeline import Preset
+from ...config import Preset, load_presets
 from ...problem import AbstractProblem, ProblemError
-from ...refine import RefinementConfig
-from ...train import TrainConfig
 from . import fem
 from .mesh import BOTTOM_MIDPOINT, TOP_MIDPOINT, make_mesh
 
@@ -33,19 +32,11 @@ HIDDEN = (128, 256, 128)
 MAX_REDRAWS = 100
 
 
-# The fast and quick presets train encoders with a 10x stronger obstacle barrier (lambda1 = 5 instead
-# of 0.5) in their training cost only. At 0.5 a design that passes through the obstacle costs about as
-# much as missing the target by 0.15, so where the robot must switch sides the encoder accepts the
-# collision; at 5 it does not (fast preset, seed 0: 959 -> 996 successes; with the refinement rounds
-# 998 at distance 0.015). Evaluation and direct-optimization keep the paper's lambda1 = 0.5.
-TRAINING_BARRIER = {"barrier_weight": 5.0}
-
-
-def _paper_config(epochs: int, batch: int, **architecture: Any) -> TrainConfig:
-    # the paper's optimizer in fused form with subnormals flushed: the same recipe in less time per
-    # step at batch 8 (see TrainConfig)
-    return TrainConfig(epochs=epochs, batch_size=batch, lr=1e-3, lr_decay=0.98, fused_adam=True,
-                       flush_denormal=True, architecture=architecture)
+# The fast and quick presets (presets.toml) train encoders with a 10x stronger obstacle barrier
+# (lambda1 = 5 instead of 0.5) in their training cost only. At 0.5 a design that passes through the
+# obstacle costs about as much as missing the target by 0.15, so where the robot must switch sides the
+# encoder accepts the collision; at 5 it does not (fast preset, seed 0: 959 -> 996 successes; with the
+# refinement rounds 998 at distance 0.015). Evaluation and direct-optimization keep the paper's 0.5.
 
 
 class SoftRobot(AbstractProblem):
@@ -64,46 +55,7 @@ class SoftRobot(AbstractProblem):
     default_reg_weight = 0.05
     primary_metric = ("mean_distance_success", "min")
 
-    presets: ClassVar[dict[str, Preset]] = {
-        "quick": Preset(
-            n_samples=2000, split=(1600, 200, 200), seeds=(0,),
-            surrogate=TrainConfig(epochs=30, batch_size=32, lr=1e-3, lr_decay=0.95),
-            encoder=TrainConfig(epochs=12, batch_size=32, lr=1e-3, lr_decay=0.95),
-            direct=TrainConfig(epochs=12, batch_size=32, lr=1e-3, lr_decay=0.95),
-            n_optimize=10, n_true_optimize=2,
-            optimize={"gtol": 1e-7, "maxiter": 200},
-            ablations={"encoder-linear": (0.05, TrainConfig(epochs=12, batch_size=32, lr=1e-3, lr_decay=0.95,
-                                                            architecture={"kind": "linear"}))},
-            batched_optimize=True,
-            encoder_options=TRAINING_BARRIER,
-        ),
-        "fast": Preset(
-            n_samples=40000, split=(36000, 3000, 1000), seeds=(0, 1, 2),
-            surrogate=TrainConfig(epochs=80, batch_size=64, lr=1e-3, lr_decay=0.96),
-            encoder=TrainConfig(epochs=100, batch_size=64, lr=1e-3, lr_decay=0.97),
-            direct=TrainConfig(epochs=25, batch_size=64, lr=1e-3, lr_decay=0.9),
-            n_optimize=100, n_optimize_batched=1000, n_true_optimize=10,
-            ablations={"encoder-linear": (0.05, TrainConfig(epochs=25, batch_size=64, lr=1e-3, lr_decay=0.9,
-                                                            architecture={"kind": "linear"}))},
-            refinement=RefinementConfig(
-                rounds=2, samples=6000, repeat=3,
-                surrogate=TrainConfig(epochs=15, batch_size=64, lr=3e-4, lr_decay=0.9),
-                encoder=TrainConfig(epochs=20, batch_size=64, lr=3e-4, lr_decay=0.9)),
-            refine_steps=30,
-            refine_corrections=(2, 10),
-            batched_optimize=True,
-            encoder_options=TRAINING_BARRIER,
-        ),
-        "paper": Preset(
-            n_samples=40000, split=(36000, 3000, 1000), seeds=(0, 1, 2),
-            reg_weights=(0.03, 0.05, 0.07, 0.09),
-            surrogate=_paper_config(200, 8), encoder=_paper_config(200, 8), direct=_paper_config(200, 8),
-            n_optimize=None, n_true_optimize=100,
-            ablations={"encoder-linear": (0.05, _paper_config(200, 8, kind="linear"))},
-            batched_optimize=True,
-            ensembles=True,
-        ),
-    }
+    presets: ClassVar[dict[str, Preset]] = load_presets(Path(__file__).parent / "presets.toml")
 
     paper_results: ClassVar[dict[str, Any]] = {
         "source": "Sun et al. 2021, Tables 3-5 and the linear-encoder ablation (mean over 3 runs, 1000 test goals)",
