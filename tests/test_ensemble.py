@@ -140,9 +140,12 @@ def test_a_preset_with_ensembles_trains_each_method_once_and_evaluates_every_par
     for f in ensembles.iterdir():
         f.unlink()
     # the parts that need no trained network can run beside the ensembles
+    from amorsyn.pipeline.jobs import EvaluatePart
+
+    table = repro.method_table()
     for seed, reg, method in repro.part_keys([0]):
-        if method in repro.network_free_methods():
-            repro.run_job(("part", seed, reg, method))
+        if not table[method].needs_network:
+            repro.run_job(EvaluatePart(seed, reg, method))
     done = {(r["reg_weight"], r["method"]) for r in repro.status() if r["seed"] == 0 and r["state"] == "done"}
     assert done == {(w, m) for w in (0.03, 0.05) for m in ("direct-optimization", "nearest-neighbour")}
     assert not (tmp_path / "runs/seed-0/reg-0.05/encoder").exists()
@@ -166,15 +169,16 @@ def test_a_preset_with_ensembles_trains_each_method_once_and_evaluates_every_par
 
 def test_a_finished_ensemble_is_evaluated_before_the_jobs_queued_behind_it(tmp_path, monkeypatch):
     from amorsyn.pipeline import Reproduction
+    from amorsyn.pipeline.jobs import EvaluatePart, TrainEnsemble
 
     repro = Reproduction("soft-robot", "quick", tmp_path, progress=False, log=lambda m: None)
     ran = []
     monkeypatch.setattr(repro, "run_job", ran.append)
-    repro._run_jobs([("ensemble", "encoder", ((0, 0.03), (1, 0.03))), ("part", 0, 0.03, "nearest-neighbour"),
-                     ("ensemble", "direct-learning", ((0, 0.03),))])
-    assert ran == [("ensemble", "encoder", ((0, 0.03), (1, 0.03))), ("part", 0, 0.03, "encoder"),
-                   ("part", 1, 0.03, "encoder"), ("part", 0, 0.03, "nearest-neighbour"),
-                   ("ensemble", "direct-learning", ((0, 0.03),)), ("part", 0, 0.03, "direct-learning")]
+    repro.run_jobs([TrainEnsemble("encoder", ((0, 0.03), (1, 0.03))), EvaluatePart(0, 0.03, "nearest-neighbour"),
+                    TrainEnsemble("direct-learning", ((0, 0.03),))])
+    assert ran == [TrainEnsemble("encoder", ((0, 0.03), (1, 0.03))), EvaluatePart(0, 0.03, "encoder"),
+                   EvaluatePart(1, 0.03, "encoder"), EvaluatePart(0, 0.03, "nearest-neighbour"),
+                   TrainEnsemble("direct-learning", ((0, 0.03),)), EvaluatePart(0, 0.03, "direct-learning")]
 
 
 def test_fused_adam_is_recorded_only_when_on():

@@ -75,3 +75,58 @@ def test_a_directory_made_before_a_config_gained_a_field_stays_valid(tmp_path):
     path.write_text(json.dumps(record))
     with pytest.raises(ValueError, match=r"other settings \(encoder differ\)"):
         repro.check_preset()
+
+
+def test_seeds_and_weights_outside_the_preset_are_refused_in_one_line(tmp_path, capsys):
+    from amorsyn.cli import main
+
+    code = main(["reproduce", "ballistic", "--preset", "quick", "--out", str(tmp_path / "r"), "--seeds", "1",
+                 "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "seed 1 is not one of preset 'quick'" in err
+    code = main(["reproduce", "ballistic", "--preset", "quick", "--out", str(tmp_path / "r"), "--reg-weights",
+                 "0.5", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "weight 0.5 is not one of preset 'quick'" in err
+    assert not (tmp_path / "r").exists()  # refused before anything ran
+
+
+def test_the_method_table_says_what_each_row_is():
+    from amorsyn.methods import method_table, report_order
+    from amorsyn.problems.soft_robot.problem import SoftRobot
+
+    table = method_table(SoftRobot.presets["fast"], ("no-planning",))
+    corrected = table["encoder-refined+corrected2x10"]
+    assert (corrected.kind, corrected.start, corrected.steps, corrected.corrections) == (
+        "refine-after", "encoder-refined", 10, 2)
+    assert corrected.judged_by == "refined" and corrected.refined_surrogate
+    assert table["encoder-linear"].kind == "ablation" and table["encoder-linear"].reg_weight == 0.05
+    assert table["encoder-linear"].trains.architecture == {"kind": "linear"}
+    assert {n for n, m in table.items() if not m.needs_network} == {
+        "direct-optimization", "direct-optimization-batched", "nearest-neighbour", "no-planning"}
+    assert {n for n, m in table.items() if m.weight_shared} == {"direct-optimization", "direct-optimization-batched"}
+    # report order comes from the families, not from the names
+    names = ["nearest-neighbour", "true-optimization", "direct-optimization-refined", "encoder-linear",
+             "direct-learning", "no-planning", "encoder"]
+    assert sorted(names, key=lambda n: report_order(n, table)) == [
+        "encoder", "encoder-linear", "direct-learning", "direct-optimization-refined", "true-optimization",
+        "nearest-neighbour", "no-planning"]
+
+
+def test_every_committed_reproduce_directory_still_matches_its_preset(tmp_path):
+    """Each results/*/preset.json loads as its preset and is accepted by check_preset."""
+    import shutil
+    from pathlib import Path
+
+    from amorsyn.config import preset_from_record
+    from amorsyn.registry import problem_class
+
+    records = sorted((Path(__file__).parents[1] / "results").glob("*/preset.json"))
+    assert records
+    for path in records:
+        record = json.loads(path.read_text())
+        assert preset_from_record(record) == problem_class(record["problem"]).presets[record["preset"]], path
+        copy = tmp_path / path.parent.name
+        copy.mkdir()
+        shutil.copy(path, copy / "preset.json")
+        Reproduction(record["problem"], record["preset"], copy, progress=False).check_preset()  # raises if not

@@ -54,11 +54,13 @@ def test_figures_skip_the_worst_cases_when_no_designs_cover_them(tmp_path):
 
     n = 10
     test = Dataset(np.zeros((n, 2)), np.zeros((n, 2)), np.arange(2 * n, dtype=float).reshape(n, 2), np.arange(n))
-    parts = tmp_path / "parts"
-    parts.mkdir()
-    repro = SimpleNamespace(out=tmp_path, preset=SimpleNamespace(seeds=[0]), default_reg=1.0,
-                            splits=lambda: (test, test, test),
-                            part_file=lambda seed, reg, method, kind: parts / f"{method}.{kind}")
+    from amorsyn.runs import RunDir
+
+    runs = RunDir(tmp_path)
+    parts = runs.part(0, 1.0, "encoder").parent
+    parts.mkdir(parents=True)
+    repro = SimpleNamespace(out=tmp_path, runs=runs, preset=SimpleNamespace(seeds=[0]), default_reg=1.0,
+                            splits=lambda: (test, test, test))
     problem = SimpleNamespace(design_shape=(2,), goal_shape=(2,), evaluation_goals=lambda data: data.g,
                               simulate=lambda theta: theta, draw=lambda ax, theta, u, g: ax.plot(*u, "o"))
     cost = np.arange(n, dtype=float)  # the worst goals are the last four

@@ -299,7 +299,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from .pipeline import Reproduction
 
     repro = Reproduction(args.problem, args.preset, Path(args.out), overrides=_problem_overrides(args),
-                         workers=args.workers, scheduler=args.scheduler, progress=not args.quiet)
+                         workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
+                         device=getattr(args, "device", None) or "cpu")
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
     regs = [float(r) for r in args.reg_weights.split(",")] if args.reg_weights else None
     if args.status:
@@ -503,6 +504,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--aggregate-only", action="store_true", help="only aggregate finished parts")
     p.add_argument("--status", action="store_true",
                    help="list every part and where it stands (done, training epoch k/N, to do); changes nothing")
+    p.add_argument("--device", default="cpu",
+                   help="torch device the networks train on (cpu, cuda, cuda:1, mps; default cpu)")
     p.add_argument("--quiet", action="store_true")
     _add_problem_options(p)
     p.set_defaults(func=cmd_reproduce)

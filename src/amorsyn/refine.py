@@ -78,10 +78,11 @@ def refine_with_true_simulations(
     scheduler: str | None = None,
     progress: bool = True,
     log: Callable[[str], None] = lambda message: None,
+    device: str = "cpu",
 ) -> tuple[nn.Module, nn.Module, list[RoundReport]]:
     """K refinement rounds; returns the fine-tuned (surrogate, encoder) and one report per round.
 
-    The inputs are not modified. New designs are simulated through the same parallel path as
+    ``device``: where the fine-tuning runs. The inputs are not modified. New designs are simulated through the same parallel path as
     dataset generation (local processes or a Dask cluster).
     """
     if config.pool and config.pool < config.samples:
@@ -118,10 +119,12 @@ def refine_with_true_simulations(
         before = _mse(surrogate, held.theta, held.u)
         surrogate_data = Dataset.concatenate([surrogate_data, *[new] * config.repeat])
         fit_s = fit_surrogate(problem, surrogate_data, Dataset.concatenate([val, held]),
-                              config.surrogate.replace(seed=round_seed), init=surrogate, progress=progress)
+                              config.surrogate.replace(seed=round_seed, device=device), init=surrogate,
+                              progress=progress)
         surrogate = fit_s.model
         after = _mse(surrogate, held.theta, held.u)
-        fit_e = fit_encoder(problem, surrogate, encoder_goals, encoder_val, config.encoder.replace(seed=round_seed),
+        fit_e = fit_encoder(problem, surrogate, encoder_goals, encoder_val,
+                            config.encoder.replace(seed=round_seed, device=device),
                             init=encoder, progress=progress)
         encoder = fit_e.model
         report = RoundReport(k + 1, simulated, failed, simulate_seconds, fit_s.seconds, fit_e.seconds,

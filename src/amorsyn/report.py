@@ -169,8 +169,7 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
 
 def _part_array(repro: Reproduction, method: str, kind: str = "theta") -> np.ndarray | None:
     """An array saved beside a part (designs ``theta``, ``true_cost``) of the first seed, default weight."""
-    path = repro.part_file(repro.preset.seeds[0], repro.default_reg, method, f"{kind}.npy")
-    return np.load(path) if path.exists() else None
+    return repro.runs.part_array(repro.preset.seeds[0], repro.default_reg, method, kind)
 
 
 def _designs(repro: Reproduction, method: str) -> np.ndarray | None:
@@ -187,7 +186,7 @@ def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
                if (d := _designs(repro, m)) is not None}
     if not designs:
         return []
-    fig_dir = repro.out / "figures"
+    fig_dir = repro.runs.figures
     fig_dir.mkdir(parents=True, exist_ok=True)
     if problem.design_shape == (1,) and problem.goal_shape == (1,):
         return [plot_scalar_inverse(problem, repro.splits()[0], test, designs, fig_dir / "goal_to_design.png")]

@@ -188,3 +188,94 @@ def resolve_model(model: str | None, problem_name: str, role: str = "encoder") -
         return SHIPPED / model / role / MODEL_FILE
     raise CheckpointError(f"no model checkpoint at {model}, nor a shipped model of that name "
                           f"(shipped: {', '.join(shipped_names())})")
+
+
+def format_weight(reg: float) -> str:
+    """A regularizer weight as it appears in directory names and tables (``0.05``, ``1.5``, ``1``)."""
+    return f"{reg:g}"
+
+
+class RunDir:
+    """Where everything of one reproduce directory lives: the public layout its readers rely on.
+
+    Layout::
+
+        ROOT/preset.json                          the preset the directory was made with
+        ROOT/data/                                dataset shards
+        ROOT/runs/seed-S/surrogate/               surrogate of a seed (shared by every weight)
+        ROOT/runs/seed-S/reg-R/METHOD/            a method's trained network (encoders, direct-learning)
+        ROOT/runs/ensembles/NAME.pt, NAME.json    an ensemble in training: resume file, member list
+        ROOT/parts/seed-S/reg-R/METHOD.json       true-simulator evaluation of one method (its part)
+        ROOT/parts/seed-S/reg-R/METHOD.KIND.npy   arrays beside it: theta, true_cost, surrogate_cost
+        ROOT/results.json, ROOT/results.md, ROOT/figures/
+    """
+
+    def __init__(self, root: Path | str):
+        self.root = Path(root)
+
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.root)!r})"
+
+    @property
+    def data(self) -> Path:
+        return self.root / "data"
+
+    @property
+    def preset_file(self) -> Path:
+        return self.root / "preset.json"
+
+    @property
+    def results_json(self) -> Path:
+        return self.root / "results.json"
+
+    @property
+    def results_md(self) -> Path:
+        return self.root / "results.md"
+
+    @property
+    def figures(self) -> Path:
+        return self.root / "figures"
+
+    def model(self, seed: int, method: str, reg: float | None = None) -> Path:
+        """The run directory of a trained network; ``reg`` None for the seed's surrogate."""
+        base = self.root / "runs" / f"seed-{seed}"
+        return base / method if reg is None else base / f"reg-{format_weight(reg)}" / method
+
+    def has_model(self, seed: int, method: str, reg: float | None = None) -> bool:
+        return (self.model(seed, method, reg) / MODEL_FILE).is_file()
+
+    def training_state(self, seed: int, method: str, reg: float | None = None) -> Path:
+        """Per-epoch resume file of a network being trained, beside where its checkpoint will be."""
+        return self.model(seed, method, reg) / TRAINING_STATE
+
+    @property
+    def ensembles(self) -> Path:
+        return self.root / "runs" / "ensembles"
+
+    def part(self, seed: int, reg: float, method: str, kind: str = "json") -> Path:
+        """A part's file: its evaluation (``json``) or an array beside it (``theta.npy``, ...)."""
+        return self.root / "parts" / f"seed-{seed}" / f"reg-{format_weight(reg)}" / f"{method}.{kind}"
+
+    def has_part(self, seed: int, reg: float, method: str) -> bool:
+        return self.part(seed, reg, method).is_file()
+
+    def read_part(self, seed: int, reg: float, method: str) -> dict[str, Any] | None:
+        """A finished part's evaluation record, or None."""
+        path = self.part(seed, reg, method)
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def part_array(self, seed: int, reg: float, method: str, kind: str = "theta") -> Any:
+        """An array kept beside a part (``theta``, ``true_cost``, ``surrogate_cost``), or None."""
+        import numpy as np
+
+        path = self.part(seed, reg, method, f"{kind}.npy")
+        return np.load(path) if path.is_file() else None
+
+    def part_records(self) -> list[dict[str, Any]]:
+        """Every finished part's evaluation record, in path order."""
+        root = self.root / "parts"
+        return [json.loads(p.read_text()) for p in sorted(root.glob("seed-*/reg-*/*.json"))] if root.exists() else []
+
+
+TRAINING_STATE = "training-state.pt"
+"""Per-epoch resume file of a model being trained, beside where its checkpoint will be."""

@@ -506,15 +506,13 @@ class ExtruderReport:
         return load_model(run_dir, self.problem)[0] if (run_dir / "model.pt").exists() else None
 
     def surrogate(self, seed: int):
-        return self._load(self.repro._run_dir(seed, None, "surrogate"))
+        return self._load(self.repro.runs.model(seed, "surrogate"))
 
     def network(self, seed: int, method: str):
-        return self._load(self.repro._run_dir(seed, self.repro.default_reg, method))
+        return self._load(self.repro.runs.model(seed, method, self.repro.default_reg))
 
     def stored_designs(self, seed: int, method: str) -> np.ndarray | None:
-        path = (Path(self.repro.out) / "parts" / f"seed-{seed}" / f"reg-{self.repro.default_reg:g}"
-                / f"{method}.theta.npy")
-        return np.load(path) if path.exists() else None
+        return self.repro.runs.part_array(seed, self.repro.default_reg, method, "theta")
 
     # -- direct-optimization with L_do, cached goal by goal --
     def direct_optimization(self, seed: int, weight: float, goals: np.ndarray, tag: str) -> dict[str, Any] | None:
@@ -557,8 +555,8 @@ class ExtruderReport:
                 and self.repro.problem().optimization_problem().config()
                 == self.problem.direct_optimization_problem(weight).config())
         for reg in self.repro.reg_weights if same else ():
-            summary = self.repro.part_file(seed, reg, "direct-optimization")
-            designs = self.repro.part_file(seed, reg, "direct-optimization", "theta.npy")
+            summary = self.repro.runs.part(seed, reg, "direct-optimization")
+            designs = self.repro.runs.part(seed, reg, "direct-optimization", "theta.npy")
             if summary.exists() and designs.exists():
                 theta = np.load(designs)[: len(goals)]
                 seconds = json.loads(summary.read_text())["seconds_per_design"]
@@ -726,7 +724,7 @@ class ExtruderReport:
             model = self.network(seed, method)
             if model is not None:
                 designs[method] = network_method(model)(goals)
-        refined_dir = self.repro._run_dir(seed, self.repro.default_reg, "encoder-refined")
+        refined_dir = self.repro.runs.model(seed, "encoder-refined", self.repro.default_reg)
         starts = {"encoder": (self.network(seed, "encoder"), self.surrogate(seed)),
                   "encoder-refined": (self.network(seed, "encoder-refined"), self._load(refined_dir / "surrogate"))}
         for name, (model, surrogate) in starts.items():

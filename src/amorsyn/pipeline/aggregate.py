@@ -1,0 +1,80 @@
+"""From finished parts to tables: means and standard errors over seeds, amortization gaps."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from ..methods import Method, report_order
+from ..runs import RunDir, format_weight
+
+
+def mean_and_se(values: Any) -> tuple[Any, Any]:
+    """Mean and standard error over the first axis (the seeds); the error is NaN for one value."""
+    a = np.asarray(values, dtype=float)
+    se = a.std(axis=0, ddof=1) / np.sqrt(len(a)) if len(a) > 1 else np.full(a.shape[1:], np.nan)
+    return a.mean(axis=0), se
+
+
+def _stats(values: list[float]) -> tuple[float, float]:
+    mean, se = mean_and_se(values)
+    return float(mean), float(se)
+
+
+def mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
+    """Mean and standard error over seeds of every metric and timing of one method's parts."""
+    metrics = {}
+    metrics_se = {}
+    for name in parts[0]["metrics"]:
+        metrics[name], metrics_se[name] = _stats([p["metrics"][name] for p in parts if name in p["metrics"]])
+    spd, _ = _stats([p["seconds_per_design"] for p in parts])
+    dps, _ = _stats([p["designs_per_second"] for p in parts])
+    out = {"metrics": metrics, "metrics_se": metrics_se, "seconds_per_design": spd,
+           "designs_per_second": dps, "seeds": sorted(p["seed"] for p in parts),
+           "n_goals": parts[0]["n_goals"]}
+    if all("surrogate_metrics" in p for p in parts):
+        out["surrogate_metrics"] = {name: _stats([p["surrogate_metrics"][name] for p in parts])[0]
+                                    for name in parts[0]["surrogate_metrics"]}
+        out["surrogate_cost"] = _stats([p["surrogate_cost"] for p in parts])[0]
+    if all(p.get("true_cost") is not None for p in parts):
+        out["true_cost"] = _stats([p["true_cost"] for p in parts])[0]
+    return out
+
+
+def tables_by_weight(parts: list[dict], weights: tuple[float, ...], table: dict[str, Method]
+                     ) -> dict[str, dict[str, dict[str, Any]]]:
+    """weight -> method -> mean over seeds, methods in report order."""
+    out: dict[str, dict[str, dict[str, Any]]] = {}
+    for reg in weights:
+        by_method: dict[str, list[dict]] = {}
+        for p in parts:
+            if math.isclose(p["reg_weight"], reg):
+                by_method.setdefault(p["method"], []).append(p)
+        out[format_weight(reg)] = {m: mean_over_seeds(by_method[m])
+                                   for m in sorted(by_method, key=lambda m: report_order(m, table))}
+    return out
+
+
+def amortization_gaps(runs: RunDir, seeds: tuple[int, ...], reg: float, table: dict[str, Method]
+                      ) -> dict[str, float]:
+    """Mean over seeds of (method's surrogate cost - direct-optimization's) on the same goals.
+
+    Only methods judged by the same (unrefined) surrogate as direct-optimization are comparable.
+    The caller checks that direct-optimization minimizes the training cost itself.
+    """
+    gaps: dict[str, list[float]] = {}
+    for seed in seeds:
+        do_path = runs.part(seed, reg, "direct-optimization", "surrogate_cost.npy")
+        if not do_path.exists():
+            continue
+        optimum = np.load(do_path)
+        for path in do_path.parent.glob("*.surrogate_cost.npy"):
+            method = path.name.removesuffix(".surrogate_cost.npy")  # a file name, not a row's name
+            row = table.get(method)
+            if method == "direct-optimization" or (row is not None and row.judged_by != "seed"):
+                continue
+            cost = np.load(path)[: len(optimum)]
+            gaps.setdefault(method, []).append(float(np.mean(cost - optimum[: len(cost)])))
+    return {m: float(np.mean(v)) for m, v in gaps.items()}
