@@ -92,14 +92,12 @@ def _print_table(results: dict[str, Any]) -> None:
 
 # ---- commands -----------------------------------------------------------------------------------
 def cmd_problems(args: argparse.Namespace) -> int:
-    from .registry import problem_class, problem_references
+    from .registry import problem_cards
 
-    for name, ref in sorted(problem_references().items()):
-        cls = problem_class(name)
-        doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
-        presets = ", ".join(cls.presets) or "-"
-        sims = f"; simulators: {', '.join(cls.simulators)}" if cls.simulators else ""
-        print(f"{name:15s} {doc}  [presets: {presets}{sims}]  ({ref})")
+    for card in problem_cards():
+        presets = ", ".join(card.presets) or "-"
+        sims = f"; simulators: {', '.join(card.simulators)}" if card.simulators else ""
+        print(f"{card.name:15s} {card.summary}  [presets: {presets}{sims}]  ({card.reference})")
     return 0
 
 
@@ -512,17 +510,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+LIGHT_COMMANDS = ("problems",)
+"""Commands that need neither PyTorch nor NumPy's BLAS: they answer without importing them."""
+
+
+def _limit_threads() -> None:
+    # One thread per process (AMORSYN_THREADS overrides): parallelism comes from processes.
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    threads = int(os.environ.get("AMORSYN_THREADS", "1"))
+    torch.set_num_threads(threads)
+    threadpool_limits(threads)  # NumPy's BLAS too: per-goal BFGS updates are dense matrix products
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    import torch
-
-    # One thread per process (AMORSYN_THREADS overrides): parallelism comes from processes.
-    threads = int(os.environ.get("AMORSYN_THREADS", "1"))
-    torch.set_num_threads(threads)
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(threads)  # NumPy's BLAS too: per-goal BFGS updates are dense matrix products
+    if args.command not in LIGHT_COMMANDS:
+        _limit_threads()
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt:

@@ -3,19 +3,49 @@
 from __future__ import annotations
 
 import importlib
+import importlib.util
+import tomllib
+from dataclasses import dataclass
 from importlib.metadata import entry_points
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
-from .problem import AbstractProblem, ProblemError
+if TYPE_CHECKING:
+    from .problem import AbstractProblem
 
 ENTRY_POINT_GROUP = "amorsyn.problems"
 
-# Built-ins are imported lazily so `amorsyn problems` and `import amorsyn` stay light.
-BUILTIN = {
-    "ballistic": "amorsyn.problems.ballistic:Ballistic",
-    "soft-robot": "amorsyn.problems.soft_robot.problem:SoftRobot",
-    "extruder-path": "amorsyn.problems.extruder_path.problem:ExtruderPath",
-}
+INDEX = Path(__file__).parent / "problems" / "index.toml"
+"""The built-in problems and what ``amorsyn problems`` shows of them (read without importing them)."""
+
+
+def _problem_error(message: str) -> Exception:
+    # ProblemError lives beside AbstractProblem, whose module imports torch: only import it on failure
+    from .problem import ProblemError
+
+    return ProblemError(message)
+
+
+@dataclass(frozen=True)
+class ProblemCard:
+    """What ``amorsyn problems`` lists of a problem: name, ``module:Class``, one line, presets, simulators."""
+
+    name: str
+    reference: str
+    summary: str
+    presets: tuple[str, ...]
+    simulators: tuple[str, ...]
+
+
+def builtin_cards() -> dict[str, ProblemCard]:
+    cards = {}
+    for name, entry in tomllib.loads(INDEX.read_text()).items():
+        cards[name] = ProblemCard(name, entry["reference"], entry["summary"], tuple(entry["presets"]),
+                                  tuple(entry["simulators"]))
+    return cards
+
+
+BUILTIN = {name: card.reference for name, card in builtin_cards().items()}
 
 
 def _available_builtins() -> dict[str, str]:
@@ -36,16 +66,18 @@ def problem_references() -> dict[str, str]:
 
 
 def _import(ref: str) -> type[AbstractProblem]:
+    from .problem import AbstractProblem
+
     module_name, _, attr = ref.partition(":")
     if not attr:
-        raise ProblemError(f"problem reference {ref!r} must look like module:Class")
+        raise _problem_error(f"problem reference {ref!r} must look like module:Class")
     try:
         module = importlib.import_module(module_name)
     except ImportError as e:
-        raise ProblemError(f"cannot import problem module {module_name!r}: {e}") from None
+        raise _problem_error(f"cannot import problem module {module_name!r}: {e}") from None
     cls = getattr(module, attr, None)
     if not (isinstance(cls, type) and issubclass(cls, AbstractProblem)):
-        raise ProblemError(f"{ref!r} is not an amorsyn problem class (subclass of AbstractProblem)")
+        raise _problem_error(f"{ref!r} is not an amorsyn problem class (subclass of AbstractProblem)")
     return cls
 
 
@@ -57,7 +89,7 @@ def problem_class(name: str) -> type[AbstractProblem]:
     if ":" in name:
         return _import(name)
     known = ", ".join(sorted(refs)) or "none"
-    raise ProblemError(f"unknown problem {name!r} (registered: {known}; or give module:Class)")
+    raise _problem_error(f"unknown problem {name!r} (registered: {known}; or give module:Class)")
 
 
 def make_problem(name: str, **config: Any) -> AbstractProblem:
@@ -65,7 +97,22 @@ def make_problem(name: str, **config: Any) -> AbstractProblem:
     try:
         return cls(**config)
     except TypeError as e:
-        raise ProblemError(f"bad options for problem {name!r}: {e}") from None
+        raise _problem_error(f"bad options for problem {name!r}: {e}") from None
+
+
+def problem_cards() -> list[ProblemCard]:
+    """Every registered problem's card, by name: built-ins from the index (no import), others from
+    their classes (importing them)."""
+    builtin = builtin_cards()
+    cards = []
+    for name, ref in sorted(problem_references().items()):
+        card = builtin.get(name)
+        if card is None or card.reference != ref:
+            cls = problem_class(name)
+            doc = (cls.__doc__ or "").strip().splitlines()
+            card = ProblemCard(name, ref, doc[0] if doc else "", tuple(cls.presets), tuple(cls.simulators))
+        cards.append(card)
+    return cards
 
 
 def problem_reference(problem: AbstractProblem) -> str:
