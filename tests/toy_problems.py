@@ -38,7 +38,7 @@ class EnsembleBallistic(Ballistic):
     """Ballistic with a small preset that trains its networks as ensembles (for worker processes,
     which find presets by class, not by a test's monkeypatch)."""
 
-    from amorsyn.pipeline import Preset as _Preset
+    from amorsyn.config import Preset as _Preset
     from amorsyn.train import TrainConfig as _Config
 
     presets = {"ensembles": _Preset(
@@ -51,7 +51,7 @@ class FixedObjectiveBallistic(Ballistic):
     """Ballistic whose per-goal optimization has its own fixed weight, as extruder-path's L_do does:
     its direct-optimization designs do not depend on the grid's weight."""
 
-    from amorsyn.pipeline import Preset as _Preset
+    from amorsyn.config import Preset as _Preset
     from amorsyn.train import TrainConfig as _Config
 
     presets = {"grid": _Preset(
