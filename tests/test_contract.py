@@ -52,3 +52,42 @@ def test_contract_checks_a_deployment_goal_sampler_where_there_is_one():
 
     with pytest.raises(ContractError, match=r"deployment_goals\(family='unseeded'\) is not deterministic"):
         check_problem(OneFamilyUnseeded())
+
+
+def _two_link_arm():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parents[1] / "examples"))
+    from two_link_arm import TwoLinkArm
+
+    return TwoLinkArm
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_the_contract_verdict_does_not_depend_on_the_seed(seed):
+    # the arm's hinge regularizer is flat inside its comfort box, where small samples may all fall
+    check_problem(_two_link_arm()(), seed=seed)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_contract_catches_a_regularizer_that_ignores_theta(seed):
+    import torch
+
+    arm = _two_link_arm()
+
+    class Constant(arm):
+        def regularizer(self, theta):
+            return torch.ones(theta.shape[0], dtype=theta.dtype)
+
+    class Detached(arm):
+        def regularizer(self, theta):
+            return theta.detach().pow(2).sum(1)
+
+    class Flat(arm):
+        def regularizer(self, theta):
+            return 0.0 * theta.sum(1)
+
+    for broken in (Constant, Detached, Flat):
+        with pytest.raises(ContractError, match="regularizer"):
+            check_problem(broken(), seed=seed)

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .problem import AbstractProblem
+from .problem import AbstractProblem, ProblemError
 
 MANIFEST = "dataset.json"
 FORMAT = "amorsyn-dataset-1"
@@ -281,6 +281,8 @@ def generate(
 
     Raises:
         DataError: ``out`` holds a different dataset (other problem, seed, size or shard size).
+        ProblemError: the sampler draws designs outside ``design_bounds()``; checked on every
+            shard's designs before anything is simulated or written.
     """
     from tqdm.auto import tqdm
 
@@ -289,6 +291,8 @@ def generate(
     out = Path(out)
     if shard_size is None:
         shard_size = default_shard_size(n)
+    sizes = _shard_sizes(n, shard_size)
+    _check_sampler(problem, seed, sizes)
     manifest = _manifest(problem, n, seed, shard_size)
     if (out / MANIFEST).exists():
         old = read_manifest(out)
@@ -305,7 +309,6 @@ def generate(
 
     for stale in out.glob(".shard-*.tmp"):  # left by a run killed mid-write; never read
         stale.unlink(missing_ok=True)
-    sizes = _shard_sizes(n, shard_size)
     todo = [k for k in range(len(sizes)) if not _shard_is_complete(out, k, sizes[k])]
     done_samples = n - sum(sizes[k] for k in todo)
     failed = 0
@@ -342,6 +345,26 @@ def generate(
         "seconds": seconds,
         "samples_per_second": computed / seconds if seconds > 0 else float("nan"),
     }
+
+
+def _check_sampler(problem: AbstractProblem, seed: int, sizes: list[int]) -> None:
+    """Refuse a sampler that draws outside the hard design bounds. The shards' designs are drawn
+    here exactly as the workers will draw them (sampling only), so nothing is simulated first."""
+    if problem.design_bounds() is None:
+        return
+    outside, first, start = 0, -1, 0
+    for k, size in enumerate(sizes):
+        rows = problem.outside_design_bounds(problem.sample(size, shard_rng(seed, k, 0)))
+        if rows.any() and first < 0:
+            first = start + int(np.argmax(rows))
+        outside += int(rows.sum())
+        start += size
+    if outside:
+        raise ProblemError(
+            f"the sampler of {problem.name} drew {outside} of {start} designs outside its design_bounds() "
+            f"(first: sample {first}); the bounds are hard: widen them or keep the sampler inside "
+            "(a box the prior may exceed is soft_design_box())"
+        )
 
 
 def _shard_is_complete(directory: Path, k: int, size: int) -> bool:

@@ -103,7 +103,8 @@ def _setup(problem: AbstractProblem, realize: nn.Module | Callable[[Tensor], Ten
 
 
 def clip_to_design_space(problem: AbstractProblem, theta: np.ndarray) -> np.ndarray:
-    """Clip designs into the problem's bounds (unbounded problems are returned unchanged)."""
+    """Clip designs into the problem's hard ``design_bounds()`` (unbounded problems are returned
+    unchanged); evaluation does so to every method's designs. The soft box is never clipped to."""
     bounds = problem.design_bounds()
     if bounds is None:
         return theta

@@ -9,6 +9,20 @@ A problem has two halves that speak different types on purpose (paper Sec. 3):
 
 Failed simulations are rows of NaN in the array ``simulate`` returns; the core records and counts
 them (see :func:`amorsyn.data.generate`), so a simulator never has to return an unconverged state.
+Evaluation passes them on to ``metrics`` as NaN rows, so a problem counts them as failures.
+
+Two boxes describe the design space, each with one meaning:
+
+* ``design_bounds()`` are *hard* bounds: a design outside them is invalid. ``generate`` refuses a
+  sampler that draws outside them, ``simulate`` (``check_designs``) and ``import_arrays`` refuse
+  such designs, ``check_problem`` samples 256 designs to check the sampler, and evaluation clips
+  every method's designs into them (``optimize.clip_to_design_space``) before simulating.
+  Multi-candidate encoders also measure the spread of their heads in the bounds' units.
+* ``soft_design_box()`` is where designs usually live: the prior may exceed it, and nothing is
+  clipped or refused for leaving it. The default ``initial_design`` starts at its centre, and
+  ``soft_box_penalty`` (the squared distance outside it) is there for a regularizer to use. A
+  problem's encoder may map its output onto either box (``nets.BoxOutput``): onto the bounds, every
+  encoder design is valid; onto the soft box, none leaves it.
 """
 
 from __future__ import annotations
@@ -75,8 +89,34 @@ class AbstractProblem(ABC):
         """Goals ``(n, *goal_shape)`` computed from realizations (and designs)."""
 
     def design_bounds(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Elementwise (low, high) of the design space, or None if unbounded."""
+        """Hard elementwise (low, high) of the design space, or None if unbounded.
+
+        Designs outside are invalid: the sampler must draw inside (``generate`` refuses it
+        otherwise), simulation and import refuse them, evaluation clips methods' designs into them.
+        """
         return None
+
+    def soft_design_box(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Elementwise (low, high) of where designs usually live, or None (the default).
+
+        Unlike the bounds it may be exceeded by the prior and by any method: it is never clipped to
+        nor checked. It sets the default ``initial_design`` (its centre) and ``soft_box_penalty``.
+        """
+        return None
+
+    def outside_design_bounds(self, theta: np.ndarray) -> np.ndarray:
+        """Which designs ``(n, *design_shape)`` lie outside ``design_bounds()``, ``(n,)`` bool.
+
+        The one test of the bounds (``generate``, ``check_designs``, ``check_problem``, import); it
+        allows 1e-6 of the bounds' width, about float32 rounding of a network's output.
+        """
+        theta = np.asarray(theta, dtype=np.float64)
+        bounds = self.design_bounds()
+        if bounds is None:
+            return np.zeros(len(theta), dtype=bool)
+        low, high = (np.asarray(b, dtype=np.float64) for b in bounds)
+        tol = 1e-6 * np.maximum(1.0, np.abs(high - low))
+        return np.any((theta < low - tol) | (theta > high + tol), axis=tuple(range(1, theta.ndim)))
 
     # ---- cost side: torch, differentiable --------------------------------------------------------
     @abstractmethod
@@ -86,6 +126,17 @@ class AbstractProblem(ABC):
     def regularizer(self, theta: Tensor) -> Tensor:
         """Design regularizer R(theta), ``(n,)``; also the R_dl of direct-learning (Eq. 4)."""
         return theta.new_zeros(theta.shape[0])
+
+    def soft_box_penalty(self, theta: Tensor) -> Tensor:
+        """Squared distance of each design outside ``soft_design_box()``, summed over its entries,
+        ``(n,)``; zero inside the box and where there is none. For a regularizer to use: the core
+        never adds it to the cost itself."""
+        box = self.soft_design_box()
+        if box is None:
+            return theta.new_zeros(theta.shape[0])
+        low, high = (torch.as_tensor(np.asarray(b), dtype=theta.dtype) for b in box)
+        outside = torch.relu(low - theta) + torch.relu(theta - high)
+        return outside.pow(2).flatten(1).sum(1)
 
     def cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
         """L_g(theta, u) = goal cost + reg_weight * R(theta), ``(n,)`` (Eq. 1). Do not override."""
@@ -118,7 +169,21 @@ class AbstractProblem(ABC):
     # ---- evaluation -----------------------------------------------------------------------------
     @abstractmethod
     def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:
-        """Aggregate metrics of designs whose realizations ``u`` came from the *true* simulator."""
+        """Aggregate metrics of designs whose realizations ``u`` came from the *true* simulator.
+
+        Every goal of the evaluation is passed, including those whose simulation failed: their
+        rows of ``u`` are NaN (``simulated_rows`` tells them apart). A failure counts as a failure:
+        a count or rate of successes has every goal as its denominator and never counts a failed
+        row as a success; a mean, median or maximum of an error is over the simulated rows (a
+        failed design has no error to average) and NaN when none was simulated. The core adds
+        ``simulation_failures`` and ``failure_rate`` beside them.
+        """
+
+    @staticmethod
+    def simulated_rows(u: np.ndarray) -> np.ndarray:
+        """Which realizations ``(n, *realization_shape)`` were simulated (finite), ``(n,)`` bool."""
+        u = np.asarray(u)
+        return np.isfinite(u.reshape(len(u), -1)).all(axis=1)
 
     # ---- models ---------------------------------------------------------------------------------
     @abstractmethod
@@ -135,8 +200,11 @@ class AbstractProblem(ABC):
         """Untrained network g -> theta, used by the encoder and by direct-learning."""
 
     def initial_design(self, g: Tensor) -> Tensor:
-        """Designs where per-goal optimization starts, ``(n, *design_shape)``."""
-        bounds = self.design_bounds()
+        """Designs where per-goal optimization starts, ``(n, *design_shape)``: the centre of the
+        soft box, else of the bounds, else zeros."""
+        bounds = self.soft_design_box()
+        if bounds is None:
+            bounds = self.design_bounds()
         if bounds is None:
             return g.new_zeros((g.shape[0], *self.design_shape))
         low, high = (torch.as_tensor(b, dtype=g.dtype) for b in bounds)
@@ -210,21 +278,22 @@ class AbstractProblem(ABC):
 
     # ---- input validation (used by the CLI and the pipeline) ------------------------------------
     def check_designs(self, theta: np.ndarray) -> np.ndarray:
+        """Designs as float64 ``(n, *design_shape)``; raises on a wrong shape or dtype, non-finite
+        values or a design outside the hard bounds."""
         theta = _check_array(theta, self.design_shape, "designs")
-        bounds = self.design_bounds()
-        if bounds is not None:
-            low, high = bounds
-            tol = 1e-6 * np.maximum(1.0, np.abs(np.asarray(high) - np.asarray(low)))  # float32 outputs
-            outside = np.any((theta < low - tol) | (theta > high + tol), axis=tuple(range(1, theta.ndim)))
-            if outside.any():
-                raise ProblemError(
-                    f"{int(outside.sum())} of {len(theta)} designs lie outside the design space of "
-                    f"{self.name} (first: row {int(np.argmax(outside))})"
-                )
+        outside = self.outside_design_bounds(theta)
+        if outside.any():
+            raise ProblemError(
+                f"{int(outside.sum())} of {len(theta)} designs lie outside the design space of "
+                f"{self.name} (first: row {int(np.argmax(outside))})"
+            )
         return theta
 
     def check_goals(self, g: np.ndarray) -> np.ndarray:
         return _check_array(g, self.goal_shape, "goals")
+
+    def check_realizations(self, u: np.ndarray) -> np.ndarray:
+        return _check_array(u, self.realization_shape, "realizations")
 
 
 def _check_array(x: np.ndarray, shape: tuple[int, ...], what: str) -> np.ndarray:

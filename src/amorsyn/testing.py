@@ -11,7 +11,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .problem import AbstractProblem
+from .problem import AbstractProblem, ProblemError
+
+BOUNDS_SAMPLES = 256
+"""Designs drawn (not simulated) to check that the sampler stays inside the hard bounds: at 3, a
+sampler leaving them one time in twenty would pass most seeds."""
 
 
 class ContractError(AssertionError):
@@ -25,6 +29,17 @@ def _require(condition: bool, message: str) -> None:
 
 def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: float = 1e-8) -> None:
     """Check shapes, seeded determinism, batch consistency, finite costs, gradients and networks.
+
+    The verdict is meant not to depend on ``seed``. Two checks need more than ``n`` designs for
+    that, and neither simulates them:
+
+    * the sampler must stay inside the hard ``design_bounds()``: checked on 256 sampled designs;
+    * with a regularizer weight, the regularizer's gradient must be finite at sampled designs and
+      reach theta (be nonzero) at *some* design: among the sampled ones, the corners of the bounds
+      and of the soft box, designs beyond both, and designs far from the samples. A regularizer
+      may well be flat where designs usually are (a hinge on a comfort box is zero inside it), so
+      requiring a gradient at the few designs a seed draws would pass or fail by chance; one that
+      ignores theta has none anywhere.
 
     Args:
         problem: the problem instance to check (small settings keep this fast).
@@ -43,12 +58,21 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     rebuilt = type(problem)(**problem.config())
     _require(rebuilt.config() == problem.config(), f"{name}(**config()) does not rebuild the same config")
 
-    # sampling: shape, determinism, inside the design space
+    # sampling: shape, determinism, inside the hard bounds
+    _check_boxes(problem)
     theta = problem.sample(n, np.random.default_rng(seed))
     _require(theta.shape == (n, *problem.design_shape), f"sample gave shape {theta.shape}")
     again = problem.sample(n, np.random.default_rng(seed))
     _require(np.array_equal(theta, again), "sample is not deterministic for a given generator seed")
-    problem.check_designs(theta)
+    many = theta
+    if problem.design_bounds() is not None:
+        many = problem.sample(BOUNDS_SAMPLES, np.random.default_rng(seed))
+        _require(many.shape == (BOUNDS_SAMPLES, *problem.design_shape), f"sample gave shape {many.shape}")
+    try:
+        problem.check_designs(many)
+    except ProblemError as e:
+        raise ContractError(f"sample({len(many)}) drew designs the problem refuses: {e} "
+                            "(design_bounds() are hard bounds; a box the prior may exceed is soft_design_box())") from None
 
     # simulation: shape, finite, batch == stacked singles
     u = np.asarray(problem.simulate(theta))
@@ -89,8 +113,7 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
              "the cost's gradient does not reach the realization u")
     _require(grad_t is None or bool(torch.isfinite(grad_t).all()), "the cost's gradient in theta is not finite")
     if problem.reg_weight:
-        _require(grad_t is not None and bool(grad_t.abs().sum() > 0),
-                 "with a regularizer weight the cost's gradient must reach theta")
+        _check_regularizer(problem, many)
 
     # metrics
     metrics = problem.metrics(theta, u, g)
@@ -113,3 +136,46 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     problem.check_designs(designs.double().numpy())
     start = problem.initial_design(torch.as_tensor(g))
     _require(tuple(start.shape) == (n, *problem.design_shape), f"initial_design shape {tuple(start.shape)}")
+
+
+def _check_boxes(problem: AbstractProblem) -> None:
+    for what in ("design_bounds", "soft_design_box"):
+        box = getattr(problem, what)()
+        if box is None:
+            continue
+        try:
+            low, high = (np.broadcast_to(np.asarray(b, dtype=np.float64), problem.design_shape) for b in box)
+        except (TypeError, ValueError):
+            raise ContractError(f"{what}() must be (low, high) arrays of the design shape {problem.design_shape}") from None
+        _require(bool((low < high).all()), f"{what}() must have low < high everywhere")
+
+
+def _regularizer_probes(problem: AbstractProblem, sampled: np.ndarray) -> np.ndarray:
+    """Sampled designs, then designs built from the boxes (the same at every seed) and designs far
+    from the samples: where a regularizer flat around the samples has a gradient."""
+    shape = problem.design_shape
+    built = [sampled]
+    for box in (problem.design_bounds(), problem.soft_design_box()):
+        if box is not None:
+            low, high = (np.broadcast_to(np.asarray(b, dtype=np.float64), shape) for b in box)
+            centre, half = (low + high) / 2, (high - low) / 2
+            built.append(np.stack([low, high, centre - 1.5 * half, centre + 1.5 * half]))
+    centre = sampled.mean(0)
+    for factor in (4.0, 25.0):
+        built.append(centre + factor * (sampled[:16] - centre))
+    return np.concatenate(built)
+
+
+def _check_regularizer(problem: AbstractProblem, sampled: np.ndarray) -> None:
+    probes = torch.tensor(_regularizer_probes(problem, np.asarray(sampled, dtype=np.float64)), requires_grad=True)
+    value = problem.regularizer(probes)
+    _require(tuple(value.shape) == (len(probes),), f"regularizer must have shape ({len(probes)},), got {tuple(value.shape)}")
+    grad = torch.autograd.grad(value.sum(), probes, allow_unused=True)[0] if value.requires_grad else None
+    reached = False
+    if grad is not None:
+        rows = grad.flatten(1)
+        _require(bool(torch.isfinite(rows[: len(sampled)]).all()), "the regularizer's gradient is not finite at sampled designs")
+        reached = bool((torch.isfinite(rows).all(1) & (rows.abs().sum(1) > 0)).any())
+    _require(reached,
+             f"with a regularizer weight the regularizer's gradient must reach theta, but it is zero at all "
+             f"{len(probes)} designs tried (sampled, at and beyond the bounds and the soft box, far from the samples)")
