@@ -71,7 +71,10 @@ class TwoLinkArm(AbstractProblem):
         return torch.relu(theta.abs() - self.comfort).pow(2).sum(1)
 
     def metrics(self, theta, u, g):
-        distance = np.linalg.norm(u - g, axis=1)
+        ok = self.simulated_rows(u)  # every goal is passed; a failed simulation is a NaN row
+        if not ok.any():
+            return {"mean_distance": math.nan, "max_distance": math.nan}
+        distance = np.linalg.norm(u[ok] - g[ok], axis=1)
         return {"mean_distance": float(distance.mean()), "max_distance": float(distance.max())}
 
     def initial_design(self, g):

@@ -1,4 +1,10 @@
-"""Judge a goal -> design method by re-simulating its designs with the true simulator, and time it."""
+"""Judge a goal -> design method by re-simulating its designs with the true simulator, and time it.
+
+Before simulating, a method's designs are clipped into the problem's hard ``design_bounds()``
+(never to its ``soft_design_box()``). Every goal is scored: a failed simulation is passed to the
+problem's ``metrics`` as a NaN row, counted as a failure there, and reported beside the metrics as
+``simulation_failures`` and ``failure_rate``.
+"""
 
 from __future__ import annotations
 
@@ -25,7 +31,8 @@ class Evaluation:
     """True-simulator quality and timing of one method on a set of goals.
 
     Attributes:
-        metrics: the problem's metrics on the true realizations (plus ``simulation_failures``).
+        metrics: the problem's metrics on the true realizations of every goal (failed
+            simulations counted as failures), then ``simulation_failures`` and ``failure_rate``.
         seconds_per_design: latency of one goal at batch size 1 (after a warm-up).
         designs_per_second: throughput on the whole batch of goals.
         theta, u: the designs and their true realizations (NaN rows where simulation failed).
@@ -85,21 +92,29 @@ def optimization_method(problem: AbstractProblem, realize: Any, *, batched: bool
     return synthesize
 
 
-def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 16) -> Synthesize:
-    """The stored design whose goal is nearest the target, among ``k`` neighbours the one of lowest
-    true cost on its stored (true-simulator) realization, so goal-dependent constraints such as an
-    obstacle are checked. An honest lookup baseline: no model, no new simulation."""
+def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 16,
+                             rerank: bool = True) -> Synthesize:
+    """A lookup baseline in the training data: no model, no new simulation.
+
+    Goals are matched on ``problem.goal_key`` (each coordinate scaled by its spread in ``train``).
+    With ``rerank`` (the ``nearest-neighbour`` method), among the ``k`` nearest stored goals the
+    design of lowest full cost L_g (regularizer included) on its stored true realization, so
+    goal-dependent constraints such as an obstacle are checked; without (``nearest-lookup``), the
+    stored design of the single nearest goal.
+    """
     from scipy.spatial import cKDTree
 
     keys = problem.goal_key(train.g)
     scale = keys.std(0)
     scale[scale == 0] = 1.0
     tree = cKDTree(keys / scale)
-    k = min(k, len(train))
+    k = min(k, len(train)) if rerank else 1
 
     def synthesize(g: np.ndarray) -> np.ndarray:
         g = np.asarray(g, dtype=np.float64)
         _, idx = tree.query(problem.goal_key(g) / scale, k=k)
+        if not rerank:
+            return train.theta[np.asarray(idx).reshape(len(g))]
         idx = idx.reshape(len(g), k)
         flat = idx.ravel()
         with torch.no_grad():
@@ -201,8 +216,10 @@ def per_goal_cost(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, go
 
 
 def score(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray) -> dict[str, float]:
-    """The problem's metrics on successfully simulated rows, plus the count of failed simulations."""
-    ok = np.isfinite(u.reshape(len(u), -1)).all(axis=1)
-    metrics = dict(problem.metrics(theta[ok], u[ok], goals[ok])) if ok.any() else {}
-    metrics["simulation_failures"] = float((~ok).sum())
+    """The problem's metrics over every goal, failed simulations passed as the NaN rows they are
+    (see :meth:`AbstractProblem.metrics`), then the count and the rate of failed simulations."""
+    failed = ~problem.simulated_rows(u)
+    metrics = dict(problem.metrics(theta, u, goals))
+    metrics["simulation_failures"] = float(failed.sum())
+    metrics["failure_rate"] = float(failed.mean()) if len(failed) else 0.0
     return metrics

@@ -41,6 +41,9 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
       requiring a gradient at the few designs a seed draws would pass or fail by chance; one that
       ignores theta has none anywhere.
 
+    Metrics must accept failed simulations (NaN rows of ``u``) and count them as failures: the
+    primary metric must stay finite with one of the ``n`` rows failed.
+
     Args:
         problem: the problem instance to check (small settings keep this fast).
         n: batch size used throughout.
@@ -115,10 +118,17 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     if problem.reg_weight:
         _check_regularizer(problem, many)
 
-    # metrics
+    # metrics, also with a failed simulation among the goals
     metrics = problem.metrics(theta, u, g)
     _require(metric in metrics, f"metrics lack the primary metric {metric!r}")
     _require(all(np.isfinite(float(v)) for v in metrics.values()), f"metrics not finite: {metrics}")
+    if n > 1:
+        failed = u.astype(np.float64)
+        failed[0] = np.nan
+        value = float(problem.metrics(theta, failed, g).get(metric, np.nan))
+        _require(bool(np.isfinite(value)),
+                 f"metrics must count a failed simulation (a NaN row of u) as a failure: with 1 of {n} rows "
+                 f"failed the primary metric {metric!r} is {value}")
 
     # networks
     from .data import Dataset

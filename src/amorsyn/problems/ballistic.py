@@ -118,7 +118,12 @@ class Ballistic(AbstractProblem):
         return (u - g).pow(2).sum(1)
 
     def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:
-        err = np.abs(u - g)[:, 0]
+        # A failed simulation (NaN row) has no landing distance: the errors are over the others,
+        # and the core reports the failures beside them.
+        ok = self.simulated_rows(u)
+        if not ok.any():
+            return dict.fromkeys(("mean_abs_error", "max_abs_error", "mean_abs_error_pct_of_range"), math.nan)
+        err = np.abs(u[ok] - g[ok])[:, 0]
         return {
             "mean_abs_error": float(err.mean()),
             "max_abs_error": float(err.max()),

@@ -347,6 +347,13 @@ class ExtruderPath(AbstractProblem):
         return {"chamfer": 0.5 * (to_target + to_fiber), "fiber_to_target": to_target, "target_to_fiber": to_fiber}
 
     def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:
+        # A failed simulation (NaN row) laid no fiber to measure: every figure is over the simulated
+        # rows, and the core reports the failures beside them.
+        ok = self.simulated_rows(u)
+        if not ok.any():
+            return dict.fromkeys(("chamfer", "pointwise_error", "chamfer_median", "fiber_to_target",
+                                  "target_to_fiber", "fiber_length_ratio"), float("nan"))
+        u, g = np.asarray(u)[ok], np.asarray(g)[ok]
         c = self.chamfers(u, g)
         pointwise = np.linalg.norm(np.asarray(u) - np.asarray(g), axis=-1).mean(1)
         ratio = _lengths(u) / np.maximum(_lengths(g), 1e-12)

@@ -197,14 +197,18 @@ class SoftRobot(AbstractProblem):
         return np.linalg.norm(u - g[:, None, 2:4], axis=-1).min(axis=1)
 
     def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:
-        success = self.clearance(u, g) >= self.obstacle_radius
+        # Every goal counts: a failed simulation (NaN row) is no success; the mean distance is over
+        # the simulated rows.
+        ok = self.simulated_rows(u)
+        success = np.zeros(len(u), dtype=bool)
+        success[ok] = self.clearance(u[ok], g[ok]) >= self.obstacle_radius
         distance = np.linalg.norm(u[:, TOP_MIDPOINT] - g[:, :2], axis=1)
         return {
             "successes": float(success.sum()),
             "n_goals": float(len(u)),
             "mean_distance_success": float(distance[success].mean()) if success.any() else math.nan,
             "median_distance_success": float(np.median(distance[success])) if success.any() else math.nan,
-            "mean_distance": float(distance.mean()),
+            "mean_distance": float(distance[ok].mean()) if ok.any() else math.nan,
         }
 
     # ---- models ---------------------------------------------------------------------------------
