@@ -2,7 +2,9 @@
 
 Design theta = (shoulder, elbow) joint angles in radians; realization u = the hand's (x, y);
 goal g = a target point. Cost: squared distance to the target plus a weighted joint-limit
-regularizer that is zero inside the comfortable range and grows quadratically outside it.
+regularizer that is zero inside the comfortable range and grows quadratically outside it. The
+joints turn all the way round (the hard bounds, where the sampler draws); the comfortable range is
+a soft box that designs may leave at a price.
 Every reachable target has two solutions (elbow up and elbow down), like the ball toy.
 """
 
@@ -48,8 +50,11 @@ class TwoLinkArm(AbstractProblem):
         self.upper, self.fore, self.comfort = upper, fore, comfort
 
     # data side: the "simulator" is forward kinematics in NumPy
-    def design_bounds(self):
+    def design_bounds(self):  # hard: no design lies outside
         return np.full(2, -math.pi), np.full(2, math.pi)
+
+    def soft_design_box(self):  # the comfortable range: the prior exceeds it, the regularizer prices it
+        return np.full(2, -self.comfort), np.full(2, self.comfort)
 
     def sample(self, n, rng):
         return rng.uniform(-math.pi, math.pi, size=(n, 2))
@@ -68,7 +73,7 @@ class TwoLinkArm(AbstractProblem):
         return (u - g).pow(2).sum(1)
 
     def regularizer(self, theta):
-        return torch.relu(theta.abs() - self.comfort).pow(2).sum(1)
+        return self.soft_box_penalty(theta)  # squared distance outside the comfortable range
 
     def metrics(self, theta, u, g):
         ok = self.simulated_rows(u)  # every goal is passed; a failed simulation is a NaN row

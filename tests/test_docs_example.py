@@ -23,8 +23,7 @@ def test_example_meets_the_contract():
 def test_guide_shows_the_example_file_verbatim():
     guide = (ROOT / "docs" / "adding-a-problem.md").read_text()
     assert "examples/two_link_arm.py" in guide
-    for line in ["class TwoLinkArm(AbstractProblem):", "def simulate(self, theta):", "def regularizer(self, theta):"]:
-        assert line in guide and line in (ROOT / "examples" / "two_link_arm.py").read_text()
+    assert "```python\n" + (ROOT / "examples" / "two_link_arm.py").read_text() + "```\n" in guide
 
 
 def test_example_through_the_cli(tmp_path, monkeypatch):
@@ -33,6 +32,18 @@ def test_example_through_the_cli(tmp_path, monkeypatch):
     d = tmp_path
     fast = ["--epochs", "30", "--batch-size", "32", "--lr", "3e-3", "--quiet"]
     assert main(["generate", ref, "--n", "1500", "--out", str(d / "data"), "--quiet"]) == 0
+    # the same samples brought in as arrays (guide section 8), with a split of their own
+    from amorsyn.data import load
+
+    arm = load(d / "data")
+    np.save(d / "D.npy", arm.theta)
+    np.save(d / "U.npy", arm.u)
+    assert main(["import", ref, "--designs", str(d / "D.npy"), "--realizations", str(d / "U.npy"),
+                 "--out", str(d / "imported"), "--split", "1300,100,100", "--shuffle-seed", "0"]) == 0
+    assert main(["evaluate", ref, "--method", "nearest-lookup", "--data", str(d / "imported"),
+                 "--out", str(d / "lookup.json")]) == 0
+    lookup = json.loads((d / "lookup.json").read_text())
+    assert lookup["n_goals"] == 100 and lookup["metrics"]["mean_distance"] < 0.3
     assert main(["train", ref, "--method", "surrogate", "--data", str(d / "data"), "--out", str(d / "sur"), *fast]) == 0
     assert main(["train", ref, "--method", "encoder", "--data", str(d / "data"), "--out", str(d / "enc"),
                  "--surrogate", str(d / "sur"), *fast]) == 0

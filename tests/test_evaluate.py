@@ -1,9 +1,12 @@
 """Scoring counts failed simulations as failures; the two nearest-neighbour baselines."""
 
+import json
+
 import numpy as np
 import pytest
 
 from amorsyn import data
+from amorsyn.cli import main
 from amorsyn.evaluate import evaluate, nearest_neighbour_method, score
 from amorsyn.problems.ballistic import Ballistic
 from amorsyn.registry import make_problem
@@ -121,3 +124,12 @@ def test_nearest_lookup_is_the_stored_design_of_the_nearest_goal(tmp_path):
 
     assert (stored_error(reranked) <= stored_error(lookup) + 1e-12).all()
 
+
+def test_nearest_lookup_through_the_cli(tmp_path, capsys):
+    assert main(["generate", "ballistic", "--n", "300", "--out", str(tmp_path / "d"), "--quiet"]) == 0
+    for method in ("nearest-lookup", "nearest-neighbour"):
+        code = main(["evaluate", "ballistic", "--method", method, "--data", str(tmp_path / "d"),
+                     "--out", str(tmp_path / f"{method}.json")])
+        assert code == 0, capsys.readouterr().err
+        result = json.loads((tmp_path / f"{method}.json").read_text())
+        assert result["method"] == method and result["metrics"]["failure_rate"] == 0

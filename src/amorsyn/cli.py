@@ -1,4 +1,4 @@
-"""The ``amorsyn`` command line: generate, train, evaluate, simulate, synthesize, reproduce, demo."""
+"""The ``amorsyn`` command line: generate, import, train, evaluate, simulate, synthesize, reproduce, demo."""
 
 from __future__ import annotations
 
@@ -72,18 +72,6 @@ def _load_npy(path: Path, what: str) -> np.ndarray:
         raise UsageError(f"cannot read {what} from {path}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
 
 
-def _split_sizes(args: argparse.Namespace, n: int) -> tuple[int, int, int]:
-    if args.split:
-        try:
-            sizes = tuple(int(x) for x in args.split.split(","))
-            assert len(sizes) == 3 and min(sizes) >= 0
-        except (ValueError, AssertionError):
-            raise UsageError(f"--split expects TRAIN,VAL,TEST sample counts, got {args.split!r}") from None
-        return sizes  # type: ignore[return-value]
-    val = max(1, n // 20)
-    return n - 2 * val, val, val
-
-
 def _print_table(results: dict[str, Any]) -> None:
     from .report import methods_table
 
@@ -113,14 +101,36 @@ def cmd_generate(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_import(args: argparse.Namespace) -> int:
+    from .importing import import_arrays
+    from .splits import parse_sizes
+
+    problem = _make_problem(args.problem, None, args)
+    summary = import_arrays(problem, Path(args.designs), Path(args.realizations), Path(args.out),
+                            goals=Path(args.goals) if args.goals else None,
+                            split=parse_sizes(args.split) if args.split else None,
+                            shuffle_seed=args.shuffle_seed, split_file=Path(args.split_file) if args.split_file else None)
+    split = summary["split"]
+    if split is None:
+        where = "no split recorded (commands use their default, 90/5/5 % by position)"
+    else:
+        sizes = split.get("sizes") or [len(split[k]) for k in ("train", "val", "test")]
+        how = ("by position" if "sizes" in split else
+               f"shuffled with seed {args.shuffle_seed}" if args.shuffle_seed is not None else f"from {args.split_file}")
+        where = f"split {'/'.join(map(str, sizes))} {how} recorded"
+    print(f"{args.out}: {summary['n']} samples imported (goals {summary['goals']}), {where}")
+    return 0
+
+
 def cmd_train(args: argparse.Namespace) -> int:
     from .data import load
     from .runs import load_model, save_model
+    from .splits import choose
     from .train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
 
     problem = _dataset_problem(args.problem, Path(args.data), args)
     dataset = load(Path(args.data))
-    train, val, _ = dataset.split(_split_sizes(args, len(dataset)))
+    (train, val, _), split, split_line = choose(dataset, Path(args.data), args.split)
     surrogate = None
     preset = problem.presets.get(args.preset) if args.preset else None
     if args.preset and preset is None:
@@ -153,9 +163,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     save_model(Path(args.out), fit.model, problem=problem, role=args.method, train_config=config.to_dict(),
                architecture=config.architecture,
                history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds},
-               companion=surrogate)
+               companion=surrogate, split=split)
     print(f"{args.out}: {args.method} trained in {fit.seconds:.1f} s, best validation loss "
-          f"{min(fit.history['val']):.4g} (epoch {fit.best_epoch + 1} of {config.epochs})")
+          f"{min(fit.history['val']):.4g} (epoch {fit.best_epoch + 1} of {config.epochs}); {split_line}")
     return 0
 
 
@@ -200,17 +210,21 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import atomic_write_text, load
     from .evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, evaluate, nearest_neighbour_method, optimization_method
     from .runs import load_model
+    from .splits import choose
 
     data_problem = _dataset_problem(args.problem, Path(args.data), args)
     dataset = load(Path(args.data))
-    train, _, test = dataset.split(_split_sizes(args, len(dataset)))
     meta: dict[str, Any] = {"problem_config": {}}
     model = None
-    if args.method != "nearest-neighbour":
+    lookup = args.method in ("nearest-neighbour", "nearest-lookup")
+    if not lookup:
         if not args.model:
             raise UsageError(f"--method {args.method} needs --model RUN_DIR")
         model_role = "surrogate" if args.method.startswith("direct-optimization") else ("encoder", "direct-learning")
         model, _, meta = load_model(Path(args.model), data_problem, role=model_role)
+    # the split the model was trained with, unless --split says otherwise
+    (train, val, test), split, split_line = choose(dataset, Path(args.data), args.split,
+                                                   run_dir=None if lookup else Path(args.model))
     # Judged as reproduce judges it: the data's problem (its physics and cost) at the regularizer
     # weight the model was trained with. Other options of the checkpoint are not carried over: they
     # may be training-only (the soft-robot fast encoders' stronger barrier), and --refine-steps must
@@ -221,7 +235,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     problem = _make_problem(args.problem, config, args)
     goals = problem.evaluation_goals(test)[: args.n_goals]
     if len(goals) == 0:
-        raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples)")
+        raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples, {split_line})")
+    print(f"{split_line}; evaluating {len(goals)} test goals")
     batched = True
     timing_repeats = 50
     if args.method == "direct-optimization":
@@ -229,8 +244,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     elif args.method == "direct-optimization-batched":
         synthesize = optimization_method(problem, model, batched=True, gtol=args.gtol, maxiter=args.maxiter)
         timing_repeats = BATCHED_OPTIMIZATION_TIMING_REPEATS
-    elif args.method == "nearest-neighbour":
-        synthesize = nearest_neighbour_method(problem, train)
+    elif lookup:
+        synthesize = nearest_neighbour_method(problem, train, rerank=args.method == "nearest-neighbour")
     else:
         synthesize, _ = _network_synthesizer(args, problem, model)
         batched = not args.refine_steps
@@ -239,6 +254,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     summary = {"problem": args.problem, "method": args.method, "model": str(args.model),
                "problem_config": problem.config(),
                "refine_steps": args.refine_steps, "corrections": args.corrections, "n_goals": len(goals),
+               "split": {"from": split["from"], "sizes": [len(train), len(val), len(test)]},
                **result.summary()}
     atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
@@ -416,6 +432,18 @@ def build_parser() -> argparse.ArgumentParser:
     _add_problem_options(p)
     p.set_defaults(func=cmd_generate)
 
+    p = sub.add_parser("import", help="bring designs and true realizations simulated elsewhere as a dataset")
+    p.add_argument("problem")
+    p.add_argument("--designs", required=True, help="designs .npy, shape (n, *design_shape)")
+    p.add_argument("--realizations", required=True, help="true realizations .npy, shape (n, *realization_shape)")
+    p.add_argument("--goals", help="goals .npy, shape (n, *goal_shape) (default: the problem's goal, seeded)")
+    p.add_argument("--out", required=True, help="dataset directory to create")
+    p.add_argument("--split-file", help='JSON {"train": [rows], "val": [...], "test": [...]} recorded as the split')
+    p.add_argument("--split", help="TRAIN,VAL,TEST row counts recorded as the split (by position, or shuffled)")
+    p.add_argument("--shuffle-seed", type=int, help="shuffle the rows with this seed before splitting by --split")
+    _add_problem_options(p)
+    p.set_defaults(func=cmd_import)
+
     p = sub.add_parser("train", help="fit a surrogate, an encoder or direct-learning")
     p.add_argument("problem")
     p.add_argument("--method", required=True, choices=["surrogate", "encoder", "direct-learning"])
@@ -424,7 +452,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--surrogate", help="trained surrogate run directory (for --method encoder)")
     p.add_argument("--candidates", type=int, help="encoder with K heads: several solutions per goal")
     p.add_argument("--preset", help="take the training schedule from this preset")
-    p.add_argument("--split", help="TRAIN,VAL,TEST sample counts (default: 90/5/5 %% by position)")
+    p.add_argument("--split", help="TRAIN,VAL,TEST sample counts (default: the split the dataset records, "
+                                   "else 90/5/5 %% by position); recorded in the run's run.json")
     for flag, typ in [("--epochs", int), ("--batch-size", int), ("--lr", float), ("--lr-decay", float),
                       ("--seed", int)]:
         p.add_argument(flag, type=typ)
@@ -436,12 +465,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("problem")
     p.add_argument("--method", required=True,
                    choices=["encoder", "direct-learning", "direct-optimization", "direct-optimization-batched",
-                            "nearest-neighbour"])
+                            "nearest-neighbour", "nearest-lookup"],
+                   help="nearest-neighbour: of the 16 nearest training goals, the stored design of lowest cost; "
+                        "nearest-lookup: the stored design of the nearest training goal")
     p.add_argument("--model", help="run directory (the surrogate for direct-optimization; "
-                                   "not needed for nearest-neighbour)")
+                                   "not needed for the nearest-* lookups)")
     p.add_argument("--data", required=True, help="dataset directory")
     p.add_argument("--out", required=True, help="results JSON file")
-    p.add_argument("--split", help="TRAIN,VAL,TEST sample counts (default: 90/5/5 %% by position)")
+    p.add_argument("--split", help="TRAIN,VAL,TEST sample counts (default: the split recorded with the model, "
+                                   "else with the dataset, else 90/5/5 %% by position)")
     p.add_argument("--n-goals", type=int, help="evaluate only the first N test goals")
     p.add_argument("--gtol", type=float, default=1e-7, help="BFGS gradient tolerance")
     p.add_argument("--maxiter", type=int, help="BFGS iteration limit")

@@ -7,6 +7,10 @@ or machines produced them, and an interrupted run resumes by computing only the 
 
 Simulation runs on any ``concurrent.futures``-style executor: local processes by default, or a
 Dask cluster through ``distributed.Client(address).get_executor()``.
+
+Data simulated elsewhere come in through :func:`import_arrays` (module :mod:`amorsyn.importing`),
+which writes the same directory layout with ``"source": "imported"`` and, optionally, the split
+later commands use (:mod:`amorsyn.splits`).
 """
 
 from __future__ import annotations
@@ -234,6 +238,7 @@ def _manifest(problem: AbstractProblem, n: int, seed: int, shard_size: int) -> d
         "realization_shape": list(problem.realization_shape),
         "goal_shape": list(problem.goal_shape),
         "amorsyn_version": __version__,
+        "source": "generated",
     }
 
 
@@ -280,7 +285,8 @@ def generate(
     Returns a summary: samples done, failures, seconds, samples per second.
 
     Raises:
-        DataError: ``out`` holds a different dataset (other problem, seed, size or shard size).
+        DataError: ``out`` holds a different dataset (other problem, seed, size or shard size, or
+            imported data).
         ProblemError: the sampler draws designs outside ``design_bounds()``; checked on every
             shard's designs before anything is simulated or written.
     """
@@ -295,8 +301,8 @@ def generate(
     _check_sampler(problem, seed, sizes)
     manifest = _manifest(problem, n, seed, shard_size)
     if (out / MANIFEST).exists():
-        old = read_manifest(out)
-        keys = ("problem", "problem_config", "n", "seed", "shard_size")
+        old = {"source": "generated", **read_manifest(out)}  # manifests from before "source"
+        keys = ("problem", "problem_config", "n", "seed", "shard_size", "source")
         diff = [k for k in keys if old.get(k) != manifest[k]]
         if diff:
             raise DataError(
@@ -447,3 +453,13 @@ def simulate(
     if not results:
         return np.zeros((0, *problem.realization_shape))
     return np.concatenate(results)
+
+
+def __getattr__(name: str) -> Any:
+    # import_arrays lives in amorsyn.importing (which builds on this module) and is part of
+    # this module's interface: amorsyn.data.import_arrays
+    if name == "import_arrays":
+        from .importing import import_arrays
+
+        return import_arrays
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

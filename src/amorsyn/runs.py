@@ -43,11 +43,14 @@ def save_model(
     history: dict[str, Any] | None = None,
     architecture: dict[str, Any] | None = None,
     companion: nn.Module | None = None,
+    split: dict[str, Any] | None = None,
 ) -> Path:
     """Write ``run_dir/model.pt`` (weights + description) and ``run_dir/run.json`` (human-readable).
 
     ``companion``: the surrogate an encoder was trained through, saved in ``run_dir/surrogate`` so
     the run is self-contained (ranking candidates and refining designs need it).
+    ``split``: the data split the model was trained on (:mod:`amorsyn.splits`), written into
+    ``run.json`` only, where ``amorsyn evaluate --model`` finds it.
     """
     from . import __version__
     from .registry import problem_reference
@@ -68,7 +71,8 @@ def save_model(
     meta["sha256"] = state_digest(state)
     run_dir = Path(run_dir)
     atomic_torch_save(run_dir / MODEL_FILE, {"meta": json.dumps(meta), "state_dict": state})
-    atomic_write_text(run_dir / "run.json", json.dumps({**meta, "history": history or {}}, indent=2))
+    record = {**meta, "history": history or {}, **({"split": split} if split is not None else {})}
+    atomic_write_text(run_dir / "run.json", json.dumps(record, indent=2))
     if companion is not None:
         save_model(run_dir / COMPANION, companion, problem=problem, role="surrogate", train_config={})
     return run_dir / MODEL_FILE
