@@ -139,7 +139,7 @@ def test_train_and_evaluate_use_the_imported_split(tmp_path, capsys):
                          tmp_path / "u.npy", "--out", tmp_path / "data", "--split", "200,50,150",
                          "--shuffle-seed", "1")
     assert code == 0, err
-    assert "400 samples" in out and "200/50/150" in out
+    assert "400 samples" in out and "split 200/50/150 shuffled with seed 1" in out
     recorded = data.read_manifest(tmp_path / "data")["split"]
     code, _, err = run(capsys, "train", "ballistic", "--method", "direct-learning", "--data", tmp_path / "data",
                        "--out", tmp_path / "dl", "--epochs", "2", "--quiet")
@@ -150,7 +150,7 @@ def test_train_and_evaluate_use_the_imported_split(tmp_path, capsys):
                          "--out", tmp_path / "nn.json")
     assert code == 0, err
     assert json.loads((tmp_path / "nn.json").read_text())["n_goals"] == 150
-    assert "split 200/50/150 recorded with the dataset" in out
+    assert "split 200/50/150 recorded with the dataset" in err
 
 
 def test_a_model_is_evaluated_on_the_test_rows_of_the_split_it_was_trained_with(tmp_path, capsys):
@@ -164,7 +164,8 @@ def test_a_model_is_evaluated_on_the_test_rows_of_the_split_it_was_trained_with(
             "--data", tmp_path / "data"]
     code, out, err = run(capsys, *base, "--out", tmp_path / "by-model.json")
     assert code == 0, err
-    assert "split 200/50/150 recorded with the model" in out
+    assert "split 200/50/150 recorded with the model" in err
+    assert json.loads(out)["n_goals"] == 150  # stdout stays the JSON summary
     code, _, err = run(capsys, *base, "--out", tmp_path / "explicit.json", "--split", "200,50,150")
     assert code == 0, err
     code, out, err = run(capsys, *base, "--out", tmp_path / "default.json", "--split", "360,20,20")

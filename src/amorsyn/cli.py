@@ -103,22 +103,13 @@ def cmd_generate(args: argparse.Namespace) -> int:
 
 def cmd_import(args: argparse.Namespace) -> int:
     from .importing import import_arrays
-    from .splits import parse_sizes
+    from .splits import describe, parse_sizes
 
-    problem = _make_problem(args.problem, None, args)
-    summary = import_arrays(problem, Path(args.designs), Path(args.realizations), Path(args.out),
-                            goals=Path(args.goals) if args.goals else None,
-                            split=parse_sizes(args.split) if args.split else None,
-                            shuffle_seed=args.shuffle_seed, split_file=Path(args.split_file) if args.split_file else None)
-    split = summary["split"]
-    if split is None:
-        where = "no split recorded (commands use their default, 90/5/5 % by position)"
-    else:
-        sizes = split.get("sizes") or [len(split[k]) for k in ("train", "val", "test")]
-        how = ("by position" if "sizes" in split else
-               f"shuffled with seed {args.shuffle_seed}" if args.shuffle_seed is not None else f"from {args.split_file}")
-        where = f"split {'/'.join(map(str, sizes))} {how} recorded"
-    print(f"{args.out}: {summary['n']} samples imported (goals {summary['goals']}), {where}")
+    summary = import_arrays(_make_problem(args.problem, None, args), Path(args.designs), Path(args.realizations),
+                            Path(args.out), goals=args.goals and Path(args.goals),
+                            split=args.split and parse_sizes(args.split), shuffle_seed=args.shuffle_seed,
+                            split_file=args.split_file and Path(args.split_file))
+    print(f"{args.out}: {summary['n']} samples imported (goals {summary['goals']}), {describe(summary['split'])}")
     return 0
 
 
@@ -236,7 +227,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     goals = problem.evaluation_goals(test)[: args.n_goals]
     if len(goals) == 0:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples, {split_line})")
-    print(f"{split_line}; evaluating {len(goals)} test goals")
     batched = True
     timing_repeats = 50
     if args.method == "direct-optimization":
@@ -249,6 +239,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     else:
         synthesize, _ = _network_synthesizer(args, problem, model)
         batched = not args.refine_steps
+    print(f"{split_line}; evaluating {len(goals)} test goals", file=sys.stderr)  # stdout is the JSON
     result = evaluate(problem, synthesize, goals, batched=batched, workers=args.workers, progress=True,
                       timing_repeats=timing_repeats)
     summary = {"problem": args.problem, "method": args.method, "model": str(args.model),

@@ -140,6 +140,12 @@ def _save_shard(path: Path, **arrays: np.ndarray) -> None:
 
 
 # ---- shards ------------------------------------------------------------------------------------
+def write_shard(directory: Path, k: int, theta: np.ndarray, u: np.ndarray, g: np.ndarray, ok: np.ndarray,
+                errors: Iterable[str]) -> None:
+    """Write shard ``k`` of a dataset directory atomically, in the layout :func:`load` reads."""
+    _save_shard(_shard_path(directory, k), theta=theta, u=u, g=g, ok=ok, errors=np.asarray(list(errors), dtype=str))
+
+
 def shard_rng(seed: int, shard: int, stream: int) -> np.random.Generator:
     """Independent generator for (seed, shard, stream); stream 0 draws designs, 1 draws goals."""
     return np.random.default_rng(np.random.SeedSequence([seed, shard, stream]))
@@ -223,7 +229,8 @@ def open_executor(workers: int = 1, scheduler: str | None = None) -> Iterator[Ex
 
 
 # ---- generation --------------------------------------------------------------------------------
-def _manifest(problem: AbstractProblem, n: int, seed: int, shard_size: int) -> dict[str, Any]:
+def dataset_manifest(problem: AbstractProblem, n: int, seed: int, shard_size: int) -> dict[str, Any]:
+    """What ``dataset.json`` records of a generated dataset (an imported one adds to it)."""
     from . import __version__
     from .registry import problem_reference
 
@@ -265,7 +272,8 @@ def _shard_path(directory: Path, k: int) -> Path:
     return Path(directory) / f"shard-{k:06d}.npz"
 
 
-def _shard_sizes(n: int, shard_size: int) -> list[int]:
+def shard_sizes(n: int, shard_size: int) -> list[int]:
+    """Samples per shard: ``shard_size`` each, the last one the rest."""
     return [min(shard_size, n - start) for start in range(0, n, shard_size)]
 
 
@@ -297,9 +305,9 @@ def generate(
     out = Path(out)
     if shard_size is None:
         shard_size = default_shard_size(n)
-    sizes = _shard_sizes(n, shard_size)
+    sizes = shard_sizes(n, shard_size)
     _check_sampler(problem, seed, sizes)
-    manifest = _manifest(problem, n, seed, shard_size)
+    manifest = dataset_manifest(problem, n, seed, shard_size)
     if (out / MANIFEST).exists():
         old = {"source": "generated", **read_manifest(out)}  # manifests from before "source"
         keys = ("problem", "problem_config", "n", "seed", "shard_size", "source")
@@ -324,8 +332,7 @@ def generate(
 
     def finish(k: int, result: dict[str, Any]) -> None:
         nonlocal failed
-        _save_shard(_shard_path(out, k), theta=result["theta"], u=result["u"], g=result["g"],
-                    ok=result["ok"], errors=np.asarray(result["errors"], dtype=str))
+        write_shard(out, k, result["theta"], result["u"], result["g"], result["ok"], result["errors"])
         failed += int((~result["ok"]).sum())
         bar.update(len(result["ok"]))
         bar.set_postfix(failed=failed)
@@ -392,7 +399,7 @@ def load(directory: Path) -> Dataset:
     """
     directory = Path(directory)
     manifest = read_manifest(directory)
-    sizes = _shard_sizes(manifest["n"], manifest["shard_size"])
+    sizes = shard_sizes(manifest["n"], manifest["shard_size"])
     parts = []
     missing = [k for k in range(len(sizes)) if not _shard_path(directory, k).is_file()]
     if missing:
@@ -424,7 +431,7 @@ def failures(directory: Path) -> list[tuple[int, str]]:
     """(sample index, error message) of every recorded failure in a dataset."""
     manifest = read_manifest(directory)
     out, start = [], 0
-    for k, size in enumerate(_shard_sizes(manifest["n"], manifest["shard_size"])):
+    for k, size in enumerate(shard_sizes(manifest["n"], manifest["shard_size"])):
         with np.load(_shard_path(directory, k), allow_pickle=False) as z:
             ok, errors = z["ok"], z["errors"]
         out += [(start + int(i), str(errors[i])) for i in np.flatnonzero(~ok)]

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from . import splits
-from .data import MANIFEST, DataError, _manifest, _save_shard, _shard_path, _shard_sizes, default_shard_size, shard_rng
+from .data import MANIFEST, DataError, dataset_manifest, default_shard_size, shard_rng, shard_sizes, write_shard
 from .problem import AbstractProblem, ProblemError
 
 GOAL_SEED = 0
@@ -74,11 +74,11 @@ def import_arrays(
             raise DataError(f"{n} designs but {len(g)} goals: one goal per design")
     recorded = _split(n, split, shuffle_seed, split_file)
     shard_size = default_shard_size(n)
-    starts = np.cumsum([0, *_shard_sizes(n, shard_size)])
+    starts = np.cumsum([0, *shard_sizes(n, shard_size)])
     if goals is None:
         g = np.concatenate([_computed_goals(problem, theta[a:b], u[a:b], k)
                             for k, (a, b) in enumerate(zip(starts[:-1], starts[1:]))])
-    manifest = {**_manifest(problem, n, GOAL_SEED, shard_size), "source": "imported", "split": recorded,
+    manifest = {**dataset_manifest(problem, n, GOAL_SEED, shard_size), "source": "imported", "split": recorded,
                 "files": {k: _name(v, "array") for k, v in
                           (("designs", designs), ("realizations", realizations), ("goals", goals)) if v is not None}}
     _write_atomically(out, manifest, theta, u, g, starts)
@@ -140,8 +140,7 @@ def _write_atomically(out: Path, manifest: dict[str, Any], theta: np.ndarray, u:
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
     try:
         for k, (a, b) in enumerate(zip(starts[:-1], starts[1:])):
-            _save_shard(_shard_path(tmp, k), theta=theta[a:b], u=u[a:b], g=g[a:b], ok=np.ones(b - a, dtype=bool),
-                        errors=np.full(b - a, "", dtype=str))
+            write_shard(tmp, k, theta[a:b], u[a:b], g[a:b], np.ones(b - a, dtype=bool), [""] * (b - a))
         (tmp / MANIFEST).write_text(_manifest_text(manifest))
         if out.is_dir():
             out.rmdir()  # empty (checked above): rename cannot replace a directory on every platform

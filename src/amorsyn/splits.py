@@ -93,6 +93,16 @@ def by_counts(sizes: tuple[int, int, int], n: int, shuffle_seed: int | None = No
             "shuffle_seed": int(shuffle_seed)}
 
 
+def describe(split: dict[str, Any] | None) -> str:
+    """One line on a recorded split: ``split 400/50/50 shuffled with seed 1``."""
+    if split is None:
+        return f"no split ({DEFAULT})"
+    sizes = split["sizes"] if "sizes" in split else [len(split[p]) for p in PARTS]
+    how = ("by position" if "sizes" in split else f"shuffled with seed {split['shuffle_seed']}"
+           if "shuffle_seed" in split else "of listed rows")
+    return f"split {'/'.join(map(str, sizes))} {how}"
+
+
 def apply_split(dataset: Any, split: dict[str, Any]) -> tuple[Any, Any, Any]:
     """(train, val, test) of a loaded :class:`~amorsyn.data.Dataset` under a recorded split."""
     if "sizes" in split:
