@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from . import splits
 from .data import MANIFEST, DataError, dataset_manifest, default_shard_size, shard_rng, shard_sizes, write_shard
@@ -29,16 +30,16 @@ back its goals."""
 
 def import_arrays(
     problem: AbstractProblem,
-    designs: np.ndarray | str | os.PathLike,
-    realizations: np.ndarray | str | os.PathLike,
+    designs: npt.ArrayLike | str | os.PathLike,
+    realizations: npt.ArrayLike | str | os.PathLike,
     out: str | os.PathLike,
     *,
-    goals: np.ndarray | str | os.PathLike | None = None,
+    goals: npt.ArrayLike | str | os.PathLike | None = None,
     split: tuple[int, int, int] | None = None,
     shuffle_seed: int | None = None,
     split_file: str | os.PathLike | None = None,
 ) -> dict[str, Any]:
-    """Write designs and their true realizations (arrays or ``.npy`` files) as a dataset in ``out``.
+    """Write designs and their true realizations (arrays or ``.npy`` paths) as a dataset in ``out``.
 
     Args:
         designs, realizations: ``(n, *design_shape)`` and ``(n, *realization_shape)``, numeric,
@@ -86,14 +87,14 @@ def import_arrays(
 
 
 def _name(source: Any, what: str) -> str:
-    return what if isinstance(source, np.ndarray) else str(source)
+    return str(source) if isinstance(source, (str, os.PathLike)) else what
 
 
 def _validated(check: Any, source: Any, what: str) -> np.ndarray:
-    """The array of ``source`` (an array or a ``.npy`` path) checked by ``check``; errors name the file."""
+    """The array of ``source`` (array-like or a ``.npy`` path) checked by ``check``; errors name the file."""
     name = _name(source, what)
-    if isinstance(source, np.ndarray):
-        array = source
+    if not isinstance(source, (str, os.PathLike)):
+        array = np.asarray(source)
     else:
         path = Path(source)
         if not path.is_file():
