@@ -7,6 +7,10 @@ or machines produced them, and an interrupted run resumes by computing only the 
 
 Simulation runs on any ``concurrent.futures``-style executor: local processes by default, or a
 Dask cluster through ``distributed.Client(address).get_executor()``.
+
+Data simulated elsewhere come in through :func:`import_arrays` (module :mod:`amorsyn.importing`),
+which writes the same directory layout with ``"source": "imported"`` and, optionally, the split
+later commands use (:mod:`amorsyn.splits`).
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from .problem import AbstractProblem
+from .problem import AbstractProblem, ProblemError
 
 MANIFEST = "dataset.json"
 FORMAT = "amorsyn-dataset-1"
@@ -136,6 +140,12 @@ def _save_shard(path: Path, **arrays: np.ndarray) -> None:
 
 
 # ---- shards ------------------------------------------------------------------------------------
+def write_shard(directory: Path, k: int, theta: np.ndarray, u: np.ndarray, g: np.ndarray, ok: np.ndarray,
+                errors: Iterable[str]) -> None:
+    """Write shard ``k`` of a dataset directory atomically, in the layout :func:`load` reads."""
+    _save_shard(_shard_path(directory, k), theta=theta, u=u, g=g, ok=ok, errors=np.asarray(list(errors), dtype=str))
+
+
 def shard_rng(seed: int, shard: int, stream: int) -> np.random.Generator:
     """Independent generator for (seed, shard, stream); stream 0 draws designs, 1 draws goals."""
     return np.random.default_rng(np.random.SeedSequence([seed, shard, stream]))
@@ -219,7 +229,8 @@ def open_executor(workers: int = 1, scheduler: str | None = None) -> Iterator[Ex
 
 
 # ---- generation --------------------------------------------------------------------------------
-def _manifest(problem: AbstractProblem, n: int, seed: int, shard_size: int) -> dict[str, Any]:
+def dataset_manifest(problem: AbstractProblem, n: int, seed: int, shard_size: int) -> dict[str, Any]:
+    """What ``dataset.json`` records of a generated dataset (an imported one adds to it)."""
     from . import __version__
     from .registry import problem_reference
 
@@ -234,6 +245,7 @@ def _manifest(problem: AbstractProblem, n: int, seed: int, shard_size: int) -> d
         "realization_shape": list(problem.realization_shape),
         "goal_shape": list(problem.goal_shape),
         "amorsyn_version": __version__,
+        "source": "generated",
     }
 
 
@@ -260,7 +272,8 @@ def _shard_path(directory: Path, k: int) -> Path:
     return Path(directory) / f"shard-{k:06d}.npz"
 
 
-def _shard_sizes(n: int, shard_size: int) -> list[int]:
+def shard_sizes(n: int, shard_size: int) -> list[int]:
+    """Samples per shard: ``shard_size`` each, the last one the rest."""
     return [min(shard_size, n - start) for start in range(0, n, shard_size)]
 
 
@@ -280,7 +293,10 @@ def generate(
     Returns a summary: samples done, failures, seconds, samples per second.
 
     Raises:
-        DataError: ``out`` holds a different dataset (other problem, seed, size or shard size).
+        DataError: ``out`` holds a different dataset (other problem, seed, size or shard size, or
+            imported data).
+        ProblemError: the sampler draws designs outside ``design_bounds()``; checked on every
+            shard's designs before anything is simulated or written.
     """
     from tqdm.auto import tqdm
 
@@ -289,10 +305,12 @@ def generate(
     out = Path(out)
     if shard_size is None:
         shard_size = default_shard_size(n)
-    manifest = _manifest(problem, n, seed, shard_size)
+    sizes = shard_sizes(n, shard_size)
+    _check_sampler(problem, seed, sizes)
+    manifest = dataset_manifest(problem, n, seed, shard_size)
     if (out / MANIFEST).exists():
-        old = read_manifest(out)
-        keys = ("problem", "problem_config", "n", "seed", "shard_size")
+        old = {"source": "generated", **read_manifest(out)}  # manifests from before "source"
+        keys = ("problem", "problem_config", "n", "seed", "shard_size", "source")
         diff = [k for k in keys if old.get(k) != manifest[k]]
         if diff:
             raise DataError(
@@ -305,7 +323,6 @@ def generate(
 
     for stale in out.glob(".shard-*.tmp"):  # left by a run killed mid-write; never read
         stale.unlink(missing_ok=True)
-    sizes = _shard_sizes(n, shard_size)
     todo = [k for k in range(len(sizes)) if not _shard_is_complete(out, k, sizes[k])]
     done_samples = n - sum(sizes[k] for k in todo)
     failed = 0
@@ -315,8 +332,7 @@ def generate(
 
     def finish(k: int, result: dict[str, Any]) -> None:
         nonlocal failed
-        _save_shard(_shard_path(out, k), theta=result["theta"], u=result["u"], g=result["g"],
-                    ok=result["ok"], errors=np.asarray(result["errors"], dtype=str))
+        write_shard(out, k, result["theta"], result["u"], result["g"], result["ok"], result["errors"])
         failed += int((~result["ok"]).sum())
         bar.update(len(result["ok"]))
         bar.set_postfix(failed=failed)
@@ -344,6 +360,26 @@ def generate(
     }
 
 
+def _check_sampler(problem: AbstractProblem, seed: int, sizes: list[int]) -> None:
+    """Refuse a sampler that draws outside the hard design bounds. The shards' designs are drawn
+    here exactly as the workers will draw them (sampling only), so nothing is simulated first."""
+    if problem.design_bounds() is None:
+        return
+    outside, first, start = 0, -1, 0
+    for k, size in enumerate(sizes):
+        rows = problem.outside_design_bounds(problem.sample(size, shard_rng(seed, k, 0)))
+        if rows.any() and first < 0:
+            first = start + int(np.argmax(rows))
+        outside += int(rows.sum())
+        start += size
+    if outside:
+        raise ProblemError(
+            f"the sampler of {problem.name} drew {outside} of {start} designs outside its design_bounds() "
+            f"(first: sample {first}); the bounds are hard: widen them or keep the sampler inside "
+            "(a box the prior may exceed is soft_design_box())"
+        )
+
+
 def _shard_is_complete(directory: Path, k: int, size: int) -> bool:
     path = _shard_path(directory, k)
     if not path.is_file():
@@ -363,7 +399,7 @@ def load(directory: Path) -> Dataset:
     """
     directory = Path(directory)
     manifest = read_manifest(directory)
-    sizes = _shard_sizes(manifest["n"], manifest["shard_size"])
+    sizes = shard_sizes(manifest["n"], manifest["shard_size"])
     parts = []
     missing = [k for k in range(len(sizes)) if not _shard_path(directory, k).is_file()]
     if missing:
@@ -395,7 +431,7 @@ def failures(directory: Path) -> list[tuple[int, str]]:
     """(sample index, error message) of every recorded failure in a dataset."""
     manifest = read_manifest(directory)
     out, start = [], 0
-    for k, size in enumerate(_shard_sizes(manifest["n"], manifest["shard_size"])):
+    for k, size in enumerate(shard_sizes(manifest["n"], manifest["shard_size"])):
         with np.load(_shard_path(directory, k), allow_pickle=False) as z:
             ok, errors = z["ok"], z["errors"]
         out += [(start + int(i), str(errors[i])) for i in np.flatnonzero(~ok)]
@@ -424,3 +460,13 @@ def simulate(
     if not results:
         return np.zeros((0, *problem.realization_shape))
     return np.concatenate(results)
+
+
+def __getattr__(name: str) -> Any:
+    # import_arrays lives in amorsyn.importing (which builds on this module) and is part of
+    # this module's interface: amorsyn.data.import_arrays
+    if name == "import_arrays":
+        from .importing import import_arrays
+
+        return import_arrays
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
