@@ -130,3 +130,23 @@ def test_every_committed_reproduce_directory_still_matches_its_preset(tmp_path):
         copy.mkdir()
         shutil.copy(path, copy / "preset.json")
         Reproduction(record["problem"], record["preset"], copy, progress=False).check_preset()  # raises if not
+
+
+def test_a_reproduce_model_is_evaluated_on_its_presets_split(tmp_path, capsys):
+    """The CLI's evaluate takes the split a pipeline-trained model records (the preset's), not 90/5/5."""
+    from amorsyn.cli import main
+    from amorsyn.runs import RunDir
+
+    out = tmp_path / "grid"
+    Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False,
+                 log=lambda m: None).run(reg_weights=[0.01], aggregate=False)
+    runs = RunDir(out)
+    encoder = runs.model(0, "encoder", 0.01)
+    assert json.loads((encoder / "run.json").read_text())["split"] == {"sizes": [200, 50, 50]}
+    capsys.readouterr()
+    assert main(["evaluate", "toy_problems:FixedObjectiveBallistic", "--method", "encoder", "--model", str(encoder),
+                 "--data", str(runs.data), "--out", str(tmp_path / "e.json")]) == 0
+    summary = json.loads((tmp_path / "e.json").read_text())
+    assert summary["split"]["sizes"] == [200, 50, 50] and summary["n_goals"] == 50
+    # the same test goals as the part the pipeline judged
+    assert summary["metrics"] == runs.read_part(0, 0.01, "encoder")["metrics"]

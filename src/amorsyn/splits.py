@@ -131,7 +131,7 @@ def dataset_split(data_dir: Path) -> dict[str, Any] | None:
 
 def run_split(run_dir: Path) -> dict[str, Any] | None:
     """The split a trained run recorded in its ``run.json``, or None (runs from before splits were
-    recorded, or written by the pipeline, which splits by its preset)."""
+    recorded)."""
     path = Path(run_dir)
     path = (path.parent if path.is_file() else path) / "run.json"
     try:

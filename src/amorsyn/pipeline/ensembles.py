@@ -24,6 +24,7 @@ class EnsembleTraining:
     workers: int
     progress: bool
     device: str
+    split: dict
 
     def ensemble_groups(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
                         ) -> list[tuple[str, list[tuple[int, float]]]]:
@@ -71,7 +72,7 @@ class EnsembleTraining:
         fits = fit_ensemble(role, members, train, val, progress=self.progress, checkpoint=where / f"{name}.pt")
         for (seed, reg), member, fit in zip(keys, members, fits):
             save_fit(self.runs.model(seed, method, reg), fit, member.problem, role, member.config,
-                     member.surrogate, ensemble=name)
+                     member.surrogate, split=self.split, ensemble=name)
         (where / f"{name}.pt").unlink(missing_ok=True)
         (where / f"{name}.json").unlink(missing_ok=True)
 

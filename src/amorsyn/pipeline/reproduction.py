@@ -75,6 +75,9 @@ class Reproduction(EnsembleTraining):
         self.default_reg = self.problem().reg_weight
         self.reg_weights = tuple(self.preset.reg_weights) if self.preset.reg_weights else (self.default_reg,)
         self._splits: tuple[Dataset, Dataset, Dataset] | None = None
+        self.split = {"sizes": list(self.preset.split)}
+        """The data split every network of the directory trains on, as its run records it
+        (:mod:`amorsyn.splits`), so ``amorsyn evaluate --model`` judges on the same test rows."""
 
     def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem:
         from ..registry import make_problem
@@ -153,7 +156,7 @@ class Reproduction(EnsembleTraining):
             fit = fit_encoder(problem, surrogate, train, val, config, progress=self.progress, checkpoint=resume)
         else:
             fit = fit_direct(problem, train, val, config, progress=self.progress, checkpoint=resume)
-        save_fit(run_dir, fit, problem, role, config, surrogate if role == "encoder" else None)
+        save_fit(run_dir, fit, problem, role, config, surrogate if role == "encoder" else None, split=self.split)
         resume.unlink(missing_ok=True)
         return fit.model
 
@@ -176,7 +179,7 @@ class Reproduction(EnsembleTraining):
         save_model(run_dir, fit.model, problem=problem, role="encoder", train_config=cfg.to_dict(),
                    architecture={**cfg.architecture, "candidates": k},
                    history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds},
-                   companion=surrogate)
+                   companion=surrogate, split=self.split)
         return fit.model
 
     def refined(self, seed: int, reg: float, surrogate: Any):
@@ -197,9 +200,9 @@ class Reproduction(EnsembleTraining):
             scheduler=self.scheduler, progress=self.progress, log=self.log, device=self.device)
         history = {"rounds": [r.to_dict() for r in reports]}
         save_model(run_dir / "surrogate", new_surrogate, problem=problem, role="surrogate",
-                   train_config=config.surrogate.to_dict(), history=history)
+                   train_config=config.surrogate.to_dict(), history=history, split=self.split)
         save_model(run_dir, new_encoder, problem=problem, role="encoder", train_config=config.encoder.to_dict(),
-                   history=history)
+                   history=history, split=self.split)
         return new_surrogate, new_encoder
 
     # ---- methods --------------------------------------------------------------------------------
@@ -418,14 +421,14 @@ class Reproduction(EnsembleTraining):
 
 
 def save_fit(run_dir: Path, fit: Any, problem: AbstractProblem, role: str, config: TrainConfig,
-             companion: Any = None, **history: Any) -> None:
-    """Save a fitted model where its parts load it, with its schedule and history."""
+             companion: Any = None, *, split: dict[str, Any] | None = None, **history: Any) -> None:
+    """Save a fitted model where its parts load it, with its schedule, history and data split."""
     from ..runs import save_model
 
     save_model(run_dir, fit.model, problem=problem, role=role, train_config=config.to_dict(),
                architecture=config.architecture,
                history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds, **history},
-               companion=companion)
+               companion=companion, split=split)
 
 
 def pipeline_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], device: str,
