@@ -76,10 +76,10 @@ def test_a_killed_ensemble_continues_where_it_stopped(splits, surrogates, tmp_pa
     whole = fit_ensemble("direct-learning", team, train, val, progress=False)
     state = tmp_path / "state.pt"
 
-    import amorsyn.ensemble as ensemble
+    import amorsyn.train as loop  # the training loop every fit runs writes the resume file
 
     saves = []
-    real_save = ensemble.atomic_torch_save
+    real_save = loop.atomic_torch_save
 
     def save_then_die(path, obj):
         real_save(path, obj)
@@ -87,7 +87,7 @@ def test_a_killed_ensemble_continues_where_it_stopped(splits, surrogates, tmp_pa
         if obj["epoch"] == 0:
             raise KeyboardInterrupt
 
-    monkeypatch.setattr(ensemble, "atomic_torch_save", save_then_die)
+    monkeypatch.setattr(loop, "atomic_torch_save", save_then_die)
     with pytest.raises(KeyboardInterrupt):
         fit_ensemble("direct-learning", team, train, val, progress=False, checkpoint=state)
     resumed = fit_ensemble("direct-learning", team, train, val, progress=False, checkpoint=state)

@@ -10,16 +10,19 @@ proposes a design and the surrogate's cost ranks them, best first.
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 from torch import Tensor, nn
 
+from .config import TrainConfig
 from .data import Dataset
 from .nets import frozen
 from .problem import AbstractProblem
-from .train import FitResult, TrainConfig, _batched_mean, _fit, _start, _tensors
+from .train import (FitResult, batched_mean, dataset_tensors, fit_model, initial_model, module_on,
+                    training_device)
 
 
 class CandidateEncoder(nn.Module):
@@ -48,7 +51,7 @@ def _normalized(problem: AbstractProblem, theta: Tensor) -> Tensor:
     flat = theta.flatten(2)  # (n, K, D)
     if bounds is None:
         return flat
-    low, high = (torch.as_tensor(b, dtype=theta.dtype).flatten() for b in bounds)
+    low, high = (torch.as_tensor(b, dtype=theta.dtype, device=theta.device).flatten() for b in bounds)
     return (flat - low) / (high - low)
 
 
@@ -85,17 +88,20 @@ def fit_candidates(
     relax: float = 1.0,
     init: nn.Module | None = None,
     progress: bool = True,
+    checkpoint: Path | None = None,
 ) -> FitResult:
     """Fit a K-head encoder through the frozen surrogate (multiple-choice loss plus spread hinge).
 
     Loss per goal: min_k c_k + relax * mean_k c_k + spread_weight * spread_penalty, where c_k is the
     surrogate cost L_g of head k. The validation figure is the best head's cost.
+    ``checkpoint``: resume file, written after every epoch (see :func:`amorsyn.train.train_loop`).
     """
+    device = training_device(config)
     torch.manual_seed(config.seed)
-    frozen(surrogate)
-    model = _start(init, lambda: make_candidate_encoder(problem, train, k, **config.architecture))
-    theta, u, g = _tensors(train)
-    vtheta, vu, vg = _tensors(val)
+    surrogate = module_on(frozen(surrogate), device)
+    model = initial_model(init, lambda: make_candidate_encoder(problem, train, k, **config.architecture))
+    theta, u, g = dataset_tensors(train, device)
+    vtheta, vu, vg = dataset_tensors(val, device)
     val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1),
                                        supervised=False)
 
@@ -110,8 +116,8 @@ def fit_candidates(
         goals = val_goals[rows]
         return candidate_costs(problem, surrogate, goals, model(goals)).min(1).values
 
-    return _fit(model, loss, len(train), lambda: _batched_mean(best_cost, len(val)), config,
-                f"encoder x{k}", progress)
+    return fit_model(model, loss, lambda: batched_mean(best_cost, len(val)), len(train), config,
+                     desc=f"encoder x{k}", progress=progress, checkpoint=checkpoint)
 
 
 def ranked_candidates(problem: AbstractProblem, model: nn.Module, surrogate: nn.Module,
