@@ -131,7 +131,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     config = getattr(preset, role_config) if preset else TrainConfig()
     changes = {k: v for k, v in {"epochs": args.epochs, "batch_size": args.batch_size, "lr": args.lr,
                                  "lr_decay": args.lr_decay, "seed": args.seed}.items() if v is not None}
-    config = config.replace(**changes)
+    config = config.replace(**changes, device=args.device)
     progress = not args.quiet
     if args.method == "surrogate":
         fit = fit_surrogate(problem, train, val, config, progress=progress)
@@ -429,6 +429,7 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, typ in [("--epochs", int), ("--batch-size", int), ("--lr", float), ("--lr-decay", float),
                       ("--seed", int)]:
         p.add_argument(flag, type=typ)
+    p.add_argument("--device", default="cpu", help="torch device to train on: cpu, cuda, cuda:1, mps (default: cpu)")
     p.add_argument("--quiet", action="store_true")
     _add_problem_options(p)
     p.set_defaults(func=cmd_train)
