@@ -17,7 +17,6 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import partial
 from pathlib import Path
 
 import torch
@@ -63,25 +62,27 @@ class StackedModules(nn.Module):
         self.stacked = nn.ParameterList(nn.Parameter(v, requires_grad=v.requires_grad) for v in params.values())
         for i, b in enumerate(buffers.values()):
             self.register_buffer(f"buffer{i}", b)
-        # a weightless copy to call with the stacked tensors; a partial is no submodule, so its
-        # meta tensors stay out of parameters() and state_dict()
-        self._call = partial(functional_call, copy.deepcopy(modules[0]).to("meta"))
+        # a weightless copy to call with the stacked tensors, in a list so that it is no submodule
+        # (its meta tensors stay out of parameters() and state_dict())
+        self._skeleton = [copy.deepcopy(modules[0]).to("meta")]
 
     def train(self, mode: bool = True) -> StackedModules:
-        self._call.args[0].train(mode)
+        self._skeleton[0].train(mode)
         return super().train(mode)
 
-    def _tensors(self) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
+    def _named(self) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
         buffers = [getattr(self, f"buffer{i}") for i in range(len(self.buffer_names))]
         return dict(zip(self.param_names, self.stacked)), dict(zip(self.buffer_names, buffers))
 
     def forward(self, x: Tensor) -> Tensor:
-        params, buffers = self._tensors()
-        return vmap(lambda p, b, xi: self._call((p, b), (xi,)))(params, buffers, x)
+        def call(params: dict[str, Tensor], buffers: dict[str, Tensor], xi: Tensor) -> Tensor:
+            return functional_call(self._skeleton[0], (params, buffers), (xi,))
+
+        return vmap(call)(*self._named(), x)
 
     def member_state(self, i: int) -> dict[str, Tensor]:
         """Member i's state dict, for a lone network of the architecture."""
-        params, buffers = self._tensors()
+        params, buffers = self._named()
         return {k: v[i].detach() for k, v in (params | buffers).items()}
 
 
@@ -148,8 +149,8 @@ def fit_ensemble(
     def per_sample_loss(inputs: Tensor, target: Tensor | None) -> Tensor:
         """``(M, B)`` losses of the members' own samples (inputs ``(M, B, ...)``), each on its own problem."""
         out = model(inputs)
-        # Split before the surrogate sees ``out``: autograd sums the gradients reaching ``out`` in
-        # the order their nodes were made, and this is the order the bits were made with.
+        # unbound before the surrogate uses ``out``: autograd adds up the gradients reaching ``out``
+        # in an order set by the order of its uses, and this order keeps the trained bits
         designs = out.unbind(0)
         realized = surrogates(out).unbind(0) if role == "encoder" else [None] * n_members
         targets = [None] * n_members if target is None else target.unbind(0)
@@ -181,7 +182,7 @@ def fit_ensemble(
     identity = {"role": role, "members": [{"seed": m.config.seed, "problem": m.problem.config()} for m in members]}
     result = train_loop(model, loss, val_losses, len(train), config, desc=f"{role} x{n_members}",
                         seeds=[m.config.seed for m in members], identity=identity,
-                        history_dtype=theta.dtype,  # the ensemble's histories have always summed in float32
+                        history_dtype=theta.dtype,  # as ever: summed in the losses' dtype (lone fits: float64)
                         progress=progress, checkpoint=checkpoint)
     fits = []
     for i, m in enumerate(members):

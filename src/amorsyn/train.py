@@ -113,6 +113,11 @@ def _per_member(state: Mapping[str, Tensor], stacked: bool) -> Mapping[str, Tens
     return state if stacked else {k: v.unsqueeze(0) for k, v in state.items()}
 
 
+def _host(x: Tensor | float, dtype: torch.dtype) -> Tensor:
+    """``x`` on the host in ``dtype`` (not every device has float64); a float is not rounded on the way."""
+    return torch.as_tensor(x.detach().cpu() if isinstance(x, Tensor) else x, dtype=dtype)
+
+
 def train_loop(
     model: nn.Module,
     loss: Callable[[Tensor, Sequence[torch.Generator]], Tensor],
@@ -135,10 +140,10 @@ def train_loop(
     its seed) and cut into batches of ``config.batch_size``; the summed member losses are
     minimized, so each member's gradient is its own loss's. After every epoch ``val_loss`` is taken
     (eval mode, no gradients) and each member's state at its lowest validation loss is kept (NaN
-    never counts as better); at the end that state is loaded and the model returned to the CPU.
+    never counts as better); at the end that state is loaded and the model left in eval mode.
 
     Args:
-        model: trained in place; moved to ``config.device`` for the fit, on the CPU afterwards.
+        model: moved to ``config.device`` and trained there in place.
         loss: ``loss(rows, generators)``: the members' mean losses ``(M,)`` (a lone model may return
             a scalar) of their training rows ``rows`` ``(M, b)``, int64 on the device; ``generators``
             the members' random streams (for goal redraws).
@@ -167,6 +172,7 @@ def train_loop(
     seeds = list(seeds) if stacked else [config.seed]
     n_members = len(seeds)
     model.to(device)
+    # host generators: the same batches and goal draws on every device
     generators = [torch.Generator().manual_seed(s) for s in seeds]
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay,
@@ -175,12 +181,12 @@ def train_loop(
     histories: list[dict[str, list[float]]] = [{"train": [], "val": [], "lr": []} for _ in seeds]
     best, best_epochs = [math.inf] * n_members, [-1] * n_members
     best_state = copy.deepcopy(model.state_dict())
-    fit = {"desc": desc, "n_train": n_train, "recipe": config.recipe(), "seeds": seeds if stacked else None,
+    this_fit = {"desc": desc, "n_train": n_train, "recipe": config.recipe(), "seeds": seeds if stacked else None,
            **(identity or {})}
     first_epoch, elapsed = 0, 0.0
     if checkpoint is not None and Path(checkpoint).is_file():
         state = torch.load(checkpoint, map_location="cpu", weights_only=True)
-        if state.get("identity") == fit:  # a checkpoint of another fit is ignored and replaced
+        if state.get("identity") == this_fit:  # a checkpoint of another fit is ignored and replaced
             model.load_state_dict(state["model"])
             opt.load_state_dict(state["optimizer"])
             sched.load_state_dict(state["schedule"])
@@ -202,12 +208,12 @@ def train_loop(
                 opt.zero_grad(set_to_none=True)
                 losses.sum().backward()
                 opt.step()
-                total += losses.detach().to("cpu", history_dtype) * rows.shape[1]
+                total += _host(losses, history_dtype) * rows.shape[1]
             lr = opt.param_groups[0]["lr"]
             sched.step()
             model.eval()
             with torch.no_grad():
-                val = torch.as_tensor(val_loss(), dtype=torch.float64).reshape(n_members).cpu()
+                val = _host(val_loss(), torch.float64).reshape(n_members)
             current, kept = _per_member(model.state_dict(), stacked), _per_member(best_state, stacked)
             for i, history in enumerate(histories):
                 history["lr"].append(lr)
@@ -220,13 +226,12 @@ def train_loop(
             bar.set_postfix(train=f"{float(total.mean()) / max(n_train, 1):.3g}", val=f"{float(val.mean()):.3g}")
             if checkpoint is not None:
                 atomic_torch_save(Path(checkpoint), {
-                    "identity": fit, "epoch": epoch, "seconds": time.perf_counter() - t0,
+                    "identity": this_fit, "epoch": epoch, "seconds": time.perf_counter() - t0,
                     "model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": sched.state_dict(),
                     "generators": [g.get_state() for g in generators], "histories": histories, "best": best,
                     "best_state": best_state, "best_epochs": best_epochs})
     model.load_state_dict(best_state)
     model.eval()
-    model.to("cpu")
     return LoopResult(histories, best_epochs, time.perf_counter() - t0)
 
 
@@ -242,10 +247,10 @@ def fit_model(
     checkpoint: Path | None = None,
 ) -> FitResult:
     """:func:`train_loop` for one network: ``loss(rows, generator)`` is the scalar mean loss of the
-    training rows ``rows`` ``(b,)``; ``val_loss()`` the validation loss."""
+    training rows ``rows`` ``(b,)``; ``val_loss()`` the validation loss. The model is returned on the CPU."""
     result = train_loop(model, lambda rows, generators: loss(rows[0], generators[0]), val_loss, n_train, config,
                         desc=desc, progress=progress, checkpoint=checkpoint)
-    return FitResult(model, result.histories[0], result.best_epochs[0], result.seconds)
+    return FitResult(model.cpu(), result.histories[0], result.best_epochs[0], result.seconds)
 
 
 def surrogate_error(prediction: Tensor, target: Tensor) -> Tensor:
