@@ -88,14 +88,16 @@ def test_a_resume_file_of_another_fit_is_ignored(splits, surrogate, tmp_path):
     identical(fit_encoder(Ballistic(), surrogate, train, val, CONFIG, progress=False), longer)
 
 
+def seeded_linear(seed):
+    torch.manual_seed(seed)
+    return torch.nn.Linear(1, 1)
+
+
 def linear_fit(val_figures, seeds=None):
     """train_loop fitting y = 2x with scripted validation figures (one row per epoch): the model,
     the loop's result and, per epoch, each member's state when it was validated."""
     x = torch.linspace(-1, 1, 32)[:, None]
-    nets = []
-    for s in seeds or [0]:
-        torch.manual_seed(s)
-        nets.append(torch.nn.Linear(1, 1))
+    nets = [seeded_linear(s) for s in seeds or [0]]
     model = nets[0] if seeds is None else StackedModules(nets)
     states, figures = [], iter(val_figures)
 
@@ -110,11 +112,11 @@ def linear_fit(val_figures, seeds=None):
 
     config = TrainConfig(epochs=len(val_figures), batch_size=8, lr=0.05)
     result = train_loop(model, loss, val_loss, len(x), config, desc="linear", seeds=seeds, progress=False)
-    return model, result, states, nets
+    return model, result, states
 
 
 def test_the_best_epoch_is_kept_and_nan_is_never_best():
-    model, result, states, _ = linear_fit([3.0, 1.0, math.nan, 2.0, math.nan])
+    model, result, states = linear_fit([3.0, 1.0, math.nan, 2.0, math.nan])
     assert result.best_epochs == [1]
     assert result.histories[0]["val"][:2] == [3.0, 1.0] and math.isnan(result.histories[0]["val"][2])
     assert all(torch.equal(v, states[1][0][k]) for k, v in model.state_dict().items())
@@ -123,14 +125,13 @@ def test_the_best_epoch_is_kept_and_nan_is_never_best():
 
 def test_each_stacked_member_keeps_its_own_best_epoch_and_state():
     nan = math.nan
-    torch.manual_seed(2)
-    initial = torch.nn.Linear(1, 1).state_dict()
-    model, result, states, _ = linear_fit([[nan, 5.0, nan], [1.0, nan, nan], [2.0, 4.0, nan]], seeds=[0, 1, 2])
+    initial = seeded_linear(2).state_dict()
+    model, result, states = linear_fit([[nan, 5.0, nan], [1.0, nan, nan], [2.0, 4.0, nan]], seeds=[0, 1, 2])
     assert result.best_epochs == [1, 2, -1]  # a member never validated finite keeps its initial state
     for i, epoch in enumerate(result.best_epochs[:2]):
         assert all(torch.equal(v, states[epoch][i][k]) for k, v in model.member_state(i).items())
     assert all(torch.equal(v, initial[k]) for k, v in model.member_state(2).items())
-    assert [h["val"][1] for h in result.histories][:2] == [1.0, pytest.approx(nan, nan_ok=True)]
+    assert result.histories[1]["val"][0::2] == [5.0, 4.0] and math.isnan(result.histories[1]["val"][1])
 
 
 class Counted(Ballistic):

@@ -74,8 +74,11 @@ def training_device(config: TrainConfig) -> torch.device:
 
 
 def dataset_tensors(data: Dataset, device: torch.device | str = "cpu") -> tuple[Tensor, Tensor, Tensor]:
-    """A dataset's designs ``(n, *design_shape)``, realizations and goals as tensors of the default
-    dtype on ``device``."""
+    """A dataset as tensors of the default dtype on ``device``.
+
+    Returns:
+        Designs ``(n, *design_shape)``, realizations ``(n, *realization_shape)``, goals ``(n, *goal_shape)``.
+    """
     f = torch.get_default_dtype()
     return tuple(torch.as_tensor(x, dtype=f).to(device) for x in (data.theta, data.u, data.g))
 
@@ -89,8 +92,16 @@ def module_on(module: nn.Module, device: torch.device) -> nn.Module:
 
 
 def batched_mean(fn: Callable[[slice], Tensor], n: int, batch: int = 4096) -> float:
-    """Mean of per-row values over ``n`` rows, ``fn(rows)`` giving ``(len(rows),)`` for a slice
-    of at most ``batch`` rows at a time (bounded memory); summed in float64."""
+    """Mean over ``n`` rows of a per-row value, evaluated ``batch`` rows at a time (bounded memory).
+
+    Args:
+        fn: ``fn(rows)``: the values ``(len(rows),)`` of the rows in the slice ``rows``.
+        n: number of rows.
+        batch: rows per call.
+
+    Returns:
+        The mean, summed in float64.
+    """
     total = 0.0
     for start in range(0, n, batch):
         rows = slice(start, min(n, start + batch))
