@@ -149,14 +149,15 @@ class SoftRobot(AbstractProblem):
                        supervised: bool) -> Tensor:
         """Redraw the obstacle every time a sample is seen; for direct-learning, only where the
         sample's true shape keeps clear of it (distance >= r + dr from every vertex)."""
-        obstacles = self._torch_obstacles(len(g), generator, g.dtype)
+        # drawn from the (CPU) generator, then moved to where the batch lives
+        obstacles = self._torch_obstacles(len(g), generator, g.dtype).to(g.device)
         if supervised:
             clear = self.obstacle_radius + self.barrier_margin
             for _ in range(MAX_REDRAWS):
                 hit = (u - obstacles[:, None]).norm(dim=-1).amin(1) < clear
                 if not hit.any():
                     break
-                obstacles[hit] = self._torch_obstacles(int(hit.sum()), generator, g.dtype)
+                obstacles[hit] = self._torch_obstacles(int(hit.sum()), generator, g.dtype).to(g.device)
         return torch.cat([g[:, :2], obstacles], dim=1)
 
     # ---- cost side ------------------------------------------------------------------------------
