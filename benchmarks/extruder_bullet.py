@@ -136,7 +136,7 @@ def with_dask(paths: list[np.ndarray], bullet: BulletParams, serial_seconds: flo
 
 def crosscheck(bullet: BulletParams, leash) -> None:
     """Chamfer Bullet vs leash on the paper's shapes, and the best-fitting leash."""
-    from amorsyn.problems.extruder_path.crosscheck import (
+    from amorsyn.applications.printing.crosscheck import (
         cross_check,
         fit_leash_to_bullet,
         lay_bullet_fibers,

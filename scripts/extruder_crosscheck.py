@@ -20,7 +20,7 @@ import numpy as np
 
 from amorsyn.data import atomic_write_text
 from amorsyn.problems.extruder_path.bullet import bullet_material
-from amorsyn.problems.extruder_path.crosscheck import cross_check, fit_leash_to_bullet, lay_bullet_fibers
+from amorsyn.applications.printing.crosscheck import cross_check, fit_leash_to_bullet, lay_bullet_fibers
 from amorsyn.problems.extruder_path.materials import material
 from amorsyn.problems.extruder_path.problem import ExtruderPath
 from amorsyn.problems.extruder_path.shapes import SHAPES, shape

@@ -259,7 +259,7 @@ def test_a_shipped_model_is_chosen_by_name(capsys, tmp_path):
 
 
 def test_calibrate_extruder_path_through_the_cli(capsys, tmp_path):
-    csv = ROOT / "src" / "amorsyn" / "problems" / "extruder_path" / "data" / "example_sine_measurements.csv"
+    csv = ROOT / "src" / "amorsyn" / "applications" / "printing" / "data" / "example_sine_measurements.csv"
     code, out, err = run(capsys, "calibrate", "extruder-path", "--measurements", csv, "--out", tmp_path / "p.toml")
     assert code == 0, err
     assert "free_length" in (tmp_path / "p.toml").read_text()

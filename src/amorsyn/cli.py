@@ -349,7 +349,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 
 def cmd_plan(args: argparse.Namespace) -> int:
-    from .problems.extruder_path.plan import plan
+    from .applications.printing.plan import plan
 
     origin = None
     if args.origin:

@@ -18,7 +18,7 @@ from amorsyn.problems.extruder_path.bullet import (
     lay_fiber_bullet,
     simulate_paths_bullet,
 )
-from amorsyn.problems.extruder_path.crosscheck import (
+from amorsyn.applications.printing.crosscheck import (
     chamfer,
     cross_check,
     fit_leash_to_bullet,
@@ -179,7 +179,7 @@ def test_cross_check_and_leash_fit(laid_l):
 @pytest.mark.slow
 def test_calibration_recovers_the_generating_setting():
     # Short, low sines (wavelength 0.4) keep this to a few seconds per run.
-    from amorsyn.problems.extruder_path.calibrate_bullet import (
+    from amorsyn.applications.printing.calibrate_bullet import (
         BulletGrid,
         bullet_sine_response,
         calibrate_bullet,

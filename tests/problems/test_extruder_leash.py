@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import amorsyn.problems.extruder_path as extruder_path
-from amorsyn.problems.extruder_path.calibrate import (
+import amorsyn.applications.printing as printing
+from amorsyn.applications.printing.calibrate import (
     CalibrationGrid,
     calibrate,
     fit_lines,
@@ -33,7 +33,7 @@ from amorsyn.problems.extruder_path.materials import (
     save_preset,
 )
 
-EXAMPLE_CSV = Path(extruder_path.__file__).parent / "data" / "example_sine_measurements.csv"
+EXAMPLE_CSV = Path(printing.__file__).parent / "data" / "example_sine_measurements.csv"
 SIDE = FIBER_LIMIT / 4  # the authors' square: perimeter 4.35
 
 

@@ -20,7 +20,7 @@ Their simulated response to sines of wavelength 1.0, amplitudes 0.30-0.65, is
 * kevlar: printed = 0.932 A - 0.011; the square's corners are cut by 0.061.
 
 Replace them with ``amorsyn calibrate extruder-path`` on measurements from your printer
-(:mod:`amorsyn.problems.extruder_path.calibrate`).
+(:mod:`amorsyn.applications.printing.calibrate`).
 
 Preset file format: one flat TOML table. ``name`` and ``source`` are optional strings; the
 other keys are ``LeashParams`` fields, and ``element_length`` and ``fiber_limit`` may be

@@ -388,7 +388,7 @@ class ExtruderPath(AbstractProblem):
     # ---- calibration (``amorsyn calibrate extruder-path``) --------------------------------------
     def calibrate(self, measurements: Path, out: Path) -> dict[str, Any]:
         """Fit the leash to printed sine amplitudes (paper appendix) and write the preset TOML ``out``."""
-        from .calibrate import calibrate
+        from ...applications.printing.calibrate import calibrate
         from .materials import save_preset
 
         result = calibrate(Path(measurements), element_length=self.params.element_length,

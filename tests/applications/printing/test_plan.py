@@ -7,7 +7,7 @@ import pytest
 
 from amorsyn.data import Dataset
 from amorsyn.problems.extruder_path.materials import material
-from amorsyn.problems.extruder_path.plan import check_target, plan, read_target, write_gcode
+from amorsyn.applications.printing.plan import check_target, plan, read_target, write_gcode
 from amorsyn.problems.extruder_path.problem import ExtruderPath
 from amorsyn.problems.extruder_path.shapes import shape
 from amorsyn.runs import save_model

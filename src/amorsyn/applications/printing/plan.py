@@ -36,8 +36,8 @@ from typing import Any
 import numpy as np
 
 from ...data import atomic_write_text
-from .intersect import is_simple
-from .leash import LeashParams
+from ...problems.extruder_path.intersect import is_simple
+from ...problems.extruder_path.leash import LeashParams
 
 UNITS = {"mm": 0.01, "cm": 0.1, "in": 0.254, "unit": 1.0}
 """Model units (1 unit = 10 cm) per unit of a target file."""
@@ -188,8 +188,8 @@ def load_planner(material: str = "carbon-fiber", model_dir: str | Path | None = 
     from ...evaluate import candidates_method, network_method
     from ...refine import refined_method
     from ...runs import SHIPPED, CheckpointError, load_companion_surrogate, load_model
-    from .materials import MATERIALS
-    from .problem import ExtruderPath
+    from ...problems.extruder_path.materials import MATERIALS
+    from ...problems.extruder_path.problem import ExtruderPath
 
     if model_dir is None:
         if material not in MATERIALS:
@@ -255,9 +255,9 @@ def plan(
     if corrections < 0 or (corrections and not refine_steps):
         raise ValueError(f"corrections must be >= 0 and need refine_steps > 0, got {corrections} "
                          f"with refine_steps {refine_steps}")
-    from . import geometry
-    from .materials import load_material
-    from .problem import uniform_resample
+    from ...problems.extruder_path import geometry
+    from ...problems.extruder_path.materials import load_material
+    from ...problems.extruder_path.problem import uniform_resample
 
     raw = read_target(target) if isinstance(target, (str, Path)) else np.asarray(target, dtype=np.float64)
     points = check_target(raw, load_material(str(material)), units)  # model units
@@ -331,7 +331,7 @@ _SCATTER_SPACING_UNITS = 0.01
 
 def _fiber_points(fiber: np.ndarray, spacing: float | None = None) -> np.ndarray:
     """A fiber polyline as points every ``spacing`` (default: the metric's 0.01 model units)."""
-    from .problem import CHAMFER_SPACING, fiber_points
+    from ...problems.extruder_path.problem import CHAMFER_SPACING, fiber_points
 
     return fiber_points(fiber[None], CHAMFER_SPACING if spacing is None else spacing)[0]
 

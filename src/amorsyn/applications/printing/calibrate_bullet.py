@@ -1,7 +1,7 @@
 """Calibrate the Bullet fiber simulator to printed sine waves, with the leash's sine procedure.
 
 The procedure, sines and amplitude measurement are those of
-:mod:`amorsyn.problems.extruder_path.calibrate`:
+:mod:`amorsyn.applications.printing.calibrate`:
 
 1. Fit a line, printed = slope x commanded + intercept, per wavelength, to measured sines.
 2. For each setting on a grid of 1-3 ``BulletParams`` fields, simulate the same sines. The
@@ -38,7 +38,7 @@ from amorsyn.problems.extruder_path.bullet import (
     bullet_material,
     lay_fiber_bullet,
 )
-from amorsyn.problems.extruder_path.calibrate import (
+from amorsyn.applications.printing.calibrate import (
     LEAD_IN,
     SineLine,
     _check_measurements,

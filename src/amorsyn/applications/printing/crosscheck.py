@@ -21,7 +21,7 @@ from amorsyn.problems.extruder_path.bullet import (
     BulletSimulationError,
     lay_fiber_bullet,
 )
-from amorsyn.problems.extruder_path.calibrate import zoom_search
+from amorsyn.applications.printing.calibrate import zoom_search
 from amorsyn.problems.extruder_path.geometry import chamfer_distance as chamfer
 from amorsyn.problems.extruder_path.leash import LaidFiber, LeashParams, lay_fibers
 

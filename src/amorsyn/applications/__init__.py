@@ -1,0 +1,4 @@
+"""Applications: tools for one use of a problem, built on the core and that problem's package.
+
+Problems never import from here.
+"""
