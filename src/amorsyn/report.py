@@ -1,4 +1,7 @@
-"""Tables and figures of a reproduce run; the only module that imports matplotlib (Agg backend)."""
+"""Tables and figures of a reproduce run; the only module that imports matplotlib (Agg backend).
+
+Drawing code elsewhere (an application's ``plots`` module) takes pyplot from :func:`pyplot`.
+"""
 
 from __future__ import annotations
 
@@ -16,13 +19,17 @@ if TYPE_CHECKING:
     from .pipeline import Reproduction
 
 
-def _pyplot():
+def pyplot():
+    """``matplotlib.pyplot`` on the non-interactive Agg backend (imported on first use: it is slow)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
+
+
+_pyplot = pyplot  # the name the extruder problem's report section still calls
 
 
 def mean_and_se(values: Any) -> tuple[Any, Any]:
@@ -203,7 +210,7 @@ def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
 
 def plot_scalar_inverse(problem: AbstractProblem, train, test, designs: dict[str, np.ndarray], path: Path) -> Path:
     """The paper's Fig. 1a: data (goal vs design) and each method's goal -> design curve."""
-    plt = _pyplot()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6, 4.2))
     k = min(len(train), 2000)
     ax.scatter(train.g[:k, 0], train.theta[:k, 0], s=3, c="0.7", label="data (true simulator)")
@@ -227,7 +234,7 @@ def plot_scalar_inverse(problem: AbstractProblem, train, test, designs: dict[str
 def plot_samples(problem: AbstractProblem, test, designs: dict[str, np.ndarray], path: Path,
                  rows: Sequence[int] = range(4)) -> Path:
     """A grid of test goals (rows) by method (columns), each drawn from its true realization."""
-    plt = _pyplot()
+    plt = pyplot()
     methods, rows = list(designs), list(rows)
     goals = problem.evaluation_goals(test)
     fig, axes = plt.subplots(len(rows), len(methods), figsize=(3.2 * len(methods), 3.2 * len(rows)), squeeze=False)

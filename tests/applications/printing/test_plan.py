@@ -5,9 +5,11 @@ import json
 import numpy as np
 import pytest
 
+from amorsyn.applications.printing.gcode import write_gcode
+from amorsyn.applications.printing.plan import plan
+from amorsyn.applications.printing.targets import check_target, read_target
 from amorsyn.data import Dataset
 from amorsyn.problems.extruder_path.materials import material
-from amorsyn.applications.printing.plan import check_target, plan, read_target, write_gcode
 from amorsyn.problems.extruder_path.problem import ExtruderPath
 from amorsyn.problems.extruder_path.shapes import shape
 from amorsyn.runs import save_model
