@@ -24,7 +24,7 @@ import time
 import numpy as np
 import torch
 
-from amorsyn.cli import UsageError, _problem_overrides  # the CLI's own --option parsing
+from amorsyn.commands import UsageError, problem_overrides  # the CLI's own --option parsing
 from amorsyn.data import Dataset
 from amorsyn.nets import frozen
 from amorsyn.registry import make_problem
@@ -52,7 +52,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     try:
-        options = _problem_overrides(args)
+        options = problem_overrides(args)
     except UsageError as e:
         raise SystemExit(f"error: {e}") from None
     problem = make_problem(args.problem, **options)

@@ -1,4 +1,9 @@
-"""The ``amorsyn`` command line: generate, import, train, evaluate, simulate, synthesize, reproduce, demo."""
+"""The ``amorsyn`` command line: generate, import, train, evaluate, simulate, synthesize, reproduce, demo.
+
+Packages add subcommands (``plan`` is the printing application's) through :mod:`amorsyn.commands`.
+NumPy and PyTorch are imported inside the commands, so that ``--help``, ``problems`` and usage
+errors answer at once.
+"""
 
 from __future__ import annotations
 
@@ -9,48 +14,16 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from . import __version__
+from .commands import UsageError, add_problem_options, problem_from_args, problem_overrides
 
-
-class UsageError(ValueError):
-    """Bad command-line input."""
+if TYPE_CHECKING:
+    import numpy as np
 
 
 # ---- helpers ------------------------------------------------------------------------------------
-def _parse_value(text: str) -> Any:
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
-def _problem_overrides(args: argparse.Namespace) -> dict[str, Any]:
-    overrides: dict[str, Any] = {}
-    for item in getattr(args, "option", None) or []:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise UsageError(f"--option expects KEY=VALUE, got {item!r}")
-        overrides[key.replace("-", "_")] = _parse_value(value)
-    if getattr(args, "simulator", None):
-        overrides["simulator"] = args.simulator
-    if getattr(args, "reg_weight", None) is not None:
-        overrides["reg_weight"] = args.reg_weight
-    return overrides
-
-
-def _make_problem(name: str, base: dict[str, Any] | None = None, args: argparse.Namespace | None = None):
-    from .registry import make_problem
-
-    config = dict(base or {})
-    if args is not None:
-        config.update(_problem_overrides(args))
-    return make_problem(name, **config)
-
-
 def _dataset_problem(name: str, data_dir: Path, args: argparse.Namespace):
     from .data import read_manifest
     from .registry import problem_class
@@ -59,10 +32,12 @@ def _dataset_problem(name: str, data_dir: Path, args: argparse.Namespace):
     cls = problem_class(name)
     if manifest["problem"] not in (name, f"{cls.__module__}:{cls.__qualname__}"):
         raise UsageError(f"{data_dir} holds data of problem {manifest['problem']!r}, not {name!r}")
-    return _make_problem(name, manifest["problem_config"], args)
+    return problem_from_args(name, manifest["problem_config"], args)
 
 
 def _load_npy(path: Path, what: str) -> np.ndarray:
+    import numpy as np
+
     path = Path(path)
     if not path.is_file():
         raise UsageError(f"{what} file {path} does not exist")
@@ -92,7 +67,7 @@ def cmd_problems(args: argparse.Namespace) -> int:
 def cmd_generate(args: argparse.Namespace) -> int:
     from .data import generate
 
-    problem = _make_problem(args.problem, None, args)
+    problem = problem_from_args(args.problem, None, args)
     summary = generate(problem, args.n, Path(args.out), seed=args.seed, workers=args.workers,
                        scheduler=args.scheduler, shard_size=args.shard_size, progress=not args.quiet)
     print(f"{args.out}: {summary['n']} samples ({summary['resumed_from']} already present, "
@@ -105,7 +80,7 @@ def cmd_import(args: argparse.Namespace) -> int:
     from .importing import import_arrays
     from .splits import describe, parse_sizes
 
-    summary = import_arrays(_make_problem(args.problem, None, args), Path(args.designs), Path(args.realizations),
+    summary = import_arrays(problem_from_args(args.problem, None, args), Path(args.designs), Path(args.realizations),
                             Path(args.out), goals=args.goals and Path(args.goals),
                             split=args.split and parse_sizes(args.split), shuffle_seed=args.shuffle_seed,
                             split_file=args.split_file and Path(args.split_file))
@@ -223,7 +198,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     config = data_problem.config()
     if meta["problem_config"].get("reg_weight") is not None:
         config["reg_weight"] = meta["problem_config"]["reg_weight"]
-    problem = _make_problem(args.problem, config, args)
+    problem = problem_from_args(args.problem, config, args)
     goals = problem.evaluation_goals(test)[: args.n_goals]
     if len(goals) == 0:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples, {split_line})")
@@ -253,9 +228,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
     from .data import atomic_save_npy, simulate
 
-    problem = _make_problem(args.problem, None, args)
+    problem = problem_from_args(args.problem, None, args)
     theta = problem.check_designs(_load_npy(Path(args.designs), "designs"))
     t0 = time.perf_counter()
     u = simulate(problem, theta, workers=args.workers)
@@ -273,7 +250,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 
     from .candidates import CandidateEncoder, ranked_candidates, refine_candidates
 
-    problem = _make_problem(args.problem, None, args)
+    problem = problem_from_args(args.problem, None, args)
     model_path = resolve_model(args.model, args.problem)
     args.model = str(model_path.parent if model_path.name == "model.pt" else model_path)
     model, problem, meta = load_model(model_path, problem, role=("encoder", "direct-learning"))
@@ -303,7 +280,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .pipeline import Reproduction
 
-    repro = Reproduction(args.problem, args.preset, Path(args.out), overrides=_problem_overrides(args),
+    repro = Reproduction(args.problem, args.preset, Path(args.out), overrides=problem_overrides(args),
                          workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
                          device=getattr(args, "device", None) or "cpu")
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
@@ -339,29 +316,11 @@ def _print_status(repro) -> None:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    problem = _make_problem(args.problem, None, args)
+    problem = problem_from_args(args.problem, None, args)
     path = Path(args.measurements)
     if not path.is_file():
         raise UsageError(f"measurements file {path} does not exist")
     summary = problem.calibrate(path, Path(args.out))
-    print(json.dumps(summary, indent=2, default=float))
-    return 0
-
-
-def cmd_plan(args: argparse.Namespace) -> int:
-    from .applications.printing.plan import plan
-
-    origin = None
-    if args.origin:
-        try:
-            origin = [float(v) for v in args.origin.split(",")]
-            assert len(origin) == 2
-        except (ValueError, AssertionError):
-            raise UsageError(f"--origin expects X,Y, got {args.origin!r}") from None
-    summary = plan(Path(args.target), Path(args.out), material=args.material,
-                   model_dir=Path(args.model) if args.model else None, refine_steps=args.refine_steps,
-                   corrections=args.corrections, simulator=args.simulator, units=args.units,
-                   feed_rate=args.feed_rate, origin=origin)
     print(json.dumps(summary, indent=2, default=float))
     return 0
 
@@ -380,12 +339,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 # ---- parser -------------------------------------------------------------------------------------
-def _add_problem_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--simulator", help="alternative true simulator of the problem (see `amorsyn problems`)")
-    p.add_argument("--reg-weight", type=float, help="regularizer weight lambda of the cost")
-    p.add_argument("--option", action="append", metavar="KEY=VALUE", help="problem option (repeatable)")
-
-
 def _add_network_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--refine-steps", type=int, default=0,
                    help="refine each design by N BFGS steps through the surrogate (refine after amortize)")
@@ -398,7 +351,7 @@ def _add_network_options(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="amorsyn", description=__doc__)
+    parser = argparse.ArgumentParser(prog="amorsyn", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"amorsyn {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -420,7 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT (overrides --workers)")
     p.add_argument("--shard-size", type=int, help="samples per shard file (default: automatic)")
     p.add_argument("--quiet", action="store_true")
-    _add_problem_options(p)
+    add_problem_options(p)
     p.set_defaults(func=cmd_generate)
 
     p = sub.add_parser("import", help="bring designs and true realizations simulated elsewhere as a dataset")
@@ -432,7 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split-file", help='JSON {"train": [rows], "val": [...], "test": [...]} recorded as the split')
     p.add_argument("--split", help="TRAIN,VAL,TEST row counts recorded as the split (by position, or shuffled)")
     p.add_argument("--shuffle-seed", type=int, help="shuffle the rows with this seed before splitting by --split")
-    _add_problem_options(p)
+    add_problem_options(p)
     p.set_defaults(func=cmd_import)
 
     p = sub.add_parser("train", help="fit a surrogate, an encoder or direct-learning")
@@ -450,7 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(flag, type=typ)
     p.add_argument("--device", default="cpu", help="torch device to train on: cpu, cuda, cuda:1, mps (default: cpu)")
     p.add_argument("--quiet", action="store_true")
-    _add_problem_options(p)
+    add_problem_options(p)
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("evaluate", help="score a method with the true simulator on the test goals")
@@ -471,7 +424,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--maxiter", type=int, help="BFGS iteration limit")
     _add_network_options(p)
     p.add_argument("--workers", type=int, default=1)
-    _add_problem_options(p)
+    add_problem_options(p)
     p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("simulate", help="run the true simulator on designs")
@@ -479,7 +432,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--designs", required=True, help="designs .npy, shape (n, *design_shape)")
     p.add_argument("--out", required=True, help="realizations .npy to write")
     p.add_argument("--workers", type=int, default=1)
-    _add_problem_options(p)
+    add_problem_options(p)
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("synthesize", help="goals -> designs with a trained (or shipped) encoder")
@@ -489,30 +442,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", help="encoder run directory, or the name of a shipped model (default: the model "
                                    "shipped for the problem; see docs/shipped-models.md)")
     _add_network_options(p)
-    _add_problem_options(p)
+    add_problem_options(p)
     p.set_defaults(func=cmd_synthesize)
 
     p = sub.add_parser("calibrate", help="fit a simulator's parameters to measurements (extruder-path)")
     p.add_argument("problem")
     p.add_argument("--measurements", required=True, help="CSV of measurements")
     p.add_argument("--out", required=True, help="preset file to write (TOML)")
-    _add_problem_options(p)
+    add_problem_options(p)
     p.set_defaults(func=cmd_calibrate)
-
-    p = sub.add_parser("plan", help="plan an extruder path that lays fiber along a target shape")
-    p.add_argument("target", help="target shape: CSV of x,y points or an SVG file (its first path)")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--material", default="carbon-fiber", help="carbon-fiber, kevlar or a preset .toml")
-    p.add_argument("--model", help="encoder run directory (default: the model shipped for the material)")
-    p.add_argument("--refine-steps", type=int, default=0, help="BFGS steps through the surrogate after the encoder")
-    p.add_argument("--corrections", type=int, default=0, metavar="K",
-                   help="repeat the --refine-steps K times, each checked by laying the fiber with the true "
-                        "simulator (K + 1 simulations)")
-    p.add_argument("--simulator", default="leash", help="true simulator used to lay the fibers (leash or bullet)")
-    p.add_argument("--units", default="mm", help="units of the target and the outputs: mm, cm, in or unit (10 cm)")
-    p.add_argument("--feed-rate", type=float, help="G-code feed rate F (units per minute)")
-    p.add_argument("--origin", help="X,Y bed position of the first point in the G-code (default: as in the target)")
-    p.set_defaults(func=cmd_plan)
 
     p = sub.add_parser("reproduce", help="the paper's pipeline and tables for a problem")
     p.add_argument("problem")
@@ -529,8 +467,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--device", default="cpu",
                    help="torch device the networks train on (cpu, cuda, cuda:1, mps; default cpu)")
     p.add_argument("--quiet", action="store_true")
-    _add_problem_options(p)
+    add_problem_options(p)
     p.set_defaults(func=cmd_reproduce)
+
+    from .commands import load_commands
+
+    for command in load_commands(taken=sub.choices):
+        p = sub.add_parser(command.name, help=command.help)
+        command.add_arguments(p)
+        p.set_defaults(func=command.run)
     return parser
 
 
@@ -539,7 +484,8 @@ LIGHT_COMMANDS = ("problems",)
 
 
 def _limit_threads() -> None:
-    # One thread per process (AMORSYN_THREADS overrides): parallelism comes from processes.
+    """One thread per process (AMORSYN_THREADS overrides): parallelism comes from processes."""
+    import numpy  # noqa: F401 - loaded first, so that threadpool_limits reaches NumPy's BLAS
     import torch
     from threadpoolctl import threadpool_limits
 

@@ -5,5 +5,6 @@
   :mod:`.plots` draws the figure);
 * :mod:`.calibrate`, :mod:`.calibrate_bullet` -- fit the leash or the Bullet simulator to printed
   sine waves (``amorsyn calibrate extruder-path``);
-* :mod:`.crosscheck` -- the two simulators compared, and the leash fitted to Bullet.
+* :mod:`.crosscheck` -- the two simulators compared, and the leash fitted to Bullet;
+* :mod:`.command` -- the ``plan`` subcommand (argparse only, so ``amorsyn --help`` stays fast).
 """

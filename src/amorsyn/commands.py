@@ -1,0 +1,155 @@
+"""The hook through which packages add subcommands to ``amorsyn``, and helpers for commands.
+
+**Subcommands.** A command is any object with the four members of :class:`Command`: ``name`` (the
+subcommand), ``help`` (its line in ``amorsyn --help``), ``add_arguments(parser)`` (declares its
+flags on the ``argparse`` subparser) and ``run(args) -> int`` (does the work; the exit status).
+``amorsyn`` takes them from :data:`BUILTIN_COMMANDS` (the applications shipped with amorsyn, such as
+``plan``) and from the entry-point group ``amorsyn.commands``, each entry a ``module:attribute``
+naming a command object or a class whose no-argument instance is one::
+
+    # pyproject.toml of your package
+    [project.entry-points."amorsyn.commands"]
+    print-report = "my_package.commands:PrintReport"
+
+Every command module is imported to build the parser, for ``amorsyn --help`` too, so it must stay
+light: argparse at module level, anything heavy (NumPy, PyTorch, the problem) imported inside
+``run``. Before ``run`` the command line sets one thread per process (``AMORSYN_THREADS``), and it
+turns a ``ValueError`` or ``OSError`` raised by ``run`` into the one-line ``amorsyn NAME: error:
+MESSAGE`` and exit status 2. The core's own commands (``train``, ``calibrate``, ...) keep their
+names; a contributed command of the same name, or one that cannot be loaded, is left out with a
+one-line warning.
+
+**Helpers for commands**: :func:`add_problem_options` (the core commands' ``--simulator``,
+``--reg-weight`` and ``--option KEY=VALUE``), :func:`problem_from_args` (the problem they ask for)
+and :class:`UsageError`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import importlib
+import json
+import sys
+from collections.abc import Collection
+from importlib.metadata import entry_points
+from typing import Any, Protocol, runtime_checkable
+
+COMMAND_GROUP = "amorsyn.commands"
+
+BUILTIN_COMMANDS = {"plan": "amorsyn.applications.printing.command:PlanCommand"}
+"""Subcommands of the applications shipped with amorsyn: name -> ``module:attribute``."""
+
+class UsageError(ValueError):
+    """Bad command-line input."""
+
+
+class CommandError(ValueError):
+    """A contributed command that cannot be loaded."""
+
+
+@runtime_checkable
+class Command(Protocol):
+    """An ``amorsyn`` subcommand (see the module docstring)."""
+
+    name: str
+    help: str
+
+    def add_arguments(self, parser: argparse.ArgumentParser) -> None: ...
+
+    def run(self, args: argparse.Namespace) -> int: ...
+
+
+def _references(builtin: dict[str, str], group: str) -> dict[str, str]:
+    refs = dict(builtin)
+    for ep in entry_points(group=group):
+        refs.setdefault(ep.name, ep.value)
+    return refs
+
+
+def _resolve(ref: str) -> Any:
+    module_name, _, attr = ref.partition(":")
+    if not attr:
+        raise CommandError(f"reference {ref!r} must look like module:attribute")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as e:
+        raise CommandError(f"cannot import {module_name!r}: {e}") from None
+    try:
+        return functools.reduce(getattr, attr.split("."), module)
+    except AttributeError:
+        raise CommandError(f"{module_name!r} has no attribute {attr!r}") from None
+
+
+def command_references() -> dict[str, str]:
+    """Contributed command names -> ``module:attribute``: the built-ins, then entry points."""
+    return _references(BUILTIN_COMMANDS, COMMAND_GROUP)
+
+
+def load_command(name: str, ref: str) -> Command:
+    """The command object ``ref`` names, checked against the protocol and against ``name``."""
+    command = _resolve(ref)
+    if isinstance(command, type):
+        command = command()
+    if not isinstance(command, Command):
+        raise CommandError(f"{ref} is not an amorsyn command (name, help, add_arguments, run)")
+    if command.name != name:
+        raise CommandError(f"{ref} is registered as {name!r} but names itself {command.name!r}")
+    return command
+
+
+def load_commands(taken: Collection[str] = ()) -> list[Command]:
+    """Every contributed command whose name is not in ``taken``, built-ins first.
+
+    A command that cannot be loaded, or whose name is taken, is left out with a one-line warning
+    on stderr: a broken third-party package must not break the rest of ``amorsyn``.
+    """
+    commands = []
+    for name, ref in command_references().items():
+        try:
+            if name in taken:
+                raise CommandError(f"the name is taken by a built-in command; {ref} left out")
+            commands.append(load_command(name, ref))
+        except Exception as e:  # any failure of third-party code: warn and go on
+            message = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            print(f"amorsyn: warning: command {name!r}: {message}", file=sys.stderr)
+    return commands
+
+
+# ---- helpers for commands -----------------------------------------------------------------------
+def add_problem_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--simulator", help="alternative true simulator of the problem (see `amorsyn problems`)")
+    p.add_argument("--reg-weight", type=float, help="regularizer weight lambda of the cost")
+    p.add_argument("--option", action="append", metavar="KEY=VALUE", help="problem option (repeatable)")
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def problem_overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The problem options of :func:`add_problem_options` that were given, as constructor keywords."""
+    overrides: dict[str, Any] = {}
+    for item in getattr(args, "option", None) or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--option expects KEY=VALUE, got {item!r}")
+        overrides[key.replace("-", "_")] = _parse_value(value)
+    if getattr(args, "simulator", None):
+        overrides["simulator"] = args.simulator
+    if getattr(args, "reg_weight", None) is not None:
+        overrides["reg_weight"] = args.reg_weight
+    return overrides
+
+
+def problem_from_args(name: str, base: dict[str, Any] | None = None, args: argparse.Namespace | None = None):
+    """Problem ``name`` (registered or ``module:Class``) built from ``base`` updated by the options in ``args``."""
+    from .registry import make_problem
+
+    config = dict(base or {})
+    if args is not None:
+        config.update(problem_overrides(args))
+    return make_problem(name, **config)
