@@ -1,4 +1,4 @@
-"""The command hook (third-party subcommands by entry point) and the CLI's light start."""
+"""The command hook (third-party subcommands and calibrations by entry point) and the CLI's light start."""
 
 import json
 import os
@@ -29,6 +29,11 @@ class Grumble(Hello):
 
     def run(self, args):
         raise ValueError("no such greeting\\nsecond line")
+
+
+def calibrate_ballistic(problem, measurements, out):
+    out.write_text(measurements.read_text())
+    return {"problem": problem.name, "speed": problem.speed}
 '''
 
 ENTRY_POINTS = '''
@@ -38,12 +43,15 @@ grumble = hello_plugin:Grumble
 train = hello_plugin:Hello
 hi = hello_plugin:Hello
 broken = no_such_module:Thing
+
+[amorsyn.calibrations]
+ballistic = hello_plugin:calibrate_ballistic
 '''
 
 
 @pytest.fixture(scope="module")
 def plugin(tmp_path_factory):
-    """A directory holding an installed-looking package that contributes commands."""
+    """A directory holding an installed-looking package that contributes commands and a calibration."""
     site = tmp_path_factory.mktemp("site")
     (site / "hello_plugin.py").write_text(PLUGIN)
     info = site / "hello_plugin-0.1.dist-info"
@@ -84,6 +92,31 @@ def test_a_command_error_is_one_line_and_exit_status_2(plugin):
     out = amorsyn("grumble", site=plugin)
     assert out.returncode == 2 and out.stderr.strip().splitlines()[-1] == "amorsyn grumble: error: no such greeting"
     assert "Traceback" not in out.stderr
+
+
+def test_a_calibration_registered_by_entry_point(plugin, tmp_path):
+    (tmp_path / "m.txt").write_text("measured\n")
+    out = amorsyn("calibrate", "ballistic", "--measurements", tmp_path / "m.txt", "--out", tmp_path / "o.txt",
+                  site=plugin)
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout) == {"problem": "ballistic", "speed": 10.0}
+    assert (tmp_path / "o.txt").read_text() == "measured\n"
+
+
+def test_calibrate_a_problem_that_implements_the_protocol(capsys, tmp_path):
+    (tmp_path / "d.txt").write_text("10.0\n10.4\n")
+    code = main(["calibrate", "toy_problems:CalibratedBallistic", "--measurements", str(tmp_path / "d.txt"),
+                 "--out", str(tmp_path / "o.json")])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert json.loads(out)["n"] == 2 and json.loads((tmp_path / "o.json").read_text())["speed"] > 9
+
+
+def test_a_problem_without_calibration_gives_one_line_error(capsys, tmp_path):
+    (tmp_path / "m.csv").write_text("1\n")
+    code = main(["calibrate", "ballistic", "--measurements", str(tmp_path / "m.csv"), "--out", str(tmp_path / "o")])
+    _, err = capsys.readouterr()
+    assert code == 2 and err == "amorsyn calibrate: error: problem 'ballistic' has no calibration procedure\n"
 
 
 def test_builtin_commands_meet_the_protocol():

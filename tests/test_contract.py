@@ -2,7 +2,7 @@ import pytest
 
 from amorsyn.registry import make_problem, problem_references
 from amorsyn.testing import ContractError, check_problem
-from toy_problems import FlakyBallistic
+from toy_problems import CalibratedBallistic, FlakyBallistic
 
 # Small settings per problem keep the contract check fast; defaults otherwise.
 SMALL = {"extruder-path": {"n_points": 64}}
@@ -91,3 +91,25 @@ def test_contract_catches_a_regularizer_that_ignores_theta(seed):
     for broken in (Constant, Detached, Flat):
         with pytest.raises(ContractError, match="regularizer"):
             check_problem(broken(), seed=seed)
+
+
+def test_contract_checks_the_calibration_protocol_where_offered():
+    from amorsyn.problem import Calibratable
+
+    assert isinstance(CalibratedBallistic(), Calibratable)
+    assert not isinstance(make_problem("ballistic"), Calibratable)
+    assert not isinstance(make_problem("extruder-path"), Calibratable)  # the printing application calibrates it
+    check_problem(CalibratedBallistic())
+
+    class NoOut(FlakyBallistic):
+        def calibrate(self, measurements):
+            return {}
+
+    with pytest.raises(ContractError, match=r"calibrate must take \(measurements, out\)"):
+        check_problem(NoOut())
+
+    class NotCallable(FlakyBallistic):
+        calibrate = "sines"
+
+    with pytest.raises(ContractError, match="calibrate must be callable"):
+        check_problem(NotCallable())

@@ -1,5 +1,6 @@
-"""Test-only problems: a slow simulator (for kill-and-resume) and a flaky one (for failures)."""
+"""Test-only problems: a slow simulator (for kill-and-resume), a flaky one (for failures), a calibratable one."""
 
+import json
 import time
 
 import numpy as np
@@ -64,3 +65,14 @@ class FixedObjectiveBallistic(Ballistic):
 
     def optimization_problem(self):
         return Ballistic(0.0, **self.options)
+
+
+class CalibratedBallistic(Ballistic):
+    """Ballistic that calibrates itself (the Calibratable protocol): the launch speed from a file of
+    measured landing distances at 45 degrees, where the distance is v^2 / g."""
+
+    def calibrate(self, measurements, out):
+        distances = np.loadtxt(measurements, ndmin=1)
+        speed = float(np.sqrt(distances.mean() * 9.81))
+        out.write_text(json.dumps({"speed": speed}))
+        return {"speed": speed, "n": int(len(distances))}

@@ -316,11 +316,16 @@ def _print_status(repro) -> None:
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
+    from .commands import calibration
+
     problem = problem_from_args(args.problem, None, args)
     path = Path(args.measurements)
     if not path.is_file():
         raise UsageError(f"measurements file {path} does not exist")
-    summary = problem.calibrate(path, Path(args.out))
+    calibrate = calibration(problem)
+    if calibrate is None:
+        raise UsageError(f"problem {args.problem!r} has no calibration procedure")
+    summary = calibrate(path, Path(args.out))
     print(json.dumps(summary, indent=2, default=float))
     return 0
 

@@ -1,4 +1,4 @@
-"""The hook through which packages add subcommands to ``amorsyn``, and helpers for commands.
+"""Hooks through which packages extend the ``amorsyn`` command: subcommands and calibrations.
 
 **Subcommands.** A command is any object with the four members of :class:`Command`: ``name`` (the
 subcommand), ``help`` (its line in ``amorsyn --help``), ``add_arguments(parser)`` (declares its
@@ -19,6 +19,14 @@ MESSAGE`` and exit status 2. The core's own commands (``train``, ``calibrate``, 
 names; a contributed command of the same name, or one that cannot be loaded, is left out with a
 one-line warning.
 
+**Calibrations.** ``amorsyn calibrate PROBLEM --measurements M --out O`` fits a problem's simulator
+to measurements. A problem offers this either itself, by implementing
+:class:`amorsyn.problem.Calibratable`, or through an application that registers a function
+``calibrate(problem, measurements, out) -> dict`` for the problem's registry name, in
+:data:`CALIBRATIONS` or the entry-point group ``amorsyn.calibrations``. The second keeps the
+problem free of the application's code: the extruder problem knows nothing of the printing
+application, which registers its sine calibration for ``extruder-path``.
+
 **Helpers for commands**: :func:`add_problem_options` (the core commands' ``--simulator``,
 ``--reg-weight`` and ``--option KEY=VALUE``), :func:`problem_from_args` (the problem they ask for)
 and :class:`UsageError`.
@@ -31,21 +39,27 @@ import functools
 import importlib
 import json
 import sys
-from collections.abc import Collection
+from collections.abc import Callable, Collection
 from importlib.metadata import entry_points
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 COMMAND_GROUP = "amorsyn.commands"
+CALIBRATION_GROUP = "amorsyn.calibrations"
 
 BUILTIN_COMMANDS = {"plan": "amorsyn.applications.printing.command:PlanCommand"}
 """Subcommands of the applications shipped with amorsyn: name -> ``module:attribute``."""
+
+CALIBRATIONS = {"extruder-path": "amorsyn.applications.printing.calibrate:calibrate_extruder"}
+"""Calibrations registered for shipped problems: problem name -> ``module:function``."""
+
 
 class UsageError(ValueError):
     """Bad command-line input."""
 
 
 class CommandError(ValueError):
-    """A contributed command that cannot be loaded."""
+    """A contributed command or calibration that cannot be loaded."""
 
 
 @runtime_checkable
@@ -114,6 +128,24 @@ def load_commands(taken: Collection[str] = ()) -> list[Command]:
             message = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
             print(f"amorsyn: warning: command {name!r}: {message}", file=sys.stderr)
     return commands
+
+
+def calibration(problem: Any) -> Callable[[Path, Path], dict[str, Any]] | None:
+    """The calibration ``amorsyn calibrate`` runs for ``problem``, as ``(measurements, out) -> summary``:
+    the problem's own (:class:`amorsyn.problem.Calibratable`), else one registered for its name,
+    else None."""
+    from .problem import Calibratable
+    from .registry import problem_reference
+
+    if isinstance(problem, Calibratable):
+        return problem.calibrate
+    ref = _references(CALIBRATIONS, CALIBRATION_GROUP).get(problem_reference(problem))
+    if ref is None:
+        return None
+    function = _resolve(ref)
+    if not callable(function):
+        raise CommandError(f"calibration {ref} is not callable")
+    return functools.partial(function, problem)
 
 
 # ---- helpers for commands -----------------------------------------------------------------------

@@ -23,12 +23,16 @@ Two boxes describe the design space, each with one meaning:
   ``soft_box_penalty`` (the squared distance outside it) is there for a regularizer to use. A
   problem's encoder may map its output onto either box (``nets.BoxOutput``): onto the bounds, every
   encoder design is valid; onto the soft box, none leaves it.
+
+Hooks few problems need are optional protocols beside the class rather than methods of it:
+:class:`Calibratable` (``amorsyn calibrate``).
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from pathlib import Path
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 import torch
@@ -37,6 +41,21 @@ from torch import Tensor, nn
 
 class ProblemError(ValueError):
     """Bad input for a problem (wrong shape, non-finite values, outside the design space)."""
+
+
+@runtime_checkable
+class Calibratable(Protocol):
+    """A problem that fits its own simulator to physical measurements (``amorsyn calibrate PROBLEM``).
+
+    ``calibrate`` reads the measurements file, writes the fitted parameters to ``out`` (a preset
+    file the problem's options accept) and returns a JSON-able summary, which the command prints.
+    Bad measurements raise ``ValueError`` with a one-line message.
+
+    A calibration that belongs to an application rather than to the problem (it needs code the
+    problem must not import) is registered for the problem instead: ``amorsyn.commands.CALIBRATIONS``.
+    """
+
+    def calibrate(self, measurements: Path, out: Path) -> dict[str, Any]: ...
 
 
 class AbstractProblem(ABC):
@@ -259,13 +278,6 @@ class AbstractProblem(ABC):
         method sees the same goals.
         """
         return test.g
-
-    def calibrate(self, measurements: Any, out: Any) -> dict[str, Any]:
-        """Fit the simulator's parameters to physical measurements and write a preset file.
-
-        Returns a summary for the command line. Problems without a calibration procedure raise.
-        """
-        raise ProblemError(f"problem {self.name!r} has no calibration procedure")
 
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:

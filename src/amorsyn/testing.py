@@ -8,10 +8,13 @@ Third-party problems prove conformance with one call in their own test suite::
 
 from __future__ import annotations
 
+import inspect
+from pathlib import Path
+
 import numpy as np
 import torch
 
-from .problem import AbstractProblem, ProblemError
+from .problem import AbstractProblem, Calibratable, ProblemError
 
 BOUNDS_SAMPLES = 256
 """Designs drawn (not simulated) to check that the sampler stays inside the hard bounds: at 3, a
@@ -28,7 +31,8 @@ def _require(condition: bool, message: str) -> None:
 
 
 def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: float = 1e-8) -> None:
-    """Check shapes, seeded determinism, batch consistency, finite costs, gradients and networks.
+    """Check shapes, seeded determinism, batch consistency, finite costs, gradients and networks, and the
+    optional protocols the problem offers (:class:`amorsyn.problem.Calibratable`: its signature).
 
     The verdict is meant not to depend on ``seed``. Two checks need more than ``n`` designs for
     that, and neither simulates them:
@@ -146,6 +150,17 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     problem.check_designs(designs.double().numpy())
     start = problem.initial_design(torch.as_tensor(g))
     _require(tuple(start.shape) == (n, *problem.design_shape), f"initial_design shape {tuple(start.shape)}")
+
+    # optional protocols: checked where the problem offers them
+    if getattr(problem, "calibrate", None) is not None:
+        calibrate = problem.calibrate
+        _require(callable(calibrate) and isinstance(problem, Calibratable),
+                 f"{name}.calibrate must be callable (amorsyn.problem.Calibratable)")
+        try:
+            inspect.signature(calibrate).bind(Path("measurements.csv"), Path("preset.toml"))
+        except TypeError:
+            raise ContractError(f"{name}.calibrate must take (measurements, out), "
+                                f"got {inspect.signature(calibrate)}") from None
 
 
 def _check_boxes(problem: AbstractProblem) -> None:

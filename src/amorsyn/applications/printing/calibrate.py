@@ -42,6 +42,8 @@ leave the fitted line unchanged. It was written by::
     )
 
 Calibrating on it recovers l = 0.15, lambda_b = 0.05 (the test suite checks this).
+
+``amorsyn calibrate extruder-path`` runs :func:`calibrate_extruder` (``amorsyn.commands.CALIBRATIONS``).
 """
 
 from __future__ import annotations
@@ -62,6 +64,7 @@ __all__ = [
     "CalibrationResult",
     "SineLine",
     "calibrate",
+    "calibrate_extruder",
     "fit_lines",
     "read_measurements",
     "sine_path",
@@ -473,3 +476,21 @@ def _local_spacing(axis: np.ndarray, i: int) -> float:
     gaps = np.diff(axis)
     neighbours = [gaps[k] for k in (i - 1, i) if 0 <= k < gaps.size]
     return float(max(neighbours)) if neighbours else 0.0
+
+
+def calibrate_extruder(problem, measurements: str | Path, out: str | Path) -> dict:
+    """Fit the leash of an ``ExtruderPath`` (keeping its d and fiber limit), write the preset TOML ``out``."""
+    from amorsyn.problems.extruder_path.materials import save_preset
+
+    measurements, out = Path(measurements), Path(out)
+    result = calibrate(measurements, element_length=problem.params.element_length,
+                       fiber_limit=problem.params.fiber_limit)
+    save_preset(out, result.params, name=out.stem, source=f"calibrated by amorsyn calibrate on {measurements.name}")
+    return {
+        "preset": str(out),
+        "free_length": result.params.free_length,
+        "bending_length": result.params.bending_length,
+        "objective": result.objective,
+        "lines": [{"wavelength": line.wavelength, "slope": line.slope, "intercept": line.intercept}
+                  for line in result.lines],
+    }

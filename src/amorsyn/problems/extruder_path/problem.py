@@ -385,25 +385,6 @@ class ExtruderPath(AbstractProblem):
         return window_mlp(None if data is None else data.g, None if data is None else data.theta, hidden,
                           anchor=bool(architecture.get("anchor", True)))
 
-    # ---- calibration (``amorsyn calibrate extruder-path``) --------------------------------------
-    def calibrate(self, measurements: Path, out: Path) -> dict[str, Any]:
-        """Fit the leash to printed sine amplitudes (paper appendix) and write the preset TOML ``out``."""
-        from ...applications.printing.calibrate import calibrate
-        from .materials import save_preset
-
-        result = calibrate(Path(measurements), element_length=self.params.element_length,
-                           fiber_limit=self.params.fiber_limit)
-        save_preset(Path(out), result.params, name=Path(out).stem,
-                    source=f"calibrated by amorsyn calibrate on {Path(measurements).name}")
-        return {
-            "preset": str(out),
-            "free_length": result.params.free_length,
-            "bending_length": result.params.bending_length,
-            "objective": result.objective,
-            "lines": [{"wavelength": line.wavelength, "slope": line.slope, "intercept": line.intercept}
-                      for line in result.lines],
-        }
-
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
         """The target (dashed), the extruder path (red) and the laid fiber coloured by the distance of each
