@@ -18,12 +18,6 @@ from amorsyn.problems.extruder_path.bullet import (
     lay_fiber_bullet,
     simulate_paths_bullet,
 )
-from amorsyn.applications.printing.crosscheck import (
-    chamfer,
-    cross_check,
-    fit_leash_to_bullet,
-)
-from amorsyn.problems.extruder_path.leash import LeashParams
 
 PARAMS = bullet_material("carbon-fiber")
 CORNER = np.array([0.6, 0.0])
@@ -160,37 +154,3 @@ def test_params_presets_and_validation():
             BulletParams(**bad)
     with pytest.raises(ValueError, match="unknown material"):
         bullet_material("glass")
-
-
-def test_cross_check_and_leash_fit(laid_l):
-    path = l_path() + [0.3, -0.2]
-    fibers = [laid_l]
-    report = cross_check([path], PARAMS, LeashParams(0.15, 0.05), bullet_fibers=fibers)
-    assert report["failed"] == 0 and np.isfinite(report["chamfer"]).all()
-    assert report["mean_bullet_deformation"] > 0.005  # the corner cut shows up
-    fitted = fit_leash_to_bullet([path], PARAMS, bullet_fibers=fibers)
-    fit = cross_check([path], PARAMS, fitted, bullet_fibers=fibers)["mean_chamfer"]
-    # The fitted leash is closer to the Bullet fiber than laying the fiber on the path.
-    unsmoothed = cross_check([path], PARAMS, LeashParams(0.0), bullet_fibers=fibers)
-    assert fit < 0.5 * unsmoothed["mean_chamfer"]
-    assert chamfer(laid_l.fiber, laid_l.fiber) == 0.0
-
-
-@pytest.mark.slow
-def test_calibration_recovers_the_generating_setting():
-    # Short, low sines (wavelength 0.4) keep this to a few seconds per run.
-    from amorsyn.applications.printing.calibrate_bullet import (
-        BulletGrid,
-        bullet_sine_response,
-        calibrate_bullet,
-    )
-
-    amplitudes, wavelength = np.array([0.06, 0.1]), 0.4
-    truth = bullet_material("kevlar")
-    printed = bullet_sine_response(truth, amplitudes, wavelength)
-    assert np.all((printed > 0) & (printed < amplitudes)) and printed[1] > printed[0]
-    measurements = np.stack([amplitudes, printed, np.full(2, wavelength)], axis=1)
-    grid = BulletGrid({"head_friction": (1.51, 2.1)})
-    best, report = calibrate_bullet(measurements, grid=grid, base=truth)
-    assert best.head_friction == 1.51 and report.objective < 1e-20  # deterministic runs
-    assert report.objectives.shape == (2,) and report.objectives[1] > 0

@@ -1,22 +1,12 @@
-"""Tests of the taut-fiber leash simulator, its material presets and its sine calibration."""
+"""Tests of the taut-fiber leash simulator and its material presets (its sine calibration: tests/applications)."""
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-import amorsyn.applications.printing as printing
-from amorsyn.applications.printing.calibrate import (
-    CalibrationGrid,
-    calibrate,
-    fit_lines,
-    read_measurements,
-    sine_response,
-    synthetic_measurements,
-    write_measurements,
-)
+from amorsyn.applications.printing.calibrate import sine_response
 from amorsyn.problems.extruder_path.leash import (
     FIBER_LIMIT,
     LeashParams,
@@ -33,7 +23,6 @@ from amorsyn.problems.extruder_path.materials import (
     save_preset,
 )
 
-EXAMPLE_CSV = Path(printing.__file__).parent / "data" / "example_sine_measurements.csv"
 SIDE = FIBER_LIMIT / 4  # the authors' square: perimeter 4.35
 
 
@@ -332,75 +321,3 @@ def test_load_preset_rejects_bad_files(tmp_path):
         load_preset(bad)
     with pytest.raises(ValueError, match="neither a material"):
         load_material("graphene")
-
-
-# ---- calibration --------------------------------------------------------------------------------
-
-
-def test_example_measurements_are_the_documented_synthetic_carbon_fiber_prints():
-    regenerated = synthetic_measurements(CARBON, np.arange(30, 66, 5) / 100, 1.0)
-    np.testing.assert_allclose(read_measurements(EXAMPLE_CSV), regenerated, atol=1e-12)
-
-
-def test_calibration_recovers_the_preset_that_generated_the_measurements(tmp_path):
-    result = calibrate(EXAMPLE_CSV)
-    assert result.params.free_length == pytest.approx(CARBON.free_length, rel=0.02)
-    assert result.params.bending_length == pytest.approx(CARBON.bending_length, rel=0.05)
-    assert result.params.element_length == CARBON.element_length
-    assert result.params.fiber_limit == FIBER_LIMIT
-    (line,) = result.lines
-    np.testing.assert_allclose(result.simulated, line(result.commanded), atol=2e-3)
-    assert result.grid_objective.shape == (15, 5)
-    path = save_preset(tmp_path / "calibrated.toml", result.params, name="calibrated")
-    assert load_preset(path) == result.params
-
-
-def test_calibration_grid_search_without_refinement_picks_the_best_grid_point():
-    measurements = read_measurements(EXAMPLE_CSV)
-    grid = CalibrationGrid(free_lengths=(0.05, 0.15, 0.25), bending_ratios=(0.0, 1 / 3))
-    result = calibrate(measurements, grid=grid, refine=0)
-    assert (result.params.free_length, result.params.bending_length) == pytest.approx(
-        (0.15, 0.05)
-    )
-    assert result.objective == pytest.approx(result.grid_objective.min())
-
-
-def test_measurement_csv_round_trip_and_single_wavelength_form(tmp_path):
-    measurements = read_measurements(EXAMPLE_CSV)
-    path = write_measurements(tmp_path / "m.csv", measurements)
-    np.testing.assert_array_equal(read_measurements(path), measurements)
-    path.write_text(
-        "printed_amplitude,commanded_amplitude,wavelength,note\n"
-        "0.25,0.3,2.0,first print\n0.55,0.6,,\n"
-    )
-    np.testing.assert_array_equal(read_measurements(path), [[0.3, 0.25, 2.0], [0.6, 0.55, 2.0]])
-    (line,) = fit_lines(read_measurements(path))
-    assert (line.wavelength, line.slope, line.intercept) == pytest.approx((2.0, 1.0, -0.05))
-
-
-@pytest.mark.parametrize(
-    "text, message",
-    [
-        ("", "empty file"),
-        ("commanded_amplitude,printed_amplitude\n0.3,0.25\n0.6,0.55\n", "missing column"),
-        ("commanded_amplitude,printed_amplitude,wavelength\n0.3,nan,1\n0.6,0.5,1\n", "finite"),
-        ("commanded_amplitude,printed_amplitude,wavelength\n0.3,0.25,1\n", "at least 2"),
-        ("commanded_amplitude,printed_amplitude,wavelength\n0.3,abc,1\n0.6,0.5,1\n", "number"),
-        ("commanded_amplitude,printed_amplitude,wavelength\n0.3,0.2,1\n0.3,0.2,1\n", "distinct"),
-        (
-            "commanded_amplitude,printed_amplitude,wavelength\n0.3,0.2,\n0.6,0.5,1\n",
-            "not a number",
-        ),
-        (
-            "commanded_amplitude,printed_amplitude,wavelength\n0.3,0.2,1\n0.5,0.4,\n0.6,0.5,1\n",
-            "every row or only on the first",
-        ),
-    ],
-)
-def test_read_measurements_rejects_bad_csvs_with_one_line_errors(tmp_path, text, message):
-    path = tmp_path / "bad.csv"
-    path.write_text(text)
-    with pytest.raises(ValueError, match=message) as err:
-        read_measurements(path)
-    assert "\n" not in str(err.value)
-

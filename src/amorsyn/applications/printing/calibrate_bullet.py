@@ -32,12 +32,6 @@ from pathlib import Path
 
 import numpy as np
 
-from amorsyn.problems.extruder_path.bullet import (
-    BulletParams,
-    BulletSimulationError,
-    bullet_material,
-    lay_fiber_bullet,
-)
 from amorsyn.applications.printing.calibrate import (
     LEAD_IN,
     SineLine,
@@ -46,6 +40,12 @@ from amorsyn.applications.printing.calibrate import (
     fit_lines,
     read_measurements,
     sine_path,
+)
+from amorsyn.problems.extruder_path.bullet import (
+    BulletParams,
+    BulletSimulationError,
+    bullet_material,
+    lay_fiber_bullet,
 )
 
 __all__ = [

@@ -16,12 +16,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from amorsyn.applications.printing.calibrate import zoom_search
 from amorsyn.problems.extruder_path.bullet import (
     BulletParams,
     BulletSimulationError,
     lay_fiber_bullet,
 )
-from amorsyn.applications.printing.calibrate import zoom_search
 from amorsyn.problems.extruder_path.geometry import chamfer_distance as chamfer
 from amorsyn.problems.extruder_path.leash import LaidFiber, LeashParams, lay_fibers
 
