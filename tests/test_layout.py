@@ -7,7 +7,8 @@ import pytest
 
 SRC = Path(__file__).parents[1] / "src" / "amorsyn"
 
-ORCHESTRATION = {"pipeline", "train", "refine", "evaluate", "report", "candidates", "ensemble", "methods", "cli"}
+ORCHESTRATION = {"pipeline", "train", "refine", "evaluate", "report", "candidates", "ensemble", "methods", "cli",
+                 "commands", "applications"}
 PHYSICS_ENGINES = {"problems/soft_robot/fem.py", "problems/extruder_path/bullet.py", "problems/extruder_path/leash.py"}
 """Simulators whose derivations make them long."""
 
@@ -39,6 +40,30 @@ def _modules(under: str = "") -> list[Path]:
 def test_problem_modules_import_no_layer_above_them(path):
     above = {m for m in _imported_modules(path) if m.split(".")[1] in ORCHESTRATION}
     assert not above, f"{path.relative_to(SRC)} imports {sorted(above)}"
+
+
+def test_only_report_and_plots_modules_import_matplotlib():
+    def imports_matplotlib(path):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [
+                node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
+            if any(name.split(".")[0] == "matplotlib" for name in names):
+                return True
+        return False
+
+    users = [p.relative_to(SRC).as_posix() for p in _modules() if imports_matplotlib(p)]
+    assert all(u == "report.py" or u.endswith("/plots.py") for u in users), users
+
+
+def test_command_modules_import_only_argparse_at_module_level():
+    from amorsyn.commands import BUILTIN_COMMANDS
+
+    for ref in BUILTIN_COMMANDS.values():
+        path = SRC.joinpath(*ref.partition(":")[0].split(".")[1:]).with_suffix(".py")
+        top = [n for n in ast.parse(path.read_text()).body if isinstance(n, (ast.Import, ast.ImportFrom))]
+        names = {a.name for n in top if isinstance(n, ast.Import) for a in n.names}
+        names |= {n.module for n in top if isinstance(n, ast.ImportFrom)}
+        assert names <= {"__future__", "argparse"}, f"{path.relative_to(SRC)} imports {sorted(names)}"
 
 
 def test_config_imports_nothing_from_the_package():

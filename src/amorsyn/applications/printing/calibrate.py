@@ -59,18 +59,9 @@ import numpy as np
 from amorsyn.problems.extruder_path.leash import FIBER_LIMIT, LeashParams, lay_fibers
 
 __all__ = [
-    "MEASUREMENT_COLUMNS",
-    "CalibrationGrid",
-    "CalibrationResult",
-    "SineLine",
-    "calibrate",
-    "calibrate_extruder",
-    "fit_lines",
-    "read_measurements",
-    "sine_path",
-    "sine_response",
-    "synthetic_measurements",
-    "write_measurements",
+    "MEASUREMENT_COLUMNS", "CalibrationGrid", "CalibrationResult", "SineLine", "calibrate", "calibrate_extruder",
+    "check_measurements", "fit_lines", "read_measurements", "sine_amplitude", "sine_path", "sine_response",
+    "synthetic_measurements", "write_measurements", "zoom_search",
 ]
 
 MEASUREMENT_COLUMNS = ("commanded_amplitude", "printed_amplitude", "wavelength")
@@ -190,7 +181,7 @@ def read_measurements(path: str | Path) -> np.ndarray:
         rows = [(c, p, rows[0][2]) for c, p, _ in rows]
     measurements = np.array(rows, dtype=float).reshape(-1, 3)
     try:
-        return _check_measurements(measurements)
+        return check_measurements(measurements)
     except ValueError as err:
         raise ValueError(f"{path}: {err}") from None
 
@@ -214,7 +205,8 @@ def _parse_row(
     return values[0], values[1], values[2]
 
 
-def _check_measurements(measurements: np.ndarray) -> np.ndarray:
+def check_measurements(measurements: np.ndarray) -> np.ndarray:
+    """Measurements ``(k, 3)`` as floats; ``ValueError`` unless finite, positive and 2+ amplitudes per wavelength."""
     measurements = np.asarray(measurements, dtype=float)
     if measurements.ndim != 2 or measurements.shape[1] != 3:
         raise ValueError(f"measurements must have shape (k, 3), got {measurements.shape}")
@@ -233,7 +225,7 @@ def _check_measurements(measurements: np.ndarray) -> np.ndarray:
 
 def write_measurements(path: str | Path, measurements: np.ndarray) -> Path:
     """Write measurements `(k, 3)` as a CSV that :func:`read_measurements` reads back exactly."""
-    measurements = _check_measurements(measurements)
+    measurements = check_measurements(measurements)
     path = Path(path)
     with path.open("w", newline="", encoding="utf-8") as file:
         writer = csv.writer(file, lineterminator="\n")
@@ -251,7 +243,7 @@ def fit_lines(measurements: np.ndarray) -> tuple[SineLine, ...]:
     Returns:
         One line per distinct wavelength, in increasing wavelength.
     """
-    measurements = _check_measurements(measurements)
+    measurements = check_measurements(measurements)
     commanded, printed, wavelength = measurements.T
     lines = []
     for lam in np.unique(wavelength):
@@ -306,12 +298,12 @@ def sine_response(
     ]
     laid = lay_fibers(paths, uncapped)
     return np.array(
-        [_sine_amplitude(f.fiber, lam) for f, lam in zip(laid, wavelengths, strict=True)]
+        [sine_amplitude(f.fiber, lam) for f, lam in zip(laid, wavelengths, strict=True)]
     )
 
 
-def _sine_amplitude(fiber: np.ndarray, wavelength: float) -> float:
-    """Half peak-to-peak of the laid fiber over the sine's second period."""
+def sine_amplitude(fiber: np.ndarray, wavelength: float) -> float:
+    """Half peak-to-peak of a laid fiber over a calibration sine's second period (NaN if it misses it)."""
     x, y = fiber[:, 0], fiber[:, 1]
     inside = np.flatnonzero(
         (x > LEAD_IN + 0.9 * wavelength) & (x < LEAD_IN + 2.1 * wavelength)
@@ -397,7 +389,7 @@ def calibrate(
     """
     if isinstance(measurements, str | Path):
         measurements = read_measurements(measurements)
-    measurements = _check_measurements(measurements)
+    measurements = check_measurements(measurements)
     grid = CalibrationGrid() if grid is None else grid
     lines = fit_lines(measurements)
     sines = np.unique(measurements[:, [2, 0]], axis=0)  # (k, 2): distinct (wavelength, A)

@@ -35,10 +35,10 @@ import numpy as np
 from amorsyn.applications.printing.calibrate import (
     LEAD_IN,
     SineLine,
-    _check_measurements,
-    _sine_amplitude,
+    check_measurements,
     fit_lines,
     read_measurements,
+    sine_amplitude,
     sine_path,
 )
 from amorsyn.problems.extruder_path.bullet import (
@@ -151,7 +151,7 @@ def _one_sine(job: tuple[BulletParams, float, float]) -> float:
         laid = lay_fiber_bullet(path, uncapped)
     except BulletSimulationError:
         return math.nan
-    return _sine_amplitude(laid.fiber, wavelength)
+    return sine_amplitude(laid.fiber, wavelength)
 
 
 def bullet_sine_response(
@@ -207,7 +207,7 @@ def calibrate_bullet(
     """
     if isinstance(measurements, str | Path):
         measurements = read_measurements(measurements)
-    measurements = _check_measurements(measurements)
+    measurements = check_measurements(measurements)
     grid = BulletGrid() if grid is None else grid
     base = bullet_material("carbon-fiber") if base is None else base
     settings = grid.settings(base)
