@@ -1,12 +1,16 @@
 """Direct-optimization's stopping tolerance against its quality and time, on the paper preset's surrogate.
 
-    python benchmarks/soft_robot_direct_optimization.py [--run results/soft-robot-paper] [--seed 0]
+    python experiments/soft_robot_direct_optimization.py [--run results/soft-robot-paper] [--seed 0]
                                                          [--gtol 1e-7,1e-6,1e-5] [--goals 1000]
 
 SciPy BFGS per goal through the `paper` preset's surrogate of ``--seed`` at lambda2 = 0.05, for each
 ``--gtol`` (1e-7 is the preset's, the baseline, measured in the same run), judged by the true FEM
 on the test goals: successes, mean distance over the successes and seconds per goal (the
-evaluation's batch-1 timing), against issue 3's target (>= 997 of 1,000, <= 0.025, < 0.2 s).
+evaluation's batch-1 timing), against the target (>= 997 of 1,000, <= 0.025, < 0.2 s).
+
+Answer (README, seed 0, ``--gtol 1e-7,1e-5``): the preset's tolerance is far tighter than the result
+needs. gtol 1e-5 gives 1000/1000 at 0.0220 in 0.019 s per goal, against 1000/1000 at 0.0218 in
+0.232 s at 1e-7 (same run, beside one other job on the two cores): the target, 10x inside the time.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The shipped extruder-path model on the appendix's shapes (square, star, H), judged by the true simulator.
 
-    python benchmarks/extruder_shipped.py [--material carbon-fiber] [--refine-steps 20]
+    python experiments/extruder_shipped.py [--material carbon-fiber] [--refine-steps 20]
                                           [--corrections 4 --correction-steps 10]
                                           [--model RUN_DIR ...] [--rotations N] [--predicted]
                                           [--ensemble SURROGATE_DIR ...]
@@ -9,8 +9,8 @@ Prints the Chamfer distance of the fiber laid by the true simulator for each sha
 seconds per path: no planning (print the target), the shipped encoder, ``--refine-steps`` BFGS
 steps through its surrogate from the encoder's design, and ``--corrections`` rounds of
 ``--correction-steps`` steps checked and corrected by the true simulator, with the backtracking
-line search amorsyn uses and, as the baseline measured in the same run, without it. Issue 6's
-target: refinement lowers the encoder's Chamfer distance on the shapes.
+line search amorsyn uses and, as the baseline measured in the same run, without it. The
+question: does refinement lower the encoder's Chamfer distance on the shapes?
 
 ``--model`` judges trained encoders (run directories, repeatable; each refined through the
 surrogate stored beside it) instead of the shipped one, to compare, say, an encoder before and
@@ -23,6 +23,20 @@ surrogate's error there. ``--ensemble`` (repeatable, with ``--predicted``) adds,
 the mean squared error of the encoder's surrogate against the true fiber beside the spread of an
 ensemble of surrogates (the mean variance of their predicted fiber points): whether an ensemble's
 disagreement would flag where the surrogate is wrong.
+
+Answer (README and docs/shipped-models.md; shipped models, square / star / H): the corrections
+lower the encoder on all six shapes, 20 plain BFGS steps raise the kevlar H.
+
+* carbon fiber: no planning 0.00906 / 0.03578 / 0.03282; encoder 0.00694 / 0.00850 / 0.01122;
+  + 20 BFGS steps 0.00640 / 0.00732 / 0.01040; + 4 x 10 corrected 0.00555 / 0.00583 / 0.01098;
+* kevlar: no planning 0.00820 / 0.02567 / 0.02437; encoder 0.00598 / 0.00829 / 0.00728;
+  + 20 BFGS steps 0.00541 / 0.00730 / 0.00761; + 4 x 10 corrected 0.00488 / 0.00560 / 0.00689.
+
+Over 12 turns (``--model results/extruder-path-fast/runs/seed-S/reg-1.5/encoder --rotations 12``)
+the corrections lower all three shapes on every seed (0.80-0.85x square, 0.61-0.68x star, 0.97-0.98x
+H), while plain BFGS raises the H on every seed. An ensemble's disagreement would not flag the H
+(``--predicted --ensemble``): the surrogate's error there is 2.7-3.4 times the square's, the three
+surrogates' spread only 1.1-1.2 times.
 """
 
 from __future__ import annotations

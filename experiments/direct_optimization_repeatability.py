@@ -1,6 +1,6 @@
 """Does per-goal BFGS through a surrogate give the same design twice? Bit for bit, and across BLAS threads.
 
-    python benchmarks/direct_optimization_repeatability.py [--run results/extruder-path-paper] [--seed 0]
+    python experiments/direct_optimization_repeatability.py [--run results/extruder-path-paper] [--seed 0]
                                                             [--reg-weight 0.1] [--goals 1]
 
 The reproduce run's own direct-optimization (its objective, gtol and iteration cap) on the first
@@ -9,6 +9,11 @@ The reproduce run's own direct-optimization (its objective, gtol and iteration c
 design difference from the first run, and the true-simulator metric of each run. A long BFGS
 amplifies rounding, so a change of thread count (or of NumPy / SciPy / PyTorch release) may move
 the designs although the code, data and surrogate are the same.
+
+Answer (README, ``extruder-path`` ``paper`` preset): bit for bit in one environment; it moves once
+NumPy's BLAS runs on two threads instead of one (design difference up to 0.046), since a BFGS of
+several hundred steps over 292 coordinates amplifies rounding. Remade seed-0 and seed-1 L_do designs
+scored 0.00973 and 0.01004 against the first runs' 0.00968 and 0.01012.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Which training goals should a surrogate refinement round re-simulate? Random ones, or the hardest?
 
-    python benchmarks/refinement_selection.py PROBLEM RESULTS_DIR [--seed 0] [--pool 9000]
+    python experiments/refinement_selection.py PROBLEM RESULTS_DIR [--seed 0] [--pool 9000]
                                               [--out runs/refinement-selection] [--arms A,B,...]
 
 Starts from a finished reproduce directory's encoder and surrogate (``RESULTS_DIR/runs/seed-S``,
@@ -21,9 +21,18 @@ at the preset's default weight) and runs the preset's refinement round several w
 
 Prints each arm's true-simulator primary metric and mean L_g on the test goals, with its true
 simulations and seconds. Each arm's encoder and surrogate are saved under
-``--out/seed-S/ARM`` so that other benchmarks can judge them further, e.g.
-``benchmarks/extruder_shipped.py --model OUT/seed-0/hardest --rotations 12`` on the extruder's shapes.
+``--out/seed-S/ARM`` so that other experiments can judge them further, e.g.
+``experiments/extruder_shipped.py --model OUT/seed-0/hardest --rotations 12`` on the extruder's shapes.
 A finished arm is loaded, not retrained.
+
+Answer (README, ``extruder-path results/extruder-path-fast``, seeds 0-2, arms
+``random,hardest,no-new-data,random-2,deployment,deployment-rectilinear``): every round lowers the
+500 test paths, the control much less (+0.1 % / -3.4 % / -1.5 %); two rounds most (-7 % / -10 % /
+-7 %), deployment goals about as much. Deployment goals of either family are the only change that
+lowers the square on every seed (polygons -3 % / -9 % / -5 %, rectilinear -4 % / -8 % / -8 %); none
+lowers the H on every seed, and deployment goals raise it: every encoder exploits its surrogate
+there, and only checking its own designs with the true simulator (the corrections) lowers it. The
+preset keeps its random round.
 """
 
 from __future__ import annotations

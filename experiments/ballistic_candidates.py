@@ -3,9 +3,14 @@
 Trains a surrogate and a 2-candidate encoder on `ballistic`, then re-simulates both candidates for
 goals across the middle 80 % of the reachable range with the true (closed-form) simulator and
 prints, per head, the worst and mean relative landing error and how often the heads sit on
-different branches. Target (issue 6): both within 1 % for every such goal.
+different branches. Target: both within 1 % for every such goal.
 
-    python benchmarks/ballistic_candidates.py [--epochs 150] [--n 6000] [--refine-steps 20]
+    python experiments/ballistic_candidates.py [--epochs 150] [--n 6000] [--refine-steps 20]
+
+Answer (README, ``ballistic``; ``--refine-steps 20``): yes. For 400 goals across the middle 80 % of
+the reachable range the two candidates are the two different launch angles for 100 % of goals, and
+both land within 0.37 % of the goal distance; without the BFGS steps 95.8 % of goals have both
+within 1 % (worst 1.26 %).
 """
 
 from __future__ import annotations

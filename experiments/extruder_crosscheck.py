@@ -1,4 +1,4 @@
-"""Cross-check the two fiber simulators for an extruder-path reproduce report (issue 5).
+"""Do the two fiber simulators, the Bullet chain and the leash, lay the same fibers? For a reproduce report.
 
 Lays the square, star and H shapes and N random printed paths (the problem's own design sampler)
 with the Bullet engine and the leash model, and writes DIR/extruder/crosscheck.json: the Chamfer
@@ -6,7 +6,17 @@ distance between the two simulators' fibers per case, and the leash parameters t
 Bullet fibers. The next `amorsyn reproduce extruder-path ... --out DIR` (or `--aggregate-only`)
 puts it in DIR/results.md.
 
-    python scripts/extruder_crosscheck.py DIR [--paths 50] [--material carbon-fiber]
+    python experiments/extruder_crosscheck.py DIR [--paths 50] [--material carbon-fiber]
+
+The comparison and the fit are library code (:mod:`amorsyn.applications.printing.crosscheck`); the
+report section of the extruder problem reads the JSON.
+
+Answer (README; ``results/extruder-path-fast --paths 50``, carbon fiber): Chamfer between the two
+fibers against the leash preset (l = 0.15, lambda_b = 0.05) square 0.0044, star 0.0144, H 0.0129,
+and 0.0181 on average over 50 random printed paths; 0.0032 / 0.0034 / 0.0042 and 0.0058 against
+the leash that best fits Bullet (l = 0.116, lambda_b = 0.015): once fitted the two engines agree
+nearly to the metric's floor (the data's own floor is 0.0048). 2 of the 53 Bullet runs failed
+(time limit; reported, not dropped).
 """
 
 from __future__ import annotations
@@ -18,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
+from amorsyn.applications.printing.crosscheck import cross_check, fit_leash_to_bullet, lay_bullet_fibers
 from amorsyn.data import atomic_write_text
 from amorsyn.problems.extruder_path.bullet import bullet_material
-from amorsyn.applications.printing.crosscheck import cross_check, fit_leash_to_bullet, lay_bullet_fibers
 from amorsyn.problems.extruder_path.materials import material
 from amorsyn.problems.extruder_path.problem import ExtruderPath
 from amorsyn.problems.extruder_path.shapes import SHAPES, shape

@@ -1,15 +1,21 @@
 """The shipped soft-robot model on the 1,000 test goals, judged by the true FEM.
 
-    python benchmarks/soft_robot_shipped.py [--data results/soft-robot-paper/data] [--refine-steps 30]
+    python experiments/soft_robot_shipped.py [--data results/soft-robot-paper/data] [--refine-steps 30]
                                             [--corrections 2 --correction-steps 10] [--model soft-robot-paper]
 
 Prints successes, mean distance over the successes and seconds per goal for the encoder alone,
 with ``--refine-steps`` BFGS steps through its surrogate, and with ``--corrections`` rounds of
 ``--correction-steps`` steps each checked and corrected by the true FEM (one FEM solve per goal and
-round, plus one), against the targets of issues 3 and 6
-(encoder alone >= 986 at <= 0.025; with refinement >= 998 at <= 0.022 under 0.1 s per goal).
+round, plus one), against the targets (encoder alone >= 986 at <= 0.025; with refinement >= 998
+at <= 0.022 under 0.1 s per goal).
 The test goals are the last 1,000 of the seed-0 dataset (`amorsyn generate soft-robot --n 40000
 --out DIR --seed 0`) with the paper's seed-0 obstacles, as in the reproduce runs.
+
+Answer (README and docs/shipped-models.md): the default model meets both. 998/1000 at 0.0151
+alone, 6e-5 s per goal; 1000/1000 at 0.0102 with ``--refine-steps 30``, 0.051 s per goal; 999/1000
+at 0.0008 with ``--refine-steps 0 --corrections 2 --correction-steps 10``, 0.083 s per goal with
+other jobs on the cores. ``--model soft-robot-paper --refine-steps 30``: 996/1000 at 0.0533, 0.035 s
+per goal (the paper's recipe; its surrogate already believes the designs reach the target).
 """
 
 from __future__ import annotations
