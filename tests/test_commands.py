@@ -138,3 +138,17 @@ def test_help_listing_and_usage_errors_import_neither_numpy_nor_torch(argv):
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.stderr.strip().splitlines()[-1] == "heavy:", out.stderr
+
+
+def test_the_guide_names_the_hooks_as_they_are():
+    from pathlib import Path
+
+    import amorsyn.commands as commands
+    from amorsyn.applications.printing import command
+    from amorsyn.problem import Calibratable  # noqa: F401 - named in the guide
+
+    guide = (Path(__file__).parents[1] / "docs" / "adding-a-problem.md").read_text()
+    for name in ("Command", "CALIBRATIONS", "add_problem_options", "problem_from_args"):
+        assert name in guide and hasattr(commands, name)
+    assert f'"{commands.COMMAND_GROUP}"' in guide and f'"{commands.CALIBRATION_GROUP}"' in guide
+    assert "PlanCommand" in guide and hasattr(command, "PlanCommand")
