@@ -1,8 +1,7 @@
 """The ``amorsyn`` command line: generate, import, train, evaluate, simulate, synthesize, reproduce, demo.
 
 Packages add subcommands (``plan`` is the printing application's) through :mod:`amorsyn.commands`.
-NumPy and PyTorch are imported inside the commands, so that ``--help``, ``problems`` and usage
-errors answer at once.
+NumPy and PyTorch are imported inside commands, so that ``--help`` and usage errors answer at once.
 """
 
 from __future__ import annotations
@@ -17,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from . import __version__
-from .commands import UsageError, add_problem_options, problem_from_args, problem_overrides
+from .commands import UsageError, add_problem_options, load_commands, problem_from_args, problem_overrides
 
 if TYPE_CHECKING:
     import numpy as np
@@ -474,8 +473,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true")
     add_problem_options(p)
     p.set_defaults(func=cmd_reproduce)
-
-    from .commands import load_commands
 
     for command in load_commands(taken=sub.choices):
         p = sub.add_parser(command.name, help=command.help)
