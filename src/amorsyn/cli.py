@@ -16,7 +16,17 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from . import __version__
-from .commands import UsageError, add_problem_options, load_commands, problem_from_args, problem_overrides
+from .commands import (
+    UsageError,
+    add_network_options,
+    add_problem_options,
+    check_refine_options,
+    load_commands,
+    method_surrogate,
+    network_synthesizer,
+    problem_from_args,
+    problem_overrides,
+)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -134,43 +144,6 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def _method_surrogate(args: argparse.Namespace, problem):
-    from .runs import load_companion_surrogate, load_model
-
-    if getattr(args, "surrogate", None):
-        return load_model(Path(args.surrogate), problem, role="surrogate")[0]
-    return load_companion_surrogate(Path(args.model), problem)
-
-
-def _network_synthesizer(args: argparse.Namespace, problem, model):
-    """The goal -> design map of a trained network with the --candidates / --refine-steps options."""
-    from .candidates import CandidateEncoder
-    from .evaluate import candidates_method, network_method
-    from .refine import refined_method
-
-    k = getattr(args, "candidates", None)
-    is_multi = isinstance(model, CandidateEncoder)
-    if k and k > 1 and not is_multi:
-        raise UsageError(f"{args.model} holds a single-design model; train it with --candidates {k}")
-    if is_multi and k and k > model.k:
-        raise UsageError(f"{args.model} has {model.k} candidate heads, fewer than --candidates {k}")
-    _check_refine_options(args)
-    surrogate = _method_surrogate(args, problem) if (is_multi or args.refine_steps) else None
-    method = candidates_method(problem, model, surrogate) if is_multi else network_method(model)
-    if args.refine_steps:
-        method = refined_method(problem, method, surrogate, args.refine_steps, corrections=args.corrections)
-    return method, surrogate
-
-
-def _check_refine_options(args: argparse.Namespace) -> None:
-    if args.refine_steps < 0:
-        raise UsageError(f"--refine-steps must be >= 0, got {args.refine_steps}")
-    if args.corrections < 0:
-        raise UsageError(f"--corrections must be >= 0, got {args.corrections}")
-    if args.corrections and not args.refine_steps:
-        raise UsageError("--corrections needs --refine-steps N (the BFGS steps of each correction)")
-
-
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import atomic_write_text, load
     from .evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, evaluate, nearest_neighbour_method, optimization_method
@@ -211,7 +184,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     elif lookup:
         synthesize = nearest_neighbour_method(problem, train, rerank=args.method == "nearest-neighbour")
     else:
-        synthesize, _ = _network_synthesizer(args, problem, model)
+        synthesize, _ = network_synthesizer(args, problem, model)
         batched = not args.refine_steps
     print(f"{split_line}; evaluating {len(goals)} test goals", file=sys.stderr)  # stdout is the JSON
     result = evaluate(problem, synthesize, goals, batched=batched, workers=args.workers, progress=True,
@@ -259,15 +232,15 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         if not isinstance(model, CandidateEncoder) or model.k < args.candidates:
             raise UsageError(f"{args.model} does not have {args.candidates} candidate heads; "
                              f"train it with --candidates {args.candidates}")
-        _check_refine_options(args)
+        check_refine_options(args)
         if args.corrections:
             raise UsageError("--corrections refines one design per goal; it does not combine with --candidates")
-        surrogate = _method_surrogate(args, problem)
+        surrogate = method_surrogate(args, problem)
         theta = ranked_candidates(problem, model, surrogate, goals)[0][:, : args.candidates]
         if args.refine_steps:
             theta = refine_candidates(problem, surrogate, goals, theta, args.refine_steps)[0]
     else:
-        synthesize, _ = _network_synthesizer(args, problem, model)
+        synthesize, _ = network_synthesizer(args, problem, model)
         theta = synthesize(goals)
     theta = clip_to_design_space(problem, theta)
     atomic_save_npy(Path(args.out), theta)
@@ -343,17 +316,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 # ---- parser -------------------------------------------------------------------------------------
-def _add_network_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--refine-steps", type=int, default=0,
-                   help="refine each design by N BFGS steps through the surrogate (refine after amortize)")
-    p.add_argument("--corrections", type=int, default=0, metavar="K",
-                   help="repeat the --refine-steps K times, each checked by the true simulator and through the "
-                        "surrogate shifted by its misfit there (K + 1 true simulations per goal)")
-    p.add_argument("--candidates", type=int, help="K designs per goal from a multi-head encoder, best first")
-    p.add_argument("--surrogate", help="surrogate run directory for ranking/refining "
-                                       "(default: the one stored beside the encoder)")
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="amorsyn", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"amorsyn {__version__}")
@@ -426,7 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--n-goals", type=int, help="evaluate only the first N test goals")
     p.add_argument("--gtol", type=float, default=1e-7, help="BFGS gradient tolerance")
     p.add_argument("--maxiter", type=int, help="BFGS iteration limit")
-    _add_network_options(p)
+    add_network_options(p)
     p.add_argument("--workers", type=int, default=1)
     add_problem_options(p)
     p.set_defaults(func=cmd_evaluate)
@@ -445,7 +407,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="designs .npy to write")
     p.add_argument("--model", help="encoder run directory, or the name of a shipped model (default: the model "
                                    "shipped for the problem; see docs/shipped-models.md)")
-    _add_network_options(p)
+    add_network_options(p)
     add_problem_options(p)
     p.set_defaults(func=cmd_synthesize)
 

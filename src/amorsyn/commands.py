@@ -28,8 +28,9 @@ problem free of the application's code: the extruder problem knows nothing of th
 application, which registers its sine calibration for ``extruder-path``.
 
 **Helpers for commands**: :func:`add_problem_options` (the core commands' ``--simulator``,
-``--reg-weight`` and ``--option KEY=VALUE``), :func:`problem_from_args` (the problem they ask for)
-and :class:`UsageError`.
+``--reg-weight`` and ``--option KEY=VALUE``), :func:`problem_from_args` (the problem they ask for),
+:func:`add_network_options` and :func:`network_synthesizer` (a trained network as goals -> designs,
+with ``--candidates``, ``--refine-steps`` and ``--corrections``), and :class:`UsageError`.
 """
 
 from __future__ import annotations
@@ -155,6 +156,18 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--option", action="append", metavar="KEY=VALUE", help="problem option (repeatable)")
 
 
+def add_network_options(p: argparse.ArgumentParser) -> None:
+    """The core's ``--refine-steps``, ``--corrections``, ``--candidates`` and ``--surrogate`` (synthesize, evaluate)."""
+    p.add_argument("--refine-steps", type=int, default=0,
+                   help="refine each design by N BFGS steps through the surrogate (refine after amortize)")
+    p.add_argument("--corrections", type=int, default=0, metavar="K",
+                   help="repeat the --refine-steps K times, each checked by the true simulator and through the "
+                        "surrogate shifted by its misfit there (K + 1 true simulations per goal)")
+    p.add_argument("--candidates", type=int, help="K designs per goal from a multi-head encoder, best first")
+    p.add_argument("--surrogate", help="surrogate run directory for ranking/refining "
+                                       "(default: the one stored beside the encoder)")
+
+
 def _parse_value(text: str) -> Any:
     try:
         return json.loads(text)
@@ -185,3 +198,42 @@ def problem_from_args(name: str, base: dict[str, Any] | None = None, args: argpa
     if args is not None:
         config.update(problem_overrides(args))
     return make_problem(name, **config)
+
+
+def method_surrogate(args: argparse.Namespace, problem):
+    """The surrogate of ``--surrogate``, else the one stored beside the model of ``args.model``."""
+    from .runs import load_companion_surrogate, load_model
+
+    if getattr(args, "surrogate", None):
+        return load_model(Path(args.surrogate), problem, role="surrogate")[0]
+    return load_companion_surrogate(Path(args.model), problem)
+
+
+def network_synthesizer(args: argparse.Namespace, problem, model):
+    """(goals -> designs, surrogate) of a trained network with the :func:`add_network_options` given."""
+    from .candidates import CandidateEncoder
+    from .evaluate import candidates_method, network_method
+    from .refine import refined_method
+
+    k = getattr(args, "candidates", None)
+    is_multi = isinstance(model, CandidateEncoder)
+    if k and k > 1 and not is_multi:
+        raise UsageError(f"{args.model} holds a single-design model; train it with --candidates {k}")
+    if is_multi and k and k > model.k:
+        raise UsageError(f"{args.model} has {model.k} candidate heads, fewer than --candidates {k}")
+    check_refine_options(args)
+    surrogate = method_surrogate(args, problem) if (is_multi or args.refine_steps) else None
+    method = candidates_method(problem, model, surrogate) if is_multi else network_method(model)
+    if args.refine_steps:
+        method = refined_method(problem, method, surrogate, args.refine_steps, corrections=args.corrections)
+    return method, surrogate
+
+
+def check_refine_options(args: argparse.Namespace) -> None:
+    """``--refine-steps`` and ``--corrections`` are counts, and corrections need refinement steps."""
+    if args.refine_steps < 0:
+        raise UsageError(f"--refine-steps must be >= 0, got {args.refine_steps}")
+    if args.corrections < 0:
+        raise UsageError(f"--corrections must be >= 0, got {args.corrections}")
+    if args.corrections and not args.refine_steps:
+        raise UsageError("--corrections needs --refine-steps N (the BFGS steps of each correction)")
