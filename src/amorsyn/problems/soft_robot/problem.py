@@ -232,12 +232,13 @@ class SoftRobot(AbstractProblem):
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
         """The deformed mesh, the target (cross) and the obstacle (grey disc; red if hit)."""
-        import matplotlib.patches as patches
-
         mesh = make_mesh()
         hit = bool(self.clearance(u[None], g[None])[0] < self.obstacle_radius)
         ax.triplot(u[:, 0], u[:, 1], mesh.triangles, color=style.get("color", "C0"), lw=0.4)
-        ax.add_patch(patches.Circle(g[2:4], self.obstacle_radius, color="C3" if hit else "0.6", alpha=0.5))
+        # the obstacle as a filled polygon: drawing through the axis keeps matplotlib out of the problem
+        angle = np.linspace(0.0, 2 * np.pi, 97)
+        ax.fill(g[2] + self.obstacle_radius * np.cos(angle), g[3] + self.obstacle_radius * np.sin(angle),
+                color="C3" if hit else "0.6", alpha=0.5)
         ax.plot(*g[:2], marker="x", color="k", ms=8, mew=2)
         ax.plot(*u[TOP_MIDPOINT], marker="o", color="C1", ms=4)
         ax.set_aspect("equal")
