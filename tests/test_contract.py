@@ -113,3 +113,19 @@ def test_contract_checks_the_calibration_protocol_where_offered():
 
     with pytest.raises(ContractError, match="calibrate must be callable"):
         check_problem(NotCallable())
+
+
+def test_the_contract_checks_a_true_simulator_that_claims_gradients():
+    from amorsyn.problem import TrueGradients, true_realization_model
+    from amorsyn.registry import make_problem
+
+    from amorsyn.problems.ballistic import Ballistic
+
+    class Off(Ballistic):
+        def true_realization_model(self):  # the right shape, the wrong physics
+            return lambda theta: 2.0 * theta
+
+    assert isinstance(Off(), TrueGradients) and true_realization_model(make_problem("ballistic")) is None
+    with pytest.raises(ContractError, match="true_realization_model differs from simulate"):
+        check_problem(Off())
+    check_problem(make_problem("soft-robot"))  # its FEM in torch agrees with its solver

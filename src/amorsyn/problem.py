@@ -24,13 +24,18 @@ Two boxes describe the design space, each with one meaning:
   problem's encoder may map its output onto either box (``nets.BoxOutput``): onto the bounds, every
   encoder design is valid; onto the soft box, none leaves it.
 
-Hooks few problems need are optional protocols beside the class rather than methods of it:
-:class:`Calibratable` (``amorsyn calibrate``).
+Hooks few problems need are optional protocols beside the class rather than methods of it, found
+by ``isinstance`` and checked by ``amorsyn.testing.check_problem`` where present:
+:class:`Calibratable` (``amorsyn calibrate``), :class:`DeploymentGoals` (goals unlike the data's,
+for refinement rounds) and :class:`TrueGradients` (the true simulator as a differentiable map, for
+``true-optimization``). ``AbstractProblem`` itself holds the paper's minimum and the defaults of
+the hooks most problems meet.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -56,6 +61,41 @@ class Calibratable(Protocol):
     """
 
     def calibrate(self, measurements: Path, out: Path) -> dict[str, Any]: ...
+
+
+@runtime_checkable
+class DeploymentGoals(Protocol):
+    """A problem that can draw goals of a kind the method will meet in use but the data's goals do
+    not cover (extruder paths with sharp corners, say), for refinement rounds to re-simulate and
+    train on (``RefinementConfig.deployment``).
+
+    ``deployment_goals(n, rng)`` returns ``(n, *goal_shape)`` goals, the same for the same seed. A
+    problem offering several kinds takes a ``family`` keyword and names them in
+    ``deployment_families`` (a tuple of names, the first its default); one offering a single kind
+    has no such attribute.
+    """
+
+    def deployment_goals(self, n: int, rng: np.random.Generator, **family: str) -> np.ndarray: ...
+
+
+@runtime_checkable
+class TrueGradients(Protocol):
+    """A problem whose true simulator is also a differentiable torch map theta -> u (exact
+    sensitivities, e.g. an adjoint): ``true-optimization`` then runs per-goal BFGS through the
+    physics itself. ``true_realization_model()`` returns that map; its values must match
+    ``simulate`` (``check_problem`` compares them)."""
+
+    def true_realization_model(self) -> Callable[[Tensor], Tensor]: ...
+
+
+def deployment_families(problem: Any) -> tuple[str, ...]:
+    """The deployment-goal families a problem offers (empty: none, or one without a name)."""
+    return tuple(getattr(problem, "deployment_families", ()) or ())
+
+
+def true_realization_model(problem: Any) -> Callable[[Tensor], Tensor] | None:
+    """The problem's differentiable true simulator, or None where it offers none."""
+    return problem.true_realization_model() if isinstance(problem, TrueGradients) else None
 
 
 class AbstractProblem(ABC):
@@ -174,17 +214,6 @@ class AbstractProblem(ABC):
         """
         return g
 
-    deployment_families: tuple[str, ...] = ()
-    """Names of the kinds of deployment goals ``deployment_goals(n, rng, family=NAME)`` draws, the
-    first its default; empty where the sampler takes no ``family``."""
-
-    def deployment_goals(self, n: int, rng: np.random.Generator) -> np.ndarray:
-        """``n`` goals of a kind the method will meet in use but the data's goals do not cover
-        (extruder paths with sharp corners, say), for refinement rounds to train and re-simulate on
-        (``RefinementConfig.deployment``). Optional: the default has none. A problem offering
-        several kinds takes a ``family`` keyword and names them in ``deployment_families``."""
-        raise ProblemError(f"{type(self).__name__} has no deployment-goal sampler (deployment_goals)")
-
     # ---- evaluation -----------------------------------------------------------------------------
     @abstractmethod
     def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:
@@ -246,14 +275,6 @@ class AbstractProblem(ABC):
     def baselines(self) -> dict[str, Any]:
         """Extra goal -> design baselines without a model, by name (e.g. ``no-planning``)."""
         return {}
-
-    def true_realization_model(self) -> Any | None:
-        """The true simulator as a differentiable torch map theta -> u, if the problem has one.
-
-        Problems with exact sensitivities (adjoints) return it; ``true-optimization`` then runs BFGS
-        through the physics itself. Default: None.
-        """
-        return None
 
     def to_design_space(self, z: Tensor) -> Tensor:
         """Map per-goal optimization variables to designs (identity; e.g. a sigmoid onto a box)."""

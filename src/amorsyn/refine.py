@@ -28,7 +28,7 @@ from .data import Dataset
 from .evaluate import Synthesize, network_method, per_goal_cost
 from .nets import as_float64, frozen, predict
 from .optimize import clip_to_design_space, direct_optimize
-from .problem import AbstractProblem, ProblemError
+from .problem import AbstractProblem, DeploymentGoals, ProblemError, deployment_families
 from .config import RefinementConfig
 from .train import fit_encoder, fit_surrogate
 
@@ -87,8 +87,10 @@ def refine_with_true_simulations(
     """
     if config.pool and config.pool < config.samples:
         raise ValueError(f"the refinement pool ({config.pool}) must hold at least its samples ({config.samples})")
-    if config.deployment and config.deployment_family and config.deployment_family not in problem.deployment_families:
-        offered = ", ".join(problem.deployment_families) or "none"
+    if config.deployment and not isinstance(problem, DeploymentGoals):
+        raise ProblemError(f"{type(problem).__name__} has no deployment-goal sampler (deployment_goals)")
+    if config.deployment and config.deployment_family and config.deployment_family not in deployment_families(problem):
+        offered = ", ".join(deployment_families(problem)) or "none"
         raise ProblemError(f"{type(problem).__name__} has no deployment family {config.deployment_family!r} "
                            f"(it offers: {offered})")
     reports: list[RoundReport] = []

@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .problem import AbstractProblem, Calibratable, ProblemError
+from .problem import (AbstractProblem, Calibratable, DeploymentGoals, ProblemError, TrueGradients,
+                      deployment_families)
 
 BOUNDS_SAMPLES = 256
 """Designs drawn (not simulated) to check that the sampler stays inside the hard bounds: at 3, a
@@ -95,8 +96,8 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     _require(np.array_equal(g, problem.goal(theta, u, np.random.default_rng(seed))),
              "goal is not deterministic for a given generator seed")
     problem.check_goals(g)
-    if type(problem).deployment_goals is not AbstractProblem.deployment_goals:
-        for family in problem.deployment_families or (None,):
+    if isinstance(problem, DeploymentGoals):
+        for family in deployment_families(problem) or (None,):
             kind = {} if family is None else {"family": family}
             named = "deployment_goals" + ("" if family is None else f"(family={family!r})")
             extra = problem.deployment_goals(n, np.random.default_rng(seed), **kind)
@@ -152,6 +153,8 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     _require(tuple(start.shape) == (n, *problem.design_shape), f"initial_design shape {tuple(start.shape)}")
 
     # optional protocols: checked where the problem offers them
+    if isinstance(problem, TrueGradients):
+        _check_true_gradients(problem, theta, u, atol)
     if getattr(problem, "calibrate", None) is not None:
         calibrate = problem.calibrate
         _require(callable(calibrate) and isinstance(problem, Calibratable),
@@ -161,6 +164,22 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
         except TypeError:
             raise ContractError(f"{name}.calibrate must take (measurements, out), "
                                 f"got {inspect.signature(calibrate)}") from None
+
+
+def _check_true_gradients(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, atol: float) -> None:
+    """The differentiable true simulator gives ``simulate``'s values and finite gradients in theta."""
+    name = type(problem).__name__
+    realize = problem.true_realization_model()
+    t = torch.tensor(theta, dtype=torch.float64, requires_grad=True)
+    out = realize(t)
+    _require(tuple(out.shape) == (len(theta), *problem.realization_shape),
+             f"{name}.true_realization_model gave shape {tuple(out.shape)}")
+    gap = float(np.abs(out.detach().numpy() - u).max())
+    _require(gap <= max(atol, 1e-6 * float(np.abs(u).max())),
+             f"{name}.true_realization_model differs from simulate by {gap:.3g}")
+    (grad,) = torch.autograd.grad(out.pow(2).sum(), t)
+    _require(bool(torch.isfinite(grad).all()) and bool(grad.abs().sum() > 0),
+             f"{name}.true_realization_model's gradient in theta is not finite and nonzero")
 
 
 def _check_boxes(problem: AbstractProblem) -> None:

@@ -21,7 +21,7 @@ from ..config import (ADDITIVE_SETTINGS, TrainConfig, finite_or_null, migrate_re
 from ..data import Dataset, atomic_save_npy, atomic_write_text
 from ..evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, Evaluation, evaluate, judge, network_method
 from ..methods import TRUE_OPTIMIZATION, Method, MethodSpec, method_table
-from ..problem import AbstractProblem
+from ..problem import AbstractProblem, true_realization_model
 from ..runs import RunDir, format_weight, library_versions
 from . import aggregate as agg
 from .ensembles import EnsembleTraining
@@ -341,7 +341,7 @@ class Reproduction(EnsembleTraining):
 
         for reg in self.wanted_weights(reg_filter):
             problem = self.problem(reg)
-            realize = problem.true_realization_model()
+            realize = true_realization_model(problem)
             if realize is None:
                 return
 

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..problem import true_realization_model
 from ..runs import TRAINING_STATE, RunDir
 
 if TYPE_CHECKING:
@@ -41,7 +42,7 @@ def status(repro: Reproduction) -> list[dict[str, Any]]:
     """
     runs, preset = repro.runs, repro.preset
     metric = repro.problem().primary_metric[0]
-    has_true_optimization = bool(preset.n_true_optimize) and repro.problem().true_realization_model() is not None
+    has_true_optimization = bool(preset.n_true_optimize) and true_realization_model(repro.problem()) is not None
     in_ensembles = ensemble_progress(runs)
 
     def model_state(seed: int, method: str, reg: float | None, epochs: int) -> dict[str, Any]:
