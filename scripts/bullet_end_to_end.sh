@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# extruder-path end to end on the Bullet engine (issue 5): data generated through a Dask
+# extruder-path end to end on the Bullet engine: data generated through a Dask
 # LocalCluster, surrogate and encoder trained on it, designs re-simulated with Bullet.
 #
 # Usage: scripts/bullet_end_to_end.sh [N_PATHS] [OUT]     (defaults: 40 paths, runs/ext-bullet)

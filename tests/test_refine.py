@@ -1,4 +1,4 @@
-"""Surrogate refinement rounds (issue 6.1), in the core and through a reproduce preset."""
+"""Surrogate refinement rounds, in the core and through a reproduce preset."""
 
 import dataclasses
 import json

@@ -1,7 +1,7 @@
 """Bullet (pybullet) fiber-laying simulator: a second true simulator U of the extruder-path problem.
 
 This is a rigid-body re-creation of the authors' closed Bullet "3D printing" simulator, built
-from what their configuration files reveal (``original-code-facts.md`` sections 2.3-2.5). Its
+from what their released configuration files reveal (world, chain, contact and feed settings). Its
 source is not public, so the mechanisms below are inferred, and ``PARAM_SOURCES`` gives each
 parameter's provenance. It costs seconds per print, where the leash model costs milliseconds.
 It is meant for cross-checks and small datasets.
@@ -12,8 +12,8 @@ Bullet's example-framework default; the authors' config does not set it.
 
 **Fiber.** A chain of capsule links of length ``link_length``, diameter ``link_thickness`` and
 mass ``link_mass``, joined end to end by ball (point-to-point) joints. The links collide with
-the bed, never with each other: a self-colliding chain stalls (``fiber-simulator-notes.md``,
-section 2). The chain is one reduced-coordinate multibody with spherical joints, so the joints
+the bed, never with each other: a self-colliding chain stalls (seen in our
+simulator study). The chain is one reduced-coordinate multibody with spherical joints, so the joints
 are exact. With separate bodies and point-to-point constraints, Bullet's iterative solver let
 the chain stretch by 2-40 % under the feed tension, depending on the solver iterations.
 

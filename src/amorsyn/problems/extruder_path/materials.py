@@ -1,7 +1,7 @@
 """Material presets of the taut-fiber leash (``LeashParams``) and their TOML preset files.
 
 **The shipped presets are assumptions, not calibrations.** No real printer has calibrated
-them. They come from our feasibility study (``fiber-simulator-notes.md``, section 2,
+them. They come from our feasibility study of fiber simulators (its
 "placeholder presets"). The study chose them by hand, for three reasons:
 
 * The paper calibrated its Bullet simulator per material on printed sines of amplitude
@@ -56,7 +56,7 @@ __all__ = [
     "save_preset",
 ]
 
-_ASSUMED = "assumption: feasibility-study placeholder (fiber-simulator-notes.md), not calibrated"
+_ASSUMED = "assumption: feasibility-study placeholder, not calibrated"
 
 MATERIALS: Mapping[str, LeashParams] = MappingProxyType(
     {

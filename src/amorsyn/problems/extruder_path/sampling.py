@@ -1,6 +1,6 @@
 """Random extruder paths: Gaussian-process loops kept simple by elliptical slice sampling.
 
-Recipe of the authors' generator (paper appendix "Data generation"; original-code-facts 2.1):
+Recipe of the authors' generator (paper appendix "Data generation", and the authors' released generator):
 
 * ``n_points`` angles t_j = 2 pi j / n_points on the circle; the x and y coordinates of a loop are
   independent zero-mean, unit-variance Gaussian processes over them, with the periodic kernel
