@@ -2,7 +2,7 @@ import math
 
 import numpy as np
 
-from amorsyn.report import fmt, mean_and_se
+from amorsyn.formatting import fmt, mean_and_se
 
 
 def test_mean_and_standard_error_over_seeds():

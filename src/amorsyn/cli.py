@@ -271,20 +271,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _print_status(repro) -> None:
+    from .pipeline.status import status_lines
+
     if not repro.out.is_dir():
         raise UsageError(f"{repro.out} does not exist: nothing has been run there yet")
-    rows = repro.status()
-    done = sum(r["state"] == "done" for r in rows if r["method"] != "surrogate")
-    parts = sum(r["method"] != "surrogate" for r in rows)
-    print(f"{repro.out} ({repro.problem_name}, preset {repro.preset_name}): {done} of {parts} evaluations done")
-    for r in rows:
-        where = f"seed {r['seed']}" + ("" if r["reg_weight"] is None else f"  reg {r['reg_weight']:g}")
-        state = r["state"]
-        if state == "done" and r.get("value") is not None:
-            state += f"  {r['metric']} = {r['value']:.4g}"
-        elif state == "training":
-            state += f"  epoch {r['epoch']}/{r['epochs']}"
-        print(f"  {where:<16} {r['method']:<34} {state}")
+    print("\n".join(status_lines(repro, repro.status())))
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:

@@ -181,6 +181,60 @@ class Preset:
         return rows
 
 
+EXTRA_SEEDS = ("all", "first")
+
+STORED_DESIGNS = "stored-designs"
+"""The ``method`` of an extra part judging the test split's own stored designs (the designs whose
+realizations made the goals: the floor a point-set metric reaches on them)."""
+
+
+@dataclass(frozen=True)
+class ExtraPart:
+    """A part a problem's report section reads beyond the method tables: one method, built like a
+    row of the method table, judged by the true simulator on a named goal set at the preset's
+    default weight. Its designs, true realizations and goals are kept beside its record
+    (:meth:`amorsyn.runs.RunDir.extra`), so the section reads them without simulating; it stays
+    out of the method tables.
+
+    Attributes:
+        name: its file name (unique among the problem's extra parts for a preset).
+        method: the row of the method table it is built like (``direct-optimization``, ``encoder``,
+            ``encoder-refined+corrected4x10``, ...), or :data:`STORED_DESIGNS`.
+        goals: the goal set: ``"test"`` (the evaluation goals of the test split) or a name the
+            problem's ``goal_set`` knows (extruder-path: ``"shapes"``).
+        n_goals: the first ``n_goals`` goals of the set (None: all of them).
+        seeds: ``"all"`` (every seed of the preset) or ``"first"`` (the first seed only).
+        objective: problem options of the problem the method is built with (its per-goal
+            objective, e.g. ``{"objective": "do", "reg_weight": 6e-4}``); it is judged, as every
+            part, by the preset's problem at the default weight.
+        optimize: BFGS options on top of the preset's ``optimize``.
+        variant: changes to the row it is built like (fields of :class:`amorsyn.methods.Method`,
+            e.g. ``{"start": "encoder", "refined_surrogate": False}``).
+        best_of: names of extra parts of the first seed: this part takes the ``objective`` of the
+            one whose designs scored best on the problem's primary metric (its own ``objective``
+            entries on top), and waits until they are done.
+    """
+
+    name: str
+    method: str
+    goals: str = "test"
+    n_goals: int | None = None
+    seeds: str = "all"
+    objective: dict[str, Any] = field(default_factory=dict)
+    optimize: dict[str, Any] = field(default_factory=dict)
+    variant: dict[str, Any] = field(default_factory=dict)
+    best_of: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.seeds not in EXTRA_SEEDS:
+            raise ValueError(f"extra part {self.name!r}: seeds must be one of {', '.join(EXTRA_SEEDS)}, "
+                             f"not {self.seeds!r}")
+        if self.n_goals is not None and self.n_goals < 1:
+            raise ValueError(f"extra part {self.name!r}: n_goals must be positive or None, got {self.n_goals}")
+        if self.method == STORED_DESIGNS and self.goals != "test":
+            raise ValueError(f"extra part {self.name!r}: stored designs exist for the test goals only")
+
+
 ADDITIVE_SETTINGS = ("batched_optimize", "refine_corrections", "nearest_neighbour_lookup")
 """Preset fields that only add rows: switching them on keeps a directory's finished parts valid."""
 

@@ -36,12 +36,17 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 import torch
 from torch import Tensor, nn
+
+if TYPE_CHECKING:
+    from .config import ExtraPart
+    from .runs import RunDir
 
 
 class ProblemError(ValueError):
@@ -305,8 +310,31 @@ class AbstractProblem(ABC):
         """Draw one (design, realization, goal) on a matplotlib axis; optional."""
         ax.text(0.5, 0.5, f"{self.name}: no drawing", ha="center", va="center")
 
-    def report_section(self, reproduction: Any, results: dict[str, Any]) -> str:
-        """Extra markdown for ``results.md`` (problem-specific tables or figures); default none."""
+    # ---- the report's own section (optional) ---------------------------------------------------
+    goal_sets: tuple[str, ...] = ()
+    """Names of the goal sets ``goal_set`` offers beyond ``"test"`` (extruder-path: ``"shapes"``)."""
+
+    def goal_set(self, name: str, test: Any) -> np.ndarray:
+        """A named goal set ``(n, *goal_shape)`` for extra parts: ``"test"`` is the evaluation goals
+        of the test split ``test``; a problem adds its own, named in ``goal_sets``."""
+        if name == "test":
+            return self.evaluation_goals(test)
+        raise ProblemError(f"{type(self).__name__} has no goal set {name!r} (has: test"
+                           + "".join(f", {n}" for n in self.goal_sets) + ")")
+
+    def extra_parts(self, preset_name: str) -> list[ExtraPart]:
+        """Parts ``report_section`` reads beyond the method tables, for preset ``preset_name``
+        (:class:`amorsyn.config.ExtraPart`): the pipeline evaluates them after each seed's parts,
+        resumably, and keeps their designs and true realizations. Default none."""
+        return []
+
+    def report_section(self, runs: RunDir, preset_name: str, results: dict[str, Any]) -> str | ReportSection:
+        """Extra markdown for ``results.md`` (problem-specific tables or figures); default none.
+
+        Read only: finished parts and extra parts through ``runs`` (:class:`amorsyn.runs.RunDir`)
+        and the aggregated ``results``; nothing is simulated or optimized here. Figures are asked
+        for as :class:`PanelFigure` data in a :class:`ReportSection` and drawn by the report.
+        """
         return ""
 
     # ---- input validation (used by the CLI and the pipeline) ------------------------------------
@@ -327,6 +355,34 @@ class AbstractProblem(ABC):
 
     def check_realizations(self, u: np.ndarray) -> np.ndarray:
         return _check_array(u, self.realization_shape, "realizations")
+
+
+@dataclass
+class PanelFigure:
+    """A figure a report section asks for: one row per goal, one column per design set, each
+    sample drawn by ``problem.draw`` from its stored true realization.
+
+    Attributes:
+        file: its file name under the report's ``figures/``.
+        goals: ``(k, *goal_shape)``.
+        designs, realizations: column title -> ``(k, *design_shape)`` and ``(k, *realization_shape)``.
+    """
+
+    file: str
+    goals: np.ndarray
+    designs: dict[str, np.ndarray]
+    realizations: dict[str, np.ndarray]
+
+
+@dataclass
+class ReportSection:
+    """A problem's section of ``results.md``: its markdown, the figures it shows (drawn by the
+    report before it writes the text) and tables it writes beside it (path under the reproduce
+    directory -> text)."""
+
+    markdown: str
+    figures: list[PanelFigure] = field(default_factory=list)
+    files: dict[str, str] = field(default_factory=dict)
 
 
 def _check_array(x: np.ndarray, shape: tuple[int, ...], what: str) -> np.ndarray:

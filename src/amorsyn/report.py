@@ -1,11 +1,12 @@
 """Tables and figures of a reproduce run; the only module that imports matplotlib (Agg backend).
 
-Drawing code elsewhere (an application's ``plots`` module) takes pyplot from :func:`pyplot`.
+Drawing code elsewhere (an application's ``plots`` module) takes pyplot from :func:`pyplot`; a
+problem's section asks for its figures as data (:class:`amorsyn.problem.PanelFigure`), drawn here
+by :func:`panel_figure`. Numbers are formatted by :mod:`amorsyn.formatting`.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -13,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .data import atomic_write_text
+from .formatting import fmt
 from .problem import AbstractProblem
 
 if TYPE_CHECKING:
@@ -27,32 +29,6 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-_pyplot = pyplot  # the name the extruder problem's report section still calls
-
-
-def mean_and_se(values: Any) -> tuple[Any, Any]:
-    """Mean and standard error over the first axis (the seeds); the error is NaN for one value."""
-    a = np.asarray(values, dtype=float)
-    se = a.std(axis=0, ddof=1) / np.sqrt(len(a)) if len(a) > 1 else np.full(a.shape[1:], np.nan)
-    return a.mean(axis=0), se
-
-
-def fmt(value: float | None, se: float | None = None) -> str:
-    if value is None or (isinstance(value, float) and math.isnan(value)):
-        return "–"
-    a = abs(value)
-    if float(value).is_integer() and a < 1e7:
-        text = f"{value:.0f}"
-    elif a >= 100:
-        text = f"{value:.1f}"
-    else:
-        text = f"{value:.4f}" if a >= 1e-3 else f"{value:.2e}"
-    # an error at rounding level (identical values over seeds, e.g. a lookup) is no error
-    if se is not None and not math.isnan(se) and se > 1e-9 * a:
-        text += f" ± {se:.2g}"
-    return text
 
 
 def methods_table(
@@ -163,7 +139,7 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
                       methods_table(methods, paper.get("by_reg_weight", {}).get(reg)), ""]
     for note in paper.get("notes", []):
         lines.append(f"- {note}")
-    extra = problem.report_section(repro, results)
+    extra = section_text(repro, problem, results)
     if extra:
         lines += ["", extra]
     figures = write_figures(repro, problem)
@@ -171,6 +147,37 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
         lines += ["", "## Figures", ""] + [f"![{f.stem}](figures/{f.name})" for f in figures]
     path = out / "results.md"
     atomic_write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
+def section_text(repro: Reproduction, problem: AbstractProblem, results: dict[str, Any]) -> str:
+    """The problem's own section of ``results.md``, its figures drawn and its tables written."""
+    section = problem.report_section(repro.runs, repro.preset_name, results)
+    if isinstance(section, str):
+        return section
+    for figure in section.figures:
+        panel_figure(problem, figure.goals, figure.designs, figure.realizations, repro.runs.figures / figure.file)
+    for name, text in section.files.items():
+        atomic_write_text(repro.runs.root / name, text)
+    return section.markdown
+
+
+def panel_figure(problem: AbstractProblem, goals: np.ndarray, designs: dict[str, np.ndarray],
+                 u: dict[str, np.ndarray], path: Path) -> Path:
+    """Goals (rows) by design sets (columns, titled by their names), each sample drawn by
+    ``problem.draw`` from its stored true realization ``u[name]``; the last column has a colour bar."""
+    plt = pyplot()
+    methods = list(designs)
+    fig, axes = plt.subplots(len(goals), len(methods), figsize=(2.8 * len(methods), 2.8 * len(goals)),
+                             squeeze=False)
+    for j, method in enumerate(methods):
+        for i in range(len(goals)):
+            problem.draw(axes[i, j], designs[method][i], u[method][i], goals[i], title=method if i == 0 else "",
+                         colorbar=j == len(methods) - 1)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
     return path
 
 

@@ -211,7 +211,14 @@ class RunDir:
         ROOT/runs/ensembles/NAME.pt, NAME.json    an ensemble in training: resume file, member list
         ROOT/parts/seed-S/reg-R/METHOD.json       true-simulator evaluation of one method (its part)
         ROOT/parts/seed-S/reg-R/METHOD.KIND.npy   arrays beside it: theta, true_cost, surrogate_cost
+        ROOT/extra/seed-S/reg-R/NAME.json         an extra part (:class:`amorsyn.config.ExtraPart`):
+                                                  what it is, its metrics and timing
+        ROOT/extra/seed-S/reg-R/NAME.KIND.npy     arrays beside it: theta, u (true realizations), g
+                                                  (its goals), seconds (per goal)
+        ROOT/extra/seed-S/reg-R/NAME.partial.npz  a per-goal run in progress: theta, seconds so far
         ROOT/results.json, ROOT/results.md, ROOT/figures/
+
+    Extra parts live apart from ``parts/`` so they never enter the method tables.
     """
 
     def __init__(self, root: Path | str):
@@ -273,6 +280,28 @@ class RunDir:
         import numpy as np
 
         path = self.part(seed, reg, method, f"{kind}.npy")
+        return np.load(path) if path.is_file() else None
+
+    def extra(self, seed: int, reg: float, name: str, kind: str = "json") -> Path:
+        """An extra part's file: its record (``json``), an array beside it (``theta.npy``, ``u.npy``,
+        ``g.npy``, ``seconds.npy``) or the progress of a per-goal run (``partial.npz``)."""
+        return self.root / "extra" / f"seed-{seed}" / f"reg-{format_weight(reg)}" / f"{name}.{kind}"
+
+    def has_extra(self, seed: int, reg: float, name: str) -> bool:
+        return self.extra(seed, reg, name).is_file()
+
+    def read_extra(self, seed: int, reg: float, name: str) -> dict[str, Any] | None:
+        """A finished extra part's record, or None."""
+        path = self.extra(seed, reg, name)
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def extra_array(self, seed: int, reg: float, name: str, kind: str) -> Any:
+        """An array of a finished extra part (``theta``, ``u``, ``g``, ``seconds``), or None."""
+        import numpy as np
+
+        if not self.has_extra(seed, reg, name):
+            return None
+        path = self.extra(seed, reg, name, f"{kind}.npy")
         return np.load(path) if path.is_file() else None
 
     def part_records(self) -> list[dict[str, Any]]:

@@ -7,15 +7,9 @@ from typing import Any
 
 import numpy as np
 
+from ..formatting import mean_and_se
 from ..methods import Method, report_order
 from ..runs import RunDir, format_weight
-
-
-def mean_and_se(values: Any) -> tuple[Any, Any]:
-    """Mean and standard error over the first axis (the seeds); the error is NaN for one value."""
-    a = np.asarray(values, dtype=float)
-    se = a.std(axis=0, ddof=1) / np.sqrt(len(a)) if len(a) > 1 else np.full(a.shape[1:], np.nan)
-    return a.mean(axis=0), se
 
 
 def _stats(values: list[float]) -> tuple[float, float]:

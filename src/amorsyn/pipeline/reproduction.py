@@ -25,6 +25,7 @@ from ..problem import AbstractProblem, true_realization_model
 from ..runs import RunDir, format_weight, library_versions
 from . import aggregate as agg
 from .ensembles import EnsembleTraining
+from .extras import ExtraPartRuns
 from .jobs import EvaluatePart, Job, RunSeed, TrainEnsemble, TrainSurrogate, TrueOptimization, run_jobs
 
 
@@ -36,7 +37,7 @@ def _wanted(reg: float, reg_filter: Sequence[float] | None) -> bool:
     return reg_filter is None or any(math.isclose(reg, f) for f in reg_filter)
 
 
-class Reproduction(EnsembleTraining):
+class Reproduction(EnsembleTraining, ExtraPartRuns):
     """One reproduce run of a registered problem with one of its presets, in directory ``out``.
 
     Args:
@@ -206,12 +207,20 @@ class Reproduction(EnsembleTraining):
         return new_surrogate, new_encoder
 
     # ---- methods --------------------------------------------------------------------------------
-    def build(self, seed: int, reg: float, method: Method, surrogate: Any) -> MethodSpec:
-        """The goal -> design map of one row (training or loading what it needs)."""
+    def build(self, seed: int, reg: float, method: Method, surrogate: Any, *, problem: AbstractProblem | None = None,
+              optimize: dict[str, Any] | None = None) -> MethodSpec:
+        """The goal -> design map of one row (training or loading what it needs).
+
+        ``problem``: the problem whose objective the row's per-goal optimization and refinement
+        minimize (default: the preset's at ``reg``); ``optimize``: its BFGS options (default: the
+        preset's). Networks are trained and loaded at ``reg`` either way.
+        """
         from ..evaluate import candidates_method, nearest_neighbour_method, optimization_method
         from ..refine import refined_method
 
-        preset, problem = self.preset, self.problem(reg)
+        preset = self.preset
+        problem = self.problem(reg) if problem is None else problem
+        options = preset.optimize if optimize is None else optimize
         kind = method.kind
         if kind in ("encoder", "ablation"):
             config = (preset.encoder if kind == "encoder" else method.trains).replace(seed=seed)
@@ -219,15 +228,15 @@ class Reproduction(EnsembleTraining):
                                self.runs.model(seed, method.name, reg), surrogate)
             return MethodSpec(network_method(model), surrogate=surrogate)
         if kind == "direct-learning":
-            model = self.train(problem, "direct-learning", preset.direct.replace(seed=seed),
+            model = self.train(self.problem(reg), "direct-learning", preset.direct.replace(seed=seed),
                                self.runs.model(seed, "direct-learning", reg))
             return MethodSpec(network_method(model), surrogate=surrogate)
         if kind == "direct-optimization":
-            return MethodSpec(optimization_method(problem, surrogate, **preset.optimize),
+            return MethodSpec(optimization_method(problem, surrogate, **options),
                               batched=False, n_goals=method.n_goals, surrogate=surrogate)
         if kind == "direct-optimization-batched":
             through = self.refined(seed, reg, surrogate)[0] if method.refined_surrogate else surrogate
-            return MethodSpec(optimization_method(problem, through, batched=True, **preset.optimize),
+            return MethodSpec(optimization_method(problem, through, batched=True, **options),
                               n_goals=method.n_goals, surrogate=through,
                               timing_repeats=BATCHED_OPTIMIZATION_TIMING_REPEATS)
         if kind in ("nearest-neighbour", "nearest-lookup"):
@@ -328,12 +337,14 @@ class Reproduction(EnsembleTraining):
         return None
 
     def run_seed(self, seed: int, reg_filter: Sequence[float] | None = None) -> None:
-        """Every method of the preset for one network seed, skipping finished parts."""
+        """Every method of the preset for one network seed, then the problem's extra parts of the
+        seed (:mod:`amorsyn.pipeline.extras`), skipping finished parts."""
         surrogate = self.surrogate(seed)
         for _, reg, name in self.part_keys([seed], reg_filter):
             self.evaluate_part(seed, reg, name, lambda reg=reg, name=name: self.part_spec(seed, reg, name, surrogate))
         if self.preset.n_true_optimize and seed == self.preset.seeds[0]:
             self.true_optimization(reg_filter)
+        self.run_extra_parts([seed], reg_filter)
 
     def true_optimization(self, reg_filter: Sequence[float] | None = None) -> None:
         """The physical reference: BFGS through the true simulator, where the problem has gradients."""
@@ -417,6 +428,8 @@ class Reproduction(EnsembleTraining):
         if self.preset.ensembles:
             self.train_ensembles(todo, regs)
         self.run_jobs([RunSeed(seed, regs) for seed in todo])  # seeds in parallel processes
+        # extra parts that waited for the first seed's (seeds run in parallel processes)
+        self.run_extra_parts(todo, regs)
         return self.aggregate() if aggregate else None
 
 

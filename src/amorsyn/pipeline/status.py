@@ -6,6 +6,8 @@ import json
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from ..problem import true_realization_model
 from ..runs import TRAINING_STATE, RunDir
 
@@ -38,7 +40,9 @@ def status(repro: Reproduction) -> list[dict[str, Any]]:
 
     One row per seed's surrogate and per (seed, weight, method): ``state`` is ``done`` (with the
     primary metric), ``training`` (with ``epoch`` / ``epochs`` of the model being fitted),
-    ``trained`` (model saved, evaluation pending) or ``to do``.
+    ``trained`` (model saved, evaluation pending) or ``to do``. Then one row per extra part the
+    problem's report reads (``extra`` True, its name as ``method``): ``done``, ``in progress``
+    (with ``goals_done``) or ``to do``.
     """
     runs, preset = repro.runs, repro.preset
     metric = repro.problem().primary_metric[0]
@@ -77,4 +81,43 @@ def status(repro: Reproduction) -> list[dict[str, Any]]:
             else:
                 row["state"] = "to do"
             rows.append(row)
+    for seed, extra in repro.extra_keys(preset.seeds):
+        row = {"seed": seed, "reg_weight": repro.default_reg, "method": extra.name, "extra": True}
+        done = runs.read_extra(seed, repro.default_reg, extra.name)
+        partial = runs.extra(seed, repro.default_reg, extra.name, "partial.npz")
+        if done is not None:
+            row.update(state="done", metric=metric, value=done["metrics"].get(metric))
+        elif partial.is_file():
+            with np.load(partial) as z:
+                row.update(state="in progress", goals_done=len(z["seconds"]))
+        else:
+            row["state"] = "to do"
+        rows.append(row)
     return rows
+
+
+def status_lines(repro: Reproduction, rows: list[dict[str, Any]]) -> list[str]:
+    """``amorsyn reproduce --status``: a count of the finished evaluations, one line per part, then the
+    extra parts of the report (if the problem has any)."""
+    extra = [r for r in rows if r.get("extra")]
+    rows = [r for r in rows if not r.get("extra")]
+    done = sum(r["state"] == "done" for r in rows if r["method"] != "surrogate")
+    parts = sum(r["method"] != "surrogate" for r in rows)
+    lines = [f"{repro.out} ({repro.problem_name}, preset {repro.preset_name}): {done} of {parts} evaluations done"]
+    lines += [_status_line(r) for r in rows]
+    if extra:
+        lines.append(f"extra parts of the report: {sum(r['state'] == 'done' for r in extra)} of {len(extra)} done")
+        lines += [_status_line(r) for r in extra]
+    return lines
+
+
+def _status_line(r: dict[str, Any]) -> str:
+    where = f"seed {r['seed']}" + ("" if r["reg_weight"] is None else f"  reg {r['reg_weight']:g}")
+    state = r["state"]
+    if state == "done" and r.get("value") is not None:
+        state += f"  {r['metric']} = {r['value']:.4g}"
+    elif state == "training":
+        state += f"  epoch {r['epoch']}/{r['epochs']}"
+    elif state == "in progress":
+        state += f"  {r['goals_done']} goals done"
+    return f"  {where:<16} {r['method']:<34} {state}"

@@ -63,10 +63,8 @@ our own simulator and are not comparable to the paper's in absolute terms.
 
 from __future__ import annotations
 
-import json
-import time
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 import torch
@@ -74,6 +72,11 @@ from torch import Tensor, nn
 
 from ...config import Preset, load_presets
 from ...problem import AbstractProblem, ProblemError
+
+if TYPE_CHECKING:
+    from ...config import ExtraPart
+    from ...problem import ReportSection
+    from ...runs import RunDir
 from . import geometry
 from .leash import LeashParams, lay_fibers, simulate_paths
 from .shapes import random_polygons, random_rectilinear
@@ -98,20 +101,6 @@ CHAMFER_SPACING = 0.01
 
 OBJECTIVES = ("train", "do", "chamfer")
 SPACINGS = ("fiber", "nozzle")
-
-# BFGS to gtol 1e-7 on 292 variables ends on precision loss after ~3,000 iterations (about 2 min per
-# path here) with the Chamfer distance flat after a few hundred; 1,000 iterations keep it under a minute.
-_PAPER_SETTINGS = {"n_tune": 40, "n_do": 50, "do_maxiter": 1000, "figure_goals": 4}
-REPORT_SETTINGS: dict[str, dict[str, Any]] = {
-    "quick": {"n_tune": 1, "n_do": 1, "do_maxiter": 15, "figure_goals": 2},
-    "fast": {**_PAPER_SETTINGS, "n_tune": 20},
-    "paper": _PAPER_SETTINGS,
-}
-"""Per preset: test goals for the lambda_do tuning (paper: 40) and for direct-optimization with
-L_do, BFGS iteration cap (None: to gtol), test goals drawn in the figures."""
-REPORT_DO_GTOL = 1e-7
-"""BFGS gradient tolerance of the report's L_do runs."""
-
 
 _DEPLOYMENT_SAMPLERS = {"polygons": random_polygons, "rectilinear": random_rectilinear}
 """``ExtruderPath.deployment_goals``'s families, the first its default."""
@@ -408,8 +397,22 @@ class ExtruderPath(AbstractProblem):
         if style.get("colorbar"):
             ax.figure.colorbar(points, ax=ax, shrink=0.7, label="distance to target")
 
-    def report_section(self, reproduction: Any, results: dict[str, Any]) -> str:
-        return ExtruderReport(self, reproduction).markdown(results)
+    # ---- the report's section (:mod:`.report`) -------------------------------------------------
+    goal_sets = ("shapes",)
+
+    def goal_set(self, name: str, test: Any) -> np.ndarray:
+        """``"shapes"``: the shape test's square, star and H (:func:`shape_goals`); ``"test"``: the test goals."""
+        return shape_goals(self.n_points) if name == "shapes" else super().goal_set(name, test)
+
+    def extra_parts(self, preset_name: str) -> list[ExtraPart]:
+        from .report import extra_parts
+
+        return extra_parts(self, preset_name)
+
+    def report_section(self, runs: RunDir, preset_name: str, results: dict[str, Any]) -> str | ReportSection:
+        from .report import ExtruderSection
+
+        return ExtruderSection(self, runs, preset_name, results).section()
 
 
 # ---- helpers ------------------------------------------------------------------------------------
@@ -471,323 +474,6 @@ def _bullet_engine(material: str):
     return lambda paths: bullet.simulate_paths_bullet(paths, params)
 
 
-# ---- the extruder-path section of results.md -----------------------------------------------------
-class ExtruderReport:
-    """The paper's extra tables for a reproduce directory: no-planning baseline, Table 6 (lambda_do
-    tuning), direct-optimization with L_do, the shape test, best-over-lambda, and Fig. 3-like figures.
-
-    Slow parts (per-goal BFGS) are cached under ``DIR/extruder/`` goal by goal, so rerunning the
-    aggregation resumes them.
-    """
-
-    def __init__(self, problem: ExtruderPath, reproduction: Any):
-        self.problem = problem.training_problem(problem.reg_weight)
-        self.repro = reproduction
-        self.settings = dict(REPORT_SETTINGS.get(reproduction.preset_name, _PAPER_SETTINGS))
-        self.dir = Path(reproduction.out) / "extruder"
-        self.log = getattr(reproduction, "log", print)
-
-    # -- models and designs of the reproduce run --
-    def _load(self, run_dir: Path):
-        from ...runs import load_model
-
-        return load_model(run_dir, self.problem)[0] if (run_dir / "model.pt").exists() else None
-
-    def surrogate(self, seed: int):
-        return self._load(self.repro.runs.model(seed, "surrogate"))
-
-    def network(self, seed: int, method: str):
-        return self._load(self.repro.runs.model(seed, method, self.repro.default_reg))
-
-    def stored_designs(self, seed: int, method: str) -> np.ndarray | None:
-        return self.repro.runs.part_array(seed, self.repro.default_reg, method, "theta")
-
-    # -- direct-optimization with L_do, cached goal by goal --
-    def direct_optimization(self, seed: int, weight: float, goals: np.ndarray, tag: str) -> dict[str, Any] | None:
-        """L_do BFGS designs for ``goals`` through seed ``seed``'s surrogate, their true Chamfer and time."""
-        from ...optimize import direct_optimize
-
-        surrogate = self.surrogate(seed)
-        if surrogate is None or not len(goals):
-            return None
-        path = self.dir / "direct-optimization" / f"{tag}-seed-{seed}-do-{weight:g}.npz"
-        if path.exists():
-            cached = dict(np.load(path))
-        elif cached := self._pipeline_designs(seed, weight, goals, tag):
-            _save_npz(path, **cached)
-        theta = list(cached.get("theta", np.empty((0, *self.problem.design_shape))))
-        seconds = list(cached.get("seconds", []))
-        todo = range(len(theta), len(goals))
-        if len(todo):
-            problem = self.problem.direct_optimization_problem(weight)
-            self.log(f"extruder: direct-optimization (L_do, lambda_do {weight:g}, seed {seed}) on "
-                     f"{len(todo)} {tag} goals")
-            for i in todo:
-                t0 = time.perf_counter()
-                result = direct_optimize(problem, surrogate, goals[i : i + 1], gtol=REPORT_DO_GTOL,
-                                         maxiter=self.settings["do_maxiter"])
-                seconds.append(time.perf_counter() - t0)
-                theta.append(result.theta[0])
-                _save_npz(path, theta=np.array(theta), seconds=np.array(seconds))
-        theta_arr = np.array(theta[: len(goals)])
-        u = self.problem.simulate(theta_arr)
-        return {"theta": theta_arr, "u": u, "chamfer": self.problem.chamfers(u, goals)["chamfer"],
-                "seconds": float(np.mean(seconds[: len(goals)]))}
-
-    def _pipeline_designs(self, seed: int, weight: float, goals: np.ndarray, tag: str) -> dict[str, np.ndarray]:
-        """The reproduce run's own direct-optimization designs where they are this same run: BFGS on
-        the same first test goals, objective and options (the part's mean time stands for each goal)."""
-        options = self.repro.preset.optimize
-        same = (tag == "test" and options.get("gtol") == REPORT_DO_GTOL
-                and options.get("maxiter") == self.settings["do_maxiter"]
-                and self.repro.problem().optimization_problem().config()
-                == self.problem.direct_optimization_problem(weight).config())
-        for reg in self.repro.reg_weights if same else ():
-            summary = self.repro.runs.part(seed, reg, "direct-optimization")
-            designs = self.repro.runs.part(seed, reg, "direct-optimization", "theta.npy")
-            if summary.exists() and designs.exists():
-                theta = np.load(designs)[: len(goals)]
-                seconds = json.loads(summary.read_text())["seconds_per_design"]
-                return {"theta": theta, "seconds": np.full(len(theta), seconds)}
-        return {}
-
-    def tuning(self, goals: np.ndarray) -> dict[float, float]:
-        """Table 6: mean true Chamfer of L_do designs on the first test goals for every lambda_do."""
-        seed = self.repro.preset.seeds[0]
-        out = {}
-        for weight in DO_WEIGHTS:
-            run = self.direct_optimization(seed, weight, goals[: self.settings["n_tune"]], "test")
-            if run is not None:
-                out[weight] = float(run["chamfer"].mean())
-        return out
-
-    # -- the section --
-    def crosscheck_lines(self) -> list[str]:
-        """The Bullet-vs-leash cross-check written by scripts/extruder_crosscheck.py, if it was run."""
-        path = self.repro.out / "extruder" / "crosscheck.json"
-        if not path.exists():
-            return ["### Cross-check of the two simulators", "",
-                    f"Not run for this directory: `python scripts/extruder_crosscheck.py {self.repro.out}`.", ""]
-        from ...report import fmt
-
-        c = json.loads(path.read_text())
-        rows = ["| case | Chamfer Bullet vs leash preset | Chamfer Bullet vs best-fit leash |", "|---|---|---|"]
-        for name in c["chamfer_vs_preset"]:
-            if not name.startswith("random-"):
-                rows.append(f"| {name} | {fmt(c['chamfer_vs_preset'][name])} | {fmt(c['chamfer_vs_best_fit'][name])} |")
-        if c["n_random_paths"]:
-            rows.append(f"| {c['n_random_paths']} random paths (mean) | {fmt(c['random_mean_vs_preset'])} | "
-                        f"{fmt(c['random_mean_vs_best_fit'])} |")
-        return ["### Cross-check of the two simulators (`scripts/extruder_crosscheck.py`)", "",
-                f"Material {c['material']}; leash preset l = {c['leash_preset']['free_length']:.3f}, "
-                f"lambda_b = {c['leash_preset']['bending_length']:.3f}; the leash that best fits the Bullet "
-                f"fibers: l = {c['best_fit_leash']['free_length']:.3f}, lambda_b = "
-                f"{c['best_fit_leash']['bending_length']:.4f}. Bullet: {c['seconds_per_path_bullet']:.1f} s per "
-                f"path; failed runs: {c['failed']}.", "", *rows, ""]
-
-    def markdown(self, results: dict[str, Any]) -> str:
-        from ...report import fmt, mean_and_se
-
-        try:
-            _, _, test = self.repro.splits()
-        except Exception:
-            return ""
-        goals = self.problem.evaluation_goals(test)
-        paper = self.problem.paper_results
-        lines = ["## Extruder path: baselines, Table 6, direct-optimization with L_do, shape test", "",
-                 "All figures: Chamfer distance (Eq. 8) between the target and the fiber laid by the true "
-                 f"simulator ({self.problem.simulator}, {self.problem.material}); see the notes above on how our "
-                 "simulator differs from the paper's.", ""]
-
-        # no-planning and the data's own designs, on every test goal
-        no_plan = self.problem.chamfers(self.problem.simulate(goals), goals)["chamfer"]
-        own = self.problem.chamfers(self.problem.simulate(test.theta), goals)["chamfer"]
-        lines += ["### Baselines on the test goals", "",
-                  "| design | chamfer (mean ± s.d. over goals) | goals |", "|---|---|---|",
-                  f"| `no-planning` (print the target itself) | {fmt(no_plan.mean(), no_plan.std())} | {len(goals)} |",
-                  f"| the design that made the target (floor of the point-set metric) | "
-                  f"{fmt(own.mean(), own.std())} | {len(goals)} |", ""]
-
-        # Table 6
-        tuning = self.tuning(goals)
-        chosen = min(tuning, key=tuning.get) if tuning else DEFAULT_DO_WEIGHT
-        if tuning:
-            n_tune = min(self.settings["n_tune"], len(goals))
-            header = " | ".join(f"{w:g}" for w in DO_WEIGHTS)
-            lines += [f"### Table 6: tuning lambda_do on the first {n_tune} test goals (seed "
-                      f"{self.repro.preset.seeds[0]})", "",
-                      f"| lambda_do | {header} |", "|---|" + "---|" * len(DO_WEIGHTS),
-                      "| ours | " + " | ".join(fmt(tuning.get(w)) for w in DO_WEIGHTS) + " |",
-                      "| paper | " + " | ".join(fmt(paper["direct_optimization_tuning"][f"{w:g}"])
-                                              for w in DO_WEIGHTS) + " |",
-                      "", f"Selected lambda_do = {chosen:g} (paper: 6e-4).", ""]
-
-        # L_do on more test goals, every seed
-        n_do = min(self.settings["n_do"], len(goals))
-        runs = [r for s in self.repro.preset.seeds
-                if (r := self.direct_optimization(s, chosen, goals[:n_do], "test")) is not None]
-        do_row = None
-        if runs:
-            mean, se = mean_and_se([r["chamfer"].mean() for r in runs])
-            do_row = (float(mean), float(se), float(np.mean([r["seconds"] for r in runs])))
-            lines += [f"### Direct-optimization with L_do (lambda_do = {chosen:g}) on the first {n_do} test goals",
-                      "", "| method | chamfer | chamfer (paper) | s / design | s / design (paper) | seeds |",
-                      "|---|---|---|---|---|---|",
-                      f"| `direct-optimization (L_do)` | {fmt(do_row[0], do_row[1])} | 0.0155 | {fmt(do_row[2])} | "
-                      f"1.17e+04 | {len(runs)} |", ""]
-
-        lines += self._best_table(results, do_row)
-        lines += self._shape_test(chosen)
-        lines += self._figures(test, goals, runs[0] if runs else None)
-        lines += self.crosscheck_lines()
-        return "\n".join(lines)
-
-    def _best_table(self, results: dict[str, Any], do_row: tuple | None) -> list[str]:
-        """Each method at its best weight, beside the paper's best (Table 1's bold entries)."""
-        from ...report import fmt
-
-        table = results.get("tables", {}).get("by_reg_weight", {})
-        rows = []
-        for method in ("encoder", "direct-learning", "direct-optimization"):
-            scored = [(float(reg), m[method]["metrics"]["chamfer"], m[method].get("metrics_se", {}).get("chamfer"))
-                      for reg, m in table.items() if method in m and "chamfer" in m[method]["metrics"]]
-            if not scored:
-                continue
-            reg, value, se = min(scored, key=lambda r: r[1])
-            # designs made once for the whole grid (an objective without the weight) have no best weight
-            shared = any(self.repro.designs_shared_with(r, method) is not None for r, _, _ in scored)
-            ours = "any (one run for the grid)" if shared else f"{reg:g}"
-            weight, paper_value = self.problem.paper_results["best"][method]
-            paper_weight = f"{weight:g}" + (" (L_do)" if method == "direct-optimization" else "")
-            rows.append(f"| `{method}` | {ours} | {fmt(value, se)} | {paper_weight} | {fmt(paper_value)} |")
-        if do_row is not None:
-            rows.append(f"| `direct-optimization (L_do)` | – | {fmt(do_row[0], do_row[1])} | 6e-4 (L_do) | 0.0155 |")
-        if not rows:
-            return []
-        return ["### Each method at its best weight", "",
-                "| method | best weight (ours) | chamfer (ours) | best weight (paper) | chamfer (paper) |",
-                "|---|---|---|---|---|", *rows, ""]
-
-    def _shape_test(self, weight: float) -> list[str]:
-        """Square, star and H: no-planning vs the networks vs L_do, laid by the true simulator, on every seed."""
-        from ...report import fmt, mean_and_se
-        from .shapes import SHAPES
-
-        goals = shape_goals(self.problem.n_points)
-        seeds = list(self.repro.preset.seeds)
-        per_seed = {}
-        for seed in seeds:
-            designs = self._shape_designs(seed, weight, goals)
-            if seed == seeds[0]:
-                self.shape_designs = (goals, designs)  # drawn in the figure
-            per_seed[seed] = {m: self.problem.chamfers(self.problem.simulate(d), goals)["chamfer"]
-                              for m, d in designs.items()}
-        methods = [m for m in per_seed[seeds[0]] if all(m in scores for scores in per_seed.values())]
-        names = list(SHAPES)
-        mean, se = {}, {}
-        for m in methods:
-            mean[m], se[m] = mean_and_se([per_seed[s][m] for s in seeds])
-        lines = ["### Shape test (appendix): Chamfer distance of the fiber laid by the true simulator", "",
-                 f"Mean ± standard error over seeds {', '.join(map(str, seeds))} (one design per shape and seed), "
-                 f"lambda = {self.repro.default_reg:g}, lambda_do = {weight:g}; in brackets the ratio of the "
-                 "mean to no-planning (target: at most 0.5 for the encoder). Single shapes are single "
-                 "samples: a method's rank can change from seed to seed (`shapes.json` has every seed).", "",
-                 "| method | " + " | ".join(names) + " |", "|---|" + "---|" * len(names)]
-        for method in methods:
-            cells = [fmt(float(v)) if method == "no-planning" else
-                     f"{fmt(float(v), float(e))} ({v / mean['no-planning'][i]:.2f})"
-                     for i, (v, e) in enumerate(zip(mean[method], se[method]))]
-            lines.append(f"| `{method}` | " + " | ".join(cells) + " |")
-        _save_json(self.dir / "shapes.json", {f"seed-{s}": {m: dict(zip(names, v.tolist())) for m, v in scores.items()}
-                                              for s, scores in per_seed.items()})
-        return [*lines, ""]
-
-    def _shape_designs(self, seed: int, weight: float, goals: np.ndarray) -> dict[str, np.ndarray]:
-        """Every method's designs for the shapes from seed ``seed``'s models."""
-        from ...evaluate import network_method
-        from ...refine import refined_method
-
-        designs: dict[str, np.ndarray] = {"no-planning": goals}
-        for method in ("direct-learning", "encoder", "encoder-refined"):
-            model = self.network(seed, method)
-            if model is not None:
-                designs[method] = network_method(model)(goals)
-        refined_dir = self.repro.runs.model(seed, "encoder-refined", self.repro.default_reg)
-        starts = {"encoder": (self.network(seed, "encoder"), self.surrogate(seed)),
-                  "encoder-refined": (self.network(seed, "encoder-refined"), self._load(refined_dir / "surrogate"))}
-        for name, (model, surrogate) in starts.items():
-            if model is None or surrogate is None:
-                continue
-            for suffix, steps, corrections in self.repro.preset.refine_variants():
-                designs[name + suffix] = refined_method(self.problem, network_method(model), surrogate, steps,
-                                                        corrections=corrections)(goals)
-        do = self.direct_optimization(seed, weight, goals, "shapes")
-        if do is not None:
-            designs["direct-optimization (L_do)"] = do["theta"]
-        return designs
-
-    def _figures(self, test: Any, goals: np.ndarray, do_run: dict | None) -> list[str]:
-        """Fig. 3-like panels: target, planned extruder path, fiber coloured by per-point Chamfer."""
-        from ...evaluate import network_method
-
-        seed = self.repro.preset.seeds[0]
-        k = min(self.settings["figure_goals"], len(goals))
-        cases: dict[str, np.ndarray] = {"no-planning": goals[:k]}
-        for method in ("direct-learning", "encoder"):
-            theta = self.stored_designs(seed, method)  # not kept in git: the networks remake them
-            if theta is None and (model := self.network(seed, method)) is not None:
-                theta = network_method(model)(goals[:k])
-            if theta is not None and len(theta) >= k:
-                cases[method] = theta[:k]
-        stored = self.stored_designs(seed, "direct-optimization")
-        if do_run is not None and len(do_run["theta"]) >= k:  # usually the same BFGS run as the part's
-            cases["direct-optimization (L_do)"] = do_run["theta"][:k]
-        elif stored is not None and len(stored) >= k:
-            cases["direct-optimization"] = stored[:k]
-        fig_dir = Path(self.repro.out) / "figures"
-        paths = [_panel_figure(self.problem, goals[:k], cases, fig_dir / "fig3_test_paths.png")]
-        shape_goals, shape_designs = getattr(self, "shape_designs", (None, None))
-        if shape_goals is not None:
-            paths.append(_panel_figure(self.problem, shape_goals, shape_designs, fig_dir / "fig3_shapes.png"))
-        return ["### Figures (Fig. 3 style: fiber points coloured by their distance to the target)", "",
-                *[f"![{p.stem}](figures/{p.name})" for p in paths], ""]
-
-
-def _panel_figure(problem: ExtruderPath, goals: np.ndarray, designs: dict[str, np.ndarray], path: Path) -> Path:
-    from ...report import _pyplot
-
-    plt = _pyplot()
-    methods = list(designs)
-    fig, axes = plt.subplots(len(goals), len(methods), figsize=(2.8 * len(methods), 2.8 * len(goals)),
-                             squeeze=False)
-    for j, method in enumerate(methods):
-        u = problem.simulate(designs[method])
-        for i in range(len(goals)):
-            problem.draw(axes[i, j], designs[method][i], u[i], goals[i], title=method if i == 0 else "",
-                         colorbar=j == len(methods) - 1)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def _save_npz(path: Path, **arrays: np.ndarray) -> None:
-    import io
-
-    from ...data import atomic_write_bytes
-
-    buf = io.BytesIO()
-    np.savez(buf, **arrays)
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def _save_json(path: Path, obj: Any) -> None:
-    from ...data import atomic_write_text
-
-    atomic_write_text(path, json.dumps(obj, indent=2))
-
-
 __all__ = [
     "CHAMFER_SPACING",
     "DEFAULT_DO_WEIGHT",
@@ -795,7 +481,6 @@ __all__ = [
     "DO_WEIGHTS",
     "REG_WEIGHTS",
     "ExtruderPath",
-    "ExtruderReport",
     "fiber_points",
     "uniform_resample",
 ]
