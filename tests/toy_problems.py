@@ -76,3 +76,41 @@ class CalibratedBallistic(Ballistic):
         speed = float(np.sqrt(distances.mean() * 9.81))
         out.write_text(json.dumps({"speed": speed}))
         return {"speed": speed, "n": int(len(distances))}
+
+
+class ReportingBallistic(Ballistic):
+    """Ballistic whose report reads extra parts: designs on a named goal set of far targets, the
+    table's direct-optimization again on two test goals, and BFGS whose weight is picked among
+    two candidates (its regularizer makes the heavier one miss)."""
+
+    from amorsyn.config import STORED_DESIGNS as _STORED
+    from amorsyn.config import ExtraPart as _Extra
+    from amorsyn.config import Preset as _Preset
+    from amorsyn.config import TrainConfig as _Config
+
+    presets = {"tiny": _Preset(
+        n_samples=300, split=(200, 50, 50), seeds=(0, 1),
+        surrogate=_Config(epochs=2, batch_size=16), encoder=_Config(epochs=1, batch_size=16),
+        direct=_Config(epochs=1, batch_size=16), n_optimize=3)}
+    goal_sets = ("far",)
+    EXTRA = (
+        _Extra("far-encoder", "encoder", goals="far"),
+        _Extra("test-do", "direct-optimization", n_goals=2, seeds="first"),
+        _Extra("far-do-a", "direct-optimization", goals="far", seeds="first", objective={"reg_weight": 0.0},
+               optimize={"maxiter": 50}),
+        _Extra("far-do-b", "direct-optimization", goals="far", seeds="first", objective={"reg_weight": 50.0},
+               optimize={"maxiter": 50}),
+        _Extra("far-do", "direct-optimization", goals="far", optimize={"maxiter": 50}, best_of=("far-do-a", "far-do-b")),
+        _Extra("test-stored", _STORED, n_goals=4, seeds="first"),
+    )
+
+    def regularizer(self, theta):
+        return (theta**2).sum(-1)
+
+    def goal_set(self, name, test):
+        if name == "far":
+            return np.array([[8.0], [9.0], [9.5]])
+        return super().goal_set(name, test)
+
+    def extra_parts(self, preset_name):
+        return list(self.EXTRA)

@@ -165,6 +165,18 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
             raise ContractError(f"{name}.calibrate must take (measurements, out), "
                                 f"got {inspect.signature(calibrate)}") from None
 
+    # goal sets of the report's extra parts: "test" and the problem's own, each of goal_shape
+    for set_name in ("test", *problem.goal_sets):
+        goals = np.asarray(problem.goal_set(set_name, dataset))
+        _require(goals.ndim == len(problem.goal_shape) + 1 and goals.shape[1:] == tuple(problem.goal_shape)
+                 and len(goals) > 0, f"goal_set({set_name!r}) gave shape {goals.shape}")
+        problem.check_goals(goals)
+    for preset in problem.presets:
+        for extra in problem.extra_parts(preset):
+            _require(extra.goals in ("test", *problem.goal_sets),
+                     f"extra part {extra.name!r} of preset {preset!r} uses goal set {extra.goals!r}, "
+                     f"which goal_sets does not name")
+
 
 def _check_true_gradients(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, atol: float) -> None:
     """The differentiable true simulator gives ``simulate``'s values and finite gradients in theta."""

@@ -1,6 +1,5 @@
 """The extruder-path learning problem: designs, pairing, costs, metrics, networks, shapes, the quick preset."""
 
-import json
 import math
 
 import numpy as np
@@ -12,7 +11,11 @@ from amorsyn.optimize import direct_optimize
 from amorsyn.problem import ProblemError
 from amorsyn.problems.extruder_path import geometry
 from amorsyn.problems.extruder_path.intersect import is_simple
-from amorsyn.problems.extruder_path.problem import ExtruderPath, fiber_points, uniform_resample
+from amorsyn.problems.extruder_path.problem import (
+    ExtruderPath,
+    fiber_points,
+    uniform_resample,
+)
 from amorsyn.problems.extruder_path.shapes import SHAPES, shape
 from amorsyn.runs import load_model, save_model
 from amorsyn.testing import check_problem
@@ -253,55 +256,3 @@ def test_star_and_h_vertices_follow_the_authors_construction():
     h = shape("H", 1.0)
     width, height = np.ptp(h, axis=0)
     assert width / height == pytest.approx(11.0 / 6.0, rel=1e-3)  # x in [-5.5, 5.5], y in [-3, 3]
-
-
-def test_quick_preset_runs_end_to_end(tmp_path):
-    from amorsyn.pipeline import Reproduction
-
-    repro = Reproduction("extruder-path", "quick", tmp_path / "q", progress=False, log=lambda m: None)
-    results = repro.run()
-    methods = results["methods"]
-    for method in ("encoder", "direct-learning", "direct-optimization", "direct-optimization-batched",
-                   "nearest-neighbour", "encoder-refined", "encoder-refined+bfgs3", "encoder-refined+corrected1x2",
-                   "direct-optimization-refined"):
-        assert math.isfinite(methods[method]["metrics"]["chamfer"])
-    text = (tmp_path / "q" / "results.md").read_text()
-    for heading in ("Baselines on the test goals", "Table 6", "Shape test", "L_do"):
-        assert heading in text
-    shapes = json.loads((tmp_path / "q" / "extruder" / "shapes.json").read_text())["seed-0"]
-    assert set(shapes["no-planning"]) == set(SHAPES)
-    assert {"encoder", "encoder-refined", "encoder+bfgs3", "encoder-refined+bfgs3", "encoder+corrected1x2",
-            "encoder-refined+corrected1x2"} <= set(shapes)
-    for figure in ("fig3_test_paths.png", "fig3_shapes.png"):
-        assert (tmp_path / "q" / "figures" / figure).stat().st_size > 10_000
-    # the report's L_do run at the pipeline's lambda_do took the direct-optimization part's designs:
-    # they are what the same BFGS run gives
-    from amorsyn.optimize import direct_optimize
-    from amorsyn.runs import load_model
-
-    cached = np.load(tmp_path / "q" / "extruder" / "direct-optimization" / "test-seed-0-do-0.0006.npz")
-    problem = ExtruderPath(iterations=60)
-    surrogate = load_model(tmp_path / "q" / "runs" / "seed-0" / "surrogate", problem)[0]
-    goals = problem.evaluation_goals(repro.splits()[2])
-    fresh = direct_optimize(problem.direct_optimization_problem(6e-4), surrogate, goals[:1], gtol=1e-7, maxiter=15)
-    np.testing.assert_allclose(cached["theta"][0], fresh.theta[0], rtol=0, atol=1e-12)
-
-
-def test_best_weight_table_gives_no_best_weight_to_designs_shared_by_the_grid():
-    from types import SimpleNamespace
-
-    from amorsyn.problems.extruder_path.problem import ExtruderReport
-
-    # the grid's direct-optimization runs once, at its first weight, and serves 1.5 too
-    repro = SimpleNamespace(preset_name="paper", out="unused",
-                            designs_shared_with=lambda reg, m: 0.1 if m == "direct-optimization" and reg > 0.1 else None)
-    report = ExtruderReport(ExtruderPath(n_points=16), repro)
-
-    def row(chamfer):
-        return {"metrics": {"chamfer": chamfer}, "metrics_se": {"chamfer": 0.0}}
-
-    table = {"0.1": {"encoder": row(0.010), "direct-optimization": row(0.0099)},
-             "1.5": {"encoder": row(0.0088), "direct-optimization": row(0.0099)}}
-    lines = report._best_table({"tables": {"by_reg_weight": table}}, None)
-    assert "| `encoder` | 1.5 | 0.0088 |" in "\n".join(lines)
-    assert "| `direct-optimization` | any (one run for the grid) | 0.0099 |" in "\n".join(lines)

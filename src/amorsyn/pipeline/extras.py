@@ -141,7 +141,8 @@ class ExtraPartRuns:
             theta, seconds, source = theta[:0], seconds[:0], None
         spec = self.build(seed, reg, row, self.surrogate(seed), problem=self.objective_problem(objective),
                           optimize=optimize)
-        self.log(f"seed {seed} extra {extra.name}: {row.name} on {n - len(theta)} {extra.goals} goals")
+        built = extra.method + "".join(f", {k} {v}" for k, v in extra.variant.items())
+        self.log(f"seed {seed} extra {extra.name}: {built} on {n - len(theta)} {extra.goals} goals")
         if not per_goal:
             t0 = time.perf_counter()
             made = np.asarray(spec.synthesize(goals), dtype=np.float64)
@@ -157,15 +158,16 @@ class ExtraPartRuns:
 
     def reusable_designs(self, seed: int, extra: ExtraPart, row: Method, objective: dict[str, Any],
                          optimize: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, str | None]:
-        """The longest run of designs already made for the first goals of ``extra``'s goal set by
-        the same method, objective and options: its own progress file, the table's part of the
-        same row (test goals), or another finished extra part of the seed; empty if none."""
+        """Designs already made for the first goals of ``extra``'s goal set: its own progress file
+        if there is one, else the longest run of them by the same method, objective and options,
+        the table's part of the same row (test goals) or another finished extra part of the seed;
+        empty if none."""
         runs, reg = self.runs, self.default_reg
-        found: list[tuple[np.ndarray, np.ndarray, str | None]] = []
         partial = runs.extra(seed, reg, extra.name, "partial.npz")
-        if partial.is_file():
+        if partial.is_file():  # its own progress goes on as it started
             with np.load(partial) as z:
-                found.append((z["theta"], z["seconds"], None))
+                return z["theta"], z["seconds"], None
+        found: list[tuple[np.ndarray, np.ndarray, str | None]] = []
         mine = self.objective_problem(objective)
         preset_problem = self.problem(reg)
         same_objective = mine.config() == preset_problem.config() or (

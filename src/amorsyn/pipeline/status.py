@@ -107,11 +107,12 @@ def status_lines(repro: Reproduction, rows: list[dict[str, Any]]) -> list[str]:
     lines += [_status_line(r) for r in rows]
     if extra:
         lines.append(f"extra parts of the report: {sum(r['state'] == 'done' for r in extra)} of {len(extra)} done")
-        lines += [_status_line(r) for r in extra]
+        width = max(34, *(len(r["method"]) + 1 for r in extra))
+        lines += [_status_line(r, width) for r in extra]
     return lines
 
 
-def _status_line(r: dict[str, Any]) -> str:
+def _status_line(r: dict[str, Any], width: int = 34) -> str:
     where = f"seed {r['seed']}" + ("" if r["reg_weight"] is None else f"  reg {r['reg_weight']:g}")
     state = r["state"]
     if state == "done" and r.get("value") is not None:
@@ -120,4 +121,4 @@ def _status_line(r: dict[str, Any]) -> str:
         state += f"  epoch {r['epoch']}/{r['epochs']}"
     elif state == "in progress":
         state += f"  {r['goals_done']} goals done"
-    return f"  {where:<16} {r['method']:<34} {state}"
+    return f"  {where:<16} {r['method']:<{width}} {state}"
