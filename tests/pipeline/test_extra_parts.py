@@ -146,3 +146,29 @@ def test_an_extra_part_is_checked_when_it_is_declared():
         ExtraPart("x", "encoder", seeds="some")
     with pytest.raises(ValueError, match="stored designs exist for the test goals only"):
         ExtraPart("x", "stored-designs", goals="far")
+
+
+def test_an_extra_part_built_like_no_row_of_the_preset_is_refused_in_one_line(made, tmp_path, monkeypatch):
+    from toy_problems import ReportingBallistic
+
+    from amorsyn.config import ExtraPart
+
+    repro = _repro(_copy(made, tmp_path))
+    with pytest.raises(ValueError, match="built like 'encoder-refined', which is not a row of preset 'tiny'"):
+        repro.evaluate_extra(0, ExtraPart("far-refined", "encoder-refined", goals="far"))
+    with pytest.raises(ValueError, match=r"variant \{'begin': 'x'\} changes no field"):
+        repro.evaluate_extra(0, ExtraPart("far-odd", "encoder", goals="far", variant={"begin": "x"}))
+    monkeypatch.setattr(ReportingBallistic, "EXTRA", (*ReportingBallistic.EXTRA, ReportingBallistic.EXTRA[0]))
+    with pytest.raises(ValueError, match="lists extra parts of one name twice"):
+        repro.extra_parts()
+
+
+def test_seeds_in_parallel_processes_leave_no_extra_part_behind(tmp_path):
+    # seed 1 may reach its best_of part before seed 0 has made the candidates: the run finishes it
+    from toy_problems import ReportingBallistic
+
+    out = tmp_path / "parallel"
+    Reproduction(TOY, "tiny", out, workers=2, progress=False, log=lambda m: None).run(aggregate=False)
+    runs = RunDir(out)
+    assert all(runs.has_extra(seed, 0.0, e.name) for seed in (0, 1) for e in ReportingBallistic.EXTRA
+               if e.seeds == "all" or seed == 0)

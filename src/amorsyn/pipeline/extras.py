@@ -111,7 +111,11 @@ class ExtraPartRuns:
             if extra.method not in table:
                 raise ValueError(f"extra part {extra.name!r} is built like {extra.method!r}, which is not a "
                                  f"row of preset {self.preset_name!r} ({', '.join(table)})")
-            row = replace(table[extra.method], **extra.variant)
+            try:
+                row = replace(table[extra.method], **extra.variant)
+            except TypeError:
+                raise ValueError(f"extra part {extra.name!r}: variant {extra.variant} changes no field of a "
+                                 "method row (amorsyn.methods.Method)") from None
             theta, seconds, source = self.extra_designs(seed, extra, row, goals, objective, optimize)
         theta = clip_to_design_space(judge_by, np.asarray(theta, dtype=np.float64))
         total = float(np.sum(seconds))
