@@ -108,9 +108,7 @@ class ReportingBallistic(Ballistic):
         return (theta**2).sum(-1)
 
     def goal_set(self, name, test):
-        if name == "far":
-            return np.array([[8.0], [9.0], [9.5]])
-        return super().goal_set(name, test)
+        return np.array([[8.0], [9.0], [9.5]])
 
     def extra_parts(self, preset_name):
         return list(self.EXTRA)

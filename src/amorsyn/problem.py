@@ -27,8 +27,9 @@ Two boxes describe the design space, each with one meaning:
 Hooks few problems need are optional protocols beside the class rather than methods of it, found
 by ``isinstance`` and checked by ``amorsyn.testing.check_problem`` where present:
 :class:`Calibratable` (``amorsyn calibrate``), :class:`DeploymentGoals` (goals unlike the data's,
-for refinement rounds) and :class:`TrueGradients` (the true simulator as a differentiable map, for
-``true-optimization``). ``AbstractProblem`` itself holds the paper's minimum and the defaults of
+for refinement rounds), :class:`TrueGradients` (the true simulator as a differentiable map, for
+``true-optimization``) and :class:`ExtraParts` (parts the report section reads beyond the method
+tables, on goal sets of the problem's own). ``AbstractProblem`` itself holds the paper's minimum and the defaults of
 the hooks most problems meet.
 """
 
@@ -91,6 +92,45 @@ class TrueGradients(Protocol):
     ``simulate`` (``check_problem`` compares them)."""
 
     def true_realization_model(self) -> Callable[[Tensor], Tensor]: ...
+
+
+@runtime_checkable
+class ExtraParts(Protocol):
+    """A problem whose report section reads parts beyond the method tables.
+
+    ``extra_parts(preset_name)`` lists them (:class:`amorsyn.config.ExtraPart`): ``amorsyn
+    reproduce`` makes each once after a seed's parts and keeps its designs, true realizations and
+    goals (:meth:`amorsyn.runs.RunDir.extra`). ``goal_set(name, test)`` returns the goal sets they
+    name beyond ``"test"`` (the test split's evaluation goals), ``(n, *goal_shape)`` each;
+    ``goal_sets`` names them (a tuple).
+    """
+
+    goal_sets: tuple[str, ...]
+
+    def extra_parts(self, preset_name: str) -> list[ExtraPart]: ...
+
+    def goal_set(self, name: str, test: Any) -> np.ndarray: ...
+
+
+def extra_parts(problem: Any, preset_name: str) -> list[ExtraPart]:
+    """The extra parts a problem's report reads for a preset (none where it offers none)."""
+    return list(problem.extra_parts(preset_name)) if isinstance(problem, ExtraParts) else []
+
+
+def goal_sets(problem: Any) -> tuple[str, ...]:
+    """Names of the goal sets a problem offers beyond ``"test"``."""
+    return tuple(problem.goal_sets or ()) if isinstance(problem, ExtraParts) else ()
+
+
+def goal_set(problem: Any, name: str, test: Any) -> np.ndarray:
+    """A named goal set: ``"test"`` is the evaluation goals of the test split ``test``; any other
+    name one of the problem's ``goal_sets``."""
+    if name == "test":
+        return problem.evaluation_goals(test)
+    if name not in goal_sets(problem):
+        raise ProblemError(f"{type(problem).__name__} has no goal set {name!r} (has: test"
+                           + "".join(f", {n}" for n in goal_sets(problem)) + ")")
+    return problem.goal_set(name, test)
 
 
 def deployment_families(problem: Any) -> tuple[str, ...]:
@@ -310,30 +350,13 @@ class AbstractProblem(ABC):
         """Draw one (design, realization, goal) on a matplotlib axis; optional."""
         ax.text(0.5, 0.5, f"{self.name}: no drawing", ha="center", va="center")
 
-    # ---- the report's own section (optional) ---------------------------------------------------
-    goal_sets: tuple[str, ...] = ()
-    """Names of the goal sets ``goal_set`` offers beyond ``"test"`` (extruder-path: ``"shapes"``)."""
-
-    def goal_set(self, name: str, test: Any) -> np.ndarray:
-        """A named goal set ``(n, *goal_shape)`` for extra parts: ``"test"`` is the evaluation goals
-        of the test split ``test``; a problem adds its own, named in ``goal_sets``."""
-        if name == "test":
-            return self.evaluation_goals(test)
-        raise ProblemError(f"{type(self).__name__} has no goal set {name!r} (has: test"
-                           + "".join(f", {n}" for n in self.goal_sets) + ")")
-
-    def extra_parts(self, preset_name: str) -> list[ExtraPart]:
-        """Parts ``report_section`` reads beyond the method tables, for preset ``preset_name``
-        (:class:`amorsyn.config.ExtraPart`): the pipeline evaluates them after each seed's parts,
-        resumably, and keeps their designs and true realizations. Default none."""
-        return []
-
     def report_section(self, runs: RunDir, preset_name: str, results: dict[str, Any]) -> str | ReportSection:
         """Extra markdown for ``results.md`` (problem-specific tables or figures); default none.
 
-        Read only: finished parts and extra parts through ``runs`` (:class:`amorsyn.runs.RunDir`)
-        and the aggregated ``results``; nothing is simulated or optimized here. Figures are asked
-        for as :class:`PanelFigure` data in a :class:`ReportSection` and drawn by the report.
+        Read only: finished parts and extra parts (:class:`ExtraParts`) through ``runs``
+        (:class:`amorsyn.runs.RunDir`) and the aggregated ``results``; nothing is simulated or
+        optimized here. Figures are asked for as :class:`PanelFigure` data in a
+        :class:`ReportSection` and drawn by the report.
         """
         return ""
 

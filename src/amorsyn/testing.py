@@ -10,12 +10,13 @@ from __future__ import annotations
 
 import inspect
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
 
-from .problem import (AbstractProblem, Calibratable, DeploymentGoals, ProblemError, TrueGradients,
-                      deployment_families)
+from .problem import (AbstractProblem, Calibratable, DeploymentGoals, ExtraParts, ProblemError,
+                      TrueGradients, deployment_families, extra_parts, goal_set, goal_sets)
 
 BOUNDS_SAMPLES = 256
 """Designs drawn (not simulated) to check that the sampler stays inside the hard bounds: at 3, a
@@ -165,17 +166,8 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
             raise ContractError(f"{name}.calibrate must take (measurements, out), "
                                 f"got {inspect.signature(calibrate)}") from None
 
-    # goal sets of the report's extra parts: "test" and the problem's own, each of goal_shape
-    for set_name in ("test", *problem.goal_sets):
-        goals = np.asarray(problem.goal_set(set_name, dataset))
-        _require(goals.ndim == len(problem.goal_shape) + 1 and goals.shape[1:] == tuple(problem.goal_shape)
-                 and len(goals) > 0, f"goal_set({set_name!r}) gave shape {goals.shape}")
-        problem.check_goals(goals)
-    for preset in problem.presets:
-        for extra in problem.extra_parts(preset):
-            _require(extra.goals in ("test", *problem.goal_sets),
-                     f"extra part {extra.name!r} of preset {preset!r} uses goal set {extra.goals!r}, "
-                     f"which goal_sets does not name")
+    if isinstance(problem, ExtraParts):
+        _check_extra_parts(problem, dataset)
 
 
 def _check_true_gradients(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, atol: float) -> None:
@@ -235,3 +227,17 @@ def _check_regularizer(problem: AbstractProblem, sampled: np.ndarray) -> None:
     _require(reached,
              f"with a regularizer weight the regularizer's gradient must reach theta, but it is zero at all "
              f"{len(probes)} designs tried (sampled, at and beyond the bounds and the soft box, far from the samples)")
+
+
+def _check_extra_parts(problem: AbstractProblem, test: Any) -> None:
+    """Every goal set has goals of ``goal_shape``; every extra part of every preset names one."""
+    names = ("test", *goal_sets(problem))
+    for set_name in names:
+        goals = np.asarray(goal_set(problem, set_name, test))
+        _require(goals.ndim == len(problem.goal_shape) + 1 and goals.shape[1:] == tuple(problem.goal_shape)
+                 and len(goals) > 0, f"goal_set({set_name!r}) gave shape {goals.shape}")
+        problem.check_goals(goals)
+    for preset in problem.presets:
+        for extra in extra_parts(problem, preset):
+            _require(extra.goals in names, f"extra part {extra.name!r} of preset {preset!r} uses goal set "
+                     f"{extra.goals!r}, which goal_sets does not name")

@@ -126,7 +126,7 @@ def test_check_problem_catches_a_bad_goal_set():
 
     class FlatGoals(ReportingBallistic):
         def goal_set(self, name, test):
-            return np.array([8.0, 9.0]) if name == "far" else super().goal_set(name, test)
+            return np.array([8.0, 9.0])
 
     with pytest.raises(ContractError, match=r"goal_set\('far'\) gave shape \(2,\)"):
         check_problem(FlatGoals())

@@ -1,6 +1,6 @@
 """Extra parts: what a problem's report section reads beyond the method tables.
 
-A problem lists them (:meth:`AbstractProblem.extra_parts`, :class:`amorsyn.config.ExtraPart`);
+A problem lists them (:class:`amorsyn.problem.ExtraParts`, :class:`amorsyn.config.ExtraPart`);
 each is one method, built like a row of the method table, judged by the true simulator on a named
 goal set at the preset's default weight. They run after a seed's regular parts, each once: a
 finished one is skipped, and a per-goal optimization saves its designs goal by goal, so a killed
@@ -24,6 +24,7 @@ import numpy as np
 
 from ..config import STORED_DESIGNS, ExtraPart, finite_or_null
 from ..data import atomic_save_npy, atomic_write_bytes, atomic_write_text
+from ..problem import extra_parts, goal_set
 from ..runs import library_versions
 
 if TYPE_CHECKING:
@@ -49,7 +50,7 @@ class ExtraPartRuns:
 
     def extra_parts(self) -> list[ExtraPart]:
         """The problem's extra parts for this preset, in run order."""
-        parts = list(self.problem().extra_parts(self.preset_name))
+        parts = extra_parts(self.problem(), self.preset_name)
         names = [p.name for p in parts]
         if len(set(names)) != len(names):
             raise ValueError(f"{self.problem_name} lists extra parts of one name twice for preset {self.preset_name!r}")
@@ -102,7 +103,7 @@ class ExtraPartRuns:
             return None
         judge_by = self.problem(reg)
         _, _, test = self.splits()
-        goals = np.asarray(judge_by.goal_set(extra.goals, test), dtype=np.float64)[: extra.n_goals]
+        goals = np.asarray(goal_set(judge_by, extra.goals, test), dtype=np.float64)[: extra.n_goals]
         optimize = {**self.preset.optimize, **extra.optimize}
         if extra.method == STORED_DESIGNS:
             theta, seconds, source = test.theta[: len(goals)], np.zeros(len(goals)), "the test split"

@@ -397,12 +397,14 @@ class ExtruderPath(AbstractProblem):
         if style.get("colorbar"):
             ax.figure.colorbar(points, ax=ax, shrink=0.7, label="distance to target")
 
-    # ---- the report's section (:mod:`.report`) -------------------------------------------------
+    # ---- the report's section (:mod:`.report`; extra parts: amorsyn.problem.ExtraParts) -------
     goal_sets = ("shapes",)
 
     def goal_set(self, name: str, test: Any) -> np.ndarray:
-        """``"shapes"``: the shape test's square, star and H (:func:`shape_goals`); ``"test"``: the test goals."""
-        return shape_goals(self.n_points) if name == "shapes" else super().goal_set(name, test)
+        """``"shapes"``: the shape test's square, star and H (:func:`shape_goals`)."""
+        if name != "shapes":
+            raise ProblemError(f"extruder-path has no goal set {name!r} (has: test, shapes)")
+        return shape_goals(self.n_points)
 
     def extra_parts(self, preset_name: str) -> list[ExtraPart]:
         from .report import extra_parts
