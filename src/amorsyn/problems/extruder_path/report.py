@@ -126,9 +126,9 @@ class ExtruderSection:
         goals = base["g"]
         paper = self.problem.paper_results
         lines = ["## Extruder path: baselines, Table 6, direct-optimization with L_do, shape test", "",
-                 "All figures: Chamfer distance (Eq. 8) between the target and the fiber laid by the true "
-                 f"simulator ({self.problem.simulator}, {self.problem.material}); see the notes above on how our "
-                 "simulator differs from the paper's.", ""]
+                 ("All figures: Chamfer distance (Eq. 8) between the target and the fiber laid by the true "
+                  f"simulator ({self.problem.simulator}, {self.problem.material}); see the notes above on how our "
+                  "simulator differs from the paper's."), ""]
         no_plan = self.chamfer(base)
         rows = [f"| `no-planning` (print the target itself) | {fmt(no_plan.mean(), no_plan.std())} | {len(goals)} |"]
         if (stored := self.part("test-stored-designs")) is not None:
@@ -164,8 +164,8 @@ class ExtruderSection:
             lines += [f"### Direct-optimization with L_do (lambda_do = {chosen:g}) on the first {n_do} test goals",
                       "", "| method | chamfer | chamfer (paper) | s / design | s / design (paper) | seeds |",
                       "|---|---|---|---|---|---|",
-                      f"| `{L_DO}` | {fmt(do_row[0], do_row[1])} | 0.0155 | {fmt(do_row[2])} | "
-                      f"1.17e+04 | {len(runs)} |", ""]
+                      (f"| `{L_DO}` | {fmt(do_row[0], do_row[1])} | 0.0155 | {fmt(do_row[2])} | "
+                       f"1.17e+04 | {len(runs)} |"), ""]
 
         lines += self.best_table(do_row)
         shape_lines, shape_figure, shapes_json = self.shape_test(chosen)
@@ -224,10 +224,10 @@ class ExtruderSection:
         for m in methods:
             mean[m], se[m] = mean_and_se([per_seed[s][m] for s in self.seeds])
         lines = ["### Shape test (appendix): Chamfer distance of the fiber laid by the true simulator", "",
-                 f"Mean ± standard error over seeds {', '.join(map(str, self.seeds))} (one design per shape and "
-                 f"seed), lambda = {self.reg:g}, lambda_do = {weight:g}; in brackets the ratio of the mean to "
-                 "no-planning (target: at most 0.5 for the encoder). Single shapes are single samples: a "
-                 "method's rank can change from seed to seed (`shapes.json` has every seed).", "",
+                 (f"Mean ± standard error over seeds {', '.join(map(str, self.seeds))} (one design per shape and "
+                  f"seed), lambda = {self.reg:g}, lambda_do = {weight:g}; in brackets the ratio of the mean to "
+                  "no-planning (target: at most 0.5 for the encoder). Single shapes are single samples: a "
+                  "method's rank can change from seed to seed (`shapes.json` has every seed)."), "",
                  "| method | " + " | ".join(shapes) + " |", "|---|" + "---|" * len(shapes)]
         for method in methods:
             cells = [fmt(float(v)) if method == "no-planning" else
@@ -271,8 +271,8 @@ class ExtruderSection:
             rows.append(f"| {c['n_random_paths']} random paths (mean) | {fmt(c['random_mean_vs_preset'])} | "
                         f"{fmt(c['random_mean_vs_best_fit'])} |")
         return ["### Cross-check of the two simulators (`experiments/extruder_crosscheck.py`)", "",
-                f"Material {c['material']}; leash preset l = {c['leash_preset']['free_length']:.3f}, "
-                f"lambda_b = {c['leash_preset']['bending_length']:.3f}; the leash that best fits the Bullet "
-                f"fibers: l = {c['best_fit_leash']['free_length']:.3f}, lambda_b = "
-                f"{c['best_fit_leash']['bending_length']:.4f}. Bullet: {c['seconds_per_path_bullet']:.1f} s per "
-                f"path; failed runs: {c['failed']}.", "", *rows, ""]
+                (f"Material {c['material']}; leash preset l = {c['leash_preset']['free_length']:.3f}, "
+                 f"lambda_b = {c['leash_preset']['bending_length']:.3f}; the leash that best fits the Bullet "
+                 f"fibers: l = {c['best_fit_leash']['free_length']:.3f}, lambda_b = "
+                 f"{c['best_fit_leash']['bending_length']:.4f}. Bullet: {c['seconds_per_path_bullet']:.1f} s per "
+                 f"path; failed runs: {c['failed']}."), "", *rows, ""]
