@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import argparse
 import functools
-import importlib
 import json
 import sys
 from collections.abc import Callable, Collection
@@ -83,17 +82,9 @@ def _references(builtin: dict[str, str], group: str) -> dict[str, str]:
 
 
 def _resolve(ref: str) -> Any:
-    module_name, _, attr = ref.partition(":")
-    if not attr:
-        raise CommandError(f"reference {ref!r} must look like module:attribute")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as e:
-        raise CommandError(f"cannot import {module_name!r}: {e}") from None
-    try:
-        return functools.reduce(getattr, attr.split("."), module)
-    except AttributeError:
-        raise CommandError(f"{module_name!r} has no attribute {attr!r}") from None
+    from .registry import resolve_reference
+
+    return resolve_reference(ref, CommandError)
 
 
 def command_references() -> dict[str, str]:

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import functools
 import importlib
 import importlib.util
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -65,17 +67,26 @@ def problem_references() -> dict[str, str]:
     return refs
 
 
-def _import(ref: str) -> type[AbstractProblem]:
-    from .problem import AbstractProblem
-
+def resolve_reference(ref: str, error: Callable[[str], Exception], what: str = "") -> Any:
+    """The object a ``module:attribute`` reference names (the attribute may be dotted); a bad
+    reference raises ``error(message)`` with a one-line message (``what`` names the kind of module)."""
     module_name, _, attr = ref.partition(":")
     if not attr:
-        raise _problem_error(f"problem reference {ref!r} must look like module:Class")
+        raise error(f"{what + ' ' if what else ''}reference {ref!r} must look like module:{'Class' if what else 'attribute'}")
     try:
         module = importlib.import_module(module_name)
     except ImportError as e:
-        raise _problem_error(f"cannot import problem module {module_name!r}: {e}") from None
-    cls = getattr(module, attr, None)
+        raise error(f"cannot import {what + ' module ' if what else ''}{module_name!r}: {e}") from None
+    try:
+        return functools.reduce(getattr, attr.split("."), module)
+    except AttributeError:
+        raise error(f"{module_name!r} has no attribute {attr!r}") from None
+
+
+def _import(ref: str) -> type[AbstractProblem]:
+    from .problem import AbstractProblem
+
+    cls = resolve_reference(ref, _problem_error, "problem")
     if not (isinstance(cls, type) and issubclass(cls, AbstractProblem)):
         raise _problem_error(f"{ref!r} is not an amorsyn problem class (subclass of AbstractProblem)")
     return cls
