@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..config import STORED_DESIGNS, ExtraPart, finite_or_null
+from ..config import STORED_DESIGNS, ExtraPart, as_record, finite_or_null
 from ..data import atomic_save_npy, atomic_write_bytes, atomic_write_text
 from ..problem import extra_parts, goal_set
 from ..runs import library_versions
@@ -187,7 +187,7 @@ class ExtraPartRuns:
             done = runs.read_extra(seed, reg, other.name)
             if (other.name == extra.name or done is None or done["method"] != extra.method
                     or done["goals"] != extra.goals or done["variant"] != extra.variant
-                    or done["optimize"] != as_json(optimize)
+                    or done["optimize"] != as_record(optimize)
                     or self.objective_problem(done["objective"]).config() != mine.config()):
                 continue
             where = runs.extra(seed, reg, other.name).relative_to(runs.root).with_suffix("").as_posix()
@@ -197,11 +197,6 @@ class ExtraPartRuns:
             shape = self.problem().design_shape
             return np.empty((0, *shape)), np.empty(0), None
         return max(found, key=lambda f: len(f[0]))
-
-
-def as_json(obj: Any) -> Any:
-    """``obj`` as it reads back from a JSON record."""
-    return json.loads(json.dumps(finite_or_null(obj), default=float))
 
 
 def save_partial(path: Any, theta: np.ndarray, seconds: np.ndarray) -> None:
