@@ -42,8 +42,8 @@ def import_arrays(
     """Write designs and their true realizations (arrays or ``.npy`` paths) as a dataset in ``out``.
 
     Args:
-        designs, realizations: ``(n, *design_shape)`` and ``(n, *realization_shape)``, numeric,
-            finite; designs inside the problem's hard ``design_bounds()``.
+        designs: ``(n, *design_shape)``, numeric, finite, inside the problem's hard ``design_bounds()``.
+        realizations: ``(n, *realization_shape)``, numeric, finite.
         goals: ``(n, *goal_shape)``; default ``problem.goal(theta, u, rng)`` computed per shard
             with seeded generators (deterministic, see :data:`GOAL_SEED`).
         split: (train, val, test) counts, by position, or of the rows shuffled with ``shuffle_seed``.

@@ -55,7 +55,10 @@ def direct_optimize(
         g: goals ``(n, *goal_shape)``.
         theta0: starting designs ``(n, *design_shape)``; default ``problem.initial_design``.
             The optimization runs over ``z`` with ``theta = problem.to_design_space(z)``.
-        gtol, maxiter, method: passed to ``scipy.optimize.minimize`` (paper: BFGS, gtol 1e-7).
+        gtol: passed to ``scipy.optimize.minimize`` (the paper's 1e-7).
+        maxiter: passed to ``scipy.optimize.minimize`` (None: SciPy's default).
+        method: passed to ``scipy.optimize.minimize`` (the paper's BFGS).
+        progress: show a tqdm progress bar over the goals.
     """
     from tqdm.auto import tqdm
 

@@ -1,0 +1,113 @@
+# The documentation site: `pip install -e ".[docs]"`, then `mkdocs build --strict` (or `mkdocs serve`).
+# The build reads only this repository: nothing is fetched. MathJax and nothing else is loaded
+# from a CDN, by the reader's browser, to typeset the equations.
+site_name: amorsyn
+site_description: Amortized synthesis of constrained physical designs through a differentiable surrogate
+docs_dir: docs
+# build/ is ignored by git, so a local build leaves the work tree clean
+site_dir: build/site
+strict: true
+
+theme:
+  name: material
+  # system fonts: the pages need no web font
+  font: false
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+  palette:
+    - scheme: default
+      toggle:
+        icon: material/brightness-7
+        name: dark mode
+    - scheme: slate
+      toggle:
+        icon: material/brightness-4
+        name: light mode
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          paths: [src]
+          options:
+            docstring_style: google
+            # the docstrings cross-reference with Sphinx roles (:func:`x`); shown as code
+            extensions:
+              - scripts/griffe_roles.py
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            show_symbol_type_heading: true
+            show_signature_annotations: true
+            separate_signature: true
+            members_order: source
+            filters: ["!^_"]
+            merge_init_into_class: true
+            show_if_no_docstring: false
+            heading_level: 2
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - def_list
+  - footnotes
+  - md_in_html
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.details
+  - pymdownx.superfences
+  - pymdownx.highlight:
+      anchor_linenums: true
+  - pymdownx.inlinehilite
+  - pymdownx.arithmatex:
+      generic: true
+
+extra_javascript:
+  - javascripts/mathjax.js
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: warn
+    unrecognized_links: warn
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Concepts: concepts.md
+  - Problems:
+      - Ballistic: problems/ballistic.md
+      - Soft robot: problems/soft-robot.md
+      - Extruder path: problems/extruder-path.md
+  - Tutorials:
+      - The ball toy: tutorials/ball-toy.md
+      - Your own problem: tutorials/your-own-problem.md
+  - Guides:
+      - Adding a problem: adding-a-problem.md
+      - Reproducing the paper: reproducing.md
+      - Running on Dask: dask.md
+      - Shipped models: shipped-models.md
+      - Architecture: architecture.md
+  - CLI reference: cli.md
+  - API reference:
+      - api/index.md
+      - Problems: api/problem.md
+      - Data: api/data.md
+      - Training: api/training.md
+      - Evaluation: api/evaluation.md
+      - Pipeline: api/pipeline.md
+      - Extending: api/extending.md
+
+hooks:
+  - scripts/mkdocs_hooks.py
