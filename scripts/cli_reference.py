@@ -19,7 +19,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUT = ROOT / "docs" / "cli.md"
-WIDTH = 96
+WIDTH = 80
 
 HEADER = """\
 # Command-line reference
