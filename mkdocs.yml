@@ -87,6 +87,7 @@ nav:
   - Getting started: getting-started.md
   - Concepts: concepts.md
   - Problems:
+      - Results overview: results.md
       - Ballistic: problems/ballistic.md
       - Soft robot: problems/soft-robot.md
       - Extruder path: problems/extruder-path.md
