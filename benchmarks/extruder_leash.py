@@ -73,9 +73,9 @@ def main() -> None:
         ("kevlar", material("kevlar")),
         ("fine d=0.005", LeashParams(0.15, 0.05, element_length=0.005)),
     ]:
-        wall, cpu = _time(lambda: simulate_paths(curves, params), args.repeats)
+        wall, cpu = _time(lambda params=params: simulate_paths(curves, params), args.repeats)
         one_wall, one_cpu = _time(
-            lambda: [lay_fiber(c, params) for c in curves[:singles]], args.repeats
+            lambda params=params: [lay_fiber(c, params) for c in curves[:singles]], args.repeats
         )
         print(
             f"  {name:13s} simulate_paths, batch of {args.paths}: "

@@ -134,7 +134,7 @@ def main() -> None:
     for k in (int(m) for m in args.members.split(",")):
         members = [Member(make_problem(args.problem, reg_weight=weights[i % len(weights)], **options),
                           config.replace(seed=i, fused_adam=True), fixed) for i in range(k)]
-        ms = per_step(lambda: fit_ensemble("encoder", members, train, val, progress=False)) / k
+        ms = per_step(lambda members=members: fit_ensemble("encoder", members, train, val, progress=False)) / k
         projection = f", {ms * steps_per_model / 6e4:.0f} min per paper-preset model" if steps_per_model else ""
         print(f"    ensemble of {k:>2}: {ms:.2f} ({ms / lone:.2f}x the plain lone fit){projection}")
 

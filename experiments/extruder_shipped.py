@@ -87,7 +87,7 @@ def main() -> None:
     methods = {"no-planning": lambda g: g}
     surrogates = {}  # method name -> the surrogate whose prediction --predicted prints
     # the backtracking baseline only for the first model: it is a check of the line search, not of a model
-    for i, (path, (encoder, _, _)) in enumerate(zip(paths, loaded)):
+    for i, (path, (encoder, _, _)) in enumerate(zip(paths, loaded, strict=True)):
         tag = "encoder" if len(paths) == 1 else f"{path}"
         surrogate = load_companion_surrogate(path, problem)
         plain = network_method(encoder)
@@ -128,8 +128,10 @@ def main() -> None:
             print(f"  {'  (its surrogate predicts)':<{width}} " + " ".join(f"{v:8.5f}" for v in predicted))
             if ensemble:
                 error = by_shape(((predicted_u - laid) ** 2).reshape(len(goals), -1).mean(1))
-                spread = by_shape(np.stack([predict(m, theta) for m in ensemble]).var(0).reshape(len(goals), -1).mean(1))
-                print(f"  {'  (its surrogate: squared error, 1e-5)':<{width}} " + " ".join(f"{v * 1e5:8.2f}" for v in error))
+                spread = by_shape(np.stack([predict(m, theta) for m in ensemble]).var(0)
+                                  .reshape(len(goals), -1).mean(1))
+                print(f"  {'  (its surrogate: squared error, 1e-5)':<{width}} "
+                      + " ".join(f"{v * 1e5:8.2f}" for v in error))
                 print(f"  {f'  (ensemble of {len(ensemble)}: spread, 1e-5)':<{width}} "
                       + " ".join(f"{v * 1e5:8.2f}" for v in spread))
     if len(paths) == 1:
@@ -138,7 +140,8 @@ def main() -> None:
         if best is not None:
             lowered = scores[best] < scores["encoder"]
             print(f"  best refinement ({best}) lowers the encoder on {int(lowered.sum())} of {len(SHAPES)} shapes: "
-                  + ", ".join(f"{s} {v / e:.2f}x" for s, v, e in zip(SHAPES, scores[best], scores["encoder"])))
+                  + ", ".join(f"{s} {v / e:.2f}x"
+                              for s, v, e in zip(SHAPES, scores[best], scores["encoder"], strict=True)))
 
 
 if __name__ == "__main__":

@@ -53,7 +53,6 @@ from amorsyn.refine import RefinementConfig, refine_with_true_simulations
 from amorsyn.runs import load_companion_surrogate, load_model, save_model
 from amorsyn.train import fit_encoder
 
-
 ARMS: dict[str, Callable[[RefinementConfig, int], dict | None]] = {
     "random": lambda config, pool: {},
     "hardest": lambda config, pool: {"pool": pool},

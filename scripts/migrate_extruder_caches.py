@@ -78,7 +78,7 @@ def test_split(repro: Reproduction, cache: Path, workers: int) -> Dataset:
             shards = list(pool.map(shard, [problem] * len(keys), [preset.data_seed] * len(keys), keys, sizes,
                                    [cache] * len(keys)))
     else:
-        shards = [shard(problem, preset.data_seed, k, size, cache) for k, size in zip(keys, sizes)]
+        shards = [shard(problem, preset.data_seed, k, size, cache) for k, size in zip(keys, sizes, strict=True)]
     ok = np.concatenate([s["ok"] for s in shards])
     if not ok.all():
         sys.exit(f"the regenerated shards {first}-{last} hold failed samples: the test split cannot be placed")

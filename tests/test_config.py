@@ -4,8 +4,16 @@ import json
 
 import pytest
 
-from amorsyn.config import (Preset, RefinementConfig, TrainConfig, load_presets, migrate_record, preset_from_record,
-                            preset_record, without_runtime)
+from amorsyn.config import (
+    Preset,
+    RefinementConfig,
+    TrainConfig,
+    load_presets,
+    migrate_record,
+    preset_from_record,
+    preset_record,
+    without_runtime,
+)
 
 
 def test_a_toml_preset_builds_the_same_dataclasses_as_python(tmp_path):

@@ -117,9 +117,8 @@ def test_contract_checks_the_calibration_protocol_where_offered():
 
 def test_the_contract_checks_a_true_simulator_that_claims_gradients():
     from amorsyn.problem import TrueGradients, true_realization_model
-    from amorsyn.registry import make_problem
-
     from amorsyn.problems.ballistic import Ballistic
+    from amorsyn.registry import make_problem
 
     class Off(Ballistic):
         def true_realization_model(self):  # the right shape, the wrong physics

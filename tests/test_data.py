@@ -21,7 +21,7 @@ def test_same_seed_same_dataset_whatever_the_workers(tmp_path):
     data.generate(p, 50, tmp_path / "a", seed=3, shard_size=7, workers=1, progress=False)
     data.generate(p, 50, tmp_path / "b", seed=3, shard_size=7, workers=2, progress=False)
     a, b = data.load(tmp_path / "a"), data.load(tmp_path / "b")
-    for x, y in zip(_arrays(a), _arrays(b)):
+    for x, y in zip(_arrays(a), _arrays(b), strict=True):
         np.testing.assert_array_equal(x, y)
     c = data.generate(p, 50, tmp_path / "c", seed=4, shard_size=7, progress=False)
     assert c["computed"] == 50
@@ -70,7 +70,7 @@ def test_resume_after_kill_loses_nothing_and_duplicates_nothing(tmp_path):
     assert summary["resumed_from"] >= 9 and summary["computed"] == 60 - summary["resumed_from"]
     resumed, ref = data.load(dir_), data.load(ref_dir)
     # the slow variant's config differs only by the delay, which does not change the physics
-    for x, y in zip(_arrays(resumed), _arrays(ref)):
+    for x, y in zip(_arrays(resumed), _arrays(ref), strict=True):
         np.testing.assert_array_equal(x, y)
     assert not list(dir_.glob(".*.tmp"))
 
@@ -115,7 +115,7 @@ def test_dask_local_cluster_gives_the_same_dataset(tmp_path):
         u = data.simulate(p, data.load(tmp_path / "dask").theta, scheduler=cluster.scheduler_address)
     data.generate(p, 40, tmp_path / "local", seed=5, shard_size=6, progress=False)
     a, b = data.load(tmp_path / "dask"), data.load(tmp_path / "local")
-    for x, y in zip(_arrays(a), _arrays(b)):
+    for x, y in zip(_arrays(a), _arrays(b), strict=True):
         np.testing.assert_array_equal(x, y)
     np.testing.assert_array_equal(u, a.u)
 

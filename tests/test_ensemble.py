@@ -92,7 +92,7 @@ def test_a_killed_ensemble_continues_where_it_stopped(splits, surrogates, tmp_pa
         fit_ensemble("direct-learning", team, train, val, progress=False, checkpoint=state)
     resumed = fit_ensemble("direct-learning", team, train, val, progress=False, checkpoint=state)
     assert saves == [0, 1]  # the second run started at epoch 1
-    for a, b in zip(whole, resumed):
+    for a, b in zip(whole, resumed, strict=True):
         same(a.model, b.model, atol=0)
         assert a.history == b.history
 

@@ -232,9 +232,8 @@ def test_a_rejected_correction_is_retried_with_half_the_step():
 def test_a_correction_that_gains_only_through_the_regularizer_is_rejected():
     # designs that land exactly on their goals, under a strong pull of the regularizer towards
     # theta = 0: steps lower the objective by shooting short, which must not count as a correction
-    from toy_problems import FixedObjectiveBallistic
-
     from amorsyn.refine import corrected_designs
+    from toy_problems import FixedObjectiveBallistic
 
     problem = FixedObjectiveBallistic(reg_weight=5.0)
     start = np.array([[0.3], [0.5]])

@@ -100,7 +100,8 @@ class ReportingBallistic(Ballistic):
                optimize={"maxiter": 50}),
         _Extra("far-do-b", "direct-optimization", goals="far", seeds="first", objective={"reg_weight": 50.0},
                optimize={"maxiter": 50}),
-        _Extra("far-do", "direct-optimization", goals="far", optimize={"maxiter": 50}, best_of=("far-do-a", "far-do-b")),
+        _Extra("far-do", "direct-optimization", goals="far", optimize={"maxiter": 50},
+               best_of=("far-do-a", "far-do-b")),
         _Extra("test-stored", _STORED, n_goals=4, seeds="first"),
     )
 

@@ -7,9 +7,18 @@ does not pay for PyTorch and SciPy until they are needed.
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+if TYPE_CHECKING:  # what type checkers and editors see; at run time __getattr__ imports on first use
+    from .config import Preset, RefinementConfig, TrainConfig
+    from .data import Dataset, generate, import_arrays, load
+    from .evaluate import Evaluation, evaluate, network_method, optimization_method
+    from .optimize import direct_optimize
+    from .problem import AbstractProblem, ProblemError
+    from .runs import RunDir, load_model, save_model
+    from .train import fit_direct, fit_encoder, fit_surrogate
 
 _EXPORTS = {
     "AbstractProblem": "problem",
@@ -34,7 +43,30 @@ _EXPORTS = {
     "save_model": "runs",
 }
 
-__all__ = sorted([*_EXPORTS, "__version__"])
+# spelled out for type checkers; tests/test_metadata.py checks it is _EXPORTS and __version__
+__all__ = [
+    "AbstractProblem",
+    "Dataset",
+    "Evaluation",
+    "Preset",
+    "ProblemError",
+    "RefinementConfig",
+    "RunDir",
+    "TrainConfig",
+    "__version__",
+    "direct_optimize",
+    "evaluate",
+    "fit_direct",
+    "fit_encoder",
+    "fit_surrogate",
+    "generate",
+    "import_arrays",
+    "load",
+    "load_model",
+    "network_method",
+    "optimization_method",
+    "save_model",
+]
 
 
 def __getattr__(name: str) -> Any:

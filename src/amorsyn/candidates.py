@@ -21,8 +21,7 @@ from .config import TrainConfig
 from .data import Dataset
 from .nets import frozen
 from .problem import AbstractProblem
-from .train import (FitResult, batched_mean, dataset_tensors, fit_model, initial_model, module_on,
-                    training_device)
+from .train import FitResult, batched_mean, dataset_tensors, fit_model, initial_model, module_on, training_device
 
 
 class CandidateEncoder(nn.Module):

@@ -53,7 +53,8 @@ def _load_npy(path: Path, what: str) -> np.ndarray:
     try:
         return np.load(path, allow_pickle=False)
     except Exception as e:
-        raise UsageError(f"cannot read {what} from {path}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise UsageError(f"cannot read {what} from {path}: {reason}") from None
 
 
 def _print_table(results: dict[str, Any]) -> None:
@@ -216,11 +217,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_synthesize(args: argparse.Namespace) -> int:
+    from .candidates import CandidateEncoder, ranked_candidates, refine_candidates
     from .data import atomic_save_npy
     from .optimize import clip_to_design_space
     from .runs import load_model, resolve_model
-
-    from .candidates import CandidateEncoder, ranked_candidates, refine_candidates
 
     problem = problem_from_args(args.problem, None, args)
     model_path = resolve_model(args.model, args.problem)
@@ -308,7 +308,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 # ---- parser -------------------------------------------------------------------------------------
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="amorsyn", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="amorsyn", description=(__doc__ or "").split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"amorsyn {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 

@@ -134,7 +134,7 @@ def calibration(problem: Any) -> Callable[[Path, Path], dict[str, Any]] | None:
     ref = _references(CALIBRATIONS, CALIBRATION_GROUP).get(problem_reference(problem))
     if ref is None:
         return None
-    function = _resolve(ref)
+    function: Callable[..., dict[str, Any]] = _resolve(ref)  # checked callable next; its summary a dict
     if not callable(function):
         raise CommandError(f"calibration {ref} is not callable")
     return functools.partial(function, problem)
@@ -213,7 +213,9 @@ def network_synthesizer(args: argparse.Namespace, problem, model):
     if is_multi and k and k > model.k:
         raise UsageError(f"{args.model} has {model.k} candidate heads, fewer than --candidates {k}")
     check_refine_options(args)
-    surrogate = method_surrogate(args, problem) if (is_multi or args.refine_steps) else None
+    if not (is_multi or args.refine_steps):  # the network alone: no surrogate to load
+        return network_method(model), None
+    surrogate = method_surrogate(args, problem)
     method = candidates_method(problem, model, surrogate) if is_multi else network_method(model)
     if args.refine_steps:
         method = refined_method(problem, method, surrogate, args.refine_steps, corrections=args.corrections)

@@ -273,8 +273,10 @@ def with_defaults(record: Any, current: Any) -> Any:
     for f in fields(current):
         if f.name in filled:
             filled[f.name] = with_defaults(filled[f.name], getattr(current, f.name))
-        elif f.default is not MISSING or f.default_factory is not MISSING:
-            filled[f.name] = as_record(f.default if f.default is not MISSING else f.default_factory())
+        elif f.default is not MISSING:
+            filled[f.name] = as_record(f.default)
+        elif f.default_factory is not MISSING:
+            filled[f.name] = as_record(f.default_factory())
     return filled
 
 
@@ -338,11 +340,11 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
                 value if isinstance(value, RefinementConfig) else _build(RefinementConfig, value, here))
         elif name == "ablations":
             out[name] = {key: _ablation(v, f"{here}.{key}") for key, v in value.items()}
-        elif name in ("split", "seeds", "reg_weights", "refine_corrections") and value is not None:
-            out[name] = tuple(value)
         elif name == "optimize":
             # TOML has no null: an absent maxiter means "no iteration limit"
             out[name] = {"gtol": 1e-7, "maxiter": None, **value}
+        elif name in ("split", "seeds", "reg_weights", "refine_corrections") and value is not None:
+            out[name] = tuple(value)
         else:
             out[name] = value
     return cls(**out)

@@ -19,7 +19,7 @@ import json
 import os
 import tempfile
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -62,7 +62,7 @@ class Dataset:
     def subset(self, rows: slice | np.ndarray) -> Dataset:
         return Dataset(self.theta[rows], self.u[rows], self.g[rows], self.index[rows], 0)
 
-    def split(self, sizes: tuple[int, int, int]) -> tuple[Dataset, Dataset, Dataset]:
+    def split(self, sizes: Sequence[int]) -> tuple[Dataset, Dataset, Dataset]:
         """Split by position into (train, val, test) of the given sizes (the paper's rule).
 
         Sizes are scaled down proportionally when failures left fewer samples.
@@ -135,7 +135,8 @@ def _save_shard(path: Path, **arrays: np.ndarray) -> None:
     import io
 
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    # numpy's stub checks **arrays against savez's allow_pickle: bool too; these keys are array names
+    np.savez(buf, **arrays)  # pyright: ignore[reportArgumentType]
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -180,7 +181,7 @@ def _simulate_safely(problem: AbstractProblem, theta: np.ndarray) -> tuple[np.nd
             return np.full(shape, np.nan), [_describe_current_exception()]
         parts = [_simulate_safely(problem, theta[i : i + 1]) for i in range(len(theta))]
         return np.concatenate([p[0] for p in parts]), [p[1][0] for p in parts]
-    ok = np.isfinite(u.reshape(len(u), -1)).all(axis=1)
+    ok = problem.simulated_rows(u)
     return u, ["" if good else "simulation failed (non-finite realization)" for good in ok]
 
 

@@ -27,8 +27,7 @@ from .config import TrainConfig
 from .data import Dataset
 from .nets import frozen
 from .problem import AbstractProblem
-from .train import (FitResult, dataset_tensors, direct_learning_cost, surrogate_error, train_loop,
-                    training_device)
+from .train import FitResult, dataset_tensors, direct_learning_cost, surrogate_error, train_loop, training_device
 
 ROLES = ("surrogate", "encoder", "direct-learning")
 SHARED_SETTINGS = ("epochs", "batch_size", "lr", "lr_decay", "weight_decay", "architecture", "fused_adam",
@@ -72,7 +71,8 @@ class StackedModules(nn.Module):
 
     def _named(self) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
         buffers = [getattr(self, f"buffer{i}") for i in range(len(self.buffer_names))]
-        return dict(zip(self.param_names, self.stacked)), dict(zip(self.buffer_names, buffers))
+        return (dict(zip(self.param_names, self.stacked, strict=True)),
+                dict(zip(self.buffer_names, buffers, strict=True)))
 
     def forward(self, x: Tensor) -> Tensor:
         def call(params: dict[str, Tensor], buffers: dict[str, Tensor], xi: Tensor) -> Tensor:
@@ -136,14 +136,19 @@ def fit_ensemble(
         return m.problem.make_encoder(train, **config.architecture)
 
     model = StackedModules([make(m) for m in members])
-    if role == "encoder":  # frozen copies: the callers' surrogates are left as they are
-        surrogates = frozen(StackedModules([frozen(copy.deepcopy(m.surrogate)) for m in members])).to(device)
+    if role == "encoder":  # frozen copies: the callers' surrogates are left as they are (_check saw each one)
+        copies = [frozen(copy.deepcopy(m.surrogate)) for m in members if m.surrogate is not None]
+        surrogates = frozen(StackedModules(copies)).to(device)
 
     def member_cost(m: Member, out: Tensor, inputs: Tensor, target: Tensor | None, realized: Tensor | None) -> Tensor:
+        # which of target and realized a role has: per_sample_loss gives them by role
         if role == "surrogate":
+            assert target is not None
             return surrogate_error(out, target)
         if role == "encoder":
+            assert realized is not None
             return m.problem.cost(out, realized, inputs)
+        assert target is not None
         return direct_learning_cost(m.problem, out, target)
 
     def per_sample_loss(inputs: Tensor, target: Tensor | None) -> Tensor:
@@ -154,7 +159,8 @@ def fit_ensemble(
         designs = out.unbind(0)
         realized = surrogates(out).unbind(0) if role == "encoder" else [None] * n_members
         targets = [None] * n_members if target is None else target.unbind(0)
-        return torch.stack([member_cost(*args) for args in zip(members, designs, inputs, targets, realized)])
+        return torch.stack([member_cost(*args)
+                            for args in zip(members, designs, inputs, targets, realized, strict=True)])
 
     if role == "surrogate":
         val_inputs = vtheta.repeat(n_members, *[1] * vtheta.dim())
@@ -176,7 +182,7 @@ def fit_ensemble(
         if role == "surrogate":
             return per_sample_loss(theta[rows], u[rows]).mean(1)
         inputs = torch.stack([m.problem.training_goals(theta[r], u[r], g[r], gen, supervised=supervised)
-                              for m, r, gen in zip(members, rows, generators)])
+                              for m, r, gen in zip(members, rows, generators, strict=True)])
         return per_sample_loss(inputs, theta[rows] if supervised else None).mean(1)
 
     identity = {"role": role, "members": [{"seed": m.config.seed, "problem": m.problem.config()} for m in members]}

@@ -57,6 +57,7 @@ class Evaluation:
             out["true_cost"] = float(np.nanmean(self.true_cost))
         if self.surrogate_metrics is not None:
             out["surrogate_metrics"] = {k: float(v) for k, v in self.surrogate_metrics.items()}
+        if self.surrogate_cost is not None:
             out["surrogate_cost"] = float(np.mean(self.surrogate_cost))
         return out
 
@@ -102,12 +103,12 @@ def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 1
     goal-dependent constraints such as an obstacle are checked; without (``nearest-lookup``), the
     stored design of the single nearest goal.
     """
-    from scipy.spatial import cKDTree
+    from scipy.spatial import KDTree
 
     keys = problem.goal_key(train.g)
     scale = keys.std(0)
     scale[scale == 0] = 1.0
-    tree = cKDTree(keys / scale)
+    tree = KDTree(keys / scale)
     k = min(k, len(train)) if rerank else 1
 
     def synthesize(g: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ import json
 import os
 import shutil
 import tempfile
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -78,7 +79,7 @@ def import_arrays(
     starts = np.cumsum([0, *shard_sizes(n, shard_size)])
     if goals is None:
         g = np.concatenate([_computed_goals(problem, theta[a:b], u[a:b], k)
-                            for k, (a, b) in enumerate(zip(starts[:-1], starts[1:]))])
+                            for k, (a, b) in enumerate(pairwise(starts))])
     manifest = {**dataset_manifest(problem, n, GOAL_SEED, shard_size), "source": "imported", "split": recorded,
                 "files": {k: _name(v, "array") for k, v in
                           (("designs", designs), ("realizations", realizations), ("goals", goals)) if v is not None}}
@@ -140,7 +141,7 @@ def _write_atomically(out: Path, manifest: dict[str, Any], theta: np.ndarray, u:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
     try:
-        for k, (a, b) in enumerate(zip(starts[:-1], starts[1:])):
+        for k, (a, b) in enumerate(pairwise(starts)):
             write_shard(tmp, k, theta[a:b], u[a:b], g[a:b], np.ones(b - a, dtype=bool), [""] * (b - a))
         (tmp / MANIFEST).write_text(_manifest_text(manifest))
         if out.is_dir():

@@ -142,6 +142,17 @@ def _describe(config: TrainConfig) -> str:
     return arch or f"{config.epochs} epochs"
 
 
+def ablation_weights(table: dict[str, Method]) -> dict[str, float]:
+    """The weight each ablation row of ``table`` is trained and judged at, by name in table order."""
+    weights = {}
+    for name, row in table.items():
+        if row.kind == "ablation":
+            if row.reg_weight is None:
+                raise ValueError(f"ablation row {name!r} has no weight")
+            weights[name] = row.reg_weight
+    return weights
+
+
 def report_order(name: str, table: dict[str, Method]) -> tuple[int, str]:
     """Sort key of a row: its family's rank, then its name (rows no longer in the table last)."""
     row = table.get(name) or (TRUE_OPTIMIZATION if name == TRUE_OPTIMIZATION.name else None)

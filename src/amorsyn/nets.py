@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from itertools import pairwise
 
 import numpy as np
 import torch
@@ -14,6 +15,10 @@ class Standardize(nn.Module):
 
     The statistics travel with the checkpoint, so a loaded model needs no data.
     """
+
+    # buffers: declared so that type checkers see tensors, not Module.__getattr__'s Tensor | Module
+    mean: Tensor
+    std: Tensor
 
     def __init__(self, shape: Sequence[int], *, inverse: bool = False):
         super().__init__()
@@ -37,6 +42,9 @@ class Standardize(nn.Module):
 
 class BoxOutput(nn.Module):
     """Map unbounded features to the box ``[low, high]`` with a sigmoid (the paper's output layer)."""
+
+    low: Tensor
+    high: Tensor
 
     def __init__(self, low: np.ndarray | float, high: np.ndarray | float):
         super().__init__()
@@ -68,7 +76,7 @@ def mlp(
     """A plain MLP ``n_in -> hidden... -> n_out`` with ``activation`` between layers."""
     sizes = [n_in, *hidden, n_out]
     layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+    for i, (a, b) in enumerate(pairwise(sizes)):
         layers.append(nn.Linear(a, b))
         if i < len(sizes) - 2:
             layers.append(activation())

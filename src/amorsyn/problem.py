@@ -158,9 +158,10 @@ class AbstractProblem(ABC):
     """
 
     name: ClassVar[str]
-    design_shape: ClassVar[tuple[int, ...]]
-    realization_shape: ClassVar[tuple[int, ...]]
-    goal_shape: ClassVar[tuple[int, ...]]
+    # not ClassVars: a problem may size them per instance (extruder-path from its n_points)
+    design_shape: tuple[int, ...]
+    realization_shape: tuple[int, ...]
+    goal_shape: tuple[int, ...]
     default_reg_weight: ClassVar[float] = 0.0
     primary_metric: ClassVar[tuple[str, str]]
     simulators: ClassVar[tuple[str, ...]] = ()
@@ -276,7 +277,8 @@ class AbstractProblem(ABC):
     def simulated_rows(u: np.ndarray) -> np.ndarray:
         """Which realizations ``(n, *realization_shape)`` were simulated (finite), ``(n,)`` bool."""
         u = np.asarray(u)
-        return np.isfinite(u.reshape(len(u), -1)).all(axis=1)
+        # np.asarray: numpy's stubs type an axis reduction as "a scalar or an array"
+        return np.asarray(np.isfinite(u.reshape(len(u), -1)).all(axis=1))
 
     # ---- models ---------------------------------------------------------------------------------
     @abstractmethod

@@ -24,12 +24,12 @@ import torch
 from torch import nn
 
 from . import data as datamod
+from .config import RefinementConfig
 from .data import Dataset
 from .evaluate import Synthesize, network_method, per_goal_cost
 from .nets import as_float64, frozen, predict
 from .optimize import clip_to_design_space, direct_optimize
 from .problem import AbstractProblem, DeploymentGoals, ProblemError, deployment_families
-from .config import RefinementConfig
 from .train import fit_encoder, fit_surrogate
 
 
@@ -82,8 +82,8 @@ def refine_with_true_simulations(
 ) -> tuple[nn.Module, nn.Module, list[RoundReport]]:
     """K refinement rounds; returns the fine-tuned (surrogate, encoder) and one report per round.
 
-    ``device``: where the fine-tuning runs. The inputs are not modified. New designs are simulated through the same parallel path as
-    dataset generation (local processes or a Dask cluster).
+    ``device``: where the fine-tuning runs. The inputs are not modified. New designs are simulated
+    through the same parallel path as dataset generation (local processes or a Dask cluster).
     """
     if config.pool and config.pool < config.samples:
         raise ValueError(f"the refinement pool ({config.pool}) must hold at least its samples ({config.samples})")
@@ -103,7 +103,7 @@ def refine_with_true_simulations(
         new, held, simulated, failed = _simulate_designs(problem, encoder, goals, keep_hardest, config.holdout,
                                                          workers, scheduler)
         parts = [(new, held)]
-        if config.deployment:
+        if config.deployment and isinstance(problem, DeploymentGoals):  # refused on entry otherwise
             # a random stream of its own, apart from the torch generator drawing the training goals
             family = {"family": config.deployment_family} if config.deployment_family else {}
             extra = problem.deployment_goals(config.deployment, np.random.default_rng([round_seed, 7]), **family)
@@ -144,7 +144,7 @@ def _simulate_designs(problem: AbstractProblem, encoder: nn.Module, goals: np.nd
     designs' true cost is highest."""
     theta = clip_to_design_space(problem, network_method(encoder)(goals))
     u = datamod.simulate(problem, theta, workers=workers, scheduler=scheduler)
-    ok = np.isfinite(u.reshape(len(u), -1)).all(axis=1)
+    ok = problem.simulated_rows(u)
     theta, u, goals = theta[ok], u[ok], goals[ok]
     if keep_hardest:
         hardest = np.argsort(-per_goal_cost(problem, theta, u, goals), kind="stable")[:keep_hardest]

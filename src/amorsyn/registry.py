@@ -72,7 +72,8 @@ def resolve_reference(ref: str, error: Callable[[str], Exception], what: str = "
     reference raises ``error(message)`` with a one-line message (``what`` names the kind of module)."""
     module_name, _, attr = ref.partition(":")
     if not attr:
-        raise error(f"{what + ' ' if what else ''}reference {ref!r} must look like module:{'Class' if what else 'attribute'}")
+        kind = "Class" if what else "attribute"
+        raise error(f"{what + ' ' if what else ''}reference {ref!r} must look like module:{kind}")
     try:
         module = importlib.import_module(module_name)
     except ImportError as e:

@@ -14,6 +14,7 @@ trained run the one it was trained with in ``run.json``; a ``"from"`` key says w
 from __future__ import annotations
 
 import json
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -78,7 +79,7 @@ def read_split_file(path: Path, n: int) -> dict[str, list[int]]:
         raise SplitError(f"{path}: {e}") from None
 
 
-def by_counts(sizes: tuple[int, int, int], n: int, shuffle_seed: int | None = None) -> dict[str, Any]:
+def by_counts(sizes: Sequence[int], n: int, shuffle_seed: int | None = None) -> dict[str, Any]:
     """A split of ``n`` rows by counts: by position, or of the rows shuffled with ``shuffle_seed``."""
     sizes = tuple(int(s) for s in sizes)
     if len(sizes) != 3 or min(sizes) < 0:
@@ -112,7 +113,8 @@ def apply_split(dataset: Any, split: dict[str, Any]) -> tuple[Any, Any, Any]:
         try:
             rows = np.asarray(split[part], dtype=np.int64).reshape(-1)
         except (KeyError, TypeError, ValueError):
-            raise SplitError(f"a split needs sizes or the lists train, val and test, got keys {sorted(split)}") from None
+            raise SplitError(
+                f"a split needs sizes or the lists train, val and test, got keys {sorted(split)}") from None
         pos = np.minimum(np.searchsorted(dataset.index, rows), max(len(dataset) - 1, 0))
         missing = rows[dataset.index[pos] != rows] if len(rows) else rows
         if len(missing):
@@ -148,7 +150,7 @@ def choose(dataset: Any, data_dir: Path, option: str | None, run_dir: Path | Non
     recorded = run_split(run_dir) if run_dir is not None else None
     if option:
         split, source, where = {"sizes": list(parse_sizes(option))}, "--split", "from --split"
-    elif recorded is not None:
+    elif recorded is not None and run_dir is not None:  # a recorded split implies a run directory
         split, source, where = recorded, "model", f"recorded with the model in {Path(run_dir)}"
     elif (recorded := dataset_split(data_dir)) is not None:
         split, source, where = recorded, "dataset", f"recorded with the dataset in {Path(data_dir)}"

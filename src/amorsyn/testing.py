@@ -9,14 +9,25 @@ Third-party problems prove conformance with one call in their own test suite::
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
 
-from .problem import (AbstractProblem, Calibratable, DeploymentGoals, ExtraParts, ProblemError,
-                      TrueGradients, deployment_families, extra_parts, goal_set, goal_sets)
+from .problem import (
+    AbstractProblem,
+    Calibratable,
+    DeploymentGoals,
+    ExtraParts,
+    ProblemError,
+    TrueGradients,
+    deployment_families,
+    extra_parts,
+    goal_set,
+    goal_sets,
+)
 
 BOUNDS_SAMPLES = 256
 """Designs drawn (not simulated) to check that the sampler stays inside the hard bounds: at 3, a
@@ -80,8 +91,9 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     try:
         problem.check_designs(many)
     except ProblemError as e:
-        raise ContractError(f"sample({len(many)}) drew designs the problem refuses: {e} "
-                            "(design_bounds() are hard bounds; a box the prior may exceed is soft_design_box())") from None
+        raise ContractError(
+            f"sample({len(many)}) drew designs the problem refuses: {e} "
+            "(design_bounds() are hard bounds; a box the prior may exceed is soft_design_box())") from None
 
     # simulation: shape, finite, batch == stacked singles
     u = np.asarray(problem.simulate(theta))
@@ -155,9 +167,9 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
 
     # optional protocols: checked where the problem offers them
     if isinstance(problem, TrueGradients):
-        _check_true_gradients(problem, theta, u, atol)
-    if getattr(problem, "calibrate", None) is not None:
-        calibrate = problem.calibrate
+        _check_true_gradients(problem, problem.true_realization_model(), theta, u, atol)
+    calibrate = getattr(problem, "calibrate", None)
+    if calibrate is not None:
         _require(callable(calibrate) and isinstance(problem, Calibratable),
                  f"{name}.calibrate must be callable (amorsyn.problem.Calibratable)")
         try:
@@ -170,10 +182,10 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
         _check_extra_parts(problem, dataset)
 
 
-def _check_true_gradients(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, atol: float) -> None:
-    """The differentiable true simulator gives ``simulate``'s values and finite gradients in theta."""
+def _check_true_gradients(problem: AbstractProblem, realize: Callable[[torch.Tensor], torch.Tensor],
+                          theta: np.ndarray, u: np.ndarray, atol: float) -> None:
+    """The differentiable true simulator ``realize`` gives ``simulate``'s values and finite gradients in theta."""
     name = type(problem).__name__
-    realize = problem.true_realization_model()
     t = torch.tensor(theta, dtype=torch.float64, requires_grad=True)
     out = realize(t)
     _require(tuple(out.shape) == (len(theta), *problem.realization_shape),
@@ -194,7 +206,8 @@ def _check_boxes(problem: AbstractProblem) -> None:
         try:
             low, high = (np.broadcast_to(np.asarray(b, dtype=np.float64), problem.design_shape) for b in box)
         except (TypeError, ValueError):
-            raise ContractError(f"{what}() must be (low, high) arrays of the design shape {problem.design_shape}") from None
+            raise ContractError(
+                f"{what}() must be (low, high) arrays of the design shape {problem.design_shape}") from None
         _require(bool((low < high).all()), f"{what}() must have low < high everywhere")
 
 
@@ -217,12 +230,14 @@ def _regularizer_probes(problem: AbstractProblem, sampled: np.ndarray) -> np.nda
 def _check_regularizer(problem: AbstractProblem, sampled: np.ndarray) -> None:
     probes = torch.tensor(_regularizer_probes(problem, np.asarray(sampled, dtype=np.float64)), requires_grad=True)
     value = problem.regularizer(probes)
-    _require(tuple(value.shape) == (len(probes),), f"regularizer must have shape ({len(probes)},), got {tuple(value.shape)}")
+    _require(tuple(value.shape) == (len(probes),),
+             f"regularizer must have shape ({len(probes)},), got {tuple(value.shape)}")
     grad = torch.autograd.grad(value.sum(), probes, allow_unused=True)[0] if value.requires_grad else None
     reached = False
     if grad is not None:
         rows = grad.flatten(1)
-        _require(bool(torch.isfinite(rows[: len(sampled)]).all()), "the regularizer's gradient is not finite at sampled designs")
+        _require(bool(torch.isfinite(rows[: len(sampled)]).all()),
+                 "the regularizer's gradient is not finite at sampled designs")
         reached = bool((torch.isfinite(rows).all(1) & (rows.abs().sum(1) > 0)).any())
     _require(reached,
              f"with a regularizer weight the regularizer's gradient must reach theta, but it is zero at all "

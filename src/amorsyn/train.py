@@ -80,7 +80,8 @@ def dataset_tensors(data: Dataset, device: torch.device | str = "cpu") -> tuple[
         Designs ``(n, *design_shape)``, realizations ``(n, *realization_shape)``, goals ``(n, *goal_shape)``.
     """
     f = torch.get_default_dtype()
-    return tuple(torch.as_tensor(x, dtype=f).to(device) for x in (data.theta, data.u, data.g))
+    theta, u, g = (torch.as_tensor(x, dtype=f).to(device) for x in (data.theta, data.u, data.g))
+    return theta, u, g
 
 
 def module_on(module: nn.Module, device: torch.device) -> nn.Module:
@@ -201,7 +202,7 @@ def train_loop(
             model.load_state_dict(state["model"])
             opt.load_state_dict(state["optimizer"])
             sched.load_state_dict(state["schedule"])
-            for generator, saved in zip(generators, state["generators"]):
+            for generator, saved in zip(generators, state["generators"], strict=True):
                 generator.set_state(saved)
             histories, best, best_state = state["histories"], state["best"], state["best_state"]
             best_epochs, first_epoch, elapsed = state["best_epochs"], state["epoch"] + 1, state["seconds"]

@@ -117,10 +117,9 @@ def test_status_lists_the_extra_parts(made, tmp_path):
 
 
 def test_check_problem_catches_a_bad_goal_set():
-    from toy_problems import ReportingBallistic
-
     from amorsyn.config import ExtraPart
     from amorsyn.testing import ContractError, check_problem
+    from toy_problems import ReportingBallistic
 
     check_problem(ReportingBallistic())
 
@@ -149,9 +148,8 @@ def test_an_extra_part_is_checked_when_it_is_declared():
 
 
 def test_an_extra_part_built_like_no_row_of_the_preset_is_refused_in_one_line(made, tmp_path, monkeypatch):
-    from toy_problems import ReportingBallistic
-
     from amorsyn.config import ExtraPart
+    from toy_problems import ReportingBallistic
 
     repro = _repro(_copy(made, tmp_path))
     with pytest.raises(ValueError, match="built like 'encoder-refined', which is not a row of preset 'tiny'"):

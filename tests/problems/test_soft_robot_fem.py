@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from itertools import pairwise
+
 import numpy as np
 import pytest
 import torch
@@ -194,7 +196,7 @@ def test_newton_converges_quadratically():
     checked = 0
     for history in result.history.T.numpy():
         history = history[np.isfinite(history)]
-        for before, after in zip(history[:-1], history[1:]):
+        for before, after in pairwise(history):
             if before < 1e-2 and after > 1e-11:  # in the quadratic basin, above roundoff
                 assert after < 10 * before**2
                 checked += 1

@@ -3,16 +3,20 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 from ..config import finite_or_null
 from ..data import atomic_write_text
+from ..methods import ablation_weights
 from ..runs import format_weight
 from .jobs import EvaluatePart, Job, TrainEnsemble, TrainSurrogate
 
 if TYPE_CHECKING:
     from ..config import Preset
+    from ..data import Dataset
+    from ..methods import Method
+    from ..problem import AbstractProblem
     from ..runs import RunDir
 
 
@@ -25,11 +29,23 @@ class EnsembleTraining:
     progress: bool
     device: str
     split: dict
+    log: Callable[[str], None]
+
+    if TYPE_CHECKING:  # Reproduction's methods this half calls, for the type checker
+        def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem: ...
+        def encoder_problem(self, reg_weight: float) -> AbstractProblem: ...
+        def method_table(self) -> dict[str, Method]: ...
+        def splits(self) -> tuple[Dataset, Dataset, Dataset]: ...
+        def surrogate(self, seed: int) -> Any: ...
+        def wanted_weights(self, reg_filter: Sequence[float] | None) -> list[float]: ...
+        def part_keys(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
+                      ) -> list[tuple[int, float, str]]: ...
+        def run_jobs(self, jobs: Sequence[Job]) -> None: ...
 
     def ensemble_groups(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
                         ) -> list[tuple[str, list[tuple[int, float]]]]:
         """(method, [(seed, weight)]) of every network still to train, one group per method."""
-        ablations = {name: row.reg_weight for name, row in self.method_table().items() if row.kind == "ablation"}
+        ablations = ablation_weights(self.method_table())
         groups = []
         for method in ["direct-learning", "encoder", *ablations]:
             if method in ablations:
@@ -57,6 +73,7 @@ class EnsembleTraining:
                 role, problem, config, surrogate = method, self.problem(reg), preset.direct, None
             else:
                 config = table[method].trains if table[method].kind == "ablation" else preset.encoder
+                assert config is not None  # an ablation row carries its own schedule
                 role, problem, surrogate = "encoder", self.encoder_problem(reg), self.surrogate(seed)
             members.append(Member(problem, config.replace(seed=seed, device=self.device), surrogate))
             roles.add(role)
@@ -70,7 +87,7 @@ class EnsembleTraining:
         train, val, _ = self.splits()
         self.log(f"training {len(members)} {method} networks as one ensemble ({name})")
         fits = fit_ensemble(role, members, train, val, progress=self.progress, checkpoint=where / f"{name}.pt")
-        for (seed, reg), member, fit in zip(keys, members, fits):
+        for (seed, reg), member, fit in zip(keys, members, fits, strict=True):
             save_fit(self.runs.model(seed, method, reg), fit, member.problem, role, member.config,
                      member.surrogate, split=self.split, ensemble=name)
         (where / f"{name}.pt").unlink(missing_ok=True)
@@ -85,7 +102,8 @@ class EnsembleTraining:
         from .jobs import TrueOptimization
 
         self.run_jobs([TrainSurrogate(s) for s in seeds if not self.runs.has_model(s, "surrogate")])
-        jobs: list[Job] = [TrainEnsemble(method, tuple(keys)) for method, keys in self.ensemble_groups(seeds, reg_filter)]
+        jobs: list[Job] = [TrainEnsemble(method, tuple(keys))
+                           for method, keys in self.ensemble_groups(seeds, reg_filter)]
         if self.workers > 1 and jobs:
             table = self.method_table()
             jobs += [EvaluatePart(seed, reg, name) for seed, reg, name in self.part_keys(seeds, reg_filter)

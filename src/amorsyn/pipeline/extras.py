@@ -16,7 +16,7 @@ import io
 import json
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -29,7 +29,8 @@ from ..runs import library_versions
 
 if TYPE_CHECKING:
     from ..config import Preset
-    from ..methods import Method
+    from ..data import Dataset
+    from ..methods import Method, MethodSpec
     from ..problem import AbstractProblem
     from ..runs import RunDir
 
@@ -47,6 +48,16 @@ class ExtraPartRuns:
     default_reg: float
     workers: int
     scheduler: str | None
+    problem_name: str
+    log: Callable[[str], None]
+
+    if TYPE_CHECKING:  # Reproduction's methods this half calls, for the type checker
+        def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem: ...
+        def method_table(self) -> dict[str, Method]: ...
+        def splits(self) -> tuple[Dataset, Dataset, Dataset]: ...
+        def surrogate(self, seed: int) -> Any: ...
+        def build(self, seed: int, reg: float, method: Method, surrogate: Any, *,
+                  problem: AbstractProblem | None = None, optimize: dict[str, Any] | None = None) -> MethodSpec: ...
 
     def extra_parts(self) -> list[ExtraPart]:
         """The problem's extra parts for this preset, in run order."""
@@ -75,8 +86,9 @@ class ExtraPartRuns:
         if not extra.best_of:
             return dict(extra.objective)
         first = self.preset.seeds[0]
-        records = [self.runs.read_extra(first, self.default_reg, name) for name in extra.best_of]
-        if any(r is None for r in records):
+        read = [self.runs.read_extra(first, self.default_reg, name) for name in extra.best_of]
+        records = [r for r in read if r is not None]
+        if len(records) < len(read):
             return None
         metric, sense = self.problem().primary_metric
         best = (min if sense == "min" else max)(records, key=lambda r: r["metrics"][metric])
@@ -176,7 +188,8 @@ class ExtraPartRuns:
         mine = self.objective_problem(objective)
         preset_problem = self.problem(reg)
         same_objective = mine.config() == preset_problem.config() or (
-            row.weight_shared and mine.optimization_problem().config() == preset_problem.optimization_problem().config())
+            row.weight_shared
+            and mine.optimization_problem().config() == preset_problem.optimization_problem().config())
         record = runs.read_part(seed, reg, extra.method)
         designs = runs.part_array(seed, reg, extra.method, "theta")
         if (extra.goals == "test" and not extra.variant and optimize == self.preset.optimize and same_objective

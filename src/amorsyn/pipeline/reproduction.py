@@ -16,11 +16,10 @@ from typing import Any
 import numpy as np
 
 from .. import data as datamod
-from ..config import (ADDITIVE_SETTINGS, TrainConfig, finite_or_null, migrate_record, preset_record,
-                      without_runtime)
+from ..config import ADDITIVE_SETTINGS, TrainConfig, finite_or_null, migrate_record, preset_record, without_runtime
 from ..data import Dataset, atomic_save_npy, atomic_write_text
 from ..evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, Evaluation, evaluate, judge, network_method
-from ..methods import TRUE_OPTIMIZATION, Method, MethodSpec, method_table
+from ..methods import TRUE_OPTIMIZATION, Method, MethodSpec, ablation_weights, method_table
 from ..problem import AbstractProblem, true_realization_model
 from ..runs import RunDir, format_weight, library_versions
 from . import aggregate as agg
@@ -193,6 +192,7 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
         if (run_dir / "model.pt").exists():
             return load_model(run_dir / "surrogate", problem)[0], load_model(run_dir, problem)[0]
         config = self.preset.refinement
+        assert config is not None  # rows built on refinement rounds exist only in presets that have them
         encoder = self.train(problem, "encoder", self.preset.encoder.replace(seed=seed),
                              self.runs.model(seed, "encoder", reg), surrogate)
         train, val, _ = self.splits()
@@ -223,7 +223,9 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
         options = preset.optimize if optimize is None else optimize
         kind = method.kind
         if kind in ("encoder", "ablation"):
-            config = (preset.encoder if kind == "encoder" else method.trains).replace(seed=seed)
+            trains = preset.encoder if kind == "encoder" else method.trains
+            assert trains is not None  # an ablation row carries its own schedule
+            config = trains.replace(seed=seed)
             model = self.train(self.encoder_problem(reg), "encoder", config,
                                self.runs.model(seed, method.name, reg), surrogate)
             return MethodSpec(network_method(model), surrogate=surrogate)
@@ -252,6 +254,7 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
                 sur, enc = self.refined(seed, reg, surrogate)
                 start = network_method(enc)
             else:
+                assert method.start is not None  # a refine-after row names the row it starts from
                 sur, start = surrogate, self.build(seed, reg, self.method_table()[method.start], surrogate).synthesize
             return MethodSpec(refined_method(problem, start, sur, method.steps, corrections=method.corrections),
                               batched=False, surrogate=sur)
@@ -269,8 +272,7 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
         for seed in seeds:
             for reg in self.wanted_weights(reg_filter):
                 out += [(seed, reg, name) for name, m in table.items() if m.kind != "ablation"]
-            out += [(seed, m.reg_weight, name) for name, m in table.items()
-                    if m.kind == "ablation" and _wanted(m.reg_weight, reg_filter)]
+            out += [(seed, reg, name) for name, reg in ablation_weights(table).items() if _wanted(reg, reg_filter)]
         return out
 
     def wanted_weights(self, reg_filter: Sequence[float] | None) -> list[float]:

@@ -19,8 +19,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ..nets import BoxOutput, standardized_mlp
 from ..config import Preset, load_presets
+from ..nets import BoxOutput, standardized_mlp
 from ..problem import AbstractProblem, ProblemError
 
 ANGLE_EPS = 1e-3  # keep samples off the degenerate angles 0 and pi/2
@@ -95,7 +95,7 @@ class Ballistic(AbstractProblem):
         sol = solve_ivp(rhs, (0.0, t_max), s0, events=ground, rtol=1e-10, atol=1e-12)
         hits = sol.y_events[0]
         # the event at t = 0 (launch from the ground) is excluded by requiring t > 0
-        landing = [y for t, y in zip(sol.t_events[0], hits) if t > 1e-9]
+        landing = [y for t, y in zip(sol.t_events[0], hits, strict=True) if t > 1e-9]
         if not landing:
             return math.nan  # the flight did not land in time: a recorded failure
         return float(landing[0][0])

@@ -445,7 +445,7 @@ def zoom_search(
     """
     a0, a1 = (np.asarray(a, dtype=float) for a in axes)
     first = objective([(f, r) for f in a0 for r in a1]).reshape(a0.size, a1.size)
-    i, j = np.unravel_index(np.argmin(first), first.shape)
+    i, j = (int(k) for k in np.unravel_index(np.argmin(first), first.shape))
     best, best_cost = (float(a0[i]), float(a1[j])), float(first[i, j])
     step = (_local_spacing(a0, i), _local_spacing(a1, j))
     box = ((a0[0], a0[-1]), (a1[0], a1[-1]))

@@ -29,10 +29,10 @@ def write_gcode(path: str | Path, points: np.ndarray, *, units: str = "mm", feed
     per_unit = 1.0 if inches else UNITS[units] * 100.0  # G-code units per target unit (1 model unit = 100 mm)
     xy = np.asarray(points, dtype=np.float64) * per_unit
     if origin is not None:
-        origin = np.asarray(origin, dtype=np.float64)
-        if origin.shape != (2,) or not np.isfinite(origin).all():
-            raise ValueError(f"origin must be two finite numbers, got {origin!r}")
-        xy = xy - xy[0] + origin
+        start = np.asarray(origin, dtype=np.float64)
+        if start.shape != (2,) or not np.isfinite(start).all():
+            raise ValueError(f"origin must be two finite numbers, got {start!r}")
+        xy = xy - xy[0] + start
     if feed_rate is None:
         feed_rate = DEFAULT_FEED_RATE_MM_PER_MIN / (25.4 if inches else 1.0)
     if not (feed_rate > 0 and math.isfinite(feed_rate)):

@@ -29,6 +29,7 @@ import json
 import math
 import time
 from collections.abc import Sequence
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -75,7 +76,9 @@ def load_planner(material: str = "carbon-fiber", model_dir: str | Path | None = 
     problem = ExtruderPath(**{**trained_for.config(), "material": str(material), "simulator": simulator,
                               "objective": "train"})
     multi = "candidates" in (meta.get("architecture") or {})
-    surrogate = load_companion_surrogate(model_dir, problem) if (multi or refine_steps) else None
+    if not (multi or refine_steps):  # the encoder alone: no surrogate to load
+        return network_method(model), problem, model_dir
+    surrogate = load_companion_surrogate(model_dir, problem)
     synthesize = candidates_method(problem, model, surrogate) if multi else network_method(model)
     if refine_steps:
         synthesize = refined_method(problem, synthesize, surrogate, int(refine_steps), corrections=int(corrections))
@@ -177,7 +180,7 @@ def plan(
 def _densify(path: np.ndarray, step: float = DENSIFY_STEP) -> np.ndarray:
     """The same polyline with points inserted at most ``step`` apart (its vertices kept)."""
     out = [path[:1]]
-    for a, b in zip(path[:-1], path[1:]):
+    for a, b in pairwise(path):
         k = max(1, int(math.ceil(np.hypot(*(b - a)) / step)))
         out.append(a + np.linspace(0.0, 1.0, k + 1)[1:, None] * (b - a))
     return np.concatenate(out)

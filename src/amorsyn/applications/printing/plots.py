@@ -17,13 +17,13 @@ def plot_plan(path: Path, target: np.ndarray, unplanned: np.ndarray, planned: np
               chamfer_unplanned: float, chamfer_planned: float, units: str) -> Path:
     """Two panels, printing the target itself and the planned path, each fiber coloured by its
     distance to the target; every array ``(k, 2)`` in ``units``, the Chamfer distances too."""
-    from scipy.spatial import cKDTree
+    from scipy.spatial import KDTree
 
     from ...problems.extruder_path.problem import fiber_points
     from ...report import pyplot
 
     plt = pyplot()
-    tree = cKDTree(target)
+    tree = KDTree(target)
     fig, axes = plt.subplots(1, 2, figsize=(10, 5), sharex=True, sharey=True)
     vmax = max(chamfer_unplanned * 3, 1e-9)
     for ax, fiber, title, chamfer in ((axes[0], unplanned, "without planning (print the target)", chamfer_unplanned),

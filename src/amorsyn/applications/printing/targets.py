@@ -79,7 +79,7 @@ def _read_svg(path: Path) -> np.ndarray:
     try:
         document = Document(str(path))
         # svgpathtools flattens group by group; pick the first drawable element in document order.
-        elements = [e for e in document.tree.getroot().iter()
+        elements = [e for e in document.tree.iter()
                     if isinstance(e.tag, str) and e.tag.rsplit("}", 1)[-1] in CONVERSIONS]
         paths = []
         for element in elements:

@@ -115,9 +115,9 @@ fiber within one pybullet build and machine.
 
 **Cost.** A 4.35-fiber print needs 4.4-9 units of nozzle travel at 0.06 per second, i.e.
 15k-30k steps of 0.005 s. Each step takes about 0.5 ms of CPU (0.8 ms wall on a loaded 2-core
-machine), so 8-12 s per print. About half of that is Bullet's multibody step, whose cost grows with live links x (contact + pin +
-motor) rows x solver iterations. The rest is Python: one state read, the spring torques, one
-torque call per live link, and the nozzle update.
+machine), so 8-12 s per print. About half of that is Bullet's multibody step, whose cost grows
+with live links x (contact + pin + motor) rows x solver iterations. The rest is Python: one
+state read, the spring torques, one torque call per live link, and the nozzle update.
 
 **Numerical convergence** (corner cut on the L of 0.6 legs, 0.082 with the defaults):
 - solver iterations 10 / 20 / 40: within 0.001;

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
+from scipy.spatial import KDTree
 from torch import Tensor
 
 WINDOW_HALF_LENGTH = 30  # m: a window holds 2m + 1 = 61 points
@@ -200,7 +200,7 @@ def directional_chamfer(a: np.ndarray, b: np.ndarray) -> float:
     b = np.asarray(b, dtype=np.float64)
     if a.ndim != 2 or b.ndim != 2 or len(a) == 0 or len(b) == 0:
         raise ValueError(f"need non-empty (n, d) point sets, got {a.shape} and {b.shape}")
-    distances, _ = cKDTree(b).query(a)
+    distances, _ = KDTree(b).query(a)
     return float(distances.mean())
 
 

@@ -79,10 +79,10 @@ if TYPE_CHECKING:
     from ...runs import RunDir
 from . import geometry
 from .leash import LeashParams, lay_fibers, simulate_paths
-from .shapes import random_polygons, random_rectilinear
 from .nets import HIDDEN, window_mlp
 from .sampling import DEFAULT_ITERATIONS
 from .sampling import DEFAULT_N_POINTS as GP_POINTS
+from .shapes import random_polygons, random_rectilinear
 
 DEFAULT_N_POINTS = 146
 """Points per design, realization and goal: s0 = 0.03 apart on a 4.35-long target."""
@@ -331,8 +331,8 @@ class ExtruderPath(AbstractProblem):
         """Per-goal Chamfer distance (Eq. 8) and its two halves between targets and laid fibers, ``(n,)`` each."""
         fibers = fiber_points(u)
         targets = np.asarray(g, dtype=np.float64)
-        to_target = np.array([geometry.directional_chamfer(f, t) for f, t in zip(fibers, targets)])
-        to_fiber = np.array([geometry.directional_chamfer(t, f) for f, t in zip(fibers, targets)])
+        to_target = np.array([geometry.directional_chamfer(f, t) for f, t in zip(fibers, targets, strict=True)])
+        to_fiber = np.array([geometry.directional_chamfer(t, f) for f, t in zip(fibers, targets, strict=True)])
         return {"chamfer": 0.5 * (to_target + to_fiber), "fiber_to_target": to_target, "target_to_fiber": to_fiber}
 
     def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:
@@ -378,13 +378,13 @@ class ExtruderPath(AbstractProblem):
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
         """The target (dashed), the extruder path (red) and the laid fiber coloured by the distance of each
         of its points to the nearest target point (the per-point Chamfer term of Fig. 3)."""
-        from scipy.spatial import cKDTree
+        from scipy.spatial import KDTree
 
         g = np.asarray(g, dtype=np.float64)
         ax.plot(*g.T, color="k", lw=1.0, ls="--", alpha=0.6, label="target")
         ax.plot(*np.asarray(theta).T, color="C3", lw=0.7, alpha=0.8, label="extruder path")
         fiber = fiber_points(np.asarray(u)[None])[0]
-        distance, _ = cKDTree(g).query(fiber)
+        distance, _ = KDTree(g).query(fiber)
         points = ax.scatter(*fiber.T, c=distance, s=2, cmap="viridis", vmin=0.0, vmax=style.get("vmax", 0.05),
                             zorder=3)
         title = style.get("title")
@@ -425,11 +425,11 @@ def _lengths(paths: np.ndarray) -> np.ndarray:
 
 def uniform_resample(paths: np.ndarray, n: int) -> np.ndarray:
     """Resample polylines ``(b, k, 2)`` to ``n`` points uniformly spaced in arc length, ``(b, n, 2)``."""
-    paths = torch.as_tensor(np.asarray(paths, dtype=np.float64))
-    total = geometry.arc_lengths(paths)[:, -1:]
-    s = torch.linspace(0.0, 1.0, n, dtype=paths.dtype) * total
+    polylines = torch.as_tensor(np.asarray(paths, dtype=np.float64))
+    total = geometry.arc_lengths(polylines)[:, -1:]
+    s = torch.linspace(0.0, 1.0, n, dtype=polylines.dtype) * total
     with torch.no_grad():
-        return geometry.resample_by_arc_length(paths, s).numpy()
+        return geometry.resample_by_arc_length(polylines, s).numpy()
 
 
 def _dense_outline(points: np.ndarray) -> np.ndarray:

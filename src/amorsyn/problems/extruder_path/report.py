@@ -62,7 +62,8 @@ def extra_parts(problem: ExtruderPath, preset_name: str) -> list[ExtraPart]:
         ExtraPart("test-no-planning", "no-planning", seeds="first"),
         ExtraPart("test-stored-designs", STORED_DESIGNS, seeds="first"),
         *[ExtraPart(name, "direct-optimization", n_goals=settings["n_tune"], seeds="first",
-                    objective={**do, "reg_weight": w}, optimize=options) for name, w in zip(tuning, DO_WEIGHTS)],
+                    objective={**do, "reg_weight": w}, optimize=options)
+          for name, w in zip(tuning, DO_WEIGHTS, strict=True)],
         ExtraPart("test-L_do", "direct-optimization", n_goals=settings["n_do"], objective=do, optimize=options,
                   best_of=tuning),
         ExtraPart("test-direct-learning", "direct-learning", n_goals=k, seeds="first"),
@@ -140,7 +141,7 @@ class ExtruderSection:
 
         # Table 6
         tuning = {w: float(self.chamfer(p).mean()) for w in DO_WEIGHTS if (p := self.part(tuning_name(w))) is not None}
-        chosen = min(tuning, key=tuning.get) if tuning else DEFAULT_DO_WEIGHT
+        chosen = min(tuning, key=lambda w: tuning[w]) if tuning else DEFAULT_DO_WEIGHT
         first_do = self.part("test-L_do")
         if first_do is not None:  # the weight its L_do runs were made with
             chosen = float(first_do["record"]["objective"]["reg_weight"])
@@ -232,9 +233,9 @@ class ExtruderSection:
         for method in methods:
             cells = [fmt(float(v)) if method == "no-planning" else
                      f"{fmt(float(v), float(e))} ({v / mean['no-planning'][i]:.2f})"
-                     for i, (v, e) in enumerate(zip(mean[method], se[method]))]
+                     for i, (v, e) in enumerate(zip(mean[method], se[method], strict=True))]
             lines.append(f"| `{method}` | " + " | ".join(cells) + " |")
-        every_seed = json.dumps({f"seed-{s}": {m: dict(zip(shapes, v.tolist())) for m, v in scores.items()}
+        every_seed = json.dumps({f"seed-{s}": {m: dict(zip(shapes, v.tolist(), strict=True)) for m, v in scores.items()}
                                  for s, scores in per_seed.items()}, indent=2)
         return [*lines, ""], figure, every_seed
 

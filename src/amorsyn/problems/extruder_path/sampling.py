@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import functools
 import math
+from typing import Literal, overload
 
 import numba
 import numpy as np
@@ -192,6 +193,24 @@ def _slice_sampling_updates(x, y, nu, uniforms):
     return evaluations, stuck
 
 
+@overload
+def sample_latent_curve(
+    rng: np.random.Generator,
+    *,
+    n_points: int = ...,
+    iterations: int = ...,
+    lengthscale: float = ...,
+    return_stats: Literal[False] = False,
+) -> np.ndarray: ...
+@overload
+def sample_latent_curve(
+    rng: np.random.Generator,
+    *,
+    n_points: int = ...,
+    iterations: int = ...,
+    lengthscale: float = ...,
+    return_stats: Literal[True],
+) -> tuple[np.ndarray, dict[str, int]]: ...
 def sample_latent_curve(
     rng: np.random.Generator,
     *,

@@ -136,7 +136,8 @@ def _grown_cells(cols: int, rows: int, size: int, rng: np.random.Generator) -> n
     while mask.sum() < size:
         frontier = np.argwhere(ndimage.binary_dilation(mask) & ~mask)  # cells sharing a side with the mask
         mask[tuple(frontier[int(rng.integers(len(frontier)))])] = True
-    return ndimage.binary_fill_holes(mask)
+    # scipy's stub allows None (returned only when an output array is passed)
+    return ndimage.binary_fill_holes(mask)  # pyright: ignore[reportReturnType]
 
 
 def _outline(mask: np.ndarray) -> list[tuple[int, int]] | None:
@@ -187,7 +188,7 @@ def _filleted(corners: np.ndarray, radii: np.ndarray, arc_points: int = 12) -> n
     arc of radius ``radii[i]`` tangent to both sides (0: kept sharp; shrunk where a side is short)."""
     out = []
     k = len(corners)
-    for i, (p, r) in enumerate(zip(corners, radii)):
+    for i, (p, r) in enumerate(zip(corners, radii, strict=True)):
         a, b = corners[i - 1], corners[(i + 1) % k]
         la, lb = np.linalg.norm(a - p), np.linalg.norm(b - p)
         ua, ub = (a - p) / la, (b - p) / lb

@@ -54,6 +54,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import Literal, overload
 
 import numpy as np
 import torch
@@ -400,6 +401,12 @@ def _energy(q: Tensor, theta: Tensor) -> Tensor:
     return total_energy(positions(q, theta))
 
 
+@overload
+def _reduced_system(
+    q: Tensor, theta: Tensor, *, design_block: Literal[False] = False
+) -> tuple[Tensor, Tensor, None]: ...
+@overload
+def _reduced_system(q: Tensor, theta: Tensor, *, design_block: Literal[True]) -> tuple[Tensor, Tensor, Tensor]: ...
 def _reduced_system(
     q: Tensor, theta: Tensor, *, design_block: bool = False
 ) -> tuple[Tensor, Tensor, Tensor | None]:
@@ -725,7 +732,7 @@ class _Linearization:
 def _linearize(q: Tensor, theta: Tensor, batch_size: int) -> _Linearization:
     """Linearize at converged (hence positive definite) minima ``q``, in batches."""
     factors, design_blocks = [], []
-    for q_part, theta_part in zip(q.split(batch_size), theta.split(batch_size)):
+    for q_part, theta_part in zip(q.split(batch_size), theta.split(batch_size), strict=True):
         _, hess, design_block = _reduced_system(q_part, theta_part, design_block=True)
         factors.append(torch.linalg.cholesky(hess))
         design_blocks.append(design_block)

@@ -17,8 +17,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ...nets import BoxOutput, standardized_mlp
 from ...config import Preset, load_presets
+from ...nets import BoxOutput, standardized_mlp
 from ...problem import AbstractProblem, ProblemError
 from . import fem
 from .mesh import BOTTOM_MIDPOINT, TOP_MIDPOINT, make_mesh
