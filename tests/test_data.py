@@ -108,8 +108,10 @@ def test_split_is_by_position(tmp_path):
 def test_dask_local_cluster_gives_the_same_dataset(tmp_path):
     distributed = pytest.importorskip("distributed")
     p = Ballistic()
+    # the scheduler's HTTP server binds 8787 even with no dashboard: a free loopback port instead, so
+    # that another cluster on this machine does not make it warn and move
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address="127.0.0.1:0") as cluster:
         data.generate(p, 40, tmp_path / "dask", seed=5, shard_size=6, scheduler=cluster.scheduler_address,
                       progress=False)
         u = data.simulate(p, data.load(tmp_path / "dask").theta, scheduler=cluster.scheduler_address)
