@@ -76,9 +76,6 @@ class Dataset:
         a, b = sizes[0], sizes[0] + sizes[1]
         return self.subset(slice(0, a)), self.subset(slice(a, b)), self.subset(slice(b, b + sizes[2]))
 
-    def with_goals(self, g: np.ndarray) -> Dataset:
-        return Dataset(self.theta, self.u, g, self.index, self.n_failed)
-
     @staticmethod
     def concatenate(parts: Iterable[Dataset]) -> Dataset:
         parts = list(parts)

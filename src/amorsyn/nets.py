@@ -134,10 +134,6 @@ def predict(module: nn.Module, x: np.ndarray) -> np.ndarray:
         return module(torch.as_tensor(x, dtype=dtype)).double().numpy()
 
 
-def count_parameters(module: nn.Module) -> int:
-    return sum(p.numel() for p in module.parameters())
-
-
 def as_float64(module: nn.Module) -> nn.Module:
     """A float64 copy of ``module`` (BFGS to gtol 1e-7 stalls on float32 gradients)."""
     import copy
@@ -150,7 +146,6 @@ __all__ = [
     "Reshape",
     "Standardize",
     "as_float64",
-    "count_parameters",
     "flat_size",
     "frozen",
     "mlp",

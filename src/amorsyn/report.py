@@ -145,7 +145,7 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
     figures = write_figures(repro, problem)
     if figures:
         lines += ["", "## Figures", ""] + [f"![{f.stem}](figures/{f.name})" for f in figures]
-    path = out / "results.md"
+    path = repro.runs.results_md
     atomic_write_text(path, "\n".join(lines) + "\n")
     return path
 

@@ -260,10 +260,6 @@ class RunDir:
     def has_model(self, seed: int, method: str, reg: float | None = None) -> bool:
         return (self.model(seed, method, reg) / MODEL_FILE).is_file()
 
-    def training_state(self, seed: int, method: str, reg: float | None = None) -> Path:
-        """Per-epoch resume file of a network being trained, beside where its checkpoint will be."""
-        return self.model(seed, method, reg) / TRAINING_STATE
-
     @property
     def ensembles(self) -> Path:
         return self.root / "runs" / "ensembles"

@@ -21,7 +21,7 @@ from ..data import Dataset, atomic_save_npy, atomic_write_text
 from ..evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, Evaluation, evaluate, judge, network_method
 from ..methods import TRUE_OPTIMIZATION, Method, MethodSpec, ablation_weights, method_table
 from ..problem import AbstractProblem, true_realization_model
-from ..runs import RunDir, format_weight, library_versions
+from ..runs import TRAINING_STATE, RunDir, format_weight, library_versions
 from . import aggregate as agg
 from .ensembles import EnsembleTraining
 from .extras import ExtraPartRuns
@@ -149,7 +149,7 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
         train, val, _ = self.splits()
         config = config.replace(device=self.device)
         # Long fits write their state after every epoch, so a killed run resumes mid-model.
-        resume = run_dir / "training-state.pt"
+        resume = run_dir / TRAINING_STATE
         if role == "surrogate":
             fit = fit_surrogate(problem, train, val, config, progress=self.progress, checkpoint=resume)
         elif role == "encoder":

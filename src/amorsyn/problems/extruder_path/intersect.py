@@ -47,7 +47,7 @@ _STATUS_DEGENERATE = 2  # a loop of < 3 distinct vertices, or a zero-length segm
 
 _LOCAL_CHAINS = 3  # chains checked against their predecessors while the polyline is read
 
-__all__ = ["is_simple", "is_simple_strict", "loop_is_simple_strict"]
+__all__ = ["is_simple", "loop_is_simple_strict"]
 
 
 @numba.njit(cache=True, inline="always")
@@ -362,22 +362,6 @@ def _scan(vx, vy, closed, undecided):
             if crossing:
                 return _STATUS_CROSSING, n_undecided
     return _STATUS_SIMPLE, n_undecided
-
-
-@numba.njit(cache=True)
-def is_simple_strict(x, y, closed):
-    """Compiled test usable inside other numba code; undecided pairs count as intersections.
-
-    Args:
-        x, y: vertex coordinates ``(n,)``, float64.
-        closed: whether the last vertex joins the first.
-
-    Returns:
-        True only if the polyline is certainly simple.
-    """
-    vx, vy, closed = _distinct_vertices(x, y, closed)
-    status, n_undecided = _scan(vx, vy, closed, np.empty((0, 2), np.int64))
-    return status == _STATUS_SIMPLE and n_undecided == 0
 
 
 @numba.njit(cache=True)
