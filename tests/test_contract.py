@@ -1,7 +1,10 @@
+"""amorsyn.testing: the problem contract (check_problem) and the helpers for a problem's own tests."""
+
+import numpy as np
 import pytest
 
 from amorsyn.registry import make_problem, problem_references
-from amorsyn.testing import ContractError, check_problem
+from amorsyn.testing import ContractError, check_problem, sample_dataset
 from toy_problems import CalibratedBallistic, FlakyBallistic
 
 # Small settings per problem keep the contract check fast; defaults otherwise.
@@ -128,3 +131,17 @@ def test_the_contract_checks_a_true_simulator_that_claims_gradients():
     with pytest.raises(ContractError, match="true_realization_model differs from simulate"):
         check_problem(Off())
     check_problem(make_problem("soft-robot"))  # its FEM in torch agrees with its solver
+
+
+def test_sample_dataset_is_the_problems_own_simulations_drawn_from_one_seed():
+    p = make_problem("ballistic")
+    data = sample_dataset(p, 5, seed=3)
+    assert len(data) == 5 and data.index.tolist() == [0, 1, 2, 3, 4] and data.n_failed == 0
+    rng = np.random.default_rng(3)
+    theta = p.sample(5, rng)
+    np.testing.assert_array_equal(data.theta, theta)
+    np.testing.assert_array_equal(data.u, p.simulate(theta))
+    np.testing.assert_array_equal(data.g, p.goal(theta, data.u, rng))
+    again = sample_dataset(p, 5, seed=3)
+    assert all(np.array_equal(x, y) for x, y in zip((data.theta, data.u, data.g), (again.theta, again.u, again.g),
+                                                    strict=True))

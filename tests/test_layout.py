@@ -83,3 +83,18 @@ def test_no_private_helper_is_used_across_modules():
             if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("amorsyn")):
                 private = [a.name for a in node.names if a.name.startswith("_") and not a.name.startswith("__")]
                 assert not private, f"{path.relative_to(SRC)} imports private {private} from {node.module}"
+
+
+TESTED_ELSEWHERE = {
+    "__init__.py": "test_metadata.py",  # the version and the lazy exports
+    "__main__.py": "test_cli.py",  # python -m amorsyn
+    "problem.py": "test_contract.py",  # the contract, with testing.py's check_problem
+    "testing.py": "test_contract.py",
+}
+"""Core modules whose tests live in a module named for what they test rather than for the file."""
+
+
+@pytest.mark.parametrize("path", sorted(SRC.glob("*.py")), ids=lambda p: p.name)
+def test_every_core_module_has_its_test_module(path):
+    tests = Path(__file__).parent
+    assert (tests / TESTED_ELSEWHERE.get(path.name, f"test_{path.name}")).is_file(), path.name

@@ -91,28 +91,6 @@ def test_seeds_and_weights_outside_the_preset_are_refused_in_one_line(tmp_path, 
     assert not (tmp_path / "r").exists()  # refused before anything ran
 
 
-def test_the_method_table_says_what_each_row_is():
-    from amorsyn.methods import method_table, report_order
-    from amorsyn.problems.soft_robot.problem import SoftRobot
-
-    table = method_table(SoftRobot.presets["fast"], ("no-planning",))
-    corrected = table["encoder-refined+corrected2x10"]
-    assert (corrected.kind, corrected.start, corrected.steps, corrected.corrections) == (
-        "refine-after", "encoder-refined", 10, 2)
-    assert corrected.judged_by == "refined" and corrected.refined_surrogate
-    assert table["encoder-linear"].kind == "ablation" and table["encoder-linear"].reg_weight == 0.05
-    assert table["encoder-linear"].trains.architecture == {"kind": "linear"}
-    assert {n for n, m in table.items() if not m.needs_network} == {
-        "direct-optimization", "direct-optimization-batched", "nearest-neighbour", "no-planning"}
-    assert {n for n, m in table.items() if m.weight_shared} == {"direct-optimization", "direct-optimization-batched"}
-    # report order comes from the families, not from the names
-    names = ["nearest-neighbour", "true-optimization", "direct-optimization-refined", "encoder-linear",
-             "direct-learning", "no-planning", "encoder"]
-    assert sorted(names, key=lambda n: report_order(n, table)) == [
-        "encoder", "encoder-linear", "direct-learning", "direct-optimization-refined", "true-optimization",
-        "nearest-neighbour", "no-planning"]
-
-
 def test_every_committed_reproduce_directory_still_matches_its_preset(tmp_path):
     """Each results/*/preset.json loads as its preset and is accepted by check_preset."""
     import shutil

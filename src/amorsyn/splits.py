@@ -41,7 +41,8 @@ def parse_sizes(text: str, flag: str = "--split") -> tuple[int, int, int]:
         sizes = ()
     if len(sizes) != 3 or min(sizes) < 0:
         raise SplitError(f"{flag} expects TRAIN,VAL,TEST sample counts, got {text!r}")
-    return sizes  # type: ignore[return-value]
+    train, val, test = sizes
+    return train, val, test
 
 
 def check_indices(split: Any, n: int) -> dict[str, list[int]]:

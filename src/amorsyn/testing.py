@@ -4,6 +4,8 @@ Third-party problems prove conformance with one call in their own test suite::
 
     from amorsyn.testing import check_problem
     check_problem(MyProblem())
+
+:func:`sample_dataset` gives a small in-memory dataset for a problem's own tests of its networks.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -29,9 +31,26 @@ from .problem import (
     goal_sets,
 )
 
+if TYPE_CHECKING:
+    from .data import Dataset
+
 BOUNDS_SAMPLES = 256
 """Designs drawn (not simulated) to check that the sampler stays inside the hard bounds: at 3, a
 sampler leaving them one time in twenty would pass most seeds."""
+
+
+def sample_dataset(problem: AbstractProblem, n: int, seed: int = 0) -> Dataset:
+    """``n`` sampled designs, their true realizations and goals as a :class:`~amorsyn.data.Dataset`
+    in memory (no shard files, no worker processes), for fitting or checking networks in a test.
+
+    One generator seeded with ``seed`` draws the designs, then the goals.
+    """
+    from .data import Dataset
+
+    rng = np.random.default_rng(seed)
+    theta = problem.sample(n, rng)
+    u = problem.simulate(theta)
+    return Dataset(theta, u, problem.goal(theta, u, rng), np.arange(n))
 
 
 class ContractError(AssertionError):

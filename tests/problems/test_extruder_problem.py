@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.data import Dataset
 from amorsyn.optimize import direct_optimize
 from amorsyn.problem import ProblemError
 from amorsyn.problems.extruder_path import geometry
@@ -18,7 +17,7 @@ from amorsyn.problems.extruder_path.problem import (
 )
 from amorsyn.problems.extruder_path.shapes import SHAPES, shape
 from amorsyn.runs import load_model, save_model
-from amorsyn.testing import check_problem
+from amorsyn.testing import check_problem, sample_dataset
 
 
 @pytest.fixture(scope="module")
@@ -114,15 +113,9 @@ def test_metrics_known_values(problem):
     assert len(fiber) == 201 and np.allclose(fiber[-1], g[0, -1])
 
 
-def small_dataset(p, n=6, seed=0):
-    theta = p.sample(n, np.random.default_rng(seed))
-    u = p.simulate(theta)
-    return Dataset(theta, u, p.goal(theta, u, None), np.arange(n))
-
-
 def test_windows_rebuilt_on_the_predicted_path_carry_gradients_to_the_encoder_only():
     p = ExtruderPath(n_points=40, iterations=20)
-    data = small_dataset(p)
+    data = sample_dataset(p, 6)
     surrogate, encoder = p.make_surrogate(data), p.make_encoder(data)
     for q in surrogate.parameters():
         q.requires_grad_(False)
@@ -142,7 +135,7 @@ def test_windows_rebuilt_on_the_predicted_path_carry_gradients_to_the_encoder_on
 
 def test_networks_are_normalized_from_data_and_round_trip_through_checkpoints(tmp_path):
     p = ExtruderPath(n_points=40, iterations=20)
-    data = small_dataset(p)
+    data = sample_dataset(p, 6)
     encoder = p.make_encoder(data)
     assert encoder.out.std.min() > 1e-3 and float(encoder.inp.std.max()) > 0.1
     sizes = [m.out_features for m in encoder.mlp if isinstance(m, torch.nn.Linear)]
@@ -174,7 +167,7 @@ def test_refine_after_amortize_minimizes_the_unpaired_chamfer_metric(problem):
 
 def test_direct_optimization_with_l_do_lowers_its_objective():
     p = ExtruderPath(n_points=40, iterations=20)
-    data = small_dataset(p)
+    data = sample_dataset(p, 6)
     surrogate = p.make_surrogate(data)
     do = p.direct_optimization_problem()
     g = data.g[:1]

@@ -4,24 +4,17 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.data import Dataset
 from amorsyn.evaluate import evaluate, network_method, optimization_method
 from amorsyn.optimize import direct_optimize
 from amorsyn.problems.ballistic import Ballistic
+from amorsyn.testing import sample_dataset
 from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate, parameters_snapshot
-
-
-def make_data(problem, n, seed):
-    rng = np.random.default_rng(seed)
-    theta = problem.sample(n, rng)
-    u = problem.simulate(theta)
-    return Dataset(theta, u, problem.goal(theta, u, rng), np.arange(n))
 
 
 @pytest.fixture(scope="module")
 def trained():
     p = Ballistic()
-    train, val, test = make_data(p, 1500, 0), make_data(p, 200, 1), make_data(p, 200, 2)
+    train, val, test = sample_dataset(p, 1500, 0), sample_dataset(p, 200, 1), sample_dataset(p, 200, 2)
     cfg = TrainConfig(epochs=30, batch_size=32, lr=3e-3, lr_decay=0.95)
     surrogate = fit_surrogate(p, train, val, cfg, progress=False).model
     before = parameters_snapshot(surrogate)
