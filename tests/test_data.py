@@ -56,7 +56,8 @@ def test_resume_after_kill_loses_nothing_and_duplicates_nothing(tmp_path):
     data.generate(p, 60, ref_dir, seed=1, shard_size=3, progress=False)
     cmd = [sys.executable, "-m", "amorsyn", "generate", "toy_problems:SlowBallistic", "--n", "60",
            "--out", str(dir_), "--seed", "1", "--shard-size", "3", "--option", "delay=0.05", "--quiet"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # nothing reads the killed run's output: a pipe left open would be an unclosed file (ResourceWarning)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
     while time.time() < deadline and len(list(dir_.glob("shard-*.npz"))) < 3:
         time.sleep(0.05)
