@@ -21,7 +21,7 @@ def test_same_seed_same_dataset_whatever_the_workers(tmp_path):
     data.generate(p, 50, tmp_path / "a", seed=3, shard_size=7, workers=1, progress=False)
     data.generate(p, 50, tmp_path / "b", seed=3, shard_size=7, workers=2, progress=False)
     a, b = data.load(tmp_path / "a"), data.load(tmp_path / "b")
-    for x, y in zip(_arrays(a), _arrays(b)):
+    for x, y in zip(_arrays(a), _arrays(b), strict=True):
         np.testing.assert_array_equal(x, y)
     c = data.generate(p, 50, tmp_path / "c", seed=4, shard_size=7, progress=False)
     assert c["computed"] == 50
@@ -56,7 +56,8 @@ def test_resume_after_kill_loses_nothing_and_duplicates_nothing(tmp_path):
     data.generate(p, 60, ref_dir, seed=1, shard_size=3, progress=False)
     cmd = [sys.executable, "-m", "amorsyn", "generate", "toy_problems:SlowBallistic", "--n", "60",
            "--out", str(dir_), "--seed", "1", "--shard-size", "3", "--option", "delay=0.05", "--quiet"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    # nothing reads the killed run's output: a pipe left open would be an unclosed file (ResourceWarning)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
     while time.time() < deadline and len(list(dir_.glob("shard-*.npz"))) < 3:
         time.sleep(0.05)
@@ -70,7 +71,7 @@ def test_resume_after_kill_loses_nothing_and_duplicates_nothing(tmp_path):
     assert summary["resumed_from"] >= 9 and summary["computed"] == 60 - summary["resumed_from"]
     resumed, ref = data.load(dir_), data.load(ref_dir)
     # the slow variant's config differs only by the delay, which does not change the physics
-    for x, y in zip(_arrays(resumed), _arrays(ref)):
+    for x, y in zip(_arrays(resumed), _arrays(ref), strict=True):
         np.testing.assert_array_equal(x, y)
     assert not list(dir_.glob(".*.tmp"))
 
@@ -108,14 +109,16 @@ def test_split_is_by_position(tmp_path):
 def test_dask_local_cluster_gives_the_same_dataset(tmp_path):
     distributed = pytest.importorskip("distributed")
     p = Ballistic()
+    # the scheduler's HTTP server binds 8787 even with no dashboard: a free loopback port instead, so
+    # that another cluster on this machine does not make it warn and move
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address="127.0.0.1:0") as cluster:
         data.generate(p, 40, tmp_path / "dask", seed=5, shard_size=6, scheduler=cluster.scheduler_address,
                       progress=False)
         u = data.simulate(p, data.load(tmp_path / "dask").theta, scheduler=cluster.scheduler_address)
     data.generate(p, 40, tmp_path / "local", seed=5, shard_size=6, progress=False)
     a, b = data.load(tmp_path / "dask"), data.load(tmp_path / "local")
-    for x, y in zip(_arrays(a), _arrays(b)):
+    for x, y in zip(_arrays(a), _arrays(b), strict=True):
         np.testing.assert_array_equal(x, y)
     np.testing.assert_array_equal(u, a.u)
 
