@@ -11,7 +11,8 @@ puts it in DIR/results.md.
 The comparison and the fit are library code (:mod:`amorsyn.applications.printing.crosscheck`); the
 report section of the extruder problem reads the JSON.
 
-Answer (docs/problems/extruder-path.md; ``results/extruder-path-fast --paths 50``, carbon fiber): Chamfer between the two
+Answer (docs/problems/extruder-path.md; ``results/extruder-path-fast --paths 50``, carbon fiber): Chamfer
+between the two
 fibers against the leash preset (l = 0.15, lambda_b = 0.05) square 0.0044, star 0.0144, H 0.0129,
 and 0.0181 on average over 50 random printed paths; 0.0032 / 0.0034 / 0.0042 and 0.0058 against
 the leash that best fits Bullet (l = 0.116, lambda_b = 0.015): once fitted the two engines agree
@@ -65,8 +66,8 @@ def main() -> None:
         "best_fit_leash": {"free_length": best.free_length, "bending_length": best.bending_length},
         "chamfer_vs_preset": {n: float(c) for n, c in zip(names, chamfer, strict=True)},
         "chamfer_vs_best_fit": {n: float(c) for n, c in zip(names, refit_chamfer, strict=True)},
-        "random_mean_vs_preset": float(np.nanmean(chamfer[len(SHAPES):])) if args.paths else None,
-        "random_mean_vs_best_fit": float(np.nanmean(refit_chamfer[len(SHAPES):])) if args.paths else None,
+        "random_mean_vs_preset": float(np.nanmean(chamfer[len(SHAPES) :])) if args.paths else None,
+        "random_mean_vs_best_fit": float(np.nanmean(refit_chamfer[len(SHAPES) :])) if args.paths else None,
         "failed": int(np.isnan(chamfer).sum()),
     }
     path = Path(args.out) / "extruder" / "crosscheck.json"

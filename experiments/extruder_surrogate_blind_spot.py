@@ -14,7 +14,8 @@ neither has seen, not from the window. The GRU is trained by the library's ``fit
 1e-3 decayed 0.8 per epoch, batches of 32, best validation epoch), about 20 minutes on one core;
 its checkpoint in ``--out`` resumes an interrupted fit and is loaded when finished.
 
-Answer (docs/problems/extruder-path.md, seed 0 of ``results/extruder-path-fast``): the data's. The GRU validates at an MSE of
+Answer (docs/problems/extruder-path.md, seed 0 of ``results/extruder-path-fast``): the data's. The GRU
+validates at an MSE of
 6.7e-5 against the window MLP's 6.0e-5; at the encoder's designs over 12 turns it predicts a Chamfer
 of 0.00641 / 0.00752 / 0.00765 (square / star / H) where the leash lays 0.00654 / 0.01059 / 0.01139
 (window MLP: 0.00705 / 0.00735 / 0.00755), with squared errors 4.47 / 9.23 / 14.64e-5 (window MLP
@@ -83,8 +84,10 @@ def main() -> None:
     torch.set_num_threads(1)
     seed_dir = args.results / "runs" / f"seed-{args.seed}"
     if not (args.results / "data").is_dir() or not (seed_dir / "surrogate" / "model.pt").exists():
-        raise SystemExit(f"error: {args.results} needs data/ and runs/seed-{args.seed}/surrogate "
-                         "(run or restore the reproduce directory first)")
+        raise SystemExit(
+            f"error: {args.results} needs data/ and runs/seed-{args.seed}/surrogate "
+            "(run or restore the reproduce directory first)"
+        )
     preset = json.loads((args.results / "preset.json").read_text())
     train, val, _ = datamod.load(args.results / "data").split(tuple(preset["split"]))
     window = load_model(seed_dir / "surrogate")[0]
@@ -93,8 +96,13 @@ def main() -> None:
         raise SystemExit(f"error: {seed_dir} holds {len(encoders)} encoders; name one with --encoder")
     encoder, problem, _ = load_model(encoders[0])
     # the checkpoint resumes an interrupted fit and, once finished, is the trained GRU
-    gru = fit_surrogate(GRUExtruder(**problem.config()), train, val, GRU_TRAINING.replace(epochs=args.epochs),
-                        checkpoint=args.out / f"gru-{args.epochs}-epochs.pt").model
+    gru = fit_surrogate(
+        GRUExtruder(**problem.config()),
+        train,
+        val,
+        GRU_TRAINING.replace(epochs=args.epochs),
+        checkpoint=args.out / f"gru-{args.epochs}-epochs.pt",
+    ).model
     goals = shape_goals(problem.n_points, TURNS)
     theta = predict(encoder, goals)
     laid = problem.simulate(theta)
