@@ -19,10 +19,6 @@ def test_ruff_finds_nothing():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-@pytest.mark.skip(
-    reason="the formatter is applied to the whole tree once, after the open branches merge; "
-    "then this check is switched on"
-)
 def test_the_tree_is_formatted():
     result = _run("ruff", "format", "--check", ".")
     assert result.returncode == 0, result.stdout + result.stderr
