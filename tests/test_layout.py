@@ -7,19 +7,8 @@ import pytest
 
 SRC = Path(__file__).parents[1] / "src" / "amorsyn"
 
-ORCHESTRATION = {
-    "pipeline",
-    "train",
-    "refine",
-    "evaluate",
-    "report",
-    "candidates",
-    "ensemble",
-    "methods",
-    "cli",
-    "commands",
-    "applications",
-}
+ORCHESTRATION = {"pipeline", "train", "refine", "evaluate", "report", "candidates", "ensemble", "methods", "cli",
+                 "commands", "applications"}
 PHYSICS_ENGINES = {"problems/soft_robot/fem.py", "problems/extruder_path/bullet.py", "problems/extruder_path/leash.py"}
 """Simulators whose derivations make them long."""
 
@@ -56,13 +45,8 @@ def test_problem_modules_import_no_layer_above_them(path):
 def test_only_report_and_plots_modules_import_matplotlib():
     def imports_matplotlib(path):
         for node in ast.walk(ast.parse(path.read_text())):
-            names = (
-                [a.name for a in node.names]
-                if isinstance(node, ast.Import)
-                else [node.module or ""]
-                if isinstance(node, ast.ImportFrom) and not node.level
-                else []
-            )
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [
+                node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
             if any(name.split(".")[0] == "matplotlib" for name in names):
                 return True
         return False

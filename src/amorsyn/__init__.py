@@ -7,6 +7,8 @@ does not pay for PyTorch and SciPy until they are needed.
 from __future__ import annotations
 
 import importlib
+import sys
+import types
 from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
@@ -79,3 +81,23 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted([*globals(), *_EXPORTS])
+
+
+class _Package(types.ModuleType):
+    """The package module, keeping an exported name that is also a submodule's (``evaluate``).
+
+    Importing ``amorsyn.evaluate`` sets the package attribute ``evaluate`` to that module; with
+    the exports imported lazily this would hide the function ``amorsyn.evaluate`` behind its
+    module for whoever imported the module first. The function stays the package's attribute,
+    as it was when the package imported its exports eagerly; ``from amorsyn.evaluate import ...``
+    still reaches the module (through ``sys.modules``).
+    """
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in _EXPORTS and isinstance(value, types.ModuleType) and name == _EXPORTS[name]:
+            super().__setattr__(name, getattr(value, name))
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

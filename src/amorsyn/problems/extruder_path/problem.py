@@ -136,38 +136,23 @@ class ExtruderPath(AbstractProblem):
 
     paper_results: ClassVar[dict[str, Any]] = {
         "source": "Sun et al. 2021, Tables 1, 2 and 6 (carbon fiber, 500 test paths, mean over 3 runs; "
-        "direct-optimization with the appendix's L_do at lambda_do = 6e-4)",
+                  "direct-optimization with the appendix's L_do at lambda_do = 6e-4)",
         "methods": {  # at the default weight lambda = 1.5
             "encoder": {"chamfer": 0.0156, "seconds_per_design": 7.96e-4},
             "direct-learning": {"chamfer": 0.1457, "seconds_per_design": 7.96e-4},
             "direct-optimization": {"chamfer": 0.0155, "seconds_per_design": 1.17e4},
         },
         "by_reg_weight": {
-            "0.1": {
-                "direct-learning": {"chamfer": 0.0314},
-                "encoder": {"chamfer": 0.0180},
-                "direct-optimization": {"chamfer": 0.0155},
-            },
-            "0.3": {
-                "direct-learning": {"chamfer": 0.0319},
-                "encoder": {"chamfer": 0.0157},
-                "direct-optimization": {"chamfer": 0.0155},
-            },
-            "0.6": {
-                "direct-learning": {"chamfer": 0.0502},
-                "encoder": {"chamfer": 0.0164},
-                "direct-optimization": {"chamfer": 0.0155},
-            },
-            "1": {
-                "direct-learning": {"chamfer": 0.1007},
-                "encoder": {"chamfer": 0.0158},
-                "direct-optimization": {"chamfer": 0.0155},
-            },
-            "1.5": {
-                "direct-learning": {"chamfer": 0.1457},
-                "encoder": {"chamfer": 0.0156},
-                "direct-optimization": {"chamfer": 0.0155},
-            },
+            "0.1": {"direct-learning": {"chamfer": 0.0314}, "encoder": {"chamfer": 0.0180},
+                    "direct-optimization": {"chamfer": 0.0155}},
+            "0.3": {"direct-learning": {"chamfer": 0.0319}, "encoder": {"chamfer": 0.0157},
+                    "direct-optimization": {"chamfer": 0.0155}},
+            "0.6": {"direct-learning": {"chamfer": 0.0502}, "encoder": {"chamfer": 0.0164},
+                    "direct-optimization": {"chamfer": 0.0155}},
+            "1": {"direct-learning": {"chamfer": 0.1007}, "encoder": {"chamfer": 0.0158},
+                  "direct-optimization": {"chamfer": 0.0155}},
+            "1.5": {"direct-learning": {"chamfer": 0.1457}, "encoder": {"chamfer": 0.0156},
+                    "direct-optimization": {"chamfer": 0.0155}},
         },
         "best": {"encoder": [1.5, 0.0156], "direct-learning": [0.1, 0.0314], "direct-optimization": [6e-4, 0.0155]},
         "direct_optimization_tuning": {"0.0001": 0.0171, "0.0003": 0.0161, "0.0006": 0.0153, "0.001": 0.0167},
@@ -217,16 +202,9 @@ class ExtruderPath(AbstractProblem):
             params = load_material(str(material))
         except ValueError as e:
             raise ProblemError(str(e)) from None
-        super().__init__(
-            reg_weight,
-            n_points=int(n_points),
-            material=str(material),
-            simulator=simulator,
-            iterations=int(iterations),
-            gp_points=int(gp_points),
-            objective=objective,
-            spacing=spacing,
-        )
+        super().__init__(reg_weight, n_points=int(n_points), material=str(material), simulator=simulator,
+                         iterations=int(iterations), gp_points=int(gp_points), objective=objective,
+                         spacing=spacing)
         self.n_points = int(n_points)
         self.material = str(material)
         self.params: LeashParams = params
@@ -362,17 +340,8 @@ class ExtruderPath(AbstractProblem):
         # rows, and the core reports the failures beside them.
         ok = self.simulated_rows(u)
         if not ok.any():
-            return dict.fromkeys(
-                (
-                    "chamfer",
-                    "pointwise_error",
-                    "chamfer_median",
-                    "fiber_to_target",
-                    "target_to_fiber",
-                    "fiber_length_ratio",
-                ),
-                float("nan"),
-            )
+            return dict.fromkeys(("chamfer", "pointwise_error", "chamfer_median", "fiber_to_target",
+                                  "target_to_fiber", "fiber_length_ratio"), float("nan"))
         u, g = np.asarray(u)[ok], np.asarray(g)[ok]
         c = self.chamfers(u, g)
         pointwise = np.linalg.norm(np.asarray(u) - np.asarray(g), axis=-1).mean(1)
@@ -393,12 +362,8 @@ class ExtruderPath(AbstractProblem):
         ``architecture``: ``hidden`` sizes (default the paper's), ``anchor`` (default True: u_0 = theta_0).
         """
         hidden = tuple(architecture.get("hidden", HIDDEN))
-        return window_mlp(
-            None if data is None else data.theta,
-            None if data is None else data.u,
-            hidden,
-            anchor=bool(architecture.get("anchor", True)),
-        )
+        return window_mlp(None if data is None else data.theta, None if data is None else data.u, hidden,
+                          anchor=bool(architecture.get("anchor", True)))
 
     def make_encoder(self, data: Any | None = None, **architecture: Any) -> nn.Module:
         """Windows of the target fiber -> extruder offset from each target point (encoder, direct-learning).
@@ -406,12 +371,8 @@ class ExtruderPath(AbstractProblem):
         ``architecture`` as for the surrogate; ``anchor`` makes the design start where the target starts.
         """
         hidden = tuple(architecture.get("hidden", HIDDEN))
-        return window_mlp(
-            None if data is None else data.g,
-            None if data is None else data.theta,
-            hidden,
-            anchor=bool(architecture.get("anchor", True)),
-        )
+        return window_mlp(None if data is None else data.g, None if data is None else data.theta, hidden,
+                          anchor=bool(architecture.get("anchor", True)))
 
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
@@ -424,7 +385,8 @@ class ExtruderPath(AbstractProblem):
         ax.plot(*np.asarray(theta).T, color="C3", lw=0.7, alpha=0.8, label="extruder path")
         fiber = fiber_points(np.asarray(u)[None])[0]
         distance, _ = KDTree(g).query(fiber)
-        points = ax.scatter(*fiber.T, c=distance, s=2, cmap="viridis", vmin=0.0, vmax=style.get("vmax", 0.05), zorder=3)
+        points = ax.scatter(*fiber.T, c=distance, s=2, cmap="viridis", vmin=0.0, vmax=style.get("vmax", 0.05),
+                            zorder=3)
         title = style.get("title")
         if title is not None:
             chamfer = geometry.chamfer_distance(fiber, g)
