@@ -50,3 +50,17 @@ def test_the_license_is_the_one_pyproject_names():
 def test_the_spelled_out_exports_are_the_lazy_ones():
     assert amorsyn.__all__ == sorted([*amorsyn._EXPORTS, "__version__"])
     assert all(getattr(amorsyn, name) is not None for name in amorsyn._EXPORTS)
+
+
+def test_an_exported_function_is_not_hidden_by_its_module():
+    """``amorsyn.evaluate`` is the function even when its module was imported first."""
+    import subprocess
+    import sys
+
+    code = (
+        "import amorsyn.pipeline, types; from amorsyn import evaluate; "
+        "assert isinstance(evaluate, types.FunctionType), evaluate; "
+        "from amorsyn.evaluate import network_method; assert callable(network_method)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
