@@ -77,16 +77,16 @@ def _best_wall(fn, repeats: int = 5) -> float:
     return min(_timed(fn)[1] for _ in range(repeats))
 
 
-def serial(
-    paths: list[np.ndarray], curves: list[np.ndarray], bullet: BulletParams, leash
-) -> float:
+def serial(paths: list[np.ndarray], curves: list[np.ndarray], bullet: BulletParams, leash) -> float:
     """Time both simulators on each path; returns the mean Bullet wall seconds per path.
 
     The leash's batched figure lays the uncut curves in one ``simulate_paths`` call (the
     fiber limit stops it at the same place), since the cut paths differ in length.
     """
-    print(f"{'path':>4} {'travel':>6} {'Bullet s':>8} {'CPU s':>6} {'steps':>6} {'ms/step':>7} "
-          f"{'live':>9} {'builds':>6} {'leash ms':>8} {'ratio':>6}")
+    print(
+        f"{'path':>4} {'travel':>6} {'Bullet s':>8} {'CPU s':>6} {'steps':>6} {'ms/step':>7} "
+        f"{'live':>9} {'builds':>6} {'leash ms':>8} {'ratio':>6}"
+    )
     walls, leash_walls = [], []
     for i, path in enumerate(paths):
         stats: dict = {}
@@ -121,9 +121,7 @@ def with_dask(paths: list[np.ndarray], bullet: BulletParams, serial_seconds: flo
     ):
         client.run(lambda: __import__("amorsyn.problems.extruder_path.bullet"))  # warm up
         start = time.perf_counter()
-        futures = client.map(
-            simulate_paths_bullet, [p[None] for p in paths], [bullet] * len(paths), pure=False
-        )
+        futures = client.map(simulate_paths_bullet, [p[None] for p in paths], [bullet] * len(paths), pure=False)
         rows = client.gather(futures)
         wall = time.perf_counter() - start
     failed = sum(int(np.isnan(r).any()) for r in rows)

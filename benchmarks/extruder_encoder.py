@@ -71,9 +71,11 @@ def main() -> None:
     g = problem.goal(theta, u, rng)
     t2 = time.perf_counter()
     per_path = (t2 - t0) / args.real
-    print(f"data: {per_path:.3f} s/path ({(t1 - t0) / args.real:.3f} sampling, {(t2 - t1) / args.real * 1e3:.2f} ms "
-          f"simulation + goal) = {1 / per_path:.1f} paths/s on one process; 10,000 paths on 2 processes: "
-          f"{10000 * per_path / 2 / 60:.1f} min")
+    print(
+        f"data: {per_path:.3f} s/path ({(t1 - t0) / args.real:.3f} sampling, {(t2 - t1) / args.real * 1e3:.2f} ms "
+        f"simulation + goal) = {1 / per_path:.1f} paths/s on one process; 10,000 paths on 2 processes: "
+        f"{10000 * per_path / 2 / 60:.1f} min"
+    )
     data = Dataset(theta, u, g, np.arange(args.real))
     val = data.subset(slice(0, min(50, args.real)))
 
@@ -84,14 +86,18 @@ def main() -> None:
     else:
         train = tiled(data, args.paths)
         fit = fit_surrogate(problem, train, val, config, progress=False)
-        print(f"surrogate: {fit.seconds:.1f} s for {args.epochs} epoch(s) on {args.paths} paths, batch "
-              f"{args.batch_size} ({fit.seconds / args.epochs / args.paths * 1e3:.2f} ms/path); 10 epochs: "
-              f"{fit.seconds / args.epochs * 10 / 60:.1f} min")
+        print(
+            f"surrogate: {fit.seconds:.1f} s for {args.epochs} epoch(s) on {args.paths} paths, batch "
+            f"{args.batch_size} ({fit.seconds / args.epochs / args.paths * 1e3:.2f} ms/path); 10 epochs: "
+            f"{fit.seconds / args.epochs * 10 / 60:.1f} min"
+        )
         surrogate = fit.model
         fit = fit_encoder(problem, surrogate, train, val, config, progress=False)
-        print(f"encoder:   {fit.seconds:.1f} s for {args.epochs} epoch(s) on {args.paths} paths, batch "
-              f"{args.batch_size} ({fit.seconds / args.epochs / args.paths * 1e3:.2f} ms/path); 10 epochs: "
-              f"{fit.seconds / args.epochs * 10 / 60:.1f} min")
+        print(
+            f"encoder:   {fit.seconds:.1f} s for {args.epochs} epoch(s) on {args.paths} paths, batch "
+            f"{args.batch_size} ({fit.seconds / args.epochs / args.paths * 1e3:.2f} ms/path); 10 epochs: "
+            f"{fit.seconds / args.epochs * 10 / 60:.1f} min"
+        )
         encoder = fit.model
     if args.surrogate:
         surrogate = load_model(args.surrogate, problem, role="surrogate")[0]
@@ -113,8 +119,10 @@ def main() -> None:
         result = direct_optimize(objective, surrogate, g[: args.do_goals], gtol=1e-7, maxiter=args.do_maxiter)
         seconds = (time.perf_counter() - t0) / args.do_goals
         chamfer = problem.chamfers(problem.simulate(result.theta), g[: args.do_goals])["chamfer"]
-        print(f"direct-optimization {name}: {seconds:.1f} s/path, {result.iterations.mean():.0f} BFGS iterations "
-              f"(converged {result.converged.sum()}/{args.do_goals}), true chamfer {chamfer.mean():.4f}")
+        print(
+            f"direct-optimization {name}: {seconds:.1f} s/path, {result.iterations.mean():.0f} BFGS iterations "
+            f"(converged {result.converged.sum()}/{args.do_goals}), true chamfer {chamfer.mean():.4f}"
+        )
 
 
 if __name__ == "__main__":

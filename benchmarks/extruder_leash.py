@@ -31,9 +31,7 @@ from amorsyn.problems.extruder_path.leash import (  # noqa: E402
 from amorsyn.problems.extruder_path.materials import material  # noqa: E402
 
 
-def random_closed_curves(
-    count: int, points: int, rng: np.random.Generator, *, perimeter: float = 10.0
-) -> np.ndarray:
+def random_closed_curves(count: int, points: int, rng: np.random.Generator, *, perimeter: float = 10.0) -> np.ndarray:
     """Smooth closed curves, first point = last point = origin, `(count, points, 2)`."""
     harmonics = np.arange(2, 13)
     phi = np.linspace(0.0, 2.0 * np.pi, points)  # closed: the last angle repeats the first
@@ -74,9 +72,7 @@ def main() -> None:
         ("fine d=0.005", LeashParams(0.15, 0.05, element_length=0.005)),
     ]:
         wall, cpu = _time(lambda params=params: simulate_paths(curves, params), args.repeats)
-        one_wall, one_cpu = _time(
-            lambda params=params: [lay_fiber(c, params) for c in curves[:singles]], args.repeats
-        )
+        one_wall, one_cpu = _time(lambda params=params: [lay_fiber(c, params) for c in curves[:singles]], args.repeats)
         print(
             f"  {name:13s} simulate_paths, batch of {args.paths}: "
             f"{wall / args.paths * 1e3:6.3f} ms/path wall ({args.paths / wall:6.0f} paths/s), "

@@ -33,9 +33,7 @@ from amorsyn.problems.extruder_path.sampling import (
 )
 
 
-def shapely_slice_sampler(
-    rng: np.random.Generator, n_points: int, iterations: int, lengthscale: float
-) -> np.ndarray:
+def shapely_slice_sampler(rng: np.random.Generator, n_points: int, iterations: int, lengthscale: float) -> np.ndarray:
     """The prototype: elliptical slice sampling in Python with shapely's simplicity check."""
     angles = 2 * np.pi * np.arange(n_points) / n_points
     state = np.c_[np.cos(angles), np.sin(angles)]
@@ -98,9 +96,7 @@ def main() -> None:
     parser.add_argument("--shapely-paths", type=int, default=2, help="paths timed for shapely")
     parser.add_argument("--iterations", type=int, default=1000, help="slice-sampling updates")
     parser.add_argument("--n-points", type=int, default=1000)
-    parser.add_argument(
-        "--updates", type=int, default=100, help="updates whose proposals are timed"
-    )
+    parser.add_argument("--updates", type=int, default=100, help="updates whose proposals are timed")
     args = parser.parse_args()
     torch.set_num_threads(1)
 
@@ -141,9 +137,7 @@ def main() -> None:
         print(f"  {name:56s} {seconds * 1e6:8.1f}   shapely / this = {shapely_time / seconds:6.1f}")
 
     rng = np.random.default_rng(2)
-    cpu, wall = cpu_and_wall(
-        lambda: sample_paths(args.paths, rng, n_points=args.n_points, iterations=args.iterations)
-    )
+    cpu, wall = cpu_and_wall(lambda: sample_paths(args.paths, rng, n_points=args.n_points, iterations=args.iterations))
     ours = args.paths / cpu
     print(
         f"sampler, {args.n_points} points, {args.iterations} updates: amorsyn {ours:.2f} paths/s "
@@ -151,10 +145,7 @@ def main() -> None:
     )
     rng = np.random.default_rng(3)
     cpu, wall = cpu_and_wall(
-        lambda: [
-            shapely_slice_sampler(rng, args.n_points, args.iterations, 0.1)
-            for _ in range(args.shapely_paths)
-        ]
+        lambda: [shapely_slice_sampler(rng, args.n_points, args.iterations, 0.1) for _ in range(args.shapely_paths)]
     )
     baseline = args.shapely_paths / cpu
     print(

@@ -64,8 +64,10 @@ def main() -> None:
         print(f"  ratio direct-optimization / encoder latency: {per_goal / latency:,.0f}x")
         # amorsyn's batched BFGS (the same per-goal algorithm in torch), one goal at a time
         alone = _seconds_per_goal(optimization_method(problem, surrogate, batched=True), goals[: args.optimize_goals])
-        print(f"  direct-optimization-batched, one goal at a time, seconds per goal: {alone:.3e} "
-              f"({alone / per_goal:.2f}x SciPy's)")
+        print(
+            f"  direct-optimization-batched, one goal at a time, seconds per goal: {alone:.3e} "
+            f"({alone / per_goal:.2f}x SciPy's)"
+        )
 
 
 def _seconds_per_goal(method, goals: np.ndarray) -> float:

@@ -47,8 +47,13 @@ def main() -> None:
     parser.add_argument("--samples", type=int, default=4352, help="simulated samples (fits: train + rest as val)")
     parser.add_argument("--members", default="1,4,12")
     parser.add_argument("--fit-samples", type=int, default=4096, help="training samples of the whole-fit rows")
-    parser.add_argument("--option", action="append", default=[], metavar="KEY=VALUE",
-                        help="problem option (e.g. iterations=60: quick random extruder paths; speed only)")
+    parser.add_argument(
+        "--option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="problem option (e.g. iterations=60: quick random extruder paths; speed only)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     try:
@@ -78,6 +83,7 @@ def main() -> None:
             opt.zero_grad(set_to_none=True)
             value.backward()
             opt.step()
+
         return step
 
     def surrogate_loss():
@@ -101,8 +107,11 @@ def main() -> None:
 
     steps_per_model = paper.encoder.epochs * int(np.ceil(paper.split[0] / args.batch))
     print(f"{args.problem}, batch {args.batch}, {args.steps} steps each, one thread")
-    for name, model, loss in (("surrogate", surrogate, surrogate_loss), ("encoder", encoder, encoder_loss),
-                              ("direct-learning", direct, direct_loss)):
+    for name, model, loss in (
+        ("surrogate", surrogate, surrogate_loss),
+        ("encoder", encoder, encoder_loss),
+        ("direct-learning", direct, direct_loss),
+    ):
         ms = _steps(trainer(model, loss), args.steps)
         projection = f", {ms * steps_per_model / 6e4:.0f} min per paper-preset model" if steps_per_model else ""
         # the candidate speed-up, measured beside the baseline in the same run (amorsyn trains with
@@ -127,13 +136,20 @@ def main() -> None:
 
     print(f"  whole encoder fits, one epoch of {n_fit} samples ({steps} steps), ms per model-step:")
     lone = per_step(lambda: fit_encoder(problem, fixed, train, val, config, progress=False))
-    lone_fused = per_step(lambda: fit_encoder(problem, fixed, train, val, config.replace(fused_adam=True),
-                                              progress=False))
+    lone_fused = per_step(
+        lambda: fit_encoder(problem, fixed, train, val, config.replace(fused_adam=True), progress=False)
+    )
     print(f"    lone fit: {lone:.2f} (plain Adam), {lone_fused:.2f} (fused Adam, {lone_fused / lone:.2f}x)")
     weights = paper.reg_weights or (problem.default_reg_weight,)
     for k in (int(m) for m in args.members.split(",")):
-        members = [Member(make_problem(args.problem, reg_weight=weights[i % len(weights)], **options),
-                          config.replace(seed=i, fused_adam=True), fixed) for i in range(k)]
+        members = [
+            Member(
+                make_problem(args.problem, reg_weight=weights[i % len(weights)], **options),
+                config.replace(seed=i, fused_adam=True),
+                fixed,
+            )
+            for i in range(k)
+        ]
         ms = per_step(lambda members=members: fit_ensemble("encoder", members, train, val, progress=False)) / k
         projection = f", {ms * steps_per_model / 6e4:.0f} min per paper-preset model" if steps_per_model else ""
         print(f"    ensemble of {k:>2}: {ms:.2f} ({ms / lone:.2f}x the plain lone fit){projection}")
@@ -143,8 +159,9 @@ def main() -> None:
     # keep decaying them); one fused step on such a state, without and with subnormals flushed.
     from amorsyn.train import denormals_flushed
 
-    params = [torch.zeros(p.shape, requires_grad=True) for p in problem.make_encoder(data).parameters()
-              for _ in range(12)]
+    params = [
+        torch.zeros(p.shape, requires_grad=True) for p in problem.make_encoder(data).parameters() for _ in range(12)
+    ]
     opt = torch.optim.Adam(params, 1e-3, fused=True)
     for p in params:
         p.grad = torch.zeros_like(p)
@@ -161,8 +178,10 @@ def main() -> None:
             for state in opt.state.values():  # the flushed run zeroes them: restore for the next
                 for key in ("exp_avg", "exp_avg_sq"):
                     state[key][state[key] == 0] = 1e-39
-    print(f"  fused Adam step on 12 encoders' state, 70 % of it subnormal: {timing[False]:.2f} ms, "
-          f"{timing[True]:.2f} ms with subnormals flushed ({timing[True] / timing[False]:.2f}x)")
+    print(
+        f"  fused Adam step on 12 encoders' state, 70 % of it subnormal: {timing[False]:.2f} ms, "
+        f"{timing[True]:.2f} ms with subnormals flushed ({timing[True] / timing[False]:.2f}x)"
+    )
 
 
 if __name__ == "__main__":

@@ -31,14 +31,17 @@ class TwoLinkArm(AbstractProblem):
     primary_metric = ("mean_distance", "min")
     presets = {
         "quick": Preset(
-            n_samples=3000, split=(2600, 200, 200),
+            n_samples=3000,
+            split=(2600, 200, 200),
             surrogate=TrainConfig(epochs=40, batch_size=64, lr=3e-3, lr_decay=0.95),
             encoder=TrainConfig(epochs=30, batch_size=64, lr=3e-3, lr_decay=0.95),
             direct=TrainConfig(epochs=30, batch_size=64, lr=3e-3, lr_decay=0.95),
             n_optimize=50,
         ),
         "paper": Preset(
-            n_samples=20000, split=(18000, 1000, 1000), seeds=(0, 1, 2),
+            n_samples=20000,
+            split=(18000, 1000, 1000),
+            seeds=(0, 1, 2),
             surrogate=TrainConfig(epochs=100, batch_size=64, lr=1e-3, lr_decay=0.97),
             encoder=TrainConfig(epochs=60, batch_size=64, lr=1e-3, lr_decay=0.97),
             direct=TrainConfig(epochs=60, batch_size=64, lr=1e-3, lr_decay=0.97),
@@ -87,10 +90,17 @@ class TwoLinkArm(AbstractProblem):
 
     # networks
     def make_surrogate(self, data=None, **architecture):
-        return standardized_mlp((2,), (2,), (64, 64), activation=nn.Tanh,
-                                x=None if data is None else data.theta, y=None if data is None else data.u)
+        return standardized_mlp(
+            (2,),
+            (2,),
+            (64, 64),
+            activation=nn.Tanh,
+            x=None if data is None else data.theta,
+            y=None if data is None else data.u,
+        )
 
     def make_encoder(self, data=None, **architecture):
         low, high = self.design_bounds()
-        return standardized_mlp((2,), (2,), (64, 64), activation=nn.Tanh, output=BoxOutput(low, high),
-                                x=None if data is None else data.g)
+        return standardized_mlp(
+            (2,), (2,), (64, 64), activation=nn.Tanh, output=BoxOutput(low, high), x=None if data is None else data.g
+        )

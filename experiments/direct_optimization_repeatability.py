@@ -44,8 +44,14 @@ def main() -> None:
 
     out = Path(args.run)
     preset = json.loads((out / "preset.json").read_text())
-    repro = Reproduction(preset["problem"], preset["preset"], out, overrides=preset.get("overrides") or {},
-                         progress=False, log=lambda m: None)
+    repro = Reproduction(
+        preset["problem"],
+        preset["preset"],
+        out,
+        overrides=preset.get("overrides") or {},
+        progress=False,
+        log=lambda m: None,
+    )
     problem = repro.problem(args.reg_weight)
     goals = problem.evaluation_goals(repro.splits()[2])[: args.goals]
     solve = optimization_method(problem, repro.surrogate(args.seed), **repro.preset.optimize)
@@ -60,8 +66,10 @@ def main() -> None:
         first = theta if first is None else first
         metric = problem.primary_metric[0]
         score = problem.metrics(theta, problem.simulate(theta), goals)[metric]
-        print(f"{label:22s} designs {hashlib.sha1(theta.tobytes()).hexdigest()[:12]}  "
-              f"max |difference| {np.abs(theta - first).max():.3g}  {metric} {score:.5g}  {seconds:.1f} s")
+        print(
+            f"{label:22s} designs {hashlib.sha1(theta.tobytes()).hexdigest()[:12]}  "
+            f"max |difference| {np.abs(theta - first).max():.3g}  {metric} {score:.5g}  {seconds:.1f} s"
+        )
 
 
 if __name__ == "__main__":

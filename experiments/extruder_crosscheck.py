@@ -66,8 +66,8 @@ def main() -> None:
         "best_fit_leash": {"free_length": best.free_length, "bending_length": best.bending_length},
         "chamfer_vs_preset": {n: float(c) for n, c in zip(names, chamfer, strict=True)},
         "chamfer_vs_best_fit": {n: float(c) for n, c in zip(names, refit_chamfer, strict=True)},
-        "random_mean_vs_preset": float(np.nanmean(chamfer[len(SHAPES):])) if args.paths else None,
-        "random_mean_vs_best_fit": float(np.nanmean(refit_chamfer[len(SHAPES):])) if args.paths else None,
+        "random_mean_vs_preset": float(np.nanmean(chamfer[len(SHAPES) :])) if args.paths else None,
+        "random_mean_vs_best_fit": float(np.nanmean(refit_chamfer[len(SHAPES) :])) if args.paths else None,
         "failed": int(np.isnan(chamfer).sum()),
     }
     path = Path(args.out) / "extruder" / "crosscheck.json"

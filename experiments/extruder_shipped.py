@@ -62,13 +62,24 @@ def main() -> None:
     parser.add_argument("--refine-steps", type=int, default=20)
     parser.add_argument("--corrections", type=int, default=4)
     parser.add_argument("--correction-steps", type=int, default=10)
-    parser.add_argument("--model", action="append", type=Path, default=[],
-                        help="encoder run directory instead of the shipped model (repeatable)")
+    parser.add_argument(
+        "--model",
+        action="append",
+        type=Path,
+        default=[],
+        help="encoder run directory instead of the shipped model (repeatable)",
+    )
     parser.add_argument("--rotations", type=int, default=1, help="turns of each shape to average over")
-    parser.add_argument("--predicted", action="store_true",
-                        help="also print what each encoder's surrogate predicts for its designs")
-    parser.add_argument("--ensemble", action="append", type=Path, default=[],
-                        help="surrogate run directory of an ensemble member (repeatable; with --predicted)")
+    parser.add_argument(
+        "--predicted", action="store_true", help="also print what each encoder's surrogate predicts for its designs"
+    )
+    parser.add_argument(
+        "--ensemble",
+        action="append",
+        type=Path,
+        default=[],
+        help="surrogate run directory of an ensemble member (repeatable; with --predicted)",
+    )
     args = parser.parse_args()
     if args.ensemble and not args.predicted:
         parser.error("--ensemble needs --predicted")
@@ -94,17 +105,21 @@ def main() -> None:
         methods[tag] = plain
         surrogates[tag] = surrogate
         if args.refine_steps:
-            methods[f"{tag} + {args.refine_steps} BFGS steps"] = refined_method(problem, plain, surrogate,
-                                                                               args.refine_steps)
+            methods[f"{tag} + {args.refine_steps} BFGS steps"] = refined_method(
+                problem, plain, surrogate, args.refine_steps
+            )
         for backtrack in ((False, True) if i == 0 else (True,)) if args.corrections else ():
             name = f"{tag} + {args.corrections} x {args.correction_steps} corrected" + (
-                "" if backtrack else " (no backtracking)")
-            methods[name] = refined_method(problem, plain, surrogate, args.correction_steps,
-                                           corrections=args.corrections, backtrack=backtrack)
+                "" if backtrack else " (no backtracking)"
+            )
+            methods[name] = refined_method(
+                problem, plain, surrogate, args.correction_steps, corrections=args.corrections, backtrack=backtrack
+            )
     turns = "" if args.rotations == 1 else f", mean over {args.rotations} turns of each shape"
     print(f"model(s) {', '.join(map(str, paths))}; Chamfer distance of the fiber laid by the true simulator{turns}")
     width = max(48, *map(len, methods))
     print(f"  {'method':<{width}} " + " ".join(f"{s:>8}" for s in SHAPES) + "   s per path")
+
     # no plan can beat a fiber lying exactly on the target: the metric's floor (its two point sets
     # are sampled differently), and so the lowest planned / unplanned ratio any method can reach
     def by_shape(per_goal: np.ndarray) -> np.ndarray:
@@ -112,8 +127,12 @@ def main() -> None:
 
     floor = by_shape(problem.chamfers(goals, goals)["chamfer"])
     unplanned = by_shape(problem.chamfers(problem.simulate(goals), goals)["chamfer"])
-    print(f"  {'(a fiber exactly on the target: the floor)':<{width}} " + " ".join(f"{v:8.5f}" for v in floor)
-          + "   lowest ratio to no-planning: " + ", ".join(f"{v:.2f}" for v in floor / unplanned))
+    print(
+        f"  {'(a fiber exactly on the target: the floor)':<{width}} "
+        + " ".join(f"{v:8.5f}" for v in floor)
+        + "   lowest ratio to no-planning: "
+        + ", ".join(f"{v:.2f}" for v in floor / unplanned)
+    )
     scores = {}
     for name, method in methods.items():
         t0 = time.perf_counter()
@@ -128,20 +147,29 @@ def main() -> None:
             print(f"  {'  (its surrogate predicts)':<{width}} " + " ".join(f"{v:8.5f}" for v in predicted))
             if ensemble:
                 error = by_shape(((predicted_u - laid) ** 2).reshape(len(goals), -1).mean(1))
-                spread = by_shape(np.stack([predict(m, theta) for m in ensemble]).var(0)
-                                  .reshape(len(goals), -1).mean(1))
-                print(f"  {'  (its surrogate: squared error, 1e-5)':<{width}} "
-                      + " ".join(f"{v * 1e5:8.2f}" for v in error))
-                print(f"  {f'  (ensemble of {len(ensemble)}: spread, 1e-5)':<{width}} "
-                      + " ".join(f"{v * 1e5:8.2f}" for v in spread))
+                spread = by_shape(
+                    np.stack([predict(m, theta) for m in ensemble]).var(0).reshape(len(goals), -1).mean(1)
+                )
+                print(
+                    f"  {'  (its surrogate: squared error, 1e-5)':<{width}} "
+                    + " ".join(f"{v * 1e5:8.2f}" for v in error)
+                )
+                print(
+                    f"  {f'  (ensemble of {len(ensemble)}: spread, 1e-5)':<{width}} "
+                    + " ".join(f"{v * 1e5:8.2f}" for v in spread)
+                )
     if len(paths) == 1:
-        best = min((n for n in scores if n not in ("no-planning", "encoder")), key=lambda n: scores[n].mean(),
-                   default=None)
+        best = min(
+            (n for n in scores if n not in ("no-planning", "encoder")), key=lambda n: scores[n].mean(), default=None
+        )
         if best is not None:
             lowered = scores[best] < scores["encoder"]
-            print(f"  best refinement ({best}) lowers the encoder on {int(lowered.sum())} of {len(SHAPES)} shapes: "
-                  + ", ".join(f"{s} {v / e:.2f}x"
-                              for s, v, e in zip(SHAPES, scores[best], scores["encoder"], strict=True)))
+            print(
+                f"  best refinement ({best}) lowers the encoder on {int(lowered.sum())} of {len(SHAPES)} shapes: "
+                + ", ".join(
+                    f"{s} {v / e:.2f}x" for s, v, e in zip(SHAPES, scores[best], scores["encoder"], strict=True)
+                )
+            )
 
 
 if __name__ == "__main__":

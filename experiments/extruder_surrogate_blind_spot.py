@@ -84,8 +84,10 @@ def main() -> None:
     torch.set_num_threads(1)
     seed_dir = args.results / "runs" / f"seed-{args.seed}"
     if not (args.results / "data").is_dir() or not (seed_dir / "surrogate" / "model.pt").exists():
-        raise SystemExit(f"error: {args.results} needs data/ and runs/seed-{args.seed}/surrogate "
-                         "(run or restore the reproduce directory first)")
+        raise SystemExit(
+            f"error: {args.results} needs data/ and runs/seed-{args.seed}/surrogate "
+            "(run or restore the reproduce directory first)"
+        )
     preset = json.loads((args.results / "preset.json").read_text())
     train, val, _ = datamod.load(args.results / "data").split(tuple(preset["split"]))
     window = load_model(seed_dir / "surrogate")[0]
@@ -94,8 +96,13 @@ def main() -> None:
         raise SystemExit(f"error: {seed_dir} holds {len(encoders)} encoders; name one with --encoder")
     encoder, problem, _ = load_model(encoders[0])
     # the checkpoint resumes an interrupted fit and, once finished, is the trained GRU
-    gru = fit_surrogate(GRUExtruder(**problem.config()), train, val, GRU_TRAINING.replace(epochs=args.epochs),
-                        checkpoint=args.out / f"gru-{args.epochs}-epochs.pt").model
+    gru = fit_surrogate(
+        GRUExtruder(**problem.config()),
+        train,
+        val,
+        GRU_TRAINING.replace(epochs=args.epochs),
+        checkpoint=args.out / f"gru-{args.epochs}-epochs.pt",
+    ).model
     goals = shape_goals(problem.n_points, TURNS)
     theta = predict(encoder, goals)
     laid = problem.simulate(theta)

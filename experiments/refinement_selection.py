@@ -73,8 +73,7 @@ def main() -> None:
     parser.add_argument("--pool", type=int, default=9000, help="training goals screened by the hardest arm")
     parser.add_argument("--out", type=Path, default=Path("runs/refinement-selection"))
     parser.add_argument("--workers", type=int, default=1)
-    parser.add_argument("--arms", default="random,hardest,no-new-data",
-                        help=f"comma-separated, from {','.join(ARMS)}")
+    parser.add_argument("--arms", default="random,hardest,no-new-data", help=f"comma-separated, from {','.join(ARMS)}")
     args = parser.parse_args()
     wanted = args.arms.split(",")
     if unknown := set(wanted) - set(ARMS):
@@ -84,8 +83,9 @@ def main() -> None:
         raise SystemExit(f"error: {args.results} is not a reproduce directory (no preset.json)")
     preset_name = json.loads((args.results / "preset.json").read_text())["preset"]
     try:
-        repro = Reproduction(args.problem, preset_name, args.results, workers=args.workers, progress=True,
-                             log=lambda message: None)
+        repro = Reproduction(
+            args.problem, preset_name, args.results, workers=args.workers, progress=True, log=lambda message: None
+        )
     except (KeyError, ValueError) as e:
         raise SystemExit(f"error: {e}") from None
     config = repro.preset.refinement
@@ -102,28 +102,46 @@ def main() -> None:
     for name in wanted:
         changes = ARMS[name](config, args.pool)
         out = args.out / f"seed-{args.seed}" / name
-        if (name == "random"
-                and (repro._run_dir(args.seed, reg, "encoder-refined") / "model.pt").exists()):
+        if name == "random" and (repro._run_dir(args.seed, reg, "encoder-refined") / "model.pt").exists():
             out = repro._run_dir(args.seed, reg, "encoder-refined")
         if (out / "model.pt").exists():
-            arms[name] = (load_companion_surrogate(out, problem), load_model(out, problem)[0], json.loads(
-                (out / "run.json").read_text())["history"]["rounds"])
+            arms[name] = (
+                load_companion_surrogate(out, problem),
+                load_model(out, problem)[0],
+                json.loads((out / "run.json").read_text())["history"]["rounds"],
+            )
             continue
         arm = dataclasses.replace(config, **(changes or {}))
         if changes is None:  # the control: the round's encoder fine-tuning alone, same seed
-            fit = fit_encoder(problem, surrogate, train, val, arm.encoder.replace(seed=args.seed * 1000),
-                              init=encoder)
+            fit = fit_encoder(problem, surrogate, train, val, arm.encoder.replace(seed=args.seed * 1000), init=encoder)
             new_surrogate, new_encoder = surrogate, fit.model
-            history = {"rounds": [{"simulations": 0, "simulate_seconds": 0.0, "surrogate_seconds": 0.0,
-                                   "encoder_seconds": fit.seconds}], "changes": None}
+            history = {
+                "rounds": [
+                    {
+                        "simulations": 0,
+                        "simulate_seconds": 0.0,
+                        "surrogate_seconds": 0.0,
+                        "encoder_seconds": fit.seconds,
+                    }
+                ],
+                "changes": None,
+            }
         else:
             new_surrogate, new_encoder, reports = refine_with_true_simulations(
-                problem, surrogate, encoder, train, val, arm, seed=args.seed, workers=args.workers)
+                problem, surrogate, encoder, train, val, arm, seed=args.seed, workers=args.workers
+            )
             history = {"rounds": [r.to_dict() for r in reports], "changes": changes}
-        save_model(out / "surrogate", new_surrogate, problem=problem, role="surrogate",
-                   train_config=arm.surrogate.to_dict(), history=history)
-        save_model(out, new_encoder, problem=problem, role="encoder", train_config=arm.encoder.to_dict(),
-                   history=history)
+        save_model(
+            out / "surrogate",
+            new_surrogate,
+            problem=problem,
+            role="surrogate",
+            train_config=arm.surrogate.to_dict(),
+            history=history,
+        )
+        save_model(
+            out, new_encoder, problem=problem, role="encoder", train_config=arm.encoder.to_dict(), history=history
+        )
         arms[name] = (new_surrogate, new_encoder, history["rounds"])
 
     judged = repro.problem(reg)
@@ -131,13 +149,21 @@ def main() -> None:
     print(f"{args.problem} ({preset_name}), seed {args.seed}, {len(goals)} test goals, true simulator")
     for name, (arm_surrogate, arm_encoder, rounds) in arms.items():
         t0 = time.perf_counter()
-        result = evaluate(judged, network_method(arm_encoder), goals, workers=args.workers, timing_repeats=1,
-                          surrogate=arm_surrogate)
-        cost = "" if rounds is None else (
-            f"   {sum(r['simulations'] for r in rounds)} simulations, "
-            f"{sum(r['simulate_seconds'] + r['surrogate_seconds'] + r['encoder_seconds'] for r in rounds):.0f} s")
-        print(f"  {name:<8} {metric} {result.metrics[metric]:.5f}  mean L_g {np.nanmean(result.true_cost):.5f}"
-              f"{cost}   (judged in {time.perf_counter() - t0:.1f} s)")
+        result = evaluate(
+            judged, network_method(arm_encoder), goals, workers=args.workers, timing_repeats=1, surrogate=arm_surrogate
+        )
+        cost = (
+            ""
+            if rounds is None
+            else (
+                f"   {sum(r['simulations'] for r in rounds)} simulations, "
+                f"{sum(r['simulate_seconds'] + r['surrogate_seconds'] + r['encoder_seconds'] for r in rounds):.0f} s"
+            )
+        )
+        print(
+            f"  {name:<8} {metric} {result.metrics[metric]:.5f}  mean L_g {np.nanmean(result.true_cost):.5f}"
+            f"{cost}   (judged in {time.perf_counter() - t0:.1f} s)"
+        )
 
 
 if __name__ == "__main__":

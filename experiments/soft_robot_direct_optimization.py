@@ -37,22 +37,32 @@ def main() -> None:
     repro = Reproduction("soft-robot", "paper", Path(args.run), progress=False, log=lambda m: None)
     surrogate_dir = repro._run_dir(args.seed, None, "surrogate")
     if not (surrogate_dir / "model.pt").is_file() or not (repro.out / "data").is_dir():
-        raise SystemExit(f"{args.run} lacks the seed-{args.seed} surrogate or the data: run "
-                         f"`amorsyn reproduce soft-robot --preset paper --out {args.run} --seeds {args.seed}`")
+        raise SystemExit(
+            f"{args.run} lacks the seed-{args.seed} surrogate or the data: run "
+            f"`amorsyn reproduce soft-robot --preset paper --out {args.run} --seeds {args.seed}`"
+        )
     problem = repro.problem(0.05)
     surrogate = repro.surrogate(args.seed)  # trained: checked above
     goals = problem.evaluation_goals(repro.splits()[2])[: args.goals]
     print(f"direct-optimization through {surrogate_dir}, lambda2 0.05, {len(goals)} test goals, true FEM")
     base = None
     for gtol in (float(g) for g in args.gtol.split(",")):
-        result = evaluate(problem, optimization_method(problem, surrogate, gtol=gtol), goals, batched=False,
-                          workers=args.workers, timing_repeats=20)
+        result = evaluate(
+            problem,
+            optimization_method(problem, surrogate, gtol=gtol),
+            goals,
+            batched=False,
+            workers=args.workers,
+            timing_repeats=20,
+        )
         m, seconds = result.metrics, result.seconds_per_design
         base = base or seconds
         met = m["successes"] >= 0.997 * len(goals) and m["mean_distance_success"] <= 0.025 and seconds < 0.2
-        print(f"  gtol {gtol:.0e}: successes {m['successes']:.0f}/{len(goals)}, mean distance "
-              f"{m['mean_distance_success']:.4f}, {seconds:.3f} s per goal ({seconds / base:.2f}x gtol "
-              f"{args.gtol.split(',')[0]}; target: {'met' if met else 'missed'})")
+        print(
+            f"  gtol {gtol:.0e}: successes {m['successes']:.0f}/{len(goals)}, mean distance "
+            f"{m['mean_distance_success']:.4f}, {seconds:.3f} s per goal ({seconds / base:.2f}x gtol "
+            f"{args.gtol.split(',')[0]}; target: {'met' if met else 'missed'})"
+        )
 
 
 if __name__ == "__main__":

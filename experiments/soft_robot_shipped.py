@@ -34,8 +34,11 @@ from amorsyn.runs import load_companion_surrogate, load_model, resolve_model
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--data", default="results/soft-robot-paper/data",
-                        help="the seed-0 40,000-sample dataset (the soft robot's reproduce runs all use it)")
+    parser.add_argument(
+        "--data",
+        default="results/soft-robot-paper/data",
+        help="the seed-0 40,000-sample dataset (the soft robot's reproduce runs all use it)",
+    )
     parser.add_argument("--refine-steps", type=int, default=30)
     parser.add_argument("--corrections", type=int, default=0)
     parser.add_argument("--correction-steps", type=int, default=10)
@@ -55,26 +58,42 @@ def main() -> None:
     rows = [("encoder alone", evaluate(problem, plain, goals, workers=args.workers), (986, 0.025, None))]
     if args.refine_steps:
         method = refined_method(problem, plain, surrogate, args.refine_steps)
-        rows.append((f"encoder + {args.refine_steps} BFGS steps",
-                     evaluate(problem, method, goals, batched=False, workers=args.workers), (998, 0.022, 0.1)))
+        rows.append(
+            (
+                f"encoder + {args.refine_steps} BFGS steps",
+                evaluate(problem, method, goals, batched=False, workers=args.workers),
+                (998, 0.022, 0.1),
+            )
+        )
     if args.corrections:
         # the corrections as shipped (a rejected step is retried at half length) beside the earlier
         # scheme without that line search, measured in the same run
         for backtrack in (False, True):
-            method = refined_method(problem, plain, surrogate, args.correction_steps, corrections=args.corrections,
-                                    backtrack=backtrack)
-            rows.append((f"encoder + {args.corrections} x {args.correction_steps} corrected BFGS steps"
-                         + ("" if backtrack else " (no backtracking)"),
-                         evaluate(problem, method, goals, batched=False, workers=args.workers), (998, 0.022, 0.1)))
+            method = refined_method(
+                problem, plain, surrogate, args.correction_steps, corrections=args.corrections, backtrack=backtrack
+            )
+            rows.append(
+                (
+                    f"encoder + {args.corrections} x {args.correction_steps} corrected BFGS steps"
+                    + ("" if backtrack else " (no backtracking)"),
+                    evaluate(problem, method, goals, batched=False, workers=args.workers),
+                    (998, 0.022, 0.1),
+                )
+            )
     print(f"shipped model {path}, {len(goals)} test goals, true FEM")
     for name, result, (successes, distance, seconds) in rows:
         m = result.metrics
-        met = m["successes"] >= successes and m["mean_distance_success"] <= distance and (
-            seconds is None or result.seconds_per_design < seconds)
+        met = (
+            m["successes"] >= successes
+            and m["mean_distance_success"] <= distance
+            and (seconds is None or result.seconds_per_design < seconds)
+        )
         target = f">= {successes}, <= {distance}" + (f", < {seconds} s" if seconds else "")
-        print(f"  {name}: successes {m['successes']:.0f}/{m['n_goals']:.0f}, mean distance "
-              f"{m['mean_distance_success']:.4f}, {result.seconds_per_design:.2e} s per goal "
-              f"(target {target}: {'met' if met else 'MISSED'})")
+        print(
+            f"  {name}: successes {m['successes']:.0f}/{m['n_goals']:.0f}, mean distance "
+            f"{m['mean_distance_success']:.4f}, {result.seconds_per_design:.2e} s per goal "
+            f"(target {target}: {'met' if met else 'MISSED'})"
+        )
 
 
 if __name__ == "__main__":

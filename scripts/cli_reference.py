@@ -158,8 +158,12 @@ def render(parser: argparse.ArgumentParser | None = None) -> str:
     out += [f"| [`amorsyn {name}`](#{_anchor(name)}) | {_cell(helps.get(name, ''))} |" for name in names]
     top = [a for a in parser._actions if a.option_strings and not isinstance(a, argparse._HelpAction)]
     if top:
-        out += ["", "Options of `amorsyn` itself: "
-                + "; ".join(f"`amorsyn {_term(a)}`: {_cell(_help(a, parser.prog))}" for a in top) + "."]
+        out += [
+            "",
+            "Options of `amorsyn` itself: "
+            + "; ".join(f"`amorsyn {_term(a)}`: {_cell(_help(a, parser.prog))}" for a in top)
+            + ".",
+        ]
     for name in names:
         p = sub.choices[name]
         actions = _arguments(p)

@@ -75,8 +75,9 @@ def test_split(repro: Reproduction, cache: Path, workers: int) -> Dataset:
     problem, keys = repro.problem(), list(range(first, last + 1))
     if workers > 1:
         with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
-            shards = list(pool.map(shard, [problem] * len(keys), [preset.data_seed] * len(keys), keys, sizes,
-                                   [cache] * len(keys)))
+            shards = list(
+                pool.map(shard, [problem] * len(keys), [preset.data_seed] * len(keys), keys, sizes, [cache] * len(keys))
+            )
     else:
         shards = [shard(problem, preset.data_seed, k, size, cache) for k, size in zip(keys, sizes, strict=True)]
     ok = np.concatenate([s["ok"] for s in shards])
@@ -114,8 +115,12 @@ def old_cache(repro: Reproduction, seed: int, extra) -> Path | None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("out", type=Path, help="reproduce directory of extruder-path")
-    parser.add_argument("--shards", type=Path, default=Path("/tmp/amorsyn-extruder-shards"),
-                        help="where the regenerated test shards are cached")
+    parser.add_argument(
+        "--shards",
+        type=Path,
+        default=Path("/tmp/amorsyn-extruder-shards"),
+        help="where the regenerated test shards are cached",
+    )
     parser.add_argument("--workers", type=int, default=1)
     args = parser.parse_args()
     # the threads amorsyn reproduce runs with: BFGS results depend on how BLAS splits its sums
@@ -128,8 +133,15 @@ def main() -> None:
     probe = Reproduction("extruder-path", record["preset"], args.out, overrides=record.get("overrides") or {})
     args.shards.mkdir(parents=True, exist_ok=True)
     test = test_split(probe, args.shards, args.workers)
-    repro = WithoutData("extruder-path", record["preset"], args.out, overrides=record.get("overrides") or {},
-                        workers=args.workers, progress=False, test=test)
+    repro = WithoutData(
+        "extruder-path",
+        record["preset"],
+        args.out,
+        overrides=record.get("overrides") or {},
+        workers=args.workers,
+        progress=False,
+        test=test,
+    )
     check_test_split(repro, test)
     reg = repro.default_reg
     for seed, extra in repro.extra_keys(repro.preset.seeds):

@@ -26,8 +26,7 @@ def _is_relative(target: str) -> bool:
     return not (re.match(r"^[a-zA-Z][a-zA-Z0-9+.-]*:", target) or target.startswith("/"))
 
 
-def repository_links(markdown: str, page_dir: Path, docs_dir: Path, root: Path, repo_url: str | None,
-                     page: str) -> str:
+def repository_links(markdown: str, page_dir: Path, docs_dir: Path, root: Path, repo_url: str | None, page: str) -> str:
     """``markdown`` with every relative link that leaves ``docs_dir`` checked and rewritten."""
 
     def rewrite(match: re.Match[str]) -> str:

@@ -34,8 +34,9 @@ def _weight_key(table: dict, weight: float) -> str:
 
 
 def method_table(methods: dict, paper: dict, metrics: list[str]) -> None:
-    header = (["method"] + [f"{m} (ours / paper)" for m in metrics]
-              + ["s / design (ours / paper)", "designs / s", "seeds"])
+    header = (
+        ["method"] + [f"{m} (ours / paper)" for m in metrics] + ["s / design (ours / paper)", "designs / s", "seeds"]
+    )
     print("| " + " | ".join(header) + " |")
     print("|" + "---|" * len(header))
     for method, r in methods.items():

@@ -61,8 +61,9 @@ class Plane(AbstractProblem):
         return {"mean_distance": float(distance.mean()) if ok.any() else math.nan}
 
     def make_surrogate(self, data=None, **architecture):
-        return standardized_mlp((2,), (2,), (16,), x=None if data is None else data.theta,
-                                y=None if data is None else data.u)
+        return standardized_mlp(
+            (2,), (2,), (16,), x=None if data is None else data.theta, y=None if data is None else data.u
+        )
 
     def make_encoder(self, data=None, **architecture):
         low, high = self.design_bounds()
@@ -82,4 +83,3 @@ class FailingBallistic(Ballistic):
         error = np.abs(u - g)[:, 0]
         hits = error < 0.05  # NaN compares False: a failed simulation is a miss
         return {**super().metrics(theta, u, g), "hits": float(hits.sum()), "n_goals": float(len(u))}
-

@@ -16,8 +16,9 @@ from api_toys import Plane, WideSamplerBallistic
 def test_generate_refuses_a_sampler_that_draws_outside_the_bounds_before_simulating(tmp_path, monkeypatch):
     problem = WideSamplerBallistic()
     simulated = []
-    monkeypatch.setattr(WideSamplerBallistic, "simulate",
-                        lambda self, theta: simulated.append(len(theta)) or np.zeros((len(theta), 1)))
+    monkeypatch.setattr(
+        WideSamplerBallistic, "simulate", lambda self, theta: simulated.append(len(theta)) or np.zeros((len(theta), 1))
+    )
     with pytest.raises(ProblemError, match=r"drew \d+ of 400 designs outside") as info:
         data.generate(problem, 400, tmp_path / "d", shard_size=50, progress=False)
     assert len(str(info.value).splitlines()) == 1

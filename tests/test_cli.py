@@ -23,13 +23,32 @@ def pipeline(tmp_path_factory):
     d = tmp_path_factory.mktemp("cli")
     data, sur, enc, dl = d / "data", d / "sur", d / "enc", d / "dl"
     fast = ["--epochs", "15", "--batch-size", "32", "--lr", "3e-3", "--quiet"]
-    assert main(["generate", "ballistic", "--n", "1200", "--out", str(data), "--seed", "0", "--workers", "2",
-                 "--quiet"]) == 0
+    assert (
+        main(["generate", "ballistic", "--n", "1200", "--out", str(data), "--seed", "0", "--workers", "2", "--quiet"])
+        == 0
+    )
     assert main(["train", "ballistic", "--method", "surrogate", "--data", str(data), "--out", str(sur), *fast]) == 0
-    assert main(["train", "ballistic", "--method", "encoder", "--data", str(data), "--out", str(enc),
-                 "--surrogate", str(sur), *fast]) == 0
-    assert main(["train", "ballistic", "--method", "direct-learning", "--data", str(data), "--out", str(dl),
-                 *fast]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "ballistic",
+                "--method",
+                "encoder",
+                "--data",
+                str(data),
+                "--out",
+                str(enc),
+                "--surrogate",
+                str(sur),
+                *fast,
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(["train", "ballistic", "--method", "direct-learning", "--data", str(data), "--out", str(dl), *fast]) == 0
+    )
     return d
 
 
@@ -48,8 +67,21 @@ def test_evaluate_every_method(pipeline, capsys):
     results = {}
     for method, model in [("encoder", "enc"), ("direct-learning", "dl"), ("direct-optimization", "sur")]:
         out = d / f"{method}.json"
-        code, _, err = run(capsys, "evaluate", "ballistic", "--method", method, "--model", d / model,
-                           "--data", d / "data", "--out", out, "--n-goals", "40")
+        code, _, err = run(
+            capsys,
+            "evaluate",
+            "ballistic",
+            "--method",
+            method,
+            "--model",
+            d / model,
+            "--data",
+            d / "data",
+            "--out",
+            out,
+            "--n-goals",
+            "40",
+        )
         assert code == 0, err
         results[method] = json.loads(out.read_text())
         assert set(results[method]) >= {"metrics", "seconds_per_design", "designs_per_second", "n_goals"}
@@ -61,13 +93,23 @@ def test_evaluate_every_method(pipeline, capsys):
 def test_simulate_and_synthesize(pipeline, capsys, tmp_path):
     goals = np.array([[3.0], [6.0], [9.0]])
     np.save(tmp_path / "g.npy", goals)
-    code, _, err = run(capsys, "synthesize", "ballistic", "--model", pipeline / "enc", "--goals",
-                       tmp_path / "g.npy", "--out", tmp_path / "theta.npy")
+    code, _, err = run(
+        capsys,
+        "synthesize",
+        "ballistic",
+        "--model",
+        pipeline / "enc",
+        "--goals",
+        tmp_path / "g.npy",
+        "--out",
+        tmp_path / "theta.npy",
+    )
     assert code == 0, err
     theta = np.load(tmp_path / "theta.npy")
     assert theta.shape == (3, 1)
-    code, _, err = run(capsys, "simulate", "ballistic", "--designs", tmp_path / "theta.npy", "--out",
-                       tmp_path / "u.npy")
+    code, _, err = run(
+        capsys, "simulate", "ballistic", "--designs", tmp_path / "theta.npy", "--out", tmp_path / "u.npy"
+    )
     assert code == 0, err
     np.testing.assert_allclose(np.load(tmp_path / "u.npy"), goals, atol=0.3)
 
@@ -82,15 +124,23 @@ def test_simulate_and_synthesize(pipeline, capsys, tmp_path):
         (["simulate", "ballistic", "--designs", "{tmp}/text.npy", "--out", "{tmp}/u.npy"], "cannot read"),
         (["simulate", "ballistic", "--designs", "{tmp}/wide.npy", "--out", "{tmp}/u.npy"], "must have shape"),
         (["simulate", "ballistic", "--designs", "{tmp}/outside.npy", "--out", "{tmp}/u.npy"], "outside the design"),
-        (["synthesize", "ballistic", "--model", "{enc}", "--goals", "{tmp}/nan.npy", "--out", "{tmp}/t.npy"],
-         "NaN or infinite"),
-        (["synthesize", "ballistic", "--model", "{tmp}", "--goals", "{tmp}/ok.npy", "--out", "{tmp}/t.npy"],
-         "no model checkpoint"),
-        (["synthesize", "ballistic", "--model", "{sur}", "--goals", "{tmp}/ok.npy", "--out", "{tmp}/t.npy"],
-         "holds a surrogate"),
+        (
+            ["synthesize", "ballistic", "--model", "{enc}", "--goals", "{tmp}/nan.npy", "--out", "{tmp}/t.npy"],
+            "NaN or infinite",
+        ),
+        (
+            ["synthesize", "ballistic", "--model", "{tmp}", "--goals", "{tmp}/ok.npy", "--out", "{tmp}/t.npy"],
+            "no model checkpoint",
+        ),
+        (
+            ["synthesize", "ballistic", "--model", "{sur}", "--goals", "{tmp}/ok.npy", "--out", "{tmp}/t.npy"],
+            "holds a surrogate",
+        ),
         (["train", "ballistic", "--method", "encoder", "--data", "{data}", "--out", "{tmp}/r"], "needs --surrogate"),
-        (["train", "ballistic", "--method", "surrogate", "--data", "{tmp}", "--out", "{tmp}/r"],
-         "not an amorsyn dataset"),
+        (
+            ["train", "ballistic", "--method", "surrogate", "--data", "{tmp}", "--out", "{tmp}/r"],
+            "not an amorsyn dataset",
+        ),
         (["reproduce", "ballistic", "--preset", "nope", "--out", "{tmp}/r"], "no preset"),
     ],
 )
@@ -145,8 +195,9 @@ def test_reproduce_quick_meets_the_foundation_targets(tmp_path, capsys):
     (direct / "model.pt").unlink()
     torch.save({"epoch": 3}, direct / "training-state.pt")
     code, out, err = run(capsys, "reproduce", "ballistic", "--preset", "quick", "--out", tmp_path, "--status")
-    assert [line.split(" direct-learning ")[1].strip() for line in out.splitlines()
-            if " direct-learning " in line] == ["training  epoch 3/40"]
+    assert [line.split(" direct-learning ")[1].strip() for line in out.splitlines() if " direct-learning " in line] == [
+        "training  epoch 3/40"
+    ]
 
 
 def test_the_demo_runs_end_to_end(tmp_path, capsys):
@@ -162,8 +213,22 @@ def test_same_seed_same_trained_model(pipeline, tmp_path):
     from amorsyn.runs import read_checkpoint
 
     fast = ["--epochs", "15", "--batch-size", "32", "--lr", "3e-3", "--quiet"]
-    assert main(["train", "ballistic", "--method", "surrogate", "--data", str(pipeline / "data"),
-                 "--out", str(tmp_path / "again"), *fast]) == 0
+    assert (
+        main(
+            [
+                "train",
+                "ballistic",
+                "--method",
+                "surrogate",
+                "--data",
+                str(pipeline / "data"),
+                "--out",
+                str(tmp_path / "again"),
+                *fast,
+            ]
+        )
+        == 0
+    )
     a, b = read_checkpoint(pipeline / "sur")[1], read_checkpoint(tmp_path / "again")[1]
     assert all(np.array_equal(a[k].numpy(), b[k].numpy()) for k in a)
 
@@ -172,23 +237,60 @@ def test_refine_after_amortize_and_nearest_neighbour(pipeline, capsys):
     d = pipeline
     base = ["--data", d / "data", "--n-goals", "30"]
     run(capsys, "evaluate", "ballistic", "--method", "encoder", "--model", d / "enc", "--out", d / "e.json", *base)
-    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "encoder", "--model", d / "enc",
-                       "--refine-steps", "10", "--out", d / "er.json", *base)
+    code, _, err = run(
+        capsys,
+        "evaluate",
+        "ballistic",
+        "--method",
+        "encoder",
+        "--model",
+        d / "enc",
+        "--refine-steps",
+        "10",
+        "--out",
+        d / "er.json",
+        *base,
+    )
     assert code == 0, err
     plain, refined = (json.loads((d / f).read_text()) for f in ("e.json", "er.json"))
     assert refined["refine_steps"] == 10
     assert refined["metrics"]["mean_abs_error"] <= plain["metrics"]["mean_abs_error"] + 1e-9
-    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "encoder", "--model", d / "enc",
-                       "--refine-steps", "10", "--corrections", "2", "--out", d / "ec.json", *base)
+    code, _, err = run(
+        capsys,
+        "evaluate",
+        "ballistic",
+        "--method",
+        "encoder",
+        "--model",
+        d / "enc",
+        "--refine-steps",
+        "10",
+        "--corrections",
+        "2",
+        "--out",
+        d / "ec.json",
+        *base,
+    )
     assert code == 0, err
     corrected = json.loads((d / "ec.json").read_text())
     assert corrected["corrections"] == 2
     assert corrected["metrics"]["mean_abs_error"] <= plain["metrics"]["mean_abs_error"] + 1e-12
-    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "encoder", "--model", d / "enc",
-                       "--corrections", "2", "--out", d / "bad.json", *base)
+    code, _, err = run(
+        capsys,
+        "evaluate",
+        "ballistic",
+        "--method",
+        "encoder",
+        "--model",
+        d / "enc",
+        "--corrections",
+        "2",
+        "--out",
+        d / "bad.json",
+        *base,
+    )
     assert code == 2 and "--corrections needs --refine-steps" in err and not (d / "bad.json").exists()
-    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "nearest-neighbour", "--out", d / "nn.json",
-                       *base)
+    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "nearest-neighbour", "--out", d / "nn.json", *base)
     assert code == 0, err
     assert json.loads((d / "nn.json").read_text())["metrics"]["mean_abs_error"] < 0.1
 
@@ -197,12 +299,42 @@ def test_evaluate_judges_by_the_data_problem_at_the_models_weight(pipeline, caps
     # options a model was trained with (here a drag the closed-form simulator ignores, and a
     # regularizer weight) do not change the physics or cost it is judged by, except the weight
     d = pipeline
-    code, _, err = run(capsys, "train", "ballistic", "--method", "encoder", "--data", d / "data", "--surrogate",
-                       d / "sur", "--out", tmp_path / "enc", "--epochs", "2", "--quiet", "--option", "drag=0.2",
-                       "--reg-weight", "0.01")
+    code, _, err = run(
+        capsys,
+        "train",
+        "ballistic",
+        "--method",
+        "encoder",
+        "--data",
+        d / "data",
+        "--surrogate",
+        d / "sur",
+        "--out",
+        tmp_path / "enc",
+        "--epochs",
+        "2",
+        "--quiet",
+        "--option",
+        "drag=0.2",
+        "--reg-weight",
+        "0.01",
+    )
     assert code == 0, err
-    code, _, err = run(capsys, "evaluate", "ballistic", "--method", "encoder", "--model", tmp_path / "enc",
-                       "--data", d / "data", "--n-goals", "5", "--out", tmp_path / "e.json")
+    code, _, err = run(
+        capsys,
+        "evaluate",
+        "ballistic",
+        "--method",
+        "encoder",
+        "--model",
+        tmp_path / "enc",
+        "--data",
+        d / "data",
+        "--n-goals",
+        "5",
+        "--out",
+        tmp_path / "e.json",
+    )
     assert code == 0, err
     config = json.loads((tmp_path / "e.json").read_text())["problem_config"]
     assert config["drag"] == 0.05 and config["reg_weight"] == 0.01
@@ -211,14 +343,52 @@ def test_evaluate_judges_by_the_data_problem_at_the_models_weight(pipeline, caps
 def test_candidates_through_the_cli(pipeline, capsys, tmp_path):
     d = pipeline
     np.save(tmp_path / "g.npy", np.array([[3.0], [6.0]]))
-    code, _, err = run(capsys, "synthesize", "ballistic", "--model", d / "enc", "--goals", tmp_path / "g.npy",
-                       "--out", tmp_path / "t.npy", "--candidates", "2")
+    code, _, err = run(
+        capsys,
+        "synthesize",
+        "ballistic",
+        "--model",
+        d / "enc",
+        "--goals",
+        tmp_path / "g.npy",
+        "--out",
+        tmp_path / "t.npy",
+        "--candidates",
+        "2",
+    )
     assert code == 2 and "candidate heads" in err
-    code, _, err = run(capsys, "train", "ballistic", "--method", "encoder", "--candidates", "2", "--data", d / "data",
-                       "--surrogate", d / "sur", "--out", tmp_path / "enc2", "--epochs", "3", "--quiet")
+    code, _, err = run(
+        capsys,
+        "train",
+        "ballistic",
+        "--method",
+        "encoder",
+        "--candidates",
+        "2",
+        "--data",
+        d / "data",
+        "--surrogate",
+        d / "sur",
+        "--out",
+        tmp_path / "enc2",
+        "--epochs",
+        "3",
+        "--quiet",
+    )
     assert code == 0, err
-    code, _, err = run(capsys, "synthesize", "ballistic", "--model", tmp_path / "enc2", "--goals",
-                       tmp_path / "g.npy", "--out", tmp_path / "t.npy", "--candidates", "2")
+    code, _, err = run(
+        capsys,
+        "synthesize",
+        "ballistic",
+        "--model",
+        tmp_path / "enc2",
+        "--goals",
+        tmp_path / "g.npy",
+        "--out",
+        tmp_path / "t.npy",
+        "--candidates",
+        "2",
+    )
     assert code == 0, err
     assert np.load(tmp_path / "t.npy").shape == (2, 2, 1)
 
@@ -235,8 +405,17 @@ def test_shipped_soft_robot_model_synthesizes_without_training(capsys, tmp_path)
     tip = np.load(tmp_path / "u.npy")[:, 61]
     assert (np.linalg.norm(tip - goals[:, :2], axis=1) < 0.1).all()
     # the paper preset's encoder ships beside it, chosen by name
-    code, _, err = run(capsys, "synthesize", "soft-robot", "--model", "soft-robot-paper", "--goals", tmp_path / "g.npy",
-                       "--out", tmp_path / "p.npy")
+    code, _, err = run(
+        capsys,
+        "synthesize",
+        "soft-robot",
+        "--model",
+        "soft-robot-paper",
+        "--goals",
+        tmp_path / "g.npy",
+        "--out",
+        tmp_path / "p.npy",
+    )
     assert code == 0, err
     code, _, err = run(capsys, "simulate", "soft-robot", "--designs", tmp_path / "p.npy", "--out", tmp_path / "v.npy")
     assert code == 0, err
@@ -247,14 +426,41 @@ def test_shipped_soft_robot_model_synthesizes_without_training(capsys, tmp_path)
 
 def test_a_shipped_model_is_chosen_by_name(capsys, tmp_path):
     np.save(tmp_path / "g.npy", np.array([[0.8, 9.6, -1.0, 4.5]]))
-    code, out, err = run(capsys, "synthesize", "soft-robot", "--model", "soft-robot", "--goals", tmp_path / "g.npy",
-                         "--out", tmp_path / "t.npy")
+    code, out, err = run(
+        capsys,
+        "synthesize",
+        "soft-robot",
+        "--model",
+        "soft-robot",
+        "--goals",
+        tmp_path / "g.npy",
+        "--out",
+        tmp_path / "t.npy",
+    )
     assert code == 0 and "models/soft-robot/encoder" in out, err
-    code, _, err = run(capsys, "synthesize", "soft-robot", "--model", "extruder-path-carbon-fiber",
-                       "--goals", tmp_path / "g.npy", "--out", tmp_path / "t.npy")
+    code, _, err = run(
+        capsys,
+        "synthesize",
+        "soft-robot",
+        "--model",
+        "extruder-path-carbon-fiber",
+        "--goals",
+        tmp_path / "g.npy",
+        "--out",
+        tmp_path / "t.npy",
+    )
     assert code == 2 and "trained for problem 'extruder-path'" in err and len(err.strip().splitlines()) == 1
-    code, _, err = run(capsys, "synthesize", "soft-robot", "--model", "nonesuch", "--goals", tmp_path / "g.npy",
-                       "--out", tmp_path / "t.npy")
+    code, _, err = run(
+        capsys,
+        "synthesize",
+        "soft-robot",
+        "--model",
+        "nonesuch",
+        "--goals",
+        tmp_path / "g.npy",
+        "--out",
+        tmp_path / "t.npy",
+    )
     assert code == 2 and "nor a shipped model" in err and "extruder-path-kevlar" in err
 
 
@@ -263,8 +469,9 @@ def test_calibrate_extruder_path_through_the_cli(capsys, tmp_path):
     code, out, err = run(capsys, "calibrate", "extruder-path", "--measurements", csv, "--out", tmp_path / "p.toml")
     assert code == 0, err
     assert "free_length" in (tmp_path / "p.toml").read_text()
-    code, _, err = run(capsys, "calibrate", "extruder-path", "--measurements", tmp_path / "nope.csv",
-                       "--out", tmp_path / "q.toml")
+    code, _, err = run(
+        capsys, "calibrate", "extruder-path", "--measurements", tmp_path / "nope.csv", "--out", tmp_path / "q.toml"
+    )
     assert code == 2 and "does not exist" in err
 
 

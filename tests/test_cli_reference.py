@@ -18,7 +18,8 @@ def _script():
 def test_cli_reference_is_up_to_date():
     page = (ROOT / "docs" / "cli.md").read_text()
     assert page == _script().render(), (
-        "docs/cli.md is stale: run `python scripts/cli_reference.py` and commit docs/cli.md")
+        "docs/cli.md is stale: run `python scripts/cli_reference.py` and commit docs/cli.md"
+    )
 
 
 def test_every_subcommand_and_flag_is_documented():

@@ -11,7 +11,7 @@ import pytest
 from amorsyn.cli import main
 from amorsyn.commands import BUILTIN_COMMANDS, Command, load_command
 
-PLUGIN = '''
+PLUGIN = """
 class Hello:
     name = "hello"
     help = "greet someone"
@@ -34,9 +34,9 @@ class Grumble(Hello):
 def calibrate_ballistic(problem, measurements, out):
     out.write_text(measurements.read_text())
     return {"problem": problem.name, "speed": problem.speed}
-'''
+"""
 
-ENTRY_POINTS = '''
+ENTRY_POINTS = """
 [amorsyn.commands]
 hello = hello_plugin:Hello
 grumble = hello_plugin:Grumble
@@ -46,7 +46,7 @@ broken = no_such_module:Thing
 
 [amorsyn.calibrations]
 ballistic = hello_plugin:calibrate_ballistic
-'''
+"""
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +65,9 @@ def amorsyn(*argv, site=None):
     env = dict(os.environ)
     if site is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(site), env.get("PYTHONPATH", "")])
-    return subprocess.run([sys.executable, "-m", "amorsyn", *map(str, argv)], capture_output=True, text=True,
-                          env=env, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "amorsyn", *map(str, argv)], capture_output=True, text=True, env=env, timeout=120
+    )
 
 
 def test_a_third_party_command_is_listed_and_runs(plugin):
@@ -96,8 +97,9 @@ def test_a_command_error_is_one_line_and_exit_status_2(plugin):
 
 def test_a_calibration_registered_by_entry_point(plugin, tmp_path):
     (tmp_path / "m.txt").write_text("measured\n")
-    out = amorsyn("calibrate", "ballistic", "--measurements", tmp_path / "m.txt", "--out", tmp_path / "o.txt",
-                  site=plugin)
+    out = amorsyn(
+        "calibrate", "ballistic", "--measurements", tmp_path / "m.txt", "--out", tmp_path / "o.txt", site=plugin
+    )
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout) == {"problem": "ballistic", "speed": 10.0}
     assert (tmp_path / "o.txt").read_text() == "measured\n"
@@ -105,8 +107,16 @@ def test_a_calibration_registered_by_entry_point(plugin, tmp_path):
 
 def test_calibrate_a_problem_that_implements_the_protocol(capsys, tmp_path):
     (tmp_path / "d.txt").write_text("10.0\n10.4\n")
-    code = main(["calibrate", "toy_problems:CalibratedBallistic", "--measurements", str(tmp_path / "d.txt"),
-                 "--out", str(tmp_path / "o.json")])
+    code = main(
+        [
+            "calibrate",
+            "toy_problems:CalibratedBallistic",
+            "--measurements",
+            str(tmp_path / "d.txt"),
+            "--out",
+            str(tmp_path / "o.json"),
+        ]
+    )
     out, err = capsys.readouterr()
     assert code == 0, err
     assert json.loads(out)["n"] == 2 and json.loads((tmp_path / "o.json").read_text())["speed"] > 9

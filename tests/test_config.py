@@ -37,20 +37,29 @@ base = "small"
 n_samples = 1000
 """)
     presets = load_presets(path)
-    small = Preset(n_samples=100, split=(80, 10, 10), seeds=(0, 1), optimize={"gtol": 1e-5, "maxiter": None},
-                   refine_corrections=(2, 10), surrogate=TrainConfig(epochs=3, batch_size=8, fused_adam=True),
-                   ablations={"linear": (0.05, TrainConfig(epochs=2, architecture={"kind": "linear"}))},
-                   refinement=RefinementConfig(rounds=2, encoder=TrainConfig(epochs=1)))
+    small = Preset(
+        n_samples=100,
+        split=(80, 10, 10),
+        seeds=(0, 1),
+        optimize={"gtol": 1e-5, "maxiter": None},
+        refine_corrections=(2, 10),
+        surrogate=TrainConfig(epochs=3, batch_size=8, fused_adam=True),
+        ablations={"linear": (0.05, TrainConfig(epochs=2, architecture={"kind": "linear"}))},
+        refinement=RefinementConfig(rounds=2, encoder=TrainConfig(epochs=1)),
+    )
     assert presets["small"] == small
     assert presets["bigger"] == Preset(**{**small.__dict__, "n_samples": 1000})
 
 
-@pytest.mark.parametrize("text, message", [
-    ("[p]\nn_samples = 1\nsplit = [1, 0, 0]\nepochs = 3\n", "unknown settings epochs"),
-    ("[p]\nn_samples = 1\nsplit = [1, 0, 0]\nsurrogate = { epoch = 3 }\n", "unknown settings epoch"),
-    ("[p]\nbase = \"q\"\n", "not defined before it"),
-    ("[p\n", "cannot read presets"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[p]\nn_samples = 1\nsplit = [1, 0, 0]\nepochs = 3\n", "unknown settings epochs"),
+        ("[p]\nn_samples = 1\nsplit = [1, 0, 0]\nsurrogate = { epoch = 3 }\n", "unknown settings epoch"),
+        ('[p]\nbase = "q"\n', "not defined before it"),
+        ("[p\n", "cannot read presets"),
+    ],
+)
 def test_a_bad_preset_file_is_one_line_naming_the_preset(tmp_path, text, message):
     path = tmp_path / "presets.toml"
     path.write_text(text)

@@ -143,5 +143,6 @@ def test_sample_dataset_is_the_problems_own_simulations_drawn_from_one_seed():
     np.testing.assert_array_equal(data.u, p.simulate(theta))
     np.testing.assert_array_equal(data.g, p.goal(theta, data.u, rng))
     again = sample_dataset(p, 5, seed=3)
-    assert all(np.array_equal(x, y) for x, y in zip((data.theta, data.u, data.g), (again.theta, again.u, again.g),
-                                                    strict=True))
+    assert all(
+        np.array_equal(x, y) for x, y in zip((data.theta, data.u, data.g), (again.theta, again.u, again.g), strict=True)
+    )

@@ -54,8 +54,24 @@ def test_resume_after_kill_loses_nothing_and_duplicates_nothing(tmp_path):
     ref_dir, dir_ = tmp_path / "ref", tmp_path / "killed"
     p = SlowBallistic(delay=0.0)
     data.generate(p, 60, ref_dir, seed=1, shard_size=3, progress=False)
-    cmd = [sys.executable, "-m", "amorsyn", "generate", "toy_problems:SlowBallistic", "--n", "60",
-           "--out", str(dir_), "--seed", "1", "--shard-size", "3", "--option", "delay=0.05", "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "amorsyn",
+        "generate",
+        "toy_problems:SlowBallistic",
+        "--n",
+        "60",
+        "--out",
+        str(dir_),
+        "--seed",
+        "1",
+        "--shard-size",
+        "3",
+        "--option",
+        "delay=0.05",
+        "--quiet",
+    ]
     # nothing reads the killed run's output: a pipe left open would be an unclosed file (ResourceWarning)
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 60
@@ -111,10 +127,12 @@ def test_dask_local_cluster_gives_the_same_dataset(tmp_path):
     p = Ballistic()
     # the scheduler's HTTP server binds 8787 even with no dashboard: a free loopback port instead, so
     # that another cluster on this machine does not make it warn and move
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address="127.0.0.1:0") as cluster:
-        data.generate(p, 40, tmp_path / "dask", seed=5, shard_size=6, scheduler=cluster.scheduler_address,
-                      progress=False)
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address="127.0.0.1:0"
+    ) as cluster:
+        data.generate(
+            p, 40, tmp_path / "dask", seed=5, shard_size=6, scheduler=cluster.scheduler_address, progress=False
+        )
         u = data.simulate(p, data.load(tmp_path / "dask").theta, scheduler=cluster.scheduler_address)
     data.generate(p, 40, tmp_path / "local", seed=5, shard_size=6, progress=False)
     a, b = data.load(tmp_path / "dask"), data.load(tmp_path / "local")

@@ -38,17 +38,78 @@ def test_example_through_the_cli(tmp_path, monkeypatch):
     arm = load(d / "data")
     np.save(d / "D.npy", arm.theta)
     np.save(d / "U.npy", arm.u)
-    assert main(["import", ref, "--designs", str(d / "D.npy"), "--realizations", str(d / "U.npy"),
-                 "--out", str(d / "imported"), "--split", "1300,100,100", "--shuffle-seed", "0"]) == 0
-    assert main(["evaluate", ref, "--method", "nearest-lookup", "--data", str(d / "imported"),
-                 "--out", str(d / "lookup.json")]) == 0
+    assert (
+        main(
+            [
+                "import",
+                ref,
+                "--designs",
+                str(d / "D.npy"),
+                "--realizations",
+                str(d / "U.npy"),
+                "--out",
+                str(d / "imported"),
+                "--split",
+                "1300,100,100",
+                "--shuffle-seed",
+                "0",
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "evaluate",
+                ref,
+                "--method",
+                "nearest-lookup",
+                "--data",
+                str(d / "imported"),
+                "--out",
+                str(d / "lookup.json"),
+            ]
+        )
+        == 0
+    )
     lookup = json.loads((d / "lookup.json").read_text())
     assert lookup["n_goals"] == 100 and lookup["metrics"]["mean_distance"] < 0.3
     assert main(["train", ref, "--method", "surrogate", "--data", str(d / "data"), "--out", str(d / "sur"), *fast]) == 0
-    assert main(["train", ref, "--method", "encoder", "--data", str(d / "data"), "--out", str(d / "enc"),
-                 "--surrogate", str(d / "sur"), *fast]) == 0
-    assert main(["evaluate", ref, "--method", "encoder", "--model", str(d / "enc"), "--data", str(d / "data"),
-                 "--out", str(d / "enc.json")]) == 0
+    assert (
+        main(
+            [
+                "train",
+                ref,
+                "--method",
+                "encoder",
+                "--data",
+                str(d / "data"),
+                "--out",
+                str(d / "enc"),
+                "--surrogate",
+                str(d / "sur"),
+                *fast,
+            ]
+        )
+        == 0
+    )
+    assert (
+        main(
+            [
+                "evaluate",
+                ref,
+                "--method",
+                "encoder",
+                "--model",
+                str(d / "enc"),
+                "--data",
+                str(d / "data"),
+                "--out",
+                str(d / "enc.json"),
+            ]
+        )
+        == 0
+    )
     assert json.loads((d / "enc.json").read_text())["metrics"]["mean_distance"] < 0.3
     assert main(["reproduce", ref, "--preset", "quick", "--out", str(d / "repro"), "--quiet"]) == 0
     results = json.loads((d / "repro" / "results.json").read_text())

@@ -26,9 +26,23 @@ def test_site_builds_strict(tmp_path):
             pytest.skip(f"{module} is not installed: pip install -e '.[docs]' to build the documentation site")
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
     result = subprocess.run(
-        [sys.executable, "-m", "mkdocs", "build", "--strict", "--config-file", str(ROOT / "mkdocs.yml"),
-         "--site-dir", str(tmp_path / "site")],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+        [
+            sys.executable,
+            "-m",
+            "mkdocs",
+            "build",
+            "--strict",
+            "--config-file",
+            str(ROOT / "mkdocs.yml"),
+            "--site-dir",
+            str(tmp_path / "site"),
+        ],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     problems = [line for line in result.stderr.splitlines() if line.startswith(("WARNING", "ERROR"))]
     assert result.returncode == 0, "mkdocs build --strict failed:\n" + "\n".join(problems or [result.stderr[-3000:]])
     assert (tmp_path / "site" / "index.html").is_file()
@@ -42,7 +56,8 @@ def test_links_to_repository_files(tmp_path, caplog):
     docs = ROOT / "docs"
     text = "see [`examples/two_link_arm.py`](../examples/two_link_arm.py) and [the concepts](concepts.md)\n"
     assert hooks.repository_links(text, docs, docs, ROOT, None, "page.md") == (
-        "see `examples/two_link_arm.py` and [the concepts](concepts.md)\n")
+        "see `examples/two_link_arm.py` and [the concepts](concepts.md)\n"
+    )
     linked = hooks.repository_links(text, docs, docs, ROOT, "https://example.org/amorsyn", "page.md")
     assert "(https://example.org/amorsyn/blob/main/examples/two_link_arm.py)" in linked
     fenced = "```\n[x](../nowhere.py)\n```\n"

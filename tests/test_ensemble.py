@@ -22,13 +22,21 @@ def splits(tmp_path_factory):
 @pytest.fixture(scope="module")
 def surrogates(splits):
     train, val, _ = splits
-    return [fit_surrogate(make_problem("soft-robot"), train, val, CONFIG.replace(seed=s), progress=False).model
-            for s in (0, 1)]
+    return [
+        fit_surrogate(make_problem("soft-robot"), train, val, CONFIG.replace(seed=s), progress=False).model
+        for s in (0, 1)
+    ]
 
 
 def members(role, surrogates, pairs):
-    return [Member(make_problem("soft-robot", reg_weight=reg), CONFIG.replace(seed=seed),
-                   surrogates[seed] if role == "encoder" else None) for seed, reg in pairs]
+    return [
+        Member(
+            make_problem("soft-robot", reg_weight=reg),
+            CONFIG.replace(seed=seed),
+            surrogates[seed] if role == "encoder" else None,
+        )
+        for seed, reg in pairs
+    ]
 
 
 def same(a, b, atol):
@@ -61,8 +69,9 @@ def test_a_member_follows_the_lone_fit_recipe(splits, surrogates, role):
         lone = fit_encoder(problem, surrogates[1], train, val, config, progress=False)
     else:
         lone = fit_direct(problem, train, val, config, progress=False)
-    member = fit_ensemble(role, [Member(problem, config, surrogates[1] if role == "encoder" else None)],
-                          train, val, progress=False)[0]
+    member = fit_ensemble(
+        role, [Member(problem, config, surrogates[1] if role == "encoder" else None)], train, val, progress=False
+    )[0]
     assert member.history["train"] == pytest.approx(lone.history["train"], rel=1e-4)
     assert member.history["val"] == pytest.approx(lone.history["val"], rel=1e-4)
     assert member.best_epoch == lone.best_epoch
@@ -103,8 +112,9 @@ def test_members_must_share_the_schedule_and_the_problem(splits, surrogates):
     with pytest.raises(ValueError, match="share batch_size"):
         fit_ensemble("surrogate", [Member(p, CONFIG), Member(p, CONFIG.replace(batch_size=16))], train, val)
     with pytest.raises(ValueError, match="reg_weight only"):
-        fit_ensemble("surrogate", [Member(p, CONFIG), Member(make_problem("soft-robot", barrier_weight=5.0), CONFIG)],
-                     train, val)
+        fit_ensemble(
+            "surrogate", [Member(p, CONFIG), Member(make_problem("soft-robot", barrier_weight=5.0), CONFIG)], train, val
+        )
     with pytest.raises(ValueError, match="needs its surrogate"):
         fit_ensemble("encoder", [Member(p, CONFIG)], train, val)
 
@@ -116,10 +126,18 @@ def test_a_preset_with_ensembles_trains_each_method_once_and_evaluates_every_par
     from amorsyn.problems.soft_robot.problem import SoftRobot
 
     short = TrainConfig(epochs=2, batch_size=16, lr=1e-3, lr_decay=0.98, fused_adam=True)
-    preset = Preset(n_samples=96, split=(64, 16, 16), seeds=(0, 1), reg_weights=(0.03, 0.05),
-                    surrogate=short, encoder=short, direct=short, n_optimize=2,
-                    ablations={"encoder-linear": (0.05, short.replace(architecture={"kind": "linear"}))},
-                    ensembles=True)
+    preset = Preset(
+        n_samples=96,
+        split=(64, 16, 16),
+        seeds=(0, 1),
+        reg_weights=(0.03, 0.05),
+        surrogate=short,
+        encoder=short,
+        direct=short,
+        n_optimize=2,
+        ablations={"encoder-linear": (0.05, short.replace(architecture={"kind": "linear"}))},
+        ensembles=True,
+    )
     monkeypatch.setitem(SoftRobot.presets, "ensemble-test", preset)
     repro = Reproduction("soft-robot", "ensemble-test", tmp_path, progress=False, log=lambda m: None)
     repro.check_preset()
@@ -127,13 +145,15 @@ def test_a_preset_with_ensembles_trains_each_method_once_and_evaluates_every_par
     assert repro.ensemble_groups([0, 1]) == [
         ("direct-learning", [(0, 0.03), (0, 0.05), (1, 0.03), (1, 0.05)]),
         ("encoder", [(0, 0.03), (0, 0.05), (1, 0.03), (1, 0.05)]),
-        ("encoder-linear", [(0, 0.05), (1, 0.05)])]
+        ("encoder-linear", [(0, 0.05), (1, 0.05)]),
+    ]
     # an ensemble in training shows in the status of each of its members
     name = "encoder-s0r0.03-s0r0.05-s1r0.03-s1r0.05"
     ensembles = tmp_path / "runs" / "ensembles"
     ensembles.mkdir(parents=True)
-    (ensembles / f"{name}.json").write_text(json.dumps(
-        {"method": "encoder", "epochs": 2, "members": ["runs/seed-1/reg-0.05/encoder"]}))
+    (ensembles / f"{name}.json").write_text(
+        json.dumps({"method": "encoder", "epochs": 2, "members": ["runs/seed-1/reg-0.05/encoder"]})
+    )
     torch.save({"epoch": 0}, ensembles / f"{name}.pt")
     row = next(r for r in repro.status() if (r["seed"], r["reg_weight"], r["method"]) == (1, 0.05, "encoder"))
     assert row == {"seed": 1, "reg_weight": 0.05, "method": "encoder", "state": "training", "epoch": 0, "epochs": 2}
@@ -160,8 +180,9 @@ def test_a_preset_with_ensembles_trains_each_method_once_and_evaluates_every_par
     # a member is the model its ensemble fitted: retrain that member alone and compare
     train, val, _ = repro.splits()
     surrogate = repro.surrogate(1)
-    alone = fit_ensemble("encoder", [Member(repro.encoder_problem(0.05), short.replace(seed=1), surrogate)],
-                         train, val, progress=False)[0]
+    alone = fit_ensemble(
+        "encoder", [Member(repro.encoder_problem(0.05), short.replace(seed=1), surrogate)], train, val, progress=False
+    )[0]
     from amorsyn.runs import load_model
 
     same(alone.model, load_model(tmp_path / "runs/seed-1/reg-0.05/encoder", repro.problem(0.05))[0], atol=1e-6)
@@ -174,11 +195,21 @@ def test_a_finished_ensemble_is_evaluated_before_the_jobs_queued_behind_it(tmp_p
     repro = Reproduction("soft-robot", "quick", tmp_path, progress=False, log=lambda m: None)
     ran = []
     monkeypatch.setattr(repro, "run_job", ran.append)
-    repro.run_jobs([TrainEnsemble("encoder", ((0, 0.03), (1, 0.03))), EvaluatePart(0, 0.03, "nearest-neighbour"),
-                    TrainEnsemble("direct-learning", ((0, 0.03),))])
-    assert ran == [TrainEnsemble("encoder", ((0, 0.03), (1, 0.03))), EvaluatePart(0, 0.03, "encoder"),
-                   EvaluatePart(1, 0.03, "encoder"), EvaluatePart(0, 0.03, "nearest-neighbour"),
-                   TrainEnsemble("direct-learning", ((0, 0.03),)), EvaluatePart(0, 0.03, "direct-learning")]
+    repro.run_jobs(
+        [
+            TrainEnsemble("encoder", ((0, 0.03), (1, 0.03))),
+            EvaluatePart(0, 0.03, "nearest-neighbour"),
+            TrainEnsemble("direct-learning", ((0, 0.03),)),
+        ]
+    )
+    assert ran == [
+        TrainEnsemble("encoder", ((0, 0.03), (1, 0.03))),
+        EvaluatePart(0, 0.03, "encoder"),
+        EvaluatePart(1, 0.03, "encoder"),
+        EvaluatePart(0, 0.03, "nearest-neighbour"),
+        TrainEnsemble("direct-learning", ((0, 0.03),)),
+        EvaluatePart(0, 0.03, "direct-learning"),
+    ]
 
 
 def test_fused_adam_is_recorded_only_when_on():
@@ -211,8 +242,9 @@ def test_worker_processes_give_the_same_models_and_parts(tmp_path):
     outs = {}
     for workers in (1, 2):
         out = tmp_path / f"w{workers}"
-        Reproduction("toy_problems:EnsembleBallistic", "ensembles", out, workers=workers, progress=False,
-                     log=lambda m: None).run(aggregate=False)
+        Reproduction(
+            "toy_problems:EnsembleBallistic", "ensembles", out, workers=workers, progress=False, log=lambda m: None
+        ).run(aggregate=False)
         outs[workers] = out
     for rel in ("runs/seed-1/surrogate", "runs/seed-1/reg-0/encoder", "runs/seed-0/reg-0/direct-learning"):
         assert read_checkpoint(outs[1] / rel)[0]["sha256"] == read_checkpoint(outs[2] / rel)[0]["sha256"], rel

@@ -16,6 +16,7 @@ from api_toys import FailingBallistic
 def _methods(problem):
     """A method that always lands (low angles) and one that picks the high angle, where the
     simulator fails, for every other goal."""
+
     def safe(g):
         return problem.analytic_angles(g[:, 0])[0][:, None]
 
@@ -61,8 +62,11 @@ def test_score_passes_every_row_to_metrics_with_failed_rows_as_nan():
 
 def _old_ballistic_metrics(problem, u, g):
     err = np.abs(u - g)[:, 0]
-    return {"mean_abs_error": float(err.mean()), "max_abs_error": float(err.max()),
-            "mean_abs_error_pct_of_range": float(100 * err.mean() / problem.max_distance)}
+    return {
+        "mean_abs_error": float(err.mean()),
+        "max_abs_error": float(err.max()),
+        "mean_abs_error_pct_of_range": float(100 * err.mean() / problem.max_distance),
+    }
 
 
 def test_ballistic_metrics_are_bitwise_unchanged_without_failures_and_skip_failed_rows():
@@ -118,6 +122,7 @@ def test_nearest_lookup_is_the_stored_design_of_the_nearest_goal(tmp_path):
     np.testing.assert_array_equal(lookup, train.theta[nearest])
     # re-ranking by the cost on stored realizations never does worse on them
     reranked = nearest_neighbour_method(problem, train, k=16, rerank=True)(goals)
+
     def stored_error(theta):
         rows = [int(np.flatnonzero((train.theta == t).all(1))[0]) for t in theta]
         return np.abs(train.u[rows] - goals)[:, 0]
@@ -128,8 +133,18 @@ def test_nearest_lookup_is_the_stored_design_of_the_nearest_goal(tmp_path):
 def test_nearest_lookup_through_the_cli(tmp_path, capsys):
     assert main(["generate", "ballistic", "--n", "300", "--out", str(tmp_path / "d"), "--quiet"]) == 0
     for method in ("nearest-lookup", "nearest-neighbour"):
-        code = main(["evaluate", "ballistic", "--method", method, "--data", str(tmp_path / "d"),
-                     "--out", str(tmp_path / f"{method}.json")])
+        code = main(
+            [
+                "evaluate",
+                "ballistic",
+                "--method",
+                method,
+                "--data",
+                str(tmp_path / "d"),
+                "--out",
+                str(tmp_path / f"{method}.json"),
+            ]
+        )
         assert code == 0, capsys.readouterr().err
         result = json.loads((tmp_path / f"{method}.json").read_text())
         assert result["method"] == method and result["metrics"]["failure_rate"] == 0

@@ -33,8 +33,12 @@ def test_imported_goals_are_the_generated_ones_and_the_directory_loads_like_a_ge
     generated = data.load(tmp_path / "gen")
     summary = amorsyn.import_arrays(problem, generated.theta, generated.u, tmp_path / "imp")
     imported = data.load(tmp_path / "imp")
-    for a, b in [(generated.theta, imported.theta), (generated.u, imported.u), (generated.g, imported.g),
-                 (generated.index, imported.index)]:
+    for a, b in [
+        (generated.theta, imported.theta),
+        (generated.u, imported.u),
+        (generated.g, imported.g),
+        (generated.index, imported.index),
+    ]:
         np.testing.assert_array_equal(a, b)
     gen_manifest, imp_manifest = (data.read_manifest(tmp_path / d) for d in ("gen", "imp"))
     assert set(gen_manifest) <= set(imp_manifest)
@@ -74,18 +78,21 @@ def test_split_file_and_shuffled_counts_are_recorded_and_applied(tmp_path):
     assert data.read_manifest(tmp_path / "p")["split"]["sizes"] == [60, 20, 20]
 
 
-@pytest.mark.parametrize("case, message", [
-    ("nan", r"u\.npy: realizations contain NaN or infinite values in 1 rows \(first: row 7\)"),
-    ("outside", r"d\.npy: 1 of 50 designs lie outside the design space of ballistic \(first: row 3\)"),
-    ("shape", r"d\.npy: designs must have shape \(n, 1\)"),
-    ("dtype", r"d\.npy: designs must be numeric"),
-    ("rows", r"50 designs but 49 realizations"),
-    ("overlap", r"s\.json: .*row 5 is in both train and val"),
-    ("range", r"s\.json: .*row 50 is out of range \(50 rows\)"),
-    ("keys", r"s\.json: .*train, val and test"),
-    ("counts", r"asks for 60 rows, the data have 50"),
-    ("exists", r"already exists"),
-])
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("nan", r"u\.npy: realizations contain NaN or infinite values in 1 rows \(first: row 7\)"),
+        ("outside", r"d\.npy: 1 of 50 designs lie outside the design space of ballistic \(first: row 3\)"),
+        ("shape", r"d\.npy: designs must have shape \(n, 1\)"),
+        ("dtype", r"d\.npy: designs must be numeric"),
+        ("rows", r"50 designs but 49 realizations"),
+        ("overlap", r"s\.json: .*row 5 is in both train and val"),
+        ("range", r"s\.json: .*row 50 is out of range \(50 rows\)"),
+        ("keys", r"s\.json: .*train, val and test"),
+        ("counts", r"asks for 60 rows, the data have 50"),
+        ("exists", r"already exists"),
+    ],
+)
 def test_bad_imports_give_one_line_errors(tmp_path, capsys, case, message):
     theta, u = _arrays(50)
     split = {"train": list(range(0, 30)), "val": list(range(30, 40)), "test": list(range(40, 50))}
@@ -116,8 +123,18 @@ def test_bad_imports_give_one_line_errors(tmp_path, capsys, case, message):
     (tmp_path / "s.json").write_text(json.dumps(split))
     if case in ("overlap", "range", "keys"):
         extra = ["--split-file", tmp_path / "s.json"]
-    code, out, err = run(capsys, "import", "ballistic", "--designs", tmp_path / "d.npy", "--realizations",
-                         tmp_path / "u.npy", "--out", tmp_path / "out", *extra)
+    code, out, err = run(
+        capsys,
+        "import",
+        "ballistic",
+        "--designs",
+        tmp_path / "d.npy",
+        "--realizations",
+        tmp_path / "u.npy",
+        "--out",
+        tmp_path / "out",
+        *extra,
+    )
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
     assert __import__("re").search(message, err), err
@@ -135,19 +152,52 @@ def test_train_and_evaluate_use_the_imported_split(tmp_path, capsys):
     theta, u = _arrays(400)
     np.save(tmp_path / "d.npy", theta)
     np.save(tmp_path / "u.npy", u)
-    code, out, err = run(capsys, "import", "ballistic", "--designs", tmp_path / "d.npy", "--realizations",
-                         tmp_path / "u.npy", "--out", tmp_path / "data", "--split", "200,50,150",
-                         "--shuffle-seed", "1")
+    code, out, err = run(
+        capsys,
+        "import",
+        "ballistic",
+        "--designs",
+        tmp_path / "d.npy",
+        "--realizations",
+        tmp_path / "u.npy",
+        "--out",
+        tmp_path / "data",
+        "--split",
+        "200,50,150",
+        "--shuffle-seed",
+        "1",
+    )
     assert code == 0, err
     assert "400 samples" in out and "split 200/50/150 shuffled with seed 1" in out
     recorded = data.read_manifest(tmp_path / "data")["split"]
-    code, _, err = run(capsys, "train", "ballistic", "--method", "direct-learning", "--data", tmp_path / "data",
-                       "--out", tmp_path / "dl", "--epochs", "2", "--quiet")
+    code, _, err = run(
+        capsys,
+        "train",
+        "ballistic",
+        "--method",
+        "direct-learning",
+        "--data",
+        tmp_path / "data",
+        "--out",
+        tmp_path / "dl",
+        "--epochs",
+        "2",
+        "--quiet",
+    )
     assert code == 0, err
     used = json.loads((tmp_path / "dl" / "run.json").read_text())["split"]
     assert used["from"] == "dataset" and used["test"] == recorded["test"]
-    code, out, err = run(capsys, "evaluate", "ballistic", "--method", "nearest-lookup", "--data", tmp_path / "data",
-                         "--out", tmp_path / "nn.json")
+    code, out, err = run(
+        capsys,
+        "evaluate",
+        "ballistic",
+        "--method",
+        "nearest-lookup",
+        "--data",
+        tmp_path / "data",
+        "--out",
+        tmp_path / "nn.json",
+    )
     assert code == 0, err
     assert json.loads((tmp_path / "nn.json").read_text())["n_goals"] == 150
     assert "split 200/50/150 recorded with the dataset" in err
@@ -155,13 +205,37 @@ def test_train_and_evaluate_use_the_imported_split(tmp_path, capsys):
 
 def test_a_model_is_evaluated_on_the_test_rows_of_the_split_it_was_trained_with(tmp_path, capsys):
     assert main(["generate", "ballistic", "--n", "400", "--out", str(tmp_path / "data"), "--quiet"]) == 0
-    code, _, err = run(capsys, "train", "ballistic", "--method", "direct-learning", "--data", tmp_path / "data",
-                       "--out", tmp_path / "dl", "--epochs", "2", "--split", "200,50,150", "--quiet")
+    code, _, err = run(
+        capsys,
+        "train",
+        "ballistic",
+        "--method",
+        "direct-learning",
+        "--data",
+        tmp_path / "data",
+        "--out",
+        tmp_path / "dl",
+        "--epochs",
+        "2",
+        "--split",
+        "200,50,150",
+        "--quiet",
+    )
     assert code == 0, err
-    assert json.loads((tmp_path / "dl" / "run.json").read_text())["split"] == {"from": "--split",
-                                                                              "sizes": [200, 50, 150]}
-    base = ["evaluate", "ballistic", "--method", "direct-learning", "--model", tmp_path / "dl",
-            "--data", tmp_path / "data"]
+    assert json.loads((tmp_path / "dl" / "run.json").read_text())["split"] == {
+        "from": "--split",
+        "sizes": [200, 50, 150],
+    }
+    base = [
+        "evaluate",
+        "ballistic",
+        "--method",
+        "direct-learning",
+        "--model",
+        tmp_path / "dl",
+        "--data",
+        tmp_path / "data",
+    ]
     code, out, err = run(capsys, *base, "--out", tmp_path / "by-model.json")
     assert code == 0, err
     assert "split 200/50/150 recorded with the model" in err
@@ -170,8 +244,9 @@ def test_a_model_is_evaluated_on_the_test_rows_of_the_split_it_was_trained_with(
     assert code == 0, err
     code, out, err = run(capsys, *base, "--out", tmp_path / "default.json", "--split", "360,20,20")
     assert code == 0, err
-    by_model, explicit, default = (json.loads((tmp_path / f"{n}.json").read_text())
-                                   for n in ("by-model", "explicit", "default"))
+    by_model, explicit, default = (
+        json.loads((tmp_path / f"{n}.json").read_text()) for n in ("by-model", "explicit", "default")
+    )
     assert by_model["n_goals"] == 150 and default["n_goals"] == 20
     assert by_model["metrics"] == explicit["metrics"]
     assert by_model["split"]["from"] == "model" and explicit["split"]["from"] == "--split"

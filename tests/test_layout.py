@@ -7,8 +7,20 @@ import pytest
 
 SRC = Path(__file__).parents[1] / "src" / "amorsyn"
 
-ORCHESTRATION = {"pipeline", "train", "refine", "evaluate", "report", "candidates", "ensemble", "methods", "cli",
-                 "commands", "applications"}
+ORCHESTRATION = {
+    "pipeline",
+    "train",
+    "refine",
+    "evaluate",
+    "report",
+    "candidates",
+    "ensemble",
+    "methods",
+    "cli",
+    "cli_models",
+    "commands",
+    "applications",
+}
 PHYSICS_ENGINES = {"problems/soft_robot/fem.py", "problems/extruder_path/bullet.py", "problems/extruder_path/leash.py"}
 """Simulators whose derivations make them long."""
 
@@ -45,8 +57,13 @@ def test_problem_modules_import_no_layer_above_them(path):
 def test_only_report_and_plots_modules_import_matplotlib():
     def imports_matplotlib(path):
         for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else [
-                node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom) and not node.level
+                else []
+            )
             if any(name.split(".")[0] == "matplotlib" for name in names):
                 return True
         return False
@@ -88,6 +105,7 @@ def test_no_private_helper_is_used_across_modules():
 TESTED_ELSEWHERE = {
     "__init__.py": "test_metadata.py",  # the version and the lazy exports
     "__main__.py": "test_cli.py",  # python -m amorsyn
+    "cli_models.py": "test_cli.py",  # train, evaluate, simulate, synthesize through the command line
     "problem.py": "test_contract.py",  # the contract, with testing.py's check_problem
     "testing.py": "test_contract.py",
 }

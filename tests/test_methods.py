@@ -12,19 +12,40 @@ def test_the_method_table_says_what_each_row_is():
     table = method_table(SoftRobot.presets["fast"], ("no-planning",))
     corrected = table["encoder-refined+corrected2x10"]
     assert (corrected.kind, corrected.start, corrected.steps, corrected.corrections) == (
-        "refine-after", "encoder-refined", 10, 2)
+        "refine-after",
+        "encoder-refined",
+        10,
+        2,
+    )
     assert corrected.judged_by == "refined" and corrected.refined_surrogate
     assert table["encoder-linear"].kind == "ablation" and table["encoder-linear"].reg_weight == 0.05
     assert table["encoder-linear"].trains.architecture == {"kind": "linear"}
     assert {n for n, m in table.items() if not m.needs_network} == {
-        "direct-optimization", "direct-optimization-batched", "nearest-neighbour", "no-planning"}
+        "direct-optimization",
+        "direct-optimization-batched",
+        "nearest-neighbour",
+        "no-planning",
+    }
     assert {n for n, m in table.items() if m.weight_shared} == {"direct-optimization", "direct-optimization-batched"}
     # report order comes from the families, not from the names
-    names = ["nearest-neighbour", "true-optimization", "direct-optimization-refined", "encoder-linear",
-             "direct-learning", "no-planning", "encoder"]
+    names = [
+        "nearest-neighbour",
+        "true-optimization",
+        "direct-optimization-refined",
+        "encoder-linear",
+        "direct-learning",
+        "no-planning",
+        "encoder",
+    ]
     assert sorted(names, key=lambda n: report_order(n, table)) == [
-        "encoder", "encoder-linear", "direct-learning", "direct-optimization-refined", "true-optimization",
-        "nearest-neighbour", "no-planning"]
+        "encoder",
+        "encoder-linear",
+        "direct-learning",
+        "direct-optimization-refined",
+        "true-optimization",
+        "nearest-neighbour",
+        "no-planning",
+    ]
 
 
 def test_ablation_weights_are_each_ablation_rows_own_in_table_order():

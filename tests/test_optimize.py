@@ -41,6 +41,5 @@ def test_batched_bfgs_matches_scipys_optimum_on_a_40_variable_problem():
     g = np.array([[1.0, 8.0, 2.5, 4.0], [-1.0, 9.0, -2.0, 4.2]])
     batched = direct_optimize_batched(problem, surrogate, g, maxiter=2000)
     reference = direct_optimize(problem, surrogate, g, maxiter=2000)
-    assert (batched.cost <= reference.cost + 1e-6 * (1 + np.abs(reference.cost))).all(), (batched.cost,
-                                                                                            reference.cost)
+    assert (batched.cost <= reference.cost + 1e-6 * (1 + np.abs(reference.cost))).all(), (batched.cost, reference.cost)
     assert (batched.iterations > 1).all()

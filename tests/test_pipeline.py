@@ -47,8 +47,9 @@ def test_shared_designs_missing_from_a_fresh_clone_are_remade(tmp_path):
     parts = out / "parts" / "seed-0"
     made = np.load(parts / "reg-0.01" / "direct-optimization.theta.npy")
     (parts / "reg-0.01" / "direct-optimization.theta.npy").unlink()
-    Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False,
-                 log=lambda m: None).run(reg_weights=[0.03], aggregate=False)
+    Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False, log=lambda m: None).run(
+        reg_weights=[0.03], aggregate=False
+    )
     np.testing.assert_array_equal(np.load(parts / "reg-0.01" / "direct-optimization.theta.npy"), made)
     np.testing.assert_array_equal(np.load(parts / "reg-0.03" / "direct-optimization.theta.npy"), made)
     assert _part(out, 0.03, "direct-optimization")["metrics"] == _part(out, 0.01, "direct-optimization")["metrics"]
@@ -80,12 +81,14 @@ def test_a_directory_made_before_a_config_gained_a_field_stays_valid(tmp_path):
 def test_seeds_and_weights_outside_the_preset_are_refused_in_one_line(tmp_path, capsys):
     from amorsyn.cli import main
 
-    code = main(["reproduce", "ballistic", "--preset", "quick", "--out", str(tmp_path / "r"), "--seeds", "1",
-                 "--quiet"])
+    code = main(
+        ["reproduce", "ballistic", "--preset", "quick", "--out", str(tmp_path / "r"), "--seeds", "1", "--quiet"]
+    )
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "seed 1 is not one of preset 'quick'" in err
-    code = main(["reproduce", "ballistic", "--preset", "quick", "--out", str(tmp_path / "r"), "--reg-weights",
-                 "0.5", "--quiet"])
+    code = main(
+        ["reproduce", "ballistic", "--preset", "quick", "--out", str(tmp_path / "r"), "--reg-weights", "0.5", "--quiet"]
+    )
     err = capsys.readouterr().err
     assert code == 2 and "weight 0.5 is not one of preset 'quick'" in err
     assert not (tmp_path / "r").exists()  # refused before anything ran
@@ -116,14 +119,30 @@ def test_a_reproduce_model_is_evaluated_on_its_presets_split(tmp_path, capsys):
     from amorsyn.runs import RunDir
 
     out = tmp_path / "grid"
-    Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False,
-                 log=lambda m: None).run(reg_weights=[0.01], aggregate=False)
+    Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False, log=lambda m: None).run(
+        reg_weights=[0.01], aggregate=False
+    )
     runs = RunDir(out)
     encoder = runs.model(0, "encoder", 0.01)
     assert json.loads((encoder / "run.json").read_text())["split"] == {"sizes": [200, 50, 50]}
     capsys.readouterr()
-    assert main(["evaluate", "toy_problems:FixedObjectiveBallistic", "--method", "encoder", "--model", str(encoder),
-                 "--data", str(runs.data), "--out", str(tmp_path / "e.json")]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "toy_problems:FixedObjectiveBallistic",
+                "--method",
+                "encoder",
+                "--model",
+                str(encoder),
+                "--data",
+                str(runs.data),
+                "--out",
+                str(tmp_path / "e.json"),
+            ]
+        )
+        == 0
+    )
     summary = json.loads((tmp_path / "e.json").read_text())
     assert summary["split"]["sizes"] == [200, 50, 50] and summary["n_goals"] == 50
     # the same test goals as the part the pipeline judged

@@ -30,7 +30,8 @@ def test_a_round_fits_the_surrogate_where_the_encoder_designs(splits):
     encoder = fit_encoder(problem, surrogate, train, val, SHORT, progress=False).model
     config = RefinementConfig(rounds=2, samples=300, repeat=3, surrogate=SHORT, encoder=SHORT)
     new_surrogate, new_encoder, reports = refine_with_true_simulations(
-        problem, surrogate, encoder, train, val, config, seed=0, progress=False)
+        problem, surrogate, encoder, train, val, config, seed=0, progress=False
+    )
     assert [r.round for r in reports] == [1, 2]
     assert all(r.simulations == 300 and r.failed_simulations == 0 for r in reports)
     # every round's fine-tuned surrogate predicts the encoder's own (re-simulated) designs better
@@ -51,8 +52,9 @@ def test_a_pool_keeps_the_goals_where_the_encoder_does_worst(splits, monkeypatch
     encoder = fit_encoder(problem, surrogate, train, val, quick, progress=False).model
     seen = []
     real_fit = refine.fit_surrogate
-    monkeypatch.setattr(refine, "fit_surrogate", lambda problem, data, *a, **k: seen.append(data) or
-                        real_fit(problem, data, *a, **k))
+    monkeypatch.setattr(
+        refine, "fit_surrogate", lambda problem, data, *a, **k: seen.append(data) or real_fit(problem, data, *a, **k)
+    )
     config = RefinementConfig(rounds=1, samples=200, repeat=1, pool=600, surrogate=quick, encoder=quick)
     _, _, reports = refine_with_true_simulations(problem, surrogate, encoder, train, val, config, progress=False)
     assert reports[0].simulations == 600  # the whole pool is paid for
@@ -66,8 +68,9 @@ def test_a_pool_keeps_the_goals_where_the_encoder_does_worst(splits, monkeypatch
     assert added_cost.min() >= np.sort(pool_cost)[-200] - 1e-12
     assert added_cost.mean() > 2 * pool_cost.mean()
     with pytest.raises(ValueError, match="pool"):
-        refine_with_true_simulations(problem, surrogate, encoder, train, val,
-                                     RefinementConfig(samples=200, pool=100), progress=False)
+        refine_with_true_simulations(
+            problem, surrogate, encoder, train, val, RefinementConfig(samples=200, pool=100), progress=False
+        )
 
 
 class _WithDeployment(Ballistic):
@@ -90,8 +93,11 @@ def test_deployment_goals_are_simulated_and_join_the_encoder_goals(splits, monke
     encoder = fit_encoder(problem, surrogate, train, val, quick, progress=False).model
     seen = []
     real_fit = refine.fit_encoder
-    monkeypatch.setattr(refine, "fit_encoder", lambda problem, s, data, v, *a, **k: seen.append((data, v)) or
-                        real_fit(problem, s, data, v, *a, **k))
+    monkeypatch.setattr(
+        refine,
+        "fit_encoder",
+        lambda problem, s, data, v, *a, **k: seen.append((data, v)) or real_fit(problem, s, data, v, *a, **k),
+    )
     config = RefinementConfig(rounds=2, samples=100, deployment=50, repeat=1, surrogate=quick, encoder=quick)
     _, _, reports = refine_with_true_simulations(problem, surrogate, encoder, train, val, config, progress=False)
     assert [r.simulations for r in reports] == [150, 150]
@@ -99,31 +105,52 @@ def test_deployment_goals_are_simulated_and_join_the_encoder_goals(splits, monke
     assert flagged == [45, 90]  # each round adds its 50 goals less the 10 % held out, and keeps them
     assert [len(v) for _, v in seen] == [len(val) + 5, len(val) + 10]
     with pytest.raises(ProblemError, match="deployment"):
-        refine_with_true_simulations(make_problem("ballistic"), surrogate, encoder, train, val, config,
-                                     progress=False)
+        refine_with_true_simulations(make_problem("ballistic"), surrogate, encoder, train, val, config, progress=False)
     seen.clear()
     farther = dataclasses.replace(config, rounds=1, deployment_family="farther")
     refine_with_true_simulations(problem, surrogate, encoder, train, val, farther, progress=False)
     assert int((seen[0][0].g > 2.5 * problem.max_distance).sum()) == 45  # the family asked for
     with pytest.raises(ProblemError, match="no deployment family 'nearer' \\(it offers: far, farther\\)"):
-        refine_with_true_simulations(problem, surrogate, encoder, train, val,
-                                     dataclasses.replace(farther, deployment_family="nearer"), progress=False)
+        refine_with_true_simulations(
+            problem,
+            surrogate,
+            encoder,
+            train,
+            val,
+            dataclasses.replace(farther, deployment_family="nearer"),
+            progress=False,
+        )
 
 
 def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):
-    preset = Preset(n_samples=800, split=(600, 100, 100), surrogate=SHORT, encoder=SHORT, direct=SHORT,
-                    n_optimize=5, n_optimize_batched=20, batched_optimize=True, refine_steps=3,
-                    refine_corrections=(2, 3),
-                    refinement=RefinementConfig(rounds=1, samples=200, surrogate=SHORT, encoder=SHORT))
+    preset = Preset(
+        n_samples=800,
+        split=(600, 100, 100),
+        surrogate=SHORT,
+        encoder=SHORT,
+        direct=SHORT,
+        n_optimize=5,
+        n_optimize_batched=20,
+        batched_optimize=True,
+        refine_steps=3,
+        refine_corrections=(2, 3),
+        refinement=RefinementConfig(rounds=1, samples=200, surrogate=SHORT, encoder=SHORT),
+    )
     monkeypatch.setitem(Ballistic.presets, "refine-test", preset)
     results = Reproduction("ballistic", "refine-test", tmp_path, progress=False, log=lambda m: None).run()
     methods = results["methods"]
-    for name in ("encoder-refined", "encoder-refined+bfgs3", "encoder-refined+corrected2x3",
-                 "direct-optimization-refined"):
+    for name in (
+        "encoder-refined",
+        "encoder-refined+bfgs3",
+        "encoder-refined+corrected2x3",
+        "direct-optimization-refined",
+    ):
         assert np.isfinite(methods[name]["metrics"]["mean_abs_error"]), name
     # checked by the true simulator, the corrected designs are never worse than the encoder's
-    assert (methods["encoder-refined+corrected2x3"]["metrics"]["mean_abs_error"]
-            <= methods["encoder-refined"]["metrics"]["mean_abs_error"] + 1e-12)
+    assert (
+        methods["encoder-refined+corrected2x3"]["metrics"]["mean_abs_error"]
+        <= methods["encoder-refined"]["metrics"]["mean_abs_error"] + 1e-12
+    )
     assert methods["direct-optimization"]["n_goals"] == 5
     assert methods["direct-optimization-batched"]["n_goals"] == 20
     assert methods["direct-optimization-refined"]["n_goals"] == 20
@@ -163,8 +190,7 @@ def test_an_interrupted_fit_resumes_to_the_same_model(splits, tmp_path, monkeypa
     for name, value in whole.model.state_dict().items():
         assert torch.equal(value, resumed.model.state_dict()[name]), name
     # a state file of another fit is not used
-    other = fit_encoder(problem, surrogate, train, val, config.replace(seed=4), progress=False,
-                        checkpoint=state_file)
+    other = fit_encoder(problem, surrogate, train, val, config.replace(seed=4), progress=False, checkpoint=state_file)
     assert other.history != whole.history
 
 

@@ -11,11 +11,22 @@ def test_results_table_script_prints_ours_beside_the_papers(tmp_path, capsys, mo
 
     import pytest
 
-    row = {"metrics": {"successes": 990.0}, "metrics_se": {"successes": 2.0}, "seconds_per_design": 1e-4,
-           "designs_per_second": 1e5, "seeds": [0, 1, 2]}
-    (tmp_path / "results.json").write_text(json.dumps({
-        "problem": "soft-robot", "methods": {"encoder": row},
-        "tables": {"by_reg_weight": {"0.03": {"encoder": row}, "0.05": {"encoder": row}}}}))
+    row = {
+        "metrics": {"successes": 990.0},
+        "metrics_se": {"successes": 2.0},
+        "seconds_per_design": 1e-4,
+        "designs_per_second": 1e5,
+        "seeds": [0, 1, 2],
+    }
+    (tmp_path / "results.json").write_text(
+        json.dumps(
+            {
+                "problem": "soft-robot",
+                "methods": {"encoder": row},
+                "tables": {"by_reg_weight": {"0.03": {"encoder": row}, "0.05": {"encoder": row}}},
+            }
+        )
+    )
     script = str(Path(__file__).parents[1] / "scripts" / "results_table.py")
     monkeypatch.setattr(sys, "argv", [script, str(tmp_path), "successes", "--sweep"])
     runpy.run_path(script, run_name="__main__")
@@ -41,10 +52,16 @@ def test_figures_skip_the_worst_cases_when_no_designs_cover_them(tmp_path):
     runs = RunDir(tmp_path)
     parts = runs.part(0, 1.0, "encoder").parent
     parts.mkdir(parents=True)
-    repro = SimpleNamespace(out=tmp_path, runs=runs, preset=SimpleNamespace(seeds=[0]), default_reg=1.0,
-                            splits=lambda: (test, test, test))
-    problem = SimpleNamespace(design_shape=(2,), goal_shape=(2,), evaluation_goals=lambda data: data.g,
-                              simulate=lambda theta: theta, draw=lambda ax, theta, u, g: ax.plot(*u, "o"))
+    repro = SimpleNamespace(
+        out=tmp_path, runs=runs, preset=SimpleNamespace(seeds=[0]), default_reg=1.0, splits=lambda: (test, test, test)
+    )
+    problem = SimpleNamespace(
+        design_shape=(2,),
+        goal_shape=(2,),
+        evaluation_goals=lambda data: data.g,
+        simulate=lambda theta: theta,
+        draw=lambda ax, theta, u, g: ax.plot(*u, "o"),
+    )
     cost = np.arange(n, dtype=float)  # the worst goals are the last four
     np.save(parts / "encoder.true_cost.npy", cost)
     np.save(parts / "direct-optimization.theta.npy", np.zeros((4, 2)))  # designs for the first four goals only

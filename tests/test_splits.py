@@ -50,14 +50,17 @@ def test_by_counts_is_by_position_unless_shuffled_with_a_seed():
         by_counts((5, 1, 1), 6)
 
 
-@pytest.mark.parametrize("split, message", [
-    ({"train": [0], "val": [1]}, "lists train, val and test"),
-    ({"train": [0, 1.5], "val": [], "test": []}, "train must be a list of integer row indices"),
-    ({"train": [0, True], "val": [], "test": []}, "train must be a list of integer row indices"),
-    ({"train": [0], "val": [7], "test": []}, "row 7 is out of range"),
-    ({"train": [0, 0], "val": [], "test": []}, "row 0 is twice in train"),
-    ({"train": [0], "val": [1], "test": [0]}, "row 0 is in both train and test"),
-])
+@pytest.mark.parametrize(
+    "split, message",
+    [
+        ({"train": [0], "val": [1]}, "lists train, val and test"),
+        ({"train": [0, 1.5], "val": [], "test": []}, "train must be a list of integer row indices"),
+        ({"train": [0, True], "val": [], "test": []}, "train must be a list of integer row indices"),
+        ({"train": [0], "val": [7], "test": []}, "row 7 is out of range"),
+        ({"train": [0, 0], "val": [], "test": []}, "row 0 is twice in train"),
+        ({"train": [0], "val": [1], "test": [0]}, "row 0 is in both train and test"),
+    ],
+)
 def test_index_lists_are_checked(split, message):
     with pytest.raises(SplitError, match=message):
         check_indices(split, 5)

@@ -19,8 +19,6 @@ def test_ruff_finds_nothing():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
-@pytest.mark.skip(reason="not yet on: formatting the tree with ruff pushes cli.py, pipeline/reproduction.py and "
-                         "the extruder problem over the 500-line limit, so those split first")
 def test_the_tree_is_formatted():
     result = _run("ruff", "format", "--check", ".")
     assert result.returncode == 0, result.stdout + result.stderr

@@ -75,8 +75,10 @@ def test_a_fit_interrupted_mid_epoch_resumes_to_the_uninterrupted_bits(splits, s
     other = tmp_path / "other.pt"
     interrupt(lambda: fit_encoder(problem, surrogate, train, val, CONFIG, progress=False, checkpoint=other), 13)
     Stoppable.calls = 0
-    identical(whole, fit_encoder(problem, surrogate, train, val, CONFIG.replace(device="cpu:0"), progress=False,
-                                 checkpoint=other))
+    identical(
+        whole,
+        fit_encoder(problem, surrogate, train, val, CONFIG.replace(device="cpu:0"), progress=False, checkpoint=other),
+    )
     assert Stoppable.calls == 1 + 2 * 5
 
 
@@ -154,15 +156,21 @@ def test_each_ensemble_member_is_trained_on_its_own_problems_cost(splits, surrog
     train, val, _ = splits
     config = CONFIG.replace(epochs=2)
     plain, weighted = Counted(0.0), Counted(0.5)
-    fits = fit_ensemble("encoder", [Member(plain, config, surrogate), Member(weighted, config.replace(seed=1),
-                                                                            surrogate)], train, val, progress=False)
+    fits = fit_ensemble(
+        "encoder",
+        [Member(plain, config, surrogate), Member(weighted, config.replace(seed=1), surrogate)],
+        train,
+        val,
+        progress=False,
+    )
     for p in (plain, weighted):  # its own rows only: 5 batches of <= 16 and the 20 validation goals per epoch
         assert sorted(set(p.rows["goal_cost"])) == [16, 20] and len(p.rows["goal_cost"]) == 2 * (5 + 1)
     assert plain.rows["regularizer"] == []  # problem.cost: a weight of 0 adds no regularizer
     assert weighted.rows["regularizer"] == weighted.rows["goal_cost"]
     # and the weighted member is the fit its problem's cost makes
-    lone = fit_ensemble("encoder", [Member(Counted(0.5), config.replace(seed=1), surrogate)], train, val,
-                        progress=False)[0]
+    lone = fit_ensemble(
+        "encoder", [Member(Counted(0.5), config.replace(seed=1), surrogate)], train, val, progress=False
+    )[0]
     assert lone.history["val"] == pytest.approx(fits[1].history["val"], rel=1e-5)
 
 
@@ -173,9 +181,11 @@ def test_a_device_torch_does_not_have_is_a_one_line_error_before_training(splits
     train, val, _ = splits
     config = CONFIG.replace(device=device)
     problem = Stoppable()
-    for fit in (lambda: fit_surrogate(problem, train, val, config, progress=False),
-                lambda: fit_encoder(problem, surrogate, train, val, config, progress=False),
-                lambda: fit_ensemble("direct-learning", [Member(problem, config)], train, val, progress=False)):
+    for fit in (
+        lambda: fit_surrogate(problem, train, val, config, progress=False),
+        lambda: fit_encoder(problem, surrogate, train, val, config, progress=False),
+        lambda: fit_ensemble("direct-learning", [Member(problem, config)], train, val, progress=False),
+    ):
         Stoppable.calls = 0
         with pytest.raises(ValueError, match=f"device '{device}'") as error:
             fit()

@@ -22,8 +22,9 @@ TUTORIALS = ROOT / "docs" / "tutorials"
 PAGES = ("ball-toy.md", "your-own-problem.md")
 
 BLOCK = re.compile(r"^```python\n(.*?)^```[ \t]*$", re.S | re.M)
-SIZES = re.compile(r"^(?P<names>[A-Za-z_][\w, ]*?)\s*=\s*(?P<values>[^#\n]+?)\s*#\s*smoke:\s*(?P<smoke>[^#\n]+?)\s*$",
-                   re.M)
+SIZES = re.compile(
+    r"^(?P<names>[A-Za-z_][\w, ]*?)\s*=\s*(?P<values>[^#\n]+?)\s*#\s*smoke:\s*(?P<smoke>[^#\n]+?)\s*$", re.M
+)
 FILE = re.compile(r"\A# file: (?P<name>[\w.-]+\.py)\n")
 IMAGE = re.compile(r"!\[[^\]]*\]\((?P<target>[^)\s]+)\)")
 LINK = re.compile(r"(?<!!)\[[^\]]*\]\((?P<target>[^)\s]+)\)")
@@ -119,7 +120,8 @@ def test_the_runner_writes_files_substitutes_sizes_and_fails_on_a_raising_block(
         "```python\n# file: tiny_module.py\nVALUE = 7\n```\n\n"
         "```python\nfrom tiny_module import VALUE\nfrom pathlib import Path\n"
         "Path('out.txt').write_text(str(N * VALUE))\n```\n\n"
-        "```text\nnot run\n```\n")
+        "```text\nnot run\n```\n"
+    )
     work = tmp_path / "work"
     work.mkdir()
     namespace = run_page(page, work)

@@ -42,10 +42,19 @@ class EnsembleBallistic(Ballistic):
     from amorsyn.config import Preset as _Preset
     from amorsyn.train import TrainConfig as _Config
 
-    presets = {"ensembles": _Preset(
-        n_samples=300, split=(200, 50, 50), seeds=(0, 1),
-        surrogate=_Config(epochs=3, batch_size=16), encoder=_Config(epochs=3, batch_size=16),
-        direct=_Config(epochs=3, batch_size=16), n_optimize=3, batched_optimize=True, ensembles=True)}
+    presets = {
+        "ensembles": _Preset(
+            n_samples=300,
+            split=(200, 50, 50),
+            seeds=(0, 1),
+            surrogate=_Config(epochs=3, batch_size=16),
+            encoder=_Config(epochs=3, batch_size=16),
+            direct=_Config(epochs=3, batch_size=16),
+            n_optimize=3,
+            batched_optimize=True,
+            ensembles=True,
+        )
+    }
 
 
 class FixedObjectiveBallistic(Ballistic):
@@ -55,10 +64,19 @@ class FixedObjectiveBallistic(Ballistic):
     from amorsyn.config import Preset as _Preset
     from amorsyn.train import TrainConfig as _Config
 
-    presets = {"grid": _Preset(
-        n_samples=300, split=(200, 50, 50), seeds=(0,), reg_weights=(0.01, 0.02, 0.03),
-        surrogate=_Config(epochs=2, batch_size=16), encoder=_Config(epochs=1, batch_size=16),
-        direct=_Config(epochs=1, batch_size=16), n_optimize=3, batched_optimize=True)}
+    presets = {
+        "grid": _Preset(
+            n_samples=300,
+            split=(200, 50, 50),
+            seeds=(0,),
+            reg_weights=(0.01, 0.02, 0.03),
+            surrogate=_Config(epochs=2, batch_size=16),
+            encoder=_Config(epochs=1, batch_size=16),
+            direct=_Config(epochs=1, batch_size=16),
+            n_optimize=3,
+            batched_optimize=True,
+        )
+    }
 
     def regularizer(self, theta):
         return (theta**2).sum(-1)
@@ -88,20 +106,40 @@ class ReportingBallistic(Ballistic):
     from amorsyn.config import Preset as _Preset
     from amorsyn.config import TrainConfig as _Config
 
-    presets = {"tiny": _Preset(
-        n_samples=300, split=(200, 50, 50), seeds=(0, 1),
-        surrogate=_Config(epochs=2, batch_size=16), encoder=_Config(epochs=1, batch_size=16),
-        direct=_Config(epochs=1, batch_size=16), n_optimize=3)}
+    presets = {
+        "tiny": _Preset(
+            n_samples=300,
+            split=(200, 50, 50),
+            seeds=(0, 1),
+            surrogate=_Config(epochs=2, batch_size=16),
+            encoder=_Config(epochs=1, batch_size=16),
+            direct=_Config(epochs=1, batch_size=16),
+            n_optimize=3,
+        )
+    }
     goal_sets = ("far",)
     EXTRA = (
         _Extra("far-encoder", "encoder", goals="far"),
         _Extra("test-do", "direct-optimization", n_goals=2, seeds="first"),
-        _Extra("far-do-a", "direct-optimization", goals="far", seeds="first", objective={"reg_weight": 0.0},
-               optimize={"maxiter": 50}),
-        _Extra("far-do-b", "direct-optimization", goals="far", seeds="first", objective={"reg_weight": 50.0},
-               optimize={"maxiter": 50}),
-        _Extra("far-do", "direct-optimization", goals="far", optimize={"maxiter": 50},
-               best_of=("far-do-a", "far-do-b")),
+        _Extra(
+            "far-do-a",
+            "direct-optimization",
+            goals="far",
+            seeds="first",
+            objective={"reg_weight": 0.0},
+            optimize={"maxiter": 50},
+        ),
+        _Extra(
+            "far-do-b",
+            "direct-optimization",
+            goals="far",
+            seeds="first",
+            objective={"reg_weight": 50.0},
+            optimize={"maxiter": 50},
+        ),
+        _Extra(
+            "far-do", "direct-optimization", goals="far", optimize={"maxiter": 50}, best_of=("far-do-a", "far-do-b")
+        ),
         _Extra("test-stored", _STORED, n_goals=4, seeds="first"),
     )
 

@@ -101,8 +101,7 @@ def fit_candidates(
     model = initial_model(init, lambda: make_candidate_encoder(problem, train, k, **config.architecture))
     theta, u, g = dataset_tensors(train, device)
     vtheta, vu, vg = dataset_tensors(val, device)
-    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1),
-                                       supervised=False)
+    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=False)
 
     def loss(rows: Tensor, generator: torch.Generator) -> Tensor:
         goals = problem.training_goals(theta[rows], u[rows], g[rows], generator, supervised=False)
@@ -115,12 +114,21 @@ def fit_candidates(
         goals = val_goals[rows]
         return candidate_costs(problem, surrogate, goals, model(goals)).min(1).values
 
-    return fit_model(model, loss, lambda: batched_mean(best_cost, len(val)), len(train), config,
-                     desc=f"encoder x{k}", progress=progress, checkpoint=checkpoint)
+    return fit_model(
+        model,
+        loss,
+        lambda: batched_mean(best_cost, len(val)),
+        len(train),
+        config,
+        desc=f"encoder x{k}",
+        progress=progress,
+        checkpoint=checkpoint,
+    )
 
 
-def ranked_candidates(problem: AbstractProblem, model: nn.Module, surrogate: nn.Module,
-                      g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def ranked_candidates(
+    problem: AbstractProblem, model: nn.Module, surrogate: nn.Module, g: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Candidates ``(n, K, *design_shape)`` sorted by surrogate cost (best first), and the costs ``(n, K)``."""
     dtype = next(iter(model.parameters())).dtype
     with torch.inference_mode():
@@ -135,17 +143,21 @@ def ranked_candidates(problem: AbstractProblem, model: nn.Module, surrogate: nn.
     return designs.double().numpy(), costs.double().numpy()
 
 
-def refine_candidates(problem: AbstractProblem, surrogate: nn.Module, g: np.ndarray, candidates: np.ndarray,
-                      steps: int) -> tuple[np.ndarray, np.ndarray]:
+def refine_candidates(
+    problem: AbstractProblem, surrogate: nn.Module, g: np.ndarray, candidates: np.ndarray, steps: int
+) -> tuple[np.ndarray, np.ndarray]:
     """``steps`` BFGS iterations through the surrogate from every candidate; re-ranked, best first."""
     from .optimize import clip_to_design_space, direct_optimize
 
     n, k = candidates.shape[:2]
     flat = clip_to_design_space(problem, candidates.reshape(n * k, *candidates.shape[2:]))
-    result = direct_optimize(problem.refinement_problem(), surrogate, np.repeat(g, k, axis=0), theta0=flat,
-                             maxiter=steps)
+    result = direct_optimize(
+        problem.refinement_problem(), surrogate, np.repeat(g, k, axis=0), theta0=flat, maxiter=steps
+    )
     theta = result.theta.reshape(candidates.shape)
     cost = result.cost.reshape(n, k)
     order = np.argsort(cost, axis=1)
-    return (np.take_along_axis(theta, order.reshape(n, k, *[1] * (theta.ndim - 2)), 1),
-            np.take_along_axis(cost, order, 1))
+    return (
+        np.take_along_axis(theta, order.reshape(n, k, *[1] * (theta.ndim - 2)), 1),
+        np.take_along_axis(cost, order, 1),
+    )

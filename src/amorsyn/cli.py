@@ -20,43 +20,19 @@ from .commands import (
     UsageError,
     add_network_options,
     add_problem_options,
-    check_refine_options,
     load_commands,
-    method_surrogate,
-    network_synthesizer,
     problem_from_args,
     problem_overrides,
 )
 
 if TYPE_CHECKING:
-    import numpy as np
+    pass
+
+
+from .cli_models import cmd_evaluate, cmd_simulate, cmd_synthesize, cmd_train
 
 
 # ---- helpers ------------------------------------------------------------------------------------
-def _dataset_problem(name: str, data_dir: Path, args: argparse.Namespace):
-    from .data import read_manifest
-    from .registry import problem_class
-
-    manifest = read_manifest(data_dir)
-    cls = problem_class(name)
-    if manifest["problem"] not in (name, f"{cls.__module__}:{cls.__qualname__}"):
-        raise UsageError(f"{data_dir} holds data of problem {manifest['problem']!r}, not {name!r}")
-    return problem_from_args(name, manifest["problem_config"], args)
-
-
-def _load_npy(path: Path, what: str) -> np.ndarray:
-    import numpy as np
-
-    path = Path(path)
-    if not path.is_file():
-        raise UsageError(f"{what} file {path} does not exist")
-    try:
-        return np.load(path, allow_pickle=False)
-    except Exception as e:
-        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise UsageError(f"cannot read {what} from {path}: {reason}") from None
-
-
 def _print_table(results: dict[str, Any]) -> None:
     from .report import methods_table
 
@@ -78,11 +54,21 @@ def cmd_generate(args: argparse.Namespace) -> int:
     from .data import generate
 
     problem = problem_from_args(args.problem, None, args)
-    summary = generate(problem, args.n, Path(args.out), seed=args.seed, workers=args.workers,
-                       scheduler=args.scheduler, shard_size=args.shard_size, progress=not args.quiet)
-    print(f"{args.out}: {summary['n']} samples ({summary['resumed_from']} already present, "
-          f"{summary['computed']} computed in {summary['seconds']:.1f} s, "
-          f"{summary['failed']} failed simulations recorded)")
+    summary = generate(
+        problem,
+        args.n,
+        Path(args.out),
+        seed=args.seed,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        shard_size=args.shard_size,
+        progress=not args.quiet,
+    )
+    print(
+        f"{args.out}: {summary['n']} samples ({summary['resumed_from']} already present, "
+        f"{summary['computed']} computed in {summary['seconds']:.1f} s, "
+        f"{summary['failed']} failed simulations recorded)"
+    )
     return 0
 
 
@@ -90,171 +76,33 @@ def cmd_import(args: argparse.Namespace) -> int:
     from .importing import import_arrays
     from .splits import describe, parse_sizes
 
-    summary = import_arrays(problem_from_args(args.problem, None, args), Path(args.designs), Path(args.realizations),
-                            Path(args.out), goals=args.goals and Path(args.goals),
-                            split=args.split and parse_sizes(args.split), shuffle_seed=args.shuffle_seed,
-                            split_file=args.split_file and Path(args.split_file))
+    summary = import_arrays(
+        problem_from_args(args.problem, None, args),
+        Path(args.designs),
+        Path(args.realizations),
+        Path(args.out),
+        goals=args.goals and Path(args.goals),
+        split=args.split and parse_sizes(args.split),
+        shuffle_seed=args.shuffle_seed,
+        split_file=args.split_file and Path(args.split_file),
+    )
     print(f"{args.out}: {summary['n']} samples imported (goals {summary['goals']}), {describe(summary['split'])}")
-    return 0
-
-
-def cmd_train(args: argparse.Namespace) -> int:
-    from .data import load
-    from .runs import load_model, save_model
-    from .splits import choose
-    from .train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
-
-    problem = _dataset_problem(args.problem, Path(args.data), args)
-    dataset = load(Path(args.data))
-    (train, val, _), split, split_line = choose(dataset, Path(args.data), args.split)
-    surrogate = None
-    preset = problem.presets.get(args.preset) if args.preset else None
-    if args.preset and preset is None:
-        raise UsageError(f"{args.problem} has no preset {args.preset!r} (has: {', '.join(problem.presets)})")
-    role_config = {"surrogate": "surrogate", "encoder": "encoder", "direct-learning": "direct"}[args.method]
-    config = getattr(preset, role_config) if preset else TrainConfig()
-    changes = {k: v for k, v in {"epochs": args.epochs, "batch_size": args.batch_size, "lr": args.lr,
-                                 "lr_decay": args.lr_decay, "seed": args.seed}.items() if v is not None}
-    config = config.replace(**changes, device=args.device)
-    progress = not args.quiet
-    if args.method == "surrogate":
-        fit = fit_surrogate(problem, train, val, config, progress=progress)
-    elif args.method == "encoder":
-        if not args.surrogate:
-            raise UsageError("--method encoder needs --surrogate RUN_DIR (a trained surrogate)")
-        surrogate, _, _ = load_model(Path(args.surrogate), problem, role="surrogate")
-        if args.candidates and args.candidates > 1:
-            from .candidates import fit_candidates
-
-            config = config.replace(architecture={**config.architecture, "candidates": args.candidates})
-            arch = {k: v for k, v in config.architecture.items() if k != "candidates"}
-            fit = fit_candidates(problem, surrogate, train, val, config.replace(architecture=arch),
-                                 k=args.candidates, progress=progress)
-        else:
-            fit = fit_encoder(problem, surrogate, train, val, config, progress=progress)
-    else:
-        if args.candidates and args.candidates > 1:
-            raise UsageError("--candidates applies to --method encoder only")
-        fit = fit_direct(problem, train, val, config, progress=progress)
-    save_model(Path(args.out), fit.model, problem=problem, role=args.method, train_config=config.to_dict(),
-               architecture=config.architecture,
-               history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds},
-               companion=surrogate, split=split)
-    print(f"{args.out}: {args.method} trained in {fit.seconds:.1f} s, best validation loss "
-          f"{min(fit.history['val']):.4g} (epoch {fit.best_epoch + 1} of {config.epochs}); {split_line}")
-    return 0
-
-
-def cmd_evaluate(args: argparse.Namespace) -> int:
-    from .data import atomic_write_text, load
-    from .evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, evaluate, nearest_neighbour_method, optimization_method
-    from .runs import load_model
-    from .splits import choose
-
-    data_problem = _dataset_problem(args.problem, Path(args.data), args)
-    dataset = load(Path(args.data))
-    meta: dict[str, Any] = {"problem_config": {}}
-    model = None
-    lookup = args.method in ("nearest-neighbour", "nearest-lookup")
-    if not lookup:
-        if not args.model:
-            raise UsageError(f"--method {args.method} needs --model RUN_DIR")
-        model_role = "surrogate" if args.method.startswith("direct-optimization") else ("encoder", "direct-learning")
-        model, _, meta = load_model(Path(args.model), data_problem, role=model_role)
-    # the split the model was trained with, unless --split says otherwise
-    (train, val, test), split, split_line = choose(dataset, Path(args.data), args.split,
-                                                   run_dir=None if lookup else Path(args.model))
-    # Judged as reproduce judges it: the data's problem (its physics and cost) at the regularizer
-    # weight the model was trained with. Other options of the checkpoint are not carried over: they
-    # may be training-only (the soft-robot fast encoders' stronger barrier), and --refine-steps must
-    # minimize the problem's own cost. Command-line options override both.
-    config = data_problem.config()
-    if meta["problem_config"].get("reg_weight") is not None:
-        config["reg_weight"] = meta["problem_config"]["reg_weight"]
-    problem = problem_from_args(args.problem, config, args)
-    goals = problem.evaluation_goals(test)[: args.n_goals]
-    if len(goals) == 0:
-        raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples, {split_line})")
-    batched = True
-    timing_repeats = 50
-    if args.method == "direct-optimization":
-        synthesize, batched = optimization_method(problem, model, gtol=args.gtol, maxiter=args.maxiter), False
-    elif args.method == "direct-optimization-batched":
-        synthesize = optimization_method(problem, model, batched=True, gtol=args.gtol, maxiter=args.maxiter)
-        timing_repeats = BATCHED_OPTIMIZATION_TIMING_REPEATS
-    elif lookup:
-        synthesize = nearest_neighbour_method(problem, train, rerank=args.method == "nearest-neighbour")
-    else:
-        synthesize, _ = network_synthesizer(args, problem, model)
-        batched = not args.refine_steps
-    print(f"{split_line}; evaluating {len(goals)} test goals", file=sys.stderr)  # stdout is the JSON
-    result = evaluate(problem, synthesize, goals, batched=batched, workers=args.workers, progress=True,
-                      timing_repeats=timing_repeats)
-    summary = {"problem": args.problem, "method": args.method, "model": str(args.model),
-               "problem_config": problem.config(),
-               "refine_steps": args.refine_steps, "corrections": args.corrections, "n_goals": len(goals),
-               "split": {"from": split["from"], "sizes": [len(train), len(val), len(test)]},
-               **result.summary()}
-    atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
-    print(json.dumps(summary, indent=2))
-    return 0
-
-
-def cmd_simulate(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from .data import atomic_save_npy, simulate
-
-    problem = problem_from_args(args.problem, None, args)
-    theta = problem.check_designs(_load_npy(Path(args.designs), "designs"))
-    t0 = time.perf_counter()
-    u = simulate(problem, theta, workers=args.workers)
-    failed = int((~np.isfinite(u.reshape(len(u), -1)).all(axis=1)).sum())
-    atomic_save_npy(Path(args.out), u)
-    print(f"{args.out}: {len(u)} realizations {tuple(u.shape)} in {time.perf_counter() - t0:.2f} s"
-          + (f", {failed} failed (NaN rows)" if failed else ""))
-    return 0 if not failed else 3
-
-
-def cmd_synthesize(args: argparse.Namespace) -> int:
-    from .candidates import CandidateEncoder, ranked_candidates, refine_candidates
-    from .data import atomic_save_npy
-    from .optimize import clip_to_design_space
-    from .runs import load_model, resolve_model
-
-    problem = problem_from_args(args.problem, None, args)
-    model_path = resolve_model(args.model, args.problem)
-    args.model = str(model_path.parent if model_path.name == "model.pt" else model_path)
-    model, problem, meta = load_model(model_path, problem, role=("encoder", "direct-learning"))
-    goals = problem.check_goals(_load_npy(Path(args.goals), "goals"))
-    t0 = time.perf_counter()
-    if args.candidates and args.candidates > 1:
-        if not isinstance(model, CandidateEncoder) or model.k < args.candidates:
-            raise UsageError(f"{args.model} does not have {args.candidates} candidate heads; "
-                             f"train it with --candidates {args.candidates}")
-        check_refine_options(args)
-        if args.corrections:
-            raise UsageError("--corrections refines one design per goal; it does not combine with --candidates")
-        surrogate = method_surrogate(args, problem)
-        theta = ranked_candidates(problem, model, surrogate, goals)[0][:, : args.candidates]
-        if args.refine_steps:
-            theta = refine_candidates(problem, surrogate, goals, theta, args.refine_steps)[0]
-    else:
-        synthesize, _ = network_synthesizer(args, problem, model)
-        theta = synthesize(goals)
-    theta = clip_to_design_space(problem, theta)
-    atomic_save_npy(Path(args.out), theta)
-    print(f"{args.out}: {len(theta)} designs {tuple(theta.shape)} from {meta['role']} at {model_path} "
-          f"in {time.perf_counter() - t0:.3f} s")
     return 0
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from .pipeline import Reproduction
 
-    repro = Reproduction(args.problem, args.preset, Path(args.out), overrides=problem_overrides(args),
-                         workers=args.workers, scheduler=args.scheduler, progress=not args.quiet,
-                         device=getattr(args, "device", None) or "cpu")
+    repro = Reproduction(
+        args.problem,
+        args.preset,
+        Path(args.out),
+        overrides=problem_overrides(args),
+        workers=args.workers,
+        scheduler=args.scheduler,
+        progress=not args.quiet,
+        device=getattr(args, "device", None) or "cpu",
+    )
     seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
     regs = [float(r) for r in args.reg_weights.split(",")] if args.reg_weights else None
     if args.status:
@@ -353,10 +201,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--surrogate", help="trained surrogate run directory (for --method encoder)")
     p.add_argument("--candidates", type=int, help="encoder with K heads: several solutions per goal")
     p.add_argument("--preset", help="take the training schedule from this preset")
-    p.add_argument("--split", help="TRAIN,VAL,TEST sample counts (default: the split the dataset records, "
-                                   "else 90/5/5 %% by position); recorded in the run's run.json")
-    for flag, typ in [("--epochs", int), ("--batch-size", int), ("--lr", float), ("--lr-decay", float),
-                      ("--seed", int)]:
+    p.add_argument(
+        "--split",
+        help="TRAIN,VAL,TEST sample counts (default: the split the dataset records, "
+        "else 90/5/5 %% by position); recorded in the run's run.json",
+    )
+    for flag, typ in [
+        ("--epochs", int),
+        ("--batch-size", int),
+        ("--lr", float),
+        ("--lr-decay", float),
+        ("--seed", int),
+    ]:
         p.add_argument(flag, type=typ)
     p.add_argument("--device", default="cpu", help="torch device to train on: cpu, cuda, cuda:1, mps (default: cpu)")
     p.add_argument("--quiet", action="store_true")
@@ -365,17 +221,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="score a method with the true simulator on the test goals")
     p.add_argument("problem")
-    p.add_argument("--method", required=True,
-                   choices=["encoder", "direct-learning", "direct-optimization", "direct-optimization-batched",
-                            "nearest-neighbour", "nearest-lookup"],
-                   help="nearest-neighbour: of the 16 nearest training goals, the stored design of lowest cost; "
-                        "nearest-lookup: the stored design of the nearest training goal")
-    p.add_argument("--model", help="run directory (the surrogate for direct-optimization; "
-                                   "not needed for the nearest-* lookups)")
+    p.add_argument(
+        "--method",
+        required=True,
+        choices=[
+            "encoder",
+            "direct-learning",
+            "direct-optimization",
+            "direct-optimization-batched",
+            "nearest-neighbour",
+            "nearest-lookup",
+        ],
+        help="nearest-neighbour: of the 16 nearest training goals, the stored design of lowest cost; "
+        "nearest-lookup: the stored design of the nearest training goal",
+    )
+    p.add_argument(
+        "--model", help="run directory (the surrogate for direct-optimization; not needed for the nearest-* lookups)"
+    )
     p.add_argument("--data", required=True, help="dataset directory")
     p.add_argument("--out", required=True, help="results JSON file")
-    p.add_argument("--split", help="TRAIN,VAL,TEST sample counts (default: the split recorded with the model, "
-                                   "else with the dataset, else 90/5/5 %% by position)")
+    p.add_argument(
+        "--split",
+        help="TRAIN,VAL,TEST sample counts (default: the split recorded with the model, "
+        "else with the dataset, else 90/5/5 %% by position)",
+    )
     p.add_argument("--n-goals", type=int, help="evaluate only the first N test goals")
     p.add_argument("--gtol", type=float, default=1e-7, help="BFGS gradient tolerance")
     p.add_argument("--maxiter", type=int, help="BFGS iteration limit")
@@ -396,8 +265,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("problem")
     p.add_argument("--goals", required=True, help="goals .npy, shape (n, *goal_shape)")
     p.add_argument("--out", required=True, help="designs .npy to write")
-    p.add_argument("--model", help="encoder run directory, or the name of a shipped model (default: the model "
-                                   "shipped for the problem; see docs/shipped-models.md)")
+    p.add_argument(
+        "--model",
+        help="encoder run directory, or the name of a shipped model (default: the model "
+        "shipped for the problem; see docs/shipped-models.md)",
+    )
     add_network_options(p)
     add_problem_options(p)
     p.set_defaults(func=cmd_synthesize)
@@ -419,10 +291,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reg-weights", help="run only these regularizer weights (comma-separated)")
     p.add_argument("--no-aggregate", action="store_true", help="skip writing results.md/json")
     p.add_argument("--aggregate-only", action="store_true", help="only aggregate finished parts")
-    p.add_argument("--status", action="store_true",
-                   help="list every part and where it stands (done, training epoch k/N, to do); changes nothing")
-    p.add_argument("--device", default="cpu",
-                   help="torch device the networks train on (cpu, cuda, cuda:1, mps; default cpu)")
+    p.add_argument(
+        "--status",
+        action="store_true",
+        help="list every part and where it stands (done, training epoch k/N, to do); changes nothing",
+    )
+    p.add_argument(
+        "--device", default="cpu", help="torch device the networks train on (cpu, cuda, cuda:1, mps; default cpu)"
+    )
     p.add_argument("--quiet", action="store_true")
     add_problem_options(p)
     p.set_defaults(func=cmd_reproduce)

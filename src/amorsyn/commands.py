@@ -149,14 +149,24 @@ def add_problem_options(p: argparse.ArgumentParser) -> None:
 
 def add_network_options(p: argparse.ArgumentParser) -> None:
     """The core's ``--refine-steps``, ``--corrections``, ``--candidates`` and ``--surrogate`` (synthesize, evaluate)."""
-    p.add_argument("--refine-steps", type=int, default=0,
-                   help="refine each design by N BFGS steps through the surrogate (refine after amortize)")
-    p.add_argument("--corrections", type=int, default=0, metavar="K",
-                   help="repeat the --refine-steps K times, each checked by the true simulator and through the "
-                        "surrogate shifted by its misfit there (K + 1 true simulations per goal)")
+    p.add_argument(
+        "--refine-steps",
+        type=int,
+        default=0,
+        help="refine each design by N BFGS steps through the surrogate (refine after amortize)",
+    )
+    p.add_argument(
+        "--corrections",
+        type=int,
+        default=0,
+        metavar="K",
+        help="repeat the --refine-steps K times, each checked by the true simulator and through the "
+        "surrogate shifted by its misfit there (K + 1 true simulations per goal)",
+    )
     p.add_argument("--candidates", type=int, help="K designs per goal from a multi-head encoder, best first")
-    p.add_argument("--surrogate", help="surrogate run directory for ranking/refining "
-                                       "(default: the one stored beside the encoder)")
+    p.add_argument(
+        "--surrogate", help="surrogate run directory for ranking/refining (default: the one stored beside the encoder)"
+    )
 
 
 def _parse_value(text: str) -> Any:

@@ -227,8 +227,9 @@ class ExtraPart:
 
     def __post_init__(self) -> None:
         if self.seeds not in EXTRA_SEEDS:
-            raise ValueError(f"extra part {self.name!r}: seeds must be one of {', '.join(EXTRA_SEEDS)}, "
-                             f"not {self.seeds!r}")
+            raise ValueError(
+                f"extra part {self.name!r}: seeds must be one of {', '.join(EXTRA_SEEDS)}, not {self.seeds!r}"
+            )
         if self.n_goals is not None and self.n_goals < 1:
             raise ValueError(f"extra part {self.name!r}: n_goals must be positive or None, got {self.n_goals}")
         if self.method == STORED_DESIGNS and self.goals != "test":
@@ -336,8 +337,11 @@ def _build(cls: type, values: dict[str, Any], where: str) -> Any:
         if name in ("surrogate", "encoder", "direct"):
             out[name] = _train_config(value, here)
         elif name == "refinement":
-            out[name] = None if value is None else (
-                value if isinstance(value, RefinementConfig) else _build(RefinementConfig, value, here))
+            out[name] = (
+                None
+                if value is None
+                else (value if isinstance(value, RefinementConfig) else _build(RefinementConfig, value, here))
+            )
         elif name == "ablations":
             out[name] = {key: _ablation(v, f"{here}.{key}") for key, v in value.items()}
         elif name == "optimize":

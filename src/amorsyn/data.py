@@ -138,8 +138,9 @@ def _save_shard(path: Path, **arrays: np.ndarray) -> None:
 
 
 # ---- shards ------------------------------------------------------------------------------------
-def write_shard(directory: Path, k: int, theta: np.ndarray, u: np.ndarray, g: np.ndarray, ok: np.ndarray,
-                errors: Iterable[str]) -> None:
+def write_shard(
+    directory: Path, k: int, theta: np.ndarray, u: np.ndarray, g: np.ndarray, ok: np.ndarray, errors: Iterable[str]
+) -> None:
     """Write shard ``k`` of a dataset directory atomically, in the layout :func:`load` reads."""
     _save_shard(_shard_path(directory, k), theta=theta, u=u, g=g, ok=ok, errors=np.asarray(list(errors), dtype=str))
 
@@ -325,8 +326,15 @@ def generate(
     done_samples = n - sum(sizes[k] for k in todo)
     failed = 0
     t0 = time.perf_counter()
-    bar = tqdm(total=n, initial=done_samples, unit="sample", desc=f"generate {problem.name}",
-               disable=not progress, dynamic_ncols=True, smoothing=0.1)
+    bar = tqdm(
+        total=n,
+        initial=done_samples,
+        unit="sample",
+        desc=f"generate {problem.name}",
+        disable=not progress,
+        dynamic_ncols=True,
+        smoothing=0.1,
+    )
 
     def finish(k: int, result: dict[str, Any]) -> None:
         nonlocal failed
@@ -340,9 +348,7 @@ def generate(
             for k in todo:
                 finish(k, simulate_shard(problem, seed, k, sizes[k]))
         else:
-            futures: dict[Future, int] = {
-                executor.submit(simulate_shard, problem, seed, k, sizes[k]): k for k in todo
-            }
+            futures: dict[Future, int] = {executor.submit(simulate_shard, problem, seed, k, sizes[k]): k for k in todo}
             for future in as_completed(futures):
                 finish(futures[future], future.result())
     bar.close()
@@ -420,8 +426,9 @@ def load(directory: Path) -> Dataset:
         start += size
     dataset = Dataset.concatenate(parts)
     if len(dataset) == 0:
-        raise DataError(f"every one of the {dataset.n_failed} simulations in {directory} failed "
-                        "(amorsyn.data.failures lists why)")
+        raise DataError(
+            f"every one of the {dataset.n_failed} simulations in {directory} failed (amorsyn.data.failures lists why)"
+        )
     return dataset
 
 

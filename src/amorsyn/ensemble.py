@@ -30,8 +30,17 @@ from .problem import AbstractProblem
 from .train import FitResult, dataset_tensors, direct_learning_cost, surrogate_error, train_loop, training_device
 
 ROLES = ("surrogate", "encoder", "direct-learning")
-SHARED_SETTINGS = ("epochs", "batch_size", "lr", "lr_decay", "weight_decay", "architecture", "fused_adam",
-                   "flush_denormal", "device")
+SHARED_SETTINGS = (
+    "epochs",
+    "batch_size",
+    "lr",
+    "lr_decay",
+    "weight_decay",
+    "architecture",
+    "fused_adam",
+    "flush_denormal",
+    "device",
+)
 VAL_BATCH = 1024
 """Validation rows per member evaluated at once."""
 
@@ -71,8 +80,10 @@ class StackedModules(nn.Module):
 
     def _named(self) -> tuple[dict[str, Tensor], dict[str, Tensor]]:
         buffers = [getattr(self, f"buffer{i}") for i in range(len(self.buffer_names))]
-        return (dict(zip(self.param_names, self.stacked, strict=True)),
-                dict(zip(self.buffer_names, buffers, strict=True)))
+        return (
+            dict(zip(self.param_names, self.stacked, strict=True)),
+            dict(zip(self.buffer_names, buffers, strict=True)),
+        )
 
     def forward(self, x: Tensor) -> Tensor:
         def call(params: dict[str, Tensor], buffers: dict[str, Tensor], xi: Tensor) -> Tensor:
@@ -95,8 +106,10 @@ def _check(role: str, members: Sequence[Member]) -> None:
     for m in members[1:]:
         for name in SHARED_SETTINGS:
             if getattr(m.config, name) != getattr(first.config, name):
-                raise ValueError(f"ensemble members must share {name} (got {getattr(first.config, name)!r} "
-                                 f"and {getattr(m.config, name)!r})")
+                raise ValueError(
+                    f"ensemble members must share {name} (got {getattr(first.config, name)!r} "
+                    f"and {getattr(m.config, name)!r})"
+                )
         same = {k: v for k, v in m.problem.config().items() if k != "reg_weight"}
         if same != {k: v for k, v in first.problem.config().items() if k != "reg_weight"}:
             raise ValueError("ensemble members' problems may differ in reg_weight only")
@@ -159,16 +172,22 @@ def fit_ensemble(
         designs = out.unbind(0)
         realized = surrogates(out).unbind(0) if role == "encoder" else [None] * n_members
         targets = [None] * n_members if target is None else target.unbind(0)
-        return torch.stack([member_cost(*args)
-                            for args in zip(members, designs, inputs, targets, realized, strict=True)])
+        return torch.stack(
+            [member_cost(*args) for args in zip(members, designs, inputs, targets, realized, strict=True)]
+        )
 
     if role == "surrogate":
         val_inputs = vtheta.repeat(n_members, *[1] * vtheta.dim())
         val_target: Tensor | None = vu.repeat(n_members, *[1] * vu.dim())
     else:
-        val_inputs = torch.stack([m.problem.training_goals(
-            vtheta, vu, vg, torch.Generator().manual_seed(m.config.seed + 1), supervised=supervised)
-            for m in members])
+        val_inputs = torch.stack(
+            [
+                m.problem.training_goals(
+                    vtheta, vu, vg, torch.Generator().manual_seed(m.config.seed + 1), supervised=supervised
+                )
+                for m in members
+            ]
+        )
         val_target = vtheta.repeat(n_members, *[1] * vtheta.dim()) if supervised else None
 
     def val_losses() -> Tensor:
@@ -181,15 +200,28 @@ def fit_ensemble(
     def loss(rows: Tensor, generators: Sequence[torch.Generator]) -> Tensor:
         if role == "surrogate":
             return per_sample_loss(theta[rows], u[rows]).mean(1)
-        inputs = torch.stack([m.problem.training_goals(theta[r], u[r], g[r], gen, supervised=supervised)
-                              for m, r, gen in zip(members, rows, generators, strict=True)])
+        inputs = torch.stack(
+            [
+                m.problem.training_goals(theta[r], u[r], g[r], gen, supervised=supervised)
+                for m, r, gen in zip(members, rows, generators, strict=True)
+            ]
+        )
         return per_sample_loss(inputs, theta[rows] if supervised else None).mean(1)
 
     identity = {"role": role, "members": [{"seed": m.config.seed, "problem": m.problem.config()} for m in members]}
-    result = train_loop(model, loss, val_losses, len(train), config, desc=f"{role} x{n_members}",
-                        seeds=[m.config.seed for m in members], identity=identity,
-                        history_dtype=theta.dtype,  # as ever: summed in the losses' dtype (lone fits: float64)
-                        progress=progress, checkpoint=checkpoint)
+    result = train_loop(
+        model,
+        loss,
+        val_losses,
+        len(train),
+        config,
+        desc=f"{role} x{n_members}",
+        seeds=[m.config.seed for m in members],
+        identity=identity,
+        history_dtype=theta.dtype,  # as ever: summed in the losses' dtype (lone fits: float64)
+        progress=progress,
+        checkpoint=checkpoint,
+    )
     fits = []
     for i, m in enumerate(members):
         member = make(m)

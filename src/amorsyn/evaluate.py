@@ -78,8 +78,7 @@ BATCHED_OPTIMIZATION_TIMING_REPEATS = 3
 """Batch-1 latency samples for batched optimization: each one is a whole BFGS run."""
 
 
-def optimization_method(problem: AbstractProblem, realize: Any, *, batched: bool = False,
-                        **options: Any) -> Synthesize:
+def optimization_method(problem: AbstractProblem, realize: Any, *, batched: bool = False, **options: Any) -> Synthesize:
     """Per-goal BFGS through ``realize`` (direct-optimization when it is the surrogate) on the
     problem's optimization objective (``problem.optimization_problem()``, e.g. extruder-path's
     L_do); with ``batched`` all goals of a call are optimized together
@@ -93,8 +92,7 @@ def optimization_method(problem: AbstractProblem, realize: Any, *, batched: bool
     return synthesize
 
 
-def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 16,
-                             rerank: bool = True) -> Synthesize:
+def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 16, rerank: bool = True) -> Synthesize:
     """A lookup baseline in the training data: no model, no new simulation.
 
     Goals are matched on ``problem.goal_key`` (each coordinate scaled by its spread in ``train``).
@@ -119,8 +117,15 @@ def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 1
         idx = idx.reshape(len(g), k)
         flat = idx.ravel()
         with torch.no_grad():
-            cost = problem.cost(torch.as_tensor(train.theta[flat]), torch.as_tensor(train.u[flat]),
-                                torch.as_tensor(np.repeat(g, k, axis=0))).numpy().reshape(len(g), k)
+            cost = (
+                problem.cost(
+                    torch.as_tensor(train.theta[flat]),
+                    torch.as_tensor(train.u[flat]),
+                    torch.as_tensor(np.repeat(g, k, axis=0)),
+                )
+                .numpy()
+                .reshape(len(g), k)
+            )
         return train.theta[idx[np.arange(len(g)), cost.argmin(1)]]
 
     return synthesize
@@ -178,13 +183,16 @@ def evaluate(
 
         synthesize(goals[:1])  # warm-up
         t0 = time.perf_counter()
-        theta = np.concatenate([synthesize(goals[i : i + 1]) for i in
-                                tqdm(range(len(goals)), desc="per-goal", unit="goal", disable=not progress)])
+        theta = np.concatenate(
+            [
+                synthesize(goals[i : i + 1])
+                for i in tqdm(range(len(goals)), desc="per-goal", unit="goal", disable=not progress)
+            ]
+        )
         seconds = (time.perf_counter() - t0) / len(goals)
         throughput = 1.0 / seconds
     theta = clip_to_design_space(problem, np.asarray(theta, dtype=np.float64))
-    return judge(problem, theta, goals, seconds, throughput, workers=workers, scheduler=scheduler,
-                 surrogate=surrogate)
+    return judge(problem, theta, goals, seconds, throughput, workers=workers, scheduler=scheduler, surrogate=surrogate)
 
 
 def judge(
@@ -201,8 +209,14 @@ def judge(
     """Score designs already made (and timed) for ``goals``: re-simulate them with the true U and,
     with ``surrogate``, also report what it predicts for them."""
     u = data.simulate(problem, theta, workers=workers, scheduler=scheduler)
-    result = Evaluation(score(problem, theta, u, goals), seconds_per_design, designs_per_second, theta, u,
-                        true_cost=per_goal_cost(problem, theta, u, goals))
+    result = Evaluation(
+        score(problem, theta, u, goals),
+        seconds_per_design,
+        designs_per_second,
+        theta,
+        u,
+        true_cost=per_goal_cost(problem, theta, u, goals),
+    )
     if surrogate is not None:
         u_hat = predict(surrogate, theta)
         result.surrogate_metrics = score(problem, theta, u_hat, goals)

@@ -78,11 +78,19 @@ def import_arrays(
     shard_size = default_shard_size(n)
     starts = np.cumsum([0, *shard_sizes(n, shard_size)])
     if goals is None:
-        g = np.concatenate([_computed_goals(problem, theta[a:b], u[a:b], k)
-                            for k, (a, b) in enumerate(pairwise(starts))])
-    manifest = {**dataset_manifest(problem, n, GOAL_SEED, shard_size), "source": "imported", "split": recorded,
-                "files": {k: _name(v, "array") for k, v in
-                          (("designs", designs), ("realizations", realizations), ("goals", goals)) if v is not None}}
+        g = np.concatenate(
+            [_computed_goals(problem, theta[a:b], u[a:b], k) for k, (a, b) in enumerate(pairwise(starts))]
+        )
+    manifest = {
+        **dataset_manifest(problem, n, GOAL_SEED, shard_size),
+        "source": "imported",
+        "split": recorded,
+        "files": {
+            k: _name(v, "array")
+            for k, v in (("designs", designs), ("realizations", realizations), ("goals", goals))
+            if v is not None
+        },
+    }
     _write_atomically(out, manifest, theta, u, g, starts)
     return {"n": n, "out": str(out), "split": recorded, "goals": "given" if goals is not None else "computed"}
 
@@ -111,8 +119,9 @@ def _validated(check: Any, source: Any, what: str) -> np.ndarray:
         raise ProblemError(f"{name}: {e}") from None
 
 
-def _split(n: int, split: tuple[int, int, int] | None, shuffle_seed: int | None,
-           split_file: str | os.PathLike | None) -> dict[str, Any] | None:
+def _split(
+    n: int, split: tuple[int, int, int] | None, shuffle_seed: int | None, split_file: str | os.PathLike | None
+) -> dict[str, Any] | None:
     if split_file is not None and split is not None:
         raise splits.SplitError("give a split file or split counts, not both")
     if split_file is not None:
@@ -134,8 +143,9 @@ def _computed_goals(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, 
         raise ProblemError(f"goals computed by {type(problem).__name__}.goal: {e}") from None
 
 
-def _write_atomically(out: Path, manifest: dict[str, Any], theta: np.ndarray, u: np.ndarray, g: np.ndarray,
-                      starts: np.ndarray) -> None:
+def _write_atomically(
+    out: Path, manifest: dict[str, Any], theta: np.ndarray, u: np.ndarray, g: np.ndarray, starts: np.ndarray
+) -> None:
     """Write the whole directory beside ``out`` and rename it into place: readers see no dataset or
     all of it, and a failed import leaves nothing behind."""
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -16,8 +16,7 @@ import numpy as np
 
 from .config import Preset, TrainConfig
 
-FAMILIES = ("encoder", "direct-learning", "direct-optimization", "true-optimization", "nearest-neighbour",
-            "baseline")
+FAMILIES = ("encoder", "direct-learning", "direct-optimization", "true-optimization", "nearest-neighbour", "baseline")
 """Report order of the method families: the paper's method and its variants, the paper's baselines,
 the physical reference, then model-free references."""
 
@@ -84,57 +83,139 @@ def method_table(preset: Preset, baselines: tuple[str, ...] = ()) -> dict[str, M
     """
     n_batched = preset.n_optimize if preset.n_optimize_batched is None else preset.n_optimize_batched
     rows = [
-        Method("encoder", "encoder", "encoder", "the paper's method: an encoder trained through the frozen surrogate",
-               trains=preset.encoder),
-        Method("direct-learning", "direct-learning", "direct-learning",
-               "supervised goal -> design regression on the data", trains=preset.direct),
-        Method("direct-optimization", "direct-optimization", "direct-optimization",
-               "per-goal BFGS through the surrogate", needs_network=False, weight_shared=True,
-               n_goals=preset.n_optimize, batched=False),
-        Method("nearest-neighbour", "nearest-neighbour", "nearest-neighbour",
-               "the stored design among the 16 nearest goals' of lowest cost on its stored realization",
-               needs_network=False),
+        Method(
+            "encoder",
+            "encoder",
+            "encoder",
+            "the paper's method: an encoder trained through the frozen surrogate",
+            trains=preset.encoder,
+        ),
+        Method(
+            "direct-learning",
+            "direct-learning",
+            "direct-learning",
+            "supervised goal -> design regression on the data",
+            trains=preset.direct,
+        ),
+        Method(
+            "direct-optimization",
+            "direct-optimization",
+            "direct-optimization",
+            "per-goal BFGS through the surrogate",
+            needs_network=False,
+            weight_shared=True,
+            n_goals=preset.n_optimize,
+            batched=False,
+        ),
+        Method(
+            "nearest-neighbour",
+            "nearest-neighbour",
+            "nearest-neighbour",
+            "the stored design among the 16 nearest goals' of lowest cost on its stored realization",
+            needs_network=False,
+        ),
     ]
     if preset.nearest_neighbour_lookup:
-        rows.append(Method("nearest-lookup", "nearest-lookup", "nearest-neighbour",
-                           "the stored design of the nearest goal, no re-ranking", needs_network=False))
+        rows.append(
+            Method(
+                "nearest-lookup",
+                "nearest-lookup",
+                "nearest-neighbour",
+                "the stored design of the nearest goal, no re-ranking",
+                needs_network=False,
+            )
+        )
     if preset.batched_optimize:
-        rows.append(Method("direct-optimization-batched", "direct-optimization-batched", "direct-optimization",
-                           "per-goal BFGS through the surrogate, every goal's steps in one batch",
-                           needs_network=False, weight_shared=True, n_goals=n_batched))
-    rows += [Method(name, "baseline", "baseline", "a model-free baseline of the problem", needs_network=False)
-             for name in baselines]
+        rows.append(
+            Method(
+                "direct-optimization-batched",
+                "direct-optimization-batched",
+                "direct-optimization",
+                "per-goal BFGS through the surrogate, every goal's steps in one batch",
+                needs_network=False,
+                weight_shared=True,
+                n_goals=n_batched,
+            )
+        )
+    rows += [
+        Method(name, "baseline", "baseline", "a model-free baseline of the problem", needs_network=False)
+        for name in baselines
+    ]
     base = "encoder"
     if preset.refinement:
         base = "encoder-refined"
-        rows.append(Method("encoder-refined", "encoder-refined", "encoder",
-                           f"the encoder after {preset.refinement.rounds} surrogate refinement round(s) on "
-                           "its own designs re-simulated", trains=preset.refinement.encoder, judged_by="refined"))
+        rows.append(
+            Method(
+                "encoder-refined",
+                "encoder-refined",
+                "encoder",
+                f"the encoder after {preset.refinement.rounds} surrogate refinement round(s) on "
+                "its own designs re-simulated",
+                trains=preset.refinement.encoder,
+                judged_by="refined",
+            )
+        )
         if preset.batched_optimize:
-            rows.append(Method("direct-optimization-refined", "direct-optimization-batched", "direct-optimization",
-                               "batched per-goal BFGS through the refined surrogate", judged_by="refined",
-                               refined_surrogate=True, n_goals=n_batched))
+            rows.append(
+                Method(
+                    "direct-optimization-refined",
+                    "direct-optimization-batched",
+                    "direct-optimization",
+                    "batched per-goal BFGS through the refined surrogate",
+                    judged_by="refined",
+                    refined_surrogate=True,
+                    n_goals=n_batched,
+                )
+            )
     for suffix, steps, corrections in preset.refine_variants():
-        what = (f"{corrections} round(s) of {steps} BFGS steps, each checked by the true simulator"
-                if corrections else f"{steps} BFGS steps through the surrogate")
-        rows.append(Method(base + suffix, "refine-after", "encoder", f"{base}'s designs refined by {what}",
-                           judged_by="refined" if preset.refinement else "seed",
-                           refined_surrogate=bool(preset.refinement), start=base, steps=steps,
-                           corrections=corrections, batched=False))
+        what = (
+            f"{corrections} round(s) of {steps} BFGS steps, each checked by the true simulator"
+            if corrections
+            else f"{steps} BFGS steps through the surrogate"
+        )
+        rows.append(
+            Method(
+                base + suffix,
+                "refine-after",
+                "encoder",
+                f"{base}'s designs refined by {what}",
+                judged_by="refined" if preset.refinement else "seed",
+                refined_surrogate=bool(preset.refinement),
+                start=base,
+                steps=steps,
+                corrections=corrections,
+                batched=False,
+            )
+        )
     if preset.candidates > 1:
-        rows.append(Method(f"{base}-candidates{preset.candidates}", "candidates", "encoder",
-                           f"a {preset.candidates}-head encoder, its best head by the surrogate's cost",
-                           trains=preset.encoder, judged_by="refined" if preset.refinement else "seed",
-                           refined_surrogate=bool(preset.refinement), candidates=preset.candidates))
-    rows += [Method(name, "ablation", "encoder", f"an encoder variant ({_describe(config)})", trains=config,
-                    reg_weight=reg)
-             for name, (reg, config) in preset.ablations.items()]
+        rows.append(
+            Method(
+                f"{base}-candidates{preset.candidates}",
+                "candidates",
+                "encoder",
+                f"a {preset.candidates}-head encoder, its best head by the surrogate's cost",
+                trains=preset.encoder,
+                judged_by="refined" if preset.refinement else "seed",
+                refined_surrogate=bool(preset.refinement),
+                candidates=preset.candidates,
+            )
+        )
+    rows += [
+        Method(name, "ablation", "encoder", f"an encoder variant ({_describe(config)})", trains=config, reg_weight=reg)
+        for name, (reg, config) in preset.ablations.items()
+    ]
     return {row.name: row for row in rows}
 
 
-TRUE_OPTIMIZATION = Method("true-optimization", "true-optimization", "true-optimization",
-                           "per-goal BFGS through the true simulator's exact gradients", judged_by="none",
-                           needs_network=False, batched=False)
+TRUE_OPTIMIZATION = Method(
+    "true-optimization",
+    "true-optimization",
+    "true-optimization",
+    "per-goal BFGS through the true simulator's exact gradients",
+    judged_by="none",
+    needs_network=False,
+    batched=False,
+)
 
 
 def _describe(config: TrainConfig) -> str:

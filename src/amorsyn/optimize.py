@@ -82,8 +82,7 @@ def direct_optimize(
             (grad,) = torch.autograd.grad(cost, z)
             return float(cost.detach()), grad.numpy().ravel()
 
-        res = scipy.optimize.minimize(value_and_grad, start[i].ravel(), jac=True, method=method,
-                                      options=options)
+        res = scipy.optimize.minimize(value_and_grad, start[i].ravel(), jac=True, method=method, options=options)
         with torch.no_grad():
             design = problem.to_design_space(torch.as_tensor(res.x.reshape(1, *shape)))
         out_theta[i] = design[0].numpy()
@@ -93,8 +92,9 @@ def direct_optimize(
     return OptimizationResult(clip_to_design_space(problem, out_theta), out_cost, iterations, converged)
 
 
-def _setup(problem: AbstractProblem, realize: nn.Module | Callable[[Tensor], Tensor], g: np.ndarray,
-           theta0: np.ndarray | None) -> tuple[Callable[[Tensor], Tensor], Tensor, Tensor]:
+def _setup(
+    problem: AbstractProblem, realize: nn.Module | Callable[[Tensor], Tensor], g: np.ndarray, theta0: np.ndarray | None
+) -> tuple[Callable[[Tensor], Tensor], Tensor, Tensor]:
     """(float64 frozen realization model, goals, starting point in optimization variables z)."""
     if isinstance(realize, nn.Module):
         realize = frozen(as_float64(realize))
@@ -168,8 +168,9 @@ def direct_optimize_batched(
             h[uphill] = torch.eye(d, dtype=torch.float64)
             direction[uphill], slope[uphill] = -gr[uphill], -(gr[uphill] ** 2).sum(1)
         # SciPy's first step, min(1, 1.01 / |g|); 1 afterwards.
-        step = torch.where(first[rows], torch.clamp(1.01 / gr.norm(dim=1), max=1.0), torch.ones(len(rows),
-                                                                                             dtype=torch.float64))
+        step = torch.where(
+            first[rows], torch.clamp(1.01 / gr.norm(dim=1), max=1.0), torch.ones(len(rows), dtype=torch.float64)
+        )
         new_f, new_grad = torch.empty_like(f[rows]), torch.empty_like(gr)
         pending = torch.ones(len(rows), dtype=torch.bool)
         for _ in range(max_backtracks):
@@ -213,5 +214,4 @@ def direct_optimize_batched(
         active[rows] = ~(done | stuck)
     with torch.no_grad():
         theta = problem.to_design_space(x.reshape(n, *shape)).numpy()
-    return OptimizationResult(clip_to_design_space(problem, theta), f.numpy(), iterations.numpy(),
-                              converged.numpy())
+    return OptimizationResult(clip_to_design_space(problem, theta), f.numpy(), iterations.numpy(), converged.numpy())

@@ -128,8 +128,11 @@ def goal_set(problem: Any, name: str, test: Any) -> np.ndarray:
     if name == "test":
         return problem.evaluation_goals(test)
     if name not in goal_sets(problem):
-        raise ProblemError(f"{type(problem).__name__} has no goal set {name!r} (has: test"
-                           + "".join(f", {n}" for n in goal_sets(problem)) + ")")
+        raise ProblemError(
+            f"{type(problem).__name__} has no goal set {name!r} (has: test"
+            + "".join(f", {n}" for n in goal_sets(problem))
+            + ")"
+        )
     return problem.goal_set(name, test)
 
 

@@ -60,8 +60,13 @@ def sample_training_goals(problem: AbstractProblem, train: Dataset, n: int, seed
     generator = torch.Generator().manual_seed(seed)
     rows = torch.randperm(len(train), generator=generator)[: min(n, len(train))].numpy()
     f = torch.float64
-    goals = problem.training_goals(torch.as_tensor(train.theta[rows], dtype=f), torch.as_tensor(train.u[rows], dtype=f),
-                                   torch.as_tensor(train.g[rows], dtype=f), generator, supervised=False)
+    goals = problem.training_goals(
+        torch.as_tensor(train.theta[rows], dtype=f),
+        torch.as_tensor(train.u[rows], dtype=f),
+        torch.as_tensor(train.g[rows], dtype=f),
+        generator,
+        supervised=False,
+    )
     return goals.numpy()
 
 
@@ -91,8 +96,9 @@ def refine_with_true_simulations(
         raise ProblemError(f"{type(problem).__name__} has no deployment-goal sampler (deployment_goals)")
     if config.deployment and config.deployment_family and config.deployment_family not in deployment_families(problem):
         offered = ", ".join(deployment_families(problem)) or "none"
-        raise ProblemError(f"{type(problem).__name__} has no deployment family {config.deployment_family!r} "
-                           f"(it offers: {offered})")
+        raise ProblemError(
+            f"{type(problem).__name__} has no deployment family {config.deployment_family!r} (it offers: {offered})"
+        )
     reports: list[RoundReport] = []
     surrogate_data, encoder_goals, encoder_val = train, train, val
     for k in range(config.rounds):
@@ -100,15 +106,17 @@ def refine_with_true_simulations(
         t0 = time.perf_counter()
         goals = sample_training_goals(problem, train, config.pool or config.samples, seed=round_seed)
         keep_hardest = config.samples if config.pool else 0
-        new, held, simulated, failed = _simulate_designs(problem, encoder, goals, keep_hardest, config.holdout,
-                                                         workers, scheduler)
+        new, held, simulated, failed = _simulate_designs(
+            problem, encoder, goals, keep_hardest, config.holdout, workers, scheduler
+        )
         parts = [(new, held)]
         if config.deployment and isinstance(problem, DeploymentGoals):  # refused on entry otherwise
             # a random stream of its own, apart from the torch generator drawing the training goals
             family = {"family": config.deployment_family} if config.deployment_family else {}
             extra = problem.deployment_goals(config.deployment, np.random.default_rng([round_seed, 7]), **family)
-            new_d, held_d, n_d, failed_d = _simulate_designs(problem, encoder, extra, 0, config.holdout,
-                                                             workers, scheduler)
+            new_d, held_d, n_d, failed_d = _simulate_designs(
+                problem, encoder, extra, 0, config.holdout, workers, scheduler
+            )
             parts.append((new_d, held_d))
             simulated, failed = simulated + n_d, failed + failed_d
             # the encoder trains on these goals from now on; their designs are the encoder's own,
@@ -120,25 +128,44 @@ def refine_with_true_simulations(
         held = Dataset.concatenate([h for _, h in parts])
         before = _mse(surrogate, held.theta, held.u)
         surrogate_data = Dataset.concatenate([surrogate_data, *[new] * config.repeat])
-        fit_s = fit_surrogate(problem, surrogate_data, Dataset.concatenate([val, held]),
-                              config.surrogate.replace(seed=round_seed, device=device), init=surrogate,
-                              progress=progress)
+        fit_s = fit_surrogate(
+            problem,
+            surrogate_data,
+            Dataset.concatenate([val, held]),
+            config.surrogate.replace(seed=round_seed, device=device),
+            init=surrogate,
+            progress=progress,
+        )
         surrogate = fit_s.model
         after = _mse(surrogate, held.theta, held.u)
-        fit_e = fit_encoder(problem, surrogate, encoder_goals, encoder_val,
-                            config.encoder.replace(seed=round_seed, device=device),
-                            init=encoder, progress=progress)
+        fit_e = fit_encoder(
+            problem,
+            surrogate,
+            encoder_goals,
+            encoder_val,
+            config.encoder.replace(seed=round_seed, device=device),
+            init=encoder,
+            progress=progress,
+        )
         encoder = fit_e.model
-        report = RoundReport(k + 1, simulated, failed, simulate_seconds, fit_s.seconds, fit_e.seconds,
-                             before, after)
+        report = RoundReport(k + 1, simulated, failed, simulate_seconds, fit_s.seconds, fit_e.seconds, before, after)
         reports.append(report)
-        log(f"refinement round {k + 1}: {simulated} true simulations in {simulate_seconds:.1f} s; surrogate MSE at "
-            f"the encoder's designs {before:.3g} -> {after:.3g}")
+        log(
+            f"refinement round {k + 1}: {simulated} true simulations in {simulate_seconds:.1f} s; surrogate MSE at "
+            f"the encoder's designs {before:.3g} -> {after:.3g}"
+        )
     return surrogate, encoder, reports
 
 
-def _simulate_designs(problem: AbstractProblem, encoder: nn.Module, goals: np.ndarray, keep_hardest: int,
-                      holdout: float, workers: int, scheduler: str | None) -> tuple[Dataset, Dataset, int, int]:
+def _simulate_designs(
+    problem: AbstractProblem,
+    encoder: nn.Module,
+    goals: np.ndarray,
+    keep_hardest: int,
+    holdout: float,
+    workers: int,
+    scheduler: str | None,
+) -> tuple[Dataset, Dataset, int, int]:
     """The encoder's designs for ``goals`` with their true realizations, as (new, held-out) samples,
     the simulations run and how many failed. ``keep_hardest`` > 0 keeps only the goals where the
     designs' true cost is highest."""
@@ -156,8 +183,16 @@ def _simulate_designs(problem: AbstractProblem, encoder: nn.Module, goals: np.nd
     return new, held, len(ok), int((~ok).sum())
 
 
-def refined_method(problem: AbstractProblem, method: Synthesize, surrogate: nn.Module, steps: int,
-                   *, corrections: int = 0, gtol: float = 1e-7, backtrack: bool = True) -> Synthesize:
+def refined_method(
+    problem: AbstractProblem,
+    method: Synthesize,
+    surrogate: nn.Module,
+    steps: int,
+    *,
+    corrections: int = 0,
+    gtol: float = 1e-7,
+    backtrack: bool = True,
+) -> Synthesize:
     """Refine after amortize: ``steps`` BFGS iterations through ``surrogate`` from ``method``'s design,
     on the problem's refinement objective (``problem.refinement_problem()``, usually L_g itself).
 
@@ -179,8 +214,17 @@ def refined_method(problem: AbstractProblem, method: Synthesize, surrogate: nn.M
     return synthesize
 
 
-def corrected_designs(problem: AbstractProblem, surrogate: nn.Module | Callable, g: np.ndarray, theta: np.ndarray,
-                      steps: int, corrections: int, *, gtol: float = 1e-7, backtrack: bool = True) -> np.ndarray:
+def corrected_designs(
+    problem: AbstractProblem,
+    surrogate: nn.Module | Callable,
+    g: np.ndarray,
+    theta: np.ndarray,
+    steps: int,
+    corrections: int,
+    *,
+    gtol: float = 1e-7,
+    backtrack: bool = True,
+) -> np.ndarray:
     """Refine designs through the surrogate, checked and corrected by the true simulator.
 
     Each correction simulates the current design theta_c of every goal, shifts the surrogate by its
@@ -208,8 +252,14 @@ def corrected_designs(problem: AbstractProblem, surrogate: nn.Module | Callable,
             with torch.no_grad():
                 misfit = torch.nan_to_num(torch.as_tensor(u) - base(torch.as_tensor(theta)), nan=0.0)
             for i in np.flatnonzero(fresh):
-                proposal[i] = direct_optimize(objective, lambda d, m=misfit[i : i + 1]: base(d) + m, g[i : i + 1],
-                                              theta0=theta[i : i + 1], maxiter=steps, gtol=gtol).theta[0]
+                proposal[i] = direct_optimize(
+                    objective,
+                    lambda d, m=misfit[i : i + 1]: base(d) + m,
+                    g[i : i + 1],
+                    theta0=theta[i : i + 1],
+                    maxiter=steps,
+                    gtol=gtol,
+                ).theta[0]
         trial = theta + step * (proposal - theta)
         u_trial = datamod.simulate(problem, trial)
         cost_trial, goal_trial = _true_costs(objective, trial, u_trial, g)
@@ -223,12 +273,14 @@ def corrected_designs(problem: AbstractProblem, surrogate: nn.Module | Callable,
     return theta
 
 
-def _true_costs(objective: AbstractProblem, theta: np.ndarray, u: np.ndarray, g: np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
+def _true_costs(
+    objective: AbstractProblem, theta: np.ndarray, u: np.ndarray, g: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The objective and its goal term on true realizations, per goal; +inf where the simulation failed."""
     cost = per_goal_cost(objective, theta, u, np.asarray(g, dtype=np.float64))
     with torch.no_grad():
-        goal = objective.goal_cost(torch.as_tensor(theta), torch.as_tensor(u),
-                                   torch.as_tensor(np.asarray(g, dtype=np.float64))).numpy()
+        goal = objective.goal_cost(
+            torch.as_tensor(theta), torch.as_tensor(u), torch.as_tensor(np.asarray(g, dtype=np.float64))
+        ).numpy()
     ok = np.isfinite(cost) & np.isfinite(goal)
     return np.where(ok, cost, np.inf), np.where(ok, goal, np.inf)

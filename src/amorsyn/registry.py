@@ -42,8 +42,9 @@ class ProblemCard:
 def builtin_cards() -> dict[str, ProblemCard]:
     cards = {}
     for name, entry in tomllib.loads(INDEX.read_text()).items():
-        cards[name] = ProblemCard(name, entry["reference"], entry["summary"], tuple(entry["presets"]),
-                                  tuple(entry["simulators"]))
+        cards[name] = ProblemCard(
+            name, entry["reference"], entry["summary"], tuple(entry["presets"]), tuple(entry["simulators"])
+        )
     return cards
 
 

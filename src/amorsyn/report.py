@@ -31,9 +31,7 @@ def pyplot():
     return plt
 
 
-def methods_table(
-    methods: dict[str, dict[str, Any]], paper: dict[str, dict[str, float]] | None = None
-) -> str:
+def methods_table(methods: dict[str, dict[str, Any]], paper: dict[str, dict[str, float]] | None = None) -> str:
     """Markdown table: one row per method, each metric as ours (mean ± s.e.) and the paper's."""
     paper = paper or {}
     names = []
@@ -68,8 +66,11 @@ def methods_table(
 def gap_table(methods: dict[str, dict[str, Any]], metric_names: list[str]) -> str:
     """True-simulator figures beside what the surrogate predicts for the same designs."""
     rows = []
-    header = ["method"] + [f"{k} (true / surrogate)" for k in metric_names] + [
-        "cost L_g (true / surrogate)", "amortization gap"]
+    header = (
+        ["method"]
+        + [f"{k} (true / surrogate)" for k in metric_names]
+        + ["cost L_g (true / surrogate)", "amortization gap"]
+    )
     rows.append("| " + " | ".join(header) + " |")
     rows.append("|" + "---|" * len(header))
     for method, m in methods.items():
@@ -97,46 +98,67 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
         "Every figure below comes from re-simulating each method's designs with the **true simulator** "
         f"on {results['n_test_goals']} held-out test goals (direct-optimization: the first "
         f"{repro.preset.n_optimize or results['n_test_goals']}"
-        + (f", direct-optimization-batched: the first {repro.preset.n_optimize_batched}"
-           if repro.preset.batched_optimize and repro.preset.n_optimize_batched else "")
+        + (
+            f", direct-optimization-batched: the first {repro.preset.n_optimize_batched}"
+            if repro.preset.batched_optimize and repro.preset.n_optimize_batched
+            else ""
+        )
         + "), mean ± standard error over seeds.",
         "",
     ]
     if repro.preset.encoder_options:
-        options = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
-                            for k, v in repro.preset.encoder_options.items())
-        lines += [f"Encoders (and their refinement and candidates) are trained with {options} in their "
-                  "training cost only; every method is judged by the true simulator, and direct-optimization "
-                  "and the BFGS refinement steps minimize the problem's own cost.", ""]
+        options = ", ".join(
+            f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in repro.preset.encoder_options.items()
+        )
+        lines += [
+            f"Encoders (and their refinement and candidates) are trained with {options} in their "
+            "training cost only; every method is judged by the true simulator, and direct-optimization "
+            "and the BFGS refinement steps minimize the problem's own cost.",
+            "",
+        ]
     try:
         full = repro.splits()
         n_failed = full[0].n_failed
-        lines.append(f"Data: {repro.preset.n_samples} samples generated (seed {repro.preset.data_seed}), "
-                     f"split {tuple(len(s) for s in full)}, simulation failures: {n_failed}.")
+        lines.append(
+            f"Data: {repro.preset.n_samples} samples generated (seed {repro.preset.data_seed}), "
+            f"split {tuple(len(s) for s in full)}, simulation failures: {n_failed}."
+        )
         lines.append("")
     except Exception:
         pass
-    lines += [f"## Methods at regularizer weight {fmt(results['reg_weight'])}", "",
-              methods_table(results["methods"], paper.get("methods")), ""]
+    lines += [
+        f"## Methods at regularizer weight {fmt(results['reg_weight'])}",
+        "",
+        methods_table(results["methods"], paper.get("methods")),
+        "",
+    ]
     if paper.get("source"):
         lines += [f"Paper figures: {paper['source']}.", ""]
-    names = [k for k in next(iter(results["methods"].values()), {}).get("metrics", {})
-             if k not in ("simulation_failures", "n_goals")][:2]
+    names = [
+        k
+        for k in next(iter(results["methods"].values()), {}).get("metrics", {})
+        if k not in ("simulation_failures", "n_goals")
+    ][:2]
     gaps = gap_table(results["methods"], names)
     if gaps:
-        lines += ["### Surrogate versus true simulator", "",
-                  "What the surrogate a method was judged by predicts for the same designs, beside the "
-                  "true-simulator figures; the amortization gap is the method's surrogate cost minus "
-                  "direct-optimization's per-goal optimum on the same surrogate and goals (methods on the "
-                  "refined surrogate are not comparable and left blank).", "", gaps, ""]
+        lines += [
+            "### Surrogate versus true simulator",
+            "",
+            "What the surrogate a method was judged by predicts for the same designs, beside the "
+            "true-simulator figures; the amortization gap is the method's surrogate cost minus "
+            "direct-optimization's per-goal optimum on the same surrogate and goals (methods on the "
+            "refined surrogate are not comparable and left blank).",
+            "",
+            gaps,
+            "",
+        ]
     by_reg = results["tables"]["by_reg_weight"]
     if len(by_reg) > 1:
         lines += ["## Sweep over the regularizer weight", ""]
         for reg, methods in by_reg.items():
             if not methods:  # a weight with no finished part yet
                 continue
-            lines += [f"### weight {reg}", "",
-                      methods_table(methods, paper.get("by_reg_weight", {}).get(reg)), ""]
+            lines += [f"### weight {reg}", "", methods_table(methods, paper.get("by_reg_weight", {}).get(reg)), ""]
     for note in paper.get("notes", []):
         lines.append(f"- {note}")
     extra = section_text(repro, problem, results)
@@ -162,18 +184,24 @@ def section_text(repro: Reproduction, problem: AbstractProblem, results: dict[st
     return section.markdown
 
 
-def panel_figure(problem: AbstractProblem, goals: np.ndarray, designs: dict[str, np.ndarray],
-                 u: dict[str, np.ndarray], path: Path) -> Path:
+def panel_figure(
+    problem: AbstractProblem, goals: np.ndarray, designs: dict[str, np.ndarray], u: dict[str, np.ndarray], path: Path
+) -> Path:
     """Goals (rows) by design sets (columns, titled by their names), each sample drawn by
     ``problem.draw`` from its stored true realization ``u[name]``; the last column has a colour bar."""
     plt = pyplot()
     methods = list(designs)
-    fig, axes = plt.subplots(len(goals), len(methods), figsize=(2.8 * len(methods), 2.8 * len(goals)),
-                             squeeze=False)
+    fig, axes = plt.subplots(len(goals), len(methods), figsize=(2.8 * len(methods), 2.8 * len(goals)), squeeze=False)
     for j, method in enumerate(methods):
         for i in range(len(goals)):
-            problem.draw(axes[i, j], designs[method][i], u[method][i], goals[i], title=method if i == 0 else "",
-                         colorbar=j == len(methods) - 1)
+            problem.draw(
+                axes[i, j],
+                designs[method][i],
+                u[method][i],
+                goals[i],
+                title=method if i == 0 else "",
+                colorbar=j == len(methods) - 1,
+            )
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -196,8 +224,11 @@ def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
         _, _, test = repro.splits()
     except Exception:
         return []
-    designs = {m: d for m in ("encoder", "direct-learning", "direct-optimization", "true-optimization")
-               if (d := _designs(repro, m)) is not None}
+    designs = {
+        m: d
+        for m in ("encoder", "direct-learning", "direct-optimization", "true-optimization")
+        if (d := _designs(repro, m)) is not None
+    }
     if not designs:
         return []
     fig_dir = repro.runs.figures
@@ -226,8 +257,16 @@ def plot_scalar_inverse(problem: AbstractProblem, train, test, designs: dict[str
         g = test.g[: len(theta), 0]
         o = np.argsort(g)
         ls = "-" if method != "direct-optimization" else "none"
-        ax.plot(g[o], theta[o, 0], ls=ls, marker="." if ls == "none" else None, ms=3,
-                color=styles.get(method), label=method, lw=2)
+        ax.plot(
+            g[o],
+            theta[o, 0],
+            ls=ls,
+            marker="." if ls == "none" else None,
+            ms=3,
+            color=styles.get(method),
+            label=method,
+            lw=2,
+        )
     ax.set_xlabel("goal")
     ax.set_ylabel("design")
     ax.set_title(f"{problem.name}: goal -> design")
@@ -238,8 +277,9 @@ def plot_scalar_inverse(problem: AbstractProblem, train, test, designs: dict[str
     return path
 
 
-def plot_samples(problem: AbstractProblem, test, designs: dict[str, np.ndarray], path: Path,
-                 rows: Sequence[int] = range(4)) -> Path:
+def plot_samples(
+    problem: AbstractProblem, test, designs: dict[str, np.ndarray], path: Path, rows: Sequence[int] = range(4)
+) -> Path:
     """A grid of test goals (rows) by method (columns), each drawn from its true realization."""
     plt = pyplot()
     methods, rows = list(designs), list(rows)

@@ -26,8 +26,12 @@ def library_versions() -> dict[str, str]:
     import numpy
     import scipy
 
-    return {"python": platform.python_version(), "numpy": numpy.__version__, "scipy": scipy.__version__,
-            "torch": torch.__version__}
+    return {
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "scipy": scipy.__version__,
+        "torch": torch.__version__,
+    }
 
 
 class CheckpointError(ValueError):
@@ -139,8 +143,9 @@ def load_model(
     try:
         model.load_state_dict(state)
     except RuntimeError as e:
-        raise CheckpointError(f"{path} does not match the {meta['role']} network of {meta['problem']}: "
-                              f"{str(e).splitlines()[0]}") from None
+        raise CheckpointError(
+            f"{path} does not match the {meta['role']} network of {meta['problem']}: {str(e).splitlines()[0]}"
+        ) from None
     model.eval()
     return model, (problem if problem is not None else built), meta
 
@@ -195,8 +200,9 @@ def resolve_model(model: str | None, problem_name: str, role: str = "encoder") -
         return Path(model)
     if (SHIPPED / model / role / MODEL_FILE).is_file():
         return SHIPPED / model / role / MODEL_FILE
-    raise CheckpointError(f"no model checkpoint at {model}, nor a shipped model of that name "
-                          f"(shipped: {', '.join(shipped_names())})")
+    raise CheckpointError(
+        f"no model checkpoint at {model}, nor a shipped model of that name (shipped: {', '.join(shipped_names())})"
+    )
 
 
 def format_weight(reg: float) -> str:

@@ -91,8 +91,12 @@ def by_counts(sizes: Sequence[int], n: int, shuffle_seed: int | None = None) -> 
         return {"sizes": list(sizes)}
     rows = np.random.default_rng(int(shuffle_seed)).permutation(n)
     a, b = sizes[0], sizes[0] + sizes[1]
-    return {"train": rows[:a].tolist(), "val": rows[a:b].tolist(), "test": rows[b : b + sizes[2]].tolist(),
-            "shuffle_seed": int(shuffle_seed)}
+    return {
+        "train": rows[:a].tolist(),
+        "val": rows[a:b].tolist(),
+        "test": rows[b : b + sizes[2]].tolist(),
+        "shuffle_seed": int(shuffle_seed),
+    }
 
 
 def describe(split: dict[str, Any] | None) -> str:
@@ -100,8 +104,13 @@ def describe(split: dict[str, Any] | None) -> str:
     if split is None:
         return f"no split ({DEFAULT})"
     sizes = split["sizes"] if "sizes" in split else [len(split[p]) for p in PARTS]
-    how = ("by position" if "sizes" in split else f"shuffled with seed {split['shuffle_seed']}"
-           if "shuffle_seed" in split else "of listed rows")
+    how = (
+        "by position"
+        if "sizes" in split
+        else f"shuffled with seed {split['shuffle_seed']}"
+        if "shuffle_seed" in split
+        else "of listed rows"
+    )
     return f"split {'/'.join(map(str, sizes))} {how}"
 
 
@@ -115,12 +124,15 @@ def apply_split(dataset: Any, split: dict[str, Any]) -> tuple[Any, Any, Any]:
             rows = np.asarray(split[part], dtype=np.int64).reshape(-1)
         except (KeyError, TypeError, ValueError):
             raise SplitError(
-                f"a split needs sizes or the lists train, val and test, got keys {sorted(split)}") from None
+                f"a split needs sizes or the lists train, val and test, got keys {sorted(split)}"
+            ) from None
         pos = np.minimum(np.searchsorted(dataset.index, rows), max(len(dataset) - 1, 0))
         missing = rows[dataset.index[pos] != rows] if len(rows) else rows
         if len(missing):
-            raise SplitError(f"the split's {part} names sample {int(missing[0])}, which the dataset does not hold "
-                             f"({len(dataset)} samples{', some failed' if dataset.n_failed else ''})")
+            raise SplitError(
+                f"the split's {part} names sample {int(missing[0])}, which the dataset does not hold "
+                f"({len(dataset)} samples{', some failed' if dataset.n_failed else ''})"
+            )
         parts.append(dataset.subset(pos))
     return parts[0], parts[1], parts[2]
 
@@ -143,8 +155,9 @@ def run_split(run_dir: Path) -> dict[str, Any] | None:
         return None
 
 
-def choose(dataset: Any, data_dir: Path, option: str | None, run_dir: Path | None = None
-           ) -> tuple[tuple[Any, Any, Any], dict[str, Any], str]:
+def choose(
+    dataset: Any, data_dir: Path, option: str | None, run_dir: Path | None = None
+) -> tuple[tuple[Any, Any, Any], dict[str, Any], str]:
     """The split a command uses: ``--split`` if given, else the one recorded with the model (run
     directory ``run_dir``), else the dataset's, else the default. Returns the three parts, the split
     as recorded (with ``"from"``) and a line saying which it is."""

@@ -88,8 +88,10 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     name = type(problem).__name__
     for attr in ("design_shape", "realization_shape", "goal_shape"):
         shape = getattr(problem, attr)
-        _require(isinstance(shape, tuple) and all(isinstance(s, int) and s > 0 for s in shape),
-                 f"{name}.{attr} must be a tuple of positive ints, got {shape!r}")
+        _require(
+            isinstance(shape, tuple) and all(isinstance(s, int) and s > 0 for s in shape),
+            f"{name}.{attr} must be a tuple of positive ints, got {shape!r}",
+        )
     metric, sense = problem.primary_metric
     _require(sense in ("min", "max"), f"{name}.primary_metric sense must be 'min' or 'max'")
 
@@ -112,21 +114,26 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     except ProblemError as e:
         raise ContractError(
             f"sample({len(many)}) drew designs the problem refuses: {e} "
-            "(design_bounds() are hard bounds; a box the prior may exceed is soft_design_box())") from None
+            "(design_bounds() are hard bounds; a box the prior may exceed is soft_design_box())"
+        ) from None
 
     # simulation: shape, finite, batch == stacked singles
     u = np.asarray(problem.simulate(theta))
     _require(u.shape == (n, *problem.realization_shape), f"simulate gave shape {u.shape}")
     _require(bool(np.isfinite(u).all()), "simulate returned non-finite values for sampled designs")
     singles = np.concatenate([np.asarray(problem.simulate(theta[i : i + 1])) for i in range(n)])
-    _require(np.allclose(u, singles, rtol=0, atol=atol),
-             f"simulate(batch) differs from stacked single simulations by {np.abs(u - singles).max():.3g}")
+    _require(
+        np.allclose(u, singles, rtol=0, atol=atol),
+        f"simulate(batch) differs from stacked single simulations by {np.abs(u - singles).max():.3g}",
+    )
 
     # goals
     g = problem.goal(theta, u, np.random.default_rng(seed))
     _require(g.shape == (n, *problem.goal_shape), f"goal gave shape {g.shape}")
-    _require(np.array_equal(g, problem.goal(theta, u, np.random.default_rng(seed))),
-             "goal is not deterministic for a given generator seed")
+    _require(
+        np.array_equal(g, problem.goal(theta, u, np.random.default_rng(seed))),
+        "goal is not deterministic for a given generator seed",
+    )
     problem.check_goals(g)
     if isinstance(problem, DeploymentGoals):
         for family in deployment_families(problem) or (None,):
@@ -134,8 +141,10 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
             named = "deployment_goals" + ("" if family is None else f"(family={family!r})")
             extra = problem.deployment_goals(n, np.random.default_rng(seed), **kind)
             _require(extra.shape == (n, *problem.goal_shape), f"{named} gave shape {extra.shape}")
-            _require(np.array_equal(extra, problem.deployment_goals(n, np.random.default_rng(seed), **kind)),
-                     f"{named} is not deterministic for a given generator seed")
+            _require(
+                np.array_equal(extra, problem.deployment_goals(n, np.random.default_rng(seed), **kind)),
+                f"{named} is not deterministic for a given generator seed",
+            )
             problem.check_goals(extra)
 
     # cost: shape, finite, gradients reach theta and u
@@ -145,12 +154,15 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     cost = problem.cost(t, ut, gt)
     _require(cost.shape == (n,), f"cost must have shape ({n},), got {tuple(cost.shape)}")
     _require(bool(torch.isfinite(cost).all()), "cost is not finite on sampled data")
-    perturbed = ut.detach() + 0.1 * torch.randn(ut.shape, generator=torch.Generator().manual_seed(seed),
-                                                 dtype=torch.float64)
+    perturbed = ut.detach() + 0.1 * torch.randn(
+        ut.shape, generator=torch.Generator().manual_seed(seed), dtype=torch.float64
+    )
     perturbed.requires_grad_(True)
     grad_t, grad_u = torch.autograd.grad(problem.cost(t, perturbed, gt).sum(), (t, perturbed), allow_unused=True)
-    _require(grad_u is not None and bool(torch.isfinite(grad_u).all()) and bool(grad_u.abs().sum() > 0),
-             "the cost's gradient does not reach the realization u")
+    _require(
+        grad_u is not None and bool(torch.isfinite(grad_u).all()) and bool(grad_u.abs().sum() > 0),
+        "the cost's gradient does not reach the realization u",
+    )
     _require(grad_t is None or bool(torch.isfinite(grad_t).all()), "the cost's gradient in theta is not finite")
     if problem.reg_weight:
         _check_regularizer(problem, many)
@@ -163,9 +175,11 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
         failed = u.astype(np.float64)
         failed[0] = np.nan
         value = float(problem.metrics(theta, failed, g).get(metric, np.nan))
-        _require(bool(np.isfinite(value)),
-                 f"metrics must count a failed simulation (a NaN row of u) as a failure: with 1 of {n} rows "
-                 f"failed the primary metric {metric!r} is {value}")
+        _require(
+            bool(np.isfinite(value)),
+            f"metrics must count a failed simulation (a NaN row of u) as a failure: with 1 of {n} rows "
+            f"failed the primary metric {metric!r} is {value}",
+        )
 
     # networks
     from .data import Dataset
@@ -189,32 +203,46 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
         _check_true_gradients(problem, problem.true_realization_model(), theta, u, atol)
     calibrate = getattr(problem, "calibrate", None)
     if calibrate is not None:
-        _require(callable(calibrate) and isinstance(problem, Calibratable),
-                 f"{name}.calibrate must be callable (amorsyn.problem.Calibratable)")
+        _require(
+            callable(calibrate) and isinstance(problem, Calibratable),
+            f"{name}.calibrate must be callable (amorsyn.problem.Calibratable)",
+        )
         try:
             inspect.signature(calibrate).bind(Path("measurements.csv"), Path("preset.toml"))
         except TypeError:
-            raise ContractError(f"{name}.calibrate must take (measurements, out), "
-                                f"got {inspect.signature(calibrate)}") from None
+            raise ContractError(
+                f"{name}.calibrate must take (measurements, out), got {inspect.signature(calibrate)}"
+            ) from None
 
     if isinstance(problem, ExtraParts):
         _check_extra_parts(problem, dataset)
 
 
-def _check_true_gradients(problem: AbstractProblem, realize: Callable[[torch.Tensor], torch.Tensor],
-                          theta: np.ndarray, u: np.ndarray, atol: float) -> None:
+def _check_true_gradients(
+    problem: AbstractProblem,
+    realize: Callable[[torch.Tensor], torch.Tensor],
+    theta: np.ndarray,
+    u: np.ndarray,
+    atol: float,
+) -> None:
     """The differentiable true simulator ``realize`` gives ``simulate``'s values and finite gradients in theta."""
     name = type(problem).__name__
     t = torch.tensor(theta, dtype=torch.float64, requires_grad=True)
     out = realize(t)
-    _require(tuple(out.shape) == (len(theta), *problem.realization_shape),
-             f"{name}.true_realization_model gave shape {tuple(out.shape)}")
+    _require(
+        tuple(out.shape) == (len(theta), *problem.realization_shape),
+        f"{name}.true_realization_model gave shape {tuple(out.shape)}",
+    )
     gap = float(np.abs(out.detach().numpy() - u).max())
-    _require(gap <= max(atol, 1e-6 * float(np.abs(u).max())),
-             f"{name}.true_realization_model differs from simulate by {gap:.3g}")
+    _require(
+        gap <= max(atol, 1e-6 * float(np.abs(u).max())),
+        f"{name}.true_realization_model differs from simulate by {gap:.3g}",
+    )
     (grad,) = torch.autograd.grad(out.pow(2).sum(), t)
-    _require(bool(torch.isfinite(grad).all()) and bool(grad.abs().sum() > 0),
-             f"{name}.true_realization_model's gradient in theta is not finite and nonzero")
+    _require(
+        bool(torch.isfinite(grad).all()) and bool(grad.abs().sum() > 0),
+        f"{name}.true_realization_model's gradient in theta is not finite and nonzero",
+    )
 
 
 def _check_boxes(problem: AbstractProblem) -> None:
@@ -226,7 +254,8 @@ def _check_boxes(problem: AbstractProblem) -> None:
             low, high = (np.broadcast_to(np.asarray(b, dtype=np.float64), problem.design_shape) for b in box)
         except (TypeError, ValueError):
             raise ContractError(
-                f"{what}() must be (low, high) arrays of the design shape {problem.design_shape}") from None
+                f"{what}() must be (low, high) arrays of the design shape {problem.design_shape}"
+            ) from None
         _require(bool((low < high).all()), f"{what}() must have low < high everywhere")
 
 
@@ -249,18 +278,23 @@ def _regularizer_probes(problem: AbstractProblem, sampled: np.ndarray) -> np.nda
 def _check_regularizer(problem: AbstractProblem, sampled: np.ndarray) -> None:
     probes = torch.tensor(_regularizer_probes(problem, np.asarray(sampled, dtype=np.float64)), requires_grad=True)
     value = problem.regularizer(probes)
-    _require(tuple(value.shape) == (len(probes),),
-             f"regularizer must have shape ({len(probes)},), got {tuple(value.shape)}")
+    _require(
+        tuple(value.shape) == (len(probes),), f"regularizer must have shape ({len(probes)},), got {tuple(value.shape)}"
+    )
     grad = torch.autograd.grad(value.sum(), probes, allow_unused=True)[0] if value.requires_grad else None
     reached = False
     if grad is not None:
         rows = grad.flatten(1)
-        _require(bool(torch.isfinite(rows[: len(sampled)]).all()),
-                 "the regularizer's gradient is not finite at sampled designs")
+        _require(
+            bool(torch.isfinite(rows[: len(sampled)]).all()),
+            "the regularizer's gradient is not finite at sampled designs",
+        )
         reached = bool((torch.isfinite(rows).all(1) & (rows.abs().sum(1) > 0)).any())
-    _require(reached,
-             f"with a regularizer weight the regularizer's gradient must reach theta, but it is zero at all "
-             f"{len(probes)} designs tried (sampled, at and beyond the bounds and the soft box, far from the samples)")
+    _require(
+        reached,
+        f"with a regularizer weight the regularizer's gradient must reach theta, but it is zero at all "
+        f"{len(probes)} designs tried (sampled, at and beyond the bounds and the soft box, far from the samples)",
+    )
 
 
 def _check_extra_parts(problem: AbstractProblem, test: Any) -> None:
@@ -268,10 +302,17 @@ def _check_extra_parts(problem: AbstractProblem, test: Any) -> None:
     names = ("test", *goal_sets(problem))
     for set_name in names:
         goals = np.asarray(goal_set(problem, set_name, test))
-        _require(goals.ndim == len(problem.goal_shape) + 1 and goals.shape[1:] == tuple(problem.goal_shape)
-                 and len(goals) > 0, f"goal_set({set_name!r}) gave shape {goals.shape}")
+        _require(
+            goals.ndim == len(problem.goal_shape) + 1
+            and goals.shape[1:] == tuple(problem.goal_shape)
+            and len(goals) > 0,
+            f"goal_set({set_name!r}) gave shape {goals.shape}",
+        )
         problem.check_goals(goals)
     for preset in problem.presets:
         for extra in extra_parts(problem, preset):
-            _require(extra.goals in names, f"extra part {extra.name!r} of preset {preset!r} uses goal set "
-                     f"{extra.goals!r}, which goal_sets does not name")
+            _require(
+                extra.goals in names,
+                f"extra part {extra.name!r} of preset {preset!r} uses goal set "
+                f"{extra.goals!r}, which goal_sets does not name",
+            )

@@ -187,14 +187,18 @@ def train_loop(
     # host generators: the same batches and goal draws on every device
     generators = [torch.Generator().manual_seed(s) for s in seeds]
     params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay,
-                           fused=config.fused_adam or None)
+    opt = torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay, fused=config.fused_adam or None)
     sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma=config.lr_decay)
     histories: list[dict[str, list[float]]] = [{"train": [], "val": [], "lr": []} for _ in seeds]
     best, best_epochs = [math.inf] * n_members, [-1] * n_members
     best_state = copy.deepcopy(model.state_dict())
-    this_fit = {"desc": desc, "n_train": n_train, "recipe": config.recipe(), "seeds": seeds if stacked else None,
-           **(identity or {})}
+    this_fit = {
+        "desc": desc,
+        "n_train": n_train,
+        "recipe": config.recipe(),
+        "seeds": seeds if stacked else None,
+        **(identity or {}),
+    }
     first_epoch, elapsed = 0, 0.0
     if checkpoint is not None and Path(checkpoint).is_file():
         state = torch.load(checkpoint, map_location="cpu", weights_only=True)
@@ -207,8 +211,15 @@ def train_loop(
             histories, best, best_state = state["histories"], state["best"], state["best_state"]
             best_epochs, first_epoch, elapsed = state["best_epochs"], state["epoch"] + 1, state["seconds"]
     t0 = time.perf_counter() - elapsed
-    bar = tqdm(range(first_epoch, config.epochs), desc=desc, unit="epoch", disable=not progress,
-               dynamic_ncols=True, initial=first_epoch, total=config.epochs)
+    bar = tqdm(
+        range(first_epoch, config.epochs),
+        desc=desc,
+        unit="epoch",
+        disable=not progress,
+        dynamic_ncols=True,
+        initial=first_epoch,
+        total=config.epochs,
+    )
     with denormals_flushed(config.flush_denormal):
         for epoch in bar:
             model.train()
@@ -237,11 +248,22 @@ def train_loop(
                         kept[k][i].copy_(v[i])
             bar.set_postfix(train=f"{float(total.mean()) / max(n_train, 1):.3g}", val=f"{float(val.mean()):.3g}")
             if checkpoint is not None:
-                atomic_torch_save(Path(checkpoint), {
-                    "identity": this_fit, "epoch": epoch, "seconds": time.perf_counter() - t0,
-                    "model": model.state_dict(), "optimizer": opt.state_dict(), "schedule": sched.state_dict(),
-                    "generators": [g.get_state() for g in generators], "histories": histories, "best": best,
-                    "best_state": best_state, "best_epochs": best_epochs})
+                atomic_torch_save(
+                    Path(checkpoint),
+                    {
+                        "identity": this_fit,
+                        "epoch": epoch,
+                        "seconds": time.perf_counter() - t0,
+                        "model": model.state_dict(),
+                        "optimizer": opt.state_dict(),
+                        "schedule": sched.state_dict(),
+                        "generators": [g.get_state() for g in generators],
+                        "histories": histories,
+                        "best": best,
+                        "best_state": best_state,
+                        "best_epochs": best_epochs,
+                    },
+                )
     model.load_state_dict(best_state)
     model.eval()
     return LoopResult(histories, best_epochs, time.perf_counter() - t0)
@@ -260,8 +282,16 @@ def fit_model(
 ) -> FitResult:
     """:func:`train_loop` for one network: ``loss(rows, generator)`` is the scalar mean loss of the
     training rows ``rows`` ``(b,)``; ``val_loss()`` the validation loss. The model is returned on the CPU."""
-    result = train_loop(model, lambda rows, generators: loss(rows[0], generators[0]), val_loss, n_train, config,
-                        desc=desc, progress=progress, checkpoint=checkpoint)
+    result = train_loop(
+        model,
+        lambda rows, generators: loss(rows[0], generators[0]),
+        val_loss,
+        n_train,
+        config,
+        desc=desc,
+        progress=progress,
+        checkpoint=checkpoint,
+    )
     return FitResult(model.cpu(), result.histories[0], result.best_epochs[0], result.seconds)
 
 
@@ -303,7 +333,12 @@ def fit_surrogate(
         model,
         lambda rows, _: surrogate_error(model(theta[rows]), u[rows]).mean(),
         lambda: batched_mean(lambda r: surrogate_error(model(vtheta[r]), vu[r]), len(val)),
-        len(train), config, desc="surrogate", progress=progress, checkpoint=checkpoint)
+        len(train),
+        config,
+        desc="surrogate",
+        progress=progress,
+        checkpoint=checkpoint,
+    )
 
 
 def fit_encoder(
@@ -328,8 +363,7 @@ def fit_encoder(
     model = initial_model(init, lambda: problem.make_encoder(train, **config.architecture))
     theta, u, g = dataset_tensors(train, device)
     vtheta, vu, vg = dataset_tensors(val, device)
-    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1),
-                                       supervised=False)
+    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=False)
 
     def cost(goals: Tensor) -> Tensor:
         designs = model(goals)
@@ -338,12 +372,25 @@ def fit_encoder(
     def loss(rows: Tensor, generator: torch.Generator) -> Tensor:
         return cost(problem.training_goals(theta[rows], u[rows], g[rows], generator, supervised=False)).mean()
 
-    return fit_model(model, loss, lambda: batched_mean(lambda r: cost(val_goals[r]), len(val)), len(train),
-                     config, desc="encoder", progress=progress, checkpoint=checkpoint)
+    return fit_model(
+        model,
+        loss,
+        lambda: batched_mean(lambda r: cost(val_goals[r]), len(val)),
+        len(train),
+        config,
+        desc="encoder",
+        progress=progress,
+        checkpoint=checkpoint,
+    )
 
 
 def fit_direct(
-    problem: AbstractProblem, train: Dataset, val: Dataset, config: TrainConfig, *, progress: bool = True,
+    problem: AbstractProblem,
+    train: Dataset,
+    val: Dataset,
+    config: TrainConfig,
+    *,
+    progress: bool = True,
     checkpoint: Path | None = None,
 ) -> FitResult:
     """Eq. (4): direct-learning, supervised g -> theta with ||theta - phi(g)||^2 + reg_weight R(phi(g))."""
@@ -352,17 +399,22 @@ def fit_direct(
     model = problem.make_encoder(train, **config.architecture)
     theta, u, g = dataset_tensors(train, device)
     vtheta, vu, vg = dataset_tensors(val, device)
-    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1),
-                                       supervised=True)
+    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=True)
 
     def loss(rows: Tensor, generator: torch.Generator) -> Tensor:
         goals = problem.training_goals(theta[rows], u[rows], g[rows], generator, supervised=True)
         return direct_learning_cost(problem, model(goals), theta[rows]).mean()
 
     return fit_model(
-        model, loss, lambda: batched_mean(lambda r: direct_learning_cost(problem, model(val_goals[r]), vtheta[r]),
-                                          len(val)),
-        len(train), config, desc="direct-learning", progress=progress, checkpoint=checkpoint)
+        model,
+        loss,
+        lambda: batched_mean(lambda r: direct_learning_cost(problem, model(val_goals[r]), vtheta[r]), len(val)),
+        len(train),
+        config,
+        desc="direct-learning",
+        progress=progress,
+        checkpoint=checkpoint,
+    )
 
 
 def parameters_snapshot(module: nn.Module) -> dict[str, np.ndarray]:

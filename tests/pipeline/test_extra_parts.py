@@ -59,8 +59,9 @@ def test_designs_another_run_made_are_taken_from_it(made):
     # the table's own direct-optimization part: same objective, options and goals
     record = runs.read_extra(0, 0.0, "test-do")
     assert record["designs_from"] == "parts/seed-0/reg-0/direct-optimization"
-    np.testing.assert_array_equal(runs.extra_array(0, 0.0, "test-do", "theta"),
-                                  runs.part_array(0, 0.0, "direct-optimization", "theta")[:2])
+    np.testing.assert_array_equal(
+        runs.extra_array(0, 0.0, "test-do", "theta"), runs.part_array(0, 0.0, "direct-optimization", "theta")[:2]
+    )
     # best_of takes the better candidate's objective; on the first seed that candidate's designs
     best = runs.read_extra(0, 0.0, "far-do")
     assert best["objective"] == {"reg_weight": 0.0}
@@ -168,5 +169,9 @@ def test_seeds_in_parallel_processes_leave_no_extra_part_behind(tmp_path):
     out = tmp_path / "parallel"
     Reproduction(TOY, "tiny", out, workers=2, progress=False, log=lambda m: None).run(aggregate=False)
     runs = RunDir(out)
-    assert all(runs.has_extra(seed, 0.0, e.name) for seed in (0, 1) for e in ReportingBallistic.EXTRA
-               if e.seeds == "all" or seed == 0)
+    assert all(
+        runs.has_extra(seed, 0.0, e.name)
+        for seed in (0, 1)
+        for e in ReportingBallistic.EXTRA
+        if e.seeds == "all" or seed == 0
+    )

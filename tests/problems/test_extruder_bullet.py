@@ -119,13 +119,8 @@ def test_time_limits_report_failure():
 
 
 def test_no_pybullet_banner(capfd):
-    code = (
-        "from amorsyn.problems.extruder_path.bullet import import_pybullet; "
-        "import_pybullet(); print('ok')"
-    )
-    done = subprocess.run(
-        [sys.executable, "-c", code], check=False, capture_output=True, text=True
-    )
+    code = "from amorsyn.problems.extruder_path.bullet import import_pybullet; import_pybullet(); print('ok')"
+    done = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert done.stdout == "ok\n" and "pybullet" not in done.stderr
     lay_fiber_bullet(line(0.05, 6), BulletParams(time_limit=20.0))

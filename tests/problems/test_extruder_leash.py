@@ -143,9 +143,7 @@ def test_square_corners_are_cut_inward_and_more_so_for_a_longer_free_length():
 def test_hairpin_reversal_is_laid_with_a_kink_not_a_runaway():
     out = np.linspace(0.0, 1.0, 101)
     back = np.linspace(1.0, 0.0, 101)[1:]
-    hairpin = np.concatenate(
-        [np.stack([out, 0 * out], 1), np.stack([back, np.full_like(back, 1e-3)], 1)]
-    )
+    hairpin = np.concatenate([np.stack([out, 0 * out], 1), np.stack([back, np.full_like(back, 1e-3)], 1)])
     laid = lay_fiber(hairpin, CARBON)
     # The heading cannot follow the reversal and falls back to the chord. The fiber folds
     # back on itself, is shorter than the nozzle travel, and ends at the path end.

@@ -39,8 +39,13 @@ def test_options_round_trip_and_bad_options_are_rejected():
     assert ExtruderPath(**p.config()).config() == p.config()
     assert p.design_shape == p.goal_shape == p.realization_shape == (50, 2)
     assert p.params.free_length == pytest.approx(0.12)
-    for bad in ({"simulator": "abacus"}, {"objective": "x"}, {"material": "unobtainium"}, {"n_points": 2},
-                {"spacing": "x"}):
+    for bad in (
+        {"simulator": "abacus"},
+        {"objective": "x"},
+        {"material": "unobtainium"},
+        {"n_points": 2},
+        {"spacing": "x"},
+    ):
         with pytest.raises(ProblemError):
             ExtruderPath(**bad)
 

@@ -41,10 +41,7 @@ def random_polylines(rng: np.random.Generator):
             points = np.c_[radii * np.cos(angles), radii * np.sin(angles)]
         else:  # smooth wiggly curve of fractional coordinates
             t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-            points = (
-                np.c_[np.cos(t), np.sin(t)]
-                + 0.4 * rng.normal(size=(1, 2)) * np.c_[np.sin(3 * t), np.cos(2 * t)]
-            )
+            points = np.c_[np.cos(t), np.sin(t)] + 0.4 * rng.normal(size=(1, 2)) * np.c_[np.sin(3 * t), np.cos(2 * t)]
         yield points
 
 
@@ -144,9 +141,7 @@ def test_prior_draws_have_the_kernel_covariance():
     assert draws.shape == (400, n, 2)
     lags = np.arange(0, 25)
     # Stationary: average x_j x_{j+lag} over draws and positions.
-    empirical = np.array(
-        [np.mean(draws * np.roll(draws, -lag, axis=1), axis=(0, 1)) for lag in lags]
-    )  # (lags, 2)
+    empirical = np.array([np.mean(draws * np.roll(draws, -lag, axis=1), axis=(0, 1)) for lag in lags])  # (lags, 2)
     expected = kernel_row(n, 0.1)[lags] + JITTER * (lags == 0)
     np.testing.assert_allclose(empirical, np.repeat(expected[:, None], 2, axis=1), atol=0.08)
     cross = np.mean(draws[..., 0] * draws[..., 1])

@@ -159,8 +159,7 @@ def test_element_energy_force_and_stiffness_match_scikit_fem():
         dF_inv_T = -mul(mul(F_inv_T, transpose(G)), F_inv_T)
         h = J ** (-2 / 3)
         dP = mu * (
-            -2 / 3 * h / J * dJ * (F - I1 / 3 * F_inv_T)
-            + h * (G - 2 * ddot(F, G) / 3 * F_inv_T - I1 / 3 * dF_inv_T)
+            -2 / 3 * h / J * dJ * (F - I1 / 3 * F_inv_T) + h * (G - 2 * ddot(F, G) / 3 * F_inv_T - I1 / 3 * dF_inv_T)
         ) + kappa * ((2 * J - 1) * dJ * F_inv_T + (J - 1) * J * dF_inv_T)
         return ddot(dP, grad(v))
 
@@ -269,9 +268,7 @@ def test_simulate_torch_backward_matches_finite_differences_and_the_jacobian():
 
     direction = rng.normal(size=40)
     directional = _central_difference(theta[:1], direction[None])
-    np.testing.assert_allclose(
-        theta_t.grad[0].numpy() @ direction, (directional * u_bar[0].numpy()).sum(), rtol=1e-7
-    )
+    np.testing.assert_allclose(theta_t.grad[0].numpy() @ direction, (directional * u_bar[0].numpy()).sum(), rtol=1e-7)
 
 
 def test_simulate_torch_forward_equals_solve():

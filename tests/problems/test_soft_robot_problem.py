@@ -20,8 +20,9 @@ def rest(n=1):
 
 
 def test_test_obstacles_are_the_papers_seed_0_draws(problem):
-    test = Dataset(np.ones((1000, 40)), np.repeat(make_mesh().vertices[None], 1000, 0), np.zeros((1000, 4)),
-                   np.arange(1000))
+    test = Dataset(
+        np.ones((1000, 40)), np.repeat(make_mesh().vertices[None], 1000, 0), np.zeros((1000, 4)), np.arange(1000)
+    )
     g = problem.evaluation_goals(test)
     np.testing.assert_allclose(g[:3, 2:], [[0.0153, 4.5869], [-0.6460, 3.9087], [-0.2307, 4.4499]], atol=1e-4)
     np.testing.assert_allclose(g[:, :2], np.tile([0.25, 10.0], (1000, 1)))
@@ -105,14 +106,23 @@ def test_quick_preset_runs_end_to_end(tmp_path):
     out = tmp_path / "q"
     results = Reproduction("soft-robot", "quick", out, progress=False, log=lambda m: None).run()
     methods = results["methods"]
-    for method in ("encoder", "direct-learning", "direct-optimization", "direct-optimization-batched",
-                   "true-optimization", "nearest-neighbour", "encoder-linear"):
+    for method in (
+        "encoder",
+        "direct-learning",
+        "direct-optimization",
+        "direct-optimization-batched",
+        "true-optimization",
+        "nearest-neighbour",
+        "encoder-linear",
+    ):
         metrics = methods[method]["metrics"]
         assert metrics["n_goals"] > 0 and math.isfinite(metrics["successes"]), method
     # The exact adjoint-gradient reference reaches its targets; the surrogate methods succeed mostly.
     assert methods["true-optimization"]["metrics"]["mean_distance"] < 1e-3
-    assert methods["direct-optimization-batched"]["metrics"]["successes"] >= 0.8 * methods[
-        "direct-optimization-batched"]["metrics"]["n_goals"]
+    assert (
+        methods["direct-optimization-batched"]["metrics"]["successes"]
+        >= 0.8 * methods["direct-optimization-batched"]["metrics"]["n_goals"]
+    )
     assert json.loads((out / "results.json").read_text())["preset"] == "quick"
     text = (out / "results.md").read_text()
     assert "successes (paper)" in text and "amortization gap" in text
@@ -120,6 +130,10 @@ def test_quick_preset_runs_end_to_end(tmp_path):
     record = json.loads((out / "runs/seed-0/reg-0.05/encoder/run.json").read_text())
     assert record["problem_config"]["barrier_weight"] == 5.0
     assert "barrier_weight = 5 in their training cost only" in text
-    assert json.loads((out / "runs/seed-0/reg-0.05/direct-learning/run.json").read_text())[
-        "problem_config"]["barrier_weight"] == 0.5
+    assert (
+        json.loads((out / "runs/seed-0/reg-0.05/direct-learning/run.json").read_text())["problem_config"][
+            "barrier_weight"
+        ]
+        == 0.5
+    )
     assert all(p.stat().st_size > 10_000 for p in (out / "figures").glob("*.png"))

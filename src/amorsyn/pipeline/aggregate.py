@@ -25,20 +25,27 @@ def mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
         metrics[name], metrics_se[name] = _stats([p["metrics"][name] for p in parts if name in p["metrics"]])
     spd, _ = _stats([p["seconds_per_design"] for p in parts])
     dps, _ = _stats([p["designs_per_second"] for p in parts])
-    out = {"metrics": metrics, "metrics_se": metrics_se, "seconds_per_design": spd,
-           "designs_per_second": dps, "seeds": sorted(p["seed"] for p in parts),
-           "n_goals": parts[0]["n_goals"]}
+    out = {
+        "metrics": metrics,
+        "metrics_se": metrics_se,
+        "seconds_per_design": spd,
+        "designs_per_second": dps,
+        "seeds": sorted(p["seed"] for p in parts),
+        "n_goals": parts[0]["n_goals"],
+    }
     if all("surrogate_metrics" in p for p in parts):
-        out["surrogate_metrics"] = {name: _stats([p["surrogate_metrics"][name] for p in parts])[0]
-                                    for name in parts[0]["surrogate_metrics"]}
+        out["surrogate_metrics"] = {
+            name: _stats([p["surrogate_metrics"][name] for p in parts])[0] for name in parts[0]["surrogate_metrics"]
+        }
         out["surrogate_cost"] = _stats([p["surrogate_cost"] for p in parts])[0]
     if all(p.get("true_cost") is not None for p in parts):
         out["true_cost"] = _stats([p["true_cost"] for p in parts])[0]
     return out
 
 
-def tables_by_weight(parts: list[dict], weights: tuple[float, ...], table: dict[str, Method]
-                     ) -> dict[str, dict[str, dict[str, Any]]]:
+def tables_by_weight(
+    parts: list[dict], weights: tuple[float, ...], table: dict[str, Method]
+) -> dict[str, dict[str, dict[str, Any]]]:
     """weight -> method -> mean over seeds, methods in report order."""
     out: dict[str, dict[str, dict[str, Any]]] = {}
     for reg in weights:
@@ -46,13 +53,13 @@ def tables_by_weight(parts: list[dict], weights: tuple[float, ...], table: dict[
         for p in parts:
             if math.isclose(p["reg_weight"], reg):
                 by_method.setdefault(p["method"], []).append(p)
-        out[format_weight(reg)] = {m: mean_over_seeds(by_method[m])
-                                   for m in sorted(by_method, key=lambda m: report_order(m, table))}
+        out[format_weight(reg)] = {
+            m: mean_over_seeds(by_method[m]) for m in sorted(by_method, key=lambda m: report_order(m, table))
+        }
     return out
 
 
-def amortization_gaps(runs: RunDir, seeds: tuple[int, ...], reg: float, table: dict[str, Method]
-                      ) -> dict[str, float]:
+def amortization_gaps(runs: RunDir, seeds: tuple[int, ...], reg: float, table: dict[str, Method]) -> dict[str, float]:
     """Mean over seeds of (method's surrogate cost - direct-optimization's) on the same goals.
 
     Only methods judged by the same (unrefined) surrogate as direct-optimization are comparable.

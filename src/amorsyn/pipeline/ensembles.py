@@ -32,18 +32,21 @@ class EnsembleTraining:
     log: Callable[[str], None]
 
     if TYPE_CHECKING:  # Reproduction's methods this half calls, for the type checker
+
         def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem: ...
         def encoder_problem(self, reg_weight: float) -> AbstractProblem: ...
         def method_table(self) -> dict[str, Method]: ...
         def splits(self) -> tuple[Dataset, Dataset, Dataset]: ...
         def surrogate(self, seed: int) -> Any: ...
         def wanted_weights(self, reg_filter: Sequence[float] | None) -> list[float]: ...
-        def part_keys(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
-                      ) -> list[tuple[int, float, str]]: ...
+        def part_keys(
+            self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
+        ) -> list[tuple[int, float, str]]: ...
         def run_jobs(self, jobs: Sequence[Job]) -> None: ...
 
-    def ensemble_groups(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
-                        ) -> list[tuple[str, list[tuple[int, float]]]]:
+    def ensemble_groups(
+        self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
+    ) -> list[tuple[str, list[tuple[int, float]]]]:
         """(method, [(seed, weight)]) of every network still to train, one group per method."""
         ablations = ablation_weights(self.method_table())
         groups = []
@@ -54,8 +57,12 @@ class EnsembleTraining:
                 regs = [ablations[method]]
             else:
                 regs = self.wanted_weights(reg_filter)
-            keys = [(seed, reg) for seed in seeds for reg in regs
-                    if not (self.runs.has_model(seed, method, reg) or self.runs.has_part(seed, reg, method))]
+            keys = [
+                (seed, reg)
+                for seed in seeds
+                for reg in regs
+                if not (self.runs.has_model(seed, method, reg) or self.runs.has_part(seed, reg, method))
+            ]
             if keys:
                 groups.append((method, keys))
         return groups
@@ -64,7 +71,7 @@ class EnsembleTraining:
         """Fit the networks of one method at these (seed, weight) pairs as one ensemble; save each
         where a lone fit would have been saved (so the evaluation parts load it)."""
         from ..ensemble import Member, fit_ensemble
-        from .reproduction import save_fit
+        from .networks import save_fit
 
         preset, table = self.preset, self.method_table()
         members, roles = [], set()
@@ -80,16 +87,37 @@ class EnsembleTraining:
         (role,) = roles
         name = method + "".join(f"-s{seed}r{format_weight(reg)}" for seed, reg in keys)
         where = self.runs.ensembles
-        atomic_write_text(where / f"{name}.json", json.dumps(finite_or_null({
-            "method": method, "epochs": members[0].config.epochs,
-            "members": [self.runs.model(seed, method, reg).relative_to(self.runs.root).as_posix()
-                        for seed, reg in keys]}), indent=2, default=float))
+        atomic_write_text(
+            where / f"{name}.json",
+            json.dumps(
+                finite_or_null(
+                    {
+                        "method": method,
+                        "epochs": members[0].config.epochs,
+                        "members": [
+                            self.runs.model(seed, method, reg).relative_to(self.runs.root).as_posix()
+                            for seed, reg in keys
+                        ],
+                    }
+                ),
+                indent=2,
+                default=float,
+            ),
+        )
         train, val, _ = self.splits()
         self.log(f"training {len(members)} {method} networks as one ensemble ({name})")
         fits = fit_ensemble(role, members, train, val, progress=self.progress, checkpoint=where / f"{name}.pt")
         for (seed, reg), member, fit in zip(keys, members, fits, strict=True):
-            save_fit(self.runs.model(seed, method, reg), fit, member.problem, role, member.config,
-                     member.surrogate, split=self.split, ensemble=name)
+            save_fit(
+                self.runs.model(seed, method, reg),
+                fit,
+                member.problem,
+                role,
+                member.config,
+                member.surrogate,
+                split=self.split,
+                ensemble=name,
+            )
         (where / f"{name}.pt").unlink(missing_ok=True)
         (where / f"{name}.json").unlink(missing_ok=True)
 
@@ -102,15 +130,22 @@ class EnsembleTraining:
         from .jobs import TrueOptimization
 
         self.run_jobs([TrainSurrogate(s) for s in seeds if not self.runs.has_model(s, "surrogate")])
-        jobs: list[Job] = [TrainEnsemble(method, tuple(keys))
-                           for method, keys in self.ensemble_groups(seeds, reg_filter)]
+        jobs: list[Job] = [
+            TrainEnsemble(method, tuple(keys)) for method, keys in self.ensemble_groups(seeds, reg_filter)
+        ]
         if self.workers > 1 and jobs:
             table = self.method_table()
-            jobs += [EvaluatePart(seed, reg, name) for seed, reg, name in self.part_keys(seeds, reg_filter)
-                     if not table[name].needs_network and not self.runs.has_part(seed, reg, name)]
+            jobs += [
+                EvaluatePart(seed, reg, name)
+                for seed, reg, name in self.part_keys(seeds, reg_filter)
+                if not table[name].needs_network and not self.runs.has_part(seed, reg, name)
+            ]
             if self.preset.n_true_optimize and self.preset.seeds[0] in seeds:
-                jobs += [TrueOptimization((reg,)) for reg in self.wanted_weights(reg_filter)
-                         if not self.runs.has_part(self.preset.seeds[0], reg, "true-optimization")]
+                jobs += [
+                    TrueOptimization((reg,))
+                    for reg in self.wanted_weights(reg_filter)
+                    if not self.runs.has_part(self.preset.seeds[0], reg, "true-optimization")
+                ]
         self.run_jobs(jobs)
 
 

@@ -52,12 +52,21 @@ class ExtraPartRuns:
     log: Callable[[str], None]
 
     if TYPE_CHECKING:  # Reproduction's methods this half calls, for the type checker
+
         def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem: ...
         def method_table(self) -> dict[str, Method]: ...
         def splits(self) -> tuple[Dataset, Dataset, Dataset]: ...
         def surrogate(self, seed: int) -> Any: ...
-        def build(self, seed: int, reg: float, method: Method, surrogate: Any, *,
-                  problem: AbstractProblem | None = None, optimize: dict[str, Any] | None = None) -> MethodSpec: ...
+        def build(
+            self,
+            seed: int,
+            reg: float,
+            method: Method,
+            surrogate: Any,
+            *,
+            problem: AbstractProblem | None = None,
+            optimize: dict[str, Any] | None = None,
+        ) -> MethodSpec: ...
 
     def extra_parts(self) -> list[ExtraPart]:
         """The problem's extra parts for this preset, in run order."""
@@ -110,8 +119,9 @@ class ExtraPartRuns:
             return done
         objective = self.extra_objective(extra)
         if objective is None:
-            self.log(f"seed {seed} extra {extra.name}: waits for {', '.join(extra.best_of)} "
-                     f"of seed {self.preset.seeds[0]}")
+            self.log(
+                f"seed {seed} extra {extra.name}: waits for {', '.join(extra.best_of)} of seed {self.preset.seeds[0]}"
+            )
             return None
         judge_by = self.problem(reg)
         _, _, test = self.splits()
@@ -122,32 +132,62 @@ class ExtraPartRuns:
         else:
             table = self.method_table()
             if extra.method not in table:
-                raise ValueError(f"extra part {extra.name!r} is built like {extra.method!r}, which is not a "
-                                 f"row of preset {self.preset_name!r} ({', '.join(table)})")
+                raise ValueError(
+                    f"extra part {extra.name!r} is built like {extra.method!r}, which is not a "
+                    f"row of preset {self.preset_name!r} ({', '.join(table)})"
+                )
             try:
                 row = replace(table[extra.method], **extra.variant)
             except TypeError:
-                raise ValueError(f"extra part {extra.name!r}: variant {extra.variant} changes no field of a "
-                                 "method row (amorsyn.methods.Method)") from None
+                raise ValueError(
+                    f"extra part {extra.name!r}: variant {extra.variant} changes no field of a "
+                    "method row (amorsyn.methods.Method)"
+                ) from None
             theta, seconds, source = self.extra_designs(seed, extra, row, goals, objective, optimize)
         theta = clip_to_design_space(judge_by, np.asarray(theta, dtype=np.float64))
         total = float(np.sum(seconds))
-        result = judge(judge_by, theta, goals, float(np.mean(seconds)), len(goals) / total if total > 0 else math.nan,
-                       workers=self.workers, scheduler=self.scheduler)
+        result = judge(
+            judge_by,
+            theta,
+            goals,
+            float(np.mean(seconds)),
+            len(goals) / total if total > 0 else math.nan,
+            workers=self.workers,
+            scheduler=self.scheduler,
+        )
         for kind, array in (("theta", theta), ("u", result.u), ("g", goals), ("seconds", np.asarray(seconds))):
             atomic_save_npy(runs.extra(seed, reg, extra.name, f"{kind}.npy"), array)
-        record = {"name": extra.name, "method": extra.method, "seed": seed, "reg_weight": reg, "goals": extra.goals,
-                  "n_goals": len(goals), "objective": objective, "optimize": optimize, "variant": extra.variant,
-                  **({"designs_from": source} if source else {}), **result.summary(), "versions": library_versions()}
-        atomic_write_text(runs.extra(seed, reg, extra.name),  # last: its existence marks the part done
-                          json.dumps(finite_or_null(record), indent=2, default=float))
+        record = {
+            "name": extra.name,
+            "method": extra.method,
+            "seed": seed,
+            "reg_weight": reg,
+            "goals": extra.goals,
+            "n_goals": len(goals),
+            "objective": objective,
+            "optimize": optimize,
+            "variant": extra.variant,
+            **({"designs_from": source} if source else {}),
+            **result.summary(),
+            "versions": library_versions(),
+        }
+        atomic_write_text(
+            runs.extra(seed, reg, extra.name),  # last: its existence marks the part done
+            json.dumps(finite_or_null(record), indent=2, default=float),
+        )
         runs.extra(seed, reg, extra.name, "partial.npz").unlink(missing_ok=True)
-        self.log(f"seed {seed} extra {extra.name}: "
-                 + ", ".join(f"{k}={v:.4g}" for k, v in result.metrics.items()))
+        self.log(f"seed {seed} extra {extra.name}: " + ", ".join(f"{k}={v:.4g}" for k, v in result.metrics.items()))
         return json.loads(runs.extra(seed, reg, extra.name).read_text())
 
-    def extra_designs(self, seed: int, extra: ExtraPart, row: Method, goals: np.ndarray, objective: dict[str, Any],
-                      optimize: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, str | None]:
+    def extra_designs(
+        self,
+        seed: int,
+        extra: ExtraPart,
+        row: Method,
+        goals: np.ndarray,
+        objective: dict[str, Any],
+        optimize: dict[str, Any],
+    ) -> tuple[np.ndarray, np.ndarray, str | None]:
         """(designs, seconds per goal, where they came from if another run made them)."""
         n, reg = len(goals), self.default_reg
         theta, seconds, source = self.reusable_designs(seed, extra, row, objective, optimize)
@@ -156,8 +196,9 @@ class ExtraPartRuns:
         per_goal = row.kind in PER_GOAL_KINDS
         if not per_goal:
             theta, seconds, source = theta[:0], seconds[:0], None
-        spec = self.build(seed, reg, row, self.surrogate(seed), problem=self.objective_problem(objective),
-                          optimize=optimize)
+        spec = self.build(
+            seed, reg, row, self.surrogate(seed), problem=self.objective_problem(objective), optimize=optimize
+        )
         built = extra.method + "".join(f", {k} {v}" for k, v in extra.variant.items())
         self.log(f"seed {seed} extra {extra.name}: {built} on {n - len(theta)} {extra.goals} goals")
         if not per_goal:
@@ -173,8 +214,9 @@ class ExtraPartRuns:
             save_partial(partial, np.array(made_list), np.array(times))
         return np.array(made_list), np.array(times), source
 
-    def reusable_designs(self, seed: int, extra: ExtraPart, row: Method, objective: dict[str, Any],
-                         optimize: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, str | None]:
+    def reusable_designs(
+        self, seed: int, extra: ExtraPart, row: Method, objective: dict[str, Any], optimize: dict[str, Any]
+    ) -> tuple[np.ndarray, np.ndarray, str | None]:
         """Designs already made for the first goals of ``extra``'s goal set: its own progress file
         if there is one, else the longest run of them by the same method, objective and options,
         the table's part of the same row (test goals) or another finished extra part of the seed;
@@ -188,24 +230,40 @@ class ExtraPartRuns:
         mine = self.objective_problem(objective)
         preset_problem = self.problem(reg)
         same_objective = mine.config() == preset_problem.config() or (
-            row.weight_shared
-            and mine.optimization_problem().config() == preset_problem.optimization_problem().config())
+            row.weight_shared and mine.optimization_problem().config() == preset_problem.optimization_problem().config()
+        )
         record = runs.read_part(seed, reg, extra.method)
         designs = runs.part_array(seed, reg, extra.method, "theta")
-        if (extra.goals == "test" and not extra.variant and optimize == self.preset.optimize and same_objective
-                and record is not None and designs is not None):
+        if (
+            extra.goals == "test"
+            and not extra.variant
+            and optimize == self.preset.optimize
+            and same_objective
+            and record is not None
+            and designs is not None
+        ):
             where = runs.part(seed, reg, extra.method).relative_to(runs.root).with_suffix("").as_posix()
             found.append((designs, np.full(len(designs), record["seconds_per_design"]), where))
         for other in self.extra_parts():
             done = runs.read_extra(seed, reg, other.name)
-            if (other.name == extra.name or done is None or done["method"] != extra.method
-                    or done["goals"] != extra.goals or done["variant"] != extra.variant
-                    or done["optimize"] != as_record(optimize)
-                    or self.objective_problem(done["objective"]).config() != mine.config()):
+            if (
+                other.name == extra.name
+                or done is None
+                or done["method"] != extra.method
+                or done["goals"] != extra.goals
+                or done["variant"] != extra.variant
+                or done["optimize"] != as_record(optimize)
+                or self.objective_problem(done["objective"]).config() != mine.config()
+            ):
                 continue
             where = runs.extra(seed, reg, other.name).relative_to(runs.root).with_suffix("").as_posix()
-            found.append((runs.extra_array(seed, reg, other.name, "theta"),
-                          runs.extra_array(seed, reg, other.name, "seconds"), where))
+            found.append(
+                (
+                    runs.extra_array(seed, reg, other.name, "theta"),
+                    runs.extra_array(seed, reg, other.name, "seconds"),
+                    where,
+                )
+            )
         if not found:
             shape = self.problem().design_shape
             return np.empty((0, *shape)), np.empty(0), None

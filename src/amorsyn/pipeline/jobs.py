@@ -61,8 +61,14 @@ def follow_ups(job: Job) -> list[Job]:
     return []
 
 
-def run_jobs(jobs: Sequence[Job], run: Callable[[Job], None], *, workers: int = 1,
-             worker: Callable[..., None] | None = None, worker_args: tuple[Any, ...] = ()) -> None:
+def run_jobs(
+    jobs: Sequence[Job],
+    run: Callable[[Job], None],
+    *,
+    workers: int = 1,
+    worker: Callable[..., None] | None = None,
+    worker_args: tuple[Any, ...] = (),
+) -> None:
     """Run ``jobs``, each followed by its :func:`follow_ups` (which go first in the queue).
 
     With ``workers`` > 1 and more than one job, jobs run in that many spawned processes, each

@@ -16,16 +16,17 @@ from typing import Any
 import numpy as np
 
 from .. import data as datamod
-from ..config import ADDITIVE_SETTINGS, TrainConfig, finite_or_null, migrate_record, preset_record, without_runtime
+from ..config import ADDITIVE_SETTINGS, finite_or_null, migrate_record, preset_record, without_runtime
 from ..data import Dataset, atomic_save_npy, atomic_write_text
-from ..evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, Evaluation, evaluate, judge, network_method
+from ..evaluate import Evaluation, evaluate, judge
 from ..methods import TRUE_OPTIMIZATION, Method, MethodSpec, ablation_weights, method_table
 from ..problem import AbstractProblem, true_realization_model
-from ..runs import TRAINING_STATE, RunDir, format_weight, library_versions
+from ..runs import RunDir, format_weight, library_versions
 from . import aggregate as agg
 from .ensembles import EnsembleTraining
 from .extras import ExtraPartRuns
 from .jobs import EvaluatePart, Job, RunSeed, TrainEnsemble, TrainSurrogate, TrueOptimization, run_jobs
+from .networks import NetworkBuilding
 
 
 def write_json(path: Path, obj: Any) -> None:
@@ -36,7 +37,7 @@ def _wanted(reg: float, reg_filter: Sequence[float] | None) -> bool:
     return reg_filter is None or any(math.isclose(reg, f) for f in reg_filter)
 
 
-class Reproduction(EnsembleTraining, ExtraPartRuns):
+class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
     """One reproduce run of a registered problem with one of its presets, in directory ``out``.
 
     Args:
@@ -98,18 +99,23 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
         """Refuse seeds and weights the preset does not have (they would silently run nothing)."""
         for seed in seeds or ():
             if seed not in self.preset.seeds:
-                raise ValueError(f"seed {seed} is not one of preset {self.preset_name!r}'s seeds "
-                                 f"({', '.join(map(str, self.preset.seeds))})")
+                raise ValueError(
+                    f"seed {seed} is not one of preset {self.preset_name!r}'s seeds "
+                    f"({', '.join(map(str, self.preset.seeds))})"
+                )
         for reg in reg_weights or ():
             if not _wanted(reg, self.reg_weights):
-                raise ValueError(f"weight {reg:g} is not one of preset {self.preset_name!r}'s weights "
-                                 f"({', '.join(map(format_weight, self.reg_weights))})")
+                raise ValueError(
+                    f"weight {reg:g} is not one of preset {self.preset_name!r}'s weights "
+                    f"({', '.join(map(format_weight, self.reg_weights))})"
+                )
 
     # ---- setup ----------------------------------------------------------------------------------
     def check_preset(self) -> None:
         """Record the preset in ``preset.json``; refuse to mix parts made under another one."""
-        record = preset_record(self.preset, problem=self.problem_name, preset=self.preset_name,
-                               overrides=self.overrides)
+        record = preset_record(
+            self.preset, problem=self.problem_name, preset=self.preset_name, overrides=self.overrides
+        )
         path = self.runs.preset_file
         old = json.loads(path.read_text()) if path.exists() else None
         if old is not None:
@@ -117,155 +123,40 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
             # as TrainConfig) counts as its default there; where a fit runs is not compared
             old = migrate_record(old, self.preset)
             mine, theirs = without_runtime(record), without_runtime(old)
-            changed = sorted(k for k in set(theirs) | set(mine)
-                             if k not in ADDITIVE_SETTINGS and theirs.get(k) != mine.get(k))
+            changed = sorted(
+                k for k in set(theirs) | set(mine) if k not in ADDITIVE_SETTINGS and theirs.get(k) != mine.get(k)
+            )
             if changed:
-                raise ValueError(f"{self.out} was made with other settings ({', '.join(changed)} differ); "
-                                 "use another --out")
+                raise ValueError(
+                    f"{self.out} was made with other settings ({', '.join(changed)} differ); use another --out"
+                )
         if old != record:
             write_json(path, record)
 
     def generate(self) -> None:
-        summary = datamod.generate(self.problem(), self.preset.n_samples, self.runs.data,
-                                   seed=self.preset.data_seed, workers=self.workers,
-                                   scheduler=self.scheduler, progress=self.progress)
+        summary = datamod.generate(
+            self.problem(),
+            self.preset.n_samples,
+            self.runs.data,
+            seed=self.preset.data_seed,
+            workers=self.workers,
+            scheduler=self.scheduler,
+            progress=self.progress,
+        )
         if summary["computed"]:
-            self.log(f"data: {summary['computed']} samples in {summary['seconds']:.1f} s "
-                     f"({summary['samples_per_second']:.0f}/s), {summary['failed']} failed")
+            self.log(
+                f"data: {summary['computed']} samples in {summary['seconds']:.1f} s "
+                f"({summary['samples_per_second']:.0f}/s), {summary['failed']} failed"
+            )
 
     def splits(self) -> tuple[Dataset, Dataset, Dataset]:
         if self._splits is None:
             self._splits = datamod.load(self.runs.data).split(self.preset.split)
         return self._splits
 
-    # ---- networks -------------------------------------------------------------------------------
-    def train(self, problem: AbstractProblem, role: str, config: TrainConfig, run_dir: Path,
-              surrogate: Any = None):
-        from ..runs import load_model
-        from ..train import fit_direct, fit_encoder, fit_surrogate
-
-        if (run_dir / "model.pt").exists():
-            return load_model(run_dir, problem)[0]
-        train, val, _ = self.splits()
-        config = config.replace(device=self.device)
-        # Long fits write their state after every epoch, so a killed run resumes mid-model.
-        resume = run_dir / TRAINING_STATE
-        if role == "surrogate":
-            fit = fit_surrogate(problem, train, val, config, progress=self.progress, checkpoint=resume)
-        elif role == "encoder":
-            fit = fit_encoder(problem, surrogate, train, val, config, progress=self.progress, checkpoint=resume)
-        else:
-            fit = fit_direct(problem, train, val, config, progress=self.progress, checkpoint=resume)
-        save_fit(run_dir, fit, problem, role, config, surrogate if role == "encoder" else None, split=self.split)
-        resume.unlink(missing_ok=True)
-        return fit.model
-
-    def surrogate(self, seed: int):
-        cfg = self.preset.surrogate.replace(seed=seed)
-        return self.train(self.problem(), "surrogate", cfg, self.runs.model(seed, "surrogate"))
-
-    def train_candidates(self, problem: AbstractProblem, seed: int, reg: float, surrogate: Any):
-        from ..candidates import fit_candidates
-        from ..runs import load_model, save_model
-
-        k = self.preset.candidates
-        run_dir = self.runs.model(seed, f"encoder-candidates{k}", reg)
-        if (run_dir / "model.pt").exists():
-            return load_model(run_dir, problem)[0]
-        train, val, _ = self.splits()
-        cfg = self.preset.encoder.replace(seed=seed)
-        fit = fit_candidates(problem, surrogate, train, val, cfg.replace(device=self.device), k=k,
-                             progress=self.progress)
-        save_model(run_dir, fit.model, problem=problem, role="encoder", train_config=cfg.to_dict(),
-                   architecture={**cfg.architecture, "candidates": k},
-                   history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds},
-                   companion=surrogate, split=self.split)
-        return fit.model
-
-    def refined(self, seed: int, reg: float, surrogate: Any):
-        """(surrogate, encoder) after the preset's refinement rounds, trained once and then loaded."""
-        from ..refine import refine_with_true_simulations
-        from ..runs import load_model, save_model
-
-        run_dir = self.runs.model(seed, "encoder-refined", reg)
-        problem = self.encoder_problem(reg)
-        if (run_dir / "model.pt").exists():
-            return load_model(run_dir / "surrogate", problem)[0], load_model(run_dir, problem)[0]
-        config = self.preset.refinement
-        assert config is not None  # rows built on refinement rounds exist only in presets that have them
-        encoder = self.train(problem, "encoder", self.preset.encoder.replace(seed=seed),
-                             self.runs.model(seed, "encoder", reg), surrogate)
-        train, val, _ = self.splits()
-        new_surrogate, new_encoder, reports = refine_with_true_simulations(
-            problem, surrogate, encoder, train, val, config, seed=seed, workers=self.workers,
-            scheduler=self.scheduler, progress=self.progress, log=self.log, device=self.device)
-        history = {"rounds": [r.to_dict() for r in reports]}
-        save_model(run_dir / "surrogate", new_surrogate, problem=problem, role="surrogate",
-                   train_config=config.surrogate.to_dict(), history=history, split=self.split)
-        save_model(run_dir, new_encoder, problem=problem, role="encoder", train_config=config.encoder.to_dict(),
-                   history=history, split=self.split)
-        return new_surrogate, new_encoder
-
-    # ---- methods --------------------------------------------------------------------------------
-    def build(self, seed: int, reg: float, method: Method, surrogate: Any, *, problem: AbstractProblem | None = None,
-              optimize: dict[str, Any] | None = None) -> MethodSpec:
-        """The goal -> design map of one row (training or loading what it needs).
-
-        ``problem``: the problem whose objective the row's per-goal optimization and refinement
-        minimize (default: the preset's at ``reg``); ``optimize``: its BFGS options (default: the
-        preset's). Networks are trained and loaded at ``reg`` either way.
-        """
-        from ..evaluate import candidates_method, nearest_neighbour_method, optimization_method
-        from ..refine import refined_method
-
-        preset = self.preset
-        problem = self.problem(reg) if problem is None else problem
-        options = preset.optimize if optimize is None else optimize
-        kind = method.kind
-        if kind in ("encoder", "ablation"):
-            trains = preset.encoder if kind == "encoder" else method.trains
-            assert trains is not None  # an ablation row carries its own schedule
-            config = trains.replace(seed=seed)
-            model = self.train(self.encoder_problem(reg), "encoder", config,
-                               self.runs.model(seed, method.name, reg), surrogate)
-            return MethodSpec(network_method(model), surrogate=surrogate)
-        if kind == "direct-learning":
-            model = self.train(self.problem(reg), "direct-learning", preset.direct.replace(seed=seed),
-                               self.runs.model(seed, "direct-learning", reg))
-            return MethodSpec(network_method(model), surrogate=surrogate)
-        if kind == "direct-optimization":
-            return MethodSpec(optimization_method(problem, surrogate, **options),
-                              batched=False, n_goals=method.n_goals, surrogate=surrogate)
-        if kind == "direct-optimization-batched":
-            through = self.refined(seed, reg, surrogate)[0] if method.refined_surrogate else surrogate
-            return MethodSpec(optimization_method(problem, through, batched=True, **options),
-                              n_goals=method.n_goals, surrogate=through,
-                              timing_repeats=BATCHED_OPTIMIZATION_TIMING_REPEATS)
-        if kind in ("nearest-neighbour", "nearest-lookup"):
-            rerank = {"rerank": False} if kind == "nearest-lookup" else {}
-            return MethodSpec(nearest_neighbour_method(problem, self.splits()[0], **rerank), surrogate=surrogate)
-        if kind == "baseline":
-            return MethodSpec(problem.baselines()[method.name], surrogate=surrogate)
-        if kind == "encoder-refined":
-            sur, enc = self.refined(seed, reg, surrogate)
-            return MethodSpec(network_method(enc), surrogate=sur)
-        if kind == "refine-after":
-            if method.refined_surrogate:
-                sur, enc = self.refined(seed, reg, surrogate)
-                start = network_method(enc)
-            else:
-                assert method.start is not None  # a refine-after row names the row it starts from
-                sur, start = surrogate, self.build(seed, reg, self.method_table()[method.start], surrogate).synthesize
-            return MethodSpec(refined_method(problem, start, sur, method.steps, corrections=method.corrections),
-                              batched=False, surrogate=sur)
-        if kind == "candidates":
-            sur = self.refined(seed, reg, surrogate)[0] if method.refined_surrogate else surrogate
-            model = self.train_candidates(self.encoder_problem(reg), seed, reg, sur)
-            return MethodSpec(candidates_method(problem, model, sur), surrogate=sur)
-        raise ValueError(f"no builder for method kind {kind!r}")
-
-    def part_keys(self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
-                  ) -> list[tuple[int, float, str]]:
+    def part_keys(
+        self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
+    ) -> list[tuple[int, float, str]]:
         """(seed, weight, method) of every part of the preset (true-optimization aside), in run order."""
         table = self.method_table()
         out = []
@@ -290,31 +181,57 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
         goals = problem.evaluation_goals(self.splits()[2])[: spec.n_goals]
         source = self.designs_shared_with(reg, method)
         if source is None:
-            result: Evaluation = evaluate(problem, spec.synthesize, goals, batched=spec.batched,
-                                          workers=self.workers, scheduler=self.scheduler, surrogate=spec.surrogate,
-                                          progress=self.progress, timing_repeats=spec.timing_repeats)
+            result: Evaluation = evaluate(
+                problem,
+                spec.synthesize,
+                goals,
+                batched=spec.batched,
+                workers=self.workers,
+                scheduler=self.scheduler,
+                surrogate=spec.surrogate,
+                progress=self.progress,
+                timing_repeats=spec.timing_repeats,
+            )
             shared = {}
         else:  # the same designs (and their timing) as at weight `source`, judged at this weight
             designs = runs.part(seed, source, method, "theta.npy")
             if not designs.exists():  # a finished part whose designs were not kept (a fresh clone): remake it
                 runs.part(seed, source, method).unlink(missing_ok=True)
-            made = self.evaluate_part(seed, source, method, lambda: self.part_spec(seed, source, method,
-                                                                                     spec.surrogate))
+            made = self.evaluate_part(
+                seed, source, method, lambda: self.part_spec(seed, source, method, spec.surrogate)
+            )
             theta = np.load(designs)
-            result = judge(problem, theta, goals, made["seconds_per_design"], made["designs_per_second"],
-                           workers=self.workers, scheduler=self.scheduler, surrogate=spec.surrogate)
+            result = judge(
+                problem,
+                theta,
+                goals,
+                made["seconds_per_design"],
+                made["designs_per_second"],
+                workers=self.workers,
+                scheduler=self.scheduler,
+                surrogate=spec.surrogate,
+            )
             shared = {"designs_from_reg_weight": source}
-        summary = {"method": method, "seed": seed, "reg_weight": reg, "n_goals": len(goals),
-                   **shared, **result.summary(), "versions": library_versions()}
+        summary = {
+            "method": method,
+            "seed": seed,
+            "reg_weight": reg,
+            "n_goals": len(goals),
+            **shared,
+            **result.summary(),
+            "versions": library_versions(),
+        }
         atomic_save_npy(runs.part(seed, reg, method, "theta.npy"), result.theta)
         if result.true_cost is not None:
             atomic_save_npy(runs.part(seed, reg, method, "true_cost.npy"), result.true_cost)
         if result.surrogate_cost is not None:
             atomic_save_npy(runs.part(seed, reg, method, "surrogate_cost.npy"), result.surrogate_cost)
         write_json(path, summary)  # last: its existence marks the part done
-        self.log(f"seed {seed} reg {format_weight(reg)} {method}: "
-                 + ", ".join(f"{k}={v:.4g}" for k, v in result.metrics.items())
-                 + f", {result.seconds_per_design:.2e} s/design")
+        self.log(
+            f"seed {seed} reg {format_weight(reg)} {method}: "
+            + ", ".join(f"{k}={v:.4g}" for k, v in result.metrics.items())
+            + f", {result.seconds_per_design:.2e} s/design"
+        )
         return summary
 
     def part_spec(self, seed: int, reg: float, name: str, surrogate: Any = None) -> MethodSpec:
@@ -359,8 +276,11 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
                 return
 
             def make(problem=problem, realize=realize) -> MethodSpec:
-                return MethodSpec(optimization_method(problem, realize, **self.preset.optimize),
-                                  batched=False, n_goals=self.preset.n_true_optimize)
+                return MethodSpec(
+                    optimization_method(problem, realize, **self.preset.optimize),
+                    batched=False,
+                    n_goals=self.preset.n_true_optimize,
+                )
 
             self.evaluate_part(self.preset.seeds[0], reg, TRUE_OPTIMIZATION.name, make)
 
@@ -374,16 +294,20 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
         elif isinstance(job, TrainEnsemble):
             self.train_ensemble(job.method, job.keys)
         elif isinstance(job, EvaluatePart):
-            self.evaluate_part(job.seed, job.reg, job.method,
-                               lambda: self.part_spec(job.seed, job.reg, job.method))
+            self.evaluate_part(job.seed, job.reg, job.method, lambda: self.part_spec(job.seed, job.reg, job.method))
         elif isinstance(job, TrueOptimization):
             self.true_optimization(job.reg_filter)
         else:
             raise ValueError(f"unknown job {job!r}")
 
     def run_jobs(self, jobs: Sequence[Job]) -> None:
-        run_jobs(jobs, self.run_job, workers=self.workers, worker=pipeline_job,
-                 worker_args=(self.problem_name, self.preset_name, str(self.out), self.overrides, self.device))
+        run_jobs(
+            jobs,
+            self.run_job,
+            workers=self.workers,
+            worker=pipeline_job,
+            worker_args=(self.problem_name, self.preset_name, str(self.out), self.overrides, self.device),
+        )
 
     def status(self) -> list[dict[str, Any]]:
         """Every part of the preset and where it stands (see :func:`amorsyn.pipeline.status.status`)."""
@@ -420,8 +344,9 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
         write_report(self, problem, results)
         return results
 
-    def run(self, seeds: Sequence[int] | None = None, reg_weights: Sequence[float] | None = None,
-            aggregate: bool = True) -> dict[str, Any] | None:
+    def run(
+        self, seeds: Sequence[int] | None = None, reg_weights: Sequence[float] | None = None, aggregate: bool = True
+    ) -> dict[str, Any] | None:
         self.check_filters(seeds, reg_weights)
         self.check_preset()
         self.generate()
@@ -435,22 +360,19 @@ class Reproduction(EnsembleTraining, ExtraPartRuns):
         return self.aggregate() if aggregate else None
 
 
-def save_fit(run_dir: Path, fit: Any, problem: AbstractProblem, role: str, config: TrainConfig,
-             companion: Any = None, *, split: dict[str, Any] | None = None, **history: Any) -> None:
-    """Save a fitted model where its parts load it, with its schedule, history and data split."""
-    from ..runs import save_model
-
-    save_model(run_dir, fit.model, problem=problem, role=role, train_config=config.to_dict(),
-               architecture=config.architecture,
-               history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds, **history},
-               companion=companion, split=split)
-
-
-def pipeline_job(problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], device: str,
-                 job: Job) -> None:
+def pipeline_job(
+    problem_name: str, preset_name: str, out: str, overrides: dict[str, Any], device: str, job: Job
+) -> None:
     """One job of :meth:`Reproduction.run_job` in its own process (one thread; simulations in this process)."""
     import torch
 
     torch.set_num_threads(1)
-    Reproduction(problem_name, preset_name, Path(out), overrides=overrides, progress=False, device=device,
-                 log=lambda m: print(m, flush=True)).run_job(job)
+    Reproduction(
+        problem_name,
+        preset_name,
+        Path(out),
+        overrides=overrides,
+        progress=False,
+        device=device,
+        log=lambda m: print(m, flush=True),
+    ).run_job(job)

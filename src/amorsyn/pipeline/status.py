@@ -63,8 +63,14 @@ def status(repro: Reproduction) -> list[dict[str, Any]]:
     table = repro.method_table()
     rows: list[dict[str, Any]] = []
     for seed in preset.seeds:
-        rows.append({"seed": seed, "reg_weight": None, "method": "surrogate",
-                     **model_state(seed, "surrogate", None, preset.surrogate.epochs)})
+        rows.append(
+            {
+                "seed": seed,
+                "reg_weight": None,
+                "method": "surrogate",
+                **model_state(seed, "surrogate", None, preset.surrogate.epochs),
+            }
+        )
         parts = [(reg, name) for _, reg, name in repro.part_keys([seed])]
         if has_true_optimization and seed == preset.seeds[0]:
             parts += [(reg, "true-optimization") for reg in repro.reg_weights]

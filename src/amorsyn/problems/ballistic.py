@@ -59,8 +59,7 @@ class Ballistic(AbstractProblem):
             raise ProblemError(f"ballistic has simulators {', '.join(self.simulators)}, not {simulator!r}")
         if speed <= 0 or gravity <= 0 or drag < 0:
             raise ProblemError("ballistic needs speed > 0, gravity > 0 and drag >= 0")
-        super().__init__(reg_weight, speed=float(speed), gravity=float(gravity), simulator=simulator,
-                         drag=float(drag))
+        super().__init__(reg_weight, speed=float(speed), gravity=float(gravity), simulator=simulator, drag=float(drag))
         self.speed, self.gravity, self.simulator, self.drag = float(speed), float(gravity), simulator, float(drag)
 
     # ---- data side ------------------------------------------------------------------------------
@@ -137,14 +136,21 @@ class Ballistic(AbstractProblem):
     # ---- models ---------------------------------------------------------------------------------
     def make_surrogate(self, data: Any | None = None, **architecture: Any) -> nn.Module:
         hidden = tuple(architecture.get("hidden", (64, 64)))
-        return standardized_mlp((1,), (1,), hidden, activation=nn.Tanh,
-                                x=None if data is None else data.theta, y=None if data is None else data.u)
+        return standardized_mlp(
+            (1,),
+            (1,),
+            hidden,
+            activation=nn.Tanh,
+            x=None if data is None else data.theta,
+            y=None if data is None else data.u,
+        )
 
     def make_encoder(self, data: Any | None = None, **architecture: Any) -> nn.Module:
         hidden = tuple(architecture.get("hidden", (64, 64)))
         low, high = self.design_bounds()
-        return standardized_mlp((1,), (1,), hidden, activation=nn.Tanh, output=BoxOutput(low, high),
-                                x=None if data is None else data.g)
+        return standardized_mlp(
+            (1,), (1,), hidden, activation=nn.Tanh, output=BoxOutput(low, high), x=None if data is None else data.g
+        )
 
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:

@@ -47,9 +47,7 @@ def test_calibration_grid_search_without_refinement_picks_the_best_grid_point():
     measurements = read_measurements(EXAMPLE_CSV)
     grid = CalibrationGrid(free_lengths=(0.05, 0.15, 0.25), bending_ratios=(0.0, 1 / 3))
     result = calibrate(measurements, grid=grid, refine=0)
-    assert (result.params.free_length, result.params.bending_length) == pytest.approx(
-        (0.15, 0.05)
-    )
+    assert (result.params.free_length, result.params.bending_length) == pytest.approx((0.15, 0.05))
     assert result.objective == pytest.approx(result.grid_objective.min())
 
 
@@ -57,10 +55,7 @@ def test_measurement_csv_round_trip_and_single_wavelength_form(tmp_path):
     measurements = read_measurements(EXAMPLE_CSV)
     path = write_measurements(tmp_path / "m.csv", measurements)
     np.testing.assert_array_equal(read_measurements(path), measurements)
-    path.write_text(
-        "printed_amplitude,commanded_amplitude,wavelength,note\n"
-        "0.25,0.3,2.0,first print\n0.55,0.6,,\n"
-    )
+    path.write_text("printed_amplitude,commanded_amplitude,wavelength,note\n0.25,0.3,2.0,first print\n0.55,0.6,,\n")
     np.testing.assert_array_equal(read_measurements(path), [[0.3, 0.25, 2.0], [0.6, 0.55, 2.0]])
     (line,) = fit_lines(read_measurements(path))
     assert (line.wavelength, line.slope, line.intercept) == pytest.approx((2.0, 1.0, -0.05))

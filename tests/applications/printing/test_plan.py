@@ -15,8 +15,14 @@ from amorsyn.problems.extruder_path.shapes import shape
 from amorsyn.runs import save_model
 from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
 
-OUTPUTS = ("extruder_path.csv", "extruder_path.gcode", "plan.png", "fiber_planned.csv", "fiber_unplanned.csv",
-           "plan.json")
+OUTPUTS = (
+    "extruder_path.csv",
+    "extruder_path.gcode",
+    "plan.png",
+    "fiber_planned.csv",
+    "fiber_unplanned.csv",
+    "plan.json",
+)
 
 
 @pytest.fixture(scope="module")
@@ -78,16 +84,26 @@ def test_plan_an_svg_with_refinement_steps(tmp_path, run_dir):
     svg.write_text(
         '<svg xmlns="http://www.w3.org/2000/svg" width="300mm" height="200mm" viewBox="0 0 300 200">'
         '<g transform="translate(10,0)"><path d="M 0 100 C 50 20, 100 180, 150 100 S 250 20, 280 100"/></g>'
-        '<path d="M 0 0 L 5 5"/></svg>')
+        '<path d="M 0 0 L 5 5"/></svg>'
+    )
     points = read_target(svg)
     np.testing.assert_allclose(points[0], [10.0, -100.0])  # transform applied, y flipped
     np.testing.assert_allclose(points[-1], [290.0, -100.0], atol=1e-9)
-    summary = plan(svg, tmp_path / "out", model_dir=run_dir, refine_steps=2, corrections=1, material="kevlar",
-                   origin=(100.0, 50.0), feed_rate=600.0)
+    summary = plan(
+        svg,
+        tmp_path / "out",
+        model_dir=run_dir,
+        refine_steps=2,
+        corrections=1,
+        material="kevlar",
+        origin=(100.0, 50.0),
+        feed_rate=600.0,
+    )
     check_outputs(tmp_path / "out", summary)
     assert summary["refine_steps"] == 2 and summary["corrections"] == 1 and summary["material"] == "kevlar"
-    first_move = next(line for line in (tmp_path / "out" / "extruder_path.gcode").read_text().splitlines()
-                      if line.startswith("G0"))
+    first_move = next(
+        line for line in (tmp_path / "out" / "extruder_path.gcode").read_text().splitlines() if line.startswith("G0")
+    )
     assert first_move == "G0 X100.0000 Y50.0000"
 
 
@@ -100,11 +116,14 @@ def test_read_target_csv_with_header_comments_and_blank_lines(tmp_path):
     np.testing.assert_array_equal(read_target(spaced), [[0, 0], [1, 1]])
 
 
-@pytest.mark.parametrize("content, message", [
-    ("x,y\n0,0\n1,oops\n", "line 3"),
-    ("0,0\n", "at least 2"),
-    ("", "at least 2"),
-])
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        ("x,y\n0,0\n1,oops\n", "line 3"),
+        ("0,0\n", "at least 2"),
+        ("", "at least 2"),
+    ],
+)
 def test_unreadable_csv_targets_get_one_line_errors(tmp_path, content, message):
     path = tmp_path / "bad.csv"
     path.write_text(content)
@@ -130,13 +149,16 @@ def test_unreadable_files_get_one_line_errors(tmp_path):
         read_target(empty)
 
 
-@pytest.mark.parametrize("points, message", [
-    ([[0, 0], [100, 0], [100, 50], [50, -25]], "crosses or touches itself"),  # a figure 4
-    ([[0, 0], [10, 0]], "shorter"),
-    ([[0, 0], [500, 0]], "more than the 435 mm"),
-    ([[0, 0], [np.nan, 1], [100, 0]], "NaN"),
-    ([[1, 1], [1, 1]], "fewer than 2 distinct"),
-])
+@pytest.mark.parametrize(
+    "points, message",
+    [
+        ([[0, 0], [100, 0], [100, 50], [50, -25]], "crosses or touches itself"),  # a figure 4
+        ([[0, 0], [10, 0]], "shorter"),
+        ([[0, 0], [500, 0]], "more than the 435 mm"),
+        ([[0, 0], [np.nan, 1], [100, 0]], "NaN"),
+        ([[1, 1], [1, 1]], "fewer than 2 distinct"),
+    ],
+)
 def test_bad_targets_get_clear_messages(points, message):
     with pytest.raises(ValueError, match=message) as info:
         check_target(np.array(points, dtype=float), material("carbon-fiber"), "mm")

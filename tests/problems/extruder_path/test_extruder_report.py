@@ -18,17 +18,31 @@ def test_quick_preset_runs_end_to_end(tmp_path):
     repro = Reproduction("extruder-path", "quick", tmp_path / "q", progress=False, log=lambda m: None)
     results = repro.run()
     methods = results["methods"]
-    for method in ("encoder", "direct-learning", "direct-optimization", "direct-optimization-batched",
-                   "nearest-neighbour", "encoder-refined", "encoder-refined+bfgs3", "encoder-refined+corrected1x2",
-                   "direct-optimization-refined"):
+    for method in (
+        "encoder",
+        "direct-learning",
+        "direct-optimization",
+        "direct-optimization-batched",
+        "nearest-neighbour",
+        "encoder-refined",
+        "encoder-refined+bfgs3",
+        "encoder-refined+corrected1x2",
+        "direct-optimization-refined",
+    ):
         assert math.isfinite(methods[method]["metrics"]["chamfer"])
     text = (tmp_path / "q" / "results.md").read_text()
     for heading in ("Baselines on the test goals", "Table 6", "Shape test", "L_do"):
         assert heading in text
     shapes = json.loads((tmp_path / "q" / "extruder" / "shapes.json").read_text())["seed-0"]
     assert set(shapes["no-planning"]) == set(SHAPES)
-    assert {"encoder", "encoder-refined", "encoder+bfgs3", "encoder-refined+bfgs3", "encoder+corrected1x2",
-            "encoder-refined+corrected1x2"} <= set(shapes)
+    assert {
+        "encoder",
+        "encoder-refined",
+        "encoder+bfgs3",
+        "encoder-refined+bfgs3",
+        "encoder+corrected1x2",
+        "encoder-refined+corrected1x2",
+    } <= set(shapes)
     for figure in ("fig3_test_paths.png", "fig3_shapes.png"):
         assert (tmp_path / "q" / "figures" / figure).stat().st_size > 10_000
     # the section's L_do run at the pipeline's lambda_do took the direct-optimization part's designs:
@@ -39,8 +53,9 @@ def test_quick_preset_runs_end_to_end(tmp_path):
     surrogate = load_model(runs.model(0, "surrogate"), problem)[0]
     goals = problem.evaluation_goals(repro.splits()[2])
     fresh = direct_optimize(problem.direct_optimization_problem(6e-4), surrogate, goals[:1], gtol=1e-7, maxiter=15)
-    np.testing.assert_allclose(runs.extra_array(0, 1.5, "tune-L_do-0.0006", "theta")[0], fresh.theta[0],
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        runs.extra_array(0, 1.5, "tune-L_do-0.0006", "theta")[0], fresh.theta[0], rtol=0, atol=1e-12
+    )
     # the section only reads: without its extra parts it has nothing to say, whatever the data
     for path in (tmp_path / "q" / "extra").rglob("test-no-planning.json"):
         path.unlink()
@@ -60,8 +75,10 @@ def test_best_weight_table_gives_no_best_weight_to_designs_shared_by_the_grid(tm
     def row(chamfer):
         return {"metrics": {"chamfer": chamfer}, "metrics_se": {"chamfer": 0.0}}
 
-    table = {"0.1": {"encoder": row(0.010), "direct-optimization": row(0.0099)},
-             "1.5": {"encoder": row(0.0088), "direct-optimization": row(0.0099)}}
+    table = {
+        "0.1": {"encoder": row(0.010), "direct-optimization": row(0.0099)},
+        "1.5": {"encoder": row(0.0088), "direct-optimization": row(0.0099)},
+    }
     section = ExtruderSection(ExtruderPath(n_points=16), runs, "paper", {"tables": {"by_reg_weight": table}})
     lines = "\n".join(section.best_table(None))
     assert "| `encoder` | 1.5 | 0.0088 |" in lines

@@ -59,9 +59,21 @@ import numpy as np
 from amorsyn.problems.extruder_path.leash import FIBER_LIMIT, LeashParams, lay_fibers
 
 __all__ = [
-    "MEASUREMENT_COLUMNS", "CalibrationGrid", "CalibrationResult", "SineLine", "calibrate", "calibrate_extruder",
-    "check_measurements", "fit_lines", "read_measurements", "sine_amplitude", "sine_path", "sine_response",
-    "synthetic_measurements", "write_measurements", "zoom_search",
+    "MEASUREMENT_COLUMNS",
+    "CalibrationGrid",
+    "CalibrationResult",
+    "SineLine",
+    "calibrate",
+    "calibrate_extruder",
+    "check_measurements",
+    "fit_lines",
+    "read_measurements",
+    "sine_amplitude",
+    "sine_path",
+    "sine_response",
+    "synthetic_measurements",
+    "write_measurements",
+    "zoom_search",
 ]
 
 MEASUREMENT_COLUMNS = ("commanded_amplitude", "printed_amplitude", "wavelength")
@@ -175,9 +187,7 @@ def read_measurements(path: str | Path) -> np.ndarray:
             rows.append(_parse_row(path, reader.line_num, cells, index, first=not rows))
     if rows and any(math.isnan(row[2]) for row in rows):
         if not all(math.isnan(row[2]) for row in rows[1:]):
-            raise ValueError(
-                f"{path}: give the wavelength on every row or only on the first row"
-            )
+            raise ValueError(f"{path}: give the wavelength on every row or only on the first row")
         rows = [(c, p, rows[0][2]) for c, p, _ in rows]
     measurements = np.array(rows, dtype=float).reshape(-1, 3)
     try:
@@ -186,9 +196,7 @@ def read_measurements(path: str | Path) -> np.ndarray:
         raise ValueError(f"{path}: {err}") from None
 
 
-def _parse_row(
-    path: Path, line: int, cells: list[str], index: list[int], *, first: bool
-) -> tuple[float, float, float]:
+def _parse_row(path: Path, line: int, cells: list[str], index: list[int], *, first: bool) -> tuple[float, float, float]:
     values = []
     for name, i in zip(MEASUREMENT_COLUMNS, index, strict=True):
         text = cells[i].strip() if i < len(cells) else ""
@@ -264,9 +272,7 @@ def sine_path(amplitude: float, wavelength: float) -> np.ndarray:
     lead = np.linspace(0.0, LEAD_IN, _LEAD_IN_POINTS)[:-1]
     x = np.linspace(0.0, _PERIODS * wavelength, _PERIODS * _POINTS_PER_WAVELENGTH + 1)
     y = amplitude * np.sin(2.0 * np.pi * x / wavelength)
-    return np.concatenate(
-        [np.stack([lead, np.zeros_like(lead)], axis=1), np.stack([LEAD_IN + x, y], axis=1)]
-    )
+    return np.concatenate([np.stack([lead, np.zeros_like(lead)], axis=1), np.stack([LEAD_IN + x, y], axis=1)])
 
 
 def sine_response(
@@ -297,17 +303,13 @@ def sine_response(
         for p, length in zip(params, path_length, strict=True)
     ]
     laid = lay_fibers(paths, uncapped)
-    return np.array(
-        [sine_amplitude(f.fiber, lam) for f, lam in zip(laid, wavelengths, strict=True)]
-    )
+    return np.array([sine_amplitude(f.fiber, lam) for f, lam in zip(laid, wavelengths, strict=True)])
 
 
 def sine_amplitude(fiber: np.ndarray, wavelength: float) -> float:
     """Half peak-to-peak of a laid fiber over a calibration sine's second period (NaN if it misses it)."""
     x, y = fiber[:, 0], fiber[:, 1]
-    inside = np.flatnonzero(
-        (x > LEAD_IN + 0.9 * wavelength) & (x < LEAD_IN + 2.1 * wavelength)
-    )
+    inside = np.flatnonzero((x > LEAD_IN + 0.9 * wavelength) & (x < LEAD_IN + 2.1 * wavelength))
     inside = inside[(inside > 0) & (inside < y.size - 1)]
     if inside.size < 3:
         return math.nan
@@ -405,9 +407,9 @@ def calibrate(
             for free, ratio in settings
             for _ in range(commanded.size)
         ]
-        printed = sine_response(
-            params, np.tile(commanded, len(settings)), np.tile(wavelength, len(settings))
-        ).reshape(len(settings), commanded.size)
+        printed = sine_response(params, np.tile(commanded, len(settings)), np.tile(wavelength, len(settings))).reshape(
+            len(settings), commanded.size
+        )
         # Perpendicular distance to a line of slope s is the residual / sqrt(1 + s^2).
         cost = ((printed - target) ** 2 / (1.0 + slope**2)).sum(axis=1)
         return np.where(np.isfinite(cost), cost, np.inf)
@@ -475,14 +477,16 @@ def calibrate_extruder(problem, measurements: str | Path, out: str | Path) -> di
     from amorsyn.problems.extruder_path.materials import save_preset
 
     measurements, out = Path(measurements), Path(out)
-    result = calibrate(measurements, element_length=problem.params.element_length,
-                       fiber_limit=problem.params.fiber_limit)
+    result = calibrate(
+        measurements, element_length=problem.params.element_length, fiber_limit=problem.params.fiber_limit
+    )
     save_preset(out, result.params, name=out.stem, source=f"calibrated by amorsyn calibrate on {measurements.name}")
     return {
         "preset": str(out),
         "free_length": result.params.free_length,
         "bending_length": result.params.bending_length,
         "objective": result.objective,
-        "lines": [{"wavelength": line.wavelength, "slope": line.slope, "intercept": line.intercept}
-                  for line in result.lines],
+        "lines": [
+            {"wavelength": line.wavelength, "slope": line.slope, "intercept": line.intercept} for line in result.lines
+        ],
     }

@@ -41,9 +41,7 @@ def _as_path_list(paths: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
-def lay_bullet_fibers(
-    paths: np.ndarray | Sequence[np.ndarray], params: BulletParams
-) -> list[LaidFiber | None]:
+def lay_bullet_fibers(paths: np.ndarray | Sequence[np.ndarray], params: BulletParams) -> list[LaidFiber | None]:
     """Bullet-laid fiber of each path; None where the run failed.
 
     Args:
@@ -184,5 +182,3 @@ def fit_leash_to_bullet(
         raise ValueError("free_lengths must be > 0 and bending_ratios in [0, 1/3]")
     best, _, _ = zoom_search(objective, (axes[0], axes[1]), _ZOOM_ROUNDS)
     return params(*best)
-
-

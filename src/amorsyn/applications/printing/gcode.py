@@ -17,8 +17,15 @@ DEFAULT_FEED_RATE_MM_PER_MIN = 360.0
 __all__ = ["DEFAULT_FEED_RATE_MM_PER_MIN", "write_gcode"]
 
 
-def write_gcode(path: str | Path, points: np.ndarray, *, units: str = "mm", feed_rate: float | None = None,
-                origin: Sequence[float] | None = None, comment: str = "") -> Path:
+def write_gcode(
+    path: str | Path,
+    points: np.ndarray,
+    *,
+    units: str = "mm",
+    feed_rate: float | None = None,
+    origin: Sequence[float] | None = None,
+    comment: str = "",
+) -> Path:
     """Write an extruder path ``(k, 2)`` given in ``units`` as G-code: a G0 move to the start, then G1 moves.
 
     Coordinates are millimetres (G21), or inches (G20) when ``units == "in"``; positioning is
@@ -38,10 +45,13 @@ def write_gcode(path: str | Path, points: np.ndarray, *, units: str = "mm", feed
     if not (feed_rate > 0 and math.isfinite(feed_rate)):
         raise ValueError(f"feed_rate must be positive, got {feed_rate}")
     name = "in" if inches else "mm"
-    lines = [f"; {comment}" if comment else "; amorsyn plan",
-             f"; {len(xy)} points, {name}, feed {feed_rate:g} {name}/min; fiber feed and cut are printer-specific",
-             "G20 ; inches" if inches else "G21 ; millimetres", "G90 ; absolute positioning",
-             f"G0 X{xy[0, 0]:.4f} Y{xy[0, 1]:.4f}"]
+    lines = [
+        f"; {comment}" if comment else "; amorsyn plan",
+        f"; {len(xy)} points, {name}, feed {feed_rate:g} {name}/min; fiber feed and cut are printer-specific",
+        "G20 ; inches" if inches else "G21 ; millimetres",
+        "G90 ; absolute positioning",
+        f"G0 X{xy[0, 0]:.4f} Y{xy[0, 1]:.4f}",
+    ]
     lines.append(f"G1 X{xy[1, 0]:.4f} Y{xy[1, 1]:.4f} F{feed_rate:g}")
     lines += [f"G1 X{x:.4f} Y{y:.4f}" for x, y in xy[2:]]
     path = Path(path)

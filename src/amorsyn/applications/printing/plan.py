@@ -46,8 +46,14 @@ DENSIFY_STEP = 0.005
 __all__ = ["load_planner", "plan"]
 
 
-def load_planner(material: str = "carbon-fiber", model_dir: str | Path | None = None, *,
-                 simulator: str = "leash", refine_steps: int = 0, corrections: int = 0):
+def load_planner(
+    material: str = "carbon-fiber",
+    model_dir: str | Path | None = None,
+    *,
+    simulator: str = "leash",
+    refine_steps: int = 0,
+    corrections: int = 0,
+):
     """(synthesize, problem, model_dir): the encoder as a goals -> designs map and the problem that lays
     fibers with ``material`` and ``simulator``.
 
@@ -64,8 +70,10 @@ def load_planner(material: str = "carbon-fiber", model_dir: str | Path | None = 
 
     if model_dir is None:
         if material not in MATERIALS:
-            raise ValueError(f"amorsyn ships encoders only for {', '.join(MATERIALS)}; for the preset "
-                             f"{material!r} pass the run directory of an encoder trained for it")
+            raise ValueError(
+                f"amorsyn ships encoders only for {', '.join(MATERIALS)}; for the preset "
+                f"{material!r} pass the run directory of an encoder trained for it"
+            )
         model_dir = SHIPPED / f"extruder-path-{material}" / "encoder"
         if not (model_dir / "model.pt").is_file():
             raise ValueError(f"no trained encoder is shipped for {material} ({model_dir}); pass a run directory")
@@ -73,8 +81,9 @@ def load_planner(material: str = "carbon-fiber", model_dir: str | Path | None = 
     model, trained_for, meta = load_model(model_dir, role=("encoder", "direct-learning"))
     if not isinstance(trained_for, ExtruderPath):
         raise CheckpointError(f"{model_dir} holds a model of problem {meta['problem']!r}, not extruder-path")
-    problem = ExtruderPath(**{**trained_for.config(), "material": str(material), "simulator": simulator,
-                              "objective": "train"})
+    problem = ExtruderPath(
+        **{**trained_for.config(), "material": str(material), "simulator": simulator, "objective": "train"}
+    )
     multi = "candidates" in (meta.get("architecture") or {})
     if not (multi or refine_steps):  # the encoder alone: no surrogate to load
         return network_method(model), problem, model_dir
@@ -126,16 +135,18 @@ def plan(
     if refine_steps < 0:
         raise ValueError(f"refine_steps must be >= 0, got {refine_steps}")
     if corrections < 0 or (corrections and not refine_steps):
-        raise ValueError(f"corrections must be >= 0 and need refine_steps > 0, got {corrections} "
-                         f"with refine_steps {refine_steps}")
+        raise ValueError(
+            f"corrections must be >= 0 and need refine_steps > 0, got {corrections} with refine_steps {refine_steps}"
+        )
     from ...problems.extruder_path import geometry
     from ...problems.extruder_path.materials import load_material
     from ...problems.extruder_path.problem import uniform_resample
 
     raw = read_target(target) if isinstance(target, (str, Path)) else np.asarray(target, dtype=np.float64)
     points = check_target(raw, load_material(str(material)), units)  # model units
-    synthesize, problem, model_dir = load_planner(material, model_dir, simulator=simulator,
-                                                  refine_steps=refine_steps, corrections=corrections)
+    synthesize, problem, model_dir = load_planner(
+        material, model_dir, simulator=simulator, refine_steps=refine_steps, corrections=corrections
+    )
     start = points[0].copy()
     goal = uniform_resample((points - start)[None], problem.n_points)  # (1, n, 2)
     t0 = time.perf_counter()
@@ -155,11 +166,25 @@ def plan(
     _write_csv(out / "extruder_path.csv", to_file(design))
     _write_csv(out / "fiber_planned.csv", to_file(planned))
     _write_csv(out / "fiber_unplanned.csv", to_file(unplanned))
-    write_gcode(out / "extruder_path.gcode", to_file(design), units=units, feed_rate=feed_rate, origin=origin,
-                comment=f"amorsyn plan: {Path(str(target)).name if isinstance(target, (str, Path)) else 'points'}, "
-                        f"material {material}")
-    plot_plan(out / "plan.png", to_file(target_points), to_file(unplanned), to_file(planned), to_file(design),
-          chamfer_unplanned, chamfer_planned, units)
+    write_gcode(
+        out / "extruder_path.gcode",
+        to_file(design),
+        units=units,
+        feed_rate=feed_rate,
+        origin=origin,
+        comment=f"amorsyn plan: {Path(str(target)).name if isinstance(target, (str, Path)) else 'points'}, "
+        f"material {material}",
+    )
+    plot_plan(
+        out / "plan.png",
+        to_file(target_points),
+        to_file(unplanned),
+        to_file(planned),
+        to_file(design),
+        chamfer_unplanned,
+        chamfer_planned,
+        units,
+    )
     summary = {
         "chamfer_planned": float(chamfer_planned),
         "chamfer_unplanned": float(chamfer_unplanned),

@@ -13,8 +13,16 @@ _SCATTER_SPACING_UNITS = 0.01  # model units between the fiber points drawn (hal
 __all__ = ["plot_plan"]
 
 
-def plot_plan(path: Path, target: np.ndarray, unplanned: np.ndarray, planned: np.ndarray, design: np.ndarray,
-              chamfer_unplanned: float, chamfer_planned: float, units: str) -> Path:
+def plot_plan(
+    path: Path,
+    target: np.ndarray,
+    unplanned: np.ndarray,
+    planned: np.ndarray,
+    design: np.ndarray,
+    chamfer_unplanned: float,
+    chamfer_planned: float,
+    units: str,
+) -> Path:
     """Two panels, printing the target itself and the planned path, each fiber coloured by its
     distance to the target; every array ``(k, 2)`` in ``units``, the Chamfer distances too."""
     from scipy.spatial import KDTree
@@ -26,8 +34,10 @@ def plot_plan(path: Path, target: np.ndarray, unplanned: np.ndarray, planned: np
     tree = KDTree(target)
     fig, axes = plt.subplots(1, 2, figsize=(10, 5), sharex=True, sharey=True)
     vmax = max(chamfer_unplanned * 3, 1e-9)
-    for ax, fiber, title, chamfer in ((axes[0], unplanned, "without planning (print the target)", chamfer_unplanned),
-                                      (axes[1], planned, "planned extruder path", chamfer_planned)):
+    for ax, fiber, title, chamfer in (
+        (axes[0], unplanned, "without planning (print the target)", chamfer_unplanned),
+        (axes[1], planned, "planned extruder path", chamfer_planned),
+    ):
         ax.plot(*target.T, color="k", ls="--", lw=1, alpha=0.6, label="target")
         if fiber is planned:
             ax.plot(*design.T, color="C3", lw=0.8, label="extruder path")

@@ -79,8 +79,9 @@ def _read_svg(path: Path) -> np.ndarray:
     try:
         document = Document(str(path))
         # svgpathtools flattens group by group; pick the first drawable element in document order.
-        elements = [e for e in document.tree.iter()
-                    if isinstance(e.tag, str) and e.tag.rsplit("}", 1)[-1] in CONVERSIONS]
+        elements = [
+            e for e in document.tree.iter() if isinstance(e.tag, str) and e.tag.rsplit("}", 1)[-1] in CONVERSIONS
+        ]
         paths = []
         for element in elements:
             paths = [p for p in document.paths(path_filter=lambda e, element=element: e is element) if len(p)]
@@ -131,13 +132,17 @@ def check_target(points: np.ndarray, params: LeashParams, units: str = "mm") -> 
     length = float(np.hypot(*np.diff(points, axis=0).T).sum())
     per_unit = UNITS[units]
     if length > params.fiber_limit * (1 + 1e-6):
-        raise ValueError(f"the target is {length / per_unit:.4g} {units} long, more than the "
-                         f"{params.fiber_limit / per_unit:.4g} {units} of fiber one print lays; "
-                         "scale it down or check --units")
+        raise ValueError(
+            f"the target is {length / per_unit:.4g} {units} long, more than the "
+            f"{params.fiber_limit / per_unit:.4g} {units} of fiber one print lays; "
+            "scale it down or check --units"
+        )
     shortest = 2 * params.free_length
     if length < shortest:
-        raise ValueError(f"the target is {length / per_unit:.4g} {units} long, shorter than the "
-                         f"{shortest / per_unit:.4g} {units} (two free fiber spans) a print needs; check --units")
+        raise ValueError(
+            f"the target is {length / per_unit:.4g} {units} long, shorter than the "
+            f"{shortest / per_unit:.4g} {units} (two free fiber spans) a print needs; check --units"
+        )
     if not is_simple(points, closed=False):
         raise ValueError("the target crosses or touches itself; fiber cannot be laid over itself")
     return points

@@ -286,8 +286,7 @@ PARAM_SOURCES: Mapping[str, str] = MappingProxyType(
         "joint_erp": "authors' ropeP2PERP (applied to the nozzle pin)",
         "bed_friction": "authors' groundFrictionCoefficient (Bullet caps the product at 10)",
         "feed_length": "authors' initial rope: 0.15 horizontal run over the head",
-        "head_height": "authors' simulationInitHeightThreshold = printerOriginY - "
-        "printerHeight / 2 = 0.055 - 0.01375",
+        "head_height": "authors' simulationInitHeightThreshold = printerOriginY - printerHeight / 2 = 0.055 - 0.01375",
         "speed": "authors' simulationPrintingSpeed",
         "time_step": "authors' simulationTimeStepSize",
         "gravity": "inferred: Bullet example-framework default (not in the authors' config)",
@@ -558,7 +557,9 @@ class _FiberWorld:
         self.radius = params.link_thickness / 2.0
         # Collision shapes are placed in the link frame, which sits at the link's rear end.
         self.shape = sim.createCollisionShape(
-            pb.GEOM_CAPSULE, radius=self.radius, height=params.link_length,
+            pb.GEOM_CAPSULE,
+            radius=self.radius,
+            height=params.link_length,
             collisionFramePosition=[0.0, 0.0, self.half],
         )
         bed = sim.createMultiBody(0.0, sim.createCollisionShape(pb.GEOM_PLANE))
@@ -601,18 +602,23 @@ class _FiberWorld:
         sim, pb = self.sim, self.pb
         mass = _SLIDER_MASS_LINKS * self.p.link_mass
         head = sim.createMultiBody(
-            baseMass=0.0, baseCollisionShapeIndex=-1,
-            basePosition=[0.0, 0.0, self.p.head_height], baseOrientation=_IDENTITY,
-            linkMasses=[mass], linkCollisionShapeIndices=[-1],
-            linkVisualShapeIndices=[-1], linkPositions=[[0.0, 0.0, 0.0]],
-            linkOrientations=[_IDENTITY], linkInertialFramePositions=[[0.0, 0.0, 0.0]],
-            linkInertialFrameOrientations=[_IDENTITY], linkParentIndices=[0],
-            linkJointTypes=[pb.JOINT_PRISMATIC], linkJointAxis=[[0.0, 0.0, 1.0]],
+            baseMass=0.0,
+            baseCollisionShapeIndex=-1,
+            basePosition=[0.0, 0.0, self.p.head_height],
+            baseOrientation=_IDENTITY,
+            linkMasses=[mass],
+            linkCollisionShapeIndices=[-1],
+            linkVisualShapeIndices=[-1],
+            linkPositions=[[0.0, 0.0, 0.0]],
+            linkOrientations=[_IDENTITY],
+            linkInertialFramePositions=[[0.0, 0.0, 0.0]],
+            linkInertialFrameOrientations=[_IDENTITY],
+            linkParentIndices=[0],
+            linkJointTypes=[pb.JOINT_PRISMATIC],
+            linkJointAxis=[[0.0, 0.0, 1.0]],
         )
         sim.changeDynamics(head, 0, localInertiaDiagonal=[self.p.rotational_inertia] * 3)
-        sim.setJointMotorControl2(
-            head, 0, pb.VELOCITY_CONTROL, targetVelocity=0.0, force=self.p.feed_tension
-        )
+        sim.setJointMotorControl2(head, 0, pb.VELOCITY_CONTROL, targetVelocity=0.0, force=self.p.feed_tension)
         return head
 
     def _build_initial_rope(self) -> None:
@@ -667,23 +673,32 @@ class _FiberWorld:
         scale = 1.0 if active else _RESERVE_MASS
         inertia = [self.p.rotational_inertia * scale] * 3
         for i in links:
-            self.sim.changeDynamics(
-                self.body, i, mass=self.p.link_mass * scale, localInertiaDiagonal=inertia
-            )
+            self.sim.changeDynamics(self.body, i, mass=self.p.link_mass * scale, localInertiaDiagonal=inertia)
         gain, force = (0.0, 0.0) if active else (1.0, _RESERVE_MOTOR_FORCE)
         for chunk in _chunks(links):
             n = len(chunk)
             self.sim.setJointMotorControlMultiDofArray(
-                self.body, chunk, self.pb.POSITION_CONTROL,
-                targetPositions=[_IDENTITY] * n, targetVelocities=[[0.0, 0.0, 0.0]] * n,
-                positionGains=[gain] * n, velocityGains=[gain] * n, forces=[[force] * 3] * n,
+                self.body,
+                chunk,
+                self.pb.POSITION_CONTROL,
+                targetPositions=[_IDENTITY] * n,
+                targetVelocities=[[0.0, 0.0, 0.0]] * n,
+                positionGains=[gain] * n,
+                velocityGains=[gain] * n,
+                forces=[[force] * 3] * n,
             )
 
     def _pin(self) -> int:
         """Pin the nozzle link to the nozzle tip at the point that has slid out so far."""
         cid = self.sim.createConstraint(
-            self.head, 0, self.body, self.top, self.pb.JOINT_POINT2POINT, [0.0, 0.0, 0.0],
-            [0.0, 0.0, 0.0], self._pin_pivot(),
+            self.head,
+            0,
+            self.body,
+            self.top,
+            self.pb.JOINT_POINT2POINT,
+            [0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+            self._pin_pivot(),
         )
         # pybullet caps user constraints at 500 by default; the pin must never give way.
         self.sim.changeConstraint(cid, maxForce=_PIN_MAX_FORCE)
@@ -716,7 +731,9 @@ class _FiberWorld:
     def _reset_joints(self, quats: np.ndarray, vels: np.ndarray) -> None:
         for chunk in _chunks(range(quats.shape[0])):
             self.sim.resetJointStatesMultiDof(
-                self.body, chunk, targetValues=quats[chunk].tolist(),
+                self.body,
+                chunk,
+                targetValues=quats[chunk].tolist(),
                 targetVelocities=vels[chunk].tolist(),
             )
 
@@ -736,9 +753,7 @@ class _FiberWorld:
         """The nozzle link has slid out: the next link, inside the head, takes its place."""
         if self.top + 1 >= self.size:
             if self.size + _RESERVE_REFILL > _MAX_CHAIN:
-                raise BulletSimulationError(
-                    f"more than {_MAX_CHAIN} live links: the fiber piles up instead of bonding"
-                )
+                raise BulletSimulationError(f"more than {_MAX_CHAIN} live links: the fiber piles up instead of bonding")
             self._resize(self.size + _RESERVE_REFILL)
         self.sim.removeConstraint(self.pin)
         self._set_roles(range(self.top + 1, self.top + 2), active=True)
@@ -755,12 +770,8 @@ class _FiberWorld:
         self.base_pos, self.base_quat = far_end, quat[0]
         if self.pin is not None:
             self.sim.removeConstraint(self.pin)
-        self.sim.resetBasePositionAndOrientation(
-            self.body, self.base_pos.tolist(), self.base_quat.tolist()
-        )
-        self._reset_joints(
-            np.concatenate([quats[1:], [_IDENTITY]]), np.concatenate([vels[1:], np.zeros((1, 3))])
-        )
+        self.sim.resetBasePositionAndOrientation(self.body, self.base_pos.tolist(), self.base_quat.tolist())
+        self._reset_joints(np.concatenate([quats[1:], [_IDENTITY]]), np.concatenate([vels[1:], np.zeros((1, 3))]))
         # Roles stay with the indices, except that the old nozzle link's index now holds the
         # first reserve link (after the cut, the index freed at the end).
         self.top -= 1
@@ -789,8 +800,13 @@ class _FiberWorld:
         # A joint's rotation vector is the same in the parent and the child frame.
         bend = _qrotate(quat, _rotvec(_qmul(_qconj(parent), quat)))
         return _State(
-            pos=pos, quat=quat, axis=_qaxis(quat), lin=lin, ang=ang,
-            bend=bend, bend_rate=ang - parent_ang,
+            pos=pos,
+            quat=quat,
+            axis=_qaxis(quat),
+            lin=lin,
+            ang=ang,
+            bend=bend,
+            bend_rate=ang - parent_ang,
         )
 
     def bending_torques(self, state: _State) -> np.ndarray:
@@ -842,16 +858,12 @@ class _FiberWorld:
         """
         self.sigma = min(self.sigma + self.p.speed * self.p.time_step, self.nozzle.length)
         x, y = self.nozzle.at(self.sigma)
-        self.sim.resetBasePositionAndOrientation(
-            self.head, [x, y, self.p.head_height], _quat_from_z(tube).tolist()
-        )
+        self.sim.resetBasePositionAndOrientation(self.head, [x, y, self.p.head_height], _quat_from_z(tube).tolist())
         velocity = self.sim.getJointState(self.head, 0)[1]
         self.sim.resetJointState(self.head, 0, 0.0, targetVelocity=velocity)
         cosine = float(self.pull_direction @ tube)
         limit = self.p.feed_tension * (cosine if cosine > 0.0 else 1.0)
-        self.sim.setJointMotorControl2(
-            self.head, 0, self.pb.VELOCITY_CONTROL, targetVelocity=0.0, force=limit
-        )
+        self.sim.setJointMotorControl2(self.head, 0, self.pb.VELOCITY_CONTROL, targetVelocity=0.0, force=limit)
 
     def _feed(self) -> None:
         """Pay out the fiber the slider let slide out of the nozzle in this step."""
@@ -914,9 +926,7 @@ class _FiberWorld:
         )
 
 
-def _run(
-    path: np.ndarray, params: BulletParams, stats: dict | None = None
-) -> tuple[LaidFiber, float]:
+def _run(path: np.ndarray, params: BulletParams, stats: dict | None = None) -> tuple[LaidFiber, float]:
     """Simulate one origin-based path; fill ``stats`` if given.
 
     Returns:
@@ -932,13 +942,9 @@ def _run(
                 if world.done:
                     break
                 if count == max_steps:
-                    raise BulletSimulationError(
-                        f"time limit exceeded: {params.time_limit} s of simulated time"
-                    )
+                    raise BulletSimulationError(f"time limit exceeded: {params.time_limit} s of simulated time")
                 if count % 256 == 0 and time.monotonic() > deadline:
-                    raise BulletSimulationError(
-                        f"wall-clock limit exceeded: {params.wall_time_limit} s"
-                    )
+                    raise BulletSimulationError(f"wall-clock limit exceeded: {params.wall_time_limit} s")
                 world.step()
             laid = world.laid_fiber()
         finally:
@@ -970,9 +976,7 @@ def _check_path(extruder_path: np.ndarray, params: BulletParams) -> np.ndarray:
     return path
 
 
-def _lay(
-    path: np.ndarray, params: BulletParams, stats: dict | None = None
-) -> tuple[LaidFiber, float]:
+def _lay(path: np.ndarray, params: BulletParams, stats: dict | None = None) -> tuple[LaidFiber, float]:
     """Translate to the origin, simulate, translate back. Returns the fiber and its knot."""
     start = path[0].copy()
     laid, taut = _run(path - start, params, stats)
@@ -985,9 +989,7 @@ def _lay(
     return shifted, taut
 
 
-def lay_fiber_bullet(
-    extruder_path: np.ndarray, params: BulletParams, *, stats: dict | None = None
-) -> LaidFiber:
+def lay_fiber_bullet(extruder_path: np.ndarray, params: BulletParams, *, stats: dict | None = None) -> LaidFiber:
     """Lay fiber along one commanded extruder path with the Bullet simulator.
 
     Args:
@@ -1010,9 +1012,7 @@ def lay_fiber_bullet(
     return _lay(_check_path(extruder_path, params), params, stats)[0]
 
 
-def touchdown_at_design_points(
-    laid: LaidFiber, taut_arclength: float, design_arclength: np.ndarray
-) -> np.ndarray:
+def touchdown_at_design_points(laid: LaidFiber, taut_arclength: float, design_arclength: np.ndarray) -> np.ndarray:
     """Touchdown point at each design point's nozzle arc length (the fixed-size contract).
 
     Args:
@@ -1036,9 +1036,7 @@ def touchdown_at_design_points(
     return laid.fiber[lo] + frac * (laid.fiber[hi] - laid.fiber[lo])
 
 
-def simulate_paths_bullet(
-    paths: np.ndarray, params: BulletParams | Sequence[BulletParams]
-) -> np.ndarray:
+def simulate_paths_bullet(paths: np.ndarray, params: BulletParams | Sequence[BulletParams]) -> np.ndarray:
     """The Bullet realization U: extruder paths -> paired fiber points (fixed-size contract).
 
     The contract is that of ``leash.simulate_paths``. Paths run one after another in this

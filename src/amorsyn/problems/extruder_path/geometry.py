@@ -88,18 +88,14 @@ def _interpolate(paths: Tensor, cumulative: Tensor, lengths: Tensor, s: Tensor) 
     s = torch.minimum(s.clamp(min=0), cumulative[:, -1:])
     # Last vertex whose arc length is <= s: on a run of repeated points this is the last copy,
     # so the chosen segment has positive length unless s sits at the very end.
-    index = torch.searchsorted(
-        cumulative.detach().contiguous(), s.detach().contiguous(), right=True
-    )
+    index = torch.searchsorted(cumulative.detach().contiguous(), s.detach().contiguous(), right=True)
     index = (index - 1).clamp(0, n - 1)
     # Segment lengths padded with 0 after the last vertex: queries at S return P_{n-1} exactly.
     padded = torch.cat([lengths, lengths.new_zeros(lengths.shape[0], 1)], dim=1)
     start_s = cumulative.gather(1, index)
     length = padded.gather(1, index)
     positive = length > 0
-    fraction = torch.where(
-        positive, (s - start_s) / torch.where(positive, length, torch.ones_like(length)), 0.0
-    )
+    fraction = torch.where(positive, (s - start_s) / torch.where(positive, length, torch.ones_like(length)), 0.0)
     start = paths.gather(1, index.unsqueeze(-1).expand(-1, -1, 2))
     end = paths.gather(1, (index + 1).clamp(max=n - 1).unsqueeze(-1).expand(-1, -1, 2))
     return start + fraction.unsqueeze(-1) * (end - start)
@@ -151,9 +147,7 @@ def resample_at_spacing(path: Tensor, step: float = WINDOW_STEP) -> Tensor:
     return resample_by_arc_length(path[None], s)[0]
 
 
-def sliding_windows(
-    paths: Tensor, m: int = WINDOW_HALF_LENGTH, step: float = WINDOW_STEP
-) -> Tensor:
+def sliding_windows(paths: Tensor, m: int = WINDOW_HALF_LENGTH, step: float = WINDOW_STEP) -> Tensor:
     """The 2m + 1 point window around every point of every path, as offsets from that point.
 
     Window i holds f(clip(s_i + k step, 0, S)) - P_i for k = -m..m (paper Eqs. for f_i; facts 2.6):

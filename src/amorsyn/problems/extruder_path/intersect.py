@@ -81,12 +81,7 @@ def _within_box(px, py, qx, qy, rx, ry):
 @numba.njit(cache=True)
 def _segments_touch(ax, ay, bx, by, cx, cy, dx, dy):
     """Whether closed segments ab and cd share a point: _TOUCHING, _DISJOINT or UNDECIDED."""
-    if (
-        max(ax, bx) < min(cx, dx)
-        or max(cx, dx) < min(ax, bx)
-        or max(ay, by) < min(cy, dy)
-        or max(cy, dy) < min(ay, by)
-    ):
+    if max(ax, bx) < min(cx, dx) or max(cx, dx) < min(ax, bx) or max(ay, by) < min(cy, dy) or max(cy, dy) < min(ay, by):
         return _DISJOINT
     o1 = _orientation(ax, ay, bx, by, cx, cy)
     o2 = _orientation(ax, ay, bx, by, dx, dy)
@@ -170,9 +165,7 @@ def _advance_alike(vx, vy, chain_start, c, d):
     c0, c1, d0, d1 = chain_start[c], chain_start[c + 1], chain_start[d], chain_start[d + 1]
     sign_x = _sign(vx[c1] - vx[c0])
     sign_y = _sign(vy[c1] - vy[c0])
-    return (sign_x != 0 and sign_x == _sign(vx[d1] - vx[d0])) or (
-        sign_y != 0 and sign_y == _sign(vy[d1] - vy[d0])
-    )
+    return (sign_x != 0 and sign_x == _sign(vx[d1] - vx[d0])) or (sign_y != 0 and sign_y == _sign(vy[d1] - vy[d0]))
 
 
 @numba.njit(cache=True, inline="always")
@@ -211,9 +204,7 @@ def _chain_pair_crosses(vx, vy, a0, a1, b0, b1, closed, stack, undecided, n_unde
             i, j = min(p0, q0), max(p0, q0)
             if j == i + 1 or (closed and i == 0 and j == last):
                 continue  # consecutive segments: only folding back, tested at the joints
-            verdict = _segments_touch(
-                vx[p0], vy[p0], vx[p1], vy[p1], vx[q0], vy[q0], vx[q1], vy[q1]
-            )
+            verdict = _segments_touch(vx[p0], vy[p0], vx[p1], vy[p1], vx[q0], vy[q0], vx[q1], vy[q1])
             if verdict == _TOUCHING:
                 return True, n_undecided
             if verdict == UNDECIDED:
@@ -303,12 +294,7 @@ def _scan(vx, vy, closed, undecided):
         box_x0[c], box_x1[c] = min(vx[p], vx[s]), max(vx[p], vx[s])
         box_y0[c], box_y1[c] = min(vy[p], vy[s]), max(vy[p], vy[s])
         for d in range(max(0, c - _LOCAL_CHAINS), c):
-            if (
-                box_x1[d] < box_x0[c]
-                or box_x1[c] < box_x0[d]
-                or box_y1[d] < box_y0[c]
-                or box_y1[c] < box_y0[d]
-            ):
+            if box_x1[d] < box_x0[c] or box_x1[c] < box_x0[d] or box_y1[d] < box_y0[c] or box_y1[c] < box_y0[d]:
                 continue
             if d == c - 1 and _advance_alike(vx, vy, chain_start, c, d):
                 continue  # separated by their joint
@@ -380,9 +366,9 @@ def loop_is_simple_strict(x, y):
 
 
 def _exact_orientation(a, b, c) -> int:
-    det = (Fraction(a[0]) - Fraction(c[0])) * (Fraction(b[1]) - Fraction(c[1])) - (
-        Fraction(a[1]) - Fraction(c[1])
-    ) * (Fraction(b[0]) - Fraction(c[0]))
+    det = (Fraction(a[0]) - Fraction(c[0])) * (Fraction(b[1]) - Fraction(c[1])) - (Fraction(a[1]) - Fraction(c[1])) * (
+        Fraction(b[0]) - Fraction(c[0])
+    )
     return (det > 0) - (det < 0)
 
 
@@ -449,6 +435,5 @@ def is_simple(points: np.ndarray, closed: bool = True) -> bool:
         return True
     vertices = np.stack([vx, vy], axis=1)
     return not any(
-        _exact_pair_conflicts(vertices, closed, int(min(i, j)), int(max(i, j)))
-        for i, j in buffer[:n_undecided]
+        _exact_pair_conflicts(vertices, closed, int(min(i, j)), int(max(i, j))) for i, j in buffer[:n_undecided]
     )

@@ -149,10 +149,7 @@ class LeashParams:
         if self.element_length <= 0:
             raise ValueError(f"element_length must be > 0, got {self.element_length}")
         if self.fiber_limit < self.element_length:
-            raise ValueError(
-                f"fiber_limit must be >= element_length, got {self.fiber_limit} < "
-                f"{self.element_length}"
-            )
+            raise ValueError(f"fiber_limit must be >= element_length, got {self.fiber_limit} < {self.element_length}")
 
     @property
     def max_elements(self) -> int:
@@ -229,15 +226,11 @@ def lay_fiber(extruder_path: np.ndarray, params: LeashParams) -> LaidFiber:
         raise ValueError("extruder_path has non-finite values")
     (laid,) = lay_fibers(path[None], params)
     if laid.fiber.shape[0] < 2:
-        raise ValueError(
-            f"extruder_path is too short to lay one element of length {params.element_length}"
-        )
+        raise ValueError(f"extruder_path is too short to lay one element of length {params.element_length}")
     return laid
 
 
-def lay_fibers(
-    paths: np.ndarray, params: LeashParams | Sequence[LeashParams]
-) -> list[LaidFiber]:
+def lay_fibers(paths: np.ndarray, params: LeashParams | Sequence[LeashParams]) -> list[LaidFiber]:
     """Lay fiber along a batch of commanded paths with the same number of points.
 
     Args:
@@ -270,9 +263,7 @@ def lay_fibers(
     return laid
 
 
-def simulate_paths(
-    paths: np.ndarray, params: LeashParams | Sequence[LeashParams]
-) -> np.ndarray:
+def simulate_paths(paths: np.ndarray, params: LeashParams | Sequence[LeashParams]) -> np.ndarray:
     """The true realization U: extruder paths -> paired fiber points (fixed-size contract).
 
     Args:
@@ -335,9 +326,7 @@ def _check_paths(paths: np.ndarray) -> np.ndarray:
     return paths
 
 
-def _params_per_path(
-    params: LeashParams | Sequence[LeashParams], batch: int
-) -> list[LeashParams]:
+def _params_per_path(params: LeashParams | Sequence[LeashParams], batch: int) -> list[LeashParams]:
     if isinstance(params, LeashParams):
         return [params] * batch
     params_list = list(params)
@@ -461,9 +450,7 @@ def _lay_toward(
     with np.errstate(divide="ignore", invalid="ignore"):
         relaxed = blend / norm[:, None]
     trial = bonded + length[:, None] * relaxed
-    shortens = (norm > 1e-12) & (
-        np.hypot(*(nozzle - trial).T) < span * (1.0 - _SHORTEN_TOL)
-    )
+    shortens = (norm > 1e-12) & (np.hypot(*(nozzle - trial).T) < span * (1.0 - _SHORTEN_TOL))
     heading = np.where(shortens[:, None], relaxed, chord)
     return bonded + length[:, None] * heading, heading
 
@@ -510,9 +497,7 @@ def _simulate_chunk(paths: np.ndarray, params: list[LeashParams]) -> _Events:
             hit = rows[~ran_off]
             ext[hit] = nozzle.position(hit)
             arc[hit] = nozzle.arclength(hit)
-            bonded[hit], heading[hit] = _lay_toward(
-                bonded[hit], heading[hit], ext[hit], weight[hit], length[hit]
-            )
+            bonded[hit], heading[hit] = _lay_toward(bonded[hit], heading[hit], ext[hit], weight[hit], length[hit])
 
         # At the path end the nozzle stops and the rest of the span is pulled straight.
         rows = everyone[~tracking & ~done]

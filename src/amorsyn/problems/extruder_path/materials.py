@@ -82,9 +82,7 @@ def material(name: str) -> LeashParams:
     try:
         return MATERIALS[name]
     except KeyError:
-        raise ValueError(
-            f"unknown material {name!r}; known: {', '.join(sorted(MATERIALS))}"
-        ) from None
+        raise ValueError(f"unknown material {name!r}; known: {', '.join(sorted(MATERIALS))}") from None
 
 
 def load_material(name_or_path: str | Path) -> LeashParams:
@@ -98,8 +96,7 @@ def load_material(name_or_path: str | Path) -> LeashParams:
     path = Path(name_or_path)
     if not path.is_file():
         raise ValueError(
-            f"{str(name_or_path)!r} is neither a material ({', '.join(sorted(MATERIALS))}) "
-            "nor a preset file"
+            f"{str(name_or_path)!r} is neither a material ({', '.join(sorted(MATERIALS))}) nor a preset file"
         )
     return load_preset(path)
 
@@ -130,9 +127,7 @@ def load_preset(path: str | Path) -> LeashParams:
         raise ValueError(f"{path}: {err}") from None
 
 
-def save_preset(
-    path: str | Path, params: LeashParams, *, name: str | None = None, source: str | None = None
-) -> Path:
+def save_preset(path: str | Path, params: LeashParams, *, name: str | None = None, source: str | None = None) -> Path:
     """Write ``params`` as a preset TOML file that ``load_preset`` reads back exactly.
 
     Args:

@@ -53,8 +53,14 @@ class WindowMLP(nn.Module):
         anchor: keep the first point where it is (its offset is 0).
     """
 
-    def __init__(self, hidden: Sequence[int] = HIDDEN, *, half_length: int = WINDOW_HALF_LENGTH,
-                 step: float = WINDOW_STEP, anchor: bool = True):
+    def __init__(
+        self,
+        hidden: Sequence[int] = HIDDEN,
+        *,
+        half_length: int = WINDOW_HALF_LENGTH,
+        step: float = WINDOW_STEP,
+        anchor: bool = True,
+    ):
         super().__init__()
         self.half_length = int(half_length)
         self.step = float(step)
@@ -80,8 +86,9 @@ class WindowMLP(nn.Module):
         return paths + self.offsets(paths)
 
     @torch.no_grad()
-    def fit_normalization(self, inputs: np.ndarray, outputs: np.ndarray,
-                          max_paths: int = NORMALIZATION_PATHS) -> WindowMLP:
+    def fit_normalization(
+        self, inputs: np.ndarray, outputs: np.ndarray, max_paths: int = NORMALIZATION_PATHS
+    ) -> WindowMLP:
         """Set the standardization from paired paths: ``inputs`` ``(b, n, 2)`` are fed to the network,
         ``outputs`` ``(b, n, 2)`` are what it should return (the first ``max_paths`` paths are used)."""
         x = torch.as_tensor(np.asarray(inputs)[:max_paths], dtype=torch.float64)
@@ -91,8 +98,13 @@ class WindowMLP(nn.Module):
         return self
 
 
-def window_mlp(inputs: np.ndarray | None = None, outputs: np.ndarray | None = None,
-               hidden: Sequence[int] = HIDDEN, *, anchor: bool = True) -> WindowMLP:
+def window_mlp(
+    inputs: np.ndarray | None = None,
+    outputs: np.ndarray | None = None,
+    hidden: Sequence[int] = HIDDEN,
+    *,
+    anchor: bool = True,
+) -> WindowMLP:
     """A :class:`WindowMLP`, normalized on ``(inputs, outputs)`` when given (else left for a checkpoint)."""
     net = WindowMLP(hidden, anchor=anchor)
     if inputs is not None and outputs is not None and len(inputs):

@@ -80,6 +80,14 @@ if TYPE_CHECKING:
 from . import geometry
 from .leash import LeashParams, lay_fibers, simulate_paths
 from .nets import HIDDEN, window_mlp
+from .polylines import (
+    CHAMFER_SPACING,
+    dense_outline,
+    fiber_points,
+    polyline_lengths,
+    shape_goals,
+    uniform_resample,
+)
 from .sampling import DEFAULT_ITERATIONS
 from .sampling import DEFAULT_N_POINTS as GP_POINTS
 from .shapes import random_polygons, random_rectilinear
@@ -96,8 +104,6 @@ DO_WEIGHTS = (1e-4, 3e-4, 6e-4, 1e-3)
 DEFAULT_DO_WEIGHT = 6e-4
 """lambda_do the paper selected on the first 40 test paths."""
 
-CHAMFER_SPACING = 0.01
-"""Arc length between the fiber points compared with the target (the leash's element length)."""
 
 OBJECTIVES = ("train", "do", "chamfer")
 SPACINGS = ("fiber", "nozzle")
@@ -136,23 +142,38 @@ class ExtruderPath(AbstractProblem):
 
     paper_results: ClassVar[dict[str, Any]] = {
         "source": "Sun et al. 2021, Tables 1, 2 and 6 (carbon fiber, 500 test paths, mean over 3 runs; "
-                  "direct-optimization with the appendix's L_do at lambda_do = 6e-4)",
+        "direct-optimization with the appendix's L_do at lambda_do = 6e-4)",
         "methods": {  # at the default weight lambda = 1.5
             "encoder": {"chamfer": 0.0156, "seconds_per_design": 7.96e-4},
             "direct-learning": {"chamfer": 0.1457, "seconds_per_design": 7.96e-4},
             "direct-optimization": {"chamfer": 0.0155, "seconds_per_design": 1.17e4},
         },
         "by_reg_weight": {
-            "0.1": {"direct-learning": {"chamfer": 0.0314}, "encoder": {"chamfer": 0.0180},
-                    "direct-optimization": {"chamfer": 0.0155}},
-            "0.3": {"direct-learning": {"chamfer": 0.0319}, "encoder": {"chamfer": 0.0157},
-                    "direct-optimization": {"chamfer": 0.0155}},
-            "0.6": {"direct-learning": {"chamfer": 0.0502}, "encoder": {"chamfer": 0.0164},
-                    "direct-optimization": {"chamfer": 0.0155}},
-            "1": {"direct-learning": {"chamfer": 0.1007}, "encoder": {"chamfer": 0.0158},
-                  "direct-optimization": {"chamfer": 0.0155}},
-            "1.5": {"direct-learning": {"chamfer": 0.1457}, "encoder": {"chamfer": 0.0156},
-                    "direct-optimization": {"chamfer": 0.0155}},
+            "0.1": {
+                "direct-learning": {"chamfer": 0.0314},
+                "encoder": {"chamfer": 0.0180},
+                "direct-optimization": {"chamfer": 0.0155},
+            },
+            "0.3": {
+                "direct-learning": {"chamfer": 0.0319},
+                "encoder": {"chamfer": 0.0157},
+                "direct-optimization": {"chamfer": 0.0155},
+            },
+            "0.6": {
+                "direct-learning": {"chamfer": 0.0502},
+                "encoder": {"chamfer": 0.0164},
+                "direct-optimization": {"chamfer": 0.0155},
+            },
+            "1": {
+                "direct-learning": {"chamfer": 0.1007},
+                "encoder": {"chamfer": 0.0158},
+                "direct-optimization": {"chamfer": 0.0155},
+            },
+            "1.5": {
+                "direct-learning": {"chamfer": 0.1457},
+                "encoder": {"chamfer": 0.0156},
+                "direct-optimization": {"chamfer": 0.0155},
+            },
         },
         "best": {"encoder": [1.5, 0.0156], "direct-learning": [0.1, 0.0314], "direct-optimization": [6e-4, 0.0155]},
         "direct_optimization_tuning": {"0.0001": 0.0171, "0.0003": 0.0161, "0.0006": 0.0153, "0.001": 0.0167},
@@ -202,9 +223,16 @@ class ExtruderPath(AbstractProblem):
             params = load_material(str(material))
         except ValueError as e:
             raise ProblemError(str(e)) from None
-        super().__init__(reg_weight, n_points=int(n_points), material=str(material), simulator=simulator,
-                         iterations=int(iterations), gp_points=int(gp_points), objective=objective,
-                         spacing=spacing)
+        super().__init__(
+            reg_weight,
+            n_points=int(n_points),
+            material=str(material),
+            simulator=simulator,
+            iterations=int(iterations),
+            gp_points=int(gp_points),
+            objective=objective,
+            spacing=spacing,
+        )
         self.n_points = int(n_points)
         self.material = str(material)
         self.params: LeashParams = params
@@ -265,7 +293,7 @@ class ExtruderPath(AbstractProblem):
         for p, fiber in enumerate(laid):
             count = len(fiber.fiber) - 1
             if count < 1:
-                arc[p] = np.linspace(0.0, 1.0, self.n_points) * _lengths(paths[p : p + 1])[0]
+                arc[p] = np.linspace(0.0, 1.0, self.n_points) * polyline_lengths(paths[p : p + 1])[0]
                 continue
             if self.spacing == "nozzle":
                 arc[p] = np.linspace(0.0, fiber.extruder_arclength[-1], self.n_points)
@@ -308,7 +336,7 @@ class ExtruderPath(AbstractProblem):
         if family not in _DEPLOYMENT_SAMPLERS:
             raise ProblemError(f"unknown deployment family {family!r}; choose from {', '.join(_DEPLOYMENT_SAMPLERS)}")
         outlines = _DEPLOYMENT_SAMPLERS[family](n, rng, rounded=0.5)
-        return np.concatenate([uniform_resample(_dense_outline(p)[None], self.n_points) for p in outlines])
+        return np.concatenate([uniform_resample(dense_outline(p)[None], self.n_points) for p in outlines])
 
     # ---- cost side ------------------------------------------------------------------------------
     def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
@@ -340,12 +368,21 @@ class ExtruderPath(AbstractProblem):
         # rows, and the core reports the failures beside them.
         ok = self.simulated_rows(u)
         if not ok.any():
-            return dict.fromkeys(("chamfer", "pointwise_error", "chamfer_median", "fiber_to_target",
-                                  "target_to_fiber", "fiber_length_ratio"), float("nan"))
+            return dict.fromkeys(
+                (
+                    "chamfer",
+                    "pointwise_error",
+                    "chamfer_median",
+                    "fiber_to_target",
+                    "target_to_fiber",
+                    "fiber_length_ratio",
+                ),
+                float("nan"),
+            )
         u, g = np.asarray(u)[ok], np.asarray(g)[ok]
         c = self.chamfers(u, g)
         pointwise = np.linalg.norm(np.asarray(u) - np.asarray(g), axis=-1).mean(1)
-        ratio = _lengths(u) / np.maximum(_lengths(g), 1e-12)
+        ratio = polyline_lengths(u) / np.maximum(polyline_lengths(g), 1e-12)
         return {
             "chamfer": float(c["chamfer"].mean()),
             "pointwise_error": float(pointwise.mean()),
@@ -362,8 +399,12 @@ class ExtruderPath(AbstractProblem):
         ``architecture``: ``hidden`` sizes (default the paper's), ``anchor`` (default True: u_0 = theta_0).
         """
         hidden = tuple(architecture.get("hidden", HIDDEN))
-        return window_mlp(None if data is None else data.theta, None if data is None else data.u, hidden,
-                          anchor=bool(architecture.get("anchor", True)))
+        return window_mlp(
+            None if data is None else data.theta,
+            None if data is None else data.u,
+            hidden,
+            anchor=bool(architecture.get("anchor", True)),
+        )
 
     def make_encoder(self, data: Any | None = None, **architecture: Any) -> nn.Module:
         """Windows of the target fiber -> extruder offset from each target point (encoder, direct-learning).
@@ -371,8 +412,12 @@ class ExtruderPath(AbstractProblem):
         ``architecture`` as for the surrogate; ``anchor`` makes the design start where the target starts.
         """
         hidden = tuple(architecture.get("hidden", HIDDEN))
-        return window_mlp(None if data is None else data.g, None if data is None else data.theta, hidden,
-                          anchor=bool(architecture.get("anchor", True)))
+        return window_mlp(
+            None if data is None else data.g,
+            None if data is None else data.theta,
+            hidden,
+            anchor=bool(architecture.get("anchor", True)),
+        )
 
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
@@ -385,8 +430,7 @@ class ExtruderPath(AbstractProblem):
         ax.plot(*np.asarray(theta).T, color="C3", lw=0.7, alpha=0.8, label="extruder path")
         fiber = fiber_points(np.asarray(u)[None])[0]
         distance, _ = KDTree(g).query(fiber)
-        points = ax.scatter(*fiber.T, c=distance, s=2, cmap="viridis", vmin=0.0, vmax=style.get("vmax", 0.05),
-                            zorder=3)
+        points = ax.scatter(*fiber.T, c=distance, s=2, cmap="viridis", vmin=0.0, vmax=style.get("vmax", 0.05), zorder=3)
         title = style.get("title")
         if title is not None:
             chamfer = geometry.chamfer_distance(fiber, g)
@@ -418,49 +462,6 @@ class ExtruderPath(AbstractProblem):
 
 
 # ---- helpers ------------------------------------------------------------------------------------
-def _lengths(paths: np.ndarray) -> np.ndarray:
-    """Polyline lengths ``(b,)`` of paths ``(b, k, 2)``."""
-    return np.hypot(*np.moveaxis(np.diff(np.asarray(paths, dtype=np.float64), axis=1), -1, 0)).sum(1)
-
-
-def uniform_resample(paths: np.ndarray, n: int) -> np.ndarray:
-    """Resample polylines ``(b, k, 2)`` to ``n`` points uniformly spaced in arc length, ``(b, n, 2)``."""
-    polylines = torch.as_tensor(np.asarray(paths, dtype=np.float64))
-    total = geometry.arc_lengths(polylines)[:, -1:]
-    s = torch.linspace(0.0, 1.0, n, dtype=polylines.dtype) * total
-    with torch.no_grad():
-        return geometry.resample_by_arc_length(polylines, s).numpy()
-
-
-def _dense_outline(points: np.ndarray) -> np.ndarray:
-    """A polyline given by its corners, resampled to 2,000 points uniform in arc length: resampled
-    from these to a goal's points, corners fall where the spacing puts them, not at a vertex."""
-    return uniform_resample(np.asarray(points)[None], 2000)[0]
-
-
-def shape_goals(n_points: int, turns: int = 1) -> np.ndarray:
-    """The shape test's goals: each shape of ``shapes.SHAPES`` at the fiber length, resampled to
-    ``n_points``, and turned ``turns`` times by 360 / ``turns`` degrees about its start (shape-major;
-    the first turn is the paper's orientation), ``(len(SHAPES) * turns, n_points, 2)``."""
-    from .shapes import SHAPES, shape
-
-    base = np.stack([_dense_outline(shape(s)) for s in SHAPES])
-    a = 2 * np.pi * np.arange(turns) / turns
-    rotations = np.stack([np.stack([np.cos(a), -np.sin(a)], -1), np.stack([np.sin(a), np.cos(a)], -1)], -2)
-    turned = np.einsum("rij,spj->srpi", rotations, base).reshape(-1, *base.shape[1:])
-    return uniform_resample(turned, n_points)
-
-
-def fiber_points(u: np.ndarray, spacing: float = CHAMFER_SPACING) -> list[np.ndarray]:
-    """The laid fibers as point sets: each polyline ``u[p]`` sampled every ``spacing`` and at its end."""
-    out = []
-    for path in np.asarray(u, dtype=np.float64):
-        arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
-        s = np.append(np.arange(0.0, arc[-1], spacing), arc[-1])
-        out.append(np.stack([np.interp(s, arc, path[:, 0]), np.interp(s, arc, path[:, 1])], axis=1))
-    return out
-
-
 def _bullet_engine(material: str):
     """The optional pybullet engine with the material's Bullet preset, as ``paths -> u`` (imported lazily)."""
     from . import bullet
@@ -484,5 +485,6 @@ __all__ = [
     "REG_WEIGHTS",
     "ExtruderPath",
     "fiber_points",
+    "shape_goals",
     "uniform_resample",
 ]

@@ -61,11 +61,20 @@ def extra_parts(problem: ExtruderPath, preset_name: str) -> list[ExtraPart]:
     parts = [
         ExtraPart("test-no-planning", "no-planning", seeds="first"),
         ExtraPart("test-stored-designs", STORED_DESIGNS, seeds="first"),
-        *[ExtraPart(name, "direct-optimization", n_goals=settings["n_tune"], seeds="first",
-                    objective={**do, "reg_weight": w}, optimize=options)
-          for name, w in zip(tuning, DO_WEIGHTS, strict=True)],
-        ExtraPart("test-L_do", "direct-optimization", n_goals=settings["n_do"], objective=do, optimize=options,
-                  best_of=tuning),
+        *[
+            ExtraPart(
+                name,
+                "direct-optimization",
+                n_goals=settings["n_tune"],
+                seeds="first",
+                objective={**do, "reg_weight": w},
+                optimize=options,
+            )
+            for name, w in zip(tuning, DO_WEIGHTS, strict=True)
+        ],
+        ExtraPart(
+            "test-L_do", "direct-optimization", n_goals=settings["n_do"], objective=do, optimize=options, best_of=tuning
+        ),
         ExtraPart("test-direct-learning", "direct-learning", n_goals=k, seeds="first"),
         ExtraPart("test-encoder", "encoder", n_goals=k, seeds="first"),
     ]
@@ -80,13 +89,16 @@ def extra_parts(problem: ExtruderPath, preset_name: str) -> list[ExtraPart]:
     # the table refines the refined encoder where there is one; the shapes also refine the plain one
     plain = {"start": "encoder", "refined_surrogate": False} if refined else {}
     base = "encoder-refined" if refined else "encoder"
-    shapes += [ExtraPart(f"shapes-encoder{suffix}", base + suffix, goals="shapes", variant=plain)
-               for suffix, _, _ in variants]
+    shapes += [
+        ExtraPart(f"shapes-encoder{suffix}", base + suffix, goals="shapes", variant=plain) for suffix, _, _ in variants
+    ]
     if refined:
-        shapes += [ExtraPart(f"shapes-encoder-refined{suffix}", base + suffix, goals="shapes")
-                   for suffix, _, _ in variants]
-    shapes.append(ExtraPart("shapes-L_do", "direct-optimization", goals="shapes", objective=do, optimize=options,
-                            best_of=tuning))
+        shapes += [
+            ExtraPart(f"shapes-encoder-refined{suffix}", base + suffix, goals="shapes") for suffix, _, _ in variants
+        ]
+    shapes.append(
+        ExtraPart("shapes-L_do", "direct-optimization", goals="shapes", objective=do, optimize=options, best_of=tuning)
+    )
     return parts + shapes
 
 
@@ -126,18 +138,32 @@ class ExtruderSection:
             return ""
         goals = base["g"]
         paper = self.problem.paper_results
-        lines = ["## Extruder path: baselines, Table 6, direct-optimization with L_do, shape test", "",
-                 ("All figures: Chamfer distance (Eq. 8) between the target and the fiber laid by the true "
-                  f"simulator ({self.problem.simulator}, {self.problem.material}); see the notes above on how our "
-                  "simulator differs from the paper's."), ""]
+        lines = [
+            "## Extruder path: baselines, Table 6, direct-optimization with L_do, shape test",
+            "",
+            (
+                "All figures: Chamfer distance (Eq. 8) between the target and the fiber laid by the true "
+                f"simulator ({self.problem.simulator}, {self.problem.material}); see the notes above on how our "
+                "simulator differs from the paper's."
+            ),
+            "",
+        ]
         no_plan = self.chamfer(base)
         rows = [f"| `no-planning` (print the target itself) | {fmt(no_plan.mean(), no_plan.std())} | {len(goals)} |"]
         if (stored := self.part("test-stored-designs")) is not None:
             own = self.chamfer(stored)
-            rows.append(f"| the design that made the target (floor of the point-set metric) | "
-                        f"{fmt(own.mean(), own.std())} | {len(own)} |")
-        lines += ["### Baselines on the test goals", "",
-                  "| design | chamfer (mean ± s.d. over goals) | goals |", "|---|---|---|", *rows, ""]
+            rows.append(
+                f"| the design that made the target (floor of the point-set metric) | "
+                f"{fmt(own.mean(), own.std())} | {len(own)} |"
+            )
+        lines += [
+            "### Baselines on the test goals",
+            "",
+            "| design | chamfer (mean ± s.d. over goals) | goals |",
+            "|---|---|---|",
+            *rows,
+            "",
+        ]
 
         # Table 6
         tuning = {w: float(self.chamfer(p).mean()) for w in DO_WEIGHTS if (p := self.part(tuning_name(w))) is not None}
@@ -148,12 +174,19 @@ class ExtruderSection:
         if tuning:
             n_tune = min(self.settings["n_tune"], len(goals))
             header = " | ".join(f"{w:g}" for w in DO_WEIGHTS)
-            lines += [f"### Table 6: tuning lambda_do on the first {n_tune} test goals (seed {self.seeds[0]})", "",
-                      f"| lambda_do | {header} |", "|---|" + "---|" * len(DO_WEIGHTS),
-                      "| ours | " + " | ".join(fmt(tuning.get(w)) for w in DO_WEIGHTS) + " |",
-                      "| paper | " + " | ".join(fmt(paper["direct_optimization_tuning"][f"{w:g}"])
-                                              for w in DO_WEIGHTS) + " |",
-                      "", f"Selected lambda_do = {chosen:g} (paper: 6e-4).", ""]
+            lines += [
+                f"### Table 6: tuning lambda_do on the first {n_tune} test goals (seed {self.seeds[0]})",
+                "",
+                f"| lambda_do | {header} |",
+                "|---|" + "---|" * len(DO_WEIGHTS),
+                "| ours | " + " | ".join(fmt(tuning.get(w)) for w in DO_WEIGHTS) + " |",
+                "| paper | "
+                + " | ".join(fmt(paper["direct_optimization_tuning"][f"{w:g}"]) for w in DO_WEIGHTS)
+                + " |",
+                "",
+                f"Selected lambda_do = {chosen:g} (paper: 6e-4).",
+                "",
+            ]
 
         # L_do on more test goals, every seed
         n_do = min(self.settings["n_do"], len(goals))
@@ -162,18 +195,25 @@ class ExtruderSection:
         if runs:
             mean, se = mean_and_se([self.chamfer(r).mean() for r in runs])
             do_row = (float(mean), float(se), float(np.mean([r["record"]["seconds_per_design"] for r in runs])))
-            lines += [f"### Direct-optimization with L_do (lambda_do = {chosen:g}) on the first {n_do} test goals",
-                      "", "| method | chamfer | chamfer (paper) | s / design | s / design (paper) | seeds |",
-                      "|---|---|---|---|---|---|",
-                      (f"| `{L_DO}` | {fmt(do_row[0], do_row[1])} | 0.0155 | {fmt(do_row[2])} | "
-                       f"1.17e+04 | {len(runs)} |"), ""]
+            lines += [
+                f"### Direct-optimization with L_do (lambda_do = {chosen:g}) on the first {n_do} test goals",
+                "",
+                "| method | chamfer | chamfer (paper) | s / design | s / design (paper) | seeds |",
+                "|---|---|---|---|---|---|",
+                (f"| `{L_DO}` | {fmt(do_row[0], do_row[1])} | 0.0155 | {fmt(do_row[2])} | 1.17e+04 | {len(runs)} |"),
+                "",
+            ]
 
         lines += self.best_table(do_row)
         shape_lines, shape_figure, shapes_json = self.shape_test(chosen)
         lines += shape_lines
         figures = self.figures(base, first_do, shape_figure)
-        lines += ["### Figures (Fig. 3 style: fiber points coloured by their distance to the target)", "",
-                  *[f"![{f.file.removesuffix('.png')}](figures/{f.file})" for f in figures], ""]
+        lines += [
+            "### Figures (Fig. 3 style: fiber points coloured by their distance to the target)",
+            "",
+            *[f"![{f.file.removesuffix('.png')}](figures/{f.file})" for f in figures],
+            "",
+        ]
         lines += self.crosscheck_lines()
         files = {} if shapes_json is None else {"extruder/shapes.json": shapes_json}
         return ReportSection("\n".join(lines), figures, files)
@@ -183,14 +223,20 @@ class ExtruderSection:
         table = self.results.get("tables", {}).get("by_reg_weight", {})
         rows = []
         for method in ("encoder", "direct-learning", "direct-optimization"):
-            scored = [(float(reg), m[method]["metrics"]["chamfer"], m[method].get("metrics_se", {}).get("chamfer"))
-                      for reg, m in table.items() if method in m and "chamfer" in m[method]["metrics"]]
+            scored = [
+                (float(reg), m[method]["metrics"]["chamfer"], m[method].get("metrics_se", {}).get("chamfer"))
+                for reg, m in table.items()
+                if method in m and "chamfer" in m[method]["metrics"]
+            ]
             if not scored:
                 continue
             reg, value, se = min(scored, key=lambda r: r[1])
             # designs made once for the whole grid (an objective without the weight) have no best weight
-            shared = any("designs_from_reg_weight" in (self.runs.read_part(s, r, method) or {})
-                         for s in self.seeds for r, _, _ in scored)
+            shared = any(
+                "designs_from_reg_weight" in (self.runs.read_part(s, r, method) or {})
+                for s in self.seeds
+                for r, _, _ in scored
+            )
             ours = "any (one run for the grid)" if shared else f"{reg:g}"
             weight, paper_value = self.problem.paper_results["best"][method]
             paper_weight = f"{weight:g}" + (" (L_do)" if method == "direct-optimization" else "")
@@ -199,9 +245,14 @@ class ExtruderSection:
             rows.append(f"| `{L_DO}` | – | {fmt(do_row[0], do_row[1])} | 6e-4 (L_do) | 0.0155 |")
         if not rows:
             return []
-        return ["### Each method at its best weight", "",
-                "| method | best weight (ours) | chamfer (ours) | best weight (paper) | chamfer (paper) |",
-                "|---|---|---|---|---|", *rows, ""]
+        return [
+            "### Each method at its best weight",
+            "",
+            "| method | best weight (ours) | chamfer (ours) | best weight (paper) | chamfer (paper) |",
+            "|---|---|---|---|---|",
+            *rows,
+            "",
+        ]
 
     def shape_test(self, weight: float) -> tuple[list[str], PanelFigure | None, str | None]:
         """Square, star and H: no-planning vs the networks vs L_do, laid by the true simulator, on
@@ -216,31 +267,51 @@ class ExtruderSection:
             per_seed[seed] = {shape_label(n): self.chamfer(p) for n, p in found.items()}
             if seed == self.seeds[0]:
                 goals = found["shapes-no-planning"]["g"]
-                figure = PanelFigure("fig3_shapes.png", goals, {shape_label(n): p["theta"] for n, p in found.items()},
-                                     {shape_label(n): p["u"] for n, p in found.items()})
+                figure = PanelFigure(
+                    "fig3_shapes.png",
+                    goals,
+                    {shape_label(n): p["theta"] for n, p in found.items()},
+                    {shape_label(n): p["u"] for n, p in found.items()},
+                )
         first = per_seed[self.seeds[0]]
         methods = [m for m in first if all(m in scores for scores in per_seed.values())]
         shapes = list(SHAPES)
         mean, se = {}, {}
         for m in methods:
             mean[m], se[m] = mean_and_se([per_seed[s][m] for s in self.seeds])
-        lines = ["### Shape test (appendix): Chamfer distance of the fiber laid by the true simulator", "",
-                 (f"Mean ± standard error over seeds {', '.join(map(str, self.seeds))} (one design per shape and "
-                  f"seed), lambda = {self.reg:g}, lambda_do = {weight:g}; in brackets the ratio of the mean to "
-                  "no-planning (target: at most 0.5 for the encoder). Single shapes are single samples: a "
-                  "method's rank can change from seed to seed (`shapes.json` has every seed)."), "",
-                 "| method | " + " | ".join(shapes) + " |", "|---|" + "---|" * len(shapes)]
+        lines = [
+            "### Shape test (appendix): Chamfer distance of the fiber laid by the true simulator",
+            "",
+            (
+                f"Mean ± standard error over seeds {', '.join(map(str, self.seeds))} (one design per shape and "
+                f"seed), lambda = {self.reg:g}, lambda_do = {weight:g}; in brackets the ratio of the mean to "
+                "no-planning (target: at most 0.5 for the encoder). Single shapes are single samples: a "
+                "method's rank can change from seed to seed (`shapes.json` has every seed)."
+            ),
+            "",
+            "| method | " + " | ".join(shapes) + " |",
+            "|---|" + "---|" * len(shapes),
+        ]
         for method in methods:
-            cells = [fmt(float(v)) if method == "no-planning" else
-                     f"{fmt(float(v), float(e))} ({v / mean['no-planning'][i]:.2f})"
-                     for i, (v, e) in enumerate(zip(mean[method], se[method], strict=True))]
+            cells = [
+                fmt(float(v))
+                if method == "no-planning"
+                else f"{fmt(float(v), float(e))} ({v / mean['no-planning'][i]:.2f})"
+                for i, (v, e) in enumerate(zip(mean[method], se[method], strict=True))
+            ]
             lines.append(f"| `{method}` | " + " | ".join(cells) + " |")
-        every_seed = json.dumps({f"seed-{s}": {m: dict(zip(shapes, v.tolist(), strict=True)) for m, v in scores.items()}
-                                 for s, scores in per_seed.items()}, indent=2)
+        every_seed = json.dumps(
+            {
+                f"seed-{s}": {m: dict(zip(shapes, v.tolist(), strict=True)) for m, v in scores.items()}
+                for s, scores in per_seed.items()
+            },
+            indent=2,
+        )
         return [*lines, ""], figure, every_seed
 
-    def figures(self, base: dict[str, Any], first_do: dict[str, Any] | None,
-                shapes: PanelFigure | None) -> list[PanelFigure]:
+    def figures(
+        self, base: dict[str, Any], first_do: dict[str, Any] | None, shapes: PanelFigure | None
+    ) -> list[PanelFigure]:
         """Fig. 3-like panels of the first test goals and of the shapes: target, planned extruder
         path, fiber coloured by per-point Chamfer."""
         k = min(self.settings["figure_goals"], len(base["g"]))
@@ -250,30 +321,51 @@ class ExtruderSection:
                 cases[method] = p
         if first_do is not None and len(first_do["theta"]) >= k:
             cases[L_DO] = first_do
-        elif "test-direct-optimization" in self.parts and (p := self.part("test-direct-optimization")) is not None \
-                and len(p["theta"]) >= k:
+        elif (
+            "test-direct-optimization" in self.parts
+            and (p := self.part("test-direct-optimization")) is not None
+            and len(p["theta"]) >= k
+        ):
             cases["direct-optimization"] = p
-        test = PanelFigure("fig3_test_paths.png", base["g"][:k], {m: p["theta"][:k] for m, p in cases.items()},
-                           {m: p["u"][:k] for m, p in cases.items()})
+        test = PanelFigure(
+            "fig3_test_paths.png",
+            base["g"][:k],
+            {m: p["theta"][:k] for m, p in cases.items()},
+            {m: p["u"][:k] for m, p in cases.items()},
+        )
         return [test] if shapes is None else [test, shapes]
 
     def crosscheck_lines(self) -> list[str]:
         """The Bullet-vs-leash cross-check written by experiments/extruder_crosscheck.py, if it was run."""
         path = self.runs.root / "extruder" / "crosscheck.json"
         if not path.exists():
-            return ["### Cross-check of the two simulators", "",
-                    f"Not run for this directory: `python experiments/extruder_crosscheck.py {self.runs.root}`.", ""]
+            return [
+                "### Cross-check of the two simulators",
+                "",
+                f"Not run for this directory: `python experiments/extruder_crosscheck.py {self.runs.root}`.",
+                "",
+            ]
         c = json.loads(path.read_text())
         rows = ["| case | Chamfer Bullet vs leash preset | Chamfer Bullet vs best-fit leash |", "|---|---|---|"]
         for name in c["chamfer_vs_preset"]:
             if not name.startswith("random-"):
                 rows.append(f"| {name} | {fmt(c['chamfer_vs_preset'][name])} | {fmt(c['chamfer_vs_best_fit'][name])} |")
         if c["n_random_paths"]:
-            rows.append(f"| {c['n_random_paths']} random paths (mean) | {fmt(c['random_mean_vs_preset'])} | "
-                        f"{fmt(c['random_mean_vs_best_fit'])} |")
-        return ["### Cross-check of the two simulators (`experiments/extruder_crosscheck.py`)", "",
-                (f"Material {c['material']}; leash preset l = {c['leash_preset']['free_length']:.3f}, "
-                 f"lambda_b = {c['leash_preset']['bending_length']:.3f}; the leash that best fits the Bullet "
-                 f"fibers: l = {c['best_fit_leash']['free_length']:.3f}, lambda_b = "
-                 f"{c['best_fit_leash']['bending_length']:.4f}. Bullet: {c['seconds_per_path_bullet']:.1f} s per "
-                 f"path; failed runs: {c['failed']}."), "", *rows, ""]
+            rows.append(
+                f"| {c['n_random_paths']} random paths (mean) | {fmt(c['random_mean_vs_preset'])} | "
+                f"{fmt(c['random_mean_vs_best_fit'])} |"
+            )
+        return [
+            "### Cross-check of the two simulators (`experiments/extruder_crosscheck.py`)",
+            "",
+            (
+                f"Material {c['material']}; leash preset l = {c['leash_preset']['free_length']:.3f}, "
+                f"lambda_b = {c['leash_preset']['bending_length']:.3f}; the leash that best fits the Bullet "
+                f"fibers: l = {c['best_fit_leash']['free_length']:.3f}, lambda_b = "
+                f"{c['best_fit_leash']['bending_length']:.4f}. Bullet: {c['seconds_per_path_bullet']:.1f} s per "
+                f"path; failed runs: {c['failed']}."
+            ),
+            "",
+            *rows,
+            "",
+        ]

@@ -74,9 +74,7 @@ __all__ = [
 ]
 
 
-def kernel_row(
-    n_points: int = DEFAULT_N_POINTS, lengthscale: float = DEFAULT_LENGTHSCALE
-) -> np.ndarray:
+def kernel_row(n_points: int = DEFAULT_N_POINTS, lengthscale: float = DEFAULT_LENGTHSCALE) -> np.ndarray:
     """First row of the periodic kernel matrix on ``n_points`` equispaced angles (no jitter).
 
     Returns:
@@ -279,9 +277,7 @@ def sample_closed_curve(
     Returns:
         ``(n_points, 2)`` vertices; the loop closes from the last vertex back to the first.
     """
-    latent = sample_latent_curve(
-        rng, n_points=n_points, iterations=iterations, lengthscale=lengthscale
-    )
+    latent = sample_latent_curve(rng, n_points=n_points, iterations=iterations, lengthscale=lengthscale)
     return warp(latent)
 
 
@@ -325,8 +321,6 @@ def sample_paths(
     """
     paths = np.empty((n, n_points + 1, 2))
     for k in range(n):
-        curve = sample_closed_curve(
-            rng, n_points=n_points, iterations=iterations, lengthscale=lengthscale
-        )
+        curve = sample_closed_curve(rng, n_points=n_points, iterations=iterations, lengthscale=lengthscale)
         paths[k] = to_extruder_path(curve)
     return paths

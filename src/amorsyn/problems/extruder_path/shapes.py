@@ -87,8 +87,13 @@ def shape(name: str, length: float = FIBER_LIMIT) -> np.ndarray:
         raise ValueError(f"unknown shape {name!r}; known: {', '.join(SHAPES)}") from None
 
 
-def random_polygons(n: int, rng: np.random.Generator, length: float = FIBER_LIMIT,
-                    vertices: tuple[int, int] = (3, 12), rounded: float = 0.0) -> list[np.ndarray]:
+def random_polygons(
+    n: int,
+    rng: np.random.Generator,
+    length: float = FIBER_LIMIT,
+    vertices: tuple[int, int] = (3, 12),
+    rounded: float = 0.0,
+) -> list[np.ndarray]:
     """``n`` random closed polygons, a family the shape test's outlines belong to (none of them is
     one of its shapes): between ``vertices`` corners at evenly spaced angles about a centre, each
     jittered by up to a third of the spacing, at random radii in [0.3, 1] (so star-like spikes as
@@ -105,8 +110,9 @@ def random_polygons(n: int, rng: np.random.Generator, length: float = FIBER_LIMI
     return polygons
 
 
-def random_rectilinear(n: int, rng: np.random.Generator, length: float = FIBER_LIMIT,
-                       grid: tuple[int, int] = (3, 5), rounded: float = 0.5) -> list[np.ndarray]:
+def random_rectilinear(
+    n: int, rng: np.random.Generator, length: float = FIBER_LIMIT, grid: tuple[int, int] = (3, 5), rounded: float = 0.5
+) -> list[np.ndarray]:
     """``n`` random closed rectilinear outlines, turned by a random angle: unions of cells of a
     random grid of 3-5 columns and rows whose widths vary 7-fold (log-uniform in [0.15, 1]), so
     narrow slots and waists beside wide bars, U-turns where a slot ends. The cells are grown from
@@ -146,8 +152,12 @@ def _outline(mask: np.ndarray) -> list[tuple[int, int]] | None:
     edges: dict[tuple[int, int], tuple[int, int]] = {}
     cells = {tuple(c) for c in np.argwhere(mask)}
     for i, j in cells:  # each cell's sides counter-clockwise; a side shared by two cells is inside
-        for a, b, neighbour in (((i, j), (i + 1, j), (i, j - 1)), ((i + 1, j), (i + 1, j + 1), (i + 1, j)),
-                                ((i + 1, j + 1), (i, j + 1), (i, j + 1)), ((i, j + 1), (i, j), (i - 1, j))):
+        for a, b, neighbour in (
+            ((i, j), (i + 1, j), (i, j - 1)),
+            ((i + 1, j), (i + 1, j + 1), (i + 1, j)),
+            ((i + 1, j + 1), (i, j + 1), (i, j + 1)),
+            ((i, j + 1), (i, j), (i - 1, j)),
+        ):
             if neighbour not in cells:
                 if a in edges:
                     return None
@@ -161,9 +171,12 @@ def _outline(mask: np.ndarray) -> list[tuple[int, int]] | None:
         return None
     # keep the corners only
     k = len(loop)
-    return [loop[m] for m in range(k)
-            if (loop[m][0] - loop[m - 1][0]) * (loop[(m + 1) % k][1] - loop[m][1])
-            != (loop[m][1] - loop[m - 1][1]) * (loop[(m + 1) % k][0] - loop[m][0])]
+    return [
+        loop[m]
+        for m in range(k)
+        if (loop[m][0] - loop[m - 1][0]) * (loop[(m + 1) % k][1] - loop[m][1])
+        != (loop[m][1] - loop[m - 1][1]) * (loop[(m + 1) % k][0] - loop[m][0])
+    ]
 
 
 def _finished_outline(corners: np.ndarray, rng: np.random.Generator, length: float, rounded: float) -> np.ndarray:

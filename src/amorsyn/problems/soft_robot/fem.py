@@ -105,9 +105,7 @@ _ENERGY_ROUNDOFF = 1e-12  # relative; lets a full step through when E only chang
 _DTYPE = torch.float64
 
 # Hessian of J = F00 F11 - F01 F10 with respect to vec(F) = (F00, F01, F10, F11).
-_DET_HESSIAN = torch.tensor(
-    [[0.0, 0, 0, 1], [0, 0, -1, 0], [0, -1, 0, 0], [1, 0, 0, 0]], dtype=_DTYPE
-)
+_DET_HESSIAN = torch.tensor([[0.0, 0, 0, 1], [0, 0, -1, 0], [0, -1, 0, 0], [1, 0, 0, 0]], dtype=_DTYPE)
 
 
 # ---- discretisation, built once -----------------------------------------------------------------
@@ -194,9 +192,7 @@ def _assembly_maps(triangles: np.ndarray, slot: np.ndarray, n_chain: int) -> dic
         "force": scatter(dof >= 0, dof),
         "chain_chain": scatter(chain_row & chain_col, row * n_chain + col),
         "chain_interior": scatter(chain_row & interior_col, row * n_interior + col - n_chain),
-        "interior_interior": scatter(
-            interior_row & interior_col, (row + shift) * n_q + col + shift
-        ),
+        "interior_interior": scatter(interior_row & interior_col, (row + shift) * n_q + col + shift),
     }
 
 
@@ -215,9 +211,7 @@ def _model() -> _Model:
     middle = interior[interior < N_GRID_VERTICES]
     middle_neighbours = np.stack([middle - 1, middle + 1], axis=1)  # grid is row-major
     centres = interior[interior >= N_GRID_VERTICES]
-    centre_corners = np.stack(
-        [np.setdiff1d(triangles[(triangles == c).any(axis=1)], [c]) for c in centres]
-    )
+    centre_corners = np.stack([np.setdiff1d(triangles[(triangles == c).any(axis=1)], [c]) for c in centres])
     assert np.allclose(vertices[middle_neighbours].mean(axis=1), vertices[middle])
     assert np.allclose(vertices[centre_corners].mean(axis=1), vertices[centres])
 
@@ -407,9 +401,7 @@ def _reduced_system(
 ) -> tuple[Tensor, Tensor, None]: ...
 @overload
 def _reduced_system(q: Tensor, theta: Tensor, *, design_block: Literal[True]) -> tuple[Tensor, Tensor, Tensor]: ...
-def _reduced_system(
-    q: Tensor, theta: Tensor, *, design_block: bool = False
-) -> tuple[Tensor, Tensor, Tensor | None]:
+def _reduced_system(q: Tensor, theta: Tensor, *, design_block: bool = False) -> tuple[Tensor, Tensor, Tensor | None]:
     """Gradient ``(n, 160)``, Hessian ``(n, 160, 160)``, optionally dg/dtheta ``(n, 160, 40)``."""
     model = _model()
     n = q.shape[0]
@@ -586,9 +578,7 @@ def _line_search(
     return q_new, energy_new, accepted
 
 
-def newton(
-    theta: Tensor, q0: Tensor, *, tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER
-) -> NewtonResult:
+def newton(theta: Tensor, q0: Tensor, *, tol: float = DEFAULT_TOL, max_iter: int = DEFAULT_MAX_ITER) -> NewtonResult:
     """Minimise the energy by damped Newton from ``q0``; converged samples leave the batch.
 
     Args:
@@ -626,9 +616,7 @@ def newton(
             break
         step = -_cholesky_solve(factor, grad.unsqueeze(-1)).squeeze(-1)
         slope = (grad * step).sum(1)
-        q_new, energy_new, accepted = _line_search(
-            q[active], step, theta[active], energy[active], slope
-        )
+        q_new, energy_new, accepted = _line_search(q[active], step, theta[active], energy[active], slope)
         iterations[active] += 1
         active = active[accepted]
         q[active], energy[active] = q_new[accepted], energy_new[accepted]

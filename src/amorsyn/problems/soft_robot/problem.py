@@ -66,19 +66,27 @@ class SoftRobot(AbstractProblem):
             "encoder-linear": {"successes": 710.7, "mean_distance_success": 0.1324},
         },
         "by_reg_weight": {
-            "0.03": {"direct-learning": {"successes": 907.7, "mean_distance_success": 0.2171},
-                     "encoder": {"successes": 986.3, "mean_distance_success": 0.0657},
-                     "direct-optimization": {"successes": 997.0, "mean_distance_success": 0.0233}},
-            "0.05": {"direct-learning": {"successes": 918.3, "mean_distance_success": 0.2200},
-                     "encoder": {"successes": 975.0, "mean_distance_success": 0.0464},
-                     "direct-optimization": {"successes": 998.0, "mean_distance_success": 0.0240},
-                     "encoder-linear": {"successes": 710.7, "mean_distance_success": 0.1324}},
-            "0.07": {"direct-learning": {"successes": 910.7, "mean_distance_success": 0.2236},
-                     "encoder": {"successes": 981.7, "mean_distance_success": 0.0599},
-                     "direct-optimization": {"successes": 998.3, "mean_distance_success": 0.0241}},
-            "0.09": {"direct-learning": {"successes": 912.3, "mean_distance_success": 0.2179},
-                     "encoder": {"successes": 984.7, "mean_distance_success": 0.0691},
-                     "direct-optimization": {"successes": 997.7, "mean_distance_success": 0.0242}},
+            "0.03": {
+                "direct-learning": {"successes": 907.7, "mean_distance_success": 0.2171},
+                "encoder": {"successes": 986.3, "mean_distance_success": 0.0657},
+                "direct-optimization": {"successes": 997.0, "mean_distance_success": 0.0233},
+            },
+            "0.05": {
+                "direct-learning": {"successes": 918.3, "mean_distance_success": 0.2200},
+                "encoder": {"successes": 975.0, "mean_distance_success": 0.0464},
+                "direct-optimization": {"successes": 998.0, "mean_distance_success": 0.0240},
+                "encoder-linear": {"successes": 710.7, "mean_distance_success": 0.1324},
+            },
+            "0.07": {
+                "direct-learning": {"successes": 910.7, "mean_distance_success": 0.2236},
+                "encoder": {"successes": 981.7, "mean_distance_success": 0.0599},
+                "direct-optimization": {"successes": 998.3, "mean_distance_success": 0.0241},
+            },
+            "0.09": {
+                "direct-learning": {"successes": 912.3, "mean_distance_success": 0.2179},
+                "encoder": {"successes": 984.7, "mean_distance_success": 0.0691},
+                "direct-optimization": {"successes": 997.7, "mean_distance_success": 0.0242},
+            },
         },
         "notes": [
             "Our FEM is our own batched Newton solver of the authors' energy (converged to machine "
@@ -99,8 +107,12 @@ class SoftRobot(AbstractProblem):
     ):
         if obstacle_radius <= 0 or barrier_margin < 0 or barrier_weight < 0:
             raise ProblemError("soft-robot needs obstacle_radius > 0, barrier_margin >= 0, barrier_weight >= 0")
-        super().__init__(reg_weight, barrier_weight=float(barrier_weight), obstacle_radius=float(obstacle_radius),
-                         barrier_margin=float(barrier_margin))
+        super().__init__(
+            reg_weight,
+            barrier_weight=float(barrier_weight),
+            obstacle_radius=float(obstacle_radius),
+            barrier_margin=float(barrier_margin),
+        )
         self.barrier_weight = float(barrier_weight)
         self.obstacle_radius = float(obstacle_radius)
         self.barrier_margin = float(barrier_margin)
@@ -145,8 +157,9 @@ class SoftRobot(AbstractProblem):
         origin = make_mesh().vertices[BOTTOM_MIDPOINT]
         return torch.stack([origin[0] + radius * torch.cos(angle), origin[1] + radius * torch.sin(angle)], 1).to(dtype)
 
-    def training_goals(self, theta: Tensor, u: Tensor, g: Tensor, generator: torch.Generator, *,
-                       supervised: bool) -> Tensor:
+    def training_goals(
+        self, theta: Tensor, u: Tensor, g: Tensor, generator: torch.Generator, *, supervised: bool
+    ) -> Tensor:
         """Redraw the obstacle every time a sample is seen; for direct-learning, only where the
         sample's true shape keeps clear of it (distance >= r + dr from every vertex)."""
         # drawn from the (CPU) generator, then moved to where the batch lives
@@ -215,8 +228,13 @@ class SoftRobot(AbstractProblem):
     # ---- models ---------------------------------------------------------------------------------
     def make_surrogate(self, data: Any | None = None, **architecture: Any) -> nn.Module:
         hidden = tuple(architecture.get("hidden", HIDDEN))
-        return standardized_mlp(self.design_shape, self.realization_shape, hidden,
-                                x=None if data is None else data.theta, y=None if data is None else data.u)
+        return standardized_mlp(
+            self.design_shape,
+            self.realization_shape,
+            hidden,
+            x=None if data is None else data.theta,
+            y=None if data is None else data.u,
+        )
 
     def make_encoder(self, data: Any | None = None, **architecture: Any) -> nn.Module:
         """MLP 4 -> 128 -> 256 -> 128 -> 40 with a sigmoid onto [0.8, 1.2]; ``kind="linear"``: one
@@ -225,9 +243,13 @@ class SoftRobot(AbstractProblem):
         if kind not in ("mlp", "linear"):
             raise ProblemError(f"soft-robot encoder kind must be 'mlp' or 'linear', not {kind!r}")
         hidden = () if kind == "linear" else tuple(architecture.get("hidden", HIDDEN))
-        return standardized_mlp(self.goal_shape, self.design_shape, hidden,
-                                output=BoxOutput(np.full(N_CONTROLS, LOW), np.full(N_CONTROLS, HIGH)),
-                                x=None if data is None else data.g)
+        return standardized_mlp(
+            self.goal_shape,
+            self.design_shape,
+            hidden,
+            output=BoxOutput(np.full(N_CONTROLS, LOW), np.full(N_CONTROLS, HIGH)),
+            x=None if data is None else data.g,
+        )
 
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
@@ -237,8 +259,12 @@ class SoftRobot(AbstractProblem):
         ax.triplot(u[:, 0], u[:, 1], mesh.triangles, color=style.get("color", "C0"), lw=0.4)
         # the obstacle as a filled polygon: drawing through the axis keeps matplotlib out of the problem
         angle = np.linspace(0.0, 2 * np.pi, 97)
-        ax.fill(g[2] + self.obstacle_radius * np.cos(angle), g[3] + self.obstacle_radius * np.sin(angle),
-                color="C3" if hit else "0.6", alpha=0.5)
+        ax.fill(
+            g[2] + self.obstacle_radius * np.cos(angle),
+            g[3] + self.obstacle_radius * np.sin(angle),
+            color="C3" if hit else "0.6",
+            alpha=0.5,
+        )
         ax.plot(*g[:2], marker="x", color="k", ms=8, mew=2)
         ax.plot(*u[TOP_MIDPOINT], marker="o", color="C1", ms=4)
         ax.set_aspect("equal")

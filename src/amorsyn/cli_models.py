@@ -1,0 +1,230 @@
+"""The commands that train, judge and apply models: ``train``, ``evaluate``, ``simulate``,
+``synthesize`` (:mod:`amorsyn.cli` builds their parsers; NumPy and PyTorch are imported inside)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from .commands import (
+    UsageError,
+    check_refine_options,
+    method_surrogate,
+    network_synthesizer,
+    problem_from_args,
+)
+
+if TYPE_CHECKING:
+    import numpy as np
+
+
+def dataset_problem(name: str, data_dir: Path, args: argparse.Namespace):
+    from .data import read_manifest
+    from .registry import problem_class
+
+    manifest = read_manifest(data_dir)
+    cls = problem_class(name)
+    if manifest["problem"] not in (name, f"{cls.__module__}:{cls.__qualname__}"):
+        raise UsageError(f"{data_dir} holds data of problem {manifest['problem']!r}, not {name!r}")
+    return problem_from_args(name, manifest["problem_config"], args)
+
+
+def load_npy(path: Path, what: str) -> np.ndarray:
+    import numpy as np
+
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"{what} file {path} does not exist")
+    try:
+        return np.load(path, allow_pickle=False)
+    except Exception as e:
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise UsageError(f"cannot read {what} from {path}: {reason}") from None
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from .data import load
+    from .runs import load_model, save_model
+    from .splits import choose
+    from .train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
+
+    problem = dataset_problem(args.problem, Path(args.data), args)
+    dataset = load(Path(args.data))
+    (train, val, _), split, split_line = choose(dataset, Path(args.data), args.split)
+    surrogate = None
+    preset = problem.presets.get(args.preset) if args.preset else None
+    if args.preset and preset is None:
+        raise UsageError(f"{args.problem} has no preset {args.preset!r} (has: {', '.join(problem.presets)})")
+    role_config = {"surrogate": "surrogate", "encoder": "encoder", "direct-learning": "direct"}[args.method]
+    config = getattr(preset, role_config) if preset else TrainConfig()
+    changes = {
+        k: v
+        for k, v in {
+            "epochs": args.epochs,
+            "batch_size": args.batch_size,
+            "lr": args.lr,
+            "lr_decay": args.lr_decay,
+            "seed": args.seed,
+        }.items()
+        if v is not None
+    }
+    config = config.replace(**changes, device=args.device)
+    progress = not args.quiet
+    if args.method == "surrogate":
+        fit = fit_surrogate(problem, train, val, config, progress=progress)
+    elif args.method == "encoder":
+        if not args.surrogate:
+            raise UsageError("--method encoder needs --surrogate RUN_DIR (a trained surrogate)")
+        surrogate, _, _ = load_model(Path(args.surrogate), problem, role="surrogate")
+        if args.candidates and args.candidates > 1:
+            from .candidates import fit_candidates
+
+            config = config.replace(architecture={**config.architecture, "candidates": args.candidates})
+            arch = {k: v for k, v in config.architecture.items() if k != "candidates"}
+            fit = fit_candidates(
+                problem, surrogate, train, val, config.replace(architecture=arch), k=args.candidates, progress=progress
+            )
+        else:
+            fit = fit_encoder(problem, surrogate, train, val, config, progress=progress)
+    else:
+        if args.candidates and args.candidates > 1:
+            raise UsageError("--candidates applies to --method encoder only")
+        fit = fit_direct(problem, train, val, config, progress=progress)
+    save_model(
+        Path(args.out),
+        fit.model,
+        problem=problem,
+        role=args.method,
+        train_config=config.to_dict(),
+        architecture=config.architecture,
+        history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds},
+        companion=surrogate,
+        split=split,
+    )
+    print(
+        f"{args.out}: {args.method} trained in {fit.seconds:.1f} s, best validation loss "
+        f"{min(fit.history['val']):.4g} (epoch {fit.best_epoch + 1} of {config.epochs}); {split_line}"
+    )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .data import atomic_write_text, load
+    from .evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, evaluate, nearest_neighbour_method, optimization_method
+    from .runs import load_model
+    from .splits import choose
+
+    data_problem = dataset_problem(args.problem, Path(args.data), args)
+    dataset = load(Path(args.data))
+    meta: dict[str, Any] = {"problem_config": {}}
+    model = None
+    lookup = args.method in ("nearest-neighbour", "nearest-lookup")
+    if not lookup:
+        if not args.model:
+            raise UsageError(f"--method {args.method} needs --model RUN_DIR")
+        model_role = "surrogate" if args.method.startswith("direct-optimization") else ("encoder", "direct-learning")
+        model, _, meta = load_model(Path(args.model), data_problem, role=model_role)
+    # the split the model was trained with, unless --split says otherwise
+    (train, val, test), split, split_line = choose(
+        dataset, Path(args.data), args.split, run_dir=None if lookup else Path(args.model)
+    )
+    # Judged as reproduce judges it: the data's problem (its physics and cost) at the regularizer
+    # weight the model was trained with. Other options of the checkpoint are not carried over: they
+    # may be training-only (the soft-robot fast encoders' stronger barrier), and --refine-steps must
+    # minimize the problem's own cost. Command-line options override both.
+    config = data_problem.config()
+    if meta["problem_config"].get("reg_weight") is not None:
+        config["reg_weight"] = meta["problem_config"]["reg_weight"]
+    problem = problem_from_args(args.problem, config, args)
+    goals = problem.evaluation_goals(test)[: args.n_goals]
+    if len(goals) == 0:
+        raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples, {split_line})")
+    batched = True
+    timing_repeats = 50
+    if args.method == "direct-optimization":
+        synthesize, batched = optimization_method(problem, model, gtol=args.gtol, maxiter=args.maxiter), False
+    elif args.method == "direct-optimization-batched":
+        synthesize = optimization_method(problem, model, batched=True, gtol=args.gtol, maxiter=args.maxiter)
+        timing_repeats = BATCHED_OPTIMIZATION_TIMING_REPEATS
+    elif lookup:
+        synthesize = nearest_neighbour_method(problem, train, rerank=args.method == "nearest-neighbour")
+    else:
+        synthesize, _ = network_synthesizer(args, problem, model)
+        batched = not args.refine_steps
+    print(f"{split_line}; evaluating {len(goals)} test goals", file=sys.stderr)  # stdout is the JSON
+    result = evaluate(
+        problem, synthesize, goals, batched=batched, workers=args.workers, progress=True, timing_repeats=timing_repeats
+    )
+    summary = {
+        "problem": args.problem,
+        "method": args.method,
+        "model": str(args.model),
+        "problem_config": problem.config(),
+        "refine_steps": args.refine_steps,
+        "corrections": args.corrections,
+        "n_goals": len(goals),
+        "split": {"from": split["from"], "sizes": [len(train), len(val), len(test)]},
+        **result.summary(),
+    }
+    atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .data import atomic_save_npy, simulate
+
+    problem = problem_from_args(args.problem, None, args)
+    theta = problem.check_designs(load_npy(Path(args.designs), "designs"))
+    t0 = time.perf_counter()
+    u = simulate(problem, theta, workers=args.workers)
+    failed = int((~np.isfinite(u.reshape(len(u), -1)).all(axis=1)).sum())
+    atomic_save_npy(Path(args.out), u)
+    print(
+        f"{args.out}: {len(u)} realizations {tuple(u.shape)} in {time.perf_counter() - t0:.2f} s"
+        + (f", {failed} failed (NaN rows)" if failed else "")
+    )
+    return 0 if not failed else 3
+
+
+def cmd_synthesize(args: argparse.Namespace) -> int:
+    from .candidates import CandidateEncoder, ranked_candidates, refine_candidates
+    from .data import atomic_save_npy
+    from .optimize import clip_to_design_space
+    from .runs import load_model, resolve_model
+
+    problem = problem_from_args(args.problem, None, args)
+    model_path = resolve_model(args.model, args.problem)
+    args.model = str(model_path.parent if model_path.name == "model.pt" else model_path)
+    model, problem, meta = load_model(model_path, problem, role=("encoder", "direct-learning"))
+    goals = problem.check_goals(load_npy(Path(args.goals), "goals"))
+    t0 = time.perf_counter()
+    if args.candidates and args.candidates > 1:
+        if not isinstance(model, CandidateEncoder) or model.k < args.candidates:
+            raise UsageError(
+                f"{args.model} does not have {args.candidates} candidate heads; "
+                f"train it with --candidates {args.candidates}"
+            )
+        check_refine_options(args)
+        if args.corrections:
+            raise UsageError("--corrections refines one design per goal; it does not combine with --candidates")
+        surrogate = method_surrogate(args, problem)
+        theta = ranked_candidates(problem, model, surrogate, goals)[0][:, : args.candidates]
+        if args.refine_steps:
+            theta = refine_candidates(problem, surrogate, goals, theta, args.refine_steps)[0]
+    else:
+        synthesize, _ = network_synthesizer(args, problem, model)
+        theta = synthesize(goals)
+    theta = clip_to_design_space(problem, theta)
+    atomic_save_npy(Path(args.out), theta)
+    print(
+        f"{args.out}: {len(theta)} designs {tuple(theta.shape)} from {meta['role']} at {model_path} "
+        f"in {time.perf_counter() - t0:.3f} s"
+    )
+    return 0
