@@ -3,46 +3,22 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from ..config import finite_or_null
 from ..data import atomic_write_text
 from ..methods import ablation_weights
 from ..runs import format_weight
+from .base import ReproductionBase
 from .jobs import EvaluatePart, Job, TrainEnsemble, TrainSurrogate
 
 if TYPE_CHECKING:
-    from ..config import Preset
-    from ..data import Dataset
-    from ..methods import Method
-    from ..problem import AbstractProblem
-    from ..runs import RunDir
+    pass
 
 
-class EnsembleTraining:
-    """The ensemble half of :class:`~amorsyn.pipeline.Reproduction` (which supplies the attributes below)."""
-
-    preset: Preset
-    runs: RunDir
-    workers: int
-    progress: bool
-    device: str
-    split: dict
-    log: Callable[[str], None]
-
-    if TYPE_CHECKING:  # Reproduction's methods this half calls, for the type checker
-
-        def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem: ...
-        def encoder_problem(self, reg_weight: float) -> AbstractProblem: ...
-        def method_table(self) -> dict[str, Method]: ...
-        def splits(self) -> tuple[Dataset, Dataset, Dataset]: ...
-        def surrogate(self, seed: int) -> Any: ...
-        def wanted_weights(self, reg_filter: Sequence[float] | None) -> list[float]: ...
-        def part_keys(
-            self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
-        ) -> list[tuple[int, float, str]]: ...
-        def run_jobs(self, jobs: Sequence[Job]) -> None: ...
+class EnsembleTraining(ReproductionBase):
+    """The ensemble half of :class:`~amorsyn.pipeline.Reproduction`."""
 
     def ensemble_groups(
         self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None

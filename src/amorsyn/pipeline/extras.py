@@ -16,7 +16,7 @@ import io
 import json
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -26,47 +26,19 @@ from ..config import STORED_DESIGNS, ExtraPart, as_record, finite_or_null
 from ..data import atomic_save_npy, atomic_write_bytes, atomic_write_text
 from ..problem import extra_parts, goal_set
 from ..runs import library_versions
+from .base import ReproductionBase
 
 if TYPE_CHECKING:
-    from ..config import Preset
-    from ..data import Dataset
-    from ..methods import Method, MethodSpec
+    from ..methods import Method
     from ..problem import AbstractProblem
-    from ..runs import RunDir
 
 PER_GOAL_KINDS = ("direct-optimization",)
 """Rows whose designs are made goal by goal (one independent BFGS per goal), so they resume goal by
 goal; any other row makes an extra part's designs in one call on its whole goal set."""
 
 
-class ExtraPartRuns:
-    """The extra-part half of :class:`~amorsyn.pipeline.Reproduction` (which supplies the attributes below)."""
-
-    preset: Preset
-    preset_name: str
-    runs: RunDir
-    default_reg: float
-    workers: int
-    scheduler: str | None
-    problem_name: str
-    log: Callable[[str], None]
-
-    if TYPE_CHECKING:  # Reproduction's methods this half calls, for the type checker
-
-        def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem: ...
-        def method_table(self) -> dict[str, Method]: ...
-        def splits(self) -> tuple[Dataset, Dataset, Dataset]: ...
-        def surrogate(self, seed: int) -> Any: ...
-        def build(
-            self,
-            seed: int,
-            reg: float,
-            method: Method,
-            surrogate: Any,
-            *,
-            problem: AbstractProblem | None = None,
-            optimize: dict[str, Any] | None = None,
-        ) -> MethodSpec: ...
+class ExtraPartRuns(ReproductionBase):
+    """The extra-part half of :class:`~amorsyn.pipeline.Reproduction`."""
 
     def extra_parts(self) -> list[ExtraPart]:
         """The problem's extra parts for this preset, in run order."""

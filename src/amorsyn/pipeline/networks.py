@@ -3,7 +3,6 @@ each trained once and then loaded, and every row of the method table built from 
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -12,31 +11,14 @@ from ..evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, network_method
 from ..methods import Method, MethodSpec
 from ..problem import AbstractProblem
 from ..runs import TRAINING_STATE
+from .base import ReproductionBase
 
 if TYPE_CHECKING:
-    from ..config import Preset
-    from ..data import Dataset
-    from ..runs import RunDir
+    pass
 
 
-class NetworkBuilding:
-    """The network half of :class:`~amorsyn.pipeline.Reproduction` (which supplies the attributes below)."""
-
-    preset: Preset
-    runs: RunDir
-    progress: bool
-    device: str
-    split: dict
-    workers: int
-    scheduler: str | None
-    log: Callable[[str], None]
-
-    if TYPE_CHECKING:  # Reproduction's methods this half calls, for the type checker
-
-        def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem: ...
-        def encoder_problem(self, reg_weight: float) -> AbstractProblem: ...
-        def method_table(self) -> dict[str, Method]: ...
-        def splits(self) -> tuple[Dataset, Dataset, Dataset]: ...
+class NetworkBuilding(ReproductionBase):
+    """The network half of :class:`~amorsyn.pipeline.Reproduction`."""
 
     # ---- networks -------------------------------------------------------------------------------
     def train(self, problem: AbstractProblem, role: str, config: TrainConfig, run_dir: Path, surrogate: Any = None):
