@@ -43,7 +43,7 @@ from .targets import UNITS, check_target, read_target
 DENSIFY_STEP = 0.005
 """Extra points inserted along a path before laying it, so the output fiber is dense (model units)."""
 
-__all__ = ["load_planner", "plan"]
+__all__ = ["chamfer_points", "laid_fiber", "load_planner", "plan", "write_points"]
 
 
 def load_planner(
@@ -142,7 +142,7 @@ def plan(
     from ...problems.extruder_path.materials import load_material
     from ...problems.extruder_path.problem import uniform_resample
 
-    raw = read_target(target) if isinstance(target, (str, Path)) else np.asarray(target, dtype=np.float64)
+    raw = read_target(target, units) if isinstance(target, (str, Path)) else np.asarray(target, dtype=np.float64)
     points = check_target(raw, load_material(str(material)), units)  # model units
     synthesize, problem, model_dir = load_planner(
         material, model_dir, simulator=simulator, refine_steps=refine_steps, corrections=corrections
@@ -153,19 +153,19 @@ def plan(
     design = np.asarray(synthesize(goal), dtype=np.float64)[0]
     seconds = time.perf_counter() - t0
 
-    planned = _laid_fiber(problem, design)
-    unplanned = _laid_fiber(problem, points - start)
+    planned = laid_fiber(problem, design, "the planned extruder path")
+    unplanned = laid_fiber(problem, points - start, "the target itself (unplanned)")
     scale = UNITS[units]  # model units per target unit
     target_points = goal[0]
-    chamfer_planned = geometry.chamfer_distance(_fiber_points(planned), target_points) / scale
-    chamfer_unplanned = geometry.chamfer_distance(_fiber_points(unplanned), target_points) / scale
+    chamfer_planned = geometry.chamfer_distance(chamfer_points(planned), target_points) / scale
+    chamfer_unplanned = geometry.chamfer_distance(chamfer_points(unplanned), target_points) / scale
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     to_file = lambda p: (p + start) / scale  # noqa: E731 - model frame -> target file frame
-    _write_csv(out / "extruder_path.csv", to_file(design))
-    _write_csv(out / "fiber_planned.csv", to_file(planned))
-    _write_csv(out / "fiber_unplanned.csv", to_file(unplanned))
+    write_points(out / "extruder_path.csv", to_file(design))
+    write_points(out / "fiber_planned.csv", to_file(planned))
+    write_points(out / "fiber_unplanned.csv", to_file(unplanned))
     write_gcode(
         out / "extruder_path.gcode",
         to_file(design),
@@ -211,26 +211,37 @@ def _densify(path: np.ndarray, step: float = DENSIFY_STEP) -> np.ndarray:
     return np.concatenate(out)
 
 
-def _laid_fiber(problem: Any, path: np.ndarray) -> np.ndarray:
+def laid_fiber(problem: Any, path: np.ndarray, what: str = "the path") -> np.ndarray:
     """The fiber the true simulator lays along ``path`` (model units), as a dense polyline.
 
     The path is densified first (the nozzle's route is unchanged), so the touchdown points paired
     with its points trace the fiber closely; repeated touchdowns (the slack start) are dropped.
+
+    Raises:
+        ValueError: the simulator failed or laid no finite fiber: one line naming ``what`` (e.g.
+            "the planned fiber of path 'p1'"), the simulator's own cause and what to change.
     """
-    u = problem.lay(_densify(np.asarray(path, dtype=np.float64))[None])[0]
+    engine = getattr(problem, "simulator", "leash")
+    hint = "scale the drawing or simplify the path" + ("" if engine == "leash" else ", or try --simulator leash")
+    try:
+        u = problem.lay(_densify(np.asarray(path, dtype=np.float64))[None])[0]
+    except (RuntimeError, ValueError, ArithmeticError) as e:  # the engines' failures (Bullet's is a RuntimeError)
+        cause = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise ValueError(f"the {engine} simulator could not lay {what}: {cause}; {hint}") from None
     if not np.isfinite(u).all():
-        raise ValueError("the simulator could not lay fiber along the path")
+        raise ValueError(f"the {engine} simulator laid no finite fiber along {what}; {hint}")
     keep = np.concatenate([[True], np.any(np.abs(np.diff(u, axis=0)) > 1e-12, axis=1)])
     return u[keep]
 
 
-def _fiber_points(fiber: np.ndarray) -> np.ndarray:
+def chamfer_points(fiber: np.ndarray) -> np.ndarray:
     """A fiber polyline as points every 0.01 model units, as the metric samples it."""
     from ...problems.extruder_path.problem import CHAMFER_SPACING, fiber_points
 
     return fiber_points(fiber[None], CHAMFER_SPACING)[0]
 
 
-def _write_csv(path: Path, points: np.ndarray) -> None:
+def write_points(path: Path, points: np.ndarray) -> None:
+    """A polyline as a CSV file, ``x,y`` header then one point per line (atomic)."""
     lines = ["x,y"] + [f"{x:.6f},{y:.6f}" for x, y in points]
     atomic_write_text(path, "\n".join(lines) + "\n")

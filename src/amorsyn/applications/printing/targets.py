@@ -8,7 +8,6 @@ not mirrored).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -22,12 +21,14 @@ UNITS = {"mm": 0.01, "cm": 0.1, "in": 0.254, "unit": 1.0}
 __all__ = ["UNITS", "check_target", "read_target"]
 
 
-def read_target(path: str | Path) -> np.ndarray:
-    """The points of a target file, ``(k, 2)``, in the file's own units.
+def read_target(path: str | Path, units: str = "mm") -> np.ndarray:
+    """The points of a target file, ``(k, 2)``, in ``units``.
 
     A ``.svg`` file gives its first path (document order; shapes such as polylines, polygons and
     rectangles count as paths, transforms applied; of a path with several subpaths, the first),
-    sampled densely along curves, with y flipped to point up. Any other file is read as CSV: one
+    sampled densely along curves, with y negated to point up. An SVG whose root has a ``width`` or
+    ``height`` has a physical size (:mod:`.drawings`), converted to ``units``; without one its user
+    units are read as ``units``. Any other file is read as CSV: one
     ``x,y`` point per line (further columns ignored), an optional header line, blank lines and
     ``#`` comments allowed.
 
@@ -38,7 +39,9 @@ def read_target(path: str | Path) -> np.ndarray:
     if not path.is_file():
         raise ValueError(f"target file {path} does not exist")
     if path.suffix.lower() == ".svg":
-        return _read_svg(path)
+        if units not in UNITS:
+            raise ValueError(f"units must be one of {', '.join(UNITS)}, got {units!r}")
+        return _read_svg(path, units)
     return _read_csv(path)
 
 
@@ -70,43 +73,16 @@ def _read_csv(path: Path) -> np.ndarray:
     return np.array(points, dtype=np.float64)
 
 
-def _read_svg(path: Path) -> np.ndarray:
-    try:
-        from svgpathtools import Document, Line
-        from svgpathtools.document import CONVERSIONS
-    except ImportError:  # pragma: no cover - a dependency
-        raise ValueError("reading SVG targets needs svgpathtools: pip install svgpathtools") from None
-    try:
-        document = Document(str(path))
-        # svgpathtools flattens group by group; pick the first drawable element in document order.
-        elements = [
-            e for e in document.tree.iter() if isinstance(e.tag, str) and e.tag.rsplit("}", 1)[-1] in CONVERSIONS
-        ]
-        paths = []
-        for element in elements:
-            paths = [p for p in document.paths(path_filter=lambda e, element=element: e is element) if len(p)]
-            if paths:
-                break
-        if not paths:  # drawable elements outside plain groups
-            paths = [p for p in document.paths() if len(p)]
-    except Exception as e:
-        message = str(e).strip().splitlines()[0][:120] if str(e).strip() else type(e).__name__
-        raise ValueError(f"cannot read SVG target {path}: {message}") from None
+def _read_svg(path: Path, units: str) -> np.ndarray:
+    from .drawings import read_svg
+
+    paths, physical = read_svg(path, units, page_origin=False)
     if not paths:
         raise ValueError(f"SVG target {path} contains no path")
-    first = paths[0].continuous_subpaths()[0]
-    total = float(first.length())
-    if not total > 0 or not math.isfinite(total):
+    first = paths[0].points
+    if len(first) < 2 or not np.hypot(*np.diff(first, axis=0).T).sum() > 0:
         raise ValueError(f"the first path of SVG target {path} has no length")
-    points = [first[0].start]
-    for segment in first:
-        if isinstance(segment, Line):
-            points.append(segment.end)
-            continue
-        k = max(8, int(math.ceil(2000 * float(segment.length()) / total)))
-        points += [segment.point(t) for t in np.linspace(0.0, 1.0, k + 1)[1:]]
-    z = np.array(points, dtype=np.complex128)
-    return np.stack([z.real, -z.imag], axis=1)  # SVG's y axis points down
+    return first / (UNITS[units] / UNITS["mm"])  # mm -> the target's units
 
 
 def check_target(points: np.ndarray, params: LeashParams, units: str = "mm") -> np.ndarray:

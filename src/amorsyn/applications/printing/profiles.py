@@ -1,0 +1,163 @@
+"""Printer profiles of ``amorsyn plan --printer``: TOML files saying how a printer runs a fiber job.
+
+A profile is a shipped name (``generic-marlin``, ``cutter-mcode-axis``, ``servo-cut-e``: the files
+in ``profiles/`` beside this module) or a path to a ``.toml`` file with the fields of
+:class:`PrinterProfile`. Every length is in the profile's ``units`` (``mm`` or ``in``), speeds in
+those units per minute. The fields and the conventions of the shipped profiles are described on the
+fiber-printing page of the documentation.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+
+PROFILE_DIR = Path(__file__).with_name("profiles")
+"""The shipped profiles, one ``NAME.toml`` each."""
+
+FEED_MODES = ("relative", "absolute")
+
+__all__ = ["PROFILE_DIR", "PrinterProfile", "load_profile", "shipped_profiles"]
+
+
+@dataclass(frozen=True)
+class PrinterProfile:
+    """How one printer runs a fiber job (lengths in ``units``, speeds in ``units`` per minute).
+
+    Attributes:
+        name: the profile's name (its file's stem).
+        description: one line on the convention it follows.
+        units: ``mm`` (G21) or ``in`` (G20).
+        bed: ``(x, y)`` size of the bed; moves must stay in ``[0, x] x [0, y]``.
+        print_height: nozzle height Z while laying fiber.
+        print_speed: feed rate F of the laying moves.
+        travel_height: nozzle height Z for travel between paths.
+        travel_speed: feed rate F of travel moves.
+        min_fiber_length: shortest fiber path the printer can lay (and cut).
+        cutter_offset: fiber length between the cutter and the nozzle tip: the cut is issued
+            when the nozzle has this much of its path left (0: at the path's end).
+        cut_gcode: the line(s) that cut the fiber.
+        feed_axis: the axis letter driving the fiber (``E`` or a separate axis such as ``A``).
+        feed_ratio: feed-axis units per unit of nozzle travel while laying.
+        feed_mode: ``relative`` (each move carries its own feed) or ``absolute`` (the axis
+            position, set to 0 by ``G92`` at each path's start).
+        start_gcode: lines before the job (after the units and positioning lines).
+        end_gcode: lines after the job.
+    """
+
+    name: str
+    description: str
+    units: str
+    bed: tuple[float, float]
+    print_height: float
+    print_speed: float
+    travel_height: float
+    travel_speed: float
+    min_fiber_length: float
+    cutter_offset: float
+    cut_gcode: str
+    feed_axis: str
+    feed_ratio: float
+    feed_mode: str
+    start_gcode: str = ""
+    end_gcode: str = ""
+
+    @property
+    def mm_per_unit(self) -> float:
+        return 25.4 if self.units == "in" else 1.0
+
+    @property
+    def bed_mm(self) -> tuple[float, float]:
+        return (self.bed[0] * self.mm_per_unit, self.bed[1] * self.mm_per_unit)
+
+
+def shipped_profiles() -> list[str]:
+    """The names of the shipped profiles."""
+    return sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
+
+
+def load_profile(name_or_path: str | Path) -> PrinterProfile:
+    """A shipped profile by name, or a profile TOML file.
+
+    Raises:
+        ValueError: an unknown name, an unreadable file, a missing, unknown or invalid field, with a
+            one-line message.
+    """
+    text = str(name_or_path)
+    path = Path(text)
+    if not (text.endswith(".toml") or path.is_file()):
+        path = PROFILE_DIR / f"{text}.toml"
+        if not path.is_file():
+            raise ValueError(
+                f"unknown printer profile {text!r}; shipped: {', '.join(shipped_profiles())}, or a .toml file"
+            )
+    if not path.is_file():
+        raise ValueError(f"printer profile {path} does not exist")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, OSError) as e:
+        raise ValueError(f"cannot read printer profile {path}: {str(e).splitlines()[0]}") from None
+    known = {f.name for f in fields(PrinterProfile)} - {"name"}
+    unknown = sorted(set(data) - known)
+    if unknown:
+        raise ValueError(f"printer profile {path}: unknown field {unknown[0]!r} (fields: {', '.join(sorted(known))})")
+    required = {f.name for f in fields(PrinterProfile) if f.name not in ("name", "start_gcode", "end_gcode")}
+    missing = sorted(required - set(data))
+    if missing:
+        raise ValueError(f"printer profile {path}: missing field {missing[0]!r}")
+    try:
+        profile = PrinterProfile(name=path.stem, **_typed(data))
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"printer profile {path}: {e}") from None
+    _check(profile, path)
+    return profile
+
+
+def _typed(data: dict) -> dict:
+    """The TOML values as the dataclass's types (numbers as floats, text as str)."""
+    out = dict(data)
+    numbers = ("print_height", "print_speed", "travel_height", "travel_speed", "min_fiber_length")
+    for key in (*numbers, "cutter_offset", "feed_ratio"):
+        out[key] = _number(data[key], key)
+    bed = data["bed"]
+    if not (isinstance(bed, list) and len(bed) == 2):
+        raise ValueError(f"bed must be [x, y], got {bed!r}")
+    out["bed"] = (_number(bed[0], "bed x"), _number(bed[1], "bed y"))
+    for key in ("description", "units", "cut_gcode", "feed_axis", "feed_mode", "start_gcode", "end_gcode"):
+        if key in data and not isinstance(data[key], str):
+            raise ValueError(f"{key} must be text, got {data[key]!r}")
+    return out
+
+
+def _number(value: object, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{key} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _check(p: PrinterProfile, path: Path) -> None:
+    problems = []
+    if p.units not in ("mm", "in"):
+        problems.append(f"units must be mm or in, got {p.units!r}")
+    if min(p.bed) <= 0:
+        problems.append(f"bed sizes must be > 0, got {list(p.bed)}")
+    for key in ("print_speed", "travel_speed", "feed_ratio"):
+        if getattr(p, key) <= 0:
+            problems.append(f"{key} must be > 0, got {getattr(p, key)}")
+    for key in ("print_height", "cutter_offset", "min_fiber_length"):
+        if getattr(p, key) < 0:
+            problems.append(f"{key} must be >= 0, got {getattr(p, key)}")
+    if p.travel_height < p.print_height:
+        problems.append(f"travel_height {p.travel_height} is below print_height {p.print_height}")
+    if p.min_fiber_length < p.cutter_offset:
+        problems.append(f"min_fiber_length {p.min_fiber_length} is shorter than cutter_offset {p.cutter_offset}")
+    if len(p.feed_axis) != 1 or not p.feed_axis.isalpha() or p.feed_axis.upper() in "XYZFGMNPST":
+        problems.append(f"feed_axis must be one axis letter other than X, Y, Z, got {p.feed_axis!r}")
+    if p.feed_mode not in FEED_MODES:
+        problems.append(f"feed_mode must be one of {', '.join(FEED_MODES)}, got {p.feed_mode!r}")
+    if not p.cut_gcode.strip():
+        problems.append("cut_gcode is empty")
+    if problems:
+        raise ValueError(f"printer profile {path}: {problems[0]}")
