@@ -50,9 +50,12 @@ def travel_length(ends: list[tuple[np.ndarray, np.ndarray]], home: np.ndarray) -
 
 
 def order_paths(
-    paths: list[np.ndarray], closed: list[bool], home: tuple[float, float] = (0.0, 0.0)
+    paths: list[np.ndarray], closed: list[bool], home: tuple[float, float] = (0.0, 0.0), *, improve: bool = True
 ) -> list[Leg]:
-    """The legs of a short tour through ``paths`` (each ``(k, 2)``), from ``home``."""
+    """The legs of a short tour through ``paths`` (each ``(k, 2)``), from ``home``.
+
+    ``improve=False``: the nearest-neighbour tour alone, without the 2-opt passes.
+    """
     home_xy = np.asarray(home, dtype=np.float64)
     n = len(paths)
     rings = [p[:-1] if c else p[[0, -1]] for p, c in zip(paths, closed, strict=True)]
@@ -88,7 +91,7 @@ def order_paths(
         return leg if closed[leg.index] else Leg(leg.index, reversed=not leg.reversed)
 
     current = cost(order)
-    for _ in range(_MAX_PASSES):
+    for _ in range(_MAX_PASSES if improve else 0):
         improved = False
         for i in range(n - 1):
             for j in range(i + 1, n):

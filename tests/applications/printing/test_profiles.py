@@ -1,0 +1,55 @@
+"""Printer profiles: the shipped ones load, bad ones are refused with one line naming the field."""
+
+import pytest
+
+from amorsyn.applications.printing.profiles import load_profile, shipped_profiles
+
+
+def test_the_shipped_profiles_load():
+    names = shipped_profiles()
+    assert {"generic-marlin", "cutter-mcode-axis", "servo-cut-e"} <= set(names)
+    for name in names:
+        profile = load_profile(name)
+        assert profile.name == name and profile.description
+        assert profile.min_fiber_length >= profile.cutter_offset
+    assert load_profile("cutter-mcode-axis").feed_axis == "A"
+    assert load_profile("servo-cut-e").feed_ratio == pytest.approx(0.95)
+
+
+def test_a_profile_file_and_inch_units(tmp_path):
+    text = (load_profile.__globals__["PROFILE_DIR"] / "generic-marlin.toml").read_text()
+    path = tmp_path / "mine.toml"
+    path.write_text(text.replace('units = "mm"', 'units = "in"').replace("bed = [220.0, 220.0]", "bed = [10, 8]"))
+    profile = load_profile(path)
+    assert profile.name == "mine" and profile.bed_mm == pytest.approx((254.0, 203.2))
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (("feed_ratio = 1.0", "feed_ratio = -1.0"), "feed_ratio must be > 0"),
+        (("feed_axis = \"E\"", "feed_axis = \"X\""), "feed_axis"),
+        (("cutter_offset = 0.0", "cutter_offset = 50.0"), "shorter than cutter_offset"),
+        (("print_speed = 360.0", "print_speed = \"fast\""), "print_speed must be a finite number"),
+        (("units = \"mm\"", "units = \"furlong\""), "units must be mm or in"),
+        (("units = \"mm\"", "unit = \"mm\""), "unknown field 'unit'"),
+        (("bed = [220.0, 220.0]", "bed = [220.0]"), "bed must be"),
+        (("travel_height = 5.0", "travel_height = 0.1"), "below print_height"),
+        (("units = \"mm\"", "units = "), "cannot read printer profile"),
+    ],
+)
+def test_bad_profiles_name_the_field(tmp_path, change, message):
+    text = (load_profile.__globals__["PROFILE_DIR"] / "generic-marlin.toml").read_text()
+    assert change[0] in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text.replace(change[0], change[1]))
+    with pytest.raises(ValueError, match=message) as info:
+        load_profile(path)
+    assert "\n" not in str(info.value)
+
+
+def test_unknown_profile_lists_the_shipped_ones(tmp_path):
+    with pytest.raises(ValueError, match="unknown printer profile 'prusa'.*generic-marlin"):
+        load_profile("prusa")
+    with pytest.raises(ValueError, match="does not exist"):
+        load_profile(tmp_path / "none.toml")
