@@ -94,6 +94,7 @@ nav:
   - Tutorials:
       - The ball toy: tutorials/ball-toy.md
       - Your own problem: tutorials/your-own-problem.md
+      - Printing a drawing: tutorials/fiber-printing.md
   - Guides:
       - Adding a problem: adding-a-problem.md
       - Reproducing the paper: reproducing.md

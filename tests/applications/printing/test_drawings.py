@@ -122,7 +122,9 @@ def test_an_entity_expansion_bomb_is_refused(tmp_path):
     entities = ['<!ENTITY e0 "lollollollollollollollollollol">'] + [
         f'<!ENTITY e{k} "{f"&e{k - 1};" * 10}">' for k in range(1, 10)
     ]
-    bomb = f'<?xml version="1.0"?><!DOCTYPE svg [{"".join(entities)}]>{SVG_HEAD}><path id="&e9;" d="M 0 0 L 100 0"/></svg>'
+    bomb = (
+        f'<?xml version="1.0"?><!DOCTYPE svg [{"".join(entities)}]>{SVG_HEAD}><path id="&e9;" d="M 0 0 L 100 0"/></svg>'
+    )
     with pytest.raises(ValueError, match="cannot read SVG .*amplification") as info:
         read_drawing(write(tmp_path, "bomb.svg", bomb))
     assert "\n" not in str(info.value)

@@ -28,14 +28,14 @@ def test_a_profile_file_and_inch_units(tmp_path):
     "change, message",
     [
         (("feed_ratio = 1.0", "feed_ratio = -1.0"), "feed_ratio must be > 0"),
-        (("feed_axis = \"E\"", "feed_axis = \"X\""), "feed_axis"),
+        (('feed_axis = "E"', 'feed_axis = "X"'), "feed_axis"),
         (("cutter_offset = 0.0", "cutter_offset = 50.0"), "shorter than cutter_offset"),
-        (("print_speed = 360.0", "print_speed = \"fast\""), "print_speed must be a finite number"),
-        (("units = \"mm\"", "units = \"furlong\""), "units must be mm or in"),
-        (("units = \"mm\"", "unit = \"mm\""), "unknown field 'unit'"),
+        (("print_speed = 360.0", 'print_speed = "fast"'), "print_speed must be a finite number"),
+        (('units = "mm"', 'units = "furlong"'), "units must be mm or in"),
+        (('units = "mm"', 'unit = "mm"'), "unknown field 'unit'"),
         (("bed = [220.0, 220.0]", "bed = [220.0]"), "bed must be"),
         (("travel_height = 5.0", "travel_height = 0.1"), "below print_height"),
-        (("units = \"mm\"", "units = "), "cannot read printer profile"),
+        (('units = "mm"', "units = "), "cannot read printer profile"),
     ],
 )
 def test_bad_profiles_name_the_field(tmp_path, change, message):

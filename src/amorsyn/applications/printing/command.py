@@ -30,8 +30,15 @@ class PlanCommand:
             help="plan every path of the drawing into one program for this printer: a shipped profile "
             "(generic-marlin, cutter-mcode-axis, servo-cut-e) or a profile .toml",
         )
-        p.add_argument("--path", action="append", metavar="ID", help="plan only this drawing path (SVG id, DXF handle); repeatable")
-        p.add_argument("--layer", action="append", metavar="NAME", help="plan only the paths in this layer (SVG group id or label, DXF layer); repeatable")
+        p.add_argument(
+            "--path", action="append", metavar="ID", help="plan only this drawing path (SVG id, DXF handle); repeatable"
+        )
+        p.add_argument(
+            "--layer",
+            action="append",
+            metavar="NAME",
+            help="plan only the paths in this layer (SVG group id or label, DXF layer); repeatable",
+        )
         p.add_argument("--material", default="carbon-fiber", help="carbon-fiber, kevlar or a preset .toml")
         p.add_argument("--model", help="encoder run directory (default: the model shipped for the material)")
         p.add_argument("--refine-steps", type=int, default=0, help="BFGS steps through the surrogate after the encoder")

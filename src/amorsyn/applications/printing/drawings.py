@@ -25,6 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,6 +43,9 @@ JOIN_TOLERANCE_MM = 0.01
 
 CLOSED_TOLERANCE_MM = 1e-6
 """A path whose ends are this close is closed."""
+
+INKSCAPE_LABEL = "{http://www.inkscape.org/namespaces/inkscape}label"
+"""The attribute naming an Inkscape layer (a group), as svgelements keys it."""
 
 _DXF_MM_PER_UNIT = {1: 25.4, 2: 304.8, 4: 1.0, 5: 10.0, 6: 1000.0, 14: 100.0}
 """``$INSUNITS`` codes: inch, foot, mm, cm, m, dm."""
@@ -122,7 +126,8 @@ def read_svg(path: Path, units: str = "mm", *, page_origin: bool = True) -> tupl
         svg = SVG.parse(str(path), reify=True, ppi=96.0)
     except Exception as e:  # expat's ParseError, and whatever svgelements raises on bad attributes
         raise ValueError(f"cannot read SVG {path}: {_first_line(e)}") from None
-    physical = svg.values.get("width") is not None or svg.values.get("height") is not None
+    root = svg.values or {}
+    physical = root.get("width") is not None or root.get("height") is not None
     mm = MM_PER_PX if physical else UNITS[units] / UNITS["mm"]
     page_height = float(svg.height) if physical and svg.height and page_origin else 0.0
     paths: list[DrawingPath] = []
@@ -130,7 +135,8 @@ def read_svg(path: Path, units: str = "mm", *, page_origin: bool = True) -> tupl
     def walk(group, layers: tuple[str, ...]) -> None:
         for element in group:
             if isinstance(element, Group):
-                names = (element.id, element.values.get("{http://www.inkscape.org/namespaces/inkscape}label"))
+                label = (element.values or {}).get(INKSCAPE_LABEL)
+                names = (element.id, label)
                 walk(element, layers + tuple(n for n in names if n and n not in layers))
             elif isinstance(element, Shape):
                 try:
@@ -157,30 +163,34 @@ def _svg_points(subpath, tolerance: float) -> np.ndarray:
     for segment in subpath:
         if isinstance(segment, Move):
             if segment.end is not None:
-                points.append(complex(segment.end.x, segment.end.y))
+                points.append(_complex(segment.end))
             continue
         if segment.start is None or segment.end is None:
             continue
         if not points:
-            points.append(complex(segment.start.x, segment.start.y))
+            points.append(_complex(segment.start))
         if isinstance(segment, (Line, Close)):
-            points.append(complex(segment.end.x, segment.end.y))
+            points.append(_complex(segment.end))
             continue
         # a point every 20 tolerances: the chord error h^2 / 8r stays within it for radii >= 50 tolerances
         count = max(8, min(4000, int(math.ceil(float(segment.length()) / (20 * tolerance)))))
         ts = np.linspace(0.0, 1.0, count + 1)[1:]
-        points += [complex(p.x, p.y) for p in (segment.point(t) for t in ts)]
+        points += [_complex(segment.point(t)) for t in ts]
     z = np.array(points, dtype=np.complex128)
     return np.stack([z.real, z.imag], axis=1)
 
 
+def _complex(point: Any) -> complex:
+    return complex(float(point.x), float(point.y))
+
+
 # ---- DXF ----------------------------------------------------------------------------------------
 def _read_dxf(path: Path, units: str) -> list[DrawingPath]:
-    import ezdxf
     from ezdxf import path as dxf_path
+    from ezdxf.filemanagement import readfile
 
     try:
-        document = ezdxf.readfile(str(path))
+        document = readfile(str(path))
     except Exception as e:  # ezdxf's DXFStructureError, IOError, UnicodeDecodeError
         raise ValueError(f"cannot read DXF {path}: {_first_line(e)}") from None
     code = int(document.header.get("$INSUNITS", 0))
@@ -203,29 +213,33 @@ def _chain(pieces: list[tuple[str, str, np.ndarray]]) -> list[DrawingPath]:
     Hand-written: ezdxf has no joining of separate entities into polylines; the pieces of a
     drawing are few, so a quadratic scan is fine.
     """
-    open_pieces = [list(p) for p in pieces]
+
+    def gap(a: np.ndarray, b: np.ndarray) -> float:
+        return float(np.hypot(*(a - b)))
+
+    left = list(pieces)
     paths: list[DrawingPath] = []
-    while open_pieces:
-        handle, layer, points = open_pieces.pop(0)
+    while left:
+        handle, layer, points = left.pop(0)
         grown = True
-        while grown and np.hypot(*(points[-1] - points[0])) > JOIN_TOLERANCE_MM:
+        while grown and gap(points[-1], points[0]) > JOIN_TOLERANCE_MM:
             grown = False
-            for i, (_, other_layer, other) in enumerate(open_pieces):
+            for i, (_, other_layer, other) in enumerate(left):
                 if other_layer != layer:
                     continue
                 for candidate in (other, other[::-1]):
-                    if np.hypot(*(candidate[0] - points[-1])) <= JOIN_TOLERANCE_MM:
+                    if gap(candidate[0], points[-1]) <= JOIN_TOLERANCE_MM:
                         points = np.concatenate([points, candidate[1:]])
-                    elif np.hypot(*(candidate[-1] - points[0])) <= JOIN_TOLERANCE_MM:
+                    elif gap(candidate[-1], points[0]) <= JOIN_TOLERANCE_MM:
                         points = np.concatenate([candidate[:-1], points])
                     else:
                         continue
-                    open_pieces.pop(i)
+                    left.pop(i)
                     grown = True
                     break
                 if grown:
                     break
-        if np.hypot(*(points[-1] - points[0])) <= JOIN_TOLERANCE_MM and len(points) > 2:
+        if len(points) > 2 and gap(points[-1], points[0]) <= JOIN_TOLERANCE_MM:
             points = np.concatenate([points[:-1], points[:1]])  # closed exactly
         paths.append(DrawingPath(handle, points, (layer,)))
     return paths

@@ -32,7 +32,7 @@ import numpy as np
 from ...data import atomic_write_text
 from .drawings import DrawingPath, read_drawing, select_paths
 from .gcode import job_gcode
-from .ordering import oriented, order_paths, travel_length
+from .ordering import order_paths, oriented, travel_length
 from .plan import chamfer_points, laid_fiber, load_planner, write_points
 from .plots import plot_job, plot_job_paths
 from .profiles import load_profile
@@ -80,7 +80,9 @@ def plan_job(
     """
     t_start = time.perf_counter()
     if refine_steps < 0 or corrections < 0 or (corrections and not refine_steps):
-        raise ValueError(f"refine_steps must be >= 0 and corrections need refine_steps > 0, got {refine_steps}, {corrections}")
+        raise ValueError(
+            f"refine_steps must be >= 0 and corrections need refine_steps > 0, got {refine_steps}, {corrections}"
+        )
     from ...problems.extruder_path import geometry
     from ...problems.extruder_path.materials import load_material
     from ...problems.extruder_path.problem import uniform_resample
@@ -108,7 +110,9 @@ def plan_job(
     seconds = time.perf_counter() - t0
 
     entries, plans = [], []
-    for k, ((p, _), target, goal, design, start) in enumerate(zip(ordered, targets, goals, designs, starts, strict=True)):
+    for k, ((p, _), target, goal, design, start) in enumerate(
+        zip(ordered, targets, goals, designs, starts, strict=True)
+    ):
         label = _label(p, index[id(p)])
         planned = laid_fiber(problem, design, f"the planned fiber of {label}")
         unplanned = laid_fiber(problem, target - start, f"the unplanned fiber of {label} (the target itself)")
@@ -169,8 +173,17 @@ def plan_job(
     atomic_write_text(out / "job.gcode", program)
     if figures:
         names = [e["name"] for e in entries]
-        plot_job(out / "preview.png", [p[3] for p in plans], [p[1] for p in plans], [p[0] for p in plans], profile.bed_mm, names)
-        plot_job_paths(out / "paths.png", plans, names, [(e["chamfer_unplanned"], e["chamfer_planned"]) for e in entries])
+        plot_job(
+            out / "preview.png",
+            [p[3] for p in plans],
+            [p[1] for p in plans],
+            [p[0] for p in plans],
+            profile.bed_mm,
+            names,
+        )
+        plot_job_paths(
+            out / "paths.png", plans, names, [(e["chamfer_unplanned"], e["chamfer_planned"]) for e in entries]
+        )
     summary["job"]["seconds_total"] = float(time.perf_counter() - t_start)
     atomic_write_text(out / "plan.json", json.dumps(summary, indent=2) + "\n")
     return summary

@@ -64,19 +64,21 @@ def plot_job(
 ) -> Path:
     """``preview.png``: the whole job on the bed (mm): every target, its planned fiber, and the
     travel moves from the bed's origin through the paths in printing order (numbered)."""
+    from matplotlib.patches import Rectangle
+
     from ...report import pyplot
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, max(3.0, min(10.0, 7 * bed[1] / bed[0]))))
-    ax.add_patch(plt.Rectangle((0, 0), bed[0], bed[1], fill=False, color="0.6", lw=1))
+    ax.add_patch(Rectangle((0, 0), bed[0], bed[1], fill=False, color="0.6", lw=1))
     position = np.zeros(2)
-    for k, (target, fiber, extruder, name) in enumerate(zip(targets, fibers, extruder_paths, names, strict=True)):
+    for k, (target, fiber, extruder) in enumerate(zip(targets, fibers, extruder_paths, strict=True)):
         ax.plot(*target.T, color="k", ls="--", lw=0.8, alpha=0.6, label="target" if k == 0 else None)
         ax.plot(*fiber.T, color="C0", lw=1.2, label="planned fiber" if k == 0 else None)
         ax.plot(*np.stack([position, extruder[0]]).T, color="C1", lw=0.8, ls=":", label="travel" if k == 0 else None)
         ax.annotate(f"{k + 1}", extruder[0], fontsize=7, color="C3")
         position = extruder[-1]
-    ax.set_title(f"{len(names)} fiber paths, numbered in printing order; travel from the origin", fontsize=9)
+    ax.set_title(f"{len(targets)} fiber paths, numbered in printing order; travel from the origin", fontsize=9)
     ax.set_xlim(-0.02 * bed[0], 1.02 * bed[0])
     ax.set_ylim(-0.02 * bed[1], 1.02 * bed[1])
     ax.set_aspect("equal")
@@ -112,11 +114,16 @@ def plot_job_paths(
         ax.plot(*design.T, color="C3", lw=0.6, label="extruder path")
         ax.plot(*unplanned.T, color="0.6", lw=0.8, label="unplanned fiber")
         ax.plot(*planned.T, color="C0", lw=1.0, label="planned fiber")
-        ax.set_title(f"{k + 1}. {name}\nChamfer {c_pl:.3g} mm (unplanned {c_un:.3g})", fontsize=7)
+        size = np.ptp(np.concatenate([target, design]), axis=0)
+        ax.set_title(
+            f"{k + 1}. {name}, {size[0]:.0f} x {size[1]:.0f} mm\nChamfer {c_pl:.3g} mm (unplanned {c_un:.3g})",
+            fontsize=7,
+        )
         ax.set_aspect("equal", adjustable="datalim")
-        ax.tick_params(labelsize=6)
+        ax.set_xticks([])  # no tick labels: the panels' sizes are in their titles (and ticks are slow)
+        ax.set_yticks([])
     axes.flat[0].legend(fontsize=5, loc="best")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=1 - 0.35 / rows, wspace=0.08, hspace=0.35)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
