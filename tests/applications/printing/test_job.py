@@ -225,3 +225,33 @@ def test_a_simulator_failure_names_the_path_and_its_cause(tmp_path, monkeypatch)
     assert "path 'rib'" in message and "link 12 left the bed" in message and "planned" in message
     assert "scale" in message and "\n" not in message
     assert not (tmp_path / "out").exists()
+
+
+def test_a_dxf_through_the_command_line_with_a_layer(tmp_path, capsys):
+    import ezdxf
+
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 4  # millimetres
+    msp = doc.modelspace()
+    msp.add_lwpolyline([(40, 40), (100, 40), (100, 80), (40, 80)], close=True, dxfattribs={"layer": "fiber"})
+    msp.add_line((40, 120), (80, 120), dxfattribs={"layer": "fiber"})  # a line and an arc: one chain
+    msp.add_arc((80, 140), 20, 270, 90, dxfattribs={"layer": "fiber"})
+    msp.add_line((0, 0), (200, 0), dxfattribs={"layer": "frame"})
+    doc.saveas(tmp_path / "part.dxf")
+    out = tmp_path / "out"
+    code = main(["plan", str(tmp_path / "part.dxf"), "--layer", "fiber", "--printer", "servo-cut-e", "--out", str(out)])
+    assert code == 0, capsys.readouterr().err
+    job = json.loads(capsys.readouterr().out)
+    assert job["n_paths"] == 2 and job["printer"] == "servo-cut-e"
+    summary = json.loads((out / "plan.json").read_text())
+    lengths = sorted(e["target_length"] for e in summary["paths"])
+    assert lengths == pytest.approx(sorted([200.0, 40 + 20 * np.pi]), rel=1e-3)
+    check_program((out / "job.gcode").read_text(), load_profile("servo-cut-e"), planned_paths(out, summary))
+
+
+def test_feed_rate_belongs_to_the_profile(tmp_path, capsys):
+    code = main(
+        ["plan", str(BRACKET), "--printer", "generic-marlin", "--feed-rate", "500", "--out", str(tmp_path / "o")]
+    )
+    assert code == 2 and "print_speed" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

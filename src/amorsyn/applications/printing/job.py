@@ -33,7 +33,7 @@ from ...data import atomic_write_text
 from .drawings import DrawingPath, read_drawing, select_paths
 from .gcode import job_gcode
 from .ordering import order_paths, oriented, travel_length
-from .plan import chamfer_points, laid_fiber, load_planner, write_points
+from .plan import chamfer_points, laid_fibers, load_planner, write_points
 from .plots import plot_job, plot_job_paths
 from .profiles import load_profile
 from .targets import UNITS, check_target
@@ -109,13 +109,16 @@ def plan_job(
     designs = np.asarray(synthesize(goals), dtype=np.float64)  # one batch: every path at once
     seconds = time.perf_counter() - t0
 
+    labels = [_label(p, index[id(p)]) for p, _ in ordered]
+    fibers = laid_fibers(
+        problem,
+        [*designs, *(t - t[0] for t in targets)],
+        [f"the planned fiber of {label}" for label in labels]
+        + [f"the unplanned fiber of {label} (the target itself)" for label in labels],
+    )
     entries, plans = [], []
-    for k, ((p, _), target, goal, design, start) in enumerate(
-        zip(ordered, targets, goals, designs, starts, strict=True)
-    ):
-        label = _label(p, index[id(p)])
-        planned = laid_fiber(problem, design, f"the planned fiber of {label}")
-        unplanned = laid_fiber(problem, target - start, f"the unplanned fiber of {label} (the target itself)")
+    for k, ((p, _), label, goal, design, start) in enumerate(zip(ordered, labels, goals, designs, starts, strict=True)):
+        planned, unplanned = fibers[k], fibers[len(ordered) + k]
         chamfers = [geometry.chamfer_distance(chamfer_points(f), goal) / MM for f in (planned, unplanned)]
         in_mm = [(a + start) / MM for a in (design, planned, unplanned, goal)]
         _check_on_bed(in_mm[0], f"the planned extruder path of {label}", profile)
@@ -129,7 +132,7 @@ def plan_job(
                 "closed": p.closed,
                 "dir": f"paths/{k + 1:02d}-{_safe(p.name)}",
                 "start": [float(v) for v in in_mm[0][0]],
-                "target_length": _length(target) / MM,
+                "target_length": _length(targets[k]) / MM,
                 "extruder_path_length": _length(in_mm[0]),
                 "fiber_length_planned": _length(in_mm[1]),
                 "chamfer_planned": float(chamfers[0]),

@@ -43,7 +43,7 @@ from .targets import UNITS, check_target, read_target
 DENSIFY_STEP = 0.005
 """Extra points inserted along a path before laying it, so the output fiber is dense (model units)."""
 
-__all__ = ["chamfer_points", "laid_fiber", "load_planner", "plan", "write_points"]
+__all__ = ["chamfer_points", "laid_fiber", "laid_fibers", "load_planner", "plan", "write_points"]
 
 
 def load_planner(
@@ -232,6 +232,45 @@ def laid_fiber(problem: Any, path: np.ndarray, what: str = "the path") -> np.nda
         raise ValueError(f"the {engine} simulator laid no finite fiber along {what}; {hint}")
     keep = np.concatenate([[True], np.any(np.abs(np.diff(u, axis=0)) > 1e-12, axis=1)])
     return u[keep]
+
+
+def laid_fibers(problem: Any, paths: Sequence[np.ndarray], whats: Sequence[str]) -> list[np.ndarray]:
+    """:func:`laid_fiber` of every path, laid in one batch of the simulator (the leash is vectorised
+    over paths): each path is densified to the same number of points, collinear points added along
+    its own segments so the nozzle's route is unchanged. If the batch fails, the paths are laid one
+    by one, so that the error names the path that fails."""
+    dense = [np.asarray(p, dtype=np.float64) for p in paths]
+    count = max(len(_densify(p)) for p in dense)
+    try:
+        u = problem.lay(np.stack([_densify_to(p, count) for p in dense]))
+    except (RuntimeError, ValueError, ArithmeticError):
+        u = None
+    fibers = []
+    for k, (path, what) in enumerate(zip(dense, whats, strict=True)):
+        if u is None or not np.isfinite(u[k]).all():
+            fibers.append(laid_fiber(problem, path, what))  # raises the one-line error naming the path
+            continue
+        keep = np.concatenate([[True], np.any(np.abs(np.diff(u[k], axis=0)) > 1e-12, axis=1)])
+        fibers.append(u[k][keep])
+    return fibers
+
+
+def _densify_to(path: np.ndarray, count: int, step: float = DENSIFY_STEP) -> np.ndarray:
+    """The polyline with ``count`` points: its vertices, points at most ``step`` apart, and the
+    further points spread over its segments in proportion to their lengths (all on the segments)."""
+    seg = np.hypot(*np.diff(path, axis=0).T)
+    pieces = np.maximum(1, np.ceil(seg / step)).astype(np.int64)
+    extra = count - 1 - int(pieces.sum())
+    if extra > 0:
+        add = np.floor(extra * seg / seg.sum()).astype(np.int64)
+        left = extra - int(add.sum())
+        add[np.argsort(-seg / (pieces + add), kind="stable")[:left]] += 1  # left < len(seg)
+        pieces += add
+    owner = np.repeat(np.arange(len(seg)), pieces)  # the segment of each piece
+    first = np.cumsum(pieces) - pieces
+    fraction = (np.arange(len(owner)) - first[owner]) / pieces[owner]
+    points = path[owner] + fraction[:, None] * (path[owner + 1] - path[owner])
+    return np.concatenate([points, path[-1:]])
 
 
 def chamfer_points(fiber: np.ndarray) -> np.ndarray:

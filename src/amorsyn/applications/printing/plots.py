@@ -93,10 +93,12 @@ def plot_job(
 def plot_job_paths(
     path: Path, plans: list[list[np.ndarray]], names: list[str], chamfers: list[tuple[float, float]]
 ) -> Path:
-    """``paths.png``: a panel per path (mm): target, extruder path, unplanned and planned fiber.
+    """``paths.png``: a cell per path: target, extruder path, unplanned and planned fiber, each path
+    scaled to fill its cell (its size in mm in the cell's label).
 
-    ``plans`` holds per path ``[extruder path, planned fiber, unplanned fiber, target]``; ``chamfers``
-    the (unplanned, planned) Chamfer distances.
+    ``plans`` holds per path ``[extruder path, planned fiber, unplanned fiber, target]`` in mm;
+    ``chamfers`` the (unplanned, planned) Chamfer distances. The cells share one set of axes: a
+    figure of many small axes takes seconds to draw.
     """
     from ...report import pyplot
 
@@ -104,26 +106,35 @@ def plot_job_paths(
     n = len(plans)
     cols = min(n, 5)
     rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(2.6 * cols, 2.6 * rows), squeeze=False)
-    for ax in axes.flat[n:]:
-        ax.set_axis_off()
-    for k, (ax, (design, planned, unplanned, target), name, (c_un, c_pl)) in enumerate(
-        zip(axes.flat, plans, names, chamfers, strict=False)
-    ):
-        ax.plot(*target.T, color="k", ls="--", lw=0.8, alpha=0.6, label="target")
-        ax.plot(*design.T, color="C3", lw=0.6, label="extruder path")
-        ax.plot(*unplanned.T, color="0.6", lw=0.8, label="unplanned fiber")
-        ax.plot(*planned.T, color="C0", lw=1.0, label="planned fiber")
-        size = np.ptp(np.concatenate([target, design]), axis=0)
-        ax.set_title(
+    fig, ax = plt.subplots(figsize=(2.6 * cols, 2.7 * rows))
+    styles = (
+        ("k", "--", 0.8, "target"),
+        ("C3", "-", 0.6, "extruder path"),
+        ("0.6", "-", 0.8, "unplanned fiber"),
+        ("C0", "-", 1.0, "planned fiber"),
+    )
+    for k, (curves, name, (c_un, c_pl)) in enumerate(zip(plans, names, chamfers, strict=True)):
+        design, planned, unplanned, target = curves
+        every = np.concatenate(curves)
+        low, size = every.min(axis=0), np.ptp(every, axis=0)
+        scale = 0.8 / max(float(size.max()), 1e-9)  # the cell is 1 x 1, the path 0.8 across
+        origin = np.array([k % cols, -(k // cols)]) + 0.5 - 0.5 * scale * size
+        for curve, (color, ls, lw, label) in zip((target, design, unplanned, planned), styles, strict=True):
+            ax.plot(*((curve - low) * scale + origin).T, color=color, ls=ls, lw=lw, label=label if k == 0 else None)
+        ax.text(
+            k % cols + 0.5,
+            -(k // cols) + 1.0,
             f"{k + 1}. {name}, {size[0]:.0f} x {size[1]:.0f} mm\nChamfer {c_pl:.3g} mm (unplanned {c_un:.3g})",
+            ha="center",
+            va="top",
             fontsize=7,
         )
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_xticks([])  # no tick labels: the panels' sizes are in their titles (and ticks are slow)
-        ax.set_yticks([])
-    axes.flat[0].legend(fontsize=5, loc="best")
-    fig.subplots_adjust(left=0.02, right=0.98, bottom=0.02, top=1 - 0.35 / rows, wspace=0.08, hspace=0.35)
+    ax.set_xlim(0, cols)
+    ax.set_ylim(-rows + 1, 1.05)
+    ax.set_aspect("equal")
+    ax.set_axis_off()
+    ax.legend(fontsize=6, loc="lower right", ncols=4, bbox_to_anchor=(1.0, 1.0))
+    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.01, top=0.93)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
