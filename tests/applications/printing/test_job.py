@@ -155,6 +155,7 @@ def svg(tmp_path, body, name="d.svg"):
 BAD_DRAWINGS = {
     "no path": ("<text>hi</text>", "contains no path"),
     "one point": ('<path id="dot" d="M 10 10 L 10 10"/>', "path 'dot' .*fewer than 2 distinct"),
+    "a bare move": ('<path id="move" d="M 10 10"/>', "path 'move' .*fewer than 2 distinct"),
     "too long": ('<path id="long" d="M 10 10 H 190 V 190 H 10 V 20"/>', "path 'long' .*more than the 435 mm"),
     "outside the bed": ('<path id="far" d="M 150 100 H 250"/>', "path 'far' .*outside the 2.. x 2.. mm bed"),
     "too short": ('<path id="stub" d="M 10 10 H 25"/>', "path 'stub' .*shorter"),

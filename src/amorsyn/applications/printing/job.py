@@ -98,7 +98,7 @@ def plan_job(
 
     legs = order_paths([p.points for p in drawn], [p.closed for p in drawn])
     ordered = [(drawn[leg.index], oriented(drawn[leg.index].points, drawn[leg.index].closed, leg)) for leg in legs]
-    targets = [check_target(points, params, "mm") for _, points in ordered]  # model units
+    targets = [_model_points(points, _label(p, index[id(p)]), params) for p, points in ordered]
 
     synthesize, problem, model_dir = load_planner(
         material, model_dir, simulator=simulator, refine_steps=refine_steps, corrections=corrections
@@ -205,13 +205,18 @@ def _label(p: DrawingPath, drawing_index: int) -> str:
     return f"path {p.name!r} (drawing path {drawing_index})"
 
 
+def _model_points(points: np.ndarray, label: str, params: Any) -> np.ndarray:
+    """:func:`.targets.check_target` of a path in mm: its points in model units, or the error naming it."""
+    try:
+        return check_target(points, params, "mm")
+    except ValueError as e:
+        raise ValueError(f"{label}: {e}") from None
+
+
 def _check_path(p: DrawingPath, drawing_index: int, params: Any, profile: Any) -> None:
     """The checks of one drawing path, each failure a one-line error naming it."""
     label = _label(p, drawing_index)
-    try:
-        check_target(p.points, params, "mm")
-    except ValueError as e:
-        raise ValueError(f"{label}: {e}") from None
+    _model_points(p.points, label, params)
     length = _length(p.points)
     shortest = profile.min_fiber_length * profile.mm_per_unit
     if length < shortest:

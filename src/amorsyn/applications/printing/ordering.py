@@ -17,9 +17,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Leg", "order_paths", "travel_length"]
+__all__ = ["TWO_OPT_MAX_PATHS", "Leg", "order_paths", "oriented", "travel_length"]
 
 _MAX_PASSES = 50
+
+TWO_OPT_MAX_PATHS = 150
+"""Larger jobs keep the nearest-neighbour order: 2-opt's cost grows as the paths cubed (1.5 s at 150)."""
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,9 @@ def order_paths(
 ) -> list[Leg]:
     """The legs of a short tour through ``paths`` (each ``(k, 2)``), from ``home``.
 
-    ``improve=False``: the nearest-neighbour tour alone, without the 2-opt passes.
+    ``improve=False``: the nearest-neighbour tour alone, without the 2-opt passes (also the case
+    for more than ``TWO_OPT_MAX_PATHS`` paths). Each step is vectorised over the paths; a 2-opt
+    move's change of travel is computed from its four ends.
     """
     home_xy = np.asarray(home, dtype=np.float64)
     n = len(paths)
@@ -67,50 +72,69 @@ def order_paths(
         a, b = paths[leg.index][0], paths[leg.index][-1]
         return (b, a) if leg.reversed else (a, b)
 
-    # nearest neighbour: the closest entry point of any unprinted path
+    # nearest neighbour: the closest entry point (any vertex of a closed path, either end of an open one)
+    vertices = np.concatenate(rings)
+    owner = np.concatenate([np.full(len(r), i) for i, r in enumerate(rings)])
+    slot = np.concatenate([np.arange(len(r)) for r in rings])
+    alive = np.ones(len(vertices), dtype=bool)
     order: list[Leg] = []
-    left = set(range(n))
     position = home_xy
-    while left:
-        best: tuple[float, Leg] | None = None
-        for i in sorted(left):
-            d = np.hypot(*(rings[i] - position).T)
-            k = int(np.argmin(d))
-            leg = Leg(i, start=k) if closed[i] else Leg(i, reversed=k == 1)
-            if best is None or d[k] < best[0]:
-                best = (float(d[k]), leg)
-        assert best is not None
-        order.append(best[1])
-        left.remove(best[1].index)
-        position = ends(best[1])[1]
-
-    def cost(legs: list[Leg]) -> float:
-        return travel_length([ends(leg) for leg in legs], home_xy)
+    for _ in range(n):
+        d = np.where(alive, np.hypot(*(vertices - position).T), np.inf)
+        v = int(np.argmin(d))
+        i, k = int(owner[v]), int(slot[v])
+        leg = Leg(i, start=k) if closed[i] else Leg(i, reversed=k == 1)
+        order.append(leg)
+        alive[owner == i] = False
+        position = ends(leg)[1]
 
     def flip(leg: Leg) -> Leg:
         return leg if closed[leg.index] else Leg(leg.index, reversed=not leg.reversed)
 
-    current = cost(order)
-    for _ in range(_MAX_PASSES if improve else 0):
-        improved = False
-        for i in range(n - 1):
-            for j in range(i + 1, n):
-                candidate = order[:i] + [flip(leg) for leg in reversed(order[i : j + 1])] + order[j + 1 :]
-                c = cost(candidate)
-                if c < current - 1e-9:
-                    order, current, improved = candidate, c, True
+    for _ in range(_MAX_PASSES if improve and n <= TWO_OPT_MAX_PATHS else 0):
+        improved = _two_opt(order, ends, flip, home_xy)
         # closed paths: the start vertex closest to the way from the previous exit to the next entry
-        for position_in_order, leg in enumerate(order):
+        for at, leg in enumerate(order):
             if not closed[leg.index]:
                 continue
-            before = ends(order[position_in_order - 1])[1] if position_in_order else home_xy
-            after = ends(order[position_in_order + 1])[0] if position_in_order + 1 < n else None
+            before = ends(order[at - 1])[1] if at else home_xy
             ring = rings[leg.index]
-            d = np.hypot(*(ring - before).T) + (np.hypot(*(ring - after).T) if after is not None else 0.0)
-            order[position_in_order] = Leg(leg.index, start=int(np.argmin(d)))
-        c = cost(order)
-        if c < current - 1e-9:
-            current, improved = c, True
+            d = np.hypot(*(ring - before).T)
+            if at + 1 < n:
+                d = d + np.hypot(*(ring - ends(order[at + 1])[0]).T)
+            best = int(np.argmin(d))
+            if d[best] < d[leg.start] - 1e-9:
+                order[at], improved = Leg(leg.index, start=best), True
         if not improved:
             break
     return order
+
+
+def _two_opt(order: list[Leg], ends, flip, home: np.ndarray) -> bool:
+    """Reverse runs of ``order`` in place while one shortens the travel; whether any did.
+
+    Reversing positions i..j (flipping each open path) changes only the two travels at the run's
+    ends: from the previous exit to the run's new entry (the old exit of j) and from the new exit
+    (the old entry of i) to the next entry; the travels inside the run are the same, reversed.
+    """
+    n = len(order)
+    improved = False
+    for _ in range(n * n):
+        entry = np.array([ends(leg)[0] for leg in order])
+        exit_ = np.array([ends(leg)[1] for leg in order])
+        before = np.concatenate([home[None], exit_[:-1]])  # where the nozzle comes from, per position
+        after = np.concatenate([entry[1:], np.full((1, 2), np.nan)])  # where it goes next (none at the end)
+        best = (-1e-9, -1, -1)
+        for i in range(n):
+            j = np.arange(i, n)
+            old = np.hypot(*(before[i] - entry[i])) + np.nan_to_num(np.hypot(*(exit_[j] - after[j]).T))
+            new = np.hypot(*(before[i] - exit_[j]).T) + np.nan_to_num(np.hypot(*(entry[i] - after[j]).T))
+            k = int(np.argmin(new - old))
+            if new[k] - old[k] < best[0]:
+                best = (float(new[k] - old[k]), i, i + k)
+        _, i, j = best
+        if i < 0:
+            break
+        order[i : j + 1] = [flip(leg) for leg in reversed(order[i : j + 1])]
+        improved = True
+    return improved
