@@ -122,6 +122,12 @@ def plan_job(
         chamfers = [geometry.chamfer_distance(chamfer_points(f), goal) / MM for f in (planned, unplanned)]
         in_mm = [(a + start) / MM for a in (design, planned, unplanned, goal)]
         _check_on_bed(in_mm[0], f"the planned extruder path of {label}", profile)
+        cutter = profile.cutter_offset * profile.mm_per_unit
+        if _length(in_mm[0]) < cutter:
+            raise ValueError(
+                f"the planned extruder path of {label} is {_length(in_mm[0]):.4g} mm long, shorter than the "
+                f"{cutter:.4g} mm between cutter and nozzle of printer {profile.name}; lengthen the path"
+            )
         plans.append(in_mm)
         entries.append(
             {
