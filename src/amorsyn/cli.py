@@ -310,8 +310,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-LIGHT_COMMANDS = ("problems",)
-"""Commands that need neither PyTorch nor NumPy's BLAS: they answer without importing them."""
+LIGHT_COMMANDS = ("problems", "serve")
+"""Commands that need neither PyTorch nor NumPy's BLAS: they answer without importing them (serve
+imports them on a background thread, after its page answers)."""
 
 
 def _limit_threads() -> None:

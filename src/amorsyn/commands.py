@@ -47,7 +47,10 @@ from typing import Any, Protocol, runtime_checkable
 COMMAND_GROUP = "amorsyn.commands"
 CALIBRATION_GROUP = "amorsyn.calibrations"
 
-BUILTIN_COMMANDS = {"plan": "amorsyn.applications.printing.command:PlanCommand"}
+BUILTIN_COMMANDS = {
+    "plan": "amorsyn.applications.printing.command:PlanCommand",
+    "serve": "amorsyn.applications.studio.command:ServeCommand",
+}
 """Subcommands of the applications shipped with amorsyn: name -> ``module:attribute``."""
 
 CALIBRATIONS = {"extruder-path": "amorsyn.applications.printing.calibrate:calibrate_extruder"}

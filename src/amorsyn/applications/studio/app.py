@@ -1,0 +1,168 @@
+"""The studio's ASGI app (Starlette): the page, its static files and the JSON API under it.
+
+Endpoints (``docs/studio-api.md`` has the schema of each):
+
+* ``GET /`` the page; ``GET /static/...`` its script and style, shipped in the package;
+* ``GET /api/status``: whether the models are loaded; ``GET /api/models``: the shipped models;
+* ``POST /api/synthesize`` ``{model, goals, refine_steps?}`` -> designs;
+* ``POST /api/simulate`` ``{model, designs}`` -> true realizations;
+* ``POST /api/plan`` ``{points | file: {name, text}, units?, material?}`` -> planned fiber path;
+* ``POST /api/soft-robot`` ``{target, obstacle, mode?, refine_steps?}`` and
+  ``GET /api/soft-robot/mesh``: the soft-robot tab;
+* ``POST /api/ballistic`` ``{distance}``: both launch angles and their flights.
+
+Every refusal is a 4xx with ``{"error": message}``; an unexpected failure is a 500 with a
+one-line message, never a traceback. Numeric work runs on worker threads, at most
+:data:`.engine.WORKERS` at a time, so the event loop keeps answering.
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import threading
+from collections.abc import Callable
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+import anyio.to_thread
+from anyio import CapacityLimiter
+from starlette.applications import Starlette
+from starlette.exceptions import HTTPException
+from starlette.requests import ClientDisconnect, Request
+from starlette.responses import FileResponse, JSONResponse, Response
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+
+from . import validation as v
+from .engine import WORKERS, Engine
+
+STATIC = Path(__file__).parent / "static"
+MATERIALS = ("carbon-fiber", "kevlar")
+UNITS = ("mm", "cm", "in", "unit")
+MODES = ("encoder", "refine", "verify")
+
+log = logging.getLogger("amorsyn.studio")
+
+
+async def read_body(request: Request) -> dict[str, Any]:
+    """The JSON body, refused with a 413 as soon as it passes :data:`.validation.MAX_BODY_BYTES`."""
+    declared = request.headers.get("content-length")
+    if declared is not None and declared.isdigit() and int(declared) > v.MAX_BODY_BYTES:
+        raise v.RequestError(f"the request body has {declared} bytes; at most {v.MAX_BODY_BYTES}", 413)
+    body = bytearray()
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > v.MAX_BODY_BYTES:
+            raise v.RequestError(f"the request body exceeds {v.MAX_BODY_BYTES} bytes", 413)
+    return v.parse_json(bytes(body))
+
+
+def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
+    """The studio app; ``warm`` loads the models on a background thread at start-up."""
+    engine = engine or Engine()
+    limiter = CapacityLimiter(WORKERS)
+
+    async def run(function: Callable[..., Any], *args: Any) -> Any:
+        return await anyio.to_thread.run_sync(functools.partial(function, *args), limiter=limiter)
+
+    def endpoint(handler: Callable[[Request], Any]) -> Callable[[Request], Any]:
+        @functools.wraps(handler)
+        async def wrapped(request: Request) -> Response:
+            try:
+                return JSONResponse(await handler(request))
+            except v.RequestError as e:
+                return JSONResponse({"error": str(e)}, status_code=e.status)
+            except ClientDisconnect:
+                return Response(status_code=499)
+            except Exception as e:  # a defect: logged with its traceback, answered in one line
+                log.exception("studio: %s failed", request.url.path)
+                return JSONResponse({"error": f"internal error: {type(e).__name__}"}, status_code=500)
+
+        return wrapped
+
+    async def status(request: Request) -> dict[str, Any]:
+        return {"ready": engine.ready.is_set(), "models": engine.model_names()}
+
+    async def models(request: Request) -> dict[str, Any]:
+        return {"models": await run(engine.describe)}
+
+    async def synthesize(request: Request) -> dict[str, Any]:
+        data = await read_body(request)
+        name = v.choice(data, "model", engine.model_names())
+        goals = v.field(data, "goals", list)
+        shape = tuple(await run(lambda: engine.model(name).problem.goal_shape))
+        array = v.array({"goals": goals}, "goals", shape, v.MAX_BATCH)
+        steps = v.count(data, "refine_steps", v.MAX_REFINE_STEPS)
+        return await run(engine.synthesize, name, array, steps)
+
+    async def simulate(request: Request) -> dict[str, Any]:
+        data = await read_body(request)
+        name = v.choice(data, "model", engine.model_names())
+        shape = tuple(await run(lambda: engine.model(name).problem.design_shape))
+        return await run(engine.simulate, name, v.array(data, "designs", shape, v.MAX_BATCH))
+
+    async def plan(request: Request) -> dict[str, Any]:
+        from .fiber import plan_points, read_upload
+
+        data = await read_body(request)
+        material = v.choice(data, "material", MATERIALS, "carbon-fiber")
+        units = v.choice(data, "units", UNITS, "mm")
+        feed_rate = v.number(data, "feed_rate", 1.0, 100_000.0, 360.0 if units != "in" else 360.0 / 25.4)
+        if "file" in data:
+            upload = v.field(data, "file", dict)
+            name, text = v.field(upload, "name", str), v.field(upload, "text", str)
+            points = await run(read_upload, name, text)
+        else:
+            points = v.array(data, "points", (2,), v.MAX_POINTS)
+        entry = await run(engine.model, f"extruder-path-{material}")
+        answer = await run(plan_points, entry, points, units, feed_rate)
+        return {"material": material, **answer}
+
+    async def soft_robot(request: Request) -> dict[str, Any]:
+        data = await read_body(request)
+        target = v.point(data, "target", v.SOFT_ROBOT_AREA)
+        obstacle = v.point(data, "obstacle", v.SOFT_ROBOT_AREA)
+        mode = v.choice(data, "mode", MODES, "encoder")
+        steps = v.count(data, "refine_steps", v.MAX_REFINE_STEPS, 10 if mode == "refine" else 0)
+        if mode == "refine" and steps == 0:
+            raise v.RequestError("mode 'refine' needs refine_steps >= 1")
+        return await run(engine.soft_robot, target, obstacle, mode, steps)
+
+    async def soft_robot_mesh(request: Request) -> dict[str, Any]:
+        return await run(engine.soft_robot_mesh)
+
+    async def ballistic(request: Request) -> dict[str, Any]:
+        data = await read_body(request)
+        return await run(engine.ballistic, v.number(data, "distance", 0.0, 1e6))
+
+    async def page(request: Request) -> Response:
+        return FileResponse(STATIC / "index.html", media_type="text/html")
+
+    @asynccontextmanager
+    async def lifespan(app: Starlette):
+        if warm:
+            threading.Thread(target=engine.warm_up, name="amorsyn-studio-warm-up", daemon=True).start()
+        yield
+
+    routes = [
+        Route("/", page),
+        Route("/api/status", endpoint(status)),
+        Route("/api/models", endpoint(models)),
+        Route("/api/synthesize", endpoint(synthesize), methods=["POST"]),
+        Route("/api/simulate", endpoint(simulate), methods=["POST"]),
+        Route("/api/plan", endpoint(plan), methods=["POST"]),
+        Route("/api/soft-robot", endpoint(soft_robot), methods=["POST"]),
+        Route("/api/soft-robot/mesh", endpoint(soft_robot_mesh)),
+        Route("/api/ballistic", endpoint(ballistic), methods=["POST"]),
+        Mount("/static", StaticFiles(directory=STATIC), name="static"),
+    ]
+    async def http_error(request: Request, exc: Exception) -> Response:
+        status = exc.status_code if isinstance(exc, HTTPException) else 500
+        detail = exc.detail if isinstance(exc, HTTPException) else "internal error"
+        return JSONResponse({"error": f"{request.url.path}: {detail}"}, status_code=status)
+
+    app = Starlette(routes=routes, lifespan=lifespan, exception_handlers={HTTPException: http_error})
+    app.state.engine = engine
+    return app

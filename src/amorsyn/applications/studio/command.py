@@ -1,0 +1,57 @@
+"""``amorsyn serve``: the studio, a local web page on the shipped models (registered in ``amorsyn.commands``).
+
+Only argparse and the standard library at module level: ``amorsyn --help`` imports this module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import sys
+
+LOOPBACK_NAMES = ("localhost",)
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` only listens on this machine."""
+    if host in LOOPBACK_NAMES:
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class ServeCommand:
+    """``amorsyn serve [--port P] [--host H]``: the studio on http://HOST:PORT/."""
+
+    name = "serve"
+    help = "the studio: move a goal in a local web page and see the synthesized design at once"
+
+    def add_arguments(self, p: argparse.ArgumentParser) -> None:
+        p.add_argument("--port", type=int, default=8000, help="TCP port (default: 8000)")
+        p.add_argument(
+            "--host",
+            default="127.0.0.1",
+            help="address to listen on (default: 127.0.0.1, this machine only; any other prints a warning)",
+        )
+
+    def run(self, args: argparse.Namespace) -> int:
+        if not 0 <= args.port <= 65535:
+            raise ValueError(f"--port must be in 0..65535, got {args.port}")
+        if not is_loopback(args.host):
+            print(
+                f"amorsyn serve: warning: listening on {args.host}, reachable from other machines; "
+                "the studio has no authentication",
+                file=sys.stderr,
+            )
+        try:
+            import uvicorn
+
+            from .app import create_app
+        except ImportError as e:
+            raise ValueError(f'the studio needs the studio extra ({e.name} is missing): pip install "amorsyn[studio]"') from None
+
+        print(f"amorsyn studio on http://{args.host}:{args.port}/ (Ctrl-C stops it)", flush=True)
+        uvicorn.run(create_app(), host=args.host, port=args.port, log_level="warning", access_log=False)
+        return 0

@@ -1,0 +1,270 @@
+"""The numeric work behind the studio's endpoints: shipped models loaded once, on first use, and
+what each endpoint computes. Nothing here knows HTTP; :mod:`.app` runs these functions off the
+event loop, at most :data:`WORKERS` at a time.
+
+Models are found by name among the shipped ones (``amorsyn.runs.shipped_names``): a client never
+names a file. A model's problem is the one it was trained for with its evaluation options (the
+soft robot's paper cost; the printing planner's problem for the fiber encoders, as ``amorsyn plan``
+builds it).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .validation import RequestError
+
+WORKERS = 2
+"""Requests doing numeric work at once (one per core of the machine the targets are measured on)."""
+
+
+@dataclass
+class ShippedModel:
+    """A shipped encoder ready to answer: its synthesizer, its problem and (loaded when needed) its surrogate."""
+
+    name: str
+    problem_name: str
+    problem: Any
+    synthesize: Callable[[np.ndarray], np.ndarray]
+    directory: Any
+    surrogate: Any = None
+    refined: dict[int, Callable[[np.ndarray], np.ndarray]] = field(default_factory=dict)
+
+
+def limit_threads() -> None:
+    """One BLAS and PyTorch thread: requests run side by side on threads of their own."""
+    import numpy  # noqa: F401 - loaded first, so that threadpool_limits reaches NumPy's BLAS
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    torch.set_num_threads(1)
+    threadpool_limits(1)
+
+
+class Engine:
+    """The studio's shipped models (loaded lazily, thread-safe) and its computations."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._models: dict[str, ShippedModel] = {}
+        self.ready = threading.Event()
+
+    # ---- models -----------------------------------------------------------------------------------
+    def model_names(self) -> list[str]:
+        from ...runs import shipped_names
+
+        return shipped_names()
+
+    def model(self, name: str) -> ShippedModel:
+        """The shipped model ``name`` (a :class:`RequestError` 404 for any other name)."""
+        names = self.model_names()
+        if name not in names:
+            raise RequestError(f"unknown model {name!r}; shipped: {', '.join(names)}", 404)
+        with self._lock:
+            if name not in self._models:
+                self._models[name] = self._load(name)
+            return self._models[name]
+
+    def _load(self, name: str) -> ShippedModel:
+        from ...candidates import CandidateEncoder
+        from ...evaluate import candidates_method, network_method
+        from ...registry import make_problem
+        from ...runs import SHIPPED, load_companion_surrogate, load_model
+        from ..printing.plan import load_planner
+
+        directory = SHIPPED / name / "encoder"
+        model, trained_for, meta = load_model(directory, role=("encoder", "direct-learning"))
+        if meta["problem"] == "extruder-path":
+            synthesize, problem, _ = load_planner(trained_for.material, directory)
+            return ShippedModel(name, meta["problem"], problem, synthesize, directory)
+        problem = make_problem(meta["problem"])  # evaluation options: the problem's defaults
+        entry = ShippedModel(name, meta["problem"], problem, network_method(model), directory)
+        if isinstance(model, CandidateEncoder):
+            entry.surrogate = load_companion_surrogate(directory, problem)
+            entry.synthesize = candidates_method(problem, model, entry.surrogate)
+        return entry
+
+    def refined(self, entry: ShippedModel, steps: int) -> Callable[[np.ndarray], np.ndarray]:
+        """The model's designs refined by ``steps`` BFGS steps through its companion surrogate."""
+        from ...refine import refined_method
+        from ...runs import load_companion_surrogate
+
+        if steps == 0:
+            return entry.synthesize
+        with self._lock:
+            if entry.surrogate is None:
+                entry.surrogate = load_companion_surrogate(entry.directory, entry.problem)
+            if steps not in entry.refined:
+                entry.refined[steps] = refined_method(entry.problem, entry.synthesize, entry.surrogate, steps)
+            return entry.refined[steps]
+
+    def describe(self) -> list[dict[str, Any]]:
+        """Every shipped model: name, problem and shapes (``GET /api/models``)."""
+        out = []
+        for name in self.model_names():
+            entry = self.model(name)
+            p = entry.problem
+            low, high = p.design_bounds()
+            out.append(
+                {
+                    "name": name,
+                    "problem": entry.problem_name,
+                    "goal_shape": list(p.goal_shape),
+                    "design_shape": list(p.design_shape),
+                    "realization_shape": list(p.realization_shape),
+                    "design_bounds": [np.broadcast_to(low, p.design_shape).min().item(),
+                                      np.broadcast_to(high, p.design_shape).max().item()]
+                    if low is not None else None,
+                }
+            )
+        return out
+
+    def warm_up(self) -> None:
+        """Load every shipped model and run each kind of request once (imports, compiled kernels)."""
+        limit_threads()
+        for name in self.model_names():
+            self.model(name)
+        self.soft_robot(np.array([3.0, 8.0]), np.array([-3.0, 4.0]), "encoder", 0)
+        from .fiber import demo_target, plan_points
+
+        plan_points(self.model("extruder-path-carbon-fiber"), demo_target(), "mm")
+        self.ready.set()
+
+    # ---- generic endpoints --------------------------------------------------------------------------
+    def synthesize(self, name: str, goals: np.ndarray, refine_steps: int) -> dict[str, Any]:
+        from ...optimize import clip_to_design_space
+
+        entry = self.model(name)
+        goals = check(entry.problem.check_goals, goals)
+        if entry.problem_name == "soft-robot":
+            from .validation import soft_robot_goals
+
+            soft_robot_goals(goals)
+        synthesize = self.refined(entry, refine_steps)
+        t0 = time.perf_counter()
+        designs = clip_to_design_space(entry.problem, synthesize(goals))
+        return {"model": name, "designs": designs.tolist(), "seconds": time.perf_counter() - t0}
+
+    def simulate(self, name: str, designs: np.ndarray) -> dict[str, Any]:
+        entry = self.model(name)
+        designs = check(entry.problem.check_designs, designs)
+        t0 = time.perf_counter()
+        u = np.asarray(entry.problem.simulate(designs), dtype=np.float64)
+        return {
+            "model": name,
+            "problem": entry.problem_name,
+            "realizations": np.where(np.isfinite(u), u, np.nan).tolist(),
+            "failed": int((~np.isfinite(u.reshape(len(u), -1)).all(axis=1)).sum()),
+            "seconds": time.perf_counter() - t0,
+        }
+
+    # ---- tabs ---------------------------------------------------------------------------------------
+    def soft_robot(self, target: np.ndarray, obstacle: np.ndarray, mode: str, refine_steps: int) -> dict[str, Any]:
+        """One drag of the soft-robot tab: the design for (target, obstacle) and its FEM realization."""
+        entry = self.model("soft-robot")
+        problem = entry.problem
+        g = np.concatenate([target, obstacle])[None]
+        t0 = time.perf_counter()
+        synthesize = self.refined(entry, refine_steps if mode == "refine" else 0)
+        theta = np.clip(synthesize(g), *problem.design_bounds())
+        t1 = time.perf_counter()
+        answer: dict[str, Any] = {"mode": mode, "refine_steps": refine_steps if mode == "refine" else 0}
+        if mode == "verify":
+            check = VERIFIERS["true-simulator"](problem, theta, g)
+            u = check.pop("realization")
+            answer["verification"] = check
+        else:
+            u = problem.simulate(theta)
+        t2 = time.perf_counter()
+        from ...problems.soft_robot.mesh import TOP_MIDPOINT
+
+        solved = bool(np.isfinite(u).all())
+        clearance = float(problem.clearance(u, g)[0]) if solved else math.nan
+        tip = float(np.linalg.norm(u[0, TOP_MIDPOINT] - g[0, :2])) if solved else math.nan
+        answer.update(
+            design=theta[0].tolist(),
+            realization=u[0].tolist() if solved else None,
+            solved=solved,
+            clearance=clearance if solved else None,
+            success=bool(solved and clearance >= problem.obstacle_radius),
+            tip_distance=tip if solved else None,
+            obstacle_radius=problem.obstacle_radius,
+            seconds={"synthesize": t1 - t0, "simulate": t2 - t1, "total": t2 - t0},
+        )
+        return answer
+
+    def soft_robot_mesh(self) -> dict[str, Any]:
+        from ...problems.soft_robot.mesh import TOP_MIDPOINT, make_mesh
+
+        mesh = make_mesh()
+        return {"rest": mesh.vertices.tolist(), "triangles": mesh.triangles.tolist(), "tip": TOP_MIDPOINT}
+
+    def ballistic(self, distance: float) -> dict[str, Any]:
+        """Both launch angles of the ball toy landing at ``distance`` and their drag-free flights."""
+        from ...problems.ballistic import Ballistic
+
+        problem = Ballistic()
+        if not 0 < distance <= problem.max_distance:
+            raise RequestError(f"distance must lie in (0, {problem.max_distance:.4g}] m, got {distance:g}")
+        t0 = time.perf_counter()
+        low, high = problem.analytic_angles(np.array([distance]))
+        angles = np.array([low[0], high[0]])
+        landing = problem.simulate(angles[:, None])[:, 0]
+        flights = []
+        for angle in angles:
+            duration = 2 * problem.speed * math.sin(angle) / problem.gravity
+            t = np.linspace(0.0, duration, 61)
+            x = problem.speed * math.cos(angle) * t
+            y = problem.speed * math.sin(angle) * t - 0.5 * problem.gravity * t**2
+            flights.append(np.stack([x, np.maximum(y, 0.0)], 1).tolist())
+        return {
+            "distance": distance,
+            "angles": angles.tolist(),
+            "angles_deg": np.degrees(angles).tolist(),
+            "landing": landing.tolist(),
+            "trajectories": flights,
+            "max_distance": problem.max_distance,
+            "speed": problem.speed,
+            "seconds": time.perf_counter() - t0,
+        }
+
+
+def check(checker: Callable[[np.ndarray], np.ndarray], values: np.ndarray) -> np.ndarray:
+    """A problem's own check of goals or designs, its error as a 422."""
+    try:
+        return checker(values)
+    except ValueError as e:
+        raise RequestError(str(e).splitlines()[0]) from None
+
+
+def verify_by_simulation(problem: Any, theta: np.ndarray, g: np.ndarray) -> dict[str, Any]:
+    """Verification of designs by re-simulating them with the true simulator: the true cost L_g
+    and success, one simulation each. A verification ladder with the same signature and answer
+    keys can take its place in :data:`VERIFIERS`."""
+    import torch
+
+    u = problem.simulate(theta)
+    ok = bool(np.isfinite(u).all())
+    cost = math.nan
+    if ok:
+        with torch.no_grad():
+            cost = float(problem.cost(torch.as_tensor(theta), torch.as_tensor(u), torch.as_tensor(g))[0])
+    success = ok and bool(problem.metrics(theta, u, g)["successes"] == len(u))
+    return {
+        "method": "true-simulator",
+        "true_cost": cost if ok else None,
+        "success": success,
+        "simulations": 1,
+        "realization": u,
+    }
+
+
+VERIFIERS: dict[str, Callable[[Any, np.ndarray, np.ndarray], dict[str, Any]]] = {"true-simulator": verify_by_simulation}
+"""How the soft-robot tab's verify switch checks a design: name -> (problem, designs, goals) -> answer."""

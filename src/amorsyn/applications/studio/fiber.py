@@ -1,0 +1,117 @@
+"""The fiber-planning tab: a drawn or uploaded target in, the planned path and both fibers out.
+
+The same steps as :func:`amorsyn.applications.printing.plan.plan` (check the target, encode it,
+lay the fiber of the planned path and of the target itself with the true simulator, both Chamfer
+distances), kept in memory: no plot, and the CSV and G-code returned as text for the page to
+offer as downloads. An uploaded file is written under a fresh temporary directory with a name the
+server picks (``target.csv`` or ``target.svg``), so the client's file name never reaches a path.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from itertools import pairwise
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .validation import MAX_POINTS, RequestError
+
+UPLOAD_KINDS = {".csv": "target.csv", ".txt": "target.csv", ".svg": "target.svg"}
+"""Upload extensions accepted -> the server's file name for them."""
+
+
+def read_upload(name: str, text: str) -> np.ndarray:
+    """The points of an uploaded CSV or SVG target (a 422 naming the problem when it cannot be read)."""
+    from ..printing.targets import read_target
+
+    suffix = Path(name).suffix.lower()
+    if suffix not in UPLOAD_KINDS:
+        raise RequestError(f"upload a .csv or .svg file, got {Path(name).name[:60]!r}", 415)
+    with tempfile.TemporaryDirectory(prefix="amorsyn-studio-") as tmp:
+        path = Path(tmp) / UPLOAD_KINDS[suffix]
+        path.write_text(text, encoding="utf-8")
+        try:
+            points = read_target(path)
+        except ValueError as e:
+            message = str(e).splitlines()[0].replace(str(path), Path(name).name[:60])
+            raise RequestError(message) from None
+    if len(points) > MAX_POINTS:
+        raise RequestError(f"the target has {len(points)} points; at most {MAX_POINTS}", 413)
+    return points
+
+
+def demo_target() -> np.ndarray:
+    """A 200 mm sine wave (the warm-up request and the benchmark's drawn curve)."""
+    s = np.linspace(0.0, 1.0, 200)
+    return np.stack([20 + 200 * s, 80 + 30 * np.sin(2 * np.pi * s)], axis=1)
+
+
+def densify(path: np.ndarray, step: float) -> np.ndarray:
+    """The polyline with points inserted at most ``step`` apart, vertices kept; ``amorsyn plan``
+    lays its fibers along paths densified the same way, so both report the same Chamfer distances."""
+    out = [path[:1]]
+    for a, b in pairwise(path):
+        k = max(1, int(math.ceil(np.hypot(*(b - a)) / step)))
+        out.append(a + np.linspace(0.0, 1.0, k + 1)[1:, None] * (b - a))
+    return np.concatenate(out)
+
+
+def laid_fiber(problem: Any, path: np.ndarray) -> np.ndarray:
+    """The fiber the true simulator lays along ``path`` (model units), repeated touchdowns dropped."""
+    from ..printing.plan import DENSIFY_STEP
+
+    u = problem.lay(densify(np.asarray(path, dtype=np.float64), DENSIFY_STEP)[None])[0]
+    if not np.isfinite(u).all():
+        raise RequestError("the simulator could not lay fiber along the path")
+    keep = np.concatenate([[True], np.any(np.abs(np.diff(u, axis=0)) > 1e-12, axis=1)])
+    return u[keep]
+
+
+def plan_points(entry: Any, raw: np.ndarray, units: str, feed_rate: float | None = None) -> dict[str, Any]:
+    """Plan the target ``raw`` (points in ``units``) with the shipped fiber encoder ``entry``."""
+    from ...problems.extruder_path import geometry
+    from ...problems.extruder_path.polylines import CHAMFER_SPACING, fiber_points, uniform_resample
+    from ..printing.gcode import write_gcode
+    from ..printing.targets import UNITS, check_target
+
+    if len(raw) > MAX_POINTS:
+        raise RequestError(f"the target has {len(raw)} points; at most {MAX_POINTS}", 413)
+    problem = entry.problem
+    t0 = time.perf_counter()
+    try:
+        points = check_target(raw, problem.params, units)
+    except ValueError as e:
+        raise RequestError(str(e).splitlines()[0].replace("--units", "the units")) from None
+    start = points[0].copy()
+    goal = uniform_resample((points - start)[None], problem.n_points)
+    design = np.asarray(entry.synthesize(goal), dtype=np.float64)[0]
+    t1 = time.perf_counter()
+    planned = laid_fiber(problem, design)
+    unplanned = laid_fiber(problem, points - start)
+    scale = UNITS[units]
+    chamfer = lambda fiber: geometry.chamfer_distance(fiber_points(fiber[None], CHAMFER_SPACING)[0], goal[0]) / scale  # noqa: E731
+    to_file = lambda p: (p + start) / scale  # noqa: E731 - model frame -> the target's frame and units
+    path = to_file(design)
+    with tempfile.TemporaryDirectory(prefix="amorsyn-studio-") as tmp:
+        gcode_file = write_gcode(
+            Path(tmp) / "extruder_path.gcode", path, units=units, feed_rate=feed_rate, comment="amorsyn studio"
+        )
+        gcode = gcode_file.read_text()
+    csv = "x,y\n" + "".join(f"{x:.6f},{y:.6f}\n" for x, y in path)
+    return {
+        "units": units,
+        "target": to_file(goal[0]).tolist(),
+        "path": path.tolist(),
+        "planned": to_file(planned).tolist(),
+        "unplanned": to_file(unplanned).tolist(),
+        "chamfer_planned": float(chamfer(planned)),
+        "chamfer_unplanned": float(chamfer(unplanned)),
+        "n_points": len(design),
+        "csv": csv,
+        "gcode": gcode,
+        "seconds": {"synthesize": t1 - t0, "total": time.perf_counter() - t0},
+    }
