@@ -6,14 +6,14 @@ Only argparse and the standard library at module level: ``amorsyn --help`` impor
 from __future__ import annotations
 
 import argparse
-import ipaddress
-import sys
 
 LOOPBACK_NAMES = ("localhost",)
 
 
 def is_loopback(host: str) -> bool:
     """Whether ``host`` only listens on this machine."""
+    import ipaddress
+
     if host in LOOPBACK_NAMES:
         return True
     try:
@@ -37,6 +37,8 @@ class ServeCommand:
         )
 
     def run(self, args: argparse.Namespace) -> int:
+        import sys
+
         if not 0 <= args.port <= 65535:
             raise ValueError(f"--port must be in 0..65535, got {args.port}")
         if not is_loopback(args.host):

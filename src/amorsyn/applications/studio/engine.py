@@ -111,7 +111,7 @@ class Engine:
         for name in self.model_names():
             entry = self.model(name)
             p = entry.problem
-            low, high = p.design_bounds()
+            bounds = p.design_bounds()
             out.append(
                 {
                     "name": name,
@@ -119,9 +119,7 @@ class Engine:
                     "goal_shape": list(p.goal_shape),
                     "design_shape": list(p.design_shape),
                     "realization_shape": list(p.realization_shape),
-                    "design_bounds": [np.broadcast_to(low, p.design_shape).min().item(),
-                                      np.broadcast_to(high, p.design_shape).max().item()]
-                    if low is not None else None,
+                    "design_bounds": None if bounds is None else [float(np.min(bounds[0])), float(np.max(bounds[1]))],
                 }
             )
         return out

@@ -106,7 +106,12 @@ def array(data: dict[str, Any], name: str, shape: tuple[int, ...], max_rows: int
     if len(value) > max_rows:
         raise RequestError(f"field {name!r} has {len(value)} rows; at most {max_rows} per request", 413)
     try:
-        out = np.asarray(value, dtype=np.float64)
+        cells = np.asarray(value, dtype=object)
+        if any(isinstance(c, bool) for c in cells.flat):
+            raise RequestError(f"field {name!r} must hold numbers, not true/false")
+        out = cells.astype(np.float64)
+    except RequestError:
+        raise
     except (ValueError, TypeError):
         raise RequestError(f"field {name!r} must be a rectangular array of numbers") from None
     if out.shape[1:] != shape:

@@ -1,0 +1,240 @@
+"""The studio's JSON API: every answer checked against the library computing the same thing
+directly, and every bad request refused with a 4xx and a one-line JSON message."""
+
+import json
+import math
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("starlette", reason="the studio extra is not installed (pip install -e '.[studio]')")
+pytest.importorskip("httpx2", reason="Starlette's test client needs httpx2 (the test extra)")
+
+from starlette.testclient import TestClient  # noqa: E402
+
+from amorsyn.applications.studio import validation  # noqa: E402
+from amorsyn.applications.studio.app import create_app  # noqa: E402
+from amorsyn.applications.studio.command import is_loopback  # noqa: E402
+from amorsyn.applications.studio.fiber import demo_target  # noqa: E402
+from amorsyn.evaluate import network_method  # noqa: E402
+from amorsyn.problems.soft_robot.mesh import TOP_MIDPOINT  # noqa: E402
+from amorsyn.problems.soft_robot.problem import SoftRobot  # noqa: E402
+from amorsyn.runs import load_model, shipped_model  # noqa: E402
+
+GOAL = [3.0, 8.0, -3.0, 4.0]
+
+
+@pytest.fixture(scope="module")
+def client():
+    with TestClient(create_app(warm=False), raise_server_exceptions=False) as c:
+        yield c
+
+
+def post(client, path, body):
+    return client.post(path, content=body if isinstance(body, (bytes, str)) else json.dumps(body))
+
+
+def test_page_and_its_assets_are_served_from_the_package(client):
+    page = client.get("/")
+    assert page.status_code == 200 and "amorsyn studio" in page.text
+    for asset in ("/static/studio.js", "/static/studio.css"):
+        assert client.get(asset).status_code == 200
+    assert "http" not in client.get("/static/studio.js").text.replace("HTTP ", "")  # nothing fetched from elsewhere
+
+
+def test_soft_robot_answer_is_the_shipped_encoder_and_the_fem(client):
+    answer = post(client, "/api/soft-robot", {"target": GOAL[:2], "obstacle": GOAL[2:]}).json()
+    model, _, _ = load_model(shipped_model("soft-robot"))
+    g = np.array([GOAL])
+    theta = network_method(model)(g)
+    problem = SoftRobot()
+    u = problem.simulate(theta)
+    np.testing.assert_allclose(answer["design"], theta[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(answer["realization"], u[0], rtol=0, atol=1e-9)
+    assert answer["clearance"] == pytest.approx(problem.clearance(u, g)[0], abs=1e-9)
+    assert answer["tip_distance"] == pytest.approx(np.linalg.norm(u[0, TOP_MIDPOINT] - g[0, :2]), abs=1e-9)
+    assert answer["success"] == (answer["clearance"] >= 0.9)
+    assert answer["seconds"]["total"] >= answer["seconds"]["simulate"] > 0
+
+
+def test_generic_synthesize_and_simulate_give_the_tab_s_answer(client):
+    tab = post(client, "/api/soft-robot", {"target": GOAL[:2], "obstacle": GOAL[2:]}).json()
+    designs = post(client, "/api/synthesize", {"model": "soft-robot", "goals": [GOAL]}).json()["designs"]
+    realizations = post(client, "/api/simulate", {"model": "soft-robot", "designs": designs}).json()
+    np.testing.assert_allclose(designs[0], tab["design"], atol=1e-12)
+    np.testing.assert_allclose(realizations["realizations"][0], tab["realization"], atol=1e-9)
+    assert realizations["failed"] == 0
+
+
+def test_verify_reports_the_true_cost_of_the_realization(client):
+    answer = post(client, "/api/soft-robot", {"target": GOAL[:2], "obstacle": GOAL[2:], "mode": "verify"}).json()
+    problem = SoftRobot()
+    theta, u, g = (torch.tensor(np.array([x]), dtype=torch.float64) for x in (answer["design"], answer["realization"], GOAL))
+    reach = 0.5 * answer["tip_distance"] ** 2
+    assert answer["verification"]["true_cost"] == pytest.approx(float(problem.cost(theta, u, g)[0]), rel=1e-9)
+    assert answer["verification"]["true_cost"] >= reach  # barrier and regularizer only add to it
+    assert answer["verification"]["success"] == answer["success"]
+
+
+def test_refine_lowers_the_surrogate_cost_of_the_design(client):
+    from amorsyn.runs import load_companion_surrogate
+
+    body = {"target": [-4.0, 7.0], "obstacle": [-1.5, 4.2]}
+    plain = post(client, "/api/soft-robot", body).json()
+    refined = post(client, "/api/soft-robot", {**body, "mode": "refine", "refine_steps": 20}).json()
+    problem = SoftRobot()
+    surrogate = load_companion_surrogate(shipped_model("soft-robot").parent, problem)
+    g = torch.tensor([body["target"] + body["obstacle"]], dtype=torch.float64)
+
+    def surrogate_cost(design):
+        theta = torch.tensor([design], dtype=torch.float64)
+        with torch.no_grad():
+            return float(problem.cost(theta, surrogate(theta.float()).double(), g)[0])
+
+    assert refined["refine_steps"] == 20 and refined["design"] != plain["design"]
+    assert surrogate_cost(refined["design"]) < surrogate_cost(plain["design"])
+
+
+def test_plan_matches_amorsyn_plan(client, tmp_path):
+    from amorsyn.applications.printing.plan import plan
+
+    target = demo_target()
+    answer = post(client, "/api/plan", {"points": target.tolist(), "material": "kevlar"}).json()
+    summary = plan(target, tmp_path, material="kevlar")
+    assert answer["chamfer_planned"] == pytest.approx(summary["chamfer_planned"], rel=1e-9)
+    assert answer["chamfer_unplanned"] == pytest.approx(summary["chamfer_unplanned"], rel=1e-9)
+    assert answer["chamfer_planned"] < answer["chamfer_unplanned"]
+    np.testing.assert_allclose(np.loadtxt(tmp_path / "extruder_path.csv", delimiter=",", skiprows=1), answer["path"], atol=2e-6)
+    moves = lambda text: [line for line in text.splitlines() if line.startswith("G")]  # noqa: E731
+    assert moves(answer["gcode"]) == moves((tmp_path / "extruder_path.gcode").read_text())
+    fiber = np.loadtxt(tmp_path / "fiber_planned.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(answer["planned"], fiber, atol=2e-6)
+
+
+def test_uploaded_csv_and_svg_are_planned(client):
+    csv = "x,y\n" + "".join(f"{x},{y}\n" for x, y in demo_target())
+    from_csv = post(client, "/api/plan", {"file": {"name": "mine.csv", "text": csv}}).json()
+    assert from_csv["chamfer_planned"] > 0
+    svg = '<svg xmlns="http://www.w3.org/2000/svg"><path d="M 10 10 C 60 80 120 -40 180 30"/></svg>'
+    from_svg = post(client, "/api/plan", {"file": {"name": "curve.svg", "text": svg}}).json()
+    assert from_svg["target"][0][1] == pytest.approx(-10, abs=1e-6)  # SVG's y axis points down
+
+
+def test_ballistic_candidates_both_land_at_the_distance(client):
+    answer = post(client, "/api/ballistic", {"distance": 6.0}).json()
+    low, high = answer["angles"]
+    assert low + high == pytest.approx(math.pi / 2) and low < math.pi / 4 < high
+    assert answer["landing"] == pytest.approx([6.0, 6.0], abs=1e-9)
+    for flight in answer["trajectories"]:
+        assert flight[0] == [0.0, 0.0] and flight[-1][0] == pytest.approx(6.0) and flight[-1][1] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_models_lists_the_shipped_ones_with_their_shapes(client):
+    models = {m["name"]: m for m in client.get("/api/models").json()["models"]}
+    assert models["soft-robot"]["goal_shape"] == [4] and models["soft-robot"]["design_shape"] == [40]
+    assert models["extruder-path-kevlar"]["problem"] == "extruder-path"
+
+
+TOO_MANY_POINTS = {"points": [[float(i), 0.0] for i in range(validation.MAX_POINTS + 1)]}
+BAD_REQUESTS = [
+    ("/api/soft-robot", b"{not json", 400, "not JSON"),
+    ("/api/soft-robot", b"[1, 2]", 400, "JSON object"),
+    ("/api/soft-robot", {"obstacle": [0, 4]}, 422, "missing field 'target'"),
+    ("/api/soft-robot", b'{"target": [NaN, 8], "obstacle": [0, 4]}', 422, "NaN"),
+    ("/api/soft-robot", {"target": [3, 8, 1], "obstacle": [0, 4]}, 422, "shape"),
+    ("/api/soft-robot", {"target": [30, 8], "obstacle": [0, 4]}, 422, "outside the area"),
+    ("/api/soft-robot", {"target": [3, 8], "obstacle": [0, 4], "mode": "fast"}, 422, "unknown mode"),
+    ("/api/soft-robot", {"target": [3, 8], "obstacle": [0, 4], "mode": "refine", "refine_steps": 500}, 422, "[0, 50]"),
+    ("/api/soft-robot", {"target": "here", "obstacle": [0, 4]}, 422, "must be a list"),
+    ("/api/synthesize", {"model": "../../etc/passwd", "goals": [GOAL]}, 422, "unknown model"),
+    ("/api/synthesize", {"model": "soft-robot", "goals": [GOAL] * 65}, 413, "at most 64"),
+    ("/api/synthesize", {"model": "soft-robot", "goals": [[1, 2, 3]]}, 422, "shape (n, 4)"),
+    ("/api/synthesize", {"model": "soft-robot", "goals": [[3, 8, 0, 400]]}, 422, "must lie in"),
+    ("/api/synthesize", {"model": "soft-robot", "goals": [[1, 2], [3]]}, 422, "rectangular"),
+    ("/api/simulate", {"model": "soft-robot", "designs": [[5.0] * 40]}, 422, "outside the design space"),
+    ("/api/simulate", {"model": "soft-robot", "designs": [[True] * 40]}, 422, "not true/false"),
+    ("/api/plan", TOO_MANY_POINTS, 413, "at most"),
+    ("/api/plan", {"points": [[0, 0], [1, 1]]}, 422, "shorter than"),
+    ("/api/plan", {"points": [[0, 0], [100, 0], [100, 50], [50, -50]]}, 422, "crosses"),
+    ("/api/plan", {"points": [[0, 0], [4000, 0]]}, 422, "more than"),
+    ("/api/plan", {"points": [[0, 0], [50, 0]], "material": "steel"}, 422, "unknown material"),
+    ("/api/plan", {"file": {"name": "bad.svg", "text": "<svg><path d='M 0 0 L"}}, 422, "cannot read SVG"),
+    ("/api/plan", {"file": {"name": "empty.svg", "text": "<svg xmlns='http://www.w3.org/2000/svg'/>"}}, 422, "no path"),
+    ("/api/plan", {"file": {"name": "bad.csv", "text": "x,y\n1,2\nthree,4\n"}}, 422, "bad.csv, line 3"),
+    ("/api/plan", {"file": {"name": "shape.exe", "text": "1,2"}}, 415, ".csv or .svg"),
+    ("/api/plan", {"file": "shape.csv"}, 422, "must be an object"),
+    ("/api/ballistic", {"distance": 12.0}, 422, "distance must lie in"),
+    ("/api/ballistic", {"distance": True}, 422, "boolean"),
+]
+
+
+@pytest.mark.parametrize(("path", "body", "status", "message"), BAD_REQUESTS, ids=lambda x: str(x)[:40])
+def test_bad_requests_are_refused_with_a_json_message(client, path, body, status, message):
+    response = post(client, path, body)
+    assert response.status_code == status, response.text
+    error = response.json()["error"]
+    assert "\n" not in error and "Traceback" not in error
+    if message:
+        assert message in error
+
+
+def test_oversized_body_is_refused_before_it_is_read(client):
+    body = b'{"points": [' + b"[1.0, 2.0], " * (validation.MAX_BODY_BYTES // 10) + b"[0, 0]]}"
+    response = post(client, "/api/plan", body)
+    assert response.status_code == 413 and "at most" in response.json()["error"]
+
+
+def test_unknown_routes_methods_and_static_escapes_are_json_4xx(client):
+    assert client.get("/api/nowhere").status_code == 404
+    assert client.get("/api/soft-robot").status_code == 405
+    escape = client.get("/static/../app.py")
+    assert escape.status_code == 404 and "error" in escape.json()
+
+
+def test_loopback_hosts():
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("0.0.0.0") and not is_loopback("example.org")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("host", ["127.0.0.1", "0.0.0.0"])
+def test_serve_answers_and_warns_off_loopback(host):
+    port = free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "amorsyn", "serve", "--port", str(port), "--host", host],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=2).read().decode()
+                break
+            except OSError:
+                assert server.poll() is None and time.monotonic() < deadline, "amorsyn serve did not start"
+                time.sleep(0.1)
+        assert "amorsyn studio" in page
+    finally:
+        server.terminate()
+        _, err = server.communicate(timeout=30)
+    assert ("warning: listening on 0.0.0.0" in err) == (host == "0.0.0.0")
+
+
+def test_serve_refuses_a_bad_port(capsys):
+    from amorsyn.cli import main
+
+    assert main(["serve", "--port", "70000"]) == 2
+    assert "amorsyn serve: error: --port must be in 0..65535" in capsys.readouterr().err
