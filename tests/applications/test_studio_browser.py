@@ -1,0 +1,175 @@
+"""The studio page in a real browser (headless Chromium driven by Playwright): each tab loads, a
+drag of the soft robot's target redraws the design with the API's numbers, a drawn curve is
+planned and its G-code downloads, a malformed upload shows its error.
+
+Playwright drives the system's Chromium (Debian's ``chromium``; ``AMORSYN_CHROMIUM`` names
+another); without a browser the tests are skipped with the reason, never passed.
+"""
+
+import json
+import os
+import shutil
+import socket
+import threading
+import time
+import urllib.request
+
+import pytest
+
+pytest.importorskip("uvicorn", reason="the studio extra is not installed (pip install -e '.[studio]')")
+playwright_api = pytest.importorskip("playwright.sync_api", reason="Playwright is not installed (the test extra)")
+
+
+def chromium_path() -> str | None:
+    if os.environ.get("AMORSYN_CHROMIUM"):
+        return os.environ["AMORSYN_CHROMIUM"]
+    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+CHROMIUM = chromium_path()
+pytestmark = pytest.mark.skipif(
+    CHROMIUM is None, reason="no Chromium on this machine (apt-get install chromium, or set AMORSYN_CHROMIUM)"
+)
+
+
+@pytest.fixture(scope="module")
+def server():
+    import uvicorn
+
+    from amorsyn.applications.studio.app import create_app
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    config = uvicorn.Config(create_app(), host="127.0.0.1", port=port, log_level="warning", lifespan="on")
+    instance = uvicorn.Server(config)
+    thread = threading.Thread(target=instance.run, daemon=True)
+    thread.start()
+    url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + 120
+    while True:  # the page answers at once; the models load in the background
+        try:
+            if json.load(urllib.request.urlopen(f"{url}/api/status", timeout=2))["ready"]:
+                break
+        except OSError:
+            pass
+        assert time.monotonic() < deadline, "the studio's models did not load"
+        time.sleep(0.2)
+    yield url
+    instance.should_exit = True
+    thread.join(timeout=10)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with playwright_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser, server):
+    context = browser.new_context(viewport={"width": 1200, "height": 760}, accept_downloads=True)
+    page = context.new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(server)
+    page.wait_for_function("window.studio && window.studio.soft.answers >= 1 && window.studio.ballistic.last")
+    yield page
+    context.close()
+    assert not errors, f"JavaScript errors: {errors}"
+
+
+def client_point(page, canvas: str, view: str, x: float, y: float) -> tuple[float, float]:
+    """The page coordinates of world point (x, y) on a canvas drawn with ``studio.<view>``."""
+    return page.evaluate(
+        """([canvas, view, x, y]) => {
+            const c = document.getElementById(canvas), r = c.getBoundingClientRect();
+            const v = view === "soft" ? null : window.studio.fiber.view;
+            const px = v ? v.px(x) : (x + 10.5) * 30, py = v ? v.py(y) : c.height - (y + 5) * 30;
+            return [r.left + px * r.width / c.width, r.top + py * r.height / c.height];
+        }""",
+        [canvas, view, x, y],
+    )
+
+
+def test_each_tab_loads(page):
+    assert page.inner_text("#sr-success") in ("yes", "no")
+    assert float(page.get_attribute("#sr-tip", "data-value")) >= 0
+    page.click("button[data-tab=fiber]")
+    assert page.is_visible("#fiber-canvas") and not page.is_visible("#sr-canvas")
+    page.click("button[data-tab=ballistic]")
+    assert page.is_visible("#bal-canvas")
+    assert "deg" in page.inner_text("#bal-low") and "deg" in page.inner_text("#bal-high")
+
+
+def test_dragging_the_target_redraws_the_design_with_the_api_s_numbers(page, server):
+    before = page.evaluate("document.getElementById('sr-canvas').toDataURL()")
+    design_before = page.evaluate("window.studio.soft.last.design")
+    start = page.evaluate("window.studio.soft.target")
+    page.mouse.move(*client_point(page, "sr-canvas", "soft", *start))
+    page.mouse.down()
+    for k in range(1, 11):
+        page.mouse.move(*client_point(page, "sr-canvas", "soft", start[0] - 0.7 * k, start[1] - 0.15 * k))
+    page.mouse.up()
+    page.wait_for_function(
+        """() => { const s = window.studio.soft;
+                   return !s.inFlight && !s.pending && s.lastRequest.target[0] === s.target[0]; }"""
+    )
+    assert page.evaluate("window.studio.soft.requests") >= 2
+    after = page.evaluate("document.getElementById('sr-canvas').toDataURL()")
+    assert after != before
+    assert page.evaluate("window.studio.soft.last.design") != design_before
+    request = page.evaluate("window.studio.soft.lastRequest")
+    direct = page.request.post(f"{server}/api/soft-robot", data=request).json()
+    assert float(page.get_attribute("#sr-tip", "data-value")) == pytest.approx(direct["tip_distance"], rel=1e-12)
+    assert float(page.get_attribute("#sr-clearance", "data-value")) == pytest.approx(direct["clearance"], rel=1e-12)
+    assert page.inner_text("#sr-success") == ("yes" if direct["success"] else "no")
+
+
+def test_verify_switch_shows_the_true_cost(page):
+    page.check("input[name=sr-mode][value=verify]")
+    page.wait_for_function("window.studio.soft.last.mode === 'verify' && !window.studio.soft.inFlight")
+    assert float(page.get_attribute("#sr-cost", "data-value")) > 0
+
+
+def test_a_drawn_curve_is_planned_and_its_g_code_downloads(page, tmp_path):
+    page.click("button[data-tab=fiber]")
+    page.mouse.move(*client_point(page, "fiber-canvas", "fiber", 30, 80))
+    page.mouse.down()
+    for k in range(1, 41):
+        x = 30 + 4.5 * k
+        page.mouse.move(*client_point(page, "fiber-canvas", "fiber", x, 80 + 25 * ((k % 20) / 10 - 1) ** 2))
+    page.mouse.up()
+    page.wait_for_function("window.studio.fiber.last")
+    planned = float(page.get_attribute("#fiber-chamfer-planned", "data-value"))
+    unplanned = float(page.get_attribute("#fiber-chamfer-unplanned", "data-value"))
+    assert 0 < planned < unplanned
+    with page.expect_download() as info:
+        page.click("#download-gcode")
+    path = tmp_path / "extruder_path.gcode"
+    info.value.save_as(path)
+    lines = path.read_text().splitlines()
+    n_points = page.evaluate("window.studio.fiber.last.n_points")
+    assert lines[0] == "; amorsyn studio" and "G21 ; millimetres" in lines
+    assert sum(line.startswith("G1 ") for line in lines) == n_points - 1
+    assert path.read_text() == page.evaluate("window.studio.fiber.last.gcode")
+
+
+def test_a_malformed_upload_shows_its_error(page):
+    page.click("button[data-tab=fiber]")
+    page.set_input_files("#fiber-file", files=[{"name": "broken.svg", "mimeType": "image/svg+xml", "buffer": b"<svg><path d='M 0"}])
+    page.wait_for_function("document.getElementById('fiber-error').textContent.length > 0")
+    assert "cannot read SVG target broken.svg" in page.inner_text("#fiber-error")
+
+
+def test_the_distance_slider_redraws_both_launch_angles(page):
+    page.click("button[data-tab=ballistic]")
+    page.eval_on_selector("#bal-distance", "el => { el.value = '3'; el.dispatchEvent(new Event('input')); }")
+    page.wait_for_function("window.studio.ballistic.last.distance === 3 && !window.studio.ballistic.inFlight")
+    low, high = (float(page.get_attribute(f"#bal-{k}", "data-value")) for k in ("low", "high"))
+    assert low == pytest.approx(0.5 * __import__("math").asin(3 * 9.81 / 100)) and high > low
