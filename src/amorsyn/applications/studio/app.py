@@ -13,7 +13,9 @@ Endpoints (``docs/studio-api.md`` has the schema of each):
 
 Every refusal is a 4xx with ``{"error": message}``; an unexpected failure is a 500 with a
 one-line message, never a traceback. Numeric work runs on worker threads, at most
-:data:`.engine.WORKERS` at a time, so the event loop keeps answering.
+:data:`.engine.WORKERS` simulations or plans at a time, and quick answers (one network pass, the
+ball) on threads of their own, so the event loop keeps answering and a slow request does not hold
+up a quick one.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from . import validation as v
-from .engine import WORKERS, Engine
+from .engine import LIGHT_WORKERS, WORKERS, Engine
 
 STATIC = Path(__file__).parent / "static"
 MATERIALS = ("carbon-fiber", "kevlar")
@@ -62,9 +64,10 @@ async def read_body(request: Request) -> dict[str, Any]:
 def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
     """The studio app; ``warm`` loads the models on a background thread at start-up."""
     engine = engine or Engine()
-    limiter = CapacityLimiter(WORKERS)
+    heavy, light = CapacityLimiter(WORKERS), CapacityLimiter(LIGHT_WORKERS)
 
-    async def run(function: Callable[..., Any], *args: Any) -> Any:
+    async def run(function: Callable[..., Any], *args: Any, quick: bool = False) -> Any:
+        limiter = light if quick else heavy
         return await anyio.to_thread.run_sync(functools.partial(function, *args), limiter=limiter)
 
     def endpoint(handler: Callable[[Request], Any]) -> Callable[[Request], Any]:
@@ -92,15 +95,15 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
         data = await read_body(request)
         name = v.choice(data, "model", engine.model_names())
         goals = v.field(data, "goals", list)
-        shape = tuple(await run(lambda: engine.model(name).problem.goal_shape))
+        shape = tuple(await run(lambda: engine.model(name).problem.goal_shape, quick=True))
         array = v.array({"goals": goals}, "goals", shape, v.MAX_BATCH)
         steps = v.count(data, "refine_steps", v.MAX_REFINE_STEPS)
-        return await run(engine.synthesize, name, array, steps)
+        return await run(engine.synthesize, name, array, steps, quick=steps == 0)
 
     async def simulate(request: Request) -> dict[str, Any]:
         data = await read_body(request)
         name = v.choice(data, "model", engine.model_names())
-        shape = tuple(await run(lambda: engine.model(name).problem.design_shape))
+        shape = tuple(await run(lambda: engine.model(name).problem.design_shape, quick=True))
         return await run(engine.simulate, name, v.array(data, "designs", shape, v.MAX_BATCH))
 
     async def plan(request: Request) -> dict[str, Any]:
@@ -131,11 +134,11 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
         return await run(engine.soft_robot, target, obstacle, mode, steps)
 
     async def soft_robot_mesh(request: Request) -> dict[str, Any]:
-        return await run(engine.soft_robot_mesh)
+        return await run(engine.soft_robot_mesh, quick=True)
 
     async def ballistic(request: Request) -> dict[str, Any]:
         data = await read_body(request)
-        return await run(engine.ballistic, v.number(data, "distance", 0.0, 1e6))
+        return await run(engine.ballistic, v.number(data, "distance", 0.0, 1e6), quick=True)
 
     async def page(request: Request) -> Response:
         return FileResponse(STATIC / "index.html", media_type="text/html")

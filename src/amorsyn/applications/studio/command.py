@@ -54,6 +54,20 @@ class ServeCommand:
         except ImportError as e:
             raise ValueError(f'the studio needs the studio extra ({e.name} is missing): pip install "amorsyn[studio]"') from None
 
+        import threading
+        import time
+
+        app = create_app(warm=False)
+        server = uvicorn.Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning", access_log=False))
+
+        def warm_up_once_listening() -> None:
+            # importing PyTorch and loading the models holds the interpreter for seconds: only
+            # once the socket listens, so that the first page answers at once
+            while not (server.started or server.should_exit):
+                time.sleep(0.01)
+            app.state.engine.warm_up()
+
+        threading.Thread(target=warm_up_once_listening, name="amorsyn-studio-warm-up", daemon=True).start()
         print(f"amorsyn studio on http://{args.host}:{args.port}/ (Ctrl-C stops it)", flush=True)
-        uvicorn.run(create_app(), host=args.host, port=args.port, log_level="warning", access_log=False)
+        server.run()
         return 0

@@ -22,7 +22,12 @@ import numpy as np
 from .validation import RequestError
 
 WORKERS = 2
-"""Requests doing numeric work at once (one per core of the machine the targets are measured on)."""
+"""Requests doing heavy numeric work (simulations, plans, refinement) at once: one per core of the
+machine the targets are measured on."""
+
+LIGHT_WORKERS = 2
+"""Threads for requests of a millisecond or less (one network pass, the ball's closed form), kept
+apart so that they never queue behind simulations."""
 
 
 @dataclass

@@ -9,10 +9,8 @@ server picks (``target.csv`` or ``target.svg``), so the client's file name never
 
 from __future__ import annotations
 
-import math
 import tempfile
 import time
-from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -52,23 +50,42 @@ def demo_target() -> np.ndarray:
 
 def densify(path: np.ndarray, step: float) -> np.ndarray:
     """The polyline with points inserted at most ``step`` apart, vertices kept; ``amorsyn plan``
-    lays its fibers along paths densified the same way, so both report the same Chamfer distances."""
-    out = [path[:1]]
-    for a, b in pairwise(path):
-        k = max(1, int(math.ceil(np.hypot(*(b - a)) / step)))
-        out.append(a + np.linspace(0.0, 1.0, k + 1)[1:, None] * (b - a))
-    return np.concatenate(out)
+    lays its fibers along paths densified the same way (vectorized here: a drawn curve has
+    hundreds of segments)."""
+    segments = np.diff(path, axis=0)
+    k = np.maximum(1, np.ceil(np.hypot(segments[:, 0], segments[:, 1]) / step).astype(np.intp))
+    which = np.repeat(np.arange(len(segments)), k)
+    j = np.arange(1, k.sum() + 1) - np.repeat(np.cumsum(k) - k, k)
+    t = j * np.repeat(1.0 / k, k)  # as np.linspace(0, 1, k + 1)[1:] computes it, the end exactly 1
+    t[j == np.repeat(k, k)] = 1.0
+    return np.concatenate([path[:1], path[which] + t[:, None] * segments[which]])
 
 
-def laid_fiber(problem: Any, path: np.ndarray) -> np.ndarray:
-    """The fiber the true simulator lays along ``path`` (model units), repeated touchdowns dropped."""
+def laid_fibers(problem: Any, paths: list[np.ndarray]) -> list[np.ndarray]:
+    """The fibers the true simulator lays along ``paths`` (model units), repeated touchdowns dropped.
+
+    The paths are densified, then padded to one length by repeating their last point and laid in
+    one batch: the leash steps every path of a batch together, so two fibers cost about one, and
+    the padding changes no fiber (the nozzle rests at the end; the test suite checks the fibers
+    against ``amorsyn plan``'s).
+    """
     from ..printing.plan import DENSIFY_STEP
 
-    u = problem.lay(densify(np.asarray(path, dtype=np.float64), DENSIFY_STEP)[None])[0]
-    if not np.isfinite(u).all():
-        raise RequestError("the simulator could not lay fiber along the path")
-    keep = np.concatenate([[True], np.any(np.abs(np.diff(u, axis=0)) > 1e-12, axis=1)])
-    return u[keep]
+    dense = [densify(np.asarray(p, dtype=np.float64), DENSIFY_STEP) for p in paths]
+    n = max(len(d) for d in dense)
+    batch = np.stack([np.concatenate([d, np.repeat(d[-1:], n - len(d), axis=0)]) for d in dense])
+    fibers = []
+    for u in problem.lay(batch):
+        if not np.isfinite(u).all():
+            raise RequestError("the simulator could not lay fiber along the path")
+        keep = np.concatenate([[True], np.any(np.abs(np.diff(u, axis=0)) > 1e-12, axis=1)])
+        fibers.append(u[keep])
+    return fibers
+
+
+SCRATCH = Path("/dev/shm") if Path("/dev/shm").is_dir() else None
+"""Where the G-code is written and read back (``write_gcode`` writes files, atomically with an
+fsync): memory where the system has it, which makes the fsync free."""
 
 
 def plan_points(entry: Any, raw: np.ndarray, units: str, feed_rate: float | None = None) -> dict[str, Any]:
@@ -90,13 +107,12 @@ def plan_points(entry: Any, raw: np.ndarray, units: str, feed_rate: float | None
     goal = uniform_resample((points - start)[None], problem.n_points)
     design = np.asarray(entry.synthesize(goal), dtype=np.float64)[0]
     t1 = time.perf_counter()
-    planned = laid_fiber(problem, design)
-    unplanned = laid_fiber(problem, points - start)
+    planned, unplanned = laid_fibers(problem, [design, points - start])
     scale = UNITS[units]
     chamfer = lambda fiber: geometry.chamfer_distance(fiber_points(fiber[None], CHAMFER_SPACING)[0], goal[0]) / scale  # noqa: E731
     to_file = lambda p: (p + start) / scale  # noqa: E731 - model frame -> the target's frame and units
     path = to_file(design)
-    with tempfile.TemporaryDirectory(prefix="amorsyn-studio-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="amorsyn-studio-", dir=SCRATCH) as tmp:
         gcode_file = write_gcode(
             Path(tmp) / "extruder_path.gcode", path, units=units, feed_rate=feed_rate, comment="amorsyn studio"
         )
