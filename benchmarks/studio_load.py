@@ -198,7 +198,9 @@ def main() -> None:
 
     port = free_port()
     t0 = time.perf_counter()
-    server = subprocess.Popen([sys.executable, "-m", "amorsyn", "serve", "--port", str(port)], stdout=subprocess.DEVNULL)
+    server = subprocess.Popen(
+        [sys.executable, "-m", "amorsyn", "serve", "--port", str(port)], stdout=subprocess.DEVNULL
+    )
     try:
         while True:
             try:
@@ -237,7 +239,8 @@ def main() -> None:
         print(f"\nserver memory (RSS): {before:.0f} MB before the load, {after:.0f} MB after")
         if done < args.requests:
             print(f"stopped after --max-seconds {args.max_seconds:g}: {done} of {args.requests} requests")
-        print(f"median soft-robot latency under load: {statistics.median(s for _, s in results['soft-robot']) * 1000:.1f} ms")
+        drag_median = statistics.median(s for _, s in results["soft-robot"])
+        print(f"median soft-robot latency under load: {1000 * drag_median:.1f} ms")
     finally:
         server.terminate()
         server.wait(timeout=30)

@@ -75,7 +75,9 @@ def test_generic_synthesize_and_simulate_give_the_tab_s_answer(client):
 def test_verify_reports_the_true_cost_of_the_realization(client):
     answer = post(client, "/api/soft-robot", {"target": GOAL[:2], "obstacle": GOAL[2:], "mode": "verify"}).json()
     problem = SoftRobot()
-    theta, u, g = (torch.tensor(np.array([x]), dtype=torch.float64) for x in (answer["design"], answer["realization"], GOAL))
+    theta, u, g = (
+        torch.tensor(np.array([x]), dtype=torch.float64) for x in (answer["design"], answer["realization"], GOAL)
+    )
     reach = 0.5 * answer["tip_distance"] ** 2
     assert answer["verification"]["true_cost"] == pytest.approx(float(problem.cost(theta, u, g)[0]), rel=1e-9)
     assert answer["verification"]["true_cost"] >= reach  # barrier and regularizer only add to it
@@ -110,7 +112,9 @@ def test_plan_matches_amorsyn_plan(client, tmp_path):
     assert answer["chamfer_planned"] == pytest.approx(summary["chamfer_planned"], rel=1e-9)
     assert answer["chamfer_unplanned"] == pytest.approx(summary["chamfer_unplanned"], rel=1e-9)
     assert answer["chamfer_planned"] < answer["chamfer_unplanned"]
-    np.testing.assert_allclose(np.loadtxt(tmp_path / "extruder_path.csv", delimiter=",", skiprows=1), answer["path"], atol=2e-6)
+    np.testing.assert_allclose(
+        np.loadtxt(tmp_path / "extruder_path.csv", delimiter=",", skiprows=1), answer["path"], atol=2e-6
+    )
     moves = lambda text: [line for line in text.splitlines() if line.startswith("G")]  # noqa: E731
     assert moves(answer["gcode"]) == moves((tmp_path / "extruder_path.gcode").read_text())
     fiber = np.loadtxt(tmp_path / "fiber_planned.csv", delimiter=",", skiprows=1)
@@ -132,7 +136,11 @@ def test_ballistic_candidates_both_land_at_the_distance(client):
     assert low + high == pytest.approx(math.pi / 2) and low < math.pi / 4 < high
     assert answer["landing"] == pytest.approx([6.0, 6.0], abs=1e-9)
     for flight in answer["trajectories"]:
-        assert flight[0] == [0.0, 0.0] and flight[-1][0] == pytest.approx(6.0) and flight[-1][1] == pytest.approx(0.0, abs=1e-9)
+        assert (
+            flight[0] == [0.0, 0.0]
+            and flight[-1][0] == pytest.approx(6.0)
+            and flight[-1][1] == pytest.approx(0.0, abs=1e-9)
+        )
 
 
 def test_models_lists_the_shipped_ones_with_their_shapes(client):
@@ -238,3 +246,17 @@ def test_serve_refuses_a_bad_port(capsys):
 
     assert main(["serve", "--port", "70000"]) == 2
     assert "amorsyn serve: error: --port must be in 0..65535" in capsys.readouterr().err
+
+
+def test_a_failed_simulation_is_null_not_a_server_error(client):
+    answer = post(client, "/api/simulate", {"model": "extruder-path-carbon-fiber", "designs": [[[0.0, 0.0]] * 146]})
+    assert answer.status_code == 200, answer.text
+    assert answer.json()["realizations"] == [None] and answer.json()["failed"] == 1
+
+
+def test_densify_keeps_vertices_and_spaces_points_at_most_a_step():
+    from amorsyn.applications.studio.fiber import densify
+
+    dense = densify(np.array([[0.0, 0.0], [0.012, 0.0], [0.012, 0.0], [0.012, 0.004]]), 0.005)
+    np.testing.assert_allclose(dense[:, 0], [0, 0.004, 0.008, 0.012, 0.012, 0.012], atol=1e-15)
+    np.testing.assert_allclose(dense[:, 1], [0, 0, 0, 0, 0, 0.004], atol=1e-15)

@@ -162,7 +162,9 @@ def test_a_drawn_curve_is_planned_and_its_g_code_downloads(page, tmp_path):
 
 def test_a_malformed_upload_shows_its_error(page):
     page.click("button[data-tab=fiber]")
-    page.set_input_files("#fiber-file", files=[{"name": "broken.svg", "mimeType": "image/svg+xml", "buffer": b"<svg><path d='M 0"}])
+    page.set_input_files(
+        "#fiber-file", files=[{"name": "broken.svg", "mimeType": "image/svg+xml", "buffer": b"<svg><path d='M 0"}]
+    )
     page.wait_for_function("document.getElementById('fiber-error').textContent.length > 0")
     assert "cannot read SVG target broken.svg" in page.inner_text("#fiber-error")
 

@@ -161,6 +161,7 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
         Route("/api/ballistic", endpoint(ballistic), methods=["POST"]),
         Mount("/static", StaticFiles(directory=STATIC), name="static"),
     ]
+
     async def http_error(request: Request, exc: Exception) -> Response:
         status = exc.status_code if isinstance(exc, HTTPException) else 500
         detail = exc.detail if isinstance(exc, HTTPException) else "internal error"

@@ -52,13 +52,17 @@ class ServeCommand:
 
             from .app import create_app
         except ImportError as e:
-            raise ValueError(f'the studio needs the studio extra ({e.name} is missing): pip install "amorsyn[studio]"') from None
+            raise ValueError(
+                f'the studio needs the studio extra ({e.name} is missing): pip install "amorsyn[studio]"'
+            ) from None
 
         import threading
         import time
 
         app = create_app(warm=False)
-        server = uvicorn.Server(uvicorn.Config(app, host=args.host, port=args.port, log_level="warning", access_log=False))
+        server = uvicorn.Server(
+            uvicorn.Config(app, host=args.host, port=args.port, log_level="warning", access_log=False)
+        )
 
         def warm_up_once_listening() -> None:
             # importing PyTorch and loading the models holds the interpreter for seconds: only

@@ -85,9 +85,9 @@ class Engine:
         from ..printing.plan import load_planner
 
         directory = SHIPPED / name / "encoder"
-        model, trained_for, meta = load_model(directory, role=("encoder", "direct-learning"))
+        model, _, meta = load_model(directory, role=("encoder", "direct-learning"))
         if meta["problem"] == "extruder-path":
-            synthesize, problem, _ = load_planner(trained_for.material, directory)
+            synthesize, problem, _ = load_planner(str(meta["problem_config"]["material"]), directory)
             return ShippedModel(name, meta["problem"], problem, synthesize, directory)
         problem = make_problem(meta["problem"])  # evaluation options: the problem's defaults
         entry = ShippedModel(name, meta["problem"], problem, network_method(model), directory)
@@ -160,11 +160,12 @@ class Engine:
         designs = check(entry.problem.check_designs, designs)
         t0 = time.perf_counter()
         u = np.asarray(entry.problem.simulate(designs), dtype=np.float64)
+        solved: list[bool] = [bool(np.isfinite(row).all()) for row in u]
         return {
             "model": name,
             "problem": entry.problem_name,
-            "realizations": np.where(np.isfinite(u), u, np.nan).tolist(),
-            "failed": int((~np.isfinite(u.reshape(len(u), -1)).all(axis=1)).sum()),
+            "realizations": [row.tolist() if ok else None for row, ok in zip(u, solved, strict=True)],
+            "failed": solved.count(False),
             "seconds": time.perf_counter() - t0,
         }
 

@@ -65,7 +65,14 @@ def field(data: dict[str, Any], name: str, kind: type | tuple[type, ...], defaul
 
 def _kind_name(kind: type | tuple[type, ...]) -> str:
     kinds = kind if isinstance(kind, tuple) else (kind,)
-    names = {int: "an integer", float: "a number", str: "a string", list: "a list", dict: "an object", bool: "true/false"}
+    names = {
+        int: "an integer",
+        float: "a number",
+        str: "a string",
+        list: "a list",
+        dict: "an object",
+        bool: "true/false",
+    }
     return " or ".join(names.get(k, k.__name__) for k in kinds)
 
 
@@ -142,6 +149,7 @@ def soft_robot_goals(goals: np.ndarray) -> np.ndarray:
     if outside.any():
         row = int(np.argmax(outside))
         raise RequestError(
-            f"goal row {row}: target and obstacle must lie in [{x0:g}, {x1:g}] x [{y0:g}, {y1:g}], got {goals[row].tolist()}"
+            f"goal row {row}: target and obstacle must lie in [{x0:g}, {x1:g}] x [{y0:g}, {y1:g}], "
+            f"got {goals[row].tolist()}"
         )
     return goals
