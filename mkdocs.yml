@@ -99,6 +99,8 @@ nav:
       - Reproducing the paper: reproducing.md
       - Running on Dask: dask.md
       - Shipped models: shipped-models.md
+      - Studio: studio.md
+      - Studio API: studio-api.md
       - Architecture: architecture.md
   - CLI reference: cli.md
   - API reference:
