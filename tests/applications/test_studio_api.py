@@ -177,6 +177,7 @@ BAD_REQUESTS = [
     ("/api/plan", {"file": {"name": "bad.csv", "text": "x,y\n1,2\nthree,4\n"}}, 422, "bad.csv, line 3"),
     ("/api/plan", {"file": {"name": "shape.exe", "text": "1,2"}}, 415, ".csv or .svg"),
     ("/api/plan", {"file": "shape.csv"}, 422, "must be an object"),
+    ("/api/plan", b'{"file": {"name": "odd.csv", "text": "\\ud800"}}', 422, "not valid text"),
     ("/api/ballistic", {"distance": 12.0}, 422, "distance must lie in"),
     ("/api/ballistic", {"distance": True}, 422, "boolean"),
 ]
@@ -260,3 +261,35 @@ def test_densify_keeps_vertices_and_spaces_points_at_most_a_step():
     dense = densify(np.array([[0.0, 0.0], [0.012, 0.0], [0.012, 0.0], [0.012, 0.004]]), 0.005)
     np.testing.assert_allclose(dense[:, 0], [0, 0.004, 0.008, 0.012, 0.012, 0.012], atol=1e-15)
     np.testing.assert_allclose(dense[:, 1], [0, 0, 0, 0, 0, 0.004], atol=1e-15)
+
+
+def test_a_slow_request_does_not_hold_up_quick_ones():
+    import threading
+
+    import uvicorn
+
+    port = free_port()
+    server = uvicorn.Server(uvicorn.Config(create_app(warm=False), host="127.0.0.1", port=port, log_level="warning"))
+    threading.Thread(target=server.run, daemon=True).start()
+    url = f"http://127.0.0.1:{port}"
+
+    def call(path, body=None):
+        data = None if body is None else json.dumps(body).encode()
+        request = urllib.request.Request(url + path, data, {"Content-Type": "application/json"})
+        return json.load(urllib.request.urlopen(request, timeout=120))
+
+    try:
+        while not server.started:
+            time.sleep(0.02)
+        call("/api/synthesize", {"model": "soft-robot", "goals": [GOAL]})  # the model loaded
+        designs = np.random.default_rng(0).uniform(0.85, 1.15, (64, 40)).tolist()
+        slow = threading.Thread(target=call, args=("/api/simulate", {"model": "soft-robot", "designs": designs}))
+        slow.start()
+        time.sleep(0.2)  # the 64 FEM solves are under way
+        assert call("/api/status")["models"]
+        assert call("/api/ballistic", {"distance": 5.0})["landing"] == pytest.approx([5.0, 5.0])
+        assert call("/api/synthesize", {"model": "soft-robot", "goals": [GOAL]})["designs"]
+        assert slow.is_alive(), "the quick requests should have been answered while the simulations ran"
+        slow.join()
+    finally:
+        server.should_exit = True

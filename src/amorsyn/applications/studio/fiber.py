@@ -31,7 +31,10 @@ def read_upload(name: str, text: str) -> np.ndarray:
         raise RequestError(f"upload a .csv or .svg file, got {Path(name).name[:60]!r}", 415)
     with tempfile.TemporaryDirectory(prefix="amorsyn-studio-") as tmp:
         path = Path(tmp) / UPLOAD_KINDS[suffix]
-        path.write_text(text, encoding="utf-8")
+        try:
+            path.write_text(text, encoding="utf-8")
+        except UnicodeEncodeError:  # a lone surrogate, which JSON strings may carry
+            raise RequestError(f"{Path(name).name[:60]} is not valid text") from None
         try:
             points = read_target(path)
         except ValueError as e:
