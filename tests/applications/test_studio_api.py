@@ -63,9 +63,10 @@ def test_soft_robot_answer_is_the_shipped_encoder_and_the_fem(client):
     assert answer["seconds"]["total"] >= answer["seconds"]["simulate"] > 0
 
 
-def test_generic_synthesize_and_simulate_give_the_tab_s_answer(client):
-    tab = post(client, "/api/soft-robot", {"target": GOAL[:2], "obstacle": GOAL[2:]}).json()
-    designs = post(client, "/api/synthesize", {"model": "soft-robot", "goals": [GOAL]}).json()["designs"]
+@pytest.mark.parametrize("model", ["soft-robot", "soft-robot-paper"])
+def test_generic_synthesize_and_simulate_give_the_tab_s_answer(client, model):
+    tab = post(client, "/api/soft-robot", {"target": GOAL[:2], "obstacle": GOAL[2:], "model": model}).json()
+    designs = post(client, "/api/synthesize", {"model": model, "goals": [GOAL]}).json()["designs"]
     realizations = post(client, "/api/simulate", {"model": "soft-robot", "designs": designs}).json()
     np.testing.assert_allclose(designs[0], tab["design"], atol=1e-12)
     np.testing.assert_allclose(realizations["realizations"][0], tab["realization"], atol=1e-9)
@@ -160,6 +161,12 @@ BAD_REQUESTS = [
     ("/api/soft-robot", {"target": [3, 8], "obstacle": [0, 4], "mode": "fast"}, 422, "unknown mode"),
     ("/api/soft-robot", {"target": [3, 8], "obstacle": [0, 4], "mode": "refine", "refine_steps": 500}, 422, "[0, 50]"),
     ("/api/soft-robot", {"target": "here", "obstacle": [0, 4]}, 422, "must be a list"),
+    (
+        "/api/soft-robot",
+        {"target": [3, 8], "obstacle": [0, 4], "model": "extruder-path-kevlar"},
+        422,
+        "not of the soft",
+    ),
     ("/api/synthesize", {"model": "../../etc/passwd", "goals": [GOAL]}, 422, "unknown model"),
     ("/api/synthesize", {"model": "soft-robot", "goals": [GOAL] * 65}, 413, "at most 64"),
     ("/api/synthesize", {"model": "soft-robot", "goals": [[1, 2, 3]]}, 422, "shape (n, 4)"),

@@ -131,7 +131,8 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
         steps = v.count(data, "refine_steps", v.MAX_REFINE_STEPS, 10 if mode == "refine" else 0)
         if mode == "refine" and steps == 0:
             raise v.RequestError("mode 'refine' needs refine_steps >= 1")
-        return await run(engine.soft_robot, target, obstacle, mode, steps)
+        model = v.choice(data, "model", engine.model_names(), "soft-robot")
+        return await run(engine.soft_robot, target, obstacle, mode, steps, model)
 
     async def soft_robot_mesh(request: Request) -> dict[str, Any]:
         return await run(engine.soft_robot_mesh, quick=True)

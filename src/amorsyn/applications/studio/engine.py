@@ -170,16 +170,20 @@ class Engine:
         }
 
     # ---- tabs ---------------------------------------------------------------------------------------
-    def soft_robot(self, target: np.ndarray, obstacle: np.ndarray, mode: str, refine_steps: int) -> dict[str, Any]:
+    def soft_robot(
+        self, target: np.ndarray, obstacle: np.ndarray, mode: str, refine_steps: int, model: str = "soft-robot"
+    ) -> dict[str, Any]:
         """One drag of the soft-robot tab: the design for (target, obstacle) and its FEM realization."""
-        entry = self.model("soft-robot")
+        entry = self.model(model)
+        if entry.problem_name != "soft-robot":
+            raise RequestError(f"model {model!r} is a model of {entry.problem_name}, not of the soft robot")
         problem = entry.problem
         g = np.concatenate([target, obstacle])[None]
         t0 = time.perf_counter()
         synthesize = self.refined(entry, refine_steps if mode == "refine" else 0)
         theta = np.clip(synthesize(g), *problem.design_bounds())
         t1 = time.perf_counter()
-        answer: dict[str, Any] = {"mode": mode, "refine_steps": refine_steps if mode == "refine" else 0}
+        answer: dict[str, Any] = {"model": model, "mode": mode, "refine_steps": refine_steps if mode == "refine" else 0}
         if mode == "verify":
             check = VERIFIERS["true-simulator"](problem, theta, g)
             u = check.pop("realization")

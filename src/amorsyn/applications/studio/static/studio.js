@@ -99,7 +99,7 @@ function drawSoftRobot() {
 
 function softRobotRequest() {
   const mode = document.querySelector("input[name=sr-mode]:checked").value;
-  const body = { target: sr.target, obstacle: sr.obstacle, mode };
+  const body = { target: sr.target, obstacle: sr.obstacle, mode, model: document.getElementById("sr-model").value };
   if (mode === "refine") body.refine_steps = Number(document.getElementById("sr-steps").value);
   return body;
 }
@@ -149,7 +149,7 @@ srCanvas.addEventListener("pointermove", (event) => {
   updateSoftRobot();
 });
 srCanvas.addEventListener("pointerup", () => { sr.dragging = null; });
-document.querySelectorAll("input[name=sr-mode], #sr-steps").forEach((el) => el.addEventListener("change", updateSoftRobot));
+document.querySelectorAll("input[name=sr-mode], #sr-steps, #sr-model").forEach((el) => el.addEventListener("change", updateSoftRobot));
 
 // ---- fiber planning -----------------------------------------------------------------------------
 const fb = studio.fiber;
