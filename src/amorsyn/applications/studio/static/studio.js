@@ -202,19 +202,21 @@ async function planFiber(body, fit) {
 fbCanvas.addEventListener("pointerdown", (event) => {
   fbCanvas.setPointerCapture(event.pointerId);
   const [px, py] = canvasPoint(fbCanvas, event);
-  fb.view = drawView; fb.last = null;
+  fb.view = drawView; fb.last = null; fb.drawing = true;
   fb.stroke = [[drawView.wx(px), drawView.wy(py)]];
   drawFiber();
 });
 fbCanvas.addEventListener("pointermove", (event) => {
-  if (!fb.stroke || fb.last) return;
+  if (!fb.drawing) return;
   const [px, py] = canvasPoint(fbCanvas, event);
   const p = [drawView.wx(px), drawView.wy(py)];
   const q = fb.stroke[fb.stroke.length - 1];
   if (Math.hypot(p[0] - q[0], p[1] - q[1]) >= 0.5) { fb.stroke.push(p); drawFiber(); }
 });
 fbCanvas.addEventListener("pointerup", () => {
-  if (fb.stroke && fb.stroke.length >= 2 && !fb.last) planFiber({ points: fb.stroke, units: "mm" }, false);
+  if (!fb.drawing) return;
+  fb.drawing = false;
+  if (fb.stroke.length >= 2) planFiber({ points: fb.stroke, units: "mm" }, false);
 });
 
 document.getElementById("fiber-file").addEventListener("change", async (event) => {
