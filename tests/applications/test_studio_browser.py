@@ -166,7 +166,7 @@ def test_a_malformed_upload_shows_its_error(page):
         "#fiber-file", files=[{"name": "broken.svg", "mimeType": "image/svg+xml", "buffer": b"<svg><path d='M 0"}]
     )
     page.wait_for_function("document.getElementById('fiber-error').textContent.length > 0")
-    assert "cannot read SVG target broken.svg" in page.inner_text("#fiber-error")
+    assert "cannot read SVG broken.svg" in page.inner_text("#fiber-error")
 
 
 def test_the_distance_slider_redraws_both_launch_angles(page):
