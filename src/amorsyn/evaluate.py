@@ -4,6 +4,12 @@ Before simulating, a method's designs are clipped into the problem's hard ``desi
 (never to its ``soft_design_box()``). Every goal is scored: a failed simulation is passed to the
 problem's ``metrics`` as a NaN row, counted as a failure there, and reported beside the metrics as
 ``simulation_failures`` and ``failure_rate``.
+
+Means hide the tails: every evaluation also reports ``tails``, the quantiles of the primary error
+over the goals (p50, p90, p99 and the worst) and the share of goals whose design fails the
+problem's success test (``AbstractProblem.succeeded``). For a multi-candidate encoder,
+:func:`best_of_k` sets the surrogate's first choice beside the best of its K candidates by the true
+simulator (r_K), which costs K true simulations per goal.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ from torch import nn
 from . import data
 from .nets import predict
 from .optimize import clip_to_design_space, direct_optimize, direct_optimize_batched
-from .problem import AbstractProblem
+from .problem import AbstractProblem, ProblemError, true_realization_model
 
 Synthesize = Callable[[np.ndarray], np.ndarray]
 """Everything evaluation knows about a method: goals ``(n, *goal_shape)`` -> designs."""
@@ -46,6 +52,7 @@ class Evaluation:
     surrogate_metrics: dict[str, float] | None = None
     surrogate_cost: np.ndarray | None = field(default=None, repr=False)
     true_cost: np.ndarray | None = field(default=None, repr=False)
+    tails: dict[str, float] | None = None
 
     def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -59,6 +66,8 @@ class Evaluation:
             out["surrogate_metrics"] = {k: float(v) for k, v in self.surrogate_metrics.items()}
         if self.surrogate_cost is not None:
             out["surrogate_cost"] = float(np.mean(self.surrogate_cost))
+        if self.tails is not None:
+            out["tails"] = dict(self.tails)
         return out
 
 
@@ -90,6 +99,15 @@ def optimization_method(problem: AbstractProblem, realize: Any, *, batched: bool
         return solve(objective, realize, g, **options).theta
 
     return synthesize
+
+
+def true_optimization_method(problem: AbstractProblem, **options: Any) -> Synthesize:
+    """Per-goal BFGS through the true simulator itself, for a problem that declares its gradients
+    (:class:`amorsyn.problem.TrueGradients`); ``options`` as :func:`optimization_method`'s."""
+    realize = true_realization_model(problem)
+    if realize is None:
+        raise ProblemError(f"{problem.name} declares no true gradients (true_realization_model)")
+    return optimization_method(problem, realize, **options)
 
 
 def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 16, rerank: bool = True) -> Synthesize:
@@ -163,6 +181,7 @@ def evaluate(
     timing_repeats: int = 50,
     surrogate: nn.Module | None = None,
     progress: bool = False,
+    tolerance: float | None = None,
 ) -> Evaluation:
     """Designs for ``goals`` from ``synthesize``, re-simulated with the true U and scored.
 
@@ -171,6 +190,7 @@ def evaluate(
             goals are solved one at a time and the mean time per goal is both latency and 1/throughput.
         surrogate: if given, also report what the surrogate predicts for the same designs (the gap
             between surrogate and true metrics shows where a method exploits surrogate error).
+        tolerance: of the success test behind the tails' failure rate (default: the problem's).
     """
     goals = np.asarray(goals, dtype=np.float64)
     if batched:
@@ -192,7 +212,17 @@ def evaluate(
         seconds = (time.perf_counter() - t0) / len(goals)
         throughput = 1.0 / seconds
     theta = clip_to_design_space(problem, np.asarray(theta, dtype=np.float64))
-    return judge(problem, theta, goals, seconds, throughput, workers=workers, scheduler=scheduler, surrogate=surrogate)
+    return judge(
+        problem,
+        theta,
+        goals,
+        seconds,
+        throughput,
+        workers=workers,
+        scheduler=scheduler,
+        surrogate=surrogate,
+        tolerance=tolerance,
+    )
 
 
 def judge(
@@ -205,6 +235,7 @@ def judge(
     workers: int = 1,
     scheduler: str | None = None,
     surrogate: nn.Module | None = None,
+    tolerance: float | None = None,
 ) -> Evaluation:
     """Score designs already made (and timed) for ``goals``: re-simulate them with the true U and,
     with ``surrogate``, also report what it predicts for them."""
@@ -216,6 +247,7 @@ def judge(
         theta,
         u,
         true_cost=per_goal_cost(problem, theta, u, goals),
+        tails=tails(problem, theta, u, goals, tolerance=tolerance),
     )
     if surrogate is not None:
         u_hat = predict(surrogate, theta)
@@ -238,3 +270,112 @@ def score(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.
     metrics["simulation_failures"] = float(failed.sum())
     metrics["failure_rate"] = float(failed.mean()) if len(failed) else 0.0
     return metrics
+
+
+# ---- tails: the goals a mean hides --------------------------------------------------------------
+def per_goal_primary(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """The problem's primary metric of each goal on its own, ``(n,)``: NaN where the goal has none
+    (a failed simulation, or a goal the metric leaves out, such as a soft-robot collision)."""
+    name = problem.primary_metric[0]
+    with np.errstate(all="ignore"):
+        return np.array(
+            [
+                float(problem.metrics(theta[i : i + 1], u[i : i + 1], goals[i : i + 1]).get(name, np.nan))
+                for i in range(len(goals))
+            ]
+        )
+
+
+def success_test(
+    problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray, *, tolerance: float | None = None
+) -> np.ndarray | None:
+    """``problem.succeeded`` on true realizations, ``(n,)`` bool; None for a problem with no test of
+    its own and no ``tolerance`` given."""
+    try:
+        return np.asarray(problem.succeeded(theta, u, goals, tolerance=tolerance), dtype=bool)
+    except ProblemError:
+        if tolerance is None and problem.success_tolerance is None:
+            return None
+        raise
+
+
+def tails(
+    problem: AbstractProblem,
+    theta: np.ndarray,
+    u: np.ndarray,
+    goals: np.ndarray,
+    *,
+    tolerance: float | None = None,
+    primary: np.ndarray | None = None,
+) -> dict[str, float]:
+    """Quantiles of the primary error over the goals that have one, and the failure rate.
+
+    Keys: ``p50``, ``p90``, ``p99`` and ``max`` (for a metric where higher is better ``p50``,
+    ``p10``, ``p1`` and ``min``: the worst end either way), ``failure_rate`` (share of every goal
+    whose design fails the success test; for a problem without one, that has no primary error)
+    and ``goals_without_primary``. ``primary``: the per-goal values, if already computed.
+    """
+    values = per_goal_primary(problem, theta, u, goals) if primary is None else np.asarray(primary)
+    finite = values[np.isfinite(values)]
+    higher_is_better = problem.primary_metric[1] == "max"
+    levels = (50, 10, 1) if higher_is_better else (50, 90, 99)
+    out = {f"p{q}": float(np.percentile(finite, q)) if len(finite) else np.nan for q in levels}
+    out["min" if higher_is_better else "max"] = (
+        float(finite.min() if higher_is_better else finite.max()) if len(finite) else np.nan
+    )
+    passed = success_test(problem, theta, u, goals, tolerance=tolerance)
+    failed = ~np.isfinite(values) if passed is None else ~passed
+    out["failure_rate"] = float(failed.mean()) if len(values) else 0.0
+    out["goals_without_primary"] = float((~np.isfinite(values)).sum())
+    return out
+
+
+def verdict_keys(
+    problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray, *, tolerance: float | None = None
+) -> np.ndarray:
+    """Keys ordering designs for the same goals by their true realizations, ``(n, 3)``, lower first:
+    fails the success test (0/1), has no primary error (0/1), then the primary error (negated for a
+    metric where higher is better) or, without one, the cost L_g. Compare rows with :func:`better`."""
+    primary = per_goal_primary(problem, theta, u, goals)
+    if problem.primary_metric[1] == "max":
+        primary = -primary
+    cost = np.nan_to_num(per_goal_cost(problem, theta, u, goals), nan=np.inf)
+    passed = success_test(problem, theta, u, goals, tolerance=tolerance)
+    failed = np.zeros(len(goals)) if passed is None else (~passed).astype(float)
+    missing = ~np.isfinite(primary)
+    return np.stack([failed, missing.astype(float), np.where(missing, cost, primary)], axis=1)
+
+
+def better(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Which rows of keys ``a`` come strictly before those of ``b`` (lexicographically), ``(n,)``."""
+    out = np.zeros(len(a), dtype=bool)
+    undecided = np.ones(len(a), dtype=bool)
+    for j in range(a.shape[1]):
+        out |= undecided & (a[:, j] < b[:, j])
+        undecided &= a[:, j] == b[:, j]
+    return out
+
+
+def best_of_k(
+    problem: AbstractProblem, candidates: np.ndarray, goals: np.ndarray, *, tolerance: float | None = None
+) -> dict[str, Any]:
+    """The surrogate-ranked first of K candidates per goal beside the best of them by the true
+    simulator (r_K), which simulates all K: ``{"k", "simulations", "first", "best_of_k"}``, the
+    last two :func:`tails` plus the primary metric's mean. ``candidates``: ``(n, K, *design_shape)``,
+    best-ranked first."""
+    goals = np.asarray(goals, dtype=np.float64)
+    n, k = candidates.shape[:2]
+    flat = clip_to_design_space(problem, np.asarray(candidates, dtype=np.float64).reshape(n * k, *candidates.shape[2:]))
+    u = data.simulate(problem, flat)
+    repeated = np.repeat(goals, k, axis=0)
+    keys = verdict_keys(problem, flat, u, repeated, tolerance=tolerance).reshape(n, k, 3)
+    choice = np.array([np.lexsort(keys[i].T[::-1])[0] for i in range(n)])
+    rows = {"first": np.arange(n) * k, "best_of_k": np.arange(n) * k + choice}
+    out: dict[str, Any] = {"k": int(k), "simulations": int(n * k)}
+    for name, idx in rows.items():
+        metric = problem.primary_metric[0]
+        out[name] = {
+            metric: float(score(problem, flat[idx], u[idx], goals)[metric]),
+            **tails(problem, flat[idx], u[idx], goals, tolerance=tolerance),
+        }
+    return out

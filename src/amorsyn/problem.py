@@ -28,9 +28,10 @@ Hooks few problems need are optional protocols beside the class rather than meth
 by ``isinstance`` and checked by ``amorsyn.testing.check_problem`` where present:
 :class:`Calibratable` (``amorsyn calibrate``), :class:`DeploymentGoals` (goals unlike the data's,
 for refinement rounds), :class:`TrueGradients` (the true simulator as a differentiable map, for
-``true-optimization``) and :class:`ExtraParts` (parts the report section reads beyond the method
-tables, on goal sets of the problem's own). ``AbstractProblem`` itself holds the paper's minimum and the defaults of
-the hooks most problems meet.
+``true-optimization`` and the verified ladder's last rung) and :class:`ExtraParts` (parts the
+report section reads beyond the method tables, on goal sets of the problem's own).
+``AbstractProblem`` itself holds the paper's minimum and the defaults of the hooks most problems
+meet, among them ``succeeded``, the success test of verified synthesis (:mod:`amorsyn.verify`).
 """
 
 from __future__ import annotations
@@ -156,6 +157,10 @@ class AbstractProblem(ABC):
         primary_metric: (metric name, "min" or "max"), the headline figure of reports.
         simulators: names of alternative true simulators, passed as the ``simulator`` option.
         presets: reproduce presets by name (:class:`amorsyn.pipeline.Preset`).
+        success_tolerance: the tolerance of ``succeeded`` when the user gives none (in its units;
+            by default a bound on the goal cost), or None: no success test without one.
+        verification_rungs: the escalation rungs of verified synthesis in order
+            (``amorsyn.ladder.RUNGS``), or None: every rung the problem and its models allow.
         paper_results: the paper's figures, ``{"methods": {method: {metric: value}}, "source": str}``
             and optionally ``"by_reg_weight": {weight: {method: {metric: value}}}``.
     """
@@ -168,6 +173,8 @@ class AbstractProblem(ABC):
     default_reg_weight: ClassVar[float] = 0.0
     primary_metric: ClassVar[tuple[str, str]]
     simulators: ClassVar[tuple[str, ...]] = ()
+    success_tolerance: ClassVar[float | None] = None
+    verification_rungs: ClassVar[tuple[str, ...] | None] = None
     presets: ClassVar[dict[str, Any]] = {}
     paper_results: ClassVar[dict[str, Any]] = {}
 
@@ -275,6 +282,20 @@ class AbstractProblem(ABC):
         failed design has no error to average) and NaN when none was simulated. The core adds
         ``simulation_failures`` and ``failure_rate`` beside them.
         """
+
+    def succeeded(
+        self, theta: np.ndarray, u: np.ndarray, g: np.ndarray, *, tolerance: float | None = None
+    ) -> np.ndarray:
+        """Which designs work, judged on their *true* realizations, ``(n,)`` bool; a failed
+        simulation never does. Default: goal cost at most ``tolerance`` (None: the problem's
+        ``success_tolerance``). A problem whose metric is not its cost overrides this, with
+        ``tolerance`` in the units of its own test."""
+        tolerance = self.success_tolerance if tolerance is None else tolerance
+        if tolerance is None:
+            raise ProblemError(f"{self.name} has no success test of its own: give a tolerance on the goal cost")
+        with torch.no_grad():
+            cost = self.goal_cost(*(torch.as_tensor(np.asarray(a, dtype=np.float64)) for a in (theta, u, g))).numpy()
+        return self.simulated_rows(u) & (np.nan_to_num(cost, nan=np.inf) <= float(tolerance))
 
     @staticmethod
     def simulated_rows(u: np.ndarray) -> np.ndarray:

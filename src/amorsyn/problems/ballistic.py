@@ -43,6 +43,7 @@ class Ballistic(AbstractProblem):
     default_reg_weight = 0.0
     primary_metric = ("mean_abs_error", "min")
     simulators: ClassVar[tuple[str, ...]] = ("closed-form", "drag")
+    success_tolerance = 1e-3  # landing within 0.1 % of the goal distance
 
     presets: ClassVar[dict[str, Preset]] = load_presets(Path(__file__).parent / "presets" / "ballistic.toml")
 
@@ -128,6 +129,15 @@ class Ballistic(AbstractProblem):
             "max_abs_error": float(err.max()),
             "mean_abs_error_pct_of_range": float(100 * err.mean() / self.max_distance),
         }
+
+    def succeeded(
+        self, theta: np.ndarray, u: np.ndarray, g: np.ndarray, *, tolerance: float | None = None
+    ) -> np.ndarray:
+        """Landing within ``tolerance`` (a fraction, default 0.1 %) of the goal distance, ``(n,)``."""
+        tolerance = self.success_tolerance if tolerance is None else float(tolerance)
+        ok = self.simulated_rows(u)
+        error = np.abs(np.where(ok[:, None], u, 0.0) - g)[:, 0]
+        return ok & (error <= tolerance * np.abs(np.asarray(g, dtype=np.float64))[:, 0])
 
     def initial_design(self, g: Tensor) -> Tensor:
         # pi/4 is the stationary point of d(theta): BFGS would not move. Start on the low branch.

@@ -136,6 +136,8 @@ class ExtruderPath(AbstractProblem):
     goal_shape = (DEFAULT_N_POINTS, 2)
     default_reg_weight = 1.5
     primary_metric = ("chamfer", "min")
+    success_tolerance = 0.01  # Chamfer distance (Eq. 8) of the laid fiber to the target
+    verification_rungs = ("refine", "corrections")  # BFGS on 292 variables through the surrogate is slow
     simulators: ClassVar[tuple[str, ...]] = ("leash", "bullet")
 
     presets: ClassVar[dict[str, Preset]] = load_presets(Path(__file__).parent / "presets.toml")
@@ -362,6 +364,12 @@ class ExtruderPath(AbstractProblem):
         to_target = np.array([geometry.directional_chamfer(f, t) for f, t in zip(fibers, targets, strict=True)])
         to_fiber = np.array([geometry.directional_chamfer(t, f) for f, t in zip(fibers, targets, strict=True)])
         return {"chamfer": 0.5 * (to_target + to_fiber), "fiber_to_target": to_target, "target_to_fiber": to_fiber}
+
+    def succeeded(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray, *, tolerance: float | None = None):
+        """The laid fiber's Chamfer distance to the target at most ``tolerance`` (default 0.01), ``(n,)``."""
+        ok, chamfer = self.simulated_rows(u), np.full(len(u), np.inf)
+        chamfer[ok] = self.chamfers(np.asarray(u)[ok], np.asarray(g)[ok])["chamfer"] if ok.any() else 0.0
+        return chamfer <= (self.success_tolerance if tolerance is None else float(tolerance))
 
     def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:
         # A failed simulation (NaN row) laid no fiber to measure: every figure is over the simulated

@@ -54,6 +54,7 @@ class SoftRobot(AbstractProblem):
     goal_shape = (4,)
     default_reg_weight = 0.05
     primary_metric = ("mean_distance_success", "min")
+    success_tolerance = 0.01  # the tip within 0.01 of the target (the robot is 10 tall)
 
     presets: ClassVar[dict[str, Preset]] = load_presets(Path(__file__).parent / "presets.toml")
 
@@ -209,6 +210,18 @@ class SoftRobot(AbstractProblem):
     def clearance(self, u: np.ndarray, g: np.ndarray) -> np.ndarray:
         """Distance from the obstacle centre to the nearest vertex, ``(n,)``."""
         return np.linalg.norm(u - g[:, None, 2:4], axis=-1).min(axis=1)
+
+    def succeeded(
+        self, theta: np.ndarray, u: np.ndarray, g: np.ndarray, *, tolerance: float | None = None
+    ) -> np.ndarray:
+        """No vertex within ``obstacle_radius`` of the obstacle's centre and the top midpoint within
+        ``tolerance`` (default 0.01, absolute coordinates) of the target, ``(n,)``. The paper's cost
+        lets a design graze the obstacle (its barrier is a penalty); this test does not."""
+        tolerance = self.success_tolerance if tolerance is None else float(tolerance)
+        ok = self.simulated_rows(u)
+        u, g = np.where(ok[:, None, None], u, 0.0), np.asarray(g, dtype=np.float64)
+        distance = np.linalg.norm(u[:, TOP_MIDPOINT] - g[:, :2], axis=1)
+        return ok & (self.clearance(u, g) >= self.obstacle_radius) & (distance <= tolerance)
 
     def metrics(self, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> dict[str, float]:
         # Every goal counts: a failed simulation (NaN row) is no success; the mean distance is over

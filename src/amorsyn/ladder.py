@@ -1,0 +1,263 @@
+"""The rungs of verified synthesis: ways to find a working design for a goal whose design fails.
+
+Each rung proposes designs for one goal, and the true simulator judges every proposal: a design
+replaces the goal's best only if it ranks before it by :func:`amorsyn.evaluate.verdict_keys`
+(passes the success test first, then a lower primary error), so a proposal that lowers the cost
+but fails the test (a soft robot grazing its obstacle) never passes a goal and never displaces a
+design that passes. Every true simulation is counted against the goal's budget, and a rung stops
+where the budget ends (the seconds are checked between true simulations; a BFGS run through the
+surrogate is not interrupted).
+
+The rungs, cheapest first (:data:`RUNGS`):
+
+* ``candidates``: the other heads of a multi-head encoder, one simulation each;
+* ``refine``: BFGS steps through the surrogate from the best design (refine after amortize), one
+  simulation;
+* ``corrections``: BFGS steps through the surrogate shifted by its misfit at the current design,
+  each proposal simulated, with a backtracking step judged by the true simulator (as
+  :func:`amorsyn.refine.corrected_designs`, whose acceptance rule is the cost; here it is the
+  success test first);
+* ``direct-optimization``: BFGS through the surrogate from several starts (the best design, the
+  problem's initial design, sampled designs), one simulation per start;
+* ``true-optimization``: BFGS through the true simulator, for a problem that declares its gradients
+  (:class:`amorsyn.problem.TrueGradients`); every evaluation is a true simulation, and every design
+  it evaluates is a candidate.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from . import data
+from .evaluate import better, verdict_keys
+from .nets import as_float64, frozen
+from .optimize import clip_to_design_space, direct_optimize
+from .problem import AbstractProblem, true_realization_model
+
+RUNGS = ("candidates", "refine", "corrections", "direct-optimization", "true-optimization")
+"""Every escalation rung, in the default order."""
+
+SMALLEST_CORRECTION_STEP = 1 / 32
+"""The corrections rung gives up on a goal once five proposals in a row were halved and rejected."""
+
+
+@dataclass(frozen=True)
+class RungSettings:
+    """How hard each rung tries.
+
+    Attributes:
+        refine_steps: BFGS steps of ``refine``.
+        correction_steps: BFGS steps behind each proposal of ``corrections``.
+        corrections: proposals of ``corrections`` at most (None: until the budget ends or the
+            step has been halved to :data:`SMALLEST_CORRECTION_STEP`).
+        starts: starts of ``direct-optimization``.
+        optimize_steps: BFGS steps of each start of ``direct-optimization``.
+        true_steps: BFGS iterations of ``true-optimization``.
+        gtol: BFGS gradient tolerance.
+        seed: seeds the sampled starts of ``direct-optimization`` (with the goal's row).
+    """
+
+    refine_steps: int = 30
+    correction_steps: int = 10
+    corrections: int | None = None
+    starts: int = 3
+    optimize_steps: int = 100
+    true_steps: int = 30
+    gtol: float = 1e-7
+    seed: int = 0
+
+
+def available_rungs(problem: AbstractProblem, *, surrogate: bool, candidates: bool) -> tuple[str, ...]:
+    """The rungs that can run: the surrogate's need one, ``candidates`` a multi-head encoder,
+    ``true-optimization`` a problem with true gradients."""
+    need = {
+        "candidates": candidates,
+        "refine": surrogate,
+        "corrections": surrogate,
+        "direct-optimization": surrogate,
+        "true-optimization": true_realization_model(problem) is not None,
+    }
+    return tuple(r for r in RUNGS if need[r])
+
+
+class _BudgetSpent(Exception):
+    """Raised inside an optimization when the goal's true-simulation or time budget is spent."""
+
+
+class Ladder:
+    """The goals' best verified designs so far, their verdicts and what each goal has spent.
+
+    Args:
+        problem: the problem (its true simulator, success test and metrics).
+        goals: ``(n, *goal_shape)``.
+        surrogate: the frozen surrogate of the surrogate rungs, or None.
+        candidates: the encoder's designs ``(n, K, *design_shape)``, surrogate-ranked first.
+        budget_sims: true simulations per goal at most.
+        budget_seconds: seconds per goal at most (None: no limit).
+        tolerance: of the success test (None: the problem's).
+    """
+
+    def __init__(
+        self,
+        problem: AbstractProblem,
+        goals: np.ndarray,
+        surrogate: nn.Module | None,
+        candidates: np.ndarray,
+        settings: RungSettings,
+        *,
+        budget_sims: int,
+        budget_seconds: float | None,
+        tolerance: float | None,
+    ):
+        self.problem, self.goals, self.settings = problem, np.asarray(goals, dtype=np.float64), settings
+        self.surrogate = None if surrogate is None else frozen(as_float64(surrogate))
+        self.candidates = clip_to_design_space(problem, np.asarray(candidates, dtype=np.float64))
+        self.budget_sims, self.budget_seconds, self.tolerance = int(budget_sims), budget_seconds, tolerance
+        n = len(self.goals)
+        self.theta = self.candidates[:, 0].copy()
+        self.u = np.full((n, *problem.realization_shape), np.nan)
+        self.keys = np.full((n, 3), np.inf)
+        self.passed = np.zeros(n, dtype=bool)
+        self.sims = np.zeros(n, dtype=int)
+        self.seconds = np.zeros(n)
+
+    # ---- bookkeeping -------------------------------------------------------------------------
+    def sims_left(self, i: int) -> int:
+        return self.budget_sims - int(self.sims[i])
+
+    def time_left(self, i: int, since: float) -> bool:
+        spent = self.seconds[i] + time.perf_counter() - since
+        return self.budget_seconds is None or spent < self.budget_seconds
+
+    def can_try(self, i: int) -> bool:
+        """The goal still fails and has true simulations and seconds left."""
+        return not self.passed[i] and self.sims_left(i) > 0 and self.time_left(i, time.perf_counter())
+
+    def simulate(self, rows: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """True realizations of designs, one per row of ``rows`` (goal indices), each counted."""
+        np.add.at(self.sims, rows, 1)
+        return data.simulate(self.problem, theta)
+
+    def keys_of(self, i: int, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
+        goals = np.repeat(self.goals[i : i + 1], len(theta), axis=0)
+        return verdict_keys(self.problem, theta, u, goals, tolerance=self.tolerance)
+
+    def offer(self, i: int, theta: np.ndarray, u: np.ndarray, keys: np.ndarray | None = None) -> bool:
+        """Keep the best of simulated designs ``(m, *design_shape)`` for goal ``i`` if it ranks
+        before the goal's best; returns whether it did."""
+        keys = self.keys_of(i, theta, u) if keys is None else keys
+        j = int(np.lexsort(keys.T[::-1])[0])
+        if not better(keys[j : j + 1], self.keys[i : i + 1])[0]:
+            return False
+        self.theta[i], self.u[i], self.keys[i] = theta[j], u[j], keys[j]
+        self.passed[i] = keys[j, 0] == 0
+        return True
+
+    def verify_designs(self) -> None:
+        """Simulate the first design of every goal (one true simulation each) and judge it."""
+        rows = np.arange(len(self.goals))
+        self.u = self.simulate(rows, self.theta)
+        self.keys = verdict_keys(self.problem, self.theta, self.u, self.goals, tolerance=self.tolerance)
+        self.passed = self.keys[:, 0] == 0
+
+    # ---- the rungs -----------------------------------------------------------------------------
+    def run(self, rung: str, i: int) -> None:
+        """One rung on goal ``i`` (which must be able to try)."""
+        {
+            "candidates": self.candidates_rung,
+            "refine": self.refine_rung,
+            "corrections": self.corrections_rung,
+            "direct-optimization": self.direct_optimization_rung,
+            "true-optimization": self.true_optimization_rung,
+        }[rung](i)
+
+    def candidates_rung(self, i: int) -> None:
+        others = self.candidates[i, 1 : 1 + self.sims_left(i)]
+        if len(others):
+            self.offer(i, others, self.simulate(np.full(len(others), i), others))
+
+    def _surrogate_bfgs(self, objective: AbstractProblem, i: int, start: np.ndarray, steps: int, realize=None):
+        return direct_optimize(
+            objective,
+            self.surrogate if realize is None else realize,
+            self.goals[i : i + 1],
+            theta0=start[None],
+            maxiter=steps,
+            gtol=self.settings.gtol,
+        ).theta
+
+    def refine_rung(self, i: int) -> None:
+        theta = self._surrogate_bfgs(self.problem.refinement_problem(), i, self.theta[i], self.settings.refine_steps)
+        self.offer(i, theta, self.simulate(np.array([i]), theta))
+
+    def corrections_rung(self, i: int) -> None:
+        """Proposals through the surrogate shifted by its misfit at the current design, judged by the
+        true simulator; a rejected proposal is retried at half the step (the current design stays)."""
+        assert self.surrogate is not None
+        t0, base, objective = time.perf_counter(), self.surrogate, self.problem.refinement_problem()
+        theta, u, keys = self.theta[i].copy(), self.u[i].copy(), self.keys[i : i + 1].copy()
+        rounds = self.settings.corrections
+        proposal, step, fresh, made = theta, 1.0, True, 0
+        while self.sims_left(i) > 0 and self.time_left(i, t0) and not self.passed[i]:
+            if rounds is not None and made >= rounds or step < SMALLEST_CORRECTION_STEP:
+                break
+            if fresh:
+                with torch.no_grad():
+                    misfit = torch.nan_to_num(torch.as_tensor(u[None]) - base(torch.as_tensor(theta[None])), nan=0.0)
+                proposal = self._surrogate_bfgs(
+                    objective, i, theta, self.settings.correction_steps, realize=lambda d, m=misfit: base(d) + m
+                )[0]
+            trial = clip_to_design_space(self.problem, theta + step * (proposal - theta))[None]
+            u_trial = self.simulate(np.array([i]), trial)
+            made += 1
+            trial_keys = self.keys_of(i, trial, u_trial)
+            self.offer(i, trial, u_trial, trial_keys)
+            fresh = bool(better(trial_keys, keys)[0])
+            if fresh:
+                theta, u, keys, step = trial[0], u_trial[0], trial_keys, 1.0
+            else:
+                step *= 0.5
+
+    def direct_optimization_rung(self, i: int) -> None:
+        n_starts = min(self.settings.starts, self.sims_left(i))
+        if n_starts < 1:
+            return
+        goal = torch.as_tensor(self.goals[i : i + 1])
+        with torch.no_grad():
+            initial = self.problem.initial_design(goal).numpy()
+        sampled = self.problem.sample(max(n_starts - 2, 0), np.random.default_rng([self.settings.seed, i]))
+        starts = clip_to_design_space(self.problem, np.concatenate([self.theta[i : i + 1], initial, sampled]))
+        objective = self.problem.optimization_problem()
+        theta = np.concatenate(
+            [self._surrogate_bfgs(objective, i, s, self.settings.optimize_steps) for s in starts[:n_starts]]
+        )
+        self.offer(i, theta, self.simulate(np.full(len(theta), i), theta))
+
+    def true_optimization_rung(self, i: int) -> None:
+        """BFGS through the true simulator's own gradients; each evaluation is one counted true
+        simulation and offers the design it evaluated."""
+        realize = true_realization_model(self.problem)
+        assert realize is not None
+        t0, seen_theta, seen_u = time.perf_counter(), [], []
+
+        def counted(design: Tensor) -> Tensor:
+            if self.sims_left(i) < len(design) or not self.time_left(i, t0) or self.passed[i]:
+                raise _BudgetSpent
+            self.sims[i] += len(design)
+            out = realize(design)
+            seen_theta.append(design.detach().numpy().copy())
+            seen_u.append(out.detach().numpy().copy())
+            self.offer(i, clip_to_design_space(self.problem, seen_theta[-1]), seen_u[-1])
+            return out
+
+        try:
+            self._surrogate_bfgs(
+                self.problem.optimization_problem(), i, self.theta[i], self.settings.true_steps, realize=counted
+            )
+        except _BudgetSpent:
+            pass
