@@ -1,4 +1,5 @@
-"""Scoring counts failed simulations as failures; the two nearest-neighbour baselines."""
+"""Scoring counts failed simulations as failures; the two nearest-neighbour baselines; tails,
+success tests and best-of-K."""
 
 import json
 
@@ -7,7 +8,7 @@ import pytest
 
 from amorsyn import data
 from amorsyn.cli import main
-from amorsyn.evaluate import evaluate, nearest_neighbour_method, score
+from amorsyn.evaluate import best_of_k, evaluate, nearest_neighbour_method, score, tails, true_optimization_method
 from amorsyn.problems.ballistic import Ballistic
 from amorsyn.registry import make_problem
 from api_toys import FailingBallistic
@@ -148,3 +149,90 @@ def test_nearest_lookup_through_the_cli(tmp_path, capsys):
         assert code == 0, capsys.readouterr().err
         result = json.loads((tmp_path / f"{method}.json").read_text())
         assert result["method"] == method and result["metrics"]["failure_rate"] == 0
+
+
+# ---- tails ---------------------------------------------------------------------------------------
+def test_tails_give_the_quantiles_of_the_per_goal_error_and_the_failure_rate():
+    problem = Ballistic()
+    goals = np.linspace(1.0, 9.0, 100)[:, None]
+    theta = problem.analytic_angles(goals[:, 0])[0][:, None]
+    u = problem.simulate(theta)
+    errors = np.linspace(0.0, 0.099, 100)  # goal i missed by i mm
+    missed = u + errors[:, None]
+    t = tails(problem, theta, missed, goals)
+    assert t["p50"] == pytest.approx(np.percentile(errors, 50)) and t["max"] == pytest.approx(0.099)
+    assert t["p90"] == pytest.approx(np.percentile(errors, 90)) and t["p99"] == pytest.approx(np.percentile(errors, 99))
+    # the failure rate is the success test's: within 0.1 % of the distance
+    assert t["failure_rate"] == pytest.approx(np.mean(errors > 1e-3 * goals[:, 0]))
+    assert tails(problem, theta, missed, goals, tolerance=1.0)["failure_rate"] == 0
+    # one goal carries the mean: the tails show it, the median moves by one rank (1 mm)
+    one_bad = missed.copy()
+    one_bad[0] += 5.0
+    assert tails(problem, theta, one_bad, goals)["max"] == pytest.approx(5.0)
+    assert tails(problem, theta, one_bad, goals)["p50"] == pytest.approx(t["p50"] + 0.001)
+    # a failed simulation has no error and fails
+    one_bad[1] = np.nan
+    t = tails(problem, theta, one_bad, goals)
+    assert t["goals_without_primary"] == 1 and t["failure_rate"] >= 0.01
+
+
+def test_evaluate_reports_the_tails_beside_the_means():
+    problem = Ballistic()
+    goals = np.linspace(1.0, 9.0, 10)[:, None]
+    result = evaluate(problem, lambda g: problem.analytic_angles(g[:, 0])[0][:, None], goals, timing_repeats=1)
+    summary = result.summary()
+    assert set(summary["tails"]) == {"p50", "p90", "p99", "max", "failure_rate", "goals_without_primary"}
+    assert summary["tails"]["failure_rate"] == 0 and summary["tails"]["max"] < 1e-9
+
+
+def test_soft_robot_success_needs_the_obstacle_cleared_and_the_tip_close():
+    from amorsyn.problems.soft_robot.mesh import TOP_MIDPOINT, make_mesh
+
+    problem = make_problem("soft-robot")
+    rest = make_mesh().vertices
+    tip = rest[TOP_MIDPOINT]
+    u = np.stack([rest] * 4)
+    far = [30.0, 30.0]
+    nearest = rest[np.argmin(np.linalg.norm(rest - [5.0, 5.0], axis=1))]
+    graze = nearest + (np.array([5.0, 5.0]) - nearest) / np.linalg.norm([5.0, 5.0] - nearest) * 0.85
+    g = np.array([[*tip, *far], [tip[0] + 0.02, tip[1], *far], [*tip, *graze], [*tip, *far]])
+    u[3] = np.nan
+    np.testing.assert_array_equal(problem.succeeded(np.ones((4, 40)), u, g), [True, False, False, False])
+    assert problem.succeeded(np.ones((4, 40)), u, g, tolerance=0.05)[1]
+
+
+def test_extruder_success_is_a_chamfer_bound():
+    problem = make_problem("extruder-path", n_points=16)
+    s = np.linspace(0.0, 0.45, 16)
+    theta = np.stack([np.stack([s, 0.0 * s], 1), np.stack([s, 0.1 * np.sin(8 * s)], 1)])  # a line, a wave
+    u = problem.simulate(theta)
+    g = theta.copy()
+    chamfer = problem.chamfers(u, g)["chamfer"]
+    assert chamfer[0] < chamfer[1]
+    assert problem.succeeded(theta, u, g, tolerance=float(chamfer.max())).all()
+    assert not problem.succeeded(theta, u, g, tolerance=float(chamfer.min()) * 0.999).any()
+    u[0] = np.nan
+    assert not problem.succeeded(theta, u, g, tolerance=1e9)[0]
+
+
+def test_best_of_k_picks_the_true_best_candidate_and_counts_k_simulations():
+    problem = Ballistic()
+    goals = np.array([[3.0], [6.0], [9.0]])
+    low, high = problem.analytic_angles(goals[:, 0])
+    # the surrogate's first choice misses by 2 %, the second candidate is exact (the high angle)
+    candidates = np.stack([low * 1.02, high, low * 0.9], axis=1)[:, :, None]
+    out = best_of_k(problem, candidates, goals)
+    assert out["k"] == 3 and out["simulations"] == 9
+    assert out["best_of_k"]["max"] < 1e-9 and out["best_of_k"]["failure_rate"] == 0
+    assert out["first"]["failure_rate"] == 1 and out["first"]["mean_abs_error"] > 0.01
+
+
+def test_true_optimization_is_a_method_where_the_problem_declares_its_gradients():
+    from toy_problems import TrueGradientBallistic
+
+    problem = TrueGradientBallistic()
+    goals = np.array([[3.0], [8.0]])
+    theta = true_optimization_method(problem)(goals)
+    np.testing.assert_allclose(problem.simulate(theta), goals, atol=1e-6)
+    with pytest.raises(ValueError, match="declares no true gradients"):
+        true_optimization_method(Ballistic())

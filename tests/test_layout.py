@@ -106,6 +106,7 @@ TESTED_ELSEWHERE = {
     "__init__.py": "test_metadata.py",  # the version and the lazy exports
     "__main__.py": "test_cli.py",  # python -m amorsyn
     "cli_models.py": "test_cli.py",  # train, evaluate, simulate, synthesize through the command line
+    "ladder.py": "test_verify.py",  # the rungs, through verified synthesis
     "problem.py": "test_contract.py",  # the contract, with testing.py's check_problem
     "testing.py": "test_contract.py",
 }

@@ -151,3 +151,40 @@ class ReportingBallistic(Ballistic):
 
     def extra_parts(self, preset_name):
         return list(self.EXTRA)
+
+
+class BandedBallistic(Ballistic):
+    """Ballistic whose success test also refuses launch angles in a band the cost does not see, as a
+    soft robot's obstacle refuses a design that grazes it although the paper's cost allows it."""
+
+    band = (0.25, 0.45)
+
+    def succeeded(self, theta, u, g, *, tolerance=None):
+        angle = np.asarray(theta, dtype=np.float64)[:, 0]
+        return super().succeeded(theta, u, g, tolerance=tolerance) & ~((angle > self.band[0]) & (angle < self.band[1]))
+
+
+class CountingBallistic(Ballistic):
+    """Ballistic that counts the designs it simulates (``simulated``, shared by the instance)."""
+
+    def __init__(self, reg_weight=None, **kw):
+        super().__init__(reg_weight, **kw)
+        self.simulated = 0
+
+    def simulate(self, theta):
+        self.simulated += len(theta)
+        return super().simulate(theta)
+
+
+class TrueGradientBallistic(CountingBallistic):
+    """Drag-free ballistic that declares its closed form as the true simulator with gradients
+    (amorsyn.problem.TrueGradients); its evaluations are counted with the simulations."""
+
+    def true_realization_model(self):
+        import torch
+
+        def realize(theta):
+            self.simulated += len(theta)
+            return self.speed**2 * torch.sin(2 * theta) / self.gravity
+
+        return realize

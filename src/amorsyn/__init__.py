@@ -21,6 +21,7 @@ if TYPE_CHECKING:  # what type checkers and editors see; at run time __getattr__
     from .problem import AbstractProblem, ProblemError
     from .runs import RunDir, load_model, save_model
     from .train import fit_direct, fit_encoder, fit_surrogate
+    from .verify import VerifiedSynthesis, synthesize_verified
 
 _EXPORTS = {
     "AbstractProblem": "problem",
@@ -43,6 +44,8 @@ _EXPORTS = {
     "RunDir": "runs",
     "load_model": "runs",
     "save_model": "runs",
+    "VerifiedSynthesis": "verify",
+    "synthesize_verified": "verify",
 }
 
 # spelled out for type checkers; tests/test_metadata.py checks it is _EXPORTS and __version__
@@ -55,6 +58,7 @@ __all__ = [
     "RefinementConfig",
     "RunDir",
     "TrainConfig",
+    "VerifiedSynthesis",
     "__version__",
     "direct_optimize",
     "evaluate",
@@ -68,6 +72,7 @@ __all__ = [
     "network_method",
     "optimization_method",
     "save_model",
+    "synthesize_verified",
 ]
 
 

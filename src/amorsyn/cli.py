@@ -271,6 +271,23 @@ def build_parser() -> argparse.ArgumentParser:
         "shipped for the problem; see docs/shipped-models.md)",
     )
     add_network_options(p)
+    p.add_argument(
+        "--verify",
+        action="store_true",
+        help="simulate every design with the true simulator, judge it by the problem's success test and "
+        "escalate failing goals up the ladder; writes OUT.verdicts.json and OUT.verdicts.csv beside the "
+        "designs (exit status 3 if a goal fails)",
+    )
+    p.add_argument("--budget-sims", type=int, help="with --verify: true simulations per goal at most (default 20)")
+    p.add_argument("--budget-seconds", type=float, help="with --verify: seconds per goal at most (default: none)")
+    p.add_argument(
+        "--rungs",
+        help="with --verify: escalation rungs in order, comma-separated, from candidates, refine, corrections, "
+        "direct-optimization, true-optimization (default: the problem's, else every one that can run)",
+    )
+    p.add_argument(
+        "--tolerance", type=float, help="with --verify: tolerance of the success test (default: the problem's)"
+    )
     add_problem_options(p)
     p.set_defaults(func=cmd_synthesize)
 

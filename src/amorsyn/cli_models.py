@@ -204,6 +204,11 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
     args.model = str(model_path.parent if model_path.name == "model.pt" else model_path)
     model, problem, meta = load_model(model_path, problem, role=("encoder", "direct-learning"))
     goals = problem.check_goals(load_npy(Path(args.goals), "goals"))
+    if args.verify:
+        return verified_synthesis(args, problem, model, goals, model_path)
+    for flag in ("budget_sims", "budget_seconds", "rungs", "tolerance"):
+        if getattr(args, flag) is not None:
+            raise UsageError(f"--{flag.replace('_', '-')} applies with --verify only")
     t0 = time.perf_counter()
     if args.candidates and args.candidates > 1:
         if not isinstance(model, CandidateEncoder) or model.k < args.candidates:
@@ -228,3 +233,57 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         f"in {time.perf_counter() - t0:.3f} s"
     )
     return 0
+
+
+def verdict_paths(out: Path) -> tuple[Path, Path]:
+    """Where ``synthesize --verify`` writes its verdicts beside the designs ``out``: ``OUT.verdicts.json``
+    and ``OUT.verdicts.csv`` (``OUT`` without its ``.npy``)."""
+    stem = out.with_suffix("") if out.suffix == ".npy" else out
+    return stem.with_name(stem.name + ".verdicts.json"), stem.with_name(stem.name + ".verdicts.csv")
+
+
+def verified_synthesis(args: argparse.Namespace, problem, model, goals, model_path: Path) -> int:
+    """``synthesize --verify``: every design checked by the true simulator, failing goals escalated."""
+    from .data import atomic_save_npy, atomic_write_text
+    from .ladder import RungSettings
+    from .verify import synthesize_verified
+
+    check_refine_options(args)
+    if args.budget_sims is not None and args.budget_sims < 1:
+        raise UsageError(f"--budget-sims must be at least 1 (the verification itself), got {args.budget_sims}")
+    rungs = [r.strip() for r in args.rungs.split(",") if r.strip()] if args.rungs is not None else None
+    try:
+        surrogate = method_surrogate(args, problem)
+    except (OSError, ValueError):
+        if args.surrogate:
+            raise
+        surrogate = None  # no surrogate stored beside the model: the rungs that need one are off
+    settings = RungSettings(
+        **({"refine_steps": args.refine_steps} if args.refine_steps else {}),
+        **({"corrections": args.corrections} if args.corrections else {}),
+    )
+    result = synthesize_verified(
+        problem,
+        model,
+        goals,
+        surrogate=surrogate,
+        rungs=rungs,
+        budget_sims=20 if args.budget_sims is None else args.budget_sims,
+        budget_seconds=args.budget_seconds,
+        tolerance=args.tolerance,
+        settings=settings,
+        progress=True,
+    )
+    out = Path(args.out)
+    verdicts_json, verdicts_csv = verdict_paths(out)
+    atomic_save_npy(out, result.theta)
+    atomic_write_text(verdicts_json, json.dumps({"model": str(model_path), **result.to_dict()}, indent=2))
+    atomic_write_text(verdicts_csv, result.csv())
+    print(result.table())
+    failed = int((~result.passed).sum())
+    print(
+        f"{out}: {len(result.theta)} verified designs {tuple(result.theta.shape)} from {model_path}; "
+        f"verdicts in {verdicts_json} and {verdicts_csv}"
+        + (f"; {failed} goals failed (best designs kept)" if failed else "")
+    )
+    return 0 if not failed else 3

@@ -78,7 +78,8 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
       ignores theta has none anywhere.
 
     Metrics must accept failed simulations (NaN rows of ``u``) and count them as failures: the
-    primary metric must stay finite with one of the ``n`` rows failed.
+    primary metric must stay finite with one of the ``n`` rows failed; so must the success test
+    (``succeeded``), which never passes such a row.
 
     Args:
         problem: the problem instance to check (small settings keep this fast).
@@ -181,6 +182,8 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
             f"failed the primary metric {metric!r} is {value}",
         )
 
+    _check_success_test(problem, theta, u, g)
+
     # networks
     from .data import Dataset
 
@@ -243,6 +246,24 @@ def _check_true_gradients(
         bool(torch.isfinite(grad).all()) and bool(grad.abs().sum() > 0),
         f"{name}.true_realization_model's gradient in theta is not finite and nonzero",
     )
+
+
+def _check_success_test(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> None:
+    """``succeeded`` gives one bool per goal and never passes a failed simulation (a NaN row);
+    a problem without a test of its own (no ``success_tolerance``) is skipped."""
+    name = type(problem).__name__
+    failed = u.astype(np.float64)
+    failed[0] = np.nan
+    try:
+        verdict = np.asarray(problem.succeeded(theta, failed, g))
+    except ProblemError:
+        _require(problem.success_tolerance is None, f"{name}.succeeded refused its own success_tolerance")
+        return
+    _require(
+        verdict.shape == (len(theta),) and verdict.dtype == np.bool_,
+        f"{name}.succeeded must give a bool array of shape ({len(theta)},), got {verdict.dtype} {verdict.shape}",
+    )
+    _require(not bool(verdict[0]), f"{name}.succeeded passes a failed simulation (a NaN row of u)")
 
 
 def _check_boxes(problem: AbstractProblem) -> None:
