@@ -99,6 +99,7 @@ nav:
       - Reproducing the paper: reproducing.md
       - Running on Dask: dask.md
       - Shipped models: shipped-models.md
+      - Verified synthesis: verified-synthesis.md
       - Architecture: architecture.md
   - CLI reference: cli.md
   - API reference:

@@ -43,7 +43,8 @@ RUNGS = ("candidates", "refine", "corrections", "direct-optimization", "true-opt
 """Every escalation rung, in the default order."""
 
 SMALLEST_CORRECTION_STEP = 1 / 32
-"""The corrections rung gives up on a goal once five proposals in a row were halved and rejected."""
+"""After five halvings of one proposal's step, all rejected, the corrections rung proposes again
+with half the BFGS steps (giving up on a goal after one step)."""
 
 
 @dataclass(frozen=True)
@@ -53,8 +54,8 @@ class RungSettings:
     Attributes:
         refine_steps: BFGS steps of ``refine``.
         correction_steps: BFGS steps behind each proposal of ``corrections``.
-        corrections: proposals of ``corrections`` at most (None: until the budget ends or the
-            step has been halved to :data:`SMALLEST_CORRECTION_STEP`).
+        corrections: proposals of ``corrections`` at most (None: until the budget ends or a
+            proposal of one BFGS step has been halved to :data:`SMALLEST_CORRECTION_STEP`).
         starts: starts of ``direct-optimization``.
         optimize_steps: BFGS steps of each start of ``direct-optimization``.
         true_steps: BFGS iterations of ``true-optimization``.
@@ -201,17 +202,21 @@ class Ladder:
         assert self.surrogate is not None
         t0, base, objective = time.perf_counter(), self.surrogate, self.problem.refinement_problem()
         theta, u, keys = self.theta[i].copy(), self.u[i].copy(), self.keys[i : i + 1].copy()
-        rounds = self.settings.corrections
+        rounds, steps = self.settings.corrections, self.settings.correction_steps
         proposal, step, fresh, made = theta, 1.0, True, 0
         while self.sims_left(i) > 0 and self.time_left(i, t0) and not self.passed[i]:
-            if rounds is not None and made >= rounds or step < SMALLEST_CORRECTION_STEP:
+            if rounds is not None and made >= rounds:
                 break
+            if step < SMALLEST_CORRECTION_STEP:
+                # the proposal's direction fails at every length: propose again with half the BFGS
+                # steps, staying nearer the design where the shifted surrogate is exact
+                if steps <= 1:
+                    break
+                steps, step, fresh = steps // 2, 1.0, True
             if fresh:
                 with torch.no_grad():
                     misfit = torch.nan_to_num(torch.as_tensor(u[None]) - base(torch.as_tensor(theta[None])), nan=0.0)
-                proposal = self._surrogate_bfgs(
-                    objective, i, theta, self.settings.correction_steps, realize=lambda d, m=misfit: base(d) + m
-                )[0]
+                proposal = self._surrogate_bfgs(objective, i, theta, steps, realize=lambda d, m=misfit: base(d) + m)[0]
             trial = clip_to_design_space(self.problem, theta + step * (proposal - theta))[None]
             u_trial = self.simulate(np.array([i]), trial)
             made += 1
@@ -220,6 +225,7 @@ class Ladder:
             fresh = bool(better(trial_keys, keys)[0])
             if fresh:
                 theta, u, keys, step = trial[0], u_trial[0], trial_keys, 1.0
+                steps = min(2 * steps, self.settings.correction_steps)
             else:
                 step *= 0.5
 
