@@ -23,7 +23,9 @@ each problem is held to:
   comparison, outside the ladder's count), the H at most 0.0100 on average with at most 50 true
   simulations per path.
 
-``--json FILE`` also writes the verdicts (``VerifiedSynthesis.to_dict``) there.
+``--json FILE`` also writes the verdicts (``VerifiedSynthesis.to_dict``) there; ``--rungs`` with
+``--n-goals N`` prices one rung on its own on the first N goals (the targets are then not the
+point).
 """
 
 from __future__ import annotations
@@ -101,6 +103,7 @@ def main() -> None:
         help="where rebuilt goals are kept (default ~/.cache/amorsyn-benchmarks)",
     )
     parser.add_argument("--json", type=Path, help="also write the verdicts to this file")
+    parser.add_argument("--n-goals", type=int, help="only the first N goals (to price one rung on its own)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     rungs = args.rungs.split(",") if args.rungs else None
@@ -123,6 +126,7 @@ def main() -> None:
             from amorsyn.problems.extruder_path.polylines import shape_goals
 
             goals = shape_goals(problem.n_points, 12)
+    goals = goals[: args.n_goals]
     budget = args.budget_sims or (50 if args.problem == "extruder-path" else 20)
     print(f"{args.problem}: model {model}")
     t0 = time.perf_counter()
@@ -144,6 +148,8 @@ def main() -> None:
             ),
             (f"mean true simulations per goal {s['mean_simulations']:.2f} <= 3", s["mean_simulations"] <= 3),
         ]
+    elif args.n_goals:
+        checks = []  # a subset of the shapes' turns: the table only
     else:
         from amorsyn.problems.extruder_path.shapes import SHAPES
 

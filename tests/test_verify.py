@@ -80,9 +80,8 @@ def test_every_true_simulation_is_counted_and_within_the_budget():
 def test_a_goal_no_rung_can_pass_is_reported_failed_with_its_best_design():
     problem = Ballistic()
     unreachable = np.array([[1.2 * problem.max_distance], [5.0]])
-    result = synthesize_verified(
-        problem, low_angles(problem, 0.05), unreachable, surrogate=ClosedForm(problem), budget_sims=12
-    )
+    constant = lambda g: np.full((len(g), 1), 0.5)  # noqa: E731 - an encoder that ignores its goal
+    result = synthesize_verified(problem, constant, unreachable, surrogate=ClosedForm(problem), budget_sims=12)
     assert not result.passed[0] and result.rung[0] == "failed" and result.passed[1]
     # the best any rung found: the longest throw, at 45 degrees
     assert result.theta[0, 0] == pytest.approx(math.pi / 4, abs=1e-2)
