@@ -27,6 +27,7 @@ The rungs, cheapest first (:data:`RUNGS`):
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -182,10 +183,20 @@ class Ladder:
         if len(others):
             self.offer(i, others, self.simulate(np.full(len(others), i), others))
 
-    def _surrogate_bfgs(self, objective: AbstractProblem, i: int, start: np.ndarray, steps: int, realize=None):
+    def _surrogate_bfgs(
+        self,
+        objective: AbstractProblem,
+        i: int,
+        start: np.ndarray,
+        steps: int,
+        realize: Callable[[Tensor], Tensor] | None = None,
+    ) -> np.ndarray:
+        """BFGS for goal ``i`` from ``start`` through ``realize`` (default: the surrogate)."""
+        model = self.surrogate if realize is None else realize
+        assert model is not None  # the surrogate rungs run only with a surrogate
         return direct_optimize(
             objective,
-            self.surrogate if realize is None else realize,
+            model,
             self.goals[i : i + 1],
             theta0=start[None],
             maxiter=steps,
