@@ -15,6 +15,7 @@ simulator (r_K), which costs K true simulations per goal.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -277,7 +278,9 @@ def per_goal_primary(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray,
     """The problem's primary metric of each goal on its own, ``(n,)``: NaN where the goal has none
     (a failed simulation, or a goal the metric leaves out, such as a soft-robot collision)."""
     name = problem.primary_metric[0]
-    with np.errstate(all="ignore"):
+    # a failed row alone may be a mean over nothing: NaN, as the metric's contract allows
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
         return np.array(
             [
                 float(problem.metrics(theta[i : i + 1], u[i : i + 1], goals[i : i + 1]).get(name, np.nan))
