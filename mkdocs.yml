@@ -102,6 +102,7 @@ nav:
       - Shipped models: shipped-models.md
       - Studio: studio.md
       - Studio API: studio-api.md
+      - Verified synthesis: verified-synthesis.md
       - Architecture: architecture.md
   - CLI reference: cli.md
   - API reference:
