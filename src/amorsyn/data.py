@@ -16,18 +16,19 @@ later commands use (:mod:`amorsyn.splits`).
 from __future__ import annotations
 
 import json
-import os
-import tempfile
+import sys
 import time
-from collections.abc import Iterable, Iterator, Sequence
-from concurrent.futures import Executor, Future, ProcessPoolExecutor, as_completed
-from contextlib import contextmanager
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .files import atomic_save_npy as atomic_save_npy
+from .files import atomic_torch_save as atomic_torch_save
+from .files import atomic_write_bytes as atomic_write_bytes
+from .files import atomic_write_text as atomic_write_text
 from .problem import AbstractProblem, ProblemError
 
 MANIFEST = "dataset.json"
@@ -88,61 +89,26 @@ class Dataset:
         )
 
 
-# ---- atomic files ------------------------------------------------------------------------------
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that readers see the old file or the whole new one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode())
-
-
-def atomic_save_npy(path: Path, array: np.ndarray) -> None:
-    import io
-
-    buf = io.BytesIO()
-    np.save(buf, np.asarray(array), allow_pickle=False)
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def atomic_torch_save(path: Path, obj: object) -> None:
-    """``torch.save`` of ``obj`` to ``path``, atomically (checkpoints, training state)."""
-    import io
-
-    import torch
-
-    buf = io.BytesIO()
-    torch.save(obj, buf)
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def _save_shard(path: Path, **arrays: np.ndarray) -> None:
-    import io
-
-    buf = io.BytesIO()
-    # numpy's stub checks **arrays against savez's allow_pickle: bool too; these keys are array names
-    np.savez(buf, **arrays)  # pyright: ignore[reportArgumentType]
-    atomic_write_bytes(path, buf.getvalue())
-
-
 # ---- shards ------------------------------------------------------------------------------------
 def write_shard(
-    directory: Path, k: int, theta: np.ndarray, u: np.ndarray, g: np.ndarray, ok: np.ndarray, errors: Iterable[str]
-) -> None:
-    """Write shard ``k`` of a dataset directory atomically, in the layout :func:`load` reads."""
-    _save_shard(_shard_path(directory, k), theta=theta, u=u, g=g, ok=ok, errors=np.asarray(list(errors), dtype=str))
+    directory: Path,
+    manifest: dict[str, Any],
+    k: int,
+    start: int,
+    theta: np.ndarray,
+    u: np.ndarray,
+    g: np.ndarray,
+    ok: np.ndarray,
+    errors: Iterable[str],
+) -> str:
+    """Write shard ``k`` (samples ``start:``) of the dataset ``manifest`` atomically, in the layout
+    :func:`load` reads; returns its SHA-256 for the manifest (:mod:`amorsyn.shards`)."""
+    from .shards import shard_identity
+    from .shards import write_shard as write
+
+    identity = shard_identity(manifest, k, start, start + len(ok))
+    arrays = {"theta": theta, "u": u, "g": g, "ok": ok, "errors": np.asarray(list(errors), dtype=str)}
+    return write(_shard_path(directory, k), identity, **arrays)
 
 
 def shard_rng(seed: int, shard: int, stream: int) -> np.random.Generator:
@@ -161,6 +127,10 @@ def simulate_shard(problem: AbstractProblem, seed: int, shard: int, size: int) -
     g = np.full((size, *problem.goal_shape), np.nan)
     if ok.any():
         g[ok] = problem.goal(theta[ok], u[ok], shard_rng(seed, shard, 1))
+    bad_goal = ok & ~np.isfinite(g.reshape(size, -1)).all(axis=1)
+    if bad_goal.any():  # a sample is ok only if all of it is finite: loaders refuse NaN rows marked ok
+        ok = ok & ~bad_goal
+        errors = [e if not bad else "goal not finite" for e, bad in zip(errors, bad_goal, strict=True)]
     return {"theta": theta, "u": u, "g": g, "ok": ok, "errors": errors, "seconds": seconds}
 
 
@@ -195,36 +165,6 @@ def _limit_threads() -> None:
     import torch
 
     torch.set_num_threads(1)
-
-
-# ---- executors ---------------------------------------------------------------------------------
-@contextmanager
-def open_executor(workers: int = 1, scheduler: str | None = None) -> Iterator[Executor | None]:
-    """An executor for simulation: a Dask cluster if ``scheduler`` is given, else local processes.
-
-    Yields None for ``workers <= 1`` without a scheduler: run in this process.
-    """
-    if scheduler:
-        try:
-            from distributed import Client
-        except ImportError as e:  # pragma: no cover - dask is a dependency
-            raise DataError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from e
-        try:
-            client = Client(scheduler, timeout="5s")
-        except (OSError, TimeoutError) as e:
-            raise DataError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
-        try:
-            yield client.get_executor()
-        finally:
-            client.close()
-    elif workers > 1:
-        import multiprocessing as mp
-
-        # spawn, not fork: forking a process that holds torch's thread pools can deadlock.
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            yield pool
-    else:
-        yield None
 
 
 # ---- generation --------------------------------------------------------------------------------
@@ -276,6 +216,18 @@ def shard_sizes(n: int, shard_size: int) -> list[int]:
     return [min(shard_size, n - start) for start in range(0, n, shard_size)]
 
 
+def check_generate_arguments(n: Any, seed: Any, shard_size: Any, workers: Any) -> None:
+    """Refuse settings that cannot make a dataset, before anything is written."""
+    from .executors import check_workers
+
+    for flag, value, least in (("--n", n, 1), ("--seed", seed, 0), ("--shard-size", shard_size, 1)):
+        if value is None and flag == "--shard-size":
+            continue
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
+            raise DataError(f"{flag} must be a whole number of at least {least}, got {value!r}")
+    check_workers(workers)
+
+
 def generate(
     problem: AbstractProblem,
     n: int,
@@ -289,69 +241,87 @@ def generate(
 ) -> dict[str, Any]:
     """Generate (or resume) a dataset of ``n`` samples in directory ``out``.
 
-    Returns a summary: samples done, failures, seconds, samples per second.
+    Every shard already there is verified (:func:`amorsyn.shards.read_shard`) before it counts; a
+    damaged, foreign or substituted one is recomputed, with one line naming it. One run writes into
+    a directory at a time (:class:`amorsyn.shards.WriterLock`). Returns a summary: samples done,
+    failures, seconds, samples per second, shards recomputed.
 
     Raises:
-        DataError: ``out`` holds a different dataset (other problem, seed, size or shard size, or
-            imported data).
+        DataError: bad settings; ``out`` holds a different dataset (other problem, seed, size or
+            shard size, or imported data) or is being written by another run.
         ProblemError: the sampler draws designs outside ``design_bounds()``; checked on every
             shard's designs before anything is simulated or written.
     """
     from tqdm.auto import tqdm
 
-    if n <= 0:
-        raise DataError(f"--n must be positive, got {n}")
+    from .executors import capped_workers, open_executor, run_all
+    from .shards import DIGESTS, WriterLock
+
+    check_generate_arguments(n, seed, shard_size, workers)
     out = Path(out)
     if shard_size is None:
         shard_size = default_shard_size(n)
     sizes = shard_sizes(n, shard_size)
+    starts = [sum(sizes[:k]) for k in range(len(sizes))]
     _check_sampler(problem, seed, sizes)
-    manifest = dataset_manifest(problem, n, seed, shard_size)
-    if (out / MANIFEST).exists():
-        old = {"source": "generated", **read_manifest(out)}  # manifests from before "source"
-        keys = ("problem", "problem_config", "n", "seed", "shard_size", "source")
-        diff = [k for k in keys if old.get(k) != manifest[k]]
-        if diff:
-            raise DataError(
-                f"{out} holds a different dataset ({', '.join(f'{k}={old.get(k)!r}' for k in diff)}); "
-                "choose another --out or the same settings to resume"
+    out.mkdir(parents=True, exist_ok=True)
+    with WriterLock(out):
+        manifest = dataset_manifest(problem, n, seed, shard_size)
+        if (out / MANIFEST).exists():
+            old = {"source": "generated", **read_manifest(out)}  # manifests from before "source"
+            keys = ("problem", "problem_config", "n", "seed", "shard_size", "source")
+            diff = [k for k in keys if old.get(k) != manifest[k]]
+            if diff:
+                raise DataError(
+                    f"{out} holds a different dataset ({', '.join(f'{k}={old.get(k)!r}' for k in diff)}); "
+                    "choose another --out or the same settings to resume"
+                )
+            manifest = {**read_manifest(out)}  # kept as written (an old one is upgraded with digests)
+        manifest.setdefault(DIGESTS, {})
+        # holding the lock, no other run has temporary files here: any left were a killed run's
+        for stale in [*out.glob(".shard-*.tmp"), *out.glob(f".{MANIFEST}.*.tmp")]:
+            stale.unlink(missing_ok=True)
+        digests, todo = _verified_shards(problem, out, manifest, sizes, starts)
+        changed = digests != manifest[DIGESTS] or not (out / MANIFEST).exists()
+        manifest[DIGESTS] = digests  # finish() adds to it
+        if changed:
+            _write_manifest(out, manifest)
+        done_samples = n - sum(sizes[k] for k in todo)
+        failed = 0
+        t0 = time.perf_counter()
+        bar = tqdm(
+            total=n,
+            initial=done_samples,
+            unit="sample",
+            desc=f"generate {problem.name}",
+            disable=not progress,
+            dynamic_ncols=True,
+            smoothing=0.1,
+        )
+
+        def finish(k: int, result: dict[str, Any]) -> None:
+            nonlocal failed
+            digest = write_shard(
+                out, manifest, k, starts[k], result["theta"], result["u"], result["g"], result["ok"], result["errors"]
             )
-    else:
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=2))
+            digests[_shard_path(out, k).name] = digest
+            _write_manifest(out, manifest)
+            failed += int((~result["ok"]).sum())
+            bar.update(len(result["ok"]))
+            bar.set_postfix(failed=failed)
 
-    for stale in out.glob(".shard-*.tmp"):  # left by a run killed mid-write; never read
-        stale.unlink(missing_ok=True)
-    todo = [k for k in range(len(sizes)) if not _shard_is_complete(out, k, sizes[k])]
-    done_samples = n - sum(sizes[k] for k in todo)
-    failed = 0
-    t0 = time.perf_counter()
-    bar = tqdm(
-        total=n,
-        initial=done_samples,
-        unit="sample",
-        desc=f"generate {problem.name}",
-        disable=not progress,
-        dynamic_ncols=True,
-        smoothing=0.1,
-    )
+        def kept() -> str:
+            return f"the {len(digests)} of {len(sizes)} shards finished are kept"
 
-    def finish(k: int, result: dict[str, Any]) -> None:
-        nonlocal failed
-        write_shard(out, k, result["theta"], result["u"], result["g"], result["ok"], result["errors"])
-        failed += int((~result["ok"]).sum())
-        bar.update(len(result["ok"]))
-        bar.set_postfix(failed=failed)
-
-    with open_executor(workers, scheduler) as executor:
-        if executor is None:
-            for k in todo:
-                finish(k, simulate_shard(problem, seed, k, sizes[k]))
-        else:
-            futures: dict[Future, int] = {executor.submit(simulate_shard, problem, seed, k, sizes[k]): k for k in todo}
-            for future in as_completed(futures):
-                finish(futures[future], future.result())
-    bar.close()
+        used = 1 if scheduler else capped_workers(workers, len(todo)) if todo else 1
+        with open_executor(used, scheduler) as executor:
+            if executor is None:
+                for k in todo:
+                    finish(k, simulate_shard(problem, seed, k, sizes[k]))
+            else:
+                tasks = [(k, (simulate_shard, problem, seed, k, sizes[k])) for k in todo]
+                run_all(executor, tasks, finish, scheduler=scheduler, kept=kept)
+        bar.close()
     seconds = time.perf_counter() - t0
     computed = n - done_samples
     return {
@@ -362,6 +332,42 @@ def generate(
         "seconds": seconds,
         "samples_per_second": computed / seconds if seconds > 0 else float("nan"),
     }
+
+
+def _write_manifest(out: Path, manifest: dict[str, Any]) -> None:
+    from .shards import DIGESTS
+
+    digests = manifest[DIGESTS]
+    manifest[DIGESTS] = {name: digests[name] for name in sorted(digests)}  # the same file however the run went
+    atomic_write_text(out / MANIFEST, json.dumps(manifest, indent=2))
+    manifest[DIGESTS] = digests
+
+
+def _verified_shards(
+    problem: AbstractProblem, out: Path, manifest: dict[str, Any], sizes: list[int], starts: list[int]
+) -> tuple[dict[str, str], list[int]]:
+    """Digests of the shards already present that pass every check, and the shards to compute."""
+    from .shards import ShardError, read_shard
+
+    digests: dict[str, str] = {}
+    todo = []
+    for k, size in enumerate(sizes):
+        path = _shard_path(out, k)
+        if not path.is_file():
+            todo.append(k)
+            continue
+        try:
+            shard = read_shard(path, manifest, k, starts[k], starts[k] + size, require_listed=False)
+            if shard.identity is None and not np.array_equal(
+                shard.theta, problem.sample(size, shard_rng(manifest["seed"], k, 0))
+            ):  # written before identities: its designs must be the ones this seed draws
+                raise ShardError(f"shard {path} holds other designs than seed {manifest['seed']} draws")
+        except ShardError as e:
+            print(f"amorsyn: {e}; recomputing it", file=sys.stderr)
+            todo.append(k)
+            continue
+        digests[path.name] = shard.digest
+    return digests, todo
 
 
 def _check_sampler(problem: AbstractProblem, seed: int, sizes: list[int]) -> None:
@@ -384,23 +390,17 @@ def _check_sampler(problem: AbstractProblem, seed: int, sizes: list[int]) -> Non
         )
 
 
-def _shard_is_complete(directory: Path, k: int, size: int) -> bool:
-    path = _shard_path(directory, k)
-    if not path.is_file():
-        return False
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            return len(z["ok"]) == size
-    except Exception:
-        return False  # unreadable (should not happen with atomic writes): recompute it
-
-
 def load(directory: Path) -> Dataset:
     """Load a complete dataset; failed samples are counted in ``n_failed`` and left out.
 
+    Every shard is checked first (:func:`amorsyn.shards.read_shard`: digest, identity, shapes,
+    finite values).
+
     Raises:
-        DataError: missing, foreign, incomplete or corrupt dataset.
+        DataError: missing, foreign, incomplete or corrupt dataset, naming the file.
     """
+    from .shards import DIGESTS, ShardError, read_shard
+
     directory = Path(directory)
     manifest = read_manifest(directory)
     sizes = shard_sizes(manifest["n"], manifest["shard_size"])
@@ -415,14 +415,13 @@ def load(directory: Path) -> Dataset:
     for k, size in enumerate(sizes):
         path = _shard_path(directory, k)
         try:
-            with np.load(path, allow_pickle=False) as z:
-                theta, u, g, ok = z["theta"], z["u"], z["g"], z["ok"].astype(bool)
-        except Exception as e:
-            raise DataError(f"corrupt shard {path}: {e}") from None
-        if len(ok) != size:
-            raise DataError(f"shard {path} holds {len(ok)} samples, expected {size}")
+            shard = read_shard(path, manifest, k, start, start + size, require_listed=DIGESTS in manifest)
+        except ShardError as e:
+            again = "rerun the same generate command to repair it" if manifest.get("source") != "imported" else ""
+            raise ShardError(f"{e}; {again or 'import the data again'}") from None
+        ok = shard.ok
         index = np.arange(start, start + size)[ok]
-        parts.append(Dataset(theta[ok], u[ok], g[ok], index, int((~ok).sum())))
+        parts.append(Dataset(shard.theta[ok], shard.u[ok], shard.g[ok], index, int((~ok).sum())))
         start += size
     dataset = Dataset.concatenate(parts)
     if len(dataset) == 0:
@@ -453,10 +452,15 @@ def simulate(
     chunk: int | None = None,
 ) -> np.ndarray:
     """Run the true simulator on ``theta`` in parallel; failed samples are NaN rows."""
+    from .executors import capped_workers, check_workers, open_executor
+
     theta = np.asarray(theta)
+    check_workers(workers)
     if chunk is None:
         chunk = max(1, -(-len(theta) // max(4 * workers, 1)))
     chunks = [theta[i : i + chunk] for i in range(0, len(theta), chunk)]
+    if not scheduler and workers > 1:
+        workers = capped_workers(workers, len(chunks), "batches")
     with open_executor(workers, scheduler) as executor:
         if executor is None:
             results = [_simulate_safely(problem, c)[0] for c in chunks]

@@ -21,7 +21,9 @@ import numpy.typing as npt
 
 from . import splits
 from .data import MANIFEST, DataError, dataset_manifest, default_shard_size, shard_rng, shard_sizes, write_shard
+from .files import process_umask
 from .problem import AbstractProblem, ProblemError
+from .shards import DIGESTS
 
 GOAL_SEED = 0
 """Seed of the goal streams when goals are computed: shard k draws from ``shard_rng(0, k, 1)``, as
@@ -105,14 +107,9 @@ def _validated(check: Any, source: Any, what: str) -> np.ndarray:
     if not isinstance(source, (str, os.PathLike)):
         array = np.asarray(source)
     else:
-        path = Path(source)
-        if not path.is_file():
-            raise DataError(f"{what} file {path} does not exist")
-        try:
-            array = np.load(path, allow_pickle=False)
-        except Exception as e:
-            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-            raise DataError(f"cannot read {what} from {path}: {first}") from None
+        from .shards import load_npy
+
+        array = load_npy(Path(source), what)
     try:
         return check(array)
     except ProblemError as e:
@@ -151,9 +148,13 @@ def _write_atomically(
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
     try:
+        tmp.chmod(0o777 & ~process_umask())  # mkdtemp makes 0700; the dataset gets the usual mode
+        digests = {}
         for k, (a, b) in enumerate(pairwise(starts)):
-            write_shard(tmp, k, theta[a:b], u[a:b], g[a:b], np.ones(b - a, dtype=bool), [""] * (b - a))
-        (tmp / MANIFEST).write_text(_manifest_text(manifest))
+            ok = np.ones(b - a, dtype=bool)
+            digest = write_shard(tmp, manifest, k, int(a), theta[a:b], u[a:b], g[a:b], ok, [""] * (b - a))
+            digests[f"shard-{k:06d}.npz"] = digest
+        (tmp / MANIFEST).write_text(_manifest_text({**manifest, DIGESTS: digests}))
         if out.is_dir():
             out.rmdir()  # empty (checked above): rename cannot replace a directory on every platform
         os.rename(tmp, out)

@@ -13,7 +13,10 @@ from torch import nn
 from .data import atomic_torch_save, atomic_write_text
 from .problem import AbstractProblem
 
-FORMAT = "amorsyn-checkpoint-1"
+FORMAT = "amorsyn-checkpoint-2"
+"""Checkpoints whose description is checksummed too (``meta_sha256``); ``LEGACY_FORMAT`` ones (the
+weights' checksum only) still load."""
+LEGACY_FORMAT = "amorsyn-checkpoint-1"
 MODEL_FILE = "model.pt"
 ROLES = ("surrogate", "encoder", "direct-learning")
 
@@ -74,6 +77,8 @@ def save_model(
     }
     state = model.state_dict()
     meta["sha256"] = state_digest(state)
+    meta = json.loads(json.dumps(meta))  # digested as the loader will read it back (tuples are lists)
+    meta["meta_sha256"] = meta_digest(meta)
     run_dir = Path(run_dir)
     atomic_torch_save(run_dir / MODEL_FILE, {"meta": json.dumps(meta), "state_dict": state})
     record = {**meta, "history": history or {}, **({"split": split} if split is not None else {})}
@@ -102,12 +107,23 @@ def read_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]
     try:
         meta = json.loads(raw["meta"])
         state = raw["state_dict"]
-        assert meta["format"] == FORMAT and isinstance(state, dict)
+        assert meta["format"] in (FORMAT, LEGACY_FORMAT) and isinstance(state, dict)
     except Exception:
         raise CheckpointError(f"{path} is not an amorsyn checkpoint") from None
     if meta.get("sha256") != state_digest(state):
         raise CheckpointError(f"{path} has been modified or damaged (weights do not match their checksum)")
+    if meta["format"] == FORMAT and meta.get("meta_sha256") != meta_digest(meta):
+        raise CheckpointError(f"{path} has been modified or damaged (its description does not match its checksum)")
     return meta, state
+
+
+def meta_digest(meta: dict[str, Any]) -> str:
+    """SHA-256 of a checkpoint's whole description (every key but this digest, keys sorted): a key
+    added to the description is covered without changing this function."""
+    import hashlib
+
+    body = {key: value for key, value in meta.items() if key != "meta_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
 
 
 def state_digest(state: dict[str, torch.Tensor]) -> str:
