@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -34,16 +35,9 @@ def dataset_problem(name: str, data_dir: Path, args: argparse.Namespace):
 
 
 def load_npy(path: Path, what: str) -> np.ndarray:
-    import numpy as np
+    from .shards import load_npy as load
 
-    path = Path(path)
-    if not path.is_file():
-        raise UsageError(f"{what} file {path} does not exist")
-    try:
-        return np.load(path, allow_pickle=False)
-    except Exception as e:
-        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
-        raise UsageError(f"cannot read {what} from {path}: {reason}") from None
+    return load(Path(path), what)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -94,6 +88,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.candidates and args.candidates > 1:
             raise UsageError("--candidates applies to --method encoder only")
         fit = fit_direct(problem, train, val, config, progress=progress)
+    losses = [*fit.history.get("train", []), *fit.history.get("val", [])]
+    if not all(math.isfinite(v) for v in losses):
+        raise UsageError(
+            f"training diverged (loss {next(v for v in losses if not math.isfinite(v))}); nothing saved to {args.out}"
+        )
     save_model(
         Path(args.out),
         fit.model,
@@ -115,9 +114,13 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .data import atomic_write_text, load
     from .evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, evaluate, nearest_neighbour_method, optimization_method
+    from .executors import check_workers
+    from .files import check_writable
     from .runs import load_model
     from .splits import choose
 
+    check_workers(args.workers)
+    check_writable(Path(args.out), "results file")
     data_problem = dataset_problem(args.problem, Path(args.data), args)
     dataset = load(Path(args.data))
     meta: dict[str, Any] = {"problem_config": {}}
@@ -179,7 +182,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .data import atomic_save_npy, simulate
+    from .executors import check_workers
+    from .files import check_writable
 
+    check_workers(args.workers)
+    check_writable(Path(args.out), "realizations file")
     problem = problem_from_args(args.problem, None, args)
     theta = problem.check_designs(load_npy(Path(args.designs), "designs"))
     t0 = time.perf_counter()

@@ -65,3 +65,24 @@ def atomic_torch_save(path: Path, obj: object) -> None:
     buf = io.BytesIO()
     torch.save(obj, buf)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def check_writable(path: Path, what: str = "output") -> None:
+    """Refuse an output path that cannot be written, before the work that would fill it is done.
+
+    Tried, not guessed from permission bits (root passes those; a read-only mount does not): a
+    temporary file is created and removed in the nearest existing directory above ``path``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise OSError(f"{what} {path} is a directory, expected a file path")
+    parent = path.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OSError(f"cannot write {what} {path}: {parent} is not a directory")
+    try:
+        with tempfile.TemporaryFile(dir=parent):
+            pass
+    except OSError as e:
+        raise OSError(f"cannot write {what} {path}: {e.strerror or type(e).__name__}") from None

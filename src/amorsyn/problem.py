@@ -379,7 +379,14 @@ class AbstractProblem(ABC):
         return theta
 
     def check_goals(self, g: np.ndarray) -> np.ndarray:
-        return _check_array(g, self.goal_shape, "goals")
+        g = _check_array(g, self.goal_shape, "goals")
+        huge = np.abs(g).reshape(len(g), -1).max(axis=1) > GOAL_LIMIT
+        if huge.any():  # the networks compute in float32: normalizing such a goal overflows to NaN
+            raise ProblemError(
+                f"goals exceed {GOAL_LIMIT:g} in magnitude in {int(huge.sum())} rows "
+                f"(first: row {int(np.argmax(huge))}); the networks compute in float32"
+            )
+        return g
 
     def check_realizations(self, u: np.ndarray) -> np.ndarray:
         return _check_array(u, self.realization_shape, "realizations")
@@ -413,6 +420,10 @@ class ReportSection:
     files: dict[str, str] = field(default_factory=dict)
 
 
+GOAL_LIMIT = 1e30
+"""Largest goal magnitude ``check_goals`` accepts (float32, the networks' type, ends at 3.4e38)."""
+
+
 def _check_array(x: np.ndarray, shape: tuple[int, ...], what: str) -> np.ndarray:
     x = np.asarray(x)
     if x.dtype.kind not in "fiu":
@@ -421,6 +432,8 @@ def _check_array(x: np.ndarray, shape: tuple[int, ...], what: str) -> np.ndarray
         x = x[None]  # a single sample
     if x.ndim != len(shape) + 1 or x.shape[1:] != tuple(shape):
         raise ProblemError(f"{what} must have shape (n, {', '.join(map(str, shape))}), got {x.shape}")
+    if len(x) == 0:
+        raise ProblemError(f"{what} hold no rows: expected shape (n, {', '.join(map(str, shape))}) with n >= 1")
     x = x.astype(np.float64)
     bad = ~np.isfinite(x).reshape(len(x), -1).all(axis=1)
     if bad.any():
