@@ -1,3 +1,4 @@
+import json
 import pickle
 
 import pytest
@@ -42,3 +43,42 @@ def test_tampered_or_foreign_checkpoints_give_clear_errors(tmp_path):
         load_model(tmp_path / "run", role="encoder")
     with pytest.raises(CheckpointError, match="no model checkpoint"):
         load_model(tmp_path / "missing")
+
+
+def _rewrite_meta(path, change):
+    raw = torch.load(path, weights_only=True)
+    meta = json.loads(raw["meta"])
+    change(meta)
+    torch.save({**raw, "meta": json.dumps(meta)}, path)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [
+        lambda meta: meta["problem_config"].update(reg_weight=123.0),
+        lambda meta: meta["train_config"].update(epochs=7),
+        lambda meta: meta.update(environment={"added": "later"}),  # a key the writer did not put there
+        lambda meta: meta.pop("meta_sha256"),
+    ],
+    ids=["reg_weight", "train_config", "added key", "digest removed"],
+)
+def test_the_checksum_covers_the_whole_description(tmp_path, change):
+    p = Ballistic(reg_weight=0.5)
+    path = save_model(tmp_path, p.make_encoder(None), problem=p, role="encoder", train_config={"epochs": 1})
+    assert read_checkpoint(path)[0]["problem_config"]["reg_weight"] == 0.5
+    _rewrite_meta(path, change)
+    with pytest.raises(CheckpointError, match="its description does not match its checksum"):
+        load_model(path)
+
+
+def test_keys_a_writer_adds_to_the_description_are_covered_and_shipped_checkpoints_still_load(tmp_path):
+    from amorsyn.runs import meta_digest, shipped_model
+
+    p = Ballistic()
+    path = save_model(tmp_path, p.make_encoder(None), problem=p, role="encoder", train_config={})
+    raw = torch.load(path, weights_only=True)
+    meta = json.loads(raw["meta"])
+    assert meta["meta_sha256"] == meta_digest(meta) == meta_digest({**meta, "meta_sha256": "x"})
+    assert meta_digest({**meta, "environment": {"host": "a"}}) != meta_digest(meta)
+    legacy, _, legacy_meta = load_model(shipped_model("soft-robot"))  # written before descriptions had a checksum
+    assert legacy_meta["format"] == "amorsyn-checkpoint-1"
