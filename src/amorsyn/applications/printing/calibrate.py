@@ -58,6 +58,8 @@ import numpy as np
 
 from amorsyn.problems.extruder_path.leash import FIBER_LIMIT, LeashParams, lay_fibers
 
+from .sine_limits import check_representable
+
 __all__ = [
     "MEASUREMENT_COLUMNS",
     "CalibrationGrid",
@@ -391,7 +393,7 @@ def calibrate(
     """
     if isinstance(measurements, str | Path):
         measurements = read_measurements(measurements)
-    measurements = check_measurements(measurements)
+    measurements = check_representable(check_measurements(measurements), element_length, LEAD_IN, _PERIODS)
     grid = CalibrationGrid() if grid is None else grid
     lines = fit_lines(measurements)
     sines = np.unique(measurements[:, [2, 0]], axis=0)  # (k, 2): distinct (wavelength, A)
