@@ -123,14 +123,14 @@ def simulate_shard(problem: AbstractProblem, seed: int, shard: int, size: int) -
     t0 = time.perf_counter()
     u, errors = _simulate_safely(problem, theta)
     seconds = time.perf_counter() - t0
-    ok = np.isfinite(u.reshape(len(u), -1)).all(axis=1)
+    ok = np.asarray(np.isfinite(u.reshape(len(u), -1)).all(axis=1))
     g = np.full((size, *problem.goal_shape), np.nan)
     if ok.any():
         g[ok] = problem.goal(theta[ok], u[ok], shard_rng(seed, shard, 1))
-    bad_goal = ok & ~np.isfinite(g.reshape(size, -1)).all(axis=1)
-    if bad_goal.any():  # a sample is ok only if all of it is finite: loaders refuse NaN rows marked ok
-        ok = ok & ~bad_goal
-        errors = [e if not bad else "goal not finite" for e, bad in zip(errors, bad_goal, strict=True)]
+    bad_goals = set(np.flatnonzero(ok & ~np.isfinite(g.reshape(size, -1)).all(axis=1)).tolist())
+    if bad_goals:  # a sample is ok only if all of it is finite: loaders refuse NaN rows marked ok
+        ok[sorted(bad_goals)] = False
+        errors = ["goal not finite" if i in bad_goals else e for i, e in enumerate(errors)]
     return {"theta": theta, "u": u, "g": g, "ok": ok, "errors": errors, "seconds": seconds}
 
 
