@@ -98,6 +98,7 @@ nav:
       - Adding a problem: adding-a-problem.md
       - Reproducing the paper: reproducing.md
       - Running on Dask: dask.md
+      - Dataset format and integrity: data-integrity.md
       - Shipped models: shipped-models.md
       - Architecture: architecture.md
   - CLI reference: cli.md
