@@ -6,8 +6,8 @@
 Prints one line per kill (when, how many shards were on disk), then the figures: kills survived
 (a kill is survived when the next run resumes without error and loses no finished shard) and
 whether every shard and the manifest equal the uninterrupted run's bytes. Exit status 0 only if
-both hold. Kill times are drawn from ``--seed`` between 0.3 s and ``--max-delay`` after each start
-(startup included, so some kills land before any shard is written).
+both hold. Kill moments are drawn from ``--seed``: a share (``--startup-share``) during startup, the others
+after 1 to 3 more shards are on disk plus 0 to 0.3 s, so they land between and during shard writes.
 """
 
 from __future__ import annotations
@@ -58,18 +58,19 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--data-seed", type=int, default=0)
     parser.add_argument("--seed", type=int, default=0, help="seed of the kill times")
-    parser.add_argument("--max-delay", type=float, default=8.0, help="latest kill after a start, seconds")
+    parser.add_argument("--startup-share", type=float, default=0.15, help="share of kills during startup")
+    parser.add_argument("--reuse-reference", action="store_true", help="keep an uninterrupted run already in --out")
     parser.add_argument("--out", default="generate-soak", help="work directory (replaced)")
     args = parser.parse_args()
     work = Path(args.out)
-    shutil.rmtree(work, ignore_errors=True)
-    work.mkdir(parents=True)
     ref, killed = work / "uninterrupted", work / "killed"
-
+    shutil.rmtree(killed, ignore_errors=True)
+    if not args.reuse_reference:
+        shutil.rmtree(ref, ignore_errors=True)
+    work.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    subprocess.run(generate_command(args, ref), check=True)
-    uninterrupted = time.perf_counter() - t0
-    print(f"uninterrupted run: {uninterrupted:.1f} s")
+    subprocess.run(generate_command(args, ref), check=True)  # a no-op resume when reused
+    print(f"uninterrupted run: {time.perf_counter() - t0:.1f} s", flush=True)
 
     rng = random.Random(args.seed)
     survived = 0
@@ -78,12 +79,18 @@ def main() -> int:
         proc = subprocess.Popen(
             generate_command(args, killed), start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
         )
-        delay = rng.uniform(0.3, args.max_delay)
-        try:
-            proc.wait(timeout=delay)
-        except subprocess.TimeoutExpired:
+        started = time.perf_counter()
+        if rng.random() < args.startup_share:  # during startup: before any shard of this run
+            target, extra = None, rng.uniform(0.2, 3.0)
+        else:  # mid-run: after a few more shards, at a random moment between shard writes
+            target, extra = len(before) + rng.randint(1, 4), rng.uniform(0.0, 0.3)
+        while target is not None and proc.poll() is None and len(shards_on_disk(killed)) < target:
+            time.sleep(0.01)
+        time.sleep(extra)
+        delay = time.perf_counter() - started
+        if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        proc.wait()
         err = proc.stderr.read().decode() if proc.stderr else ""
         if proc.stderr:
             proc.stderr.close()
@@ -93,7 +100,10 @@ def main() -> int:
         ok = not lost and (finished or proc.returncode == -signal.SIGKILL)
         survived += ok
         state = "finished before the kill" if finished else f"killed at {delay:.1f} s"
-        print(f"kill {kill}: {state}, {len(after)} shards on disk" + (f", LOST {sorted(lost)}" if lost else ""))
+        print(
+            f"kill {kill}: {state}, {len(after)} shards on disk" + (f", LOST {sorted(lost)}" if lost else ""),
+            flush=True,
+        )
         if not ok and err.strip():
             print(f"  stderr: {err.strip().splitlines()[-1]}")
         if finished:
