@@ -207,12 +207,12 @@ def test_two_generate_runs_with_different_seeds_into_one_directory(tmp_path):
 @pytest.mark.parametrize(
     "flags, message",
     [
-        (["--workers", "0"], "--workers must be a whole number of at least 1, got 0"),
-        (["--workers", "-3"], "--workers must be a whole number of at least 1, got -3"),
-        (["--shard-size", "0"], "--shard-size must be a whole number of at least 1, got 0"),
-        (["--shard-size", "-1"], "--shard-size must be a whole number of at least 1, got -1"),
-        (["--seed", "-1"], "--seed must be a whole number of at least 0, got -1"),
-        (["--n", "0"], "--n must be a whole number of at least 1, got 0"),
+        (["--workers", "0"], "--workers must be positive (a whole number), got 0"),
+        (["--workers", "-3"], "--workers must be positive (a whole number), got -3"),
+        (["--shard-size", "0"], "--shard-size must be positive (a whole number), got 0"),
+        (["--shard-size", "-1"], "--shard-size must be positive (a whole number), got -1"),
+        (["--seed", "-1"], "--seed must be 0 or more (a whole number), got -1"),
+        (["--n", "0"], "--n must be positive (a whole number), got 0"),
     ],
 )
 def test_bad_generate_settings_are_refused_before_anything_is_written(tmp_path, capsys, flags, message):
@@ -226,7 +226,7 @@ def test_simulate_and_evaluate_refuse_bad_worker_counts(tmp_path, capsys):
     np.save(tmp_path / "designs.npy", np.full((4, 1), 0.5))
     argv = ["simulate", "ballistic", "--designs", tmp_path / "designs.npy", "--out", tmp_path / "u.npy"]
     code, _, err = run(capsys, *argv, "--workers", "0")
-    assert code == 2 and "--workers must be a whole number of at least 1" in err
+    assert code == 2 and "--workers must be positive (a whole number)" in err
     assert not (tmp_path / "u.npy").exists()
 
 
@@ -243,10 +243,10 @@ def test_a_text_file_given_as_a_shard_is_named_as_such(tmp_path):
 @pytest.mark.parametrize(
     "write, said",
     [
-        (lambda p: p.write_bytes(__import__("pickle").dumps([[0.5]])), "is a Python pickle, expected a NumPy .npy"),
-        (lambda p: p.write_text("0.5\n0.6\n"), "is a text file, expected a NumPy .npy"),
-        (lambda p: np.savez(p, x=np.ones(2)), "is a zip archive (a NumPy .npz archive?), expected a NumPy .npy"),
-        (lambda p: np.save(p, np.array([{"a": 1}], dtype=object)), "holds Python objects (dtype object)"),
+        (lambda p: p.write_bytes(__import__("pickle").dumps([[0.5]])), "it is a Python pickle, expected a NumPy .npy"),
+        (lambda p: p.write_text("0.5\n0.6\n"), "it is a text file, expected a NumPy .npy"),
+        (lambda p: np.savez(p, x=np.ones(2)), "it is a zip archive (a NumPy .npz archive?), expected a NumPy .npy"),
+        (lambda p: np.save(p, np.array([{"a": 1}], dtype=object)), "it holds Python objects (dtype object)"),
     ],
 )
 def test_a_wrong_file_given_as_npy_says_what_it_is(tmp_path, capsys, write, said):
@@ -256,7 +256,7 @@ def test_a_wrong_file_given_as_npy_says_what_it_is(tmp_path, capsys, write, said
         (tmp_path / "designs.npy.npz").rename(path)
     code, _, err = run(capsys, "simulate", "ballistic", "--designs", path, "--out", tmp_path / "u.npy")
     assert code == 2 and said in err and "allow_pickle" not in err and len(err.strip().splitlines()) == 1
-    with pytest.raises(data.DataError, match="designs file"):
+    with pytest.raises(data.DataError, match="cannot read designs from"):
         data.import_arrays(Ballistic(), path, path, tmp_path / "imported")
 
 

@@ -224,7 +224,7 @@ def check_generate_arguments(n: Any, seed: Any, shard_size: Any, workers: Any) -
         if value is None and flag == "--shard-size":
             continue
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
-            raise DataError(f"{flag} must be a whole number of at least {least}, got {value!r}")
+            raise DataError(f"{flag} must be {'positive' if least else '0 or more'} (a whole number), got {value!r}")
     check_workers(workers)
 
 

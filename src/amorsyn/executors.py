@@ -33,7 +33,7 @@ def available_cores() -> int:
 
 def check_workers(workers: int) -> int:
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise DataError(f"--workers must be a whole number of at least 1, got {workers!r}")
+        raise DataError(f"--workers must be positive (a whole number), got {workers!r}")
     return workers
 
 

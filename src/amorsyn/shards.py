@@ -189,13 +189,13 @@ def load_npy(path: Path, what: str) -> np.ndarray:
         raise DataError(f"{what} file {path} does not exist")
     kind = describe_file(path)
     if kind != "a NumPy .npy array":
-        raise DataError(f"{what} file {path} is {kind}, expected a NumPy .npy array (numpy.save)")
+        raise DataError(f"cannot read {what} from {path}: it is {kind}, expected a NumPy .npy array (numpy.save)")
     try:
         return np.load(path, allow_pickle=False)
     except ValueError as e:
         if "pickle" in str(e):
             raise DataError(
-                f"{what} file {path} holds Python objects (dtype object), expected a numeric NumPy array"
+                f"cannot read {what} from {path}: it holds Python objects (dtype object), expected numbers"
             ) from None
         raise DataError(f"cannot read {what} from {path}: {str(e).strip().splitlines()[0]}") from None
     except Exception as e:
