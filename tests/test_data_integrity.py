@@ -282,7 +282,7 @@ def test_generate_resume_after_kill_is_byte_identical(tmp_path):
     """SIGKILL of the whole process group mid-run, then a rerun: the same bytes as an uninterrupted run."""
     ref, out = tmp_path / "ref", tmp_path / "killed"
     args = ["generate", "toy_problems:SlowBallistic", "--n", "40", "--shard-size", "2", "--seed", "2", "--quiet"]
-    slow = ["--option", "delay=0.05", "--workers", "2"]
+    slow = ["--option", "delay=0.05"]  # one process: workers' startup would make the test slow (the soak uses 2)
     subprocess.run([sys.executable, "-m", "amorsyn", *args, "--out", str(ref), *slow], check=True, timeout=120)
     proc = subprocess.Popen([sys.executable, "-m", "amorsyn", *args, "--out", str(out), *slow], start_new_session=True)
     deadline = time.time() + 60
