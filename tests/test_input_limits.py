@@ -77,6 +77,32 @@ def test_a_figure_eight_is_refused_from_every_start_point(start):
     assert not is_simple(np.vstack([loop, loop[:1]]), closed=False)  # a target file closes it itself
 
 
+@pytest.mark.parametrize("closing_point", [False, True])
+def test_a_sampled_figure_eight_target_is_refused_from_every_start(closing_point):
+    """A target file may leave out a loop's closing point; crossing at the start is still crossing."""
+    from amorsyn.applications.printing.targets import check_target
+    from amorsyn.problems.extruder_path.problem import ExtruderPath
+
+    params = ExtruderPath().params
+    t = (np.arange(80) + 0.5) * 2 * np.pi / 80  # no sample on the crossing: it falls between the ends
+    eight = 15 * np.c_[np.sin(t), np.sin(t) * np.cos(t)]
+    for start in range(0, 80, 5):
+        loop = np.roll(eight, -start, axis=0)
+        loop = np.vstack([loop, loop[:1]]) if closing_point else loop
+        with pytest.raises(ValueError, match="crosses or touches itself"):
+            check_target(loop, params, "mm")
+
+
+def test_a_target_is_a_loop_when_its_ends_are_within_a_step():
+    from amorsyn.applications.printing.targets import looks_closed
+
+    t = np.linspace(0, 2 * np.pi, 60, endpoint=False)
+    assert looks_closed(np.c_[np.cos(t), np.sin(t)])  # a sampled circle without its closing point
+    assert not looks_closed(np.array([[0, 0], [10, 0], [10, 10], [0, 10.0]]))  # a square's three sides
+    assert not looks_closed(np.array([[0, 0], [10, 0], [10, 10], [20, 10], [20, 0], [30, 0.0]]))  # a meander
+    assert not looks_closed(np.array([[0, 0], [10, 0.0]]))
+
+
 def test_closed_paths_get_one_verdict_whatever_their_start(rng):
     shapely = pytest.importorskip("shapely")
     for _ in range(3000):  # small integer grids: touching, collinear overlaps and crossings at vertices

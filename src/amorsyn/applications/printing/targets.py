@@ -119,6 +119,17 @@ def check_target(points: np.ndarray, params: LeashParams, units: str = "mm") -> 
             f"the target is {length / per_unit:.4g} {units} long, shorter than the "
             f"{shortest / per_unit:.4g} {units} (two free fiber spans) a print needs; check --units"
         )
-    if not is_simple(points, closed=False):
+    if not is_simple(points, closed=looks_closed(points)):
         raise ValueError("the target crosses or touches itself; fiber cannot be laid over itself")
     return points
+
+
+def looks_closed(points: np.ndarray) -> bool:
+    """Whether a target is a loop: its ends are within two typical steps and 5 % of its length of
+    each other, as when a file leaves out the closing point of a sampled loop. A loop is tested
+    for crossings with its closing segment too, so the verdict does not depend on where it starts."""
+    if len(points) < 3:
+        return False
+    steps = np.hypot(*np.diff(points, axis=0).T)
+    gap = float(np.hypot(*(points[-1] - points[0])))
+    return gap <= min(2 * float(np.median(steps)), 0.05 * float(steps.sum()))
