@@ -136,6 +136,20 @@ def test_each_stacked_member_keeps_its_own_best_epoch_and_state():
     assert result.histories[1]["val"][0::2] == [5.0, 4.0] and math.isnan(result.histories[1]["val"][1])
 
 
+def test_a_diverged_fit_stops_and_keeps_its_best_state():
+    x = torch.linspace(-1, 1, 32)[:, None]
+    model = seeded_linear(0)
+    initial = {k: v.clone() for k, v in model.state_dict().items()}
+
+    def loss(rows, generators):  # finite, then inf: Adam turns the weights into NaN
+        return (model(x[rows[0]]) * math.inf).pow(2).mean()[None]
+
+    config = TrainConfig(epochs=50, batch_size=8, lr=0.05)
+    result = train_loop(model, loss, lambda: torch.tensor(math.nan), len(x), config, desc="d", progress=False)
+    assert len(result.histories[0]["train"]) < 50 and result.best_epochs == [-1]
+    assert all(torch.equal(v, initial[k]) for k, v in model.state_dict().items())
+
+
 class Counted(Ballistic):
     """Ballistic with a regularizer, counting the rows each cost part is evaluated on."""
 

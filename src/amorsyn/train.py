@@ -232,6 +232,10 @@ def train_loop(
                 losses.sum().backward()
                 opt.step()
                 total += _host(losses, history_dtype) * rows.shape[1]
+            if not torch.isfinite(total).any() and not all(bool(torch.isfinite(p).all()) for p in params):
+                # every member diverged: NaN weights stay NaN under Adam, so no later epoch can
+                # improve on the states kept; stop instead of spending the remaining epochs
+                break
             lr = opt.param_groups[0]["lr"]
             sched.step()
             model.eval()
