@@ -643,7 +643,11 @@ class _FiberWorld:
             basePosition=self.base_pos.tolist(),
             baseOrientation=self.base_quat.tolist(),
             linkMasses=[self.p.link_mass] * n,
-            linkCollisionShapeIndices=[self.shape] * n,
+            # Link 0 has no collision shape: its rear end is the fixed base, which sits on the
+            # bed, so a contact there pushes on an immovable point. Bullet's solver then piled
+            # up normal impulses of 1e7 and more, and now and then they blew the chain apart
+            # (seen as the fiber piling up at the nozzle). Link 1's contact holds link 0 up.
+            linkCollisionShapeIndices=[-1] + [self.shape] * (n - 1),
             linkVisualShapeIndices=[-1] * n,
             linkPositions=[[0.0, 0.0, 0.0]] + [[0.0, 0.0, self.p.link_length]] * (n - 1),
             linkOrientations=[_IDENTITY] * n,
