@@ -152,7 +152,13 @@ __all__ = [
     "BULLET_MATERIALS",
     "PARAM_SOURCES",
     "BulletParams",
+    "FAILURE_CAUSES",
+    "BulletNoBondError",
+    "BulletNonFiniteError",
+    "BulletPileUpError",
     "BulletSimulationError",
+    "BulletTimeLimitError",
+    "BulletWallClockError",
     "bullet_material",
     "import_pybullet",
     "lay_fiber_bullet",
@@ -166,7 +172,47 @@ _INERTIA_FACTOR = 8.0  # J >= 8 k dt^2 keeps the zigzag mode at omega dt <= 1 / 
 
 
 class BulletSimulationError(RuntimeError):
-    """A Bullet run failed: a time limit, non-finite states, or a fiber pile-up."""
+    """A Bullet run failed. ``cause`` names why, one of ``FAILURE_CAUSES``; the message says what
+    happened, with the run's figures, and what to change. Each cause has its own subclass."""
+
+    cause = "failed"
+
+
+class BulletTimeLimitError(BulletSimulationError):
+    """The run used up ``time_limit`` seconds of simulated time."""
+
+    cause = "time_limit"
+
+
+class BulletWallClockError(BulletSimulationError):
+    """The run used up ``wall_time_limit`` seconds of wall-clock time."""
+
+    cause = "wall_clock"
+
+
+class BulletPileUpError(BulletSimulationError):
+    """More fiber slid out of the nozzle than the chain can hold without bonding."""
+
+    cause = "pile_up"
+
+
+class BulletNonFiniteError(BulletSimulationError):
+    """The simulation produced non-finite link states."""
+
+    cause = "non_finite"
+
+
+class BulletNoBondError(BulletSimulationError):
+    """The run ended without a single link bonded."""
+
+    cause = "no_bond"
+
+
+FAILURE_CAUSES = tuple(
+    c.cause
+    for c in (BulletTimeLimitError, BulletWallClockError, BulletPileUpError, BulletNonFiniteError, BulletNoBondError)
+)
+"""The ``cause`` of each kind of failed run."""
 
 
 @dataclass(frozen=True)
@@ -757,7 +803,11 @@ class _FiberWorld:
         """The nozzle link has slid out: the next link, inside the head, takes its place."""
         if self.top + 1 >= self.size:
             if self.size + _RESERVE_REFILL > _MAX_CHAIN:
-                raise BulletSimulationError(f"more than {_MAX_CHAIN} live links: the fiber piles up instead of bonding")
+                raise BulletPileUpError(
+                    f"the fiber piled up at the nozzle instead of bonding: more than {_MAX_CHAIN} live links, "
+                    f"the most the Bullet chain holds, {self.progress()}. Smooth the path's tightest "
+                    "turns, or lay it with the leash simulator (--simulator leash)"
+                )
             self._resize(self.size + _RESERVE_REFILL)
         self.sim.removeConstraint(self.pin)
         self._set_roles(range(self.top + 1, self.top + 2), active=True)
@@ -798,7 +848,11 @@ class _FiberWorld:
     def read_state(self) -> _State:
         pos, quat, lin, ang = self._link_states(self.top + 1)
         if not (np.isfinite(pos).all() and np.isfinite(lin).all()):
-            raise BulletSimulationError("the simulation produced non-finite states")
+            raise BulletNonFiniteError(
+                f"the Bullet simulation diverged to non-finite link states, {self.progress()}. "
+                "Try a smaller BulletParams.time_step or more solver_iterations, or lay the path "
+                "with the leash simulator (--simulator leash)"
+            )
         parent = np.concatenate([self.base_quat[None], quat[:-1]])
         parent_ang = np.concatenate([np.zeros((1, 3)), ang[:-1]])
         # A joint's rotation vector is the same in the parent and the child frame.
@@ -904,6 +958,15 @@ class _FiberWorld:
             self.arclength.extend([self.sigma] * count)
             self.bonded += count
 
+    def progress(self) -> str:
+        """Where the run stands, in words, for error messages."""
+        return (
+            f"after {self.steps * self.p.time_step:.1f} s of simulated time with "
+            f"{self.bonded * self.p.link_length:.2f} of {self.p.max_links * self.p.link_length:.2f} units "
+            f"of fiber bonded, the nozzle at {self.sigma:.2f} of the path's {self.nozzle.length:.2f} units "
+            f"and {self.top + 1} live links"
+        )
+
     @property
     def done(self) -> bool:
         return self.bonded >= self.p.max_links or self.finished
@@ -937,7 +1000,8 @@ def _run(path: np.ndarray, params: BulletParams, stats: dict | None = None) -> t
         The laid fiber and the anchor's knot: the nozzle arc length of the first slip.
     """
     pb = import_pybullet()
-    deadline = time.monotonic() + params.wall_time_limit
+    started = time.monotonic()
+    deadline = started + params.wall_time_limit
     max_steps = math.ceil(params.time_limit / params.time_step - 1e-9)
     with _quiet_output():
         world = _FiberWorld(pb, params, _Nozzle(path))
@@ -946,9 +1010,19 @@ def _run(path: np.ndarray, params: BulletParams, stats: dict | None = None) -> t
                 if world.done:
                     break
                 if count == max_steps:
-                    raise BulletSimulationError(f"time limit exceeded: {params.time_limit} s of simulated time")
+                    raise BulletTimeLimitError(
+                        f"the Bullet run hit its time limit of {params.time_limit:g} s of simulated time "
+                        f"before all the fiber bonded, {world.progress()}. The fiber came to rest too "
+                        "slowly to bond: raise BulletParams.time_limit, or lay the path with the leash "
+                        "simulator (--simulator leash)"
+                    )
                 if count % 256 == 0 and time.monotonic() > deadline:
-                    raise BulletSimulationError(f"wall-clock limit exceeded: {params.wall_time_limit} s")
+                    raise BulletWallClockError(
+                        f"the Bullet run hit its wall-clock limit of {params.wall_time_limit:g} s "
+                        f"({time.monotonic() - started:.0f} s elapsed), {world.progress()}. The machine "
+                        "may be busy: run fewer jobs at once, raise BulletParams.wall_time_limit, or lay "
+                        "the path with the leash simulator (--simulator leash)"
+                    )
                 world.step()
             laid = world.laid_fiber()
         finally:
@@ -963,7 +1037,10 @@ def _run(path: np.ndarray, params: BulletParams, stats: dict | None = None) -> t
                     solver_iterations=params.solver_iterations,
                 )
     if laid.fiber.shape[0] < 2:
-        raise BulletSimulationError("no link bonded")
+        raise BulletNoBondError(
+            f"no fiber bonded along the path of {world.nozzle.length:.3f} units, "
+            f"{world.progress()}: the path is too short for the fiber to reach the bed; lengthen it"
+        )
     first_bond = float(laid.extruder_arclength[1])
     taut = first_bond if world.taut_arclength is None else world.taut_arclength
     return laid, min(taut, first_bond)
@@ -1010,7 +1087,10 @@ def lay_fiber_bullet(extruder_path: np.ndarray, params: BulletParams, *, stats: 
 
     Raises:
         ValueError: if the path is not `(n, 2)`, not finite, or shorter than one link.
-        BulletSimulationError: if the run fails (time limits, non-finite states, pile-up).
+        BulletSimulationError: if the run fails: a subclass per cause (time limit, wall-clock
+            limit, pile-up, non-finite states, nothing bonded), its ``cause`` one of
+            ``FAILURE_CAUSES``, its message self-contained (what happened, the run's figures,
+            what to change).
         ImportError: if pybullet is not installed.
     """
     return _lay(_check_path(extruder_path, params), params, stats)[0]
