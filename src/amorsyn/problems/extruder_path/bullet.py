@@ -103,11 +103,20 @@ of fiber out of the nozzle, which is the anchor's knot), it is the start point. 
 event, it is the fiber end. A row is NaN if its input is non-finite, its path is shorter than
 one link, or its simulation failed.
 
-**Failure.** A run fails (``BulletSimulationError``; a NaN row in ``simulate_paths_bullet``) if
-it exceeds ``time_limit`` seconds of simulated time, exceeds ``wall_time_limit`` seconds of
-wall-clock time, produces non-finite states, or piles up more live links than the chain can
-hold. The simulated-time limit is the authors' ``simulationTimeLimit`` = 200, their "Time
-limit exceeded." A failed run never returns a fiber.
+**Contact with the bed.** The oldest live link has no collision shape. Its rear end is the
+chain's fixed base, which sits on the bed, so a contact there presses on an immovable point:
+Bullet's solver let its normal impulse grow to 1e7-1e10 link weights. Now and then that blew the
+chain apart within one step, the fiber ran out of the nozzle and the run failed as a pile-up
+(a closed ellipse of 4.3, a circle of 4.3). The next link's contact holds the oldest one up.
+
+**Failure.** A run fails (a NaN row in ``simulate_paths_bullet``) with a subclass of
+``BulletSimulationError`` whose ``cause`` names why: ``time_limit`` (more than ``time_limit``
+seconds of simulated time; the authors' ``simulationTimeLimit`` = 200, their "Time limit
+exceeded."), ``wall_clock`` (more than ``wall_time_limit`` seconds of wall-clock time),
+``pile_up`` (more live links than the chain can hold), ``non_finite`` (non-finite states) or
+``no_bond``. Each message says what happened, with the simulated time, the fiber bonded, the
+nozzle's place on the path and the live links, and what the user can change. A failed run never
+returns a fiber. ``benchmarks/extruder_bullet_failures.py`` counts failures by cause.
 
 **Determinism.** Each print runs in a fresh DIRECT client. The time step, the solver iterations
 and the broadphase pair order are fixed. So the same path and parameters give a bit-identical
@@ -262,7 +271,7 @@ class BulletParams:
     solver_iterations: int = 10
     fiber_limit: float = FIBER_LIMIT
     time_limit: float = 200.0
-    wall_time_limit: float = 120.0
+    wall_time_limit: float = 600.0
     keep_bonded: int = 8
     bond_height: float = 5e-4
     bond_speed: float = 0.01
@@ -340,7 +349,8 @@ PARAM_SOURCES: Mapping[str, str] = MappingProxyType(
         "joints are exact, so only contacts and the nozzle pin are iterated",
         "fiber_limit": "authors' simulationLengthLimit",
         "time_limit": "authors' simulationTimeLimit",
-        "wall_time_limit": "numerical safeguard",
+        "wall_time_limit": "numerical safeguard against a hung run; far above the 10-120 s a print "
+        "takes, so a busy machine (runs of 115 s seen on a loaded 2-core machine) does not fail prints",
         "keep_bonded": "numerical: bonded links kept dynamic, so fresh fiber can be dragged at "
         "corners; the corner cut converges by about 8 (see the module docstring)",
         "bond_height": "numerical: 'touched down' threshold (the authors' stop threshold is "
