@@ -207,7 +207,8 @@ def main() -> None:
         cases.update({k: ("test", v) for k, v in tests.items()})
     if not args.report:
         run(cases, out, args.material)
-    print(f"material {args.material}; test paths: seed {args.seed}, {min(args.limit, 500)} of 500")
+    tests = f"; test paths: seed {args.seed}, the first {min(args.limit, 500)} of 500" if "test" in groups else ""
+    print(f"material {args.material}; groups {', '.join(groups)}{tests}")
     report(out, set(cases))
 
 
