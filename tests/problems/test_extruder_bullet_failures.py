@@ -126,3 +126,14 @@ def test_nothing_bonded_says_so(monkeypatch):
     with pytest.raises(BulletNoBondError) as caught:
         lay_fiber_bullet(line(0.05, 6), PARAMS)
     assert_says(caught.value, "no_bond", "no fiber bonded", "lengthen")
+
+
+def test_plan_names_the_path_and_the_engines_cause(monkeypatch):
+    """The planner lays one failing path strictly, so the user reads Bullet's cause, not a NaN."""
+    from amorsyn.applications.printing.plan import laid_fiber
+    from amorsyn.problems.extruder_path.problem import ExtruderPath
+
+    monkeypatch.setattr(bullet, "bullet_material", lambda name: BulletParams(bond_speed=1e-12))
+    problem = ExtruderPath(simulator="bullet")
+    with pytest.raises(ValueError, match=r"could not lay the planned fiber of path 'p': .*piled up.*--simulator leash"):
+        laid_fiber(problem, line(), "the planned fiber of path 'p'")

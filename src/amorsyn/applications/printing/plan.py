@@ -224,7 +224,7 @@ def laid_fiber(problem: Any, path: np.ndarray, what: str = "the path") -> np.nda
     engine = getattr(problem, "simulator", "leash")
     hint = "scale the drawing or simplify the path" + ("" if engine == "leash" else ", or try --simulator leash")
     try:
-        u = problem.lay(_densify(np.asarray(path, dtype=np.float64))[None])[0]
+        u = problem.lay(_densify(np.asarray(path, dtype=np.float64))[None], strict=True)[0]
     except (RuntimeError, ValueError, ArithmeticError) as e:  # the engines' failures (Bullet's is a RuntimeError)
         cause = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise ValueError(f"the {engine} simulator could not lay {what}: {cause}; {hint}") from None

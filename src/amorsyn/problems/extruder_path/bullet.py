@@ -1130,7 +1130,9 @@ def touchdown_at_design_points(laid: LaidFiber, taut_arclength: float, design_ar
     return laid.fiber[lo] + frac * (laid.fiber[hi] - laid.fiber[lo])
 
 
-def simulate_paths_bullet(paths: np.ndarray, params: BulletParams | Sequence[BulletParams]) -> np.ndarray:
+def simulate_paths_bullet(
+    paths: np.ndarray, params: BulletParams | Sequence[BulletParams], strict: bool = False
+) -> np.ndarray:
     """The Bullet realization U: extruder paths -> paired fiber points (fixed-size contract).
 
     The contract is that of ``leash.simulate_paths``. Paths run one after another in this
@@ -1139,6 +1141,8 @@ def simulate_paths_bullet(paths: np.ndarray, params: BulletParams | Sequence[Bul
     Args:
         paths: commanded extruder paths, `(b, n, 2)`, n >= 2. Each row is one complete print.
         params: one parameter set for all paths, or one per path (length b).
+        strict: raise a failed simulation's :class:`BulletSimulationError` (its cause and what to
+            change) instead of leaving its row NaN.
 
     Returns:
         u, `(b, n, 2)`: ``u[p, i]`` is the touchdown point when the nozzle is at
@@ -1166,6 +1170,8 @@ def simulate_paths_bullet(paths: np.ndarray, params: BulletParams | Sequence[Bul
         try:
             laid, taut = _lay(_check_path(path, p), p)
         except (ValueError, BulletSimulationError):
+            if strict:
+                raise
             continue  # no realization: the row stays NaN
         arclength = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
         u[row] = touchdown_at_design_points(laid, taut, arclength)

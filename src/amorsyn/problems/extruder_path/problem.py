@@ -309,16 +309,16 @@ class ExtruderPath(AbstractProblem):
     def simulate(self, theta: np.ndarray) -> np.ndarray:
         return self.lay(np.asarray(theta, dtype=np.float64))
 
-    def lay(self, paths: np.ndarray) -> np.ndarray:
+    def lay(self, paths: np.ndarray, strict: bool = False) -> np.ndarray:
         """The true simulator on extruder paths of any length ``(b, k, 2)`` -> paired fiber points.
 
-        Paths are moved to start at the origin for the engine and the fiber moved back.
-        """
+        Paths are moved to start at the origin for the engine and the fiber moved back. ``strict``:
+        Bullet raises its failure's cause instead of returning a NaN row."""
         paths = np.asarray(paths, dtype=np.float64)
         start = paths[:, :1].copy()
         start[~np.isfinite(start)] = 0.0
         if self.simulator == "bullet":
-            u = _bullet_engine(self.material)(paths - start)
+            u = _bullet_engine(self.material)(paths - start, strict)
         else:
             u = simulate_paths(paths - start, self.params)
         return np.asarray(u, dtype=np.float64) + start
@@ -482,7 +482,7 @@ def _bullet_engine(material: str):
         params = bullet.bullet_material(material)
     except ValueError as e:
         raise ProblemError(f"simulator 'bullet' has no preset for material {material!r}: {e}") from None
-    return lambda paths: bullet.simulate_paths_bullet(paths, params)
+    return lambda paths, strict=False: bullet.simulate_paths_bullet(paths, params, strict)
 
 
 __all__ = [
