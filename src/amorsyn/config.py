@@ -119,7 +119,7 @@ class Preset:
 
     Attributes:
         n_samples: dataset size; split by position into ``split`` = (train, val, test).
-        seeds: network seeds; the dataset is shared (data seed ``data_seed``).
+        seeds: network seeds; the dataset is shared (data seed ``data_seed``) unless ``redraw_data``.
         surrogate, encoder, direct: training schedules.
         reg_weights: regularizer weights swept (None: the problem's default only).
         n_optimize: test goals solved by direct-optimization (None: all).
@@ -147,6 +147,11 @@ class Preset:
             surrogates are always fitted alone, one per seed.
         nearest_neighbour_lookup: also report the plain nearest-neighbour lookup (the stored
             design of the nearest goal, no re-ranking) beside ``nearest-neighbour``.
+        redraw_data: every seed also draws its own dataset (data seed ``data_seed + seed``; see
+            :meth:`data_seed_for`), so the spread over seeds covers the data, the held-out goals
+            and the training, not the training alone. The first seed's dataset is the shared one
+            of ``redraw_data = false`` when ``seeds[0] == 0``. Not with ``ensembles`` (an
+            ensemble trains its members on one dataset).
     """
 
     n_samples: int
@@ -171,6 +176,32 @@ class Preset:
     encoder_options: dict[str, Any] = field(default_factory=dict)
     ensembles: bool = False
     nearest_neighbour_lookup: bool = False
+    redraw_data: bool = False
+
+    def __post_init__(self) -> None:
+        if self.redraw_data and self.ensembles:
+            raise ValueError("redraw_data trains every seed on its own dataset; ensembles share one: choose one")
+
+    def data_seed_for(self, seed: int) -> int:
+        """The data seed of network seed ``seed``: ``data_seed``, or ``data_seed + seed`` with ``redraw_data``."""
+        return self.data_seed + seed if self.redraw_data else self.data_seed
+
+    def data_seeds(self) -> tuple[int, ...]:
+        """The data seeds of the preset's network seeds, each once, in seed order."""
+        return tuple(dict.fromkeys(self.data_seed_for(s) for s in self.seeds))
+
+    def error_bars(self) -> str:
+        """What a ± over this preset's seeds covers, in words (said by every report)."""
+        if self.redraw_data:
+            return (
+                "standard error over seeds that each redraw the dataset (and so the held-out test goals) "
+                "and the network initialization and shuffling"
+            )
+        return (
+            f"standard error over network seeds on one dataset (data seed {self.data_seed}): it covers "
+            "the initialization and shuffling of training, not another draw of the data or the test goals, "
+            "nor another machine's rounding"
+        )
 
     def refine_variants(self) -> list[tuple[str, int, int]]:
         """The refine-after-amortize rows: (suffix of the start method's name, BFGS steps, corrections)."""
@@ -290,9 +321,18 @@ def without_runtime(record: Any) -> Any:
     return record
 
 
+LATER_PRESET_FIELDS = {"redraw_data": False}
+"""Preset fields added after schema 2 that a record leaves out at their default, so the
+``preset.json`` of a preset that does not use them stays as it was written before them."""
+
+
 def preset_record(settings: Preset, /, **identity: Any) -> dict[str, Any]:
     """The JSON record of a preset (``preset.json``), with identifying keys (problem, preset name)."""
-    return as_record({"schema": SCHEMA_VERSION, **identity, **asdict(settings)})
+    record = as_record({"schema": SCHEMA_VERSION, **identity, **asdict(settings)})
+    for name, default in LATER_PRESET_FIELDS.items():
+        if record.get(name) == default:
+            del record[name]
+    return record
 
 
 def migrate_record(record: dict[str, Any], current: Preset) -> dict[str, Any]:

@@ -11,27 +11,12 @@ import torch
 from torch import nn
 
 from .data import atomic_torch_save, atomic_write_text
+from .environment import library_versions  # re-exported: checkpoints record it
 from .problem import AbstractProblem
 
 FORMAT = "amorsyn-checkpoint-1"
 MODEL_FILE = "model.pt"
 ROLES = ("surrogate", "encoder", "direct-learning")
-
-
-def library_versions() -> dict[str, str]:
-    """Versions of what the numbers depend on: per-goal BFGS amplifies rounding differences between
-    NumPy / SciPy / PyTorch releases (and BLAS thread counts) into visibly different designs."""
-    import platform
-
-    import numpy
-    import scipy
-
-    return {
-        "python": platform.python_version(),
-        "numpy": numpy.__version__,
-        "scipy": scipy.__version__,
-        "torch": torch.__version__,
-    }
 
 
 class CheckpointError(ValueError):

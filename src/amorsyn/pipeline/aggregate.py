@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from typing import Any
 
@@ -79,3 +80,17 @@ def amortization_gaps(runs: RunDir, seeds: tuple[int, ...], reg: float, table: d
             cost = np.load(path)[: len(optimum)]
             gaps.setdefault(method, []).append(float(np.mean(cost - optimum[: len(cost)])))
     return {m: float(np.mean(v)) for m, v in gaps.items()}
+
+
+def environments(parts: list[dict]) -> list[dict[str, Any]]:
+    """The distinct environments the parts were made in, each with how many parts and which seeds
+    (``environment`` None: parts made before parts recorded it)."""
+    seen: dict[str, dict[str, Any]] = {}
+    for p in parts:
+        record = p.get("environment")
+        key = json.dumps(record, sort_keys=True)
+        entry = seen.setdefault(key, {"environment": record, "parts": 0, "seeds": []})
+        entry["parts"] += 1
+        if p["seed"] not in entry["seeds"]:
+            entry["seeds"].append(p["seed"])
+    return [{**e, "seeds": sorted(e["seeds"])} for e in seen.values()]

@@ -24,8 +24,8 @@ import numpy as np
 
 from ..config import STORED_DESIGNS, ExtraPart, as_record, finite_or_null
 from ..data import atomic_save_npy, atomic_write_bytes, atomic_write_text
+from ..environment import environment, library_versions
 from ..problem import extra_parts, goal_set
-from ..runs import library_versions
 from .base import ReproductionBase
 
 if TYPE_CHECKING:
@@ -96,7 +96,7 @@ class ExtraPartRuns(ReproductionBase):
             )
             return None
         judge_by = self.problem(reg)
-        _, _, test = self.splits()
+        _, _, test = self.splits(seed)
         goals = np.asarray(goal_set(judge_by, extra.goals, test), dtype=np.float64)[: extra.n_goals]
         optimize = {**self.preset.optimize, **extra.optimize}
         if extra.method == STORED_DESIGNS:
@@ -142,6 +142,7 @@ class ExtraPartRuns(ReproductionBase):
             **({"designs_from": source} if source else {}),
             **result.summary(),
             "versions": library_versions(),
+            "environment": environment(),
         }
         atomic_write_text(
             runs.extra(seed, reg, extra.name),  # last: its existence marks the part done

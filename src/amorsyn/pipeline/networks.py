@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..config import TrainConfig
+from ..environment import environment
 from ..evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, network_method
 from ..methods import Method, MethodSpec
 from ..problem import AbstractProblem
@@ -27,7 +28,7 @@ class NetworkBuilding(ReproductionBase):
 
         if (run_dir / "model.pt").exists():
             return load_model(run_dir, problem)[0]
-        train, val, _ = self.splits()
+        train, val, _ = self.splits(config.seed)  # the network seed picks the dataset too (redraw_data)
         config = config.replace(device=self.device)
         # Long fits write their state after every epoch, so a killed run resumes mid-model.
         resume = run_dir / TRAINING_STATE
@@ -53,7 +54,7 @@ class NetworkBuilding(ReproductionBase):
         run_dir = self.runs.model(seed, f"encoder-candidates{k}", reg)
         if (run_dir / "model.pt").exists():
             return load_model(run_dir, problem)[0]
-        train, val, _ = self.splits()
+        train, val, _ = self.splits(seed)
         cfg = self.preset.encoder.replace(seed=seed)
         fit = fit_candidates(
             problem, surrogate, train, val, cfg.replace(device=self.device), k=k, progress=self.progress
@@ -65,7 +66,7 @@ class NetworkBuilding(ReproductionBase):
             role="encoder",
             train_config=cfg.to_dict(),
             architecture={**cfg.architecture, "candidates": k},
-            history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds},
+            history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds, "environment": environment()},
             companion=surrogate,
             split=self.split,
         )
@@ -85,7 +86,7 @@ class NetworkBuilding(ReproductionBase):
         encoder = self.train(
             problem, "encoder", self.preset.encoder.replace(seed=seed), self.runs.model(seed, "encoder", reg), surrogate
         )
-        train, val, _ = self.splits()
+        train, val, _ = self.splits(seed)
         new_surrogate, new_encoder, reports = refine_with_true_simulations(
             problem,
             surrogate,
@@ -100,7 +101,7 @@ class NetworkBuilding(ReproductionBase):
             log=self.log,
             device=self.device,
         )
-        history = {"rounds": [r.to_dict() for r in reports]}
+        history = {"rounds": [r.to_dict() for r in reports], "environment": environment()}
         save_model(
             run_dir / "surrogate",
             new_surrogate,
@@ -178,7 +179,7 @@ class NetworkBuilding(ReproductionBase):
             )
         if kind in ("nearest-neighbour", "nearest-lookup"):
             rerank = {"rerank": False} if kind == "nearest-lookup" else {}
-            return MethodSpec(nearest_neighbour_method(problem, self.splits()[0], **rerank), surrogate=surrogate)
+            return MethodSpec(nearest_neighbour_method(problem, self.splits(seed)[0], **rerank), surrogate=surrogate)
         if kind == "baseline":
             return MethodSpec(problem.baselines()[method.name], surrogate=surrogate)
         if kind == "encoder-refined":
@@ -224,7 +225,13 @@ def save_fit(
         role=role,
         train_config=config.to_dict(),
         architecture=config.architecture,
-        history={**fit.history, "best_epoch": fit.best_epoch, "seconds": fit.seconds, **history},
+        history={
+            **fit.history,
+            "best_epoch": fit.best_epoch,
+            "seconds": fit.seconds,
+            **history,
+            "environment": environment(),
+        },
         companion=companion,
         split=split,
     )

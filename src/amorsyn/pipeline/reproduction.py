@@ -18,10 +18,11 @@ import numpy as np
 from .. import data as datamod
 from ..config import ADDITIVE_SETTINGS, finite_or_null, migrate_record, preset_record, without_runtime
 from ..data import Dataset, atomic_save_npy, atomic_write_text
+from ..environment import environment, library_versions
 from ..evaluate import Evaluation, evaluate, judge
 from ..methods import TRUE_OPTIMIZATION, Method, MethodSpec, ablation_weights, method_table
 from ..problem import AbstractProblem, true_realization_model
-from ..runs import RunDir, format_weight, library_versions
+from ..runs import RunDir, format_weight
 from . import aggregate as agg
 from .ensembles import EnsembleTraining
 from .extras import ExtraPartRuns
@@ -75,7 +76,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
         self.device = device
         self.default_reg = self.problem().reg_weight
         self.reg_weights = tuple(self.preset.reg_weights) if self.preset.reg_weights else (self.default_reg,)
-        self._splits: tuple[Dataset, Dataset, Dataset] | None = None
+        self._splits: dict[Path, tuple[Dataset, Dataset, Dataset]] = {}
         self.split = {"sizes": list(self.preset.split)}
         """The data split every network of the directory trains on, as its run records it
         (:mod:`amorsyn.splits`), so ``amorsyn evaluate --model`` judges on the same test rows."""
@@ -117,12 +118,12 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
             self.preset, problem=self.problem_name, preset=self.preset_name, overrides=self.overrides
         )
         path = self.runs.preset_file
-        old = json.loads(path.read_text()) if path.exists() else None
-        if old is not None:
+        written = json.loads(path.read_text()) if path.exists() else None
+        if written is not None:
             # a field added after the directory was made (to Preset or to a config inside it, such
             # as TrainConfig) counts as its default there; where a fit runs is not compared
-            old = migrate_record(old, self.preset)
-            mine, theirs = without_runtime(record), without_runtime(old)
+            old = migrate_record(written, self.preset)
+            mine, theirs = without_runtime(migrate_record(record, self.preset)), without_runtime(old)
             changed = sorted(
                 k for k in set(theirs) | set(mine) if k not in ADDITIVE_SETTINGS and theirs.get(k) != mine.get(k)
             )
@@ -130,29 +131,40 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
                 raise ValueError(
                     f"{self.out} was made with other settings ({', '.join(changed)} differ); use another --out"
                 )
-        if old != record:
+        if written != record:
             write_json(path, record)
 
-    def generate(self) -> None:
-        summary = datamod.generate(
-            self.problem(),
-            self.preset.n_samples,
-            self.runs.data,
-            seed=self.preset.data_seed,
-            workers=self.workers,
-            scheduler=self.scheduler,
-            progress=self.progress,
-        )
-        if summary["computed"]:
-            self.log(
-                f"data: {summary['computed']} samples in {summary['seconds']:.1f} s "
-                f"({summary['samples_per_second']:.0f}/s), {summary['failed']} failed"
-            )
+    def data_dir(self, seed: int | None = None) -> Path:
+        """The dataset of network seed ``seed`` (None: the first seed's). The preset's own data
+        seed lives in ``data/``; with ``redraw_data`` another seed's in ``data-seed-K/`` (K its data seed)."""
+        data_seed = self.preset.data_seed_for(self.preset.seeds[0] if seed is None else seed)
+        return self.runs.data if data_seed == self.preset.data_seed else self.runs.root / f"data-seed-{data_seed}"
 
-    def splits(self) -> tuple[Dataset, Dataset, Dataset]:
-        if self._splits is None:
-            self._splits = datamod.load(self.runs.data).split(self.preset.split)
-        return self._splits
+    def generate(self, seeds: Sequence[int] | None = None) -> None:
+        """The datasets of ``seeds`` (None: every seed of the preset), each generated once."""
+        dirs = {self.data_dir(s): self.preset.data_seed_for(s) for s in (seeds or self.preset.seeds)}
+        for out, data_seed in dirs.items():
+            summary = datamod.generate(
+                self.problem(),
+                self.preset.n_samples,
+                out,
+                seed=data_seed,
+                workers=self.workers,
+                scheduler=self.scheduler,
+                progress=self.progress,
+            )
+            if summary["computed"]:
+                self.log(
+                    f"data{'' if out == self.runs.data else f' (seed {data_seed})'}: {summary['computed']} samples "
+                    f"in {summary['seconds']:.1f} s ({summary['samples_per_second']:.0f}/s), {summary['failed']} failed"
+                )
+
+    def splits(self, seed: int | None = None) -> tuple[Dataset, Dataset, Dataset]:
+        """(train, val, test) of network seed ``seed``'s dataset (None: the first seed's)."""
+        where = self.data_dir(seed)
+        if where not in self._splits:
+            self._splits[where] = datamod.load(where).split(self.preset.split)
+        return self._splits[where]
 
     def part_keys(
         self, seeds: Sequence[int], reg_filter: Sequence[float] | None = None
@@ -178,7 +190,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
             return json.loads(path.read_text())
         spec = make()
         problem = self.problem(reg)
-        goals = problem.evaluation_goals(self.splits()[2])[: spec.n_goals]
+        goals = problem.evaluation_goals(self.splits(seed)[2])[: spec.n_goals]
         source = self.designs_shared_with(reg, method)
         if source is None:
             result: Evaluation = evaluate(
@@ -220,6 +232,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
             **shared,
             **result.summary(),
             "versions": library_versions(),
+            "environment": environment(),
         }
         atomic_save_npy(runs.part(seed, reg, method, "theta.npy"), result.theta)
         if result.true_cost is not None:
@@ -337,6 +350,10 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
             "tables": {"by_reg_weight": by_reg},
             "n_test_goals": len(self.splits()[2]) if self.runs.data.exists() else 0,
             "primary_metric": list(problem.primary_metric),
+            "error_bars": self.preset.error_bars(),
+            "data_seeds": [self.preset.data_seed_for(s) for s in self.preset.seeds],
+            "environment": environment(),
+            "part_environments": agg.environments(self.parts()),
         }
         write_json(self.runs.results_json, results)
         from ..report import write_report
@@ -349,8 +366,8 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
     ) -> dict[str, Any] | None:
         self.check_filters(seeds, reg_weights)
         self.check_preset()
-        self.generate()
         todo = [s for s in self.preset.seeds if seeds is None or s in seeds]
+        self.generate(todo)
         regs = tuple(reg_weights) if reg_weights is not None else None
         if self.preset.ensembles:
             self.train_ensembles(todo, regs)
