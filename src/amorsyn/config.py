@@ -339,6 +339,9 @@ def migrate_record(record: dict[str, Any], current: Preset) -> dict[str, Any]:
     """An old ``preset.json`` record as the current schema writes it (see :data:`SCHEMA_VERSION`)."""
     record = with_defaults(dict(record), current)
     record["schema"] = SCHEMA_VERSION
+    for name, default in LATER_PRESET_FIELDS.items():
+        if record.get(name) == default:
+            del record[name]
     return record
 
 
