@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from amorsyn.pipeline import Reproduction
 
@@ -94,8 +95,14 @@ def test_seeds_and_weights_outside_the_preset_are_refused_in_one_line(tmp_path, 
     assert not (tmp_path / "r").exists()  # refused before anything ran
 
 
+PREDATES = {"soft-robot-fast": "redraw_data"}
+"""Committed reports made before their preset changed, and the setting that changed: they stay as
+records of what was run, and check_preset refuses to add parts of the new preset to them."""
+
+
 def test_every_committed_reproduce_directory_still_matches_its_preset(tmp_path):
-    """Each results/*/preset.json loads as its preset and is accepted by check_preset."""
+    """Each results/*/preset.json loads as its preset and is accepted by check_preset (or, for a
+    report that predates a change of its preset, is refused naming exactly that change)."""
     import shutil
     from pathlib import Path
 
@@ -106,11 +113,17 @@ def test_every_committed_reproduce_directory_still_matches_its_preset(tmp_path):
     assert records
     for path in records:
         record = json.loads(path.read_text())
-        assert preset_from_record(record) == problem_class(record["problem"]).presets[record["preset"]], path
         copy = tmp_path / path.parent.name
         copy.mkdir()
         shutil.copy(path, copy / "preset.json")
-        Reproduction(record["problem"], record["preset"], copy, progress=False).check_preset()  # raises if not
+        repro = Reproduction(record["problem"], record["preset"], copy, progress=False)
+        changed = PREDATES.get(path.parent.name)
+        if changed is None:
+            assert preset_from_record(record) == problem_class(record["problem"]).presets[record["preset"]], path
+            repro.check_preset()  # raises if not
+        else:
+            with pytest.raises(ValueError, match=rf"other settings \({changed} differ\)"):
+                repro.check_preset()
 
 
 def test_a_reproduce_model_is_evaluated_on_its_presets_split(tmp_path, capsys):

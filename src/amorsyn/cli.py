@@ -108,13 +108,23 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if args.status:
         _print_status(repro)
         return 0
-    if args.aggregate_only:
-        results = repro.aggregate()
+    compare_to = getattr(args, "compare_to", None)
+    if compare_to is not None:
+        from .pipeline.compare import load_results, needs_run, print_comparison
+
+        if args.no_aggregate:
+            raise UsageError("--compare-to compares the aggregated results: drop --no-aggregate")
+        reference = load_results(compare_to)  # before any run: a wrong path fails at once
+    if compare_to is not None and not args.aggregate_only and not needs_run(repro):
+        results = load_results(repro.out)  # finished, or a report without parts: compared as it is
     else:
-        results = repro.run(seeds, regs, aggregate=not args.no_aggregate)
-    if results is not None:
-        _print_table(results)
-        print(f"\nwrote {Path(args.out) / 'results.md'} and {Path(args.out) / 'results.json'}")
+        results = repro.aggregate() if args.aggregate_only else repro.run(seeds, regs, not args.no_aggregate)
+        if results is not None:
+            _print_table(results)
+            print(f"\nwrote {Path(args.out) / 'results.md'} and {Path(args.out) / 'results.json'}")
+    if compare_to is not None:
+        print(f"\n{args.out} against {compare_to}:")
+        return print_comparison(results, reference, args.compare_threshold)
     return 0
 
 
@@ -299,6 +309,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--device", default="cpu", help="torch device the networks train on (cpu, cuda, cuda:1, mps; default cpu)"
     )
+    p.add_argument(
+        "--compare-to",
+        metavar="REPORT_DIR",
+        help="then compare every method and metric with this report's results.json, in units of the combined "
+        "standard error; exit 1 if one is farther than --compare-threshold (a finished directory is not rerun)",
+    )
+    p.add_argument("--compare-threshold", type=float, default=3.0, metavar="Z", help="|z| that disagrees (default 3)")
     p.add_argument("--quiet", action="store_true")
     add_problem_options(p)
     p.set_defaults(func=cmd_reproduce)

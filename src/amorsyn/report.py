@@ -86,6 +86,20 @@ def gap_table(methods: dict[str, dict[str, Any]], metric_names: list[str]) -> st
     return "\n".join(rows) if len(rows) > 2 else ""
 
 
+def environment_lines(results: dict[str, Any]) -> list[str]:
+    """Where the parts were made: one line per distinct environment (:mod:`amorsyn.environment`)."""
+    from .environment import summary
+
+    made = results.get("part_environments") or []
+    if not made:
+        return []
+    lines = [
+        f"Made in (seeds {', '.join(map(str, e['seeds']))}, {e['parts']} parts): {summary(e['environment'])}."
+        for e in made
+    ]
+    return [*lines, ""]
+
+
 def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[str, Any]) -> Path:
     """Write ``results.md`` and the figures of a reproduce directory."""
     out = repro.out
@@ -103,7 +117,9 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
             if repro.preset.batched_optimize and repro.preset.n_optimize_batched
             else ""
         )
-        + "), mean ± standard error over seeds.",
+        + "), mean ± "
+        + (repro.preset.error_bars() if len(repro.preset.seeds) > 1 else "nothing: one seed, no error bar")
+        + ".",
         "",
     ]
     if repro.preset.encoder_options:
@@ -119,11 +135,19 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
     try:
         full = repro.splits()
         n_failed = full[0].n_failed
+        data_seeds = results.get("data_seeds") or [repro.preset.data_seed]
+        drawn = (
+            f"per network seed {', '.join(map(str, repro.preset.seeds))}: data seeds {', '.join(map(str, data_seeds))}"
+            if repro.preset.redraw_data
+            else f"seed {repro.preset.data_seed}"
+        )
         lines.append(
-            f"Data: {repro.preset.n_samples} samples generated (seed {repro.preset.data_seed}), "
-            f"split {tuple(len(s) for s in full)}, simulation failures: {n_failed}."
+            f"Data: {repro.preset.n_samples} samples generated ({drawn}), "
+            f"split {tuple(len(s) for s in full)}, simulation failures: {n_failed}"
+            + (" (first data seed)." if repro.preset.redraw_data else ".")
         )
         lines.append("")
+        lines += environment_lines(results)
     except Exception:
         pass
     lines += [

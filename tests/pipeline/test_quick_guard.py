@@ -1,0 +1,36 @@
+"""The quick presets of the three problems, at smoke size, against their committed expected figures.
+
+A change that moves one of these figures fails here; if the move is intended, rewrite the expected
+figures in the same commit (``python scripts/update_expected_figures.py``) and say why in its
+message. The comparison is ``amorsyn reproduce ... --compare-to`` itself (one seed: each figure
+agrees within 3 % of its size, :mod:`amorsyn.pipeline.compare`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+EXPECTED = Path(__file__).resolve().parents[1] / "expected"
+GUARDS = (("ballistic", "quick"), ("extruder-path", "quick"), ("soft-robot", "smoke"))
+"""(problem, preset) of each guarded run: each problem's quick preset, soft-robot's at smoke size
+(its quick preset takes minutes)."""
+
+
+@pytest.mark.parametrize(("problem", "preset"), GUARDS)
+def test_quick_preset_reproduces_its_expected_figures(tmp_path, capsys, problem, preset):
+    from amorsyn.cli import main
+    from amorsyn.pipeline import Reproduction
+
+    out = tmp_path / "run"
+    Reproduction(problem, preset, out, progress=False, log=lambda m: None).run()
+    capsys.readouterr()
+    expected = EXPECTED / f"{problem}-{preset}"
+    code = main(["reproduce", problem, "--preset", preset, "--out", str(out), "--compare-to", str(expected)])
+    printed = capsys.readouterr().out
+    moved = [line for line in printed.splitlines() if "DISAGREES" in line or "only in" in line]
+    assert code == 0 and not moved, (
+        f"{problem} --preset {preset} moved figures (or rows) from {expected}; if intended, run "
+        "`python scripts/update_expected_figures.py` and say why in the commit message:\n" + "\n".join(moved)
+    )
