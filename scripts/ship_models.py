@@ -4,7 +4,8 @@
         --seed 0 --reg-weight 0.05 [--name soft-robot]
 
 Writes src/amorsyn/models/NAME/encoder/model.pt, .../encoder/surrogate/model.pt and
-.../encoder/provenance.json (the run, the preset, the method and its true-simulator metrics), so that
+.../encoder/provenance.json (the run, the preset, the method and its true-simulator metrics, the
+environment it was trained in and the source commit it was shipped from), so that
 `amorsyn synthesize PROBLEM --goals G.npy --out T.npy` works without training.
 """
 
@@ -12,9 +13,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 from amorsyn.data import atomic_write_bytes, atomic_write_text
+from amorsyn.environment import source_revision
 from amorsyn.runs import MODEL_FILE, read_checkpoint
 
 PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "src" / "amorsyn" / "models"
@@ -49,6 +52,14 @@ def main() -> None:
         "preset": json.loads((run / "preset.json").read_text()) if (run / "preset.json").exists() else None,
         "evaluation": json.loads(part.read_text()) if part.exists() else None,
         "amorsyn_version": meta["amorsyn_version"],
+        # where it was trained (run.json of a reproduce run records it) and the command that shipped it
+        "made_in": {
+            "environment": json.loads((source / "run.json").read_text()).get("history", {}).get("environment")
+            if (source / "run.json").exists()
+            else None,
+            "shipped_from": source_revision(),
+            "command": " ".join(["python scripts/ship_models.py", *sys.argv[1:]]),
+        },
     }
     atomic_write_text(target / "provenance.json", json.dumps(provenance, indent=2))
     print(f"shipped {source} -> {target}")
