@@ -122,7 +122,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if results is not None:
             _print_table(results)
             print(f"\nwrote {Path(args.out) / 'results.md'} and {Path(args.out) / 'results.json'}")
-    if compare_to is not None:
+    if compare_to is not None and results is not None:  # None only with --no-aggregate, refused above
         print(f"\n{args.out} against {compare_to}:")
         return print_comparison(results, reference, args.compare_threshold)
     return 0
