@@ -117,9 +117,7 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
             if repro.preset.batched_optimize and repro.preset.n_optimize_batched
             else ""
         )
-        + "), mean ± "
-        + (repro.preset.error_bars() if len(repro.preset.seeds) > 1 else "nothing: one seed, no error bar")
-        + ".",
+        + (f"), mean ± {repro.preset.error_bars()}." if len(repro.preset.seeds) > 1 else "), one seed: no error bars."),
         "",
     ]
     if repro.preset.encoder_options:
@@ -147,9 +145,9 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
             + (" (first data seed)." if repro.preset.redraw_data else ".")
         )
         lines.append("")
-        lines += environment_lines(results)
     except Exception:
         pass
+    lines += environment_lines(results)
     lines += [
         f"## Methods at regularizer weight {fmt(results['reg_weight'])}",
         "",
