@@ -146,7 +146,7 @@ def test_a_diverged_fit_stops_and_keeps_its_best_state():
 
     config = TrainConfig(epochs=50, batch_size=8, lr=0.05)
     result = train_loop(model, loss, lambda: torch.tensor(math.nan), len(x), config, desc="d", progress=False)
-    assert len(result.histories[0]["train"]) < 50 and result.best_epochs == [-1]
+    assert len(result.histories[0]["train"]) == 1 and result.best_epochs == [-1]
     assert all(torch.equal(v, initial[k]) for k, v in model.state_dict().items())
 
 

@@ -232,10 +232,6 @@ def train_loop(
                 losses.sum().backward()
                 opt.step()
                 total += _host(losses, history_dtype) * rows.shape[1]
-            if not torch.isfinite(total).any() and not all(bool(torch.isfinite(p).all()) for p in params):
-                # every member diverged: NaN weights stay NaN under Adam, so no later epoch can
-                # improve on the states kept; stop instead of spending the remaining epochs
-                break
             lr = opt.param_groups[0]["lr"]
             sched.step()
             model.eval()
@@ -251,6 +247,10 @@ def train_loop(
                     for k, v in current.items():
                         kept[k][i].copy_(v[i])
             bar.set_postfix(train=f"{float(total.mean()) / max(n_train, 1):.3g}", val=f"{float(val.mean()):.3g}")
+            if not torch.isfinite(total).any() and not all(bool(torch.isfinite(p).all()) for p in params):
+                # every member diverged: NaN weights stay NaN under Adam, so no later epoch can
+                # improve on the states kept; stop instead of spending the remaining epochs
+                break
             if checkpoint is not None:
                 atomic_torch_save(
                     Path(checkpoint),

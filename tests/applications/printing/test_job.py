@@ -215,7 +215,7 @@ def test_a_planned_path_off_the_bed_is_refused(tmp_path):
 
 
 def test_a_simulator_failure_names_the_path_and_its_cause(tmp_path, monkeypatch):
-    def fail(self, paths):
+    def fail(self, paths, strict=False):
         raise RuntimeError("the fiber's link 12 left the bed")
 
     monkeypatch.setattr(ExtruderPath, "lay", fail)
