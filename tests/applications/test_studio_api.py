@@ -73,16 +73,36 @@ def test_generic_synthesize_and_simulate_give_the_tab_s_answer(client, model):
     assert realizations["failed"] == 0
 
 
-def test_verify_reports_the_true_cost_of_the_realization(client):
-    answer = post(client, "/api/soft-robot", {"target": GOAL[:2], "obstacle": GOAL[2:], "mode": "verify"}).json()
+def test_verify_runs_the_ladder_and_its_design_passes_on_the_fem(client):
+    body = {"target": GOAL[:2], "obstacle": GOAL[2:], "mode": "verify", "budget_sims": 20, "budget_seconds": 2.0}
+    answer = post(client, "/api/soft-robot", body).json()
+    check = answer["verification"]
+    assert check["method"] == "verified-synthesis" and check["budget"] == {"simulations": 20, "seconds": 2.0}
+    # the encoder's design misses the target by more than 0.01 here; a rung of the ladder fixes it
+    assert check["encoder_verdict"] == "failed" and check["verdict"] == "passed" and check["stopped"] == ""
+    assert check["rung"] in [r["rung"] for r in check["ladder"]][1:] and check["ladder"][0]["rung"] == "encoder"
+    assert 2 <= check["simulations"] == sum(r["simulations"] for r in check["ladder"]) <= 20
+    assert 0 < check["seconds"] <= answer["seconds"]["total"]
     problem = SoftRobot()
-    theta, u, g = (
-        torch.tensor(np.array([x]), dtype=torch.float64) for x in (answer["design"], answer["realization"], GOAL)
-    )
-    reach = 0.5 * answer["tip_distance"] ** 2
-    assert answer["verification"]["true_cost"] == pytest.approx(float(problem.cost(theta, u, g)[0]), rel=1e-9)
-    assert answer["verification"]["true_cost"] >= reach  # barrier and regularizer only add to it
-    assert answer["verification"]["success"] == answer["success"]
+    g = np.array([GOAL])
+    theta = np.array([answer["design"]])
+    u = problem.simulate(theta)  # the design shown is the one verified, and it passes on the FEM
+    np.testing.assert_allclose(answer["realization"], u[0], atol=1e-9)
+    assert problem.succeeded(theta, u, g)[0] and answer["tip_distance"] <= check["tip_tolerance"] == 0.01
+    cost = float(problem.cost(*(torch.as_tensor(x) for x in (theta, u, g)))[0])
+    assert check["true_cost"] == pytest.approx(cost, rel=1e-9)
+
+
+def test_a_budget_of_one_simulation_is_the_encoder_s_check_alone(client):
+    body = {"target": GOAL[:2], "obstacle": GOAL[2:], "mode": "verify", "budget_sims": 1}
+    answer = post(client, "/api/soft-robot", body).json()
+    plain = post(client, "/api/soft-robot", {"target": GOAL[:2], "obstacle": GOAL[2:]}).json()
+    check = answer["verification"]
+    assert check["simulations"] == 1 and [r["rung"] for r in check["ladder"]] == ["encoder"]
+    assert check["verdict"] == check["encoder_verdict"] == "failed" and check["rung"] == "failed"
+    assert check["stopped"] == "true-simulation budget"
+    np.testing.assert_allclose(answer["design"], plain["design"], atol=1e-12)  # the failed goal keeps its best
+    assert answer["tip_distance"] == pytest.approx(plain["tip_distance"], abs=1e-9) and plain["tip_distance"] > 0.01
 
 
 def test_refine_lowers_the_surrogate_cost_of_the_design(client):
@@ -122,6 +142,31 @@ def test_plan_matches_amorsyn_plan(client, tmp_path):
     np.testing.assert_allclose(answer["planned"], fiber, atol=2e-6)
 
 
+def test_a_printer_profile_gives_the_program_of_amorsyn_plan_printer(client):
+    from amorsyn.applications.printing.gcode import job_gcode
+    from amorsyn.applications.printing.profiles import load_profile, shipped_profiles
+
+    assert [p["name"] for p in client.get("/api/printers").json()["printers"]] == shipped_profiles()
+    target = demo_target().tolist()
+    plain = post(client, "/api/plan", {"points": target}).json()
+    answer = post(client, "/api/plan", {"points": target, "printer": "cutter-mcode-axis"}).json()
+    profile = load_profile("cutter-mcode-axis")
+    assert answer["printer"] == "cutter-mcode-axis" and plain["printer"] is None
+    np.testing.assert_allclose(answer["path"], plain["path"], atol=1e-12)  # the same plan, another program
+    comment = "amorsyn studio, printer cutter-mcode-axis"
+    assert answer["gcode"] == job_gcode([("target", np.array(answer["path"]))], profile, comment=comment)
+    lines = answer["gcode"].splitlines()
+    assert "M810 ; the cutter macro" in lines and "M810" not in plain["gcode"]
+    moves = [(i, line) for i, line in enumerate(lines) if line.startswith("G1 ")]
+    xy = np.array([[float(w[1:]) for w in line.split()[1:3]] for _, line in moves])
+    after_cut = [k for k, (i, _) in enumerate(moves) if i > lines.index("M810 ; the cutter macro")]
+    laid_after = np.hypot(*np.diff(xy[after_cut[0] - 1 :], axis=0).T).sum()
+    assert laid_after == pytest.approx(profile.cutter_offset, abs=1e-3)  # the cut 25 mm before the end
+    fed = float(moves[-1][1].split()[3][1:])  # the A axis, absolute from 0 at the path's start
+    length = np.hypot(*np.diff(np.concatenate([answer["path"][:1], xy]), axis=0).T).sum()
+    assert fed == pytest.approx(length, abs=1e-3)
+
+
 def test_uploaded_csv_and_svg_are_planned(client):
     csv = "x,y\n" + "".join(f"{x},{y}\n" for x, y in demo_target())
     from_csv = post(client, "/api/plan", {"file": {"name": "mine.csv", "text": csv}}).json()
@@ -150,6 +195,7 @@ def test_models_lists_the_shipped_ones_with_their_shapes(client):
     assert models["extruder-path-kevlar"]["problem"] == "extruder-path"
 
 
+VERIFY = {"target": [3, 8], "obstacle": [0, 4], "mode": "verify"}
 TOO_MANY_POINTS = {"points": [[float(i), 0.0] for i in range(validation.MAX_POINTS + 1)]}
 BAD_REQUESTS = [
     ("/api/soft-robot", b"{not json", 400, "not JSON"),
@@ -161,6 +207,12 @@ BAD_REQUESTS = [
     ("/api/soft-robot", {"target": [3, 8], "obstacle": [0, 4], "mode": "fast"}, 422, "unknown mode"),
     ("/api/soft-robot", {"target": [3, 8], "obstacle": [0, 4], "mode": "refine", "refine_steps": 500}, 422, "[0, 50]"),
     ("/api/soft-robot", {"target": "here", "obstacle": [0, 4]}, 422, "must be a list"),
+    ("/api/soft-robot", {**VERIFY, "budget_sims": 21}, 422, "[1, 20]"),
+    ("/api/soft-robot", {**VERIFY, "budget_sims": 0}, 422, "[1, 20]"),
+    ("/api/soft-robot", {**VERIFY, "budget_seconds": 60}, 422, "[0.05, 2]"),
+    ("/api/soft-robot", {**VERIFY, "budget_seconds": "soon"}, 422, "must be an integer or a number"),
+    ("/api/soft-robot", {**VERIFY, "budget_sims": 2.5}, 422, "integer"),
+    ("/api/soft-robot", {"target": [3, 8], "obstacle": [0, 4], "budget_sims": 5}, 422, "mode 'verify' only"),
     (
         "/api/soft-robot",
         {"target": [3, 8], "obstacle": [0, 4], "model": "extruder-path-kevlar"},
@@ -185,6 +237,11 @@ BAD_REQUESTS = [
     ("/api/plan", {"file": {"name": "shape.exe", "text": "1,2"}}, 415, ".csv or .svg"),
     ("/api/plan", {"file": "shape.csv"}, 422, "must be an object"),
     ("/api/plan", b'{"file": {"name": "odd.csv", "text": "\\ud800"}}', 422, "not valid text"),
+    ("/api/plan", {"points": [[0, 0], [50, 0]], "printer": "../../etc/passwd"}, 422, "unknown printer"),
+    ("/api/plan", {"points": [[0, 0], [50, 0]], "printer": "generic-marlin.toml"}, 422, "unknown printer"),
+    ("/api/plan", {"points": [[10, 10], [60, 10]], "printer": "generic-marlin", "feed_rate": 100}, 422, "print_speed"),
+    ("/api/plan", {"points": [[10, 10], [45, 10]], "printer": "cutter-mcode-axis"}, 422, "shorter than the 40 mm"),
+    ("/api/plan", {"points": [[150, 10], [250, 10]], "printer": "generic-marlin"}, 422, "outside the 220 x 220 mm bed"),
     ("/api/ballistic", {"distance": 12.0}, 422, "distance must lie in"),
     ("/api/ballistic", {"distance": True}, 422, "boolean"),
 ]

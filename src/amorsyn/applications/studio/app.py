@@ -4,10 +4,12 @@ Endpoints (``docs/studio-api.md`` has the schema of each):
 
 * ``GET /`` the page; ``GET /static/...`` its script and style, shipped in the package;
 * ``GET /api/status``: whether the models are loaded; ``GET /api/models``: the shipped models;
+  ``GET /api/printers``: the shipped printer profiles;
 * ``POST /api/synthesize`` ``{model, goals, refine_steps?}`` -> designs;
 * ``POST /api/simulate`` ``{model, designs}`` -> true realizations;
-* ``POST /api/plan`` ``{points | file: {name, text}, units?, material?}`` -> planned fiber path;
-* ``POST /api/soft-robot`` ``{target, obstacle, mode?, refine_steps?}`` and
+* ``POST /api/plan`` ``{points | file: {name, text}, units?, material?, printer?}`` -> planned
+  fiber path, its CSV and G-code (for a shipped printer profile when ``printer`` names one);
+* ``POST /api/soft-robot`` ``{target, obstacle, mode?, refine_steps?, budget_sims?, budget_seconds?}`` and
   ``GET /api/soft-robot/mesh``: the soft-robot tab;
 * ``POST /api/ballistic`` ``{distance}``: both launch angles and their flights.
 
@@ -38,7 +40,7 @@ from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
 from . import validation as v
-from .engine import LIGHT_WORKERS, WORKERS, Engine
+from .engine import LIGHT_WORKERS, WORKERS, Engine, VerifyBudget
 
 STATIC = Path(__file__).parent / "static"
 MATERIALS = ("carbon-fiber", "kevlar")
@@ -59,6 +61,20 @@ async def read_body(request: Request) -> dict[str, Any]:
         if len(body) > v.MAX_BODY_BYTES:
             raise v.RequestError(f"the request body exceeds {v.MAX_BODY_BYTES} bytes", 413)
     return v.parse_json(bytes(body))
+
+
+def verify_budget(data: dict[str, Any], mode: str) -> VerifyBudget | None:
+    """The verification budget a soft-robot request asks for, within the server's limits."""
+    if mode != "verify":
+        for name in ("budget_sims", "budget_seconds"):
+            if data.get(name) is not None:
+                raise v.RequestError(f"field {name!r} applies in mode 'verify' only")
+        return None
+    default = VerifyBudget()
+    return VerifyBudget(
+        v.count(data, "budget_sims", v.MAX_VERIFY_SIMULATIONS, default.simulations, low=1),
+        v.number(data, "budget_seconds", v.MIN_VERIFY_SECONDS, v.MAX_VERIFY_SECONDS, default.seconds),
+    )
 
 
 def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
@@ -91,6 +107,11 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
     async def models(request: Request) -> dict[str, Any]:
         return {"models": await run(engine.describe)}
 
+    async def printers(request: Request) -> dict[str, Any]:
+        from .fiber import describe_printers
+
+        return {"printers": await run(describe_printers, quick=True)}
+
     async def synthesize(request: Request) -> dict[str, Any]:
         data = await read_body(request)
         name = v.choice(data, "model", engine.model_names())
@@ -107,11 +128,19 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
         return await run(engine.simulate, name, v.array(data, "designs", shape, v.MAX_BATCH))
 
     async def plan(request: Request) -> dict[str, Any]:
-        from .fiber import plan_points, read_upload
+        from ..printing.profiles import shipped_profiles
+        from .fiber import load_printer, plan_points, read_upload
 
         data = await read_body(request)
         material = v.choice(data, "material", MATERIALS, "carbon-fiber")
         units = v.choice(data, "units", UNITS, "mm")
+        printer_name = data.get("printer")
+        printer = None
+        if printer_name is not None:
+            printer_name = v.choice(data, "printer", shipped_profiles())
+            if data.get("feed_rate") is not None:
+                raise v.RequestError("field 'feed_rate' is the printer profile's print_speed when 'printer' is given")
+            printer = await run(load_printer, printer_name, quick=True)
         feed_rate = v.number(data, "feed_rate", 1.0, 100_000.0, 360.0 if units != "in" else 360.0 / 25.4)
         if "file" in data:
             upload = v.field(data, "file", dict)
@@ -120,7 +149,7 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
         else:
             points = v.array(data, "points", (2,), v.MAX_POINTS)
         entry = await run(engine.model, f"extruder-path-{material}")
-        answer = await run(plan_points, entry, points, units, feed_rate)
+        answer = await run(plan_points, entry, points, units, feed_rate, printer)
         return {"material": material, **answer}
 
     async def soft_robot(request: Request) -> dict[str, Any]:
@@ -131,8 +160,9 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
         steps = v.count(data, "refine_steps", v.MAX_REFINE_STEPS, 10 if mode == "refine" else 0)
         if mode == "refine" and steps == 0:
             raise v.RequestError("mode 'refine' needs refine_steps >= 1")
+        budget = verify_budget(data, mode)
         model = v.choice(data, "model", engine.model_names(), "soft-robot")
-        return await run(engine.soft_robot, target, obstacle, mode, steps, model)
+        return await run(engine.soft_robot, target, obstacle, mode, steps, model, budget)
 
     async def soft_robot_mesh(request: Request) -> dict[str, Any]:
         return await run(engine.soft_robot_mesh, quick=True)
@@ -154,6 +184,7 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
         Route("/", page),
         Route("/api/status", endpoint(status)),
         Route("/api/models", endpoint(models)),
+        Route("/api/printers", endpoint(printers)),
         Route("/api/synthesize", endpoint(synthesize), methods=["POST"]),
         Route("/api/simulate", endpoint(simulate), methods=["POST"]),
         Route("/api/plan", endpoint(plan), methods=["POST"]),

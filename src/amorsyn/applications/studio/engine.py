@@ -30,6 +30,15 @@ LIGHT_WORKERS = 2
 apart so that they never queue behind simulations."""
 
 
+@dataclass(frozen=True)
+class VerifyBudget:
+    """The work one verify request may do: true simulations and seconds for its goal (the seconds
+    are checked between true simulations; one BFGS run through the surrogate is not cut short)."""
+
+    simulations: int = 20
+    seconds: float = 1.0
+
+
 @dataclass
 class ShippedModel:
     """A shipped encoder ready to answer: its synthesizer, its problem and (loaded when needed) its surrogate."""
@@ -39,6 +48,7 @@ class ShippedModel:
     problem: Any
     synthesize: Callable[[np.ndarray], np.ndarray]
     directory: Any
+    encoder: Any = None
     surrogate: Any = None
     refined: dict[int, Callable[[np.ndarray], np.ndarray]] = field(default_factory=dict)
 
@@ -90,7 +100,7 @@ class Engine:
             synthesize, problem, _ = load_planner(str(meta["problem_config"]["material"]), directory)
             return ShippedModel(name, meta["problem"], problem, synthesize, directory)
         problem = make_problem(meta["problem"])  # evaluation options: the problem's defaults
-        entry = ShippedModel(name, meta["problem"], problem, network_method(model), directory)
+        entry = ShippedModel(name, meta["problem"], problem, network_method(model), directory, encoder=model)
         if isinstance(model, CandidateEncoder):
             entry.surrogate = load_companion_surrogate(directory, problem)
             entry.synthesize = candidates_method(problem, model, entry.surrogate)
@@ -99,16 +109,23 @@ class Engine:
     def refined(self, entry: ShippedModel, steps: int) -> Callable[[np.ndarray], np.ndarray]:
         """The model's designs refined by ``steps`` BFGS steps through its companion surrogate."""
         from ...refine import refined_method
-        from ...runs import load_companion_surrogate
 
         if steps == 0:
             return entry.synthesize
+        surrogate = self.surrogate(entry)
+        with self._lock:
+            if steps not in entry.refined:
+                entry.refined[steps] = refined_method(entry.problem, entry.synthesize, surrogate, steps)
+            return entry.refined[steps]
+
+    def surrogate(self, entry: ShippedModel) -> Any:
+        """The model's companion surrogate, loaded on first use."""
+        from ...runs import load_companion_surrogate
+
         with self._lock:
             if entry.surrogate is None:
                 entry.surrogate = load_companion_surrogate(entry.directory, entry.problem)
-            if steps not in entry.refined:
-                entry.refined[steps] = refined_method(entry.problem, entry.synthesize, entry.surrogate, steps)
-            return entry.refined[steps]
+            return entry.surrogate
 
     def describe(self) -> list[dict[str, Any]]:
         """Every shipped model: name, problem and shapes (``GET /api/models``)."""
@@ -134,7 +151,8 @@ class Engine:
         limit_threads()
         for name in self.model_names():
             self.model(name)
-        self.soft_robot(np.array([3.0, 8.0]), np.array([-3.0, 4.0]), "encoder", 0)
+        for mode in ("encoder", "verify"):
+            self.soft_robot(np.array([3.0, 8.0]), np.array([-3.0, 4.0]), mode, 0)
         from .fiber import demo_target, plan_points
 
         plan_points(self.model("extruder-path-carbon-fiber"), demo_target(), "mm")
@@ -171,26 +189,32 @@ class Engine:
 
     # ---- tabs ---------------------------------------------------------------------------------------
     def soft_robot(
-        self, target: np.ndarray, obstacle: np.ndarray, mode: str, refine_steps: int, model: str = "soft-robot"
+        self,
+        target: np.ndarray,
+        obstacle: np.ndarray,
+        mode: str,
+        refine_steps: int,
+        model: str = "soft-robot",
+        budget: VerifyBudget | None = None,
     ) -> dict[str, Any]:
-        """One drag of the soft-robot tab: the design for (target, obstacle) and its FEM realization."""
+        """One drag of the soft-robot tab: the design for (target, obstacle) and its FEM realization;
+        in mode ``verify`` the verified design of the ladder (:meth:`verify`) within ``budget``."""
         entry = self.model(model)
         if entry.problem_name != "soft-robot":
             raise RequestError(f"model {model!r} is a model of {entry.problem_name}, not of the soft robot")
         problem = entry.problem
         g = np.concatenate([target, obstacle])[None]
-        t0 = time.perf_counter()
-        synthesize = self.refined(entry, refine_steps if mode == "refine" else 0)
-        theta = np.clip(synthesize(g), *problem.design_bounds())
-        t1 = time.perf_counter()
         answer: dict[str, Any] = {"model": model, "mode": mode, "refine_steps": refine_steps if mode == "refine" else 0}
-        if mode == "verify":
-            check = VERIFIERS["true-simulator"](problem, theta, g)
-            u = check.pop("realization")
-            answer["verification"] = check
+        t0 = time.perf_counter()
+        if mode == "verify":  # the ladder synthesizes and simulates in turn: one figure for both
+            theta, u, answer["verification"] = self.verify(entry, g, budget or VerifyBudget())
+            seconds = {"synthesize": None, "simulate": None, "verify": time.perf_counter() - t0}
         else:
+            synthesize = self.refined(entry, refine_steps if mode == "refine" else 0)
+            theta = np.clip(synthesize(g), *problem.design_bounds())
+            t1 = time.perf_counter()
             u = problem.simulate(theta)
-        t2 = time.perf_counter()
+            seconds = {"synthesize": t1 - t0, "simulate": time.perf_counter() - t1}
         from ...problems.soft_robot.mesh import TOP_MIDPOINT
 
         solved = bool(np.isfinite(u).all())
@@ -204,9 +228,45 @@ class Engine:
             success=bool(solved and clearance >= problem.obstacle_radius),
             tip_distance=tip if solved else None,
             obstacle_radius=problem.obstacle_radius,
-            seconds={"synthesize": t1 - t0, "simulate": t2 - t1, "total": t2 - t0},
+            seconds={**seconds, "total": time.perf_counter() - t0},
         )
         return answer
+
+    def verify(
+        self, entry: ShippedModel, g: np.ndarray, budget: VerifyBudget
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+        """Verified synthesis of goal ``g`` ``(1, 4)``: the encoder's design checked by the true
+        simulator and, when it fails, the ladder's rungs (the problem's defaults) until one passes or
+        the budget ends. Returns the best verified design, its realization and the verdict."""
+        from ...verify import synthesize_verified
+
+        result = synthesize_verified(
+            entry.problem,
+            entry.encoder,
+            g,
+            surrogate=self.surrogate(entry),
+            budget_sims=budget.simulations,
+            budget_seconds=budget.seconds,
+        )
+        encoder = result.records[0]
+        verdict = {
+            "method": "verified-synthesis",
+            "verdict": "passed" if result.passed[0] else "failed",
+            "rung": result.rung[0],
+            "stopped": result.stopped[0],
+            "encoder_verdict": "passed" if encoder.passed else "failed",
+            "true_cost": _finite(result.true_cost[0]),
+            "tip_tolerance": result.tolerance,
+            "simulations": int(result.simulations[0]),
+            "seconds": float(result.seconds[0]),
+            "budget": {"simulations": budget.simulations, "seconds": budget.seconds},
+            "ladder": [
+                {"rung": r.rung, "passed": bool(r.passed), "simulations": r.simulations, "seconds": r.seconds}
+                for r in result.records
+                if r.tried
+            ],
+        }
+        return result.theta, result.u, verdict
 
     def soft_robot_mesh(self) -> dict[str, Any]:
         from ...problems.soft_robot.mesh import TOP_MIDPOINT, make_mesh
@@ -252,27 +312,5 @@ def check(checker: Callable[[np.ndarray], np.ndarray], values: np.ndarray) -> np
         raise RequestError(str(e).splitlines()[0]) from None
 
 
-def verify_by_simulation(problem: Any, theta: np.ndarray, g: np.ndarray) -> dict[str, Any]:
-    """Verification of designs by re-simulating them with the true simulator: the true cost L_g
-    and success, one simulation each. A verification ladder with the same signature and answer
-    keys can take its place in :data:`VERIFIERS`."""
-    import torch
-
-    u = problem.simulate(theta)
-    ok = bool(np.isfinite(u).all())
-    cost = math.nan
-    if ok:
-        with torch.no_grad():
-            cost = float(problem.cost(torch.as_tensor(theta), torch.as_tensor(u), torch.as_tensor(g))[0])
-    success = ok and bool(problem.metrics(theta, u, g)["successes"] == len(u))
-    return {
-        "method": "true-simulator",
-        "true_cost": cost if ok else None,
-        "success": success,
-        "simulations": 1,
-        "realization": u,
-    }
-
-
-VERIFIERS: dict[str, Callable[[Any, np.ndarray, np.ndarray], dict[str, Any]]] = {"true-simulator": verify_by_simulation}
-"""How the soft-robot tab's verify switch checks a design: name -> (problem, designs, goals) -> answer."""
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(float(x)) else None

@@ -3,8 +3,11 @@
 The same steps as :func:`amorsyn.applications.printing.plan.plan` (check the target, encode it,
 lay the fiber of the planned path and of the target itself with the true simulator, both Chamfer
 distances), kept in memory: no plot, and the CSV and G-code returned as text for the page to
-offer as downloads. An uploaded file is written under a fresh temporary directory with a name the
-server picks (``target.csv`` or ``target.svg``), so the client's file name never reaches a path.
+offer as downloads: the plain G-code of ``amorsyn plan``, or with a shipped printer profile chosen
+by name the printer program of ``amorsyn plan --printer`` (:func:`.gcode.job_gcode`), after the
+same checks of the path against the printer (long enough, on the bed). An uploaded file is
+written under a fresh temporary directory with a name the server picks (``target.csv`` or
+``target.svg``), so the client's file name never reaches a path.
 """
 
 from __future__ import annotations
@@ -91,11 +94,64 @@ SCRATCH = Path("/dev/shm") if Path("/dev/shm").is_dir() else None
 fsync): memory where the system has it, which makes the fsync free."""
 
 
-def plan_points(entry: Any, raw: np.ndarray, units: str, feed_rate: float | None = None) -> dict[str, Any]:
-    """Plan the target ``raw`` (points in ``units``) with the shipped fiber encoder ``entry``."""
+def load_printer(name: str) -> Any:
+    """The shipped printer profile ``name`` (the app has checked it is one of ``shipped_profiles()``)."""
+    from ..printing.profiles import load_profile
+
+    return load_profile(name)
+
+
+def describe_printers() -> list[dict[str, Any]]:
+    """Every shipped printer profile: name, convention, units, bed, shortest fiber, cut (``GET /api/printers``)."""
+    from ..printing.profiles import shipped_profiles
+
+    out = []
+    for name in shipped_profiles():
+        p = load_printer(name)
+        out.append(
+            {
+                "name": p.name,
+                "description": p.description,
+                "units": p.units,
+                "bed": list(p.bed),
+                "min_fiber_length": p.min_fiber_length,
+                "cutter_offset": p.cutter_offset,
+                "cut_gcode": p.cut_gcode,
+                "feed_axis": p.feed_axis,
+            }
+        )
+    return out
+
+
+def check_on_printer(points_mm: np.ndarray, label: str, profile: Any, *, shortest: float) -> None:
+    """A 422 when a path (mm on the bed) is shorter than ``shortest`` mm or leaves the profile's bed.
+
+    ``amorsyn plan --printer`` makes the same checks of each drawing path and planned extruder path
+    (:mod:`..printing.job`, where they are private to the job); the messages here name the studio's
+    target and speak of the page, not of ``--origin``.
+    """
+    length = float(np.hypot(*np.diff(points_mm, axis=0).T).sum())
+    if length < shortest:
+        raise RequestError(
+            f"{label} is {length:.4g} mm long, shorter than the {shortest:.4g} mm printer {profile.name} can lay"
+        )
+    bed = np.asarray(profile.bed_mm)
+    low, high = points_mm.min(axis=0), points_mm.max(axis=0)
+    if (low < -1e-9).any() or (high > bed + 1e-9).any():
+        raise RequestError(
+            f"{label} spans x {low[0]:.4g}..{high[0]:.4g}, y {low[1]:.4g}..{high[1]:.4g} mm, outside the "
+            f"{bed[0]:g} x {bed[1]:g} mm bed of printer {profile.name} (its corner at 0, 0); move or scale the drawing"
+        )
+
+
+def plan_points(
+    entry: Any, raw: np.ndarray, units: str, feed_rate: float | None = None, printer: Any = None
+) -> dict[str, Any]:
+    """Plan the target ``raw`` (points in ``units``) with the shipped fiber encoder ``entry``; the
+    G-code is the plain listing, or the program for ``printer`` (a :class:`.profiles.PrinterProfile`)."""
     from ...problems.extruder_path import geometry
     from ...problems.extruder_path.polylines import CHAMFER_SPACING, fiber_points, uniform_resample
-    from ..printing.gcode import write_gcode
+    from ..printing.gcode import job_gcode, write_gcode
     from ..printing.targets import UNITS, check_target
 
     if len(raw) > MAX_POINTS:
@@ -106,6 +162,10 @@ def plan_points(entry: Any, raw: np.ndarray, units: str, feed_rate: float | None
         points = check_target(raw, problem.params, units)
     except ValueError as e:
         raise RequestError(str(e).splitlines()[0].replace("--units", "the units")) from None
+    mm = UNITS["mm"]
+    if printer is not None:
+        shortest = printer.min_fiber_length * printer.mm_per_unit
+        check_on_printer(points / mm, "the target", printer, shortest=shortest)
     start = points[0].copy()
     goal = uniform_resample((points - start)[None], problem.n_points)
     design = np.asarray(entry.synthesize(goal), dtype=np.float64)[0]
@@ -115,14 +175,21 @@ def plan_points(entry: Any, raw: np.ndarray, units: str, feed_rate: float | None
     chamfer = lambda fiber: geometry.chamfer_distance(fiber_points(fiber[None], CHAMFER_SPACING)[0], goal[0]) / scale  # noqa: E731
     to_file = lambda p: (p + start) / scale  # noqa: E731 - model frame -> the target's frame and units
     path = to_file(design)
-    with tempfile.TemporaryDirectory(prefix="amorsyn-studio-", dir=SCRATCH) as tmp:
-        gcode_file = write_gcode(
-            Path(tmp) / "extruder_path.gcode", path, units=units, feed_rate=feed_rate, comment="amorsyn studio"
-        )
-        gcode = gcode_file.read_text()
+    if printer is not None:
+        path_mm = (design + start) / mm
+        cutter = printer.cutter_offset * printer.mm_per_unit
+        check_on_printer(path_mm, "the planned extruder path", printer, shortest=cutter)
+        gcode = job_gcode([("target", path_mm)], printer, comment=f"amorsyn studio, printer {printer.name}")
+    else:
+        with tempfile.TemporaryDirectory(prefix="amorsyn-studio-", dir=SCRATCH) as tmp:
+            gcode_file = write_gcode(
+                Path(tmp) / "extruder_path.gcode", path, units=units, feed_rate=feed_rate, comment="amorsyn studio"
+            )
+            gcode = gcode_file.read_text()
     csv = "x,y\n" + "".join(f"{x:.6f},{y:.6f}\n" for x, y in path)
     return {
         "units": units,
+        "printer": None if printer is None else printer.name,
         "target": to_file(goal[0]).tolist(),
         "path": path.tolist(),
         "planned": to_file(planned).tolist(),

@@ -2,7 +2,7 @@
 HTTP status and a one-line message, before any numeric work starts.
 
 The limits bound the work of one request: the goals or designs in one call, the points of a drawn
-or uploaded target, the refinement steps, and the bytes of a request body.
+or uploaded target, the refinement steps, the verification budget, and the bytes of a request body.
 """
 
 from __future__ import annotations
@@ -24,6 +24,16 @@ MAX_POINTS = 5_000
 
 MAX_REFINE_STEPS = 50
 """BFGS steps of a refine request through the surrogate."""
+
+MAX_VERIFY_SIMULATIONS = 20
+"""True simulations one verify request may spend on its goal (the ladder's budget at most): 20 FEM
+solves of the soft robot take about half a second."""
+
+MAX_VERIFY_SECONDS = 2.0
+"""Seconds one verify request may spend on its goal at most."""
+
+MIN_VERIFY_SECONDS = 0.05
+"""The shortest seconds budget a verify request may ask for (the encoder's check alone takes about 0.02 s)."""
 
 SOFT_ROBOT_AREA = ((-11.0, -5.0), (11.0, 12.0))
 """(x, y) box, robot units, that targets and obstacle centres of the soft robot must lie in: the
@@ -94,11 +104,11 @@ def number(data: dict[str, Any], name: str, low: float, high: float, default: fl
     return value
 
 
-def count(data: dict[str, Any], name: str, high: int, default: int = 0) -> int:
-    """A whole number in ``[0, high]``."""
+def count(data: dict[str, Any], name: str, high: int, default: int = 0, *, low: int = 0) -> int:
+    """A whole number in ``[low, high]``."""
     value = field(data, name, int, default)
-    if not 0 <= value <= high:
-        raise RequestError(f"field {name!r} must be an integer in [0, {high}], got {value}")
+    if not low <= value <= high:
+        raise RequestError(f"field {name!r} must be an integer in [{low}, {high}], got {value}")
     return value
 
 

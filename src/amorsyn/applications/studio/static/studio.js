@@ -15,7 +15,7 @@ async function api(path, body) {
 }
 
 function fmt(x, digits = 4) { return x === null || x === undefined ? "-" : Number(x).toFixed(digits); }
-function ms(seconds) { return `${(1000 * seconds).toFixed(1)} ms`; }
+function ms(seconds) { return seconds === null || seconds === undefined ? "-" : `${(1000 * seconds).toFixed(1)} ms`; }
 function show(id, text, value) {
   const el = document.getElementById(id);
   el.textContent = text;
@@ -101,6 +101,10 @@ function softRobotRequest() {
   const mode = document.querySelector("input[name=sr-mode]:checked").value;
   const body = { target: sr.target, obstacle: sr.obstacle, mode, model: document.getElementById("sr-model").value };
   if (mode === "refine") body.refine_steps = Number(document.getElementById("sr-steps").value);
+  if (mode === "verify") {
+    body.budget_sims = Number(document.getElementById("sr-budget-sims").value);
+    body.budget_seconds = Number(document.getElementById("sr-budget-seconds").value);
+  }
   return body;
 }
 
@@ -118,8 +122,13 @@ async function updateSoftRobot() {
     document.getElementById("sr-success").className = answer.success ? "ok" : "bad";
     show("sr-clearance", fmt(answer.clearance), answer.clearance);
     show("sr-tip", fmt(answer.tip_distance), answer.tip_distance);
-    const cost = answer.verification ? answer.verification.true_cost : null;
-    show("sr-cost", cost === null ? "-" : fmt(cost, 5), cost);
+    const v = answer.verification || null;
+    show("sr-verdict", v ? v.verdict + (v.stopped ? ` (${v.stopped})` : "") : "-", v ? v.verdict : null);
+    document.getElementById("sr-verdict").className = v ? (v.verdict === "passed" ? "ok" : "bad") : "";
+    show("sr-rung", v ? v.rung : "-", v ? v.rung : null);
+    show("sr-sims", v ? `${v.simulations} of ${v.budget.simulations}` : "-", v ? v.simulations : null);
+    show("sr-cost", v && v.true_cost !== null ? fmt(v.true_cost, 5) : "-", v ? v.true_cost : null);
+    show("sr-time-verify", v ? ms(v.seconds) : "-", v ? v.seconds : null);
     show("sr-time-synthesize", ms(answer.seconds.synthesize));
     show("sr-time-simulate", ms(answer.seconds.simulate));
     show("sr-time-roundtrip", ms(roundTrip), roundTrip);
@@ -149,7 +158,7 @@ srCanvas.addEventListener("pointermove", (event) => {
   updateSoftRobot();
 });
 srCanvas.addEventListener("pointerup", () => { sr.dragging = null; });
-document.querySelectorAll("input[name=sr-mode], #sr-steps, #sr-model").forEach((el) => el.addEventListener("change", updateSoftRobot));
+document.querySelectorAll("input[name=sr-mode], #sr-steps, #sr-model, #sr-budget-sims, #sr-budget-seconds").forEach((el) => el.addEventListener("change", updateSoftRobot));
 
 // ---- fiber planning -----------------------------------------------------------------------------
 const fb = studio.fiber;
@@ -179,6 +188,9 @@ function fitView(curves) {
 
 async function planFiber(body, fit) {
   body.material = document.getElementById("fiber-material").value;
+  const printer = document.getElementById("fiber-printer").value;
+  if (printer) body.printer = printer; else delete body.printer;
+  fb.lastBody = body; fb.lastFit = fit;
   fb.requests = (fb.requests || 0) + 1;
   const t0 = performance.now();
   try {
@@ -194,6 +206,9 @@ async function planFiber(body, fit) {
     document.getElementById("download-gcode").disabled = false;
   } catch (e) {
     show("fiber-error", e.message);
+    // no download of a program planned for other settings than those on the page
+    document.getElementById("download-csv").disabled = true;
+    document.getElementById("download-gcode").disabled = true;
   } finally {
     drawFiber();
   }
@@ -233,7 +248,22 @@ function download(name, text) {
   setTimeout(() => URL.revokeObjectURL(url), 1000);
 }
 document.getElementById("download-csv").addEventListener("click", () => download("extruder_path.csv", fb.last.csv));
-document.getElementById("download-gcode").addEventListener("click", () => download("extruder_path.gcode", fb.last.gcode));
+document.getElementById("download-gcode").addEventListener("click", () => download(fb.last.printer ? `job-${fb.last.printer}.gcode` : "extruder_path.gcode", fb.last.gcode));
+// A new material or printer plans the last target again.
+document.querySelectorAll("#fiber-material, #fiber-printer").forEach((el) => el.addEventListener("change", () => {
+  if (fb.lastBody) planFiber(fb.lastBody, fb.lastFit);
+}));
+
+async function loadPrinters() {
+  const select = document.getElementById("fiber-printer");
+  try {
+    for (const p of (await api("/api/printers")).printers) {
+      const option = document.createElement("option");
+      option.value = p.name; option.textContent = `${p.name} (bed ${p.bed[0]} x ${p.bed[1]} ${p.units})`;
+      option.title = p.description; select.appendChild(option);
+    }
+  } catch (e) { show("fiber-error", e.message); }
+}
 
 // ---- ballistic ----------------------------------------------------------------------------------
 const bl = studio.ballistic;
@@ -277,6 +307,7 @@ document.getElementById("bal-distance").addEventListener("input", updateBallisti
 // ---- start --------------------------------------------------------------------------------------
 (async () => {
   pollStatus();
+  loadPrinters();
   drawSoftRobot(); drawFiber(); drawBallistic();
   try { sr.mesh = await api("/api/soft-robot/mesh"); } catch (e) { show("sr-error", e.message); }
   updateSoftRobot();
