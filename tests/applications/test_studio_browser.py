@@ -131,10 +131,20 @@ def test_dragging_the_target_redraws_the_design_with_the_api_s_numbers(page, ser
     assert page.inner_text("#sr-success") == ("yes" if direct["success"] else "no")
 
 
-def test_verify_switch_shows_the_true_cost(page):
+def test_verify_switch_shows_the_ladder_s_verdict_within_the_budget(page, server):
+    page.fill("#sr-budget-sims", "12")
     page.check("input[name=sr-mode][value=verify]")
     page.wait_for_function("window.studio.soft.last.mode === 'verify' && !window.studio.soft.inFlight")
-    assert float(page.get_attribute("#sr-cost", "data-value")) > 0
+    request = page.evaluate("window.studio.soft.lastRequest")
+    assert request["budget_sims"] == 12 and request["budget_seconds"] == 1
+    check = page.evaluate("window.studio.soft.last.verification")
+    assert page.get_attribute("#sr-verdict", "data-value") == check["verdict"] in ("passed", "failed")
+    assert page.get_attribute("#sr-rung", "data-value") == check["rung"]
+    assert int(page.get_attribute("#sr-sims", "data-value")) == check["simulations"] <= 12
+    assert page.inner_text("#sr-sims") == f"{check['simulations']} of 12"
+    assert check["true_cost"] > 0
+    assert float(page.get_attribute("#sr-cost", "data-value")) == pytest.approx(check["true_cost"], rel=1e-12)
+    assert page.inner_text("#sr-time-simulate") == "-" and "ms" in page.inner_text("#sr-time-verify")
 
 
 def test_a_drawn_curve_is_planned_and_its_g_code_downloads(page, tmp_path):
@@ -158,6 +168,29 @@ def test_a_drawn_curve_is_planned_and_its_g_code_downloads(page, tmp_path):
     assert lines[0] == "; amorsyn studio" and "G21 ; millimetres" in lines
     assert sum(line.startswith("G1 ") for line in lines) == n_points - 1
     assert path.read_text() == page.evaluate("window.studio.fiber.last.gcode")
+
+
+def test_a_printer_profile_s_program_downloads(page, tmp_path):
+    page.click("button[data-tab=fiber]")
+    page.wait_for_function("document.querySelectorAll('#fiber-printer option').length > 1")
+    page.select_option("#fiber-printer", "servo-cut-e")
+    page.mouse.move(*client_point(page, "fiber-canvas", "fiber", 30, 60))
+    page.mouse.down()
+    for k in range(1, 31):
+        page.mouse.move(*client_point(page, "fiber-canvas", "fiber", 30 + 5 * k, 60 + 20 * ((k % 15) / 7.5 - 1) ** 2))
+    page.mouse.up()
+    page.wait_for_function("window.studio.fiber.last && window.studio.fiber.last.printer === 'servo-cut-e'")
+    with page.expect_download() as info:
+        page.click("#download-gcode")
+    assert info.value.suggested_filename == "job-servo-cut-e.gcode"
+    path = tmp_path / "job.gcode"
+    info.value.save_as(path)
+    text = path.read_text()
+    assert text == page.evaluate("window.studio.fiber.last.gcode")
+    assert "M280 P0 S90 ; blade in" in text.splitlines() and "printer profile servo-cut-e" in text
+    page.select_option("#fiber-printer", "")  # back to the plain listing: the same target planned again
+    page.wait_for_function("window.studio.fiber.last.printer === null")
+    assert "M280" not in page.evaluate("window.studio.fiber.last.gcode")
 
 
 def test_a_malformed_upload_shows_its_error(page):
