@@ -3,7 +3,7 @@
     python scripts/studio_screenshots.py [--out docs/images] [--chromium /usr/bin/chromium]
 
 Starts the studio on a free loopback port in this process, drags the soft robot's target, draws a
-curve on the fiber tab, sets the ball's distance, and writes ``studio-soft-robot.png``,
+curve on the fiber tab for a printer profile, sets the ball's distance, and writes ``studio-soft-robot.png``,
 ``studio-fiber.png`` and ``studio-ballistic.png``. Needs the studio extra and Playwright (the test
 extra) and a Chromium (Debian's ``chromium``); Playwright's own browser download is not used.
 """
@@ -83,6 +83,8 @@ def main() -> None:
         page.screenshot(path=str(out / "studio-soft-robot.png"))
 
         page.click("button[data-tab=fiber]")
+        page.wait_for_function("document.querySelectorAll('#fiber-printer option').length > 1")
+        page.select_option("#fiber-printer", "cutter-mcode-axis")
         stroke = [(30 + 5 * k, 70 + 35 * ((k % 16) / 8 - 1) ** 2) for k in range(33)]
         drag(page, "fiber-canvas", stroke)
         page.wait_for_function("window.studio.fiber.last")
