@@ -121,13 +121,7 @@ def plan_job(
         planned, unplanned = fibers[k], fibers[len(ordered) + k]
         chamfers = [geometry.chamfer_distance(chamfer_points(f), goal) / MM for f in (planned, unplanned)]
         in_mm = [(a + start) / MM for a in (design, planned, unplanned, goal)]
-        _check_on_bed(in_mm[0], f"the planned extruder path of {label}", profile)
-        cutter = profile.cutter_offset * profile.mm_per_unit
-        if _length(in_mm[0]) < cutter:
-            raise ValueError(
-                f"the planned extruder path of {label} is {_length(in_mm[0]):.4g} mm long, shorter than the "
-                f"{cutter:.4g} mm between cutter and nozzle of printer {profile.name}; lengthen the path"
-            )
+        check_on_printer(in_mm[0], f"the planned extruder path of {label}", profile, planned=True)
         plans.append(in_mm)
         entries.append(
             {
@@ -223,22 +217,35 @@ def _check_path(p: DrawingPath, drawing_index: int, params: Any, profile: Any) -
     """The checks of one drawing path, each failure a one-line error naming it."""
     label = _label(p, drawing_index)
     _model_points(p.points, label, params)
-    length = _length(p.points)
-    shortest = profile.min_fiber_length * profile.mm_per_unit
-    if length < shortest:
-        raise ValueError(
-            f"{label}: is {length:.4g} mm long, shorter than the {shortest:.4g} mm printer {profile.name} can lay"
-        )
-    _check_on_bed(p.points, label, profile)
+    check_on_printer(p.points, label, profile)
 
 
-def _check_on_bed(points: np.ndarray, label: str, profile: Any) -> None:
+def check_on_printer(
+    points: np.ndarray, label: str, profile: Any, *, planned: bool = False, hint: str = "move it with --origin"
+) -> None:
+    """A one-line ``ValueError`` naming ``label`` when a path (mm on the bed) is too short for the
+    printer (a drawn path: its shortest fiber; a ``planned`` extruder path: its cutter offset, the
+    cut comes that far before the end) or leaves its bed (``hint`` says how to move it)."""
+    length = _length(points)
+    if planned:
+        shortest = profile.cutter_offset * profile.mm_per_unit
+        if length < shortest:
+            raise ValueError(
+                f"{label} is {length:.4g} mm long, shorter than the {shortest:.4g} mm between cutter "
+                f"and nozzle of printer {profile.name}; lengthen the path"
+            )
+    else:
+        shortest = profile.min_fiber_length * profile.mm_per_unit
+        if length < shortest:
+            raise ValueError(
+                f"{label} is {length:.4g} mm long, shorter than the {shortest:.4g} mm printer {profile.name} can lay"
+            )
     bed = np.asarray(profile.bed_mm)
     low, high = points.min(axis=0), points.max(axis=0)
     if (low < -1e-9).any() or (high > bed + 1e-9).any():
         raise ValueError(
-            f"{label}: spans x {low[0]:.4g}..{high[0]:.4g}, y {low[1]:.4g}..{high[1]:.4g} mm, outside the "
-            f"{bed[0]:g} x {bed[1]:g} mm bed of printer {profile.name}; move it with --origin or scale the drawing"
+            f"{label} spans x {low[0]:.4g}..{high[0]:.4g}, y {low[1]:.4g}..{high[1]:.4g} mm, outside the "
+            f"{bed[0]:g} x {bed[1]:g} mm bed of printer {profile.name}; {hint} or scale the drawing"
         )
 
 

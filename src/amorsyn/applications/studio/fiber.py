@@ -123,25 +123,14 @@ def describe_printers() -> list[dict[str, Any]]:
     return out
 
 
-def check_on_printer(points_mm: np.ndarray, label: str, profile: Any, *, shortest: float) -> None:
-    """A 422 when a path (mm on the bed) is shorter than ``shortest`` mm or leaves the profile's bed.
+def check_on_printer(points_mm: np.ndarray, label: str, profile: Any, *, planned: bool = False) -> None:
+    """``amorsyn plan --printer``'s checks of a path (mm on the bed) as a 422."""
+    from ..printing.job import check_on_printer as check
 
-    ``amorsyn plan --printer`` makes the same checks of each drawing path and planned extruder path
-    (:mod:`..printing.job`, where they are private to the job); the messages here name the studio's
-    target and speak of the page, not of ``--origin``.
-    """
-    length = float(np.hypot(*np.diff(points_mm, axis=0).T).sum())
-    if length < shortest:
-        raise RequestError(
-            f"{label} is {length:.4g} mm long, shorter than the {shortest:.4g} mm printer {profile.name} can lay"
-        )
-    bed = np.asarray(profile.bed_mm)
-    low, high = points_mm.min(axis=0), points_mm.max(axis=0)
-    if (low < -1e-9).any() or (high > bed + 1e-9).any():
-        raise RequestError(
-            f"{label} spans x {low[0]:.4g}..{high[0]:.4g}, y {low[1]:.4g}..{high[1]:.4g} mm, outside the "
-            f"{bed[0]:g} x {bed[1]:g} mm bed of printer {profile.name} (its corner at 0, 0); move or scale the drawing"
-        )
+    try:
+        check(points_mm, label, profile, planned=planned, hint="move it (the bed's corner is at 0, 0)")
+    except ValueError as e:
+        raise RequestError(str(e)) from None
 
 
 def plan_points(
@@ -164,8 +153,7 @@ def plan_points(
         raise RequestError(str(e).splitlines()[0].replace("--units", "the units")) from None
     mm = UNITS["mm"]
     if printer is not None:
-        shortest = printer.min_fiber_length * printer.mm_per_unit
-        check_on_printer(points / mm, "the target", printer, shortest=shortest)
+        check_on_printer(points / mm, "the target", printer)
     start = points[0].copy()
     goal = uniform_resample((points - start)[None], problem.n_points)
     design = np.asarray(entry.synthesize(goal), dtype=np.float64)[0]
@@ -177,8 +165,7 @@ def plan_points(
     path = to_file(design)
     if printer is not None:
         path_mm = (design + start) / mm
-        cutter = printer.cutter_offset * printer.mm_per_unit
-        check_on_printer(path_mm, "the planned extruder path", printer, shortest=cutter)
+        check_on_printer(path_mm, "the planned extruder path", printer, planned=True)
         gcode = job_gcode([("target", path_mm)], printer, comment=f"amorsyn studio, printer {printer.name}")
     else:
         with tempfile.TemporaryDirectory(prefix="amorsyn-studio-", dir=SCRATCH) as tmp:
