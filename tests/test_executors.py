@@ -136,3 +136,13 @@ def test_a_dask_cluster_without_workers_is_reported_after_the_timeout(tmp_path, 
                 Ballistic(), 20, tmp_path / "d", shard_size=10, scheduler=empty.scheduler_address, progress=False
             )
         assert time.perf_counter() - t0 < 30
+
+
+def test_reproduce_jobs_start_no_more_workers_than_cores(monkeypatch, capsys):
+    from amorsyn.pipeline import jobs
+
+    monkeypatch.setattr(jobs, "available_cores", lambda: 1)
+    ran = []
+    jobs.run_jobs(["a", "b"], ran.append, workers=1000, worker=print)  # capped to 1: in this process
+    assert ran == ["a", "b"]
+    assert capsys.readouterr().err.strip() == "amorsyn: using 1 worker processes, not 1000 (1 cores available)"

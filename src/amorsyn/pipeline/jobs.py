@@ -7,9 +7,12 @@ the :class:`~amorsyn.pipeline.Reproduction` from its directory.
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+from ..executors import available_cores
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,10 @@ def run_jobs(
     calling ``worker(*worker_args, job)``; otherwise ``run(job)`` in this process.
     """
     queue = list(jobs)
+    cores = available_cores()
+    if workers > cores:  # a job trains networks on one core: more processes only cost memory
+        print(f"amorsyn: using {cores} worker processes, not {workers} ({cores} cores available)", file=sys.stderr)
+        workers = cores
     if workers <= 1 or len(queue) <= 1 or worker is None:
         while queue:
             job = queue.pop(0)
@@ -82,10 +89,15 @@ def run_jobs(
             queue[:0] = follow_ups(job)
         return
     import multiprocessing as mp
+    import os
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
+    from ..executors import exit_with_parent
+
     # our own queue rather than the pool's: follow-ups must overtake jobs submitted earlier
-    with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as pool:
+    with ProcessPoolExecutor(
+        workers, mp_context=mp.get_context("spawn"), initializer=exit_with_parent, initargs=(os.getpid(),)
+    ) as pool:
         running: dict[Any, Job] = {}
         while queue or running:
             while queue and len(running) < workers:
