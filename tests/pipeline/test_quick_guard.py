@@ -19,12 +19,10 @@ GUARDS = (("ballistic", "quick"), ("extruder-path", "quick"), ("soft-robot", "sm
 
 
 @pytest.mark.parametrize(("problem", "preset"), GUARDS)
-def test_quick_preset_reproduces_its_expected_figures(tmp_path, capsys, problem, preset):
+def test_quick_preset_reproduces_its_expected_figures(reproduced, capsys, problem, preset):
     from amorsyn.cli import main
-    from amorsyn.pipeline import Reproduction
 
-    out = tmp_path / "run"
-    Reproduction(problem, preset, out, progress=False, log=lambda m: None).run()
+    out = reproduced(problem, preset)
     capsys.readouterr()
     expected = EXPECTED / f"{problem}-{preset}"
     code = main(["reproduce", problem, "--preset", preset, "--out", str(out), "--compare-to", str(expected)])

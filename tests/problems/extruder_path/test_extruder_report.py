@@ -10,13 +10,14 @@ from amorsyn.problems.extruder_path.shapes import SHAPES
 from amorsyn.runs import RunDir
 
 
-def test_quick_preset_runs_end_to_end(tmp_path):
+def test_quick_preset_runs_end_to_end(tmp_path, reproduced):
     from amorsyn.optimize import direct_optimize
     from amorsyn.pipeline import Reproduction
     from amorsyn.runs import load_model
 
+    reproduced("extruder-path", "quick").rename(tmp_path / "q")
     repro = Reproduction("extruder-path", "quick", tmp_path / "q", progress=False, log=lambda m: None)
-    results = repro.run()
+    results = json.loads((tmp_path / "q" / "results.json").read_text())
     methods = results["methods"]
     for method in (
         "encoder",
