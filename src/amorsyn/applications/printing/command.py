@@ -75,6 +75,15 @@ class PlanCommand:
                 assert len(origin) == 2
             except (ValueError, AssertionError):
                 raise ValueError(f"--origin expects X,Y, got {args.origin!r}") from None
+        common = dict(
+            material=args.material,
+            model_dir=Path(args.model) if args.model else None,
+            refine_steps=args.refine_steps,
+            corrections=args.corrections,
+            simulator=args.simulator,
+            units=args.units,
+            origin=origin,
+        )
         if args.printer or args.path or args.layer or Path(args.target).suffix.lower() == ".dxf":
             if args.feed_rate is not None:
                 raise ValueError("--feed-rate is the printer profile's print_speed with --printer")
@@ -84,31 +93,14 @@ class PlanCommand:
                 Path(args.target),
                 Path(args.out),
                 printer=args.printer or "generic-marlin",
-                material=args.material,
-                model_dir=Path(args.model) if args.model else None,
-                refine_steps=args.refine_steps,
-                corrections=args.corrections,
-                simulator=args.simulator,
-                units=args.units,
                 path_ids=args.path,
                 layers=args.layer,
-                origin=origin,
+                **common,
             )
             print(json.dumps(summary["job"], indent=2, default=float))
             return 0
         from .plan import plan
 
-        summary = plan(
-            Path(args.target),
-            Path(args.out),
-            material=args.material,
-            model_dir=Path(args.model) if args.model else None,
-            refine_steps=args.refine_steps,
-            corrections=args.corrections,
-            simulator=args.simulator,
-            units=args.units,
-            feed_rate=args.feed_rate,
-            origin=origin,
-        )
+        summary = plan(Path(args.target), Path(args.out), feed_rate=args.feed_rate, **common)
         print(json.dumps(summary, indent=2, default=float))
         return 0
