@@ -202,7 +202,7 @@ def plan(
     return summary
 
 
-def _densify(path: np.ndarray, step: float = DENSIFY_STEP) -> np.ndarray:
+def densify(path: np.ndarray, step: float = DENSIFY_STEP) -> np.ndarray:
     """The same polyline with points inserted at most ``step`` apart (its vertices kept)."""
     out = [path[:1]]
     for a, b in pairwise(path):
@@ -224,7 +224,7 @@ def laid_fiber(problem: Any, path: np.ndarray, what: str = "the path") -> np.nda
     engine = getattr(problem, "simulator", "leash")
     hint = "scale the drawing or simplify the path" + ("" if engine == "leash" else ", or try --simulator leash")
     try:
-        u = problem.lay(_densify(np.asarray(path, dtype=np.float64))[None], strict=True)[0]
+        u = problem.lay(densify(np.asarray(path, dtype=np.float64))[None], strict=True)[0]
     except (RuntimeError, ValueError, ArithmeticError) as e:  # the engines' failures (Bullet's is a RuntimeError)
         cause = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise ValueError(f"the {engine} simulator could not lay {what}: {cause}; {hint}") from None
@@ -240,7 +240,7 @@ def laid_fibers(problem: Any, paths: Sequence[np.ndarray], whats: Sequence[str])
     its own segments so the nozzle's route is unchanged. If the batch fails, the paths are laid one
     by one, so that the error names the path that fails."""
     dense = [np.asarray(p, dtype=np.float64) for p in paths]
-    count = max(len(_densify(p)) for p in dense)
+    count = max(len(densify(p)) for p in dense)
     try:
         u = problem.lay(np.stack([_densify_to(p, count) for p in dense]))
     except (RuntimeError, ValueError, ArithmeticError):

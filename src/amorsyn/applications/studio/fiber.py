@@ -55,16 +55,10 @@ def demo_target() -> np.ndarray:
 
 
 def densify(path: np.ndarray, step: float) -> np.ndarray:
-    """The polyline with points inserted at most ``step`` apart, vertices kept; ``amorsyn plan``
-    lays its fibers along paths densified the same way (vectorized here: a drawn curve has
-    hundreds of segments)."""
-    segments = np.diff(path, axis=0)
-    k = np.maximum(1, np.ceil(np.hypot(segments[:, 0], segments[:, 1]) / step).astype(np.intp))
-    which = np.repeat(np.arange(len(segments)), k)
-    j = np.arange(1, k.sum() + 1) - np.repeat(np.cumsum(k) - k, k)
-    t = j * np.repeat(1.0 / k, k)  # as np.linspace(0, 1, k + 1)[1:] computes it, the end exactly 1
-    t[j == np.repeat(k, k)] = 1.0
-    return np.concatenate([path[:1], path[which] + t[:, None] * segments[which]])
+    """``amorsyn plan``'s densification (:func:`..printing.plan.densify`), imported when first used."""
+    from ..printing.plan import densify as plan_densify
+
+    return plan_densify(path, step)
 
 
 def laid_fibers(problem: Any, paths: list[np.ndarray]) -> list[np.ndarray]:
