@@ -95,7 +95,7 @@ def test_seeds_and_weights_outside_the_preset_are_refused_in_one_line(tmp_path, 
     assert not (tmp_path / "r").exists()  # refused before anything ran
 
 
-PREDATES = {"soft-robot-fast": "redraw_data"}
+PREDATES: dict[str, str] = {}
 """Committed reports made before their preset changed, and the setting that changed: they stay as
 records of what was run, and check_preset refuses to add parts of the new preset to them."""
 

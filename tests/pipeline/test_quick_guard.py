@@ -13,7 +13,13 @@ from pathlib import Path
 import pytest
 
 EXPECTED = Path(__file__).resolve().parents[1] / "expected"
-GUARDS = (("ballistic", "quick"), ("extruder-path", "quick"), ("soft-robot", "smoke"))
+SHARED_RUN = pytest.mark.xdist_group("extruder-path-quick")
+"""On the test process of the extruder's report test, which reads the same finished run."""
+GUARDS = (
+    ("ballistic", "quick"),
+    pytest.param("extruder-path", "quick", marks=SHARED_RUN),
+    ("soft-robot", "smoke"),
+)
 """(problem, preset) of each guarded run: each problem's quick preset, soft-robot's at smoke size
 (its quick preset takes minutes)."""
 

@@ -4,12 +4,14 @@ import json
 import math
 
 import numpy as np
+import pytest
 
 from amorsyn.problems.extruder_path.problem import ExtruderPath
 from amorsyn.problems.extruder_path.shapes import SHAPES
 from amorsyn.runs import RunDir
 
 
+@pytest.mark.xdist_group("extruder-path-quick")  # the quick guard reads the same finished run
 def test_quick_preset_runs_end_to_end(tmp_path, reproduced):
     from amorsyn.optimize import direct_optimize
     from amorsyn.pipeline import Reproduction
