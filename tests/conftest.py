@@ -5,12 +5,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from threadpoolctl import threadpool_limits
 
 TESTS = Path(__file__).parent
 sys.path.insert(0, str(TESTS))
 # Subprocesses (spawned workers, CLI runs) must import the test-only problems too.
 os.environ["PYTHONPATH"] = os.pathsep.join([str(TESTS), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)
 torch.set_num_threads(1)
+# NumPy's BLAS too, as the CLI pins it: BFGS figures depend on the thread count in their last digits,
+# and they must not depend on which test ran first in a process
+threadpool_limits(1)
 
 
 @pytest.fixture
