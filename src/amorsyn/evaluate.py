@@ -54,6 +54,8 @@ class Evaluation:
     surrogate_cost: np.ndarray | None = field(default=None, repr=False)
     true_cost: np.ndarray | None = field(default=None, repr=False)
     tails: dict[str, float] | None = None
+    primary: np.ndarray | None = field(default=None, repr=False)
+    """Each goal's primary metric on its own (NaN where it has none), behind ``tails``."""
 
     def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -241,6 +243,7 @@ def judge(
     """Score designs already made (and timed) for ``goals``: re-simulate them with the true U and,
     with ``surrogate``, also report what it predicts for them."""
     u = data.simulate(problem, theta, workers=workers, scheduler=scheduler)
+    primary = per_goal_primary(problem, theta, u, goals)
     result = Evaluation(
         score(problem, theta, u, goals),
         seconds_per_design,
@@ -248,7 +251,8 @@ def judge(
         theta,
         u,
         true_cost=per_goal_cost(problem, theta, u, goals),
-        tails=tails(problem, theta, u, goals, tolerance=tolerance),
+        tails=tails(problem, theta, u, goals, tolerance=tolerance, primary=primary),
+        primary=primary,
     )
     if surrogate is not None:
         u_hat = predict(surrogate, theta)

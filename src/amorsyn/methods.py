@@ -243,10 +243,13 @@ def report_order(name: str, table: dict[str, Method]) -> tuple[int, str]:
 @dataclass
 class MethodSpec:
     """A built method: its goal -> design map, whether it batches, on how many test goals
-    (None: all), and the surrogate whose predictions are reported beside the true metrics."""
+    (None: all), and the surrogate whose predictions are reported beside the true metrics; for a
+    K-candidate method, ``candidates`` gives all K ranked designs per goal ``(n, K, *design_shape)``
+    so the part also records the best of K by the true simulator (r_K)."""
 
     synthesize: Callable[[np.ndarray], np.ndarray]
     batched: bool = True
     n_goals: int | None = None
     surrogate: Any = None
     timing_repeats: int = 50
+    candidates: Callable[[np.ndarray], np.ndarray] | None = None

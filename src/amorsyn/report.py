@@ -86,6 +86,39 @@ def gap_table(methods: dict[str, dict[str, Any]], metric_names: list[str]) -> st
     return "\n".join(rows) if len(rows) > 2 else ""
 
 
+def tails_table(methods: dict[str, dict[str, Any]]) -> str:
+    """The goals a mean hides: quantiles of the per-goal primary error over the test goals and the
+    share of goals failing the problem's success test, per method (mean ± s.e. over seeds). Under a
+    K-candidate row (its surrogate-ranked first candidate), the best of its K by the true simulator
+    (r_K, K true simulations per goal). Methods whose parts recorded no tails are named, not filled."""
+    with_tails = {m: row for m, row in methods.items() if row.get("tails")}
+    missing = [m for m in methods if m not in with_tails]
+    lines = []
+    if with_tails:
+        keys = [k for k in next(iter(with_tails.values()))["tails"] if k != "goals_without_primary"]
+        header = ["method", *(k.replace("_", " ") for k in keys), "goals without the metric"]
+        lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+
+        def row(name: str, values: dict[str, Any], se: dict[str, Any]) -> str:
+            cells = [name, *(fmt(values.get(k), se.get(k)) for k in keys), fmt(values.get("goals_without_primary"))]
+            return "| " + " | ".join(cells) + " |"
+
+        for method, m in with_tails.items():
+            lines.append(row(f"`{method}`", m["tails"], m.get("tails_se", {})))
+            best = m.get("best_of_k")
+            if best:
+                label = f"`{method}`: best of {best['k']} by the true simulator"
+                lines.append(row(label, best["best_of_k"]["mean"], best["best_of_k"]["se"]))
+    if missing:
+        lines += [
+            "",
+            "No tails for "
+            + ", ".join(f"`{m}`" for m in missing)
+            + ": their parts were made before evaluations recorded them (remaking those parts adds them).",
+        ]
+    return "\n".join(lines).strip()
+
+
 def environment_lines(results: dict[str, Any]) -> list[str]:
     """Where the parts were made: one line per distinct environment (:mod:`amorsyn.environment`)."""
     from .environment import summary
@@ -174,6 +207,20 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
             gaps,
             "",
         ]
+    if results["methods"]:
+        primary = (results.get("primary_metric") or ["the primary metric"])[0]
+        lines += [
+            "### Tails",
+            "",
+            f"A mean hides the worst goals: quantiles over the test goals of each goal's `{primary}` "
+            "(goals without it, such as a failed simulation, left out and counted), and the share of "
+            "goals whose design fails the problem's success test. A K-candidate row is the surrogate's "
+            "first choice; the row under it is the best of the K by the true simulator (r_K), which "
+            "costs K true simulations per goal.",
+            "",
+            tails_table(results["methods"]),
+            "",
+        ]
     by_reg = results["tables"]["by_reg_weight"]
     if len(by_reg) > 1:
         lines += ["## Sweep over the regularizer weight", ""]
@@ -241,22 +288,25 @@ def _designs(repro: Reproduction, method: str) -> np.ndarray | None:
 
 
 def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
-    """Figures of the first seed at the default weight: goal -> design curves or drawn samples."""
+    """Figures of the first seed at the default weight: goal -> design curves or drawn samples, and
+    the distribution of each method's per-goal error."""
+    distribution = error_distribution_figure(repro, problem)
     try:
         _, _, test = repro.splits()
     except Exception:
-        return []
+        return distribution
     designs = {
         m: d
         for m in ("encoder", "direct-learning", "direct-optimization", "true-optimization")
         if (d := _designs(repro, m)) is not None
     }
     if not designs:
-        return []
+        return distribution
     fig_dir = repro.runs.figures
     fig_dir.mkdir(parents=True, exist_ok=True)
     if problem.design_shape == (1,) and problem.goal_shape == (1,):
-        return [plot_scalar_inverse(problem, repro.splits()[0], test, designs, fig_dir / "goal_to_design.png")]
+        inverse = plot_scalar_inverse(problem, repro.splits()[0], test, designs, fig_dir / "goal_to_design.png")
+        return [inverse, *distribution]
     first = {m: d for m, d in designs.items() if len(d) >= 4}
     figures = [plot_samples(problem, test, first, fig_dir / "samples.png", rows=range(4))] if first else []
     cost = _part_array(repro, "encoder", "true_cost")
@@ -265,7 +315,49 @@ def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
         covering = {m: d for m, d in designs.items() if len(d) > max(worst)}
         if covering:  # designs for those goals may not be kept (a fresh clone keeps per-goal costs only)
             figures.append(plot_samples(problem, test, covering, fig_dir / "encoder_worst_cases.png", rows=worst))
-    return figures
+    return figures + distribution
+
+
+def error_distribution_figure(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
+    """The sorted per-goal errors of every part of the first seed at the default weight that kept
+    them (``METHOD.primary.npy``), in report order; no figure when none did (older parts)."""
+    from .methods import report_order
+
+    folder = repro.runs.part(repro.preset.seeds[0], repro.default_reg, "any").parent
+    table = repro.method_table()
+    names = sorted(
+        (p.name.removesuffix(".primary.npy") for p in folder.glob("*.primary.npy")),
+        key=lambda m: report_order(m, table),
+    )
+    errors = {m: a for m in names if (a := _part_array(repro, m, "primary")) is not None}
+    return [plot_error_distribution(problem, errors, repro.runs.figures / "error_distribution.png")] if errors else []
+
+
+def plot_error_distribution(problem: AbstractProblem, errors: dict[str, np.ndarray], path: Path) -> Path:
+    """Each method's per-goal primary error, sorted: the share of goals (x) at or below an error (y),
+    so the tail a mean hides is the right end of each curve. Only called with at least one method;
+    goals without the metric are left out."""
+    plt = pyplot()
+    name, direction = problem.primary_metric
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    positive = True
+    for method, values in errors.items():
+        finite = np.sort(values[np.isfinite(values)])
+        if direction == "max":
+            finite = finite[::-1]  # the worst (lowest) end on the right as well
+        positive &= bool((finite > 0).all())
+        ax.plot(np.arange(1, len(finite) + 1) / max(len(values), 1), finite, lw=1.5, label=method)
+    if positive:
+        ax.set_yscale("log")
+    ax.set_xlabel("share of test goals")
+    ax.set_ylabel(f"{name} of the goal (sorted)")
+    ax.set_title(f"{problem.name}: per-goal error, first seed")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def plot_scalar_inverse(problem: AbstractProblem, train, test, designs: dict[str, np.ndarray], path: Path) -> Path:

@@ -284,7 +284,8 @@ class RunDir:
         return json.loads(path.read_text()) if path.is_file() else None
 
     def part_array(self, seed: int, reg: float, method: str, kind: str = "theta") -> Any:
-        """An array kept beside a part (``theta``, ``true_cost``, ``surrogate_cost``), or None."""
+        """An array kept beside a part (``theta``, ``true_cost``, ``surrogate_cost``, ``primary``: each
+        goal's primary metric), or None."""
         import numpy as np
 
         path = self.part(seed, reg, method, f"{kind}.npy")

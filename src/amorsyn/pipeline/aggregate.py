@@ -41,7 +41,26 @@ def mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
         out["surrogate_cost"] = _stats([p["surrogate_cost"] for p in parts])[0]
     if all(p.get("true_cost") is not None for p in parts):
         out["true_cost"] = _stats([p["true_cost"] for p in parts])[0]
+    if all("tails" in p for p in parts):  # parts made before evaluations recorded tails have none
+        out["tails"], out["tails_se"] = stats_of_keys([p["tails"] for p in parts])
+    if all("best_of_k" in p for p in parts):
+        out["best_of_k"] = {
+            "k": parts[0]["best_of_k"]["k"],  # true simulations per goal
+            **{
+                choice: dict(zip(("mean", "se"), stats_of_keys([p["best_of_k"][choice] for p in parts]), strict=True))
+                for choice in ("first", "best_of_k")
+            },
+        }
     return out
+
+
+def stats_of_keys(records: list[dict[str, float]]) -> tuple[dict[str, float], dict[str, float]]:
+    """Mean and standard error over seeds of each key of the first record (NaN values skipped)."""
+    means, ses = {}, {}
+    for key in records[0]:
+        values = [float(r[key]) for r in records if key in r and r[key] is not None and math.isfinite(float(r[key]))]
+        means[key], ses[key] = _stats(values) if values else (math.nan, math.nan)
+    return means, ses
 
 
 def tables_by_weight(

@@ -200,7 +200,13 @@ class NetworkBuilding(ReproductionBase):
         if kind == "candidates":
             sur = self.refined(seed, reg, surrogate)[0] if method.refined_surrogate else surrogate
             model = self.train_candidates(self.encoder_problem(reg), seed, reg, sur)
-            return MethodSpec(candidates_method(problem, model, sur), surrogate=sur)
+            from ..candidates import ranked_candidates
+
+            return MethodSpec(
+                candidates_method(problem, model, sur),
+                surrogate=sur,
+                candidates=lambda g, model=model, sur=sur: ranked_candidates(problem, model, sur, g)[0],
+            )
         raise ValueError(f"no builder for method kind {kind!r}")
 
 

@@ -19,7 +19,7 @@ from .. import data as datamod
 from ..config import ADDITIVE_SETTINGS, finite_or_null, migrate_record, preset_record, without_runtime
 from ..data import Dataset, atomic_save_npy, atomic_write_text
 from ..environment import environment, library_versions
-from ..evaluate import Evaluation, evaluate, judge
+from ..evaluate import Evaluation, best_of_k, evaluate, judge
 from ..methods import TRUE_OPTIMIZATION, Method, MethodSpec, ablation_weights, method_table
 from ..problem import AbstractProblem, true_realization_model
 from ..runs import RunDir, format_weight
@@ -204,7 +204,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
                 progress=self.progress,
                 timing_repeats=spec.timing_repeats,
             )
-            shared = {}
+            shared: dict[str, Any] = {}
         else:  # the same designs (and their timing) as at weight `source`, judged at this weight
             designs = runs.part(seed, source, method, "theta.npy")
             if not designs.exists():  # a finished part whose designs were not kept (a fresh clone): remake it
@@ -224,6 +224,8 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
                 surrogate=spec.surrogate,
             )
             shared = {"designs_from_reg_weight": source}
+        if spec.candidates is not None:  # r_K: all K designs of each goal simulated, K per goal counted
+            shared["best_of_k"] = best_of_k(problem, spec.candidates(goals), goals)
         summary = {
             "method": method,
             "seed": seed,
@@ -239,6 +241,8 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
             atomic_save_npy(runs.part(seed, reg, method, "true_cost.npy"), result.true_cost)
         if result.surrogate_cost is not None:
             atomic_save_npy(runs.part(seed, reg, method, "surrogate_cost.npy"), result.surrogate_cost)
+        if result.primary is not None:
+            atomic_save_npy(runs.part(seed, reg, method, "primary.npy"), result.primary)
         write_json(path, summary)  # last: its existence marks the part done
         self.log(
             f"seed {seed} reg {format_weight(reg)} {method}: "
