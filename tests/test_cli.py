@@ -391,6 +391,48 @@ def test_candidates_through_the_cli(pipeline, capsys, tmp_path):
     )
     assert code == 0, err
     assert np.load(tmp_path / "t.npy").shape == (2, 2, 1)
+    # evaluate: the surrogate's first candidate, and beside it the best of the two by the true simulator
+    code, _, err = run(
+        capsys,
+        "evaluate",
+        "ballistic",
+        "--method",
+        "encoder",
+        "--model",
+        tmp_path / "enc2",
+        "--data",
+        d / "data",
+        "--n-goals",
+        "20",
+        "--out",
+        tmp_path / "e.json",
+    )
+    assert code == 0, err
+    assert "r_K: the best of 2 candidates by the true simulator (2 true simulations per goal)" in err
+    summary = json.loads((tmp_path / "e.json").read_text())
+    ranked = summary["best_of_k"]
+    assert ranked["k"] == 2 and ranked["simulations"] == 40
+    first, best = ranked["first"], ranked["best_of_k"]
+    assert np.isclose(first["mean_abs_error"], summary["metrics"]["mean_abs_error"])  # what the method returns
+    assert first["max"] == summary["tails"]["max"]
+    assert all(best[k] <= first[k] for k in ("mean_abs_error", "p50", "p90", "max", "failure_rate"))
+    # a single-design encoder has no r_K to report
+    code, _, err = run(
+        capsys,
+        "evaluate",
+        "ballistic",
+        "--method",
+        "encoder",
+        "--model",
+        d / "enc",
+        "--data",
+        d / "data",
+        "--n-goals",
+        "5",
+        "--out",
+        tmp_path / "one.json",
+    )
+    assert code == 0 and "best_of_k" not in json.loads((tmp_path / "one.json").read_text()) and "r_K" not in err
 
 
 def test_shipped_soft_robot_model_synthesizes_without_training(capsys, tmp_path):

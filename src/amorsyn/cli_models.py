@@ -148,6 +148,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples, {split_line})")
     batched = True
     timing_repeats = 50
+    surrogate = None
     if args.method == "direct-optimization":
         synthesize, batched = optimization_method(problem, model, gtol=args.gtol, maxiter=args.maxiter), False
     elif args.method == "direct-optimization-batched":
@@ -156,12 +157,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     elif lookup:
         synthesize = nearest_neighbour_method(problem, train, rerank=args.method == "nearest-neighbour")
     else:
-        synthesize, _ = network_synthesizer(args, problem, model)
+        synthesize, surrogate = network_synthesizer(args, problem, model)
         batched = not args.refine_steps
     print(f"{split_line}; evaluating {len(goals)} test goals", file=sys.stderr)  # stdout is the JSON
     result = evaluate(
         problem, synthesize, goals, batched=batched, workers=args.workers, progress=True, timing_repeats=timing_repeats
     )
+    ranked = best_of_candidates(args, problem, model, surrogate, goals)
     summary = {
         "problem": args.problem,
         "method": args.method,
@@ -172,10 +174,33 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         "n_goals": len(goals),
         "split": {"from": split["from"], "sizes": [len(train), len(val), len(test)]},
         **result.summary(),
+        **ranked,
     }
     atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
     print(json.dumps(summary, indent=2))
     return 0
+
+
+def best_of_candidates(args: argparse.Namespace, problem, model, surrogate, goals: np.ndarray) -> dict[str, Any]:
+    """For a K-candidate encoder judged without refinement, ``{"best_of_k": ...}``: its surrogate-
+    ranked first candidate beside the best of its K by the true simulator (r_K, K true simulations
+    per goal, :func:`amorsyn.evaluate.best_of_k`), said in one line on stderr; else nothing."""
+    from .candidates import CandidateEncoder, ranked_candidates
+    from .evaluate import best_of_k
+
+    if not isinstance(model, CandidateEncoder) or args.refine_steps or surrogate is None:
+        return {}
+    k = args.candidates or model.k
+    ranked = best_of_k(problem, ranked_candidates(problem, model, surrogate, goals)[0][:, :k], goals)
+    metric = problem.primary_metric[0]
+    first, best = ranked["first"], ranked["best_of_k"]
+    print(
+        f"r_K: the best of {k} candidates by the true simulator ({k} true simulations per goal): {metric} "
+        f"{best[metric]:.4g}, failure rate {best['failure_rate']:.3g}; the surrogate's first: {metric} "
+        f"{first[metric]:.4g}, failure rate {first['failure_rate']:.3g}",
+        file=sys.stderr,
+    )
+    return {"best_of_k": ranked}
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
