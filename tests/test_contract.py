@@ -127,7 +127,8 @@ def test_the_contract_checks_a_true_simulator_that_claims_gradients():
         def true_realization_model(self):  # the right shape, the wrong physics
             return lambda theta: 2.0 * theta
 
-    assert isinstance(Off(), TrueGradients) and true_realization_model(make_problem("ballistic")) is None
+    assert isinstance(Off(), TrueGradients) and true_realization_model(make_problem("ballistic")) is not None
+    assert true_realization_model(make_problem("ballistic", simulator="drag")) is None  # integrated numerically
     with pytest.raises(ContractError, match="true_realization_model differs from simulate"):
         check_problem(Off())
     check_problem(make_problem("soft-robot"))  # its FEM in torch agrees with its solver

@@ -42,7 +42,9 @@ def test_designs_that_pass_are_verified_once_and_not_escalated():
     result = synthesize_verified(problem, low_angles(problem), GOALS, surrogate=ClosedForm(problem))
     assert result.passed.all() and result.rung == ["encoder"] * 4
     assert (result.simulations == 1).all() and problem.simulated == 4
-    assert [r.tried for r in result.records] == [4, 0, 0, 0]
+    # encoder, then refine, corrections, direct-optimization, true-optimization (the closed form's gradients)
+    assert [r.rung for r in result.records][-1] == "true-optimization"
+    assert [r.tried for r in result.records] == [4, 0, 0, 0, 0]
     assert result.tails["failure_rate"] == 0 and result.tails["max"] < 1e-9
 
 
@@ -147,8 +149,9 @@ def test_bad_ladders_are_refused_in_one_line():
         synthesize_verified(problem, encoder, GOALS, surrogate=ClosedForm(problem), rungs=["polish"])
     with pytest.raises(ValueError, match="needs a surrogate"):
         synthesize_verified(problem, encoder, GOALS, rungs=["refine"])
-    with pytest.raises(ValueError, match="true gradients"):
-        synthesize_verified(problem, encoder, GOALS, rungs=["true-optimization"])
+    with pytest.raises(ValueError, match="true gradients"):  # the drag simulator declares none
+        dragged = Ballistic(simulator="drag")
+        synthesize_verified(dragged, low_angles(dragged), GOALS, rungs=["true-optimization"])
     with pytest.raises(ValueError, match="at least 1"):
         synthesize_verified(problem, encoder, GOALS, budget_sims=0)
 

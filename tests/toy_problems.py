@@ -177,8 +177,8 @@ class CountingBallistic(Ballistic):
 
 
 class TrueGradientBallistic(CountingBallistic):
-    """Drag-free ballistic that declares its closed form as the true simulator with gradients
-    (amorsyn.problem.TrueGradients); its evaluations are counted with the simulations."""
+    """Drag-free ballistic whose true simulator with gradients (amorsyn.problem.TrueGradients, the
+    closed form Ballistic declares) counts its evaluations with the simulations."""
 
     def true_realization_model(self):
         import torch

@@ -88,11 +88,13 @@ class DeploymentGoals(Protocol):
 @runtime_checkable
 class TrueGradients(Protocol):
     """A problem whose true simulator is also a differentiable torch map theta -> u (exact
-    sensitivities, e.g. an adjoint): ``true-optimization`` then runs per-goal BFGS through the
-    physics itself. ``true_realization_model()`` returns that map; its values must match
-    ``simulate`` (``check_problem`` compares them)."""
+    sensitivities: an adjoint, autograd through a closed form): ``true-optimization`` (a reported
+    row, and the verified ladder's last rung) then runs per-goal BFGS through the physics itself.
+    ``true_realization_model()`` returns that map, or None where the problem's configuration has
+    none (the ball's simulator with drag, integrated numerically); its values must match
+    ``simulate`` and its gradients be finite (``check_problem`` compares them)."""
 
-    def true_realization_model(self) -> Callable[[Tensor], Tensor]: ...
+    def true_realization_model(self) -> Callable[[Tensor], Tensor] | None: ...
 
 
 @runtime_checkable
@@ -143,7 +145,7 @@ def deployment_families(problem: Any) -> tuple[str, ...]:
 
 
 def true_realization_model(problem: Any) -> Callable[[Tensor], Tensor] | None:
-    """The problem's differentiable true simulator, or None where it offers none."""
+    """The problem's differentiable true simulator, or None where it (or its configuration) offers none."""
     return problem.true_realization_model() if isinstance(problem, TrueGradients) else None
 
 

@@ -202,8 +202,8 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     _require(tuple(start.shape) == (n, *problem.design_shape), f"initial_design shape {tuple(start.shape)}")
 
     # optional protocols: checked where the problem offers them
-    if isinstance(problem, TrueGradients):
-        _check_true_gradients(problem, problem.true_realization_model(), theta, u, atol)
+    if isinstance(problem, TrueGradients) and (realize := problem.true_realization_model()) is not None:
+        _check_true_gradients(problem, realize, theta, u, atol)
     calibrate = getattr(problem, "calibrate", None)
     if calibrate is not None:
         _require(

@@ -47,6 +47,40 @@ def test_drag_simulator_converges_to_closed_form_without_drag_and_falls_short_wi
     assert best < math.pi / 4
 
 
+def test_the_closed_form_declares_true_gradients_that_pass_a_finite_difference_check():
+    from amorsyn.problem import TrueGradients, true_realization_model
+
+    p = Ballistic(speed=12.0, gravity=9.81)
+    realize = true_realization_model(p)
+    assert isinstance(p, TrueGradients) and realize is not None
+    theta = np.random.default_rng(0).uniform(0.05, math.pi / 2 - 0.05, size=(64, 1))
+    t = torch.tensor(theta, requires_grad=True)
+    np.testing.assert_allclose(realize(t).detach().numpy(), p.simulate(theta), rtol=1e-14)
+    # autograd against central differences of the NumPy simulator itself, and the derivative's closed form
+    (grad,) = torch.autograd.grad(realize(t).sum(), t)
+    h = 1e-6
+    numeric = (p.simulate(theta + h) - p.simulate(theta - h)) / (2 * h)
+    np.testing.assert_allclose(grad.numpy(), numeric, rtol=1e-7, atol=1e-7)
+    np.testing.assert_allclose(grad.numpy(), 2 * 12.0**2 * np.cos(2 * theta) / 9.81, rtol=1e-12)
+    assert torch.autograd.gradcheck(realize, (t[:8].detach().clone().requires_grad_(True),))
+    # the drag simulator is integrated numerically: it declares no true gradients
+    assert true_realization_model(Ballistic(simulator="drag")) is None
+
+
+def test_true_optimization_lands_every_reachable_goal_within_its_tolerance():
+    from amorsyn.evaluate import true_optimization_method
+
+    p = Ballistic()
+    goals = np.linspace(0.05, 0.99, 25)[:, None] * p.max_distance
+    result = evaluate(p, true_optimization_method(p), goals, batched=False, timing_repeats=2)
+    assert result.tails is not None and result.tails["failure_rate"] == 0.0
+    assert result.metrics["max_abs_error"] < 1e-6 * p.max_distance
+    low, high = p.analytic_angles(goals[:, 0])  # on one of the two exact angles
+    assert (np.minimum(np.abs(result.theta[:, 0] - low), np.abs(result.theta[:, 0] - high)) < 1e-6).all()
+    with pytest.raises(ValueError, match="declares no true gradients"):
+        true_optimization_method(Ballistic(simulator="drag"))
+
+
 def test_unknown_simulator_is_rejected():
     with pytest.raises(ValueError, match="simulators"):
         Ballistic(simulator="warp")

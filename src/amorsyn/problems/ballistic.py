@@ -5,13 +5,17 @@ distance below the maximum ``v^2 / gravity`` has two angles, ``theta_1 = asin(d 
 and ``pi/2 - theta_1``. A supervised goal -> angle regression averages them to ~pi/4 and
 overshoots; an encoder trained through a surrogate of d(theta) picks one and hits the target.
 
-The ``drag`` simulator adds quadratic air drag ``-k |v| v`` and integrates the flight numerically
-(SciPy's RK45 with a ground-contact event): it is a black box without closed-form gradients.
+The closed form is its own differentiable true simulator (``true_realization_model``, the
+:class:`amorsyn.problem.TrueGradients` hook), so ``true-optimization`` runs BFGS through the
+physics. The ``drag`` simulator adds quadratic air drag ``-k |v| v`` and integrates the flight
+numerically (SciPy's RK45 with a ground-contact event): it is a black box without closed-form
+gradients, and declares none.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -99,6 +103,18 @@ class Ballistic(AbstractProblem):
         if not landing:
             return math.nan  # the flight did not land in time: a recorded failure
         return float(landing[0][0])
+
+    def true_realization_model(self) -> Callable[[Tensor], Tensor] | None:
+        """The drag-free landing distance as a torch map (exact gradients by autograd); None for the
+        ``drag`` simulator, whose flight is integrated numerically."""
+        if self.simulator != "closed-form":
+            return None
+        speed, gravity = self.speed, self.gravity
+
+        def landing_distance(theta: Tensor) -> Tensor:
+            return speed**2 * torch.sin(2 * theta) / gravity  # in the order simulate computes it
+
+        return landing_distance
 
     def goal(self, theta: np.ndarray, u: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         return np.asarray(u, dtype=np.float64).copy()
