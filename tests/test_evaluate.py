@@ -234,5 +234,5 @@ def test_true_optimization_is_a_method_where_the_problem_declares_its_gradients(
     goals = np.array([[3.0], [8.0]])
     theta = true_optimization_method(problem)(goals)
     np.testing.assert_allclose(problem.simulate(theta), goals, atol=1e-6)
-    with pytest.raises(ValueError, match="declares no true gradients"):
-        true_optimization_method(Ballistic())
+    with pytest.raises(ValueError, match="declares no true gradients"):  # integrated numerically
+        true_optimization_method(Ballistic(simulator="drag"))
