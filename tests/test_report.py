@@ -125,3 +125,25 @@ def test_methods_whose_parts_recorded_no_tails_are_named_not_given_numbers():
     assert "| method | p50 | p90 | p99 | max | failure rate | goals without the metric |" in text
     assert "| `new` | 0.5000 | 0.9000 | 1.5000 | 2 | 0.1000 | – |" in text
     assert "No tails for `old`" in text and "`old` |" not in text
+
+
+def test_tails_are_averaged_over_seeds_with_their_spread_and_a_missing_value_left_out():
+    from amorsyn.pipeline.aggregate import mean_over_seeds
+
+    def part(seed, p50, p99):
+        return {
+            "seed": seed,
+            "n_goals": 10,
+            "metrics": {"err": p50},
+            "seconds_per_design": 1.0,
+            "designs_per_second": 1.0,
+            "tails": {"p50": p50, "p99": p99, "failure_rate": 0.1 * seed},
+        }
+
+    # a seed whose goals all lacked the metric has a null quantile (NaN written as JSON null)
+    row = mean_over_seeds([part(0, 1.0, 3.0), part(1, 2.0, None), part(2, 3.0, 5.0)])
+    assert row["tails"]["p50"] == 2.0 and np.isclose(row["tails_se"]["p50"], 1 / np.sqrt(3))
+    assert row["tails"]["p99"] == 4.0 and np.isclose(row["tails"]["failure_rate"], 0.1)
+    # a part made before tails were recorded: no tails for the row rather than a partial mean
+    old = {k: v for k, v in part(1, 2.0, 4.0).items() if k != "tails"}
+    assert "tails" not in mean_over_seeds([part(0, 1.0, 3.0), old])
