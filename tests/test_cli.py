@@ -90,6 +90,23 @@ def test_evaluate_every_method(pipeline, capsys):
     assert err["direct-optimization"] < 0.3 * err["direct-learning"]
 
 
+def test_evaluate_writes_strict_json_a_figure_that_is_not_finite_being_null(pipeline, capsys, monkeypatch, tmp_path):
+    from amorsyn.evaluate import Evaluation
+
+    summary = Evaluation.summary
+    monkeypatch.setattr(Evaluation, "summary", lambda self: {**summary(self), "extra": [float("nan"), 1.0]})
+    out = tmp_path / "e.json"
+    args = ("evaluate", "ballistic", "--method", "encoder", "--model", pipeline / "enc", "--data", pipeline / "data")
+    code, printed, err = run(capsys, *args, "--out", out, "--n-goals", "5")
+    assert code == 0, err
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} is not JSON")
+
+    for text in (out.read_text(), printed):
+        assert json.loads(text, parse_constant=refuse)["extra"] == [None, 1.0]
+
+
 def test_simulate_and_synthesize(pipeline, capsys, tmp_path):
     goals = np.array([[3.0], [6.0], [9.0]])
     np.save(tmp_path / "g.npy", goals)

@@ -112,6 +112,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .config import finite_or_null
     from .data import atomic_write_text, load
     from .evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, evaluate, nearest_neighbour_method, optimization_method
     from .executors import check_workers
@@ -176,8 +177,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         **result.summary(),
         **ranked,
     }
-    atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
-    print(json.dumps(summary, indent=2))
+    text = json.dumps(finite_or_null(summary), indent=2)  # strict JSON: a NaN metric is null
+    atomic_write_text(Path(args.out), text)
+    print(text)
     return 0
 
 
@@ -276,6 +278,7 @@ def verdict_paths(out: Path) -> tuple[Path, Path]:
 
 def verified_synthesis(args: argparse.Namespace, problem, model, goals, model_path: Path) -> int:
     """``synthesize --verify``: every design checked by the true simulator, failing goals escalated."""
+    from .config import finite_or_null
     from .data import atomic_save_npy, atomic_write_text
     from .ladder import RungSettings
     from .verify import synthesize_verified
@@ -309,7 +312,9 @@ def verified_synthesis(args: argparse.Namespace, problem, model, goals, model_pa
     out = Path(args.out)
     verdicts_json, verdicts_csv = verdict_paths(out)
     atomic_save_npy(out, result.theta)
-    atomic_write_text(verdicts_json, json.dumps({"model": str(model_path), **result.to_dict()}, indent=2))
+    atomic_write_text(
+        verdicts_json, json.dumps(finite_or_null({"model": str(model_path), **result.to_dict()}), indent=2)
+    )
     atomic_write_text(verdicts_csv, result.csv())
     print(result.table())
     failed = int((~result.passed).sum())
