@@ -112,6 +112,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .config import finite_or_null
     from .data import atomic_write_text, load
     from .evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, evaluate, nearest_neighbour_method, optimization_method
     from .executors import check_workers
@@ -148,6 +149,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples, {split_line})")
     batched = True
     timing_repeats = 50
+    surrogate = None
     if args.method == "direct-optimization":
         synthesize, batched = optimization_method(problem, model, gtol=args.gtol, maxiter=args.maxiter), False
     elif args.method == "direct-optimization-batched":
@@ -156,12 +158,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     elif lookup:
         synthesize = nearest_neighbour_method(problem, train, rerank=args.method == "nearest-neighbour")
     else:
-        synthesize, _ = network_synthesizer(args, problem, model)
+        synthesize, surrogate = network_synthesizer(args, problem, model)
         batched = not args.refine_steps
     print(f"{split_line}; evaluating {len(goals)} test goals", file=sys.stderr)  # stdout is the JSON
     result = evaluate(
         problem, synthesize, goals, batched=batched, workers=args.workers, progress=True, timing_repeats=timing_repeats
     )
+    ranked = best_of_candidates(args, problem, model, surrogate, goals)
     summary = {
         "problem": args.problem,
         "method": args.method,
@@ -172,10 +175,34 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         "n_goals": len(goals),
         "split": {"from": split["from"], "sizes": [len(train), len(val), len(test)]},
         **result.summary(),
+        **ranked,
     }
-    atomic_write_text(Path(args.out), json.dumps(summary, indent=2))
-    print(json.dumps(summary, indent=2))
+    text = json.dumps(finite_or_null(summary), indent=2)  # strict JSON: a NaN metric is null
+    atomic_write_text(Path(args.out), text)
+    print(text)
     return 0
+
+
+def best_of_candidates(args: argparse.Namespace, problem, model, surrogate, goals: np.ndarray) -> dict[str, Any]:
+    """For a K-candidate encoder judged without refinement, ``{"best_of_k": ...}``: its surrogate-
+    ranked first candidate beside the best of its K by the true simulator (r_K, K true simulations
+    per goal, :func:`amorsyn.evaluate.best_of_k`), said in one line on stderr; else nothing."""
+    from .candidates import CandidateEncoder, ranked_candidates
+    from .evaluate import best_of_k
+
+    if not isinstance(model, CandidateEncoder) or args.refine_steps or surrogate is None:
+        return {}
+    k = args.candidates or model.k
+    ranked = best_of_k(problem, ranked_candidates(problem, model, surrogate, goals)[0][:, :k], goals)
+    metric = problem.primary_metric[0]
+    first, best = ranked["first"], ranked["best_of_k"]
+    print(
+        f"r_K: the best of {k} candidates by the true simulator ({k} true simulations per goal): {metric} "
+        f"{best[metric]:.4g}, failure rate {best['failure_rate']:.3g}; the surrogate's first: {metric} "
+        f"{first[metric]:.4g}, failure rate {first['failure_rate']:.3g}",
+        file=sys.stderr,
+    )
+    return {"best_of_k": ranked}
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -251,6 +278,7 @@ def verdict_paths(out: Path) -> tuple[Path, Path]:
 
 def verified_synthesis(args: argparse.Namespace, problem, model, goals, model_path: Path) -> int:
     """``synthesize --verify``: every design checked by the true simulator, failing goals escalated."""
+    from .config import finite_or_null
     from .data import atomic_save_npy, atomic_write_text
     from .ladder import RungSettings
     from .verify import synthesize_verified
@@ -284,7 +312,9 @@ def verified_synthesis(args: argparse.Namespace, problem, model, goals, model_pa
     out = Path(args.out)
     verdicts_json, verdicts_csv = verdict_paths(out)
     atomic_save_npy(out, result.theta)
-    atomic_write_text(verdicts_json, json.dumps({"model": str(model_path), **result.to_dict()}, indent=2))
+    atomic_write_text(
+        verdicts_json, json.dumps(finite_or_null({"model": str(model_path), **result.to_dict()}), indent=2)
+    )
     atomic_write_text(verdicts_csv, result.csv())
     print(result.table())
     failed = int((~result.passed).sum())
