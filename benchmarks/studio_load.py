@@ -82,15 +82,18 @@ class Client:
         self.connection = http.client.HTTPConnection("127.0.0.1", port, timeout=120)
 
     def post(self, path: str, body: dict) -> tuple[int, float]:
+        status, seconds, _ = self.post_answer(path, body)
+        return status, seconds
+
+    def post_answer(self, path: str, body: dict) -> tuple[int, float, dict]:
+        """Status, seconds from sending the request to having read the answer, and the answer."""
         data = json.dumps(body).encode()
         t0 = time.perf_counter()
         self.connection.request("POST", path, body=data, headers={"Content-Type": "application/json"})
         response = self.connection.getresponse()
         payload = response.read()
         seconds = time.perf_counter() - t0
-        if response.status == 200:
-            json.loads(payload)
-        return response.status, seconds
+        return response.status, seconds, json.loads(payload) if payload else {}
 
 
 def percentile(values: list[float], q: float) -> float:

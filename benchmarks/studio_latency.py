@@ -1,0 +1,169 @@
+"""Warm latency of the studio's interactive requests, this tree's ``amorsyn serve`` against another's.
+
+    python benchmarks/studio_latency.py [--baseline-src DIR] [--drags 200] [--plans 60] [--verifies 40]
+
+Starts ``python -m amorsyn serve`` from the ``amorsyn`` this interpreter imports and, with
+``--baseline-src``, a second server from that source directory (``PYTHONPATH=DIR``, e.g. an
+older commit's ``src`` from ``git archive``); times each one's first page after start and waits
+until its models are loaded. Then one client sends the same requests to every server in turn,
+the order alternating, so that a busy moment of the shared machine touches both alike:
+
+* ``soft-robot``: drags of the target (the shipped encoder and the FEM solve), targets: p95 <= 50 ms;
+* ``plan``: fiber plans of a drawn curve (plain G-code), target: p95 <= 150 ms;
+* ``plan-printer``: the same for the ``generic-marlin`` printer profile;
+* ``verify``: drags in mode verify (the verified-synthesis ladder, its default budget).
+
+Prints p50/p95/p99 per request kind and server, the load average of the machine (``os.getloadavg``)
+sampled every second during the run, and how many answers of the two servers were identical
+(every number except the timings). Verify answers can differ when a rung is stopped by its
+time budget.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+from pathlib import Path
+
+from studio_load import Client, drag_goal, drawn_curve, free_port, percentile
+
+KINDS = ("soft-robot", "plan", "plan-printer", "verify")
+
+
+class Server:
+    """One ``amorsyn serve`` process on a free loopback port."""
+
+    def __init__(self, label: str, pythonpath: str | None):
+        self.label, self.port = label, free_port()
+        env = dict(os.environ)
+        if pythonpath is not None:
+            env["PYTHONPATH"] = pythonpath
+        t0 = time.perf_counter()
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "amorsyn", "serve", "--port", str(self.port)], stdout=subprocess.DEVNULL, env=env
+        )
+        url = f"http://127.0.0.1:{self.port}"
+        while True:
+            try:
+                urllib.request.urlopen(f"{url}/", timeout=5).read()
+                break
+            except OSError:
+                if self.process.poll() is not None:
+                    sys.exit(f"amorsyn serve ({label}) exited")
+                time.sleep(0.02)
+        self.first_page = time.perf_counter() - t0
+        while not json.load(urllib.request.urlopen(f"{url}/api/status"))["ready"]:
+            time.sleep(0.05)
+        self.ready = time.perf_counter() - t0
+        self.client = Client(self.port)
+
+    def ask(self, path: str, body: dict) -> tuple[float, dict]:
+        status, seconds, answer = self.client.post_answer(path, body)
+        if status != 200:
+            sys.exit(f"{self.label}: {path} answered {status}: {answer}")
+        return seconds, answer
+
+    def stop(self) -> None:
+        self.process.terminate()
+        self.process.wait(timeout=30)
+
+
+def request(kind: str, k: int) -> tuple[str, dict]:
+    import random
+
+    if kind == "soft-robot":
+        return "/api/soft-robot", drag_goal(k)
+    if kind == "verify":
+        return "/api/soft-robot", {**drag_goal(7 * k + 3), "mode": "verify"}
+    points = drawn_curve(random.Random(k))
+    if kind == "plan":
+        return "/api/plan", {"points": points}
+    on_bed = [[10 + 0.8 * (x - 20), y] for x, y in points]  # within the printer's 220 mm bed
+    return "/api/plan", {"points": on_bed, "printer": "generic-marlin"}
+
+
+def without_timings(answer: object) -> object:
+    """The answer with every ``seconds`` field dropped (the numbers two servers must agree on)."""
+    if isinstance(answer, dict):
+        return {k: without_timings(v) for k, v in answer.items() if k != "seconds"}
+    if isinstance(answer, list):
+        return [without_timings(v) for v in answer]
+    return answer
+
+
+class LoadSampler(threading.Thread):
+    """``os.getloadavg()`` (1-minute) every second while the measurement runs."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.samples: list[float] = [os.getloadavg()[0]]
+        self.stopped = threading.Event()
+
+    def run(self) -> None:
+        while not self.stopped.wait(1.0):
+            self.samples.append(os.getloadavg()[0])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--baseline-src", type=Path, help="source directory of the code to compare against")
+    parser.add_argument("--drags", type=int, default=200)
+    parser.add_argument("--plans", type=int, default=60, help="plans of each kind (plain, printer)")
+    parser.add_argument("--verifies", type=int, default=40)
+    args = parser.parse_args()
+
+    servers = [Server("this tree", None)]
+    try:
+        if args.baseline_src is not None:
+            servers.append(Server(f"baseline {args.baseline_src}", str(args.baseline_src.resolve())))
+        for s in servers:
+            print(f"{s.label}: first page {s.first_page:.2f} s after start (target 3 s), models loaded at {s.ready:.2f} s")
+        counts = {"soft-robot": args.drags, "plan": args.plans, "plan-printer": args.plans, "verify": args.verifies}
+        for s in servers:  # one request of each kind, not timed
+            for kind in KINDS:
+                s.ask(*request(kind, 0))
+        times = {(kind, s.label): [] for kind in KINDS for s in servers}
+        same = dict.fromkeys(KINDS, 0)
+        sampler = LoadSampler()
+        sampler.start()
+        for kind in KINDS:
+            for k in range(counts[kind]):
+                order = servers if k % 2 == 0 else servers[::-1]
+                answers = {}
+                for s in order:
+                    seconds, answers[s.label] = s.ask(*request(kind, k))
+                    times[kind, s.label].append(1000 * seconds)
+                kept = [without_timings(a) for a in answers.values()]
+                same[kind] += all(a == kept[0] for a in kept)
+        sampler.stopped.set()
+        loads = sampler.samples + [os.getloadavg()[0]]
+    finally:
+        for s in servers:
+            s.stop()
+
+    print(
+        f"\nmachine load during the run (1-minute load average, {os.cpu_count()} cores): "
+        f"min {min(loads):.2f}, mean {sum(loads) / len(loads):.2f}, max {max(loads):.2f}\n"
+    )
+    print("| request | server | requests | p50 ms | p95 ms | p99 ms |")
+    print("|---|---|---:|---:|---:|---:|")
+    for (kind, label), ts in times.items():
+        print(
+            f"| {kind} | {label} | {len(ts)} | {percentile(ts, 50):.1f} | {percentile(ts, 95):.1f} | "
+            f"{percentile(ts, 99):.1f} |"
+        )
+    if len(servers) > 1:
+        print()
+        for kind in KINDS:
+            p95 = [percentile(times[kind, s.label], 95) for s in servers]
+            print(f"{kind}: p95 this tree / baseline = {p95[0] / p95[1]:.2f}; identical answers {same[kind]} of {counts[kind]}")
+
+
+if __name__ == "__main__":
+    main()
