@@ -123,7 +123,9 @@ def main() -> None:
         if args.baseline_src is not None:
             servers.append(Server(f"baseline {args.baseline_src}", str(args.baseline_src.resolve())))
         for s in servers:
-            print(f"{s.label}: first page {s.first_page:.2f} s after start (target 3 s), models loaded at {s.ready:.2f} s")
+            print(
+                f"{s.label}: first page {s.first_page:.2f} s after start (target 3 s), models loaded at {s.ready:.2f} s"
+            )
         counts = {"soft-robot": args.drags, "plan": args.plans, "plan-printer": args.plans, "verify": args.verifies}
         for s in servers:  # one request of each kind, not timed
             for kind in KINDS:
@@ -162,7 +164,8 @@ def main() -> None:
         print()
         for kind in KINDS:
             p95 = [percentile(times[kind, s.label], 95) for s in servers]
-            print(f"{kind}: p95 this tree / baseline = {p95[0] / p95[1]:.2f}; identical answers {same[kind]} of {counts[kind]}")
+            identical = f"identical answers {same[kind]} of {counts[kind]}"
+            print(f"{kind}: p95 this tree / baseline = {p95[0] / p95[1]:.2f}; {identical}")
 
 
 if __name__ == "__main__":

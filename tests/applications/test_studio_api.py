@@ -138,8 +138,9 @@ def test_plan_matches_amorsyn_plan(client, tmp_path):
     )
     moves = lambda text: [line for line in text.splitlines() if line.startswith("G")]  # noqa: E731
     assert moves(answer["gcode"]) == moves((tmp_path / "extruder_path.gcode").read_text())
-    fiber = np.loadtxt(tmp_path / "fiber_planned.csv", delimiter=",", skiprows=1)
-    np.testing.assert_allclose(answer["planned"], fiber, atol=2e-6)
+    for name in ("planned", "unplanned"):
+        fiber = np.loadtxt(tmp_path / f"fiber_{name}.csv", delimiter=",", skiprows=1)
+        np.testing.assert_allclose(answer[name], fiber, atol=2e-6)
 
 
 def test_a_printer_profile_gives_the_program_of_amorsyn_plan_printer(client):
@@ -319,12 +320,22 @@ def test_a_failed_simulation_is_null_not_a_server_error(client):
     assert answer.json()["realizations"] == [None] and answer.json()["failed"] == 1
 
 
-def test_densify_keeps_vertices_and_spaces_points_at_most_a_step():
-    from amorsyn.applications.studio.fiber import densify
-
-    dense = densify(np.array([[0.0, 0.0], [0.012, 0.0], [0.012, 0.0], [0.012, 0.004]]), 0.005)
-    np.testing.assert_allclose(dense[:, 0], [0, 0.004, 0.008, 0.012, 0.012, 0.012], atol=1e-15)
-    np.testing.assert_allclose(dense[:, 1], [0, 0, 0, 0, 0, 0.004], atol=1e-15)
+def test_inference_mode_drags_give_the_fem_s_numbers_and_leave_its_gradients_working():
+    # a fresh interpreter, so that the FEM's cached constants are first made in inference mode
+    code = """if True:
+        import numpy as np, torch
+        from amorsyn.applications.studio.engine import true_realizations
+        from amorsyn.problems.soft_robot import fem
+        from amorsyn.problems.soft_robot.problem import SoftRobot
+        theta = np.linspace(0.85, 1.15, 40)[None]
+        fast = true_realizations(SoftRobot(), theta)
+        assert np.array_equal(fast, SoftRobot().simulate(theta)), "inference mode changed the FEM's answer"
+        t = torch.tensor(theta, requires_grad=True)
+        fem.simulate_torch(t)[0, 5, 1].backward()
+        assert torch.isfinite(t.grad).all() and t.grad.abs().max() > 0
+    """
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-2000:]
 
 
 def test_a_slow_request_does_not_hold_up_quick_ones():

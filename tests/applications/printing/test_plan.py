@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from amorsyn.applications.printing.gcode import write_gcode
-from amorsyn.applications.printing.plan import plan
+from amorsyn.applications.printing.plan import DENSIFY_STEP, densify, laid_fiber, laid_fibers, plan
 from amorsyn.applications.printing.targets import check_target, read_target
 from amorsyn.data import Dataset
 from amorsyn.problems.extruder_path.materials import material
@@ -197,3 +197,30 @@ def test_gcode_units_feed_and_origin(tmp_path):
     assert "G20" in text and "F14.1732" in text
     with pytest.raises(ValueError, match="feed_rate"):
         write_gcode(tmp_path / "c.gcode", points, feed_rate=-1)
+
+
+def test_densify_keeps_vertices_and_spaces_points_at_most_a_step():
+    dense = densify(np.array([[0.0, 0.0], [0.012, 0.0], [0.012, 0.0], [0.012, 0.004]]), 0.005)
+    np.testing.assert_allclose(dense[:, 0], [0, 0.004, 0.008, 0.012, 0.012, 0.012], atol=1e-15)
+    np.testing.assert_allclose(dense[:, 1], [0, 0, 0, 0, 0, 0.004], atol=1e-15)
+
+
+def test_densify_gives_the_points_of_linspace_on_every_segment():
+    path = np.cumsum(np.random.default_rng(3).normal(0, 0.02, (60, 2)), axis=0)
+    expected = [path[:1]]
+    for a, b in zip(path[:-1], path[1:], strict=True):
+        k = max(1, int(np.ceil(np.hypot(*(b - a)) / DENSIFY_STEP)))
+        expected.append(a + np.linspace(0.0, 1.0, k + 1)[1:, None] * (b - a))
+    assert np.array_equal(densify(path), np.concatenate(expected))
+    assert np.array_equal(densify(path[:1]), path[:1])
+
+
+def test_laid_fibers_in_one_batch_are_laid_fiber_s_path_by_path():
+    problem = ExtruderPath()
+    s = np.linspace(0.0, 1.0, 80)[:, None]
+    paths = [np.hstack([1.2 * s, 0.2 * np.sin(6 * s)]), np.hstack([0.5 * s, 0.1 * s**2])]
+    paths.append(paths[0][::-1])
+    fibers = laid_fibers(problem, paths, ["a", "b", "c"])
+    assert len({len(densify(p)) for p in paths}) > 1  # the shorter ones padded in the batch
+    for fiber, path in zip(fibers, paths, strict=True):
+        assert np.array_equal(fiber, laid_fiber(problem, path))

@@ -26,10 +26,8 @@ networks' 10 cm; see :mod:`.targets`).
 from __future__ import annotations
 
 import json
-import math
 import time
 from collections.abc import Sequence
-from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -153,8 +151,9 @@ def plan(
     design = np.asarray(synthesize(goal), dtype=np.float64)[0]
     seconds = time.perf_counter() - t0
 
-    planned = laid_fiber(problem, design, "the planned extruder path")
-    unplanned = laid_fiber(problem, points - start, "the target itself (unplanned)")
+    planned, unplanned = laid_fibers(
+        problem, [design, points - start], ["the planned extruder path", "the target itself (unplanned)"]
+    )
     scale = UNITS[units]  # model units per target unit
     target_points = goal[0]
     chamfer_planned = geometry.chamfer_distance(chamfer_points(planned), target_points) / scale
@@ -203,12 +202,19 @@ def plan(
 
 
 def densify(path: np.ndarray, step: float = DENSIFY_STEP) -> np.ndarray:
-    """The same polyline with points inserted at most ``step`` apart (its vertices kept)."""
-    out = [path[:1]]
-    for a, b in pairwise(path):
-        k = max(1, int(math.ceil(np.hypot(*(b - a)) / step)))
-        out.append(a + np.linspace(0.0, 1.0, k + 1)[1:, None] * (b - a))
-    return np.concatenate(out)
+    """The same polyline with points inserted at most ``step`` apart (its vertices kept).
+
+    Segment ``a -> b`` cut into ``k = ceil(|b - a| / step)`` pieces (at least one) gets the points
+    ``a + (j / k) (b - a)``, ``j = 1..k``, the last one ``b`` itself: ``np.linspace``'s values,
+    computed for every segment at once (a loop over segments cost milliseconds a plan)."""
+    path = np.asarray(path, dtype=np.float64)
+    a, b = path[:-1], path[1:]
+    pieces = np.maximum(1, np.ceil(np.hypot(*(b - a).T) / step)).astype(np.intp)
+    owner = np.repeat(np.arange(len(a)), pieces)  # the segment of each new point
+    j = np.arange(1, len(owner) + 1) - np.repeat(np.cumsum(pieces) - pieces, pieces)  # 1..k in each
+    k = pieces[owner]
+    fraction = np.where(j == k, 1.0, j * (1.0 / k))
+    return np.concatenate([path[:1], a[owner] + fraction[:, None] * (b - a)[owner]])
 
 
 def laid_fiber(problem: Any, path: np.ndarray, what: str = "the path") -> np.ndarray:
@@ -235,42 +241,30 @@ def laid_fiber(problem: Any, path: np.ndarray, what: str = "the path") -> np.nda
 
 
 def laid_fibers(problem: Any, paths: Sequence[np.ndarray], whats: Sequence[str]) -> list[np.ndarray]:
-    """:func:`laid_fiber` of every path, laid in one batch of the simulator (the leash is vectorised
-    over paths): each path is densified to the same number of points, collinear points added along
-    its own segments so the nozzle's route is unchanged. If the batch fails, the paths are laid one
-    by one, so that the error names the path that fails."""
-    dense = [np.asarray(p, dtype=np.float64) for p in paths]
-    count = max(len(densify(p)) for p in dense)
+    """:func:`laid_fiber` of every path, the same fibers, for ``amorsyn plan``, print jobs and the studio.
+
+    The leash lays them in one batch, since it steps every path of a batch together (two fibers
+    cost about one): each densified path is padded to the batch's length by repeating its last
+    point, where the nozzle rests, which lays nothing more (the touchdowns there are the fiber's
+    end and are dropped). Other simulators lay path after path. If the batch fails, the paths are
+    laid one by one, so that the error names the path that fails."""
+    paths = [np.asarray(p, dtype=np.float64) for p in paths]
+    if getattr(problem, "simulator", "leash") != "leash" or len(paths) < 2:
+        return [laid_fiber(problem, p, what) for p, what in zip(paths, whats, strict=True)]
+    dense = [densify(p) for p in paths]
+    count = max(len(d) for d in dense)
     try:
-        u = problem.lay(np.stack([_densify_to(p, count) for p in dense]))
+        u = problem.lay(np.stack([np.concatenate([d, np.repeat(d[-1:], count - len(d), axis=0)]) for d in dense]))
     except (RuntimeError, ValueError, ArithmeticError):
         u = None
     fibers = []
-    for k, (path, what) in enumerate(zip(dense, whats, strict=True)):
+    for k, (path, what) in enumerate(zip(paths, whats, strict=True)):
         if u is None or not np.isfinite(u[k]).all():
             fibers.append(laid_fiber(problem, path, what))  # raises the one-line error naming the path
             continue
         keep = np.concatenate([[True], np.any(np.abs(np.diff(u[k], axis=0)) > 1e-12, axis=1)])
         fibers.append(u[k][keep])
     return fibers
-
-
-def _densify_to(path: np.ndarray, count: int, step: float = DENSIFY_STEP) -> np.ndarray:
-    """The polyline with ``count`` points: its vertices, points at most ``step`` apart, and the
-    further points spread over its segments in proportion to their lengths (all on the segments)."""
-    seg = np.hypot(*np.diff(path, axis=0).T)
-    pieces = np.maximum(1, np.ceil(seg / step)).astype(np.int64)
-    extra = count - 1 - int(pieces.sum())
-    if extra > 0:
-        add = np.floor(extra * seg / seg.sum()).astype(np.int64)
-        left = extra - int(add.sum())
-        add[np.argsort(-seg / (pieces + add), kind="stable")[:left]] += 1  # left < len(seg)
-        pieces += add
-    owner = np.repeat(np.arange(len(seg)), pieces)  # the segment of each piece
-    first = np.cumsum(pieces) - pieces
-    fraction = (np.arange(len(owner)) - first[owner]) / pieces[owner]
-    points = path[owner] + fraction[:, None] * (path[owner + 1] - path[owner])
-    return np.concatenate([points, path[-1:]])
 
 
 def chamfer_points(fiber: np.ndarray) -> np.ndarray:

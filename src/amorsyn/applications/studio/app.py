@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import anyio.to_thread
+import numpy as np
 from anyio import CapacityLimiter
 from starlette.applications import Starlette
 from starlette.exceptions import HTTPException
@@ -112,20 +113,29 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
 
         return {"printers": await run(describe_printers, quick=True)}
 
+    # Each request hands its work to a worker thread once (the model's look-up, the checks that
+    # need its shapes, the numbers): every hop between threads waits for a core on a busy machine.
     async def synthesize(request: Request) -> dict[str, Any]:
         data = await read_body(request)
         name = v.choice(data, "model", engine.model_names())
         goals = v.field(data, "goals", list)
-        shape = tuple(await run(lambda: engine.model(name).problem.goal_shape, quick=True))
-        array = v.array({"goals": goals}, "goals", shape, v.MAX_BATCH)
         steps = v.count(data, "refine_steps", v.MAX_REFINE_STEPS)
-        return await run(engine.synthesize, name, array, steps, quick=steps == 0)
+
+        def answer() -> dict[str, Any]:
+            shape = tuple(engine.model(name).problem.goal_shape)
+            return engine.synthesize(name, v.array({"goals": goals}, "goals", shape, v.MAX_BATCH), steps)
+
+        return await run(answer, quick=steps == 0)
 
     async def simulate(request: Request) -> dict[str, Any]:
         data = await read_body(request)
         name = v.choice(data, "model", engine.model_names())
-        shape = tuple(await run(lambda: engine.model(name).problem.design_shape, quick=True))
-        return await run(engine.simulate, name, v.array(data, "designs", shape, v.MAX_BATCH))
+
+        def answer() -> dict[str, Any]:
+            shape = tuple(engine.model(name).problem.design_shape)
+            return engine.simulate(name, v.array(data, "designs", shape, v.MAX_BATCH))
+
+        return await run(answer)
 
     async def plan(request: Request) -> dict[str, Any]:
         from ..printing.profiles import shipped_profiles
@@ -135,22 +145,23 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
         material = v.choice(data, "material", MATERIALS, "carbon-fiber")
         units = v.choice(data, "units", UNITS, "mm")
         printer_name = data.get("printer")
-        printer = None
         if printer_name is not None:
             printer_name = v.choice(data, "printer", shipped_profiles())
             if data.get("feed_rate") is not None:
                 raise v.RequestError("field 'feed_rate' is the printer profile's print_speed when 'printer' is given")
-            printer = await run(load_printer, printer_name, quick=True)
         feed_rate = v.number(data, "feed_rate", 1.0, 100_000.0, 360.0 if units != "in" else 360.0 / 25.4)
         if "file" in data:
             upload = v.field(data, "file", dict)
-            name, text = v.field(upload, "name", str), v.field(upload, "text", str)
-            points = await run(read_upload, name, text)
+            target = functools.partial(read_upload, v.field(upload, "name", str), v.field(upload, "text", str))
         else:
-            points = v.array(data, "points", (2,), v.MAX_POINTS)
-        entry = await run(engine.model, f"extruder-path-{material}")
-        answer = await run(plan_points, entry, points, units, feed_rate, printer)
-        return {"material": material, **answer}
+            target = functools.partial(np.asarray, v.array(data, "points", (2,), v.MAX_POINTS))
+
+        def answer() -> dict[str, Any]:
+            printer = None if printer_name is None else load_printer(printer_name)
+            entry = engine.model(f"extruder-path-{material}")
+            return {"material": material, **plan_points(entry, target(), units, feed_rate, printer)}
+
+        return await run(answer)
 
     async def soft_robot(request: Request) -> dict[str, Any]:
         data = await read_body(request)

@@ -69,13 +69,17 @@ class Engine:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._models: dict[str, ShippedModel] = {}
+        self._names: list[str] | None = None
         self.ready = threading.Event()
 
     # ---- models -----------------------------------------------------------------------------------
     def model_names(self) -> list[str]:
+        """The shipped models' names, read from the package once (every request checks a name)."""
         from ...runs import shipped_names
 
-        return shipped_names()
+        if self._names is None:
+            self._names = shipped_names()
+        return self._names
 
     def model(self, name: str) -> ShippedModel:
         """The shipped model ``name`` (a :class:`RequestError` 404 for any other name)."""
@@ -177,7 +181,7 @@ class Engine:
         entry = self.model(name)
         designs = check(entry.problem.check_designs, designs)
         t0 = time.perf_counter()
-        u = np.asarray(entry.problem.simulate(designs), dtype=np.float64)
+        u = true_realizations(entry.problem, designs)
         solved: list[bool] = [bool(np.isfinite(row).all()) for row in u]
         return {
             "model": name,
@@ -213,7 +217,7 @@ class Engine:
             synthesize = self.refined(entry, refine_steps if mode == "refine" else 0)
             theta = np.clip(synthesize(g), *problem.design_bounds())
             t1 = time.perf_counter()
-            u = problem.simulate(theta)
+            u = true_realizations(problem, theta)
             seconds = {"synthesize": t1 - t0, "simulate": time.perf_counter() - t1}
         from ...problems.soft_robot.mesh import TOP_MIDPOINT
 
@@ -302,6 +306,15 @@ class Engine:
             "speed": problem.speed,
             "seconds": time.perf_counter() - t0,
         }
+
+
+def true_realizations(problem: Any, designs: np.ndarray) -> np.ndarray:
+    """``problem.simulate(designs)`` in PyTorch's inference mode: the same numbers, and the FEM's
+    many small tensor operations skip the autograd bookkeeping (about a sixth of a solve)."""
+    import torch
+
+    with torch.inference_mode():
+        return np.asarray(problem.simulate(designs), dtype=np.float64)
 
 
 def check(checker: Callable[[np.ndarray], np.ndarray], values: np.ndarray) -> np.ndarray:

@@ -1,13 +1,14 @@
 """The fiber-planning tab: a drawn or uploaded target in, the planned path and both fibers out.
 
 The same steps as :func:`amorsyn.applications.printing.plan.plan` (check the target, encode it,
-lay the fiber of the planned path and of the target itself with the true simulator, both Chamfer
-distances), kept in memory: no plot, and the CSV and G-code returned as text for the page to
-offer as downloads: the plain G-code of ``amorsyn plan``, or with a shipped printer profile chosen
-by name the printer program of ``amorsyn plan --printer`` (:func:`.gcode.job_gcode`), after the
-same checks of the path against the printer (long enough, on the bed). An uploaded file is
-written under a fresh temporary directory with a name the server picks (``target.csv`` or
-``target.svg``), so the client's file name never reaches a path.
+lay the fiber of the planned path and of the target itself with the true simulator, by the same
+:func:`~amorsyn.applications.printing.plan.laid_fibers`, both Chamfer distances), kept in memory:
+no plot, and the CSV and G-code returned as text for the page to offer as downloads: the plain
+G-code of ``amorsyn plan``, or with a shipped printer profile chosen by name the printer program
+of ``amorsyn plan --printer`` (:func:`.gcode.job_gcode`), after the same checks of the path
+against the printer (long enough, on the bed). An uploaded file is written under a fresh
+temporary directory with a name the server picks (``target.csv`` or ``target.svg``), so the
+client's file name never reaches a path.
 """
 
 from __future__ import annotations
@@ -52,35 +53,6 @@ def demo_target() -> np.ndarray:
     """A 200 mm sine wave (the warm-up request and the benchmark's drawn curve)."""
     s = np.linspace(0.0, 1.0, 200)
     return np.stack([20 + 200 * s, 80 + 30 * np.sin(2 * np.pi * s)], axis=1)
-
-
-def densify(path: np.ndarray, step: float) -> np.ndarray:
-    """``amorsyn plan``'s densification (:func:`..printing.plan.densify`), imported when first used."""
-    from ..printing.plan import densify as plan_densify
-
-    return plan_densify(path, step)
-
-
-def laid_fibers(problem: Any, paths: list[np.ndarray]) -> list[np.ndarray]:
-    """The fibers the true simulator lays along ``paths`` (model units), repeated touchdowns dropped.
-
-    The paths are densified, then padded to one length by repeating their last point and laid in
-    one batch: the leash steps every path of a batch together, so two fibers cost about one, and
-    the padding changes no fiber (the nozzle rests at the end; the test suite checks the fibers
-    against ``amorsyn plan``'s).
-    """
-    from ..printing.plan import DENSIFY_STEP
-
-    dense = [densify(np.asarray(p, dtype=np.float64), DENSIFY_STEP) for p in paths]
-    n = max(len(d) for d in dense)
-    batch = np.stack([np.concatenate([d, np.repeat(d[-1:], n - len(d), axis=0)]) for d in dense])
-    fibers = []
-    for u in problem.lay(batch):
-        if not np.isfinite(u).all():
-            raise RequestError("the simulator could not lay fiber along the path")
-        keep = np.concatenate([[True], np.any(np.abs(np.diff(u, axis=0)) > 1e-12, axis=1)])
-        fibers.append(u[keep])
-    return fibers
 
 
 SCRATCH = Path("/dev/shm") if Path("/dev/shm").is_dir() else None
@@ -135,6 +107,7 @@ def plan_points(
     from ...problems.extruder_path import geometry
     from ...problems.extruder_path.polylines import CHAMFER_SPACING, fiber_points, uniform_resample
     from ..printing.gcode import job_gcode, write_gcode
+    from ..printing.plan import laid_fibers
     from ..printing.targets import UNITS, check_target
 
     if len(raw) > MAX_POINTS:
@@ -152,7 +125,12 @@ def plan_points(
     goal = uniform_resample((points - start)[None], problem.n_points)
     design = np.asarray(entry.synthesize(goal), dtype=np.float64)[0]
     t1 = time.perf_counter()
-    planned, unplanned = laid_fibers(problem, [design, points - start])
+    try:  # amorsyn plan's fibers: both in one batch of the leash
+        planned, unplanned = laid_fibers(
+            problem, [design, points - start], ["the planned extruder path", "the target itself (unplanned)"]
+        )
+    except ValueError as e:
+        raise RequestError(str(e)) from None
     scale = UNITS[units]
     chamfer = lambda fiber: geometry.chamfer_distance(fiber_points(fiber[None], CHAMFER_SPACING)[0], goal[0]) / scale  # noqa: E731
     to_file = lambda p: (p + start) / scale  # noqa: E731 - model frame -> the target's frame and units
