@@ -26,12 +26,11 @@ import json
 import os
 import subprocess
 import sys
-import threading
 import time
 import urllib.request
 from pathlib import Path
 
-from studio_load import Client, drag_goal, drawn_curve, free_port, percentile
+from studio_load import Client, LoadSampler, bed_curve, drag_goal, drawn_curve, free_port, percentile
 
 KINDS = ("soft-robot", "plan", "plan-printer", "verify")
 
@@ -81,11 +80,9 @@ def request(kind: str, k: int) -> tuple[str, dict]:
         return "/api/soft-robot", drag_goal(k)
     if kind == "verify":
         return "/api/soft-robot", {**drag_goal(7 * k + 3), "mode": "verify"}
-    points = drawn_curve(random.Random(k))
     if kind == "plan":
-        return "/api/plan", {"points": points}
-    on_bed = [[10 + 0.8 * (x - 20), y] for x, y in points]  # within the printer's 220 mm bed
-    return "/api/plan", {"points": on_bed, "printer": "generic-marlin"}
+        return "/api/plan", {"points": drawn_curve(random.Random(k))}
+    return "/api/plan", {"points": bed_curve(random.Random(k)), "printer": "generic-marlin"}
 
 
 def without_timings(answer: object) -> object:
@@ -95,19 +92,6 @@ def without_timings(answer: object) -> object:
     if isinstance(answer, list):
         return [without_timings(v) for v in answer]
     return answer
-
-
-class LoadSampler(threading.Thread):
-    """``os.getloadavg()`` (1-minute) every second while the measurement runs."""
-
-    def __init__(self) -> None:
-        super().__init__(daemon=True)
-        self.samples: list[float] = [os.getloadavg()[0]]
-        self.stopped = threading.Event()
-
-    def run(self) -> None:
-        while not self.stopped.wait(1.0):
-            self.samples.append(os.getloadavg()[0])
 
 
 def main() -> None:
@@ -143,16 +127,12 @@ def main() -> None:
                     times[kind, s.label].append(1000 * seconds)
                 kept = [without_timings(a) for a in answers.values()]
                 same[kind] += all(a == kept[0] for a in kept)
-        sampler.stopped.set()
-        loads = sampler.samples + [os.getloadavg()[0]]
+        load = sampler.finish()
     finally:
         for s in servers:
             s.stop()
 
-    print(
-        f"\nmachine load during the run (1-minute load average, {os.cpu_count()} cores): "
-        f"min {min(loads):.2f}, mean {sum(loads) / len(loads):.2f}, max {max(loads):.2f}\n"
-    )
+    print(f"\n{load}\n")
     print("| request | server | requests | p50 ms | p95 ms | p99 ms |")
     print("|---|---|---:|---:|---:|---:|")
     for (kind, label), ts in times.items():

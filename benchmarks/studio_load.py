@@ -10,10 +10,12 @@ clients at once over the JSON API.
    followed by the same work in this process without HTTP as the baseline: the encoder plus the
    FEM solve, and ``plan.plan`` (what ``amorsyn plan`` runs, its files and figure written).
 3. ``--clients`` clients at once, ``--requests`` requests in all, mixed over the endpoints
-   (soft-robot drags, synthesize, simulate, plan, ballistic); stops early after ``--max-seconds``.
+   (:data:`MIX`: soft-robot drags, verify drags, synthesize, simulate, plans plain and for a
+   printer profile, ballistic); stops early after ``--max-seconds``.
 
-Prints a table per phase (requests, errors, p50/p95/p99 latency in ms, throughput), the server's
-resident memory before and after the load, and each warm p95's ratio to its in-process baseline.
+Prints a table per phase (requests, errors, p50/p95/p99 latency in ms, throughput) with the
+machine's load average during it (the machine may be shared), the server's resident memory
+before and after the load, and each warm p95's ratio to its in-process baseline.
 """
 
 from __future__ import annotations
@@ -33,7 +35,18 @@ import threading
 import time
 import urllib.request
 
-MIX = {"soft-robot": 0.5, "synthesize": 0.15, "simulate": 0.1, "plan": 0.1, "ballistic": 0.15}
+MIX = {
+    "soft-robot": 0.4,
+    "verify": 0.05,
+    "synthesize": 0.15,
+    "simulate": 0.1,
+    "plan": 0.08,
+    "plan-printer": 0.07,
+    "ballistic": 0.15,
+}
+"""Shares of the concurrent phase: drags of the encoder's design and of the verified one (the
+ladder, its default budget), the generic endpoints, plans with the plain G-code and for the
+``generic-marlin`` printer profile, and the ballistic slider."""
 
 
 def free_port() -> int:
@@ -56,6 +69,11 @@ def drawn_curve(rng: random.Random) -> list[list[float]]:
     return [[20 + length * i / (n - 1), 80 + amp * math.sin(phase + 6.28 * i / (n - 1))] for i in range(n)]
 
 
+def bed_curve(rng: random.Random) -> list[list[float]]:
+    """A drawn curve moved and squeezed onto the 220 mm bed of the ``generic-marlin`` profile."""
+    return [[10 + 0.8 * (x - 20), y] for x, y in drawn_curve(rng)]
+
+
 def drag_goal(k: int) -> dict:
     """Point k of a drag: the target sweeps an arc above the robot, the obstacle stays."""
     a = 0.35 + 0.02 * (k % 120)
@@ -66,12 +84,16 @@ def request_body(kind: str, k: int, rng: random.Random) -> tuple[str, dict]:
     goal = drag_goal(k)
     if kind == "soft-robot":
         return "/api/soft-robot", goal
+    if kind == "verify":
+        return "/api/soft-robot", {**drag_goal(7 * k + 3), "mode": "verify"}
     if kind == "synthesize":
         return "/api/synthesize", {"model": "soft-robot", "goals": [goal["target"] + goal["obstacle"]]}
     if kind == "simulate":
         return "/api/simulate", {"model": "soft-robot", "designs": [[rng.uniform(0.85, 1.15) for _ in range(40)]]}
     if kind == "plan":
         return "/api/plan", {"points": drawn_curve(rng)}
+    if kind == "plan-printer":
+        return "/api/plan", {"points": bed_curve(rng), "printer": "generic-marlin"}
     return "/api/ballistic", {"distance": rng.uniform(0.5, 10.0)}
 
 
@@ -94,6 +116,27 @@ class Client:
         payload = response.read()
         seconds = time.perf_counter() - t0
         return response.status, seconds, json.loads(payload) if payload else {}
+
+
+class LoadSampler(threading.Thread):
+    """The machine's 1-minute load average (``os.getloadavg``) every second while a phase runs."""
+
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.samples: list[float] = [os.getloadavg()[0]]
+        self.stopped = threading.Event()
+
+    def run(self) -> None:
+        while not self.stopped.wait(1.0):
+            self.samples.append(os.getloadavg()[0])
+
+    def finish(self) -> str:
+        self.stopped.set()
+        loads = [*self.samples, os.getloadavg()[0]]
+        return (
+            f"machine load (1-minute load average, {os.cpu_count()} cores) during it: min {min(loads):.2f}, "
+            f"mean {sum(loads) / len(loads):.2f}, max {max(loads):.2f}"
+        )
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -221,11 +264,13 @@ def main() -> None:
 
         with tempfile.TemporaryDirectory() as scratch:
             base = baselines(scratch)
+            load = LoadSampler()
+            load.start()
             drags, drag_base, wall_d = sequential(port, "soft-robot", args.warm_drags, base["soft-robot"])
             plans, plan_base, wall_p = sequential(port, "plan", args.warm_plans, base["plan"])
         table("One client, warm (targets: soft-robot p95 <= 50 ms, plan p95 <= 150 ms)", {"soft-robot": drags}, wall_d)
         table("", {"plan": plans}, wall_p)
-        print()
+        print(f"\n{load.finish()}\n")
         for name, rs, local in (("soft-robot", drags, drag_base), ("plan", plans, plan_base)):
             p95, local95 = percentile([s for _, s in rs], 95), percentile(local, 95)
             what = "plan.plan (amorsyn plan's work)" if name == "plan" else "encoder + FEM"
@@ -235,10 +280,13 @@ def main() -> None:
             )
 
         before = rss_mb(server.pid)
+        load = LoadSampler()
+        load.start()
         results, wall = concurrent(port, args.clients, args.requests, args.max_seconds)
         after = rss_mb(server.pid)
         done = sum(len(r) for r in results.values())
         table(f"{args.clients} clients at once, {done} requests mixed ({wall:.1f} s)", results, wall)
+        print(f"\n{load.finish()}; {done / wall:.1f} requests/s in all")
         print(f"\nserver memory (RSS): {before:.0f} MB before the load, {after:.0f} MB after")
         if done < args.requests:
             print(f"stopped after --max-seconds {args.max_seconds:g}: {done} of {args.requests} requests")
