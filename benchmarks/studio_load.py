@@ -174,11 +174,16 @@ def sequential(port: int, kind: str, n: int, baseline) -> tuple[list[tuple[int, 
     return http, local, wall
 
 
-def concurrent(port: int, clients: int, total: int, max_seconds: float) -> tuple[dict, float]:
+def concurrent(
+    port: int, clients: int, total: int, max_seconds: float, server_pid: int
+) -> tuple[dict, float, list[tuple[int, float]]]:
+    """The mixed load; also the server's RSS (MB) after each quarter of the requests, so that a
+    steady growth shows apart from a one-off rise."""
     rng = random.Random(0)
     kinds = rng.choices(list(MIX), weights=list(MIX.values()), k=total)
     results: dict[str, list[tuple[int, float]]] = {k: [] for k in MIX}
-    lock, next_index = threading.Lock(), [0]
+    lock, next_index, memory = threading.Lock(), [0], []
+    quarters = {total * q // 4 for q in range(1, 5)}
     deadline = time.monotonic() + max_seconds
 
     def work(seed: int) -> None:
@@ -195,6 +200,9 @@ def concurrent(port: int, clients: int, total: int, max_seconds: float) -> tuple
                 status, seconds, client = 0, math.nan, Client(port)
             with lock:
                 results[kinds[k]].append((status, seconds))
+                done = sum(len(r) for r in results.values())
+                if done in quarters:
+                    memory.append((done, rss_mb(server_pid)))
 
     threads = [threading.Thread(target=work, args=(i,)) for i in range(clients)]
     t0 = time.perf_counter()
@@ -202,7 +210,7 @@ def concurrent(port: int, clients: int, total: int, max_seconds: float) -> tuple
         t.start()
     for t in threads:
         t.join()
-    return results, time.perf_counter() - t0
+    return results, time.perf_counter() - t0, memory
 
 
 def baselines(scratch: str) -> dict:
@@ -282,12 +290,13 @@ def main() -> None:
         before = rss_mb(server.pid)
         load = LoadSampler()
         load.start()
-        results, wall = concurrent(port, args.clients, args.requests, args.max_seconds)
+        results, wall, memory = concurrent(port, args.clients, args.requests, args.max_seconds, server.pid)
         after = rss_mb(server.pid)
         done = sum(len(r) for r in results.values())
         table(f"{args.clients} clients at once, {done} requests mixed ({wall:.1f} s)", results, wall)
         print(f"\n{load.finish()}; {done / wall:.1f} requests/s in all")
-        print(f"\nserver memory (RSS): {before:.0f} MB before the load, {after:.0f} MB after")
+        steps = ", ".join(f"{mb:.0f} MB after {n}" for n, mb in memory)
+        print(f"\nserver memory (RSS): {before:.0f} MB before the load; {steps}; {after:.0f} MB at the end")
         if done < args.requests:
             print(f"stopped after --max-seconds {args.max_seconds:g}: {done} of {args.requests} requests")
         drag_median = statistics.median(s for _, s in results["soft-robot"])
