@@ -13,10 +13,11 @@ the order alternating, so that a busy moment of the shared machine touches both 
 * ``plan-printer``: the same for the ``generic-marlin`` printer profile;
 * ``verify``: drags in mode verify (the verified-synthesis ladder, its default budget).
 
-Prints p50/p95/p99 per request kind and server, the load average of the machine (``os.getloadavg``)
-sampled every second during the run, and how many answers of the two servers were identical
-(every number except the timings). Verify answers can differ when a rung is stopped by its
-time budget.
+Prints p50/p95/p99 per request kind and server, the server process's CPU time per request (user
+plus system, which a busy machine inflates far less than the wall-clock times), the load average
+of the machine (``os.getloadavg``) sampled every second during the run, and how many answers of
+the two servers were identical (every number except the timings). Verify answers can differ when
+a rung is stopped by its time budget.
 """
 
 from __future__ import annotations
@@ -68,6 +69,12 @@ class Server:
             sys.exit(f"{self.label}: {path} answered {status}: {answer}")
         return seconds, answer
 
+    def cpu_seconds(self) -> float:
+        """User plus system CPU time the server process has used (``/proc/PID/stat``)."""
+        with open(f"/proc/{self.process.pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def stop(self) -> None:
         self.process.terminate()
         self.process.wait(timeout=30)
@@ -118,7 +125,9 @@ def main() -> None:
         same = dict.fromkeys(KINDS, 0)
         sampler = LoadSampler()
         sampler.start()
+        cpu = {}
         for kind in KINDS:
+            cpu_before = {s.label: s.cpu_seconds() for s in servers}
             for k in range(counts[kind]):
                 order = servers if k % 2 == 0 else servers[::-1]
                 answers = {}
@@ -127,18 +136,20 @@ def main() -> None:
                     times[kind, s.label].append(1000 * seconds)
                 kept = [without_timings(a) for a in answers.values()]
                 same[kind] += all(a == kept[0] for a in kept)
+            for s in servers:
+                cpu[kind, s.label] = 1000 * (s.cpu_seconds() - cpu_before[s.label]) / counts[kind]
         load = sampler.finish()
     finally:
         for s in servers:
             s.stop()
 
     print(f"\n{load}\n")
-    print("| request | server | requests | p50 ms | p95 ms | p99 ms |")
-    print("|---|---|---:|---:|---:|---:|")
+    print("| request | server | requests | p50 ms | p95 ms | p99 ms | server CPU ms per request |")
+    print("|---|---|---:|---:|---:|---:|---:|")
     for (kind, label), ts in times.items():
         print(
             f"| {kind} | {label} | {len(ts)} | {percentile(ts, 50):.1f} | {percentile(ts, 95):.1f} | "
-            f"{percentile(ts, 99):.1f} |"
+            f"{percentile(ts, 99):.1f} | {cpu[kind, label]:.1f} |"
         )
     if len(servers) > 1:
         print()
