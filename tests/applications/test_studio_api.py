@@ -321,18 +321,24 @@ def test_a_failed_simulation_is_null_not_a_server_error(client):
 
 
 def test_inference_mode_drags_give_the_fem_s_numbers_and_leave_its_gradients_working():
-    # a fresh interpreter, so that the FEM's cached constants are first made in inference mode
+    # a fresh interpreter, so that the studio's first simulation is the one that makes the FEM's
+    # cached constant tensors (made in inference mode, they broke autograd through fem.positions)
     code = """if True:
         import numpy as np, torch
         from amorsyn.applications.studio.engine import true_realizations
         from amorsyn.problems.soft_robot import fem
         from amorsyn.problems.soft_robot.problem import SoftRobot
         theta = np.linspace(0.85, 1.15, 40)[None]
-        fast = true_realizations(SoftRobot(), theta)
-        assert np.array_equal(fast, SoftRobot().simulate(theta)), "inference mode changed the FEM's answer"
+        other = theta[:, ::-1].copy()
+        first, fast = true_realizations(SoftRobot(), theta), true_realizations(SoftRobot(), other)
+        assert np.array_equal(first, SoftRobot().simulate(theta))
+        assert np.array_equal(fast, SoftRobot().simulate(other)), "inference mode changed the answer"
         t = torch.tensor(theta, requires_grad=True)
         fem.simulate_torch(t)[0, 5, 1].backward()
         assert torch.isfinite(t.grad).all() and t.grad.abs().max() > 0
+        q = fem.coordinates(torch.tensor(first)).requires_grad_()
+        fem.total_energy(fem.positions(q, torch.tensor(theta))).sum().backward()  # the cached mesh too
+        assert torch.isfinite(q.grad).all()
     """
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr[-2000:]
