@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from .conditions import realized
 from .config import TrainConfig
 from .data import Dataset
 from .nets import frozen
@@ -59,7 +60,7 @@ def candidate_costs(problem: AbstractProblem, surrogate: nn.Module, g: Tensor, t
     n, k = theta.shape[:2]
     flat = theta.reshape(n * k, *theta.shape[2:])
     goals = g.repeat_interleave(k, dim=0)
-    return problem.cost(flat, surrogate(flat), goals).reshape(n, k)
+    return problem.cost(flat, realized(problem, surrogate, flat, goals), goals).reshape(n, k)
 
 
 def spread_penalty(problem: AbstractProblem, theta: Tensor, margin: float) -> Tensor:

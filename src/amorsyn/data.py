@@ -25,11 +25,12 @@ from typing import Any
 
 import numpy as np
 
+from .conditions import conditioned_goal, goal_conditions, simulate_under
 from .files import atomic_save_npy as atomic_save_npy
 from .files import atomic_torch_save as atomic_torch_save
 from .files import atomic_write_bytes as atomic_write_bytes
 from .files import atomic_write_text as atomic_write_text
-from .problem import AbstractProblem, ProblemError
+from .problem import AbstractProblem, Conditioned, ProblemError, SimulatedSamples
 
 MANIFEST = "dataset.json"
 FORMAT = "amorsyn-dataset-1"
@@ -117,16 +118,23 @@ def shard_rng(seed: int, shard: int, stream: int) -> np.random.Generator:
 
 
 def simulate_shard(problem: AbstractProblem, seed: int, shard: int, size: int) -> dict[str, Any]:
-    """Draw, simulate and extract the goals of one shard; runs in a worker process."""
+    """Draw, simulate and extract the goals of one shard; runs in a worker process. A conditioned
+    problem's conditions are drawn from stream 2 and simulated with (:mod:`amorsyn.conditions`)."""
     _limit_threads()
-    theta = problem.sample(size, shard_rng(seed, shard, 0))
     t0 = time.perf_counter()
-    u, errors = _simulate_safely(problem, theta)
+    if isinstance(problem, SimulatedSamples):  # designs drawn with their realizations (an optimizer's history)
+        theta, u, c = problem.simulated_samples(size, shard_rng(seed, shard, 0))
+        errors = ["" if ok else "simulation failed (non-finite realization)" for ok in problem.simulated_rows(u)]
+    else:
+        theta = problem.sample(size, shard_rng(seed, shard, 0))
+        c = problem.sample_conditions(size, shard_rng(seed, shard, 2)) if isinstance(problem, Conditioned) else None
+        t0 = time.perf_counter()
+        u, errors = _simulate_safely(problem, theta, c)
     seconds = time.perf_counter() - t0
     ok = np.asarray(np.isfinite(u.reshape(len(u), -1)).all(axis=1))
     g = np.full((size, *problem.goal_shape), np.nan)
     if ok.any():
-        g[ok] = problem.goal(theta[ok], u[ok], shard_rng(seed, shard, 1))
+        g[ok] = conditioned_goal(problem, theta[ok], u[ok], shard_rng(seed, shard, 1), None if c is None else c[ok])
     bad_goals = set(np.flatnonzero(ok & ~np.isfinite(g.reshape(size, -1)).all(axis=1)).tolist())
     if bad_goals:  # a sample is ok only if all of it is finite: loaders refuse NaN rows marked ok
         ok[sorted(bad_goals)] = False
@@ -134,20 +142,25 @@ def simulate_shard(problem: AbstractProblem, seed: int, shard: int, size: int) -
     return {"theta": theta, "u": u, "g": g, "ok": ok, "errors": errors, "seconds": seconds}
 
 
-def _simulate_safely(problem: AbstractProblem, theta: np.ndarray) -> tuple[np.ndarray, list[str]]:
+def _simulate_safely(
+    problem: AbstractProblem, theta: np.ndarray, conditions: np.ndarray | None = None
+) -> tuple[np.ndarray, list[str]]:
     """Simulate a batch; returns realizations and one error message per sample ('' if fine).
 
     If the whole batch raises, it is retried sample by sample so one bad sample fails alone.
     """
     shape = (len(theta), *problem.realization_shape)
     try:
-        u = np.asarray(problem.simulate(theta), dtype=np.float64)
+        u = np.asarray(simulate_under(problem, theta, conditions), dtype=np.float64)
         if u.shape != shape:
             raise ValueError(f"simulate returned shape {u.shape}, expected {shape}")
     except Exception:
         if len(theta) == 1:
             return np.full(shape, np.nan), [_describe_current_exception()]
-        parts = [_simulate_safely(problem, theta[i : i + 1]) for i in range(len(theta))]
+        parts = [
+            _simulate_safely(problem, theta[i : i + 1], None if conditions is None else conditions[i : i + 1])
+            for i in range(len(theta))
+        ]
         return np.concatenate([p[0] for p in parts]), [p[1][0] for p in parts]
     ok = problem.simulated_rows(u)
     return u, ["" if good else "simulation failed (non-finite realization)" for good in ok]
@@ -450,22 +463,26 @@ def simulate(
     workers: int = 1,
     scheduler: str | None = None,
     chunk: int | None = None,
+    goals: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Run the true simulator on ``theta`` in parallel; failed samples are NaN rows."""
+    """Run the true simulator on ``theta`` in parallel; failed samples are NaN rows. A conditioned
+    problem needs the designs' ``goals`` (row-aligned), whose conditions it simulates under."""
     from .executors import capped_workers, check_workers, open_executor
 
     theta = np.asarray(theta)
+    conditions = goal_conditions(problem, goals)
     check_workers(workers)
     if chunk is None:
         chunk = max(1, -(-len(theta) // max(4 * workers, 1)))
-    chunks = [theta[i : i + chunk] for i in range(0, len(theta), chunk)]
+    starts = range(0, len(theta), chunk)
+    chunks = [(theta[i : i + chunk], None if conditions is None else conditions[i : i + chunk]) for i in starts]
     if not scheduler and workers > 1:
         workers = capped_workers(workers, len(chunks), "batches")
     with open_executor(workers, scheduler) as executor:
         if executor is None:
-            results = [_simulate_safely(problem, c)[0] for c in chunks]
+            results = [_simulate_safely(problem, *c)[0] for c in chunks]
         else:
-            results = [f.result()[0] for f in [executor.submit(_simulate_safely, problem, c) for c in chunks]]
+            results = [f.result()[0] for f in [executor.submit(_simulate_safely, problem, *c) for c in chunks]]
     if not results:
         return np.zeros((0, *problem.realization_shape))
     return np.concatenate(results)

@@ -23,6 +23,7 @@ import torch
 from torch import Tensor, nn
 from torch.func import functional_call, stack_module_state, vmap
 
+from .conditions import is_conditioned
 from .config import TrainConfig
 from .data import Dataset
 from .nets import frozen
@@ -115,6 +116,11 @@ def _check(role: str, members: Sequence[Member]) -> None:
             raise ValueError("ensemble members' problems may differ in reg_weight only")
     if role == "encoder" and any(m.surrogate is None for m in members):
         raise ValueError("every encoder member needs its surrogate")
+    if role != "direct-learning" and is_conditioned(first.problem):
+        # the stacked (vmap) call passes designs only; a conditioned problem's networks fit one by one
+        raise ValueError(
+            f"{first.problem.name} conditions its simulator: fit its {role}s one by one, not as an ensemble"
+        )
 
 
 def fit_ensemble(

@@ -127,11 +127,14 @@ def frozen(module: nn.Module) -> nn.Module:
     return module
 
 
-def predict(module: nn.Module, x: np.ndarray) -> np.ndarray:
-    """``module(x)`` without gradients, fed in the module's own dtype, as a float64 array."""
+def predict(module: nn.Module, x: np.ndarray, *more: np.ndarray) -> np.ndarray:
+    """``module(x, *more)`` without gradients, fed in the module's own dtype, as a float64 array
+    (``more``: a conditioned surrogate's conditions)."""
     dtype = next(iter(module.parameters())).dtype
     with torch.no_grad():
-        return module(torch.as_tensor(x, dtype=dtype)).double().numpy()
+        return (
+            module(torch.as_tensor(x, dtype=dtype), *(torch.as_tensor(m, dtype=dtype) for m in more)).double().numpy()
+        )
 
 
 def as_float64(module: nn.Module) -> nn.Module:
@@ -152,3 +155,35 @@ __all__ = [
     "predict",
     "standardized_mlp",
 ]
+
+
+class ConditionedMLP(nn.Module):
+    """A surrogate ``(theta, c) -> u`` for a conditioned problem: an MLP on the standardized design
+    and conditions side by side, de-standardized to ``out_shape``."""
+
+    def __init__(
+        self,
+        design_shape: Sequence[int],
+        condition_dim: int,
+        out_shape: Sequence[int],
+        hidden: Sequence[int],
+        *,
+        theta: np.ndarray | None = None,
+        conditions: np.ndarray | None = None,
+        u: np.ndarray | None = None,
+        activation: type[nn.Module] = nn.ReLU,
+    ):
+        super().__init__()
+        n_design, n_out = flat_size(design_shape), flat_size(out_shape)
+        self.design_in = Standardize((n_design,))
+        self.condition_in = Standardize((condition_dim,))
+        self.out = Standardize((n_out,), inverse=True)
+        for layer, x in ((self.design_in, theta), (self.condition_in, conditions), (self.out, u)):
+            if x is not None:
+                layer.fit(np.asarray(x).reshape(len(x), -1))
+        self.body = mlp(n_design + condition_dim, n_out, hidden, activation=activation)
+        self.out_shape = tuple(out_shape)
+
+    def forward(self, theta: Tensor, conditions: Tensor) -> Tensor:
+        x = torch.cat([self.design_in(theta.flatten(1)), self.condition_in(conditions.flatten(1))], dim=1)
+        return self.out(self.body(x)).reshape(len(theta), *self.out_shape)

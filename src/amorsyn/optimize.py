@@ -10,6 +10,7 @@ import scipy.optimize
 import torch
 from torch import Tensor, nn
 
+from .conditions import realized
 from .nets import as_float64, frozen
 from .problem import AbstractProblem
 
@@ -51,7 +52,8 @@ def direct_optimize(
     Args:
         problem: supplies the cost and the starting design.
         realize: the frozen surrogate (direct-optimization) or any differentiable map theta -> u,
-            e.g. the true simulator with adjoint gradients (true-optimization).
+            e.g. the true simulator with adjoint gradients (true-optimization); (theta, c) -> u
+            for a conditioned problem (:mod:`amorsyn.conditions`).
         g: goals ``(n, *goal_shape)``.
         theta0: starting designs ``(n, *design_shape)``; default ``problem.initial_design``.
             The optimization runs over ``z`` with ``theta = problem.to_design_space(z)``.
@@ -78,7 +80,7 @@ def direct_optimize(
         def value_and_grad(x: np.ndarray, gi: Tensor = gi) -> tuple[float, np.ndarray]:
             z = torch.tensor(x.reshape(1, *shape), dtype=torch.float64, requires_grad=True)
             design = problem.to_design_space(z)
-            cost = problem.cost(design, realize(design), gi).sum()
+            cost = problem.cost(design, realized(problem, realize, design, gi), gi).sum()
             (grad,) = torch.autograd.grad(cost, z)
             return float(cost.detach()), grad.numpy().ravel()
 
@@ -144,7 +146,7 @@ def direct_optimize_batched(
     def value_and_grad(x: Tensor, rows: Tensor) -> tuple[Tensor, Tensor]:
         z = x.detach().reshape(len(rows), *shape).requires_grad_(True)
         design = problem.to_design_space(z)
-        cost = problem.cost(design, realize(design), goals[rows])
+        cost = problem.cost(design, realized(problem, realize, design, goals[rows]), goals[rows])
         # Rows are independent goals, so the gradient of the sum is each row's own gradient.
         (grad,) = torch.autograd.grad(cost.sum(), z)
         return cost.detach(), grad.reshape(len(rows), d)

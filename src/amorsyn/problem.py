@@ -26,7 +26,8 @@ Two boxes describe the design space, each with one meaning:
 
 Hooks few problems need are optional protocols beside the class rather than methods of it, found
 by ``isinstance`` and checked by ``amorsyn.testing.check_problem`` where present:
-:class:`Calibratable` (``amorsyn calibrate``), :class:`DeploymentGoals` (goals unlike the data's,
+:class:`Calibratable` (``amorsyn calibrate``), :class:`Conditioned` (goals that condition the
+simulator), :class:`DeploymentGoals` (goals unlike the data's,
 for refinement rounds), :class:`TrueGradients` (the true simulator as a differentiable map, for
 ``true-optimization`` and the verified ladder's last rung) and :class:`ExtraParts` (parts the
 report section reads beyond the method tables, on goal sets of the problem's own).
@@ -111,6 +112,36 @@ class ExtraParts(Protocol):
     def extra_parts(self, preset_name: str) -> list[ExtraPart]: ...
 
     def goal_set(self, name: str, test: Any) -> np.ndarray: ...
+
+
+@runtime_checkable
+class Conditioned(Protocol):
+    """A problem part of whose goal conditions the physics: U(theta; c), c = ``conditions(g)``
+    (a load, a volume fraction). The surrogate is then ``surrogate(theta, c)``, a true-gradient map
+    ``realize(theta, c)``; data draw c with ``sample_conditions`` (stream 2 of a shard) and keep
+    it in the goals. Helpers that call either kind alike: :mod:`amorsyn.conditions`.
+
+    ``conditions(g)`` takes goals as an array or a tensor and returns ``(n, condition_dim)`` of
+    the same kind; ``simulate(theta, conditions)`` and ``goal(theta, u, rng, conditions)`` take
+    them as arrays ``(n, condition_dim)``.
+    """
+
+    condition_dim: int
+
+    def conditions(self, g: Any) -> Any: ...
+
+    def sample_conditions(self, n: int, rng: np.random.Generator) -> np.ndarray: ...
+
+
+@runtime_checkable
+class SimulatedSamples(Protocol):
+    """A problem whose data come with their true realizations (an optimizer's history: many designs
+    and objectives per condition): ``simulated_samples(n, rng)`` gives ``n`` rows of (theta, u,
+    conditions or None), which data generation stores as they are instead of simulating ``sample``'s."""
+
+    def simulated_samples(
+        self, n: int, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]: ...
 
 
 def extra_parts(problem: Any, preset_name: str) -> list[ExtraPart]:

@@ -18,9 +18,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from .conditions import conditioned_goal, realized, simulate_under
 from .problem import (
     AbstractProblem,
     Calibratable,
+    Conditioned,
     DeploymentGoals,
     ExtraParts,
     ProblemError,
@@ -43,14 +45,16 @@ def sample_dataset(problem: AbstractProblem, n: int, seed: int = 0) -> Dataset:
     """``n`` sampled designs, their true realizations and goals as a :class:`~amorsyn.data.Dataset`
     in memory (no shard files, no worker processes), for fitting or checking networks in a test.
 
-    One generator seeded with ``seed`` draws the designs, then the goals.
+    One generator seeded with ``seed`` draws the designs, then (a conditioned problem's) the
+    conditions, then the goals.
     """
     from .data import Dataset
 
     rng = np.random.default_rng(seed)
     theta = problem.sample(n, rng)
-    u = problem.simulate(theta)
-    return Dataset(theta, u, problem.goal(theta, u, rng), np.arange(n))
+    c = problem.sample_conditions(n, rng) if isinstance(problem, Conditioned) else None
+    u = simulate_under(problem, theta, c)
+    return Dataset(theta, u, conditioned_goal(problem, theta, u, rng, c), np.arange(n))
 
 
 class ContractError(AssertionError):
@@ -118,24 +122,36 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
             "(design_bounds() are hard bounds; a box the prior may exceed is soft_design_box())"
         ) from None
 
+    # conditions (a conditioned problem): shape, determinism
+    conditioned = problem if isinstance(problem, Conditioned) else None
+    c = None if conditioned is None else _check_conditions(conditioned, n, seed)
+
     # simulation: shape, finite, batch == stacked singles
-    u = np.asarray(problem.simulate(theta))
+    u = np.asarray(simulate_under(problem, theta, c))
     _require(u.shape == (n, *problem.realization_shape), f"simulate gave shape {u.shape}")
     _require(bool(np.isfinite(u).all()), "simulate returned non-finite values for sampled designs")
-    singles = np.concatenate([np.asarray(problem.simulate(theta[i : i + 1])) for i in range(n)])
+    singles = np.concatenate(
+        [np.asarray(simulate_under(problem, theta[i : i + 1], None if c is None else c[i : i + 1])) for i in range(n)]
+    )
     _require(
         np.allclose(u, singles, rtol=0, atol=atol),
         f"simulate(batch) differs from stacked single simulations by {np.abs(u - singles).max():.3g}",
     )
 
     # goals
-    g = problem.goal(theta, u, np.random.default_rng(seed))
+    g = conditioned_goal(problem, theta, u, np.random.default_rng(seed), c)
     _require(g.shape == (n, *problem.goal_shape), f"goal gave shape {g.shape}")
     _require(
-        np.array_equal(g, problem.goal(theta, u, np.random.default_rng(seed))),
+        np.array_equal(g, conditioned_goal(problem, theta, u, np.random.default_rng(seed), c)),
         "goal is not deterministic for a given generator seed",
     )
     problem.check_goals(g)
+    if conditioned is not None and c is not None:
+        _require(
+            np.allclose(np.asarray(conditioned.conditions(g)), c)
+            and np.allclose(conditioned.conditions(torch.as_tensor(g)).numpy(), c),
+            "conditions(goal(..., conditions=c)) must give back c, for arrays and tensors alike",
+        )
     if isinstance(problem, DeploymentGoals):
         for family in deployment_families(problem) or (None,):
             kind = {} if family is None else {"family": family}
@@ -191,7 +207,8 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     torch.manual_seed(seed)
     surrogate = problem.make_surrogate(dataset)
     with torch.no_grad():
-        pred = surrogate(torch.as_tensor(theta, dtype=torch.get_default_dtype()))
+        dtype = torch.get_default_dtype()
+        pred = realized(problem, surrogate, torch.as_tensor(theta, dtype=dtype), torch.as_tensor(g, dtype=dtype))
     _require(tuple(pred.shape) == (n, *problem.realization_shape), f"surrogate output shape {tuple(pred.shape)}")
     encoder = problem.make_encoder(dataset)
     with torch.no_grad():
@@ -203,7 +220,7 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
 
     # optional protocols: checked where the problem offers them
     if isinstance(problem, TrueGradients):
-        _check_true_gradients(problem, problem.true_realization_model(), theta, u, atol)
+        _check_true_gradients(problem, problem.true_realization_model(), theta, u, atol, g)
     calibrate = getattr(problem, "calibrate", None)
     if calibrate is not None:
         _require(
@@ -221,17 +238,30 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
         _check_extra_parts(problem, dataset)
 
 
+def _check_conditions(problem: Any, n: int, seed: int) -> np.ndarray:
+    """A conditioned problem's conditions: ``(n, condition_dim)``, finite, the same for a seed."""
+    dim = problem.condition_dim
+    _require(isinstance(dim, int) and dim > 0, f"condition_dim must be a positive int, got {dim!r}")
+    c = np.asarray(problem.sample_conditions(n, np.random.default_rng(seed)), dtype=np.float64)
+    _require(c.shape == (n, dim), f"sample_conditions gave shape {c.shape}, expected {(n, dim)}")
+    _require(bool(np.isfinite(c).all()), "sample_conditions drew non-finite conditions")
+    again = problem.sample_conditions(n, np.random.default_rng(seed))
+    _require(np.array_equal(c, again), "sample_conditions is not deterministic for a given generator seed")
+    return c
+
+
 def _check_true_gradients(
     problem: AbstractProblem,
     realize: Callable[[torch.Tensor], torch.Tensor],
     theta: np.ndarray,
     u: np.ndarray,
     atol: float,
+    g: np.ndarray,
 ) -> None:
     """The differentiable true simulator ``realize`` gives ``simulate``'s values and finite gradients in theta."""
     name = type(problem).__name__
     t = torch.tensor(theta, dtype=torch.float64, requires_grad=True)
-    out = realize(t)
+    out = realized(problem, realize, t, torch.as_tensor(g, dtype=torch.float64))
     _require(
         tuple(out.shape) == (len(theta), *problem.realization_shape),
         f"{name}.true_realization_model gave shape {tuple(out.shape)}",

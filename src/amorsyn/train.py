@@ -17,6 +17,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from .conditions import realized
 from .config import TrainConfig
 from .data import Dataset, atomic_torch_save
 from .nets import frozen
@@ -323,7 +324,8 @@ def fit_surrogate(
     progress: bool = True,
     checkpoint: Path | None = None,
 ) -> FitResult:
-    """Eq. (2): fit U_hat(theta) ~ u by least squares on the true simulator's data.
+    """Eq. (2): fit U_hat(theta) ~ u (U_hat(theta, c) for a conditioned problem, c from the
+    stored goals) by least squares on the true simulator's data.
 
     ``init``: fine-tune a copy of this surrogate instead of starting from scratch.
     ``checkpoint``: resume file, written after every epoch (see :func:`train_loop`).
@@ -331,12 +333,12 @@ def fit_surrogate(
     device = training_device(config)
     torch.manual_seed(config.seed)
     model = initial_model(init, lambda: problem.make_surrogate(train, **config.architecture))
-    theta, u, _ = dataset_tensors(train, device)
-    vtheta, vu, _ = dataset_tensors(val, device)
+    theta, u, g = dataset_tensors(train, device)
+    vtheta, vu, vg = dataset_tensors(val, device)
     return fit_model(
         model,
-        lambda rows, _: surrogate_error(model(theta[rows]), u[rows]).mean(),
-        lambda: batched_mean(lambda r: surrogate_error(model(vtheta[r]), vu[r]), len(val)),
+        lambda rows, _: surrogate_error(realized(problem, model, theta[rows], g[rows]), u[rows]).mean(),
+        lambda: batched_mean(lambda r: surrogate_error(realized(problem, model, vtheta[r], vg[r]), vu[r]), len(val)),
         len(train),
         config,
         desc="surrogate",
@@ -371,7 +373,7 @@ def fit_encoder(
 
     def cost(goals: Tensor) -> Tensor:
         designs = model(goals)
-        return problem.cost(designs, surrogate(designs), goals)
+        return problem.cost(designs, realized(problem, surrogate, designs, goals), goals)
 
     def loss(rows: Tensor, generator: torch.Generator) -> Tensor:
         return cost(problem.training_goals(theta[rows], u[rows], g[rows], generator, supervised=False)).mean()
