@@ -25,6 +25,7 @@ import torch
 from torch import nn
 
 from . import data
+from .conditions import condition_args
 from .nets import predict
 from .optimize import clip_to_design_space, direct_optimize, direct_optimize_batched
 from .problem import AbstractProblem, ProblemError, true_realization_model
@@ -240,7 +241,7 @@ def judge(
 ) -> Evaluation:
     """Score designs already made (and timed) for ``goals``: re-simulate them with the true U and,
     with ``surrogate``, also report what it predicts for them."""
-    u = data.simulate(problem, theta, workers=workers, scheduler=scheduler)
+    u = data.simulate(problem, theta, workers=workers, scheduler=scheduler, goals=goals)
     result = Evaluation(
         score(problem, theta, u, goals),
         seconds_per_design,
@@ -251,7 +252,7 @@ def judge(
         tails=tails(problem, theta, u, goals, tolerance=tolerance),
     )
     if surrogate is not None:
-        u_hat = predict(surrogate, theta)
+        u_hat = predict(surrogate, theta, *condition_args(problem, np.asarray(goals, dtype=np.float64)))
         result.surrogate_metrics = score(problem, theta, u_hat, goals)
         result.surrogate_cost = per_goal_cost(problem, theta, u_hat, goals)
     return result
@@ -369,8 +370,8 @@ def best_of_k(
     goals = np.asarray(goals, dtype=np.float64)
     n, k = candidates.shape[:2]
     flat = clip_to_design_space(problem, np.asarray(candidates, dtype=np.float64).reshape(n * k, *candidates.shape[2:]))
-    u = data.simulate(problem, flat)
     repeated = np.repeat(goals, k, axis=0)
+    u = data.simulate(problem, flat, goals=repeated)
     keys = verdict_keys(problem, flat, u, repeated, tolerance=tolerance).reshape(n, k, 3)
     choice = np.array([np.lexsort(keys[i].T[::-1])[0] for i in range(n)])
     rows = {"first": np.arange(n) * k, "best_of_k": np.arange(n) * k + choice}

@@ -35,6 +35,7 @@ import torch
 from torch import Tensor, nn
 
 from . import data
+from .conditions import condition_args
 from .evaluate import better, verdict_keys
 from .nets import as_float64, frozen
 from .optimize import clip_to_design_space, direct_optimize
@@ -143,7 +144,7 @@ class Ladder:
     def simulate(self, rows: np.ndarray, theta: np.ndarray) -> np.ndarray:
         """True realizations of designs, one per row of ``rows`` (goal indices), each counted."""
         np.add.at(self.sims, rows, 1)
-        return data.simulate(self.problem, theta)
+        return data.simulate(self.problem, theta, goals=self.goals[rows])
 
     def keys_of(self, i: int, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
         goals = np.repeat(self.goals[i : i + 1], len(theta), axis=0)
@@ -226,8 +227,13 @@ class Ladder:
                 steps, step, fresh = steps // 2, 1.0, True
             if fresh:
                 with torch.no_grad():
-                    misfit = torch.nan_to_num(torch.as_tensor(u[None]) - base(torch.as_tensor(theta[None])), nan=0.0)
-                proposal = self._surrogate_bfgs(objective, i, theta, steps, realize=lambda d, m=misfit: base(d) + m)[0]
+                    here = condition_args(self.problem, torch.as_tensor(self.goals[i : i + 1]))
+                    misfit = torch.nan_to_num(
+                        torch.as_tensor(u[None]) - base(torch.as_tensor(theta[None]), *here), nan=0.0
+                    )
+                proposal = self._surrogate_bfgs(
+                    objective, i, theta, steps, realize=lambda d, *c, m=misfit: base(d, *c) + m
+                )[0]
             trial = clip_to_design_space(self.problem, theta + step * (proposal - theta))[None]
             u_trial = self.simulate(np.array([i]), trial)
             made += 1
@@ -262,11 +268,11 @@ class Ladder:
         assert realize is not None
         t0, seen_theta, seen_u = time.perf_counter(), [], []
 
-        def counted(design: Tensor) -> Tensor:
+        def counted(design: Tensor, *conditions: Tensor) -> Tensor:
             if self.sims_left(i) < len(design) or not self.time_left(i, t0) or self.passed[i]:
                 raise _BudgetSpent
             self.sims[i] += len(design)
-            out = realize(design)
+            out = realize(design, *conditions)
             seen_theta.append(design.detach().numpy().copy())
             seen_u.append(out.detach().numpy().copy())
             self.offer(i, clip_to_design_space(self.problem, seen_theta[-1]), seen_u[-1])

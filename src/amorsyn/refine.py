@@ -24,6 +24,7 @@ import torch
 from torch import nn
 
 from . import data as datamod
+from .conditions import condition_args
 from .config import RefinementConfig
 from .data import Dataset
 from .evaluate import Synthesize, network_method, per_goal_cost
@@ -51,8 +52,8 @@ class RoundReport:
         return asdict(self)
 
 
-def _mse(surrogate: nn.Module, theta: np.ndarray, u: np.ndarray) -> float:
-    return float(np.mean((predict(surrogate, theta) - u) ** 2))
+def _mse(problem: AbstractProblem, surrogate: nn.Module, held: Dataset) -> float:
+    return float(np.mean((predict(surrogate, held.theta, *condition_args(problem, held.g)) - held.u) ** 2))
 
 
 def sample_training_goals(problem: AbstractProblem, train: Dataset, n: int, seed: int) -> np.ndarray:
@@ -126,7 +127,7 @@ def refine_with_true_simulations(
         simulate_seconds = time.perf_counter() - t0
         new = Dataset.concatenate([n for n, _ in parts])
         held = Dataset.concatenate([h for _, h in parts])
-        before = _mse(surrogate, held.theta, held.u)
+        before = _mse(problem, surrogate, held)
         surrogate_data = Dataset.concatenate([surrogate_data, *[new] * config.repeat])
         fit_s = fit_surrogate(
             problem,
@@ -137,7 +138,7 @@ def refine_with_true_simulations(
             progress=progress,
         )
         surrogate = fit_s.model
-        after = _mse(surrogate, held.theta, held.u)
+        after = _mse(problem, surrogate, held)
         fit_e = fit_encoder(
             problem,
             surrogate,
@@ -170,7 +171,7 @@ def _simulate_designs(
     the simulations run and how many failed. ``keep_hardest`` > 0 keeps only the goals where the
     designs' true cost is highest."""
     theta = clip_to_design_space(problem, network_method(encoder)(goals))
-    u = datamod.simulate(problem, theta, workers=workers, scheduler=scheduler)
+    u = datamod.simulate(problem, theta, workers=workers, scheduler=scheduler, goals=goals)
     ok = problem.simulated_rows(u)
     theta, u, goals = theta[ok], u[ok], goals[ok]
     if keep_hardest:
@@ -243,25 +244,26 @@ def corrected_designs(
     objective = problem.refinement_problem()
     base = frozen(as_float64(surrogate)) if isinstance(surrogate, nn.Module) else surrogate
     theta = np.array(theta, dtype=np.float64)
-    u = datamod.simulate(problem, theta)
+    u = datamod.simulate(problem, theta, goals=g)
     cost, goal_cost = _true_costs(objective, theta, u, g)
+    conditions = condition_args(problem, torch.as_tensor(np.asarray(g, dtype=np.float64)))
     proposal, fresh = theta.copy(), np.ones(len(g), dtype=bool)
     step = np.ones((len(g),) + (1,) * (theta.ndim - 1))
     for _ in range(corrections):
         if fresh.any():
             with torch.no_grad():
-                misfit = torch.nan_to_num(torch.as_tensor(u) - base(torch.as_tensor(theta)), nan=0.0)
+                misfit = torch.nan_to_num(torch.as_tensor(u) - base(torch.as_tensor(theta), *conditions), nan=0.0)
             for i in np.flatnonzero(fresh):
                 proposal[i] = direct_optimize(
                     objective,
-                    lambda d, m=misfit[i : i + 1]: base(d) + m,
+                    lambda d, *c, m=misfit[i : i + 1]: base(d, *c) + m,
                     g[i : i + 1],
                     theta0=theta[i : i + 1],
                     maxiter=steps,
                     gtol=gtol,
                 ).theta[0]
         trial = theta + step * (proposal - theta)
-        u_trial = datamod.simulate(problem, trial)
+        u_trial = datamod.simulate(problem, trial, goals=g)
         cost_trial, goal_trial = _true_costs(objective, trial, u_trial, g)
         # lower objective, and no worse on the goal term: a step whose gain is all regularizer
         # (a smoother extruder path laying a fiber further from the target) is no correction
