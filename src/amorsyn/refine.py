@@ -225,6 +225,7 @@ def corrected_designs(
     *,
     gtol: float = 1e-7,
     backtrack: bool = True,
+    method: str = "BFGS",
 ) -> np.ndarray:
     """Refine designs through the surrogate, checked and corrected by the true simulator.
 
@@ -237,7 +238,9 @@ def corrected_designs(
     by the true simulator: the corrected surrogate is exact at theta_c but only approximately right
     around it, so its full step can overshoot); an accepted design gets a fresh proposal and a full
     step. The result is never worse on the true simulator than ``theta``, in the objective nor in
-    its goal term (ties and failed simulations keep the current design). ``backtrack=False``: the
+    its goal term (ties and failed simulations keep the current design). ``method``: SciPy's
+    minimizer of the steps (L-BFGS-B for thousands of variables, where BFGS's dense inverse
+    Hessian costs O(d^3) a step). ``backtrack=False``: the
     scheme before the line search, where a rejected goal keeps its design for good (its next
     proposal would be the same).
     """
@@ -261,6 +264,7 @@ def corrected_designs(
                     theta0=theta[i : i + 1],
                     maxiter=steps,
                     gtol=gtol,
+                    method=method,
                 ).theta[0]
         trial = theta + step * (proposal - theta)
         u_trial = datamod.simulate(problem, trial, goals=g)

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .conditions import goal_conditions, simulate_under
 from .data import atomic_write_text
 from .formatting import fmt
 from .problem import AbstractProblem
@@ -309,7 +310,7 @@ def plot_samples(
     fig, axes = plt.subplots(len(rows), len(methods), figsize=(3.2 * len(methods), 3.2 * len(rows)), squeeze=False)
     for j, method in enumerate(methods):
         theta = designs[method][rows]
-        u = problem.simulate(theta)
+        u = simulate_under(problem, theta, goal_conditions(problem, goals[rows]))
         for i, row in enumerate(rows):
             ax = axes[i, j]
             problem.draw(ax, theta[i], u[i], goals[row])
