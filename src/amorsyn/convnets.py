@@ -1,0 +1,120 @@
+"""Convolutional networks for image-shaped designs ``(H, W)`` (densities on a grid, say): a
+surrogate (design image, conditions) -> realization and a decoder goal -> design image in a box.
+
+They know nothing of a problem beyond shapes and samples; a problem picks them for a design of
+two dimensions (the EngiBench adapter does) and may pass any other module instead.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from .nets import BoxOutput, Standardize, flat_size, mlp
+
+
+def _conv_stack(channels: Sequence[int]) -> nn.Sequential:
+    """Stride-2 3x3 convolutions ``1 -> channels...``, each halving height and width (rounding up)."""
+    layers: list[nn.Module] = []
+    for a, b in zip((1, *channels[:-1]), channels, strict=True):
+        layers += [nn.Conv2d(a, b, 3, stride=2, padding=1), nn.GELU()]
+    return nn.Sequential(*layers)
+
+
+def _halved(size: int, times: int) -> int:
+    for _ in range(times):
+        size = math.ceil(size / 2)
+    return size
+
+
+class ConvSurrogate(nn.Module):
+    """``(theta, c) -> u`` for designs ``(n, H, W)``: strided convolutions of the (standardized)
+    image, their features beside the standardized conditions into an MLP; the output is
+    de-standardized, or with ``log_output`` exponentiated (for positive realizations spanning
+    decades, such as a compliance). Without conditions (``condition_dim`` 0) it takes ``theta`` alone."""
+
+    def __init__(
+        self,
+        design_shape: Sequence[int],
+        condition_dim: int,
+        out_shape: Sequence[int],
+        *,
+        channels: Sequence[int] = (16, 32, 64),
+        hidden: Sequence[int] = (128,),
+        log_output: bool = False,
+        theta: np.ndarray | None = None,
+        conditions: np.ndarray | None = None,
+        u: np.ndarray | None = None,
+    ):
+        super().__init__()
+        height, width = design_shape
+        self.design_in = Standardize((1,))  # one mean and spread for every pixel
+        self.condition_in = Standardize((max(condition_dim, 1),))
+        self.out = Standardize((flat_size(out_shape),), inverse=True)
+        self.log_output, self.condition_dim, self.out_shape = bool(log_output), int(condition_dim), tuple(out_shape)
+        if theta is not None:
+            self.design_in.fit(np.asarray(theta).reshape(-1, 1))
+        if conditions is not None and condition_dim:
+            self.condition_in.fit(np.asarray(conditions).reshape(len(conditions), -1))
+        if u is not None:
+            target = np.asarray(u, dtype=np.float64).reshape(len(u), -1)
+            self.out.fit(np.log(target) if self.log_output else target)
+        self.features = _conv_stack(channels)
+        n_features = channels[-1] * _halved(height, len(channels)) * _halved(width, len(channels))
+        self.head = mlp(n_features + self.condition_dim, flat_size(out_shape), hidden, activation=nn.GELU)
+
+    def forward(self, theta: Tensor, conditions: Tensor | None = None) -> Tensor:
+        x = self.features(self.design_in(theta)[:, None]).flatten(1)
+        if self.condition_dim:
+            assert conditions is not None, "a conditioned surrogate needs the conditions"
+            x = torch.cat([x, self.condition_in(conditions.flatten(1))], dim=1)
+        y = self.out(self.head(x))
+        return (y.exp() if self.log_output else y).reshape(len(theta), *self.out_shape)
+
+
+class ConvDecoder(nn.Module):
+    """Goals ``(n, k)`` -> designs ``(n, H, W)`` inside the box ``[low, high]``: an MLP from the
+    standardized goal to a coarse feature grid, transposed convolutions doubling it up to at least
+    ``(H, W)``, cropped, and a sigmoid onto the box (:class:`amorsyn.nets.BoxOutput`)."""
+
+    def __init__(
+        self,
+        goal_dim: int,
+        design_shape: Sequence[int],
+        low: np.ndarray | float,
+        high: np.ndarray | float,
+        *,
+        channels: Sequence[int] = (64, 32, 16),
+        hidden: Sequence[int] = (128,),
+        goals: np.ndarray | None = None,
+        initial_design: float | None = None,
+    ):
+        super().__init__()
+        self.design_shape = (int(design_shape[0]), int(design_shape[1]))
+        self.goal_in = Standardize((goal_dim,))
+        if goals is not None:
+            self.goal_in.fit(np.asarray(goals).reshape(len(goals), -1))
+        levels = len(channels)
+        self.coarse = (channels[0], _halved(self.design_shape[0], levels), _halved(self.design_shape[1], levels))
+        self.head = nn.Sequential(mlp(goal_dim, int(np.prod(self.coarse)), hidden, activation=nn.GELU), nn.GELU())
+        layers: list[nn.Module] = []
+        for a, b in zip(channels, (*channels[1:], 1), strict=True):
+            layers += [nn.ConvTranspose2d(a, b, 4, stride=2, padding=1), nn.GELU()]
+        self.up = nn.Sequential(*layers[:-1])  # no activation after the last: its output is the logit
+        self.box = BoxOutput(low, high)
+        if initial_design is not None:  # start every design near one value (a volume fraction, say)
+            span = float(np.max(np.asarray(high) - np.asarray(low)))
+            p = min(max((initial_design - float(np.min(low))) / span, 1e-3), 1 - 1e-3)
+            last = self.up[-1]
+            assert isinstance(last, nn.ConvTranspose2d) and last.bias is not None
+            with torch.no_grad():
+                last.bias.fill_(math.log(p / (1 - p)))
+
+    def forward(self, g: Tensor) -> Tensor:
+        x = self.head(self.goal_in(g.flatten(1))).reshape(len(g), *self.coarse)
+        logits = self.up(x)[:, 0, : self.design_shape[0], : self.design_shape[1]]
+        return self.box(logits)

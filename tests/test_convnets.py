@@ -1,0 +1,62 @@
+"""The convolutional networks for image-shaped designs: shapes, the box, positive outputs, the
+conditions read, gradients reaching the design, and a fit that learns a known image functional."""
+
+import numpy as np
+import pytest
+import torch
+
+from amorsyn.convnets import ConvDecoder, ConvSurrogate
+
+torch.set_num_threads(1)
+SHAPE = (10, 20)
+
+
+def test_surrogate_shapes_log_output_and_gradients():
+    rng = np.random.default_rng(0)
+    theta, c = rng.random((6, *SHAPE)), rng.random((6, 3))
+    u = np.exp(rng.normal(size=(6, 1)) * 3)
+    net = ConvSurrogate(SHAPE, 3, (1,), channels=(4, 8), hidden=(16,), log_output=True, theta=theta, conditions=c, u=u)
+    x = torch.as_tensor(theta, dtype=torch.float32).requires_grad_(True)
+    out = net(x, torch.as_tensor(c, dtype=torch.float32))
+    assert out.shape == (6, 1) and bool((out > 0).all())
+    (grad,) = torch.autograd.grad(out.sum(), x)
+    assert grad.shape == x.shape and bool(grad.abs().sum() > 0)
+    other = net(x.detach(), torch.as_tensor(c[::-1].copy(), dtype=torch.float32))
+    assert not torch.allclose(out, other)  # the conditions are read
+    plain = ConvSurrogate(SHAPE, 0, (2,), channels=(4,), hidden=(8,))
+    assert plain(torch.zeros(3, *SHAPE)).shape == (3, 2)
+
+
+def test_decoder_stays_in_the_box_and_starts_at_the_given_design():
+    low, high = np.zeros(SHAPE), np.ones(SHAPE)
+    net = ConvDecoder(
+        4, SHAPE, low, high, channels=(8, 4), hidden=(16,), goals=np.random.rand(5, 4), initial_design=0.3
+    )
+    with torch.no_grad():
+        designs = net(torch.randn(7, 4) * 10)
+    assert designs.shape == (7, *SHAPE)
+    assert bool((designs >= 0).all() and (designs <= 1).all())
+    with torch.no_grad():
+        start = net(torch.zeros(3, 4))
+    assert float(start.mean()) == pytest.approx(0.3, abs=0.1)
+
+
+def test_surrogate_fits_a_known_functional_of_the_image():
+    """u = c * mean(theta on the left half): learned to a few percent from 400 samples."""
+    rng = np.random.default_rng(1)
+    theta = rng.random((400, *SHAPE)) * rng.random((400, 1, 1))
+    c = rng.uniform(0.5, 2.0, (400, 1))
+    u = c * theta[:, :, : SHAPE[1] // 2].mean((1, 2))[:, None]
+    torch.manual_seed(0)
+    net = ConvSurrogate(SHAPE, 1, (1,), channels=(8, 16), hidden=(32,), theta=theta, conditions=c, u=u)
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    x, cc, y = (torch.as_tensor(a, dtype=torch.float32) for a in (theta, c, u))
+    for _ in range(300):
+        rows = torch.randint(0, 300, (32,))
+        loss = (net(x[rows], cc[rows]) - y[rows]).pow(2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        error = (net(x[300:], cc[300:]) - y[300:]).abs().mean() / y[300:].abs().mean()
+    assert float(error) < 0.1
