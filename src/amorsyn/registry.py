@@ -61,8 +61,11 @@ def _available_builtins() -> dict[str, str]:
 
 
 def problem_references() -> dict[str, str]:
-    """Registered problem names -> ``module:Class`` references."""
-    refs = _available_builtins()
+    """Registered problem names -> ``module:Class`` references: built-ins, the installed EngiBench
+    problems (:mod:`amorsyn.adapters.engibench`), then entry points."""
+    from .adapters.engibench import installed_references
+
+    refs = {**_available_builtins(), **installed_references()}
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         refs.setdefault(ep.name, ep.value)
     return refs

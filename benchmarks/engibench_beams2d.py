@@ -1,0 +1,218 @@
+"""amorsyn on EngiBench Beams2D: amortized designs against EngiBench's own optimizer, on held-out conditions.
+
+    python benchmarks/engibench_beams2d.py --out DIR [--runs 120] [--test 24] [--workers 2]
+        [--scheduler tcp://HOST:PORT] [--epochs 30] [--max-iter 100]
+
+Every step keeps its result in DIR and a rerun resumes after the last finished one: the data
+(``amorsyn.data.generate``: sharded, resumable, on local processes or a Dask cluster given with
+``--scheduler``), the optimizer's designs for the held-out conditions, each network (its resume
+file written every epoch), each method's designs.
+
+Data: ``--runs`` optimizer runs on conditions drawn uniformly (volfrac 0.15-0.5, rmin 1.5-4,
+forcedist 0-1, overhang off), every 5th step of each history and its last. Held out: ``--test``
+conditions drawn from another seed; EngiBench's ``optimize`` is the reference on each.
+
+Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under the condition:
+* ``encoder``: the paper's method, a convolutional decoder trained through the convolutional
+  surrogate on freshly drawn conditions each step;
+* ``encoder+correctionsK``: K true-simulator corrections of 10 BFGS steps each from its designs
+  (K + 1 simulations per condition);
+* ``direct-learning``: the same decoder trained supervised on the optimizer's final designs (the
+  EngiOpt kind of baseline), on the same runs;
+* ``nearest-neighbour``: the final design of the run whose condition is nearest (scaled);
+* ``engibench-optimizer``: ``optimize`` itself.
+
+Prints, per method: the median over conditions of its compliance / the optimizer's, the share of
+conditions whose design violates a constraint, seconds per design, and the speed-up over the
+optimizer measured in the same run; writes DIR/results.json and DIR/results.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from amorsyn import data
+from amorsyn.adapters.engibench.problem import Beams2D
+from amorsyn.data import Dataset
+from amorsyn.evaluate import nearest_neighbour_method, network_method
+from amorsyn.files import atomic_save_npy, atomic_write_text
+from amorsyn.refine import corrected_designs
+from amorsyn.runs import load_model, save_model
+from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
+
+STRIDE = 5
+
+
+def final_designs(dataset: Dataset) -> Dataset:
+    """The last stored step of every optimizer run (rows of one run are contiguous, one goal each)."""
+    g = dataset.g
+    last = np.ones(len(g), dtype=bool)
+    last[:-1] = np.any(g[1:] != g[:-1], axis=1)
+    return dataset.subset(np.flatnonzero(last))
+
+
+def cached(path: Path, make, *, seconds: dict, name: str) -> np.ndarray:
+    """Designs kept in ``path``; made (and timed per design into ``seconds[name]``) when absent."""
+    timing = path.with_suffix(".seconds.json")
+    if path.is_file() and timing.is_file():
+        seconds[name] = json.loads(timing.read_text())["seconds_per_design"]
+        return np.load(path)
+    t0 = time.perf_counter()
+    theta = make()
+    seconds[name] = (time.perf_counter() - t0) / len(theta)
+    atomic_save_npy(path, theta)
+    atomic_write_text(timing, json.dumps({"seconds_per_design": seconds[name]}))
+    return theta
+
+
+def network(path: Path, fit, problem: Beams2D, role: str, config: TrainConfig):
+    """A trained network kept in ``path`` (fitted with its resume file beside it when absent)."""
+    if (path / "model.pt").is_file():
+        return load_model(path / "model.pt", problem)[0]
+    result = fit(path.parent / f"{path.name}.resume.pt")
+    save_model(path, result.model, problem=problem, role=role, train_config=dataclasses.asdict(config))
+    return result.model
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--runs", type=int, default=120)
+    parser.add_argument("--test", type=int, default=24)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--scheduler", default=None)
+    parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--max-iter", type=int, default=100)
+    parser.add_argument("--corrections", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    problem = Beams2D(max_iter=args.max_iter, history_stride=STRIDE)
+    per_run = len(range(0, args.max_iter, STRIDE)) + (0 if (args.max_iter - 1) % STRIDE == 0 else 1)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+
+    # data: optimizer histories, resumable shards of 5 runs each
+    t0 = time.perf_counter()
+    summary = data.generate(
+        problem,
+        args.runs * per_run,
+        out / "data",
+        seed=0,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        shard_size=5 * per_run,
+    )
+    print(f"data: {summary}", flush=True)
+    dataset = data.load(out / "data")
+    finals = final_designs(dataset)
+    n_val = max(len(dataset) // 10, 1)
+    train, val = dataset.subset(slice(0, len(dataset) - n_val)), dataset.subset(slice(len(dataset) - n_val, None))
+    final_train = final_designs(train)
+    print(
+        f"data: {len(dataset)} samples from {len(finals)} optimizer runs in {time.perf_counter() - t0:.0f} s",
+        flush=True,
+    )
+
+    # held-out conditions and the optimizer's designs for them
+    goals = problem.sample_conditions(args.test, np.random.default_rng(10_000))
+    seconds: dict[str, float] = {}
+    designs: dict[str, np.ndarray] = {}
+    designs["engibench-optimizer"] = cached(
+        out / "optimizer.npy", lambda: problem.optimizer_designs(goals), seconds=seconds, name="engibench-optimizer"
+    )
+
+    config = TrainConfig(epochs=args.epochs, batch_size=32, lr=1e-3, lr_decay=0.95)
+    surrogate = network(
+        out / "surrogate",
+        lambda ck: fit_surrogate(problem, train, val, config, checkpoint=ck),
+        problem,
+        "surrogate",
+        config,
+    )
+    encoder = network(
+        out / "encoder",
+        lambda ck: fit_encoder(problem, surrogate, train, val, config, checkpoint=ck),
+        problem,
+        "encoder",
+        config,
+    )
+    direct_config = config.replace(epochs=4 * args.epochs, batch_size=8)
+    direct = network(
+        out / "direct-learning",
+        lambda ck: fit_direct(problem, final_train, final_designs(val), direct_config, checkpoint=ck),
+        problem,
+        "direct-learning",
+        direct_config,
+    )
+    designs["encoder"] = cached(
+        out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
+    )
+    designs["direct-learning"] = cached(
+        out / "direct-learning.npy", lambda: network_method(direct)(goals), seconds=seconds, name="direct-learning"
+    )
+    designs["nearest-neighbour"] = cached(
+        out / "nearest-neighbour.npy",
+        lambda: nearest_neighbour_method(problem, final_train, rerank=False)(goals),
+        seconds=seconds,
+        name="nearest-neighbour",
+    )
+    k = args.corrections
+    if k:
+        name = f"encoder+corrections{k}"
+        start = designs["encoder"]
+
+        def correct() -> np.ndarray:
+            return corrected_designs(problem, surrogate, goals, np.clip(start, 0, 1), 10, k, method="L-BFGS-B")
+
+        designs[name] = cached(out / f"{name}.npy", correct, seconds=seconds, name=name)
+        seconds[name] += seconds["encoder"]
+
+    # judged by EngiBench: simulate and check_constraints under each condition
+    results = {}
+    u_ref = problem.simulate(designs["engibench-optimizer"], goals)[:, 0]
+    for name, theta in designs.items():
+        theta = np.clip(theta, 0.0, 1.0)
+        u = u_ref if name == "engibench-optimizer" else problem.simulate(theta, goals)[:, 0]
+        violated = ~np.isfinite(u) | problem.violations(theta, goals)
+        ratio = u / u_ref
+        results[name] = {
+            "median_ratio": float(np.nanmedian(ratio)),
+            "ratio_q90": float(np.nanquantile(ratio, 0.9)),
+            "violation_rate": float(violated.mean()),
+            "seconds_per_design": seconds[name],
+            "speedup": seconds["engibench-optimizer"] / seconds[name],
+            "simulations_per_design": (k + 1) if name.startswith("encoder+corrections") else 0,
+        }
+    meta = {
+        "optimizer_runs": len(finals),
+        "samples": len(dataset),
+        "held_out_conditions": args.test,
+        "epochs": args.epochs,
+        "max_iter": args.max_iter,
+    }
+    atomic_write_text(out / "results.json", json.dumps({"meta": meta, "methods": results}, indent=2))
+    lines = [
+        f"{len(finals)} optimizer runs ({len(dataset)} samples), {args.test} held-out conditions, {args.epochs} epochs",
+        "",
+        "| method | compliance / optimizer's (median) | 90th percentile | violation rate | s per design | speed-up |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        lines.append(
+            f"| {name} | {r['median_ratio']:.3f} | {r['ratio_q90']:.3f} | {r['violation_rate']:.2f} | "
+            f"{r['seconds_per_design']:.3g} | {r['speedup']:.3g}x |"
+        )
+    atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,74 @@
+"""The EngiBench adapter on Beams2D: the contract, the true simulator against EngiBench's own, the
+optimizer's history as data, the volume constraint in the cost against check_constraints, the
+registry, and the smoke preset end to end."""
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("engibench.problems.beams2d.v0")
+
+from amorsyn.adapters.engibench.problem import Beams2D  # noqa: E402
+from amorsyn.cli import main  # noqa: E402
+from amorsyn.registry import make_problem, problem_references, problem_reference  # noqa: E402
+from amorsyn.testing import check_problem  # noqa: E402
+
+torch.set_num_threads(1)
+CONDITIONS = np.array([[0.3, 2.0, 0.4, 0.0]])
+
+
+@pytest.fixture(scope="module")
+def beams():
+    return Beams2D(max_iter=3, history_stride=1)
+
+
+def test_contract(beams):
+    check_problem(beams, n=2)
+    assert beams.design_shape == (50, 100) and beams.goal_shape == (4,) and beams.condition_dim == 4
+    assert beams.condition_names == ("volfrac", "rmin", "forcedist", "overhang_constraint")
+
+
+def test_history_samples_are_true_samples_and_match_engibench(beams):
+    from engibench.problems.beams2d.v0 import Beams2D as Engine
+
+    theta, u, c = beams.simulated_samples(3, np.random.default_rng(3))  # one run of 3 iterations
+    assert theta.shape == (3, 50, 100) and u.shape == (3, 1) and c.shape == (3, 4)
+    assert np.all(c == c[0]) and 0.15 <= c[0, 0] <= 0.5  # one run: one condition, in the range
+    assert np.all(np.diff(u[:, 0]) < 0)  # the optimizer lowers the compliance step by step
+    np.testing.assert_allclose(beams.simulate(theta, c), u, rtol=1e-9)
+    engine = Engine(seed=0)
+    config = beams.engine_config(c[0])
+    assert config["overhang_constraint"] is False and isinstance(config["volfrac"], float)
+    np.testing.assert_allclose(engine.simulate(theta[-1], config=config), u[-1], rtol=1e-9)
+
+
+def test_volume_penalty_and_violations_agree_with_check_constraints(beams):
+    g = torch.as_tensor(np.repeat(CONDITIONS, 3, axis=0))
+    theta = torch.stack([torch.full((50, 100), v, dtype=torch.float64) for v in (0.3, 0.304, 0.33)])
+    penalty = beams.constraint_penalty(theta, g).numpy()
+    assert penalty[0] == 0 and penalty[1] == 0 and penalty[2] == pytest.approx((0.03 - 0.005) ** 2)
+    np.testing.assert_array_equal(beams.violations(theta.numpy(), g.numpy()), [False, False, True])
+    assert beams.succeeded(theta.numpy(), np.ones((3, 1)), g.numpy()).tolist() == [True, True, False]
+
+
+def test_registry_lists_it_and_it_travels_to_workers(beams, capsys):
+    assert problem_references()["engibench:beams2d"] == "amorsyn.adapters.engibench.problem:Beams2D"
+    assert problem_reference(beams) == "engibench:beams2d"
+    assert make_problem("engibench:beams2d", **beams.options).config() == beams.config()
+    copy = pickle.loads(pickle.dumps(beams))  # the engine stays behind: rebuilt where it is used
+    assert copy.config() == beams.config() and copy._engine is None
+    assert main(["problems"]) == 0
+    assert "engibench:beams2d" in capsys.readouterr().out
+
+
+def test_smoke_preset_reproduces(tmp_path):
+    out = tmp_path / "run"
+    assert main(["reproduce", "engibench:beams2d", "--preset", "smoke", "--out", str(out)]) == 0
+    results = json.loads((out / "results.json").read_text())
+    text = json.dumps(results)
+    for method in ("encoder", "direct-learning", "nearest-neighbour"):
+        assert f'"{method}"' in text
+    assert "violation_rate" in text and (out / "results.md").is_file()
