@@ -91,6 +91,7 @@ nav:
       - Ballistic: problems/ballistic.md
       - Soft robot: problems/soft-robot.md
       - Extruder path: problems/extruder-path.md
+      - EngiBench: problems/engibench.md
   - Tutorials:
       - The ball toy: tutorials/ball-toy.md
       - Your own problem: tutorials/your-own-problem.md

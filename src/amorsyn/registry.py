@@ -119,9 +119,16 @@ def make_problem(name: str, **config: Any) -> AbstractProblem:
 def problem_cards() -> list[ProblemCard]:
     """Every registered problem's card, by name: built-ins from the index (no import), others from
     their classes (importing them)."""
+    from .adapters.engibench import ADAPTED
+
     builtin = builtin_cards()
+    for name, entry in ADAPTED.items():  # cards of their own: importing EngiBench takes seconds
+        builtin[name] = ProblemCard(
+            name, entry["reference"], entry["summary"], tuple(entry["presets"]), tuple(entry["simulators"])
+        )
     cards = []
-    for name, ref in sorted(problem_references().items()):
+    refs = problem_references()
+    for name, ref in sorted(refs.items(), key=lambda item: (item[0] not in BUILTIN, item[0])):  # built-ins first
         card = builtin.get(name)
         if card is None or card.reference != ref:
             cls = problem_class(name)

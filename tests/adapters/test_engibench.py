@@ -11,9 +11,10 @@ import torch
 
 pytest.importorskip("engibench.problems.beams2d.v0")
 
+from amorsyn.adapters.engibench import ADAPTED  # noqa: E402
 from amorsyn.adapters.engibench.problem import Beams2D  # noqa: E402
 from amorsyn.cli import main  # noqa: E402
-from amorsyn.registry import make_problem, problem_references, problem_reference  # noqa: E402
+from amorsyn.registry import make_problem, problem_reference, problem_references  # noqa: E402
 from amorsyn.testing import check_problem  # noqa: E402
 
 torch.set_num_threads(1)
@@ -62,6 +63,9 @@ def test_registry_lists_it_and_it_travels_to_workers(beams, capsys):
     assert copy.config() == beams.config() and copy._engine is None
     assert main(["problems"]) == 0
     assert "engibench:beams2d" in capsys.readouterr().out
+    card = ADAPTED["engibench:beams2d"]  # what `amorsyn problems` shows without importing it
+    assert card["summary"] == (Beams2D.__doc__ or "").strip().splitlines()[0]
+    assert tuple(card["presets"]) == tuple(Beams2D.presets) and tuple(card["simulators"]) == Beams2D.simulators
 
 
 def test_smoke_preset_reproduces(tmp_path):

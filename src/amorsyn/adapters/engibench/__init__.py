@@ -1,25 +1,39 @@
 """EngiBench (``pip install amorsyn[engibench]``) problems as amorsyn problems.
 
 :mod:`amorsyn.adapters.engibench.problem` holds the adapter; this module only says which of its
-problems are installed, without importing EngiBench (``amorsyn problems`` reads it).
+problems are installed and what ``amorsyn problems`` shows of them, without importing EngiBench
+(whose import pulls in PyTorch and SciPy).
 """
 
 from __future__ import annotations
 
 import importlib.util
+from pathlib import Path
 
-ADAPTED = {"engibench:beams2d": ("engibench.problems.beams2d.v0", "amorsyn.adapters.engibench.problem:Beams2D")}
-"""The EngiBench problems with an adapter: amorsyn name -> (EngiBench module, ``module:Class``)."""
+ADAPTED = {
+    "engibench:beams2d": {
+        "reference": "amorsyn.adapters.engibench.problem:Beams2D",
+        "module_file": "problems/beams2d/v0.py",
+        "requires": ("cvxopt",),  # engibench[beams2d]
+        "summary": (
+            "EngiBench Beams2D: 50 x 100 densities of an MBB half-beam -> compliance, given volfrac, rmin, forcedist."
+        ),
+        "presets": ("smoke", "quick"),
+        "simulators": (),
+    }
+}
+"""The EngiBench problems with an adapter, by amorsyn name: the class, the EngiBench file and the
+packages its extra installs, and the card ``amorsyn problems`` shows (tests check it against the class)."""
+
+
+def _installed(entry: dict) -> bool:
+    spec = importlib.util.find_spec("engibench")
+    if spec is None or not spec.submodule_search_locations:
+        return False
+    root = Path(next(iter(spec.submodule_search_locations)))
+    return (root / entry["module_file"]).is_file() and all(importlib.util.find_spec(m) for m in entry["requires"])
 
 
 def installed_references() -> dict[str, str]:
-    """amorsyn name -> ``module:Class`` of every adapted EngiBench problem whose module is installed."""
-    out = {}
-    for name, (module, reference) in ADAPTED.items():
-        try:
-            found = importlib.util.find_spec(module) is not None
-        except ModuleNotFoundError:  # engibench itself is not installed
-            found = False
-        if found:
-            out[name] = reference
-    return out
+    """amorsyn name -> ``module:Class`` of every adapted EngiBench problem that is installed."""
+    return {name: entry["reference"] for name, entry in ADAPTED.items() if _installed(entry)}

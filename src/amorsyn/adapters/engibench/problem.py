@@ -293,7 +293,7 @@ class EngiBenchProblem(AbstractProblem):
 
 
 class Beams2D(EngiBenchProblem):
-    """EngiBench Beams2D: 50 x 100 densities of an MBB half-beam -> compliance, under volfrac, rmin, forcedist."""
+    """EngiBench Beams2D: 50 x 100 densities of an MBB half-beam -> compliance, given volfrac, rmin, forcedist."""
 
     name = "engibench:beams2d"
     engine_reference = "engibench.problems.beams2d.v0:Beams2D"
