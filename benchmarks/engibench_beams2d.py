@@ -51,12 +51,17 @@ from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
 STRIDE = 5
 
 
-def final_designs(dataset: Dataset) -> Dataset:
-    """The last stored step of every optimizer run (rows of one run are contiguous, one goal each)."""
-    g = dataset.g
+def final_designs(dataset: Dataset, shard_size: int) -> Dataset:
+    """The last stored step of every optimizer run whose history is whole: rows of one run are
+    contiguous with one goal; a shard ends when it is full, so its last run may be cut short and
+    is left out (it is whole only where the shard ends with it by chance)."""
+    g, index = dataset.g, dataset.index
     last = np.ones(len(g), dtype=bool)
-    last[:-1] = np.any(g[1:] != g[:-1], axis=1)
-    return dataset.subset(np.flatnonzero(last))
+    last[:-1] = np.any(g[1:] != g[:-1], axis=1) | (index[1:] // shard_size != index[:-1] // shard_size)
+    ends_shard = np.zeros(len(g), dtype=bool)
+    ends_shard[:-1] = index[1:] // shard_size != index[:-1] // shard_size
+    ends_shard[-1] = True
+    return dataset.subset(np.flatnonzero(last & ~ends_shard))
 
 
 def cached(path: Path, make, *, seconds: dict, name: str) -> np.ndarray:
@@ -108,14 +113,17 @@ def main() -> None:
         seed=0,
         workers=args.workers,
         scheduler=args.scheduler,
-        shard_size=5 * per_run,
+        shard_size=5 * per_run,  # one shard is at most 5 runs: a kill loses at most that
     )
     print(f"data: {summary}", flush=True)
     dataset = data.load(out / "data")
-    finals = final_designs(dataset)
+    # a positive objective of zero is a degenerate solve (the adapter now stores it as failed)
+    dataset = dataset.subset(np.flatnonzero(np.all(dataset.u > 0, axis=1)))
+    shard_size = 5 * per_run
+    finals = final_designs(dataset, shard_size)
     n_val = max(len(dataset) // 10, 1)
     train, val = dataset.subset(slice(0, len(dataset) - n_val)), dataset.subset(slice(len(dataset) - n_val, None))
-    final_train = final_designs(train)
+    final_train = final_designs(train, shard_size)
     print(
         f"data: {len(dataset)} samples from {len(finals)} optimizer runs in {time.perf_counter() - t0:.0f} s",
         flush=True,
@@ -147,7 +155,7 @@ def main() -> None:
     direct_config = config.replace(epochs=4 * args.epochs, batch_size=8)
     direct = network(
         out / "direct-learning",
-        lambda ck: fit_direct(problem, final_train, final_designs(val), direct_config, checkpoint=ck),
+        lambda ck: fit_direct(problem, final_train, final_designs(val, shard_size), direct_config, checkpoint=ck),
         problem,
         "direct-learning",
         direct_config,

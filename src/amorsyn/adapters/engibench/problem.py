@@ -139,7 +139,15 @@ class EngiBenchProblem(AbstractProblem):
         for i, (design, c) in enumerate(zip(np.asarray(theta, dtype=np.float64), np.asarray(conditions), strict=True)):
             self.engine.reset(self.engine_seed)
             out[i] = np.asarray(self.engine.simulate(design, config=self.engine_config(c)), dtype=np.float64)
-        return out
+        return self.failed_as_nan(out)
+
+    def failed_as_nan(self, u: np.ndarray) -> np.ndarray:
+        """Objectives with NaN rows where a positive objective came out zero or negative (a
+        degenerate solve: Beams2D's history holds a few zero compliances), so they count as failed."""
+        u = np.array(u, dtype=np.float64)
+        if self.log_objective:
+            u[np.any(u <= 0, axis=1)] = np.nan
+        return u
 
     def goal(self, theta: np.ndarray, u: np.ndarray, rng: np.random.Generator, conditions: Any = None) -> np.ndarray:
         if conditions is None:
@@ -178,7 +186,7 @@ class EngiBenchProblem(AbstractProblem):
                 u.append(np.stack([np.asarray(s.obj_values, dtype=np.float64).reshape(-1) for s in steps]))
             c.append(np.repeat(condition[None], len(theta[-1]), axis=0))
             total += len(theta[-1])
-        return np.concatenate(theta)[:n], np.concatenate(u)[:n], np.concatenate(c)[:n]
+        return np.concatenate(theta)[:n], self.failed_as_nan(np.concatenate(u)[:n]), np.concatenate(c)[:n]
 
     def optimizer_designs(self, g: np.ndarray) -> np.ndarray:
         """The reference method: EngiBench's optimizer run for each goal's conditions."""
