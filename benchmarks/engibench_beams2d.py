@@ -24,7 +24,8 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 
 Prints, per method: the median over conditions of its compliance / the optimizer's, the share of
 conditions whose design violates a constraint, seconds per design, and the speed-up over the
-optimizer measured in the same run; writes DIR/results.json and DIR/results.md.
+optimizer measured in the same run, and the median compliance the true simulator and the
+surrogate give the same designs; writes DIR/results.json and DIR/results.md.
 """
 
 from __future__ import annotations
@@ -191,8 +192,14 @@ def main() -> None:
         u = u_ref if name == "engibench-optimizer" else problem.simulate(theta, goals)[:, 0]
         violated = ~np.isfinite(u) | problem.violations(theta, goals)
         ratio = u / u_ref
+        with torch.no_grad():  # what the surrogate believes of the same designs
+            predicted = surrogate(
+                torch.as_tensor(theta, dtype=torch.float32), torch.as_tensor(goals, dtype=torch.float32)
+            )
         results[name] = {
             "median_ratio": float(np.nanmedian(ratio)),
+            "median_objective": float(np.nanmedian(u)),
+            "surrogate_median_objective": float(np.median(predicted.numpy())),
             "ratio_q90": float(np.nanquantile(ratio, 0.9)),
             "violation_rate": float(violated.mean()),
             "seconds_per_design": seconds[name],
@@ -210,13 +217,15 @@ def main() -> None:
     lines = [
         f"{len(finals)} optimizer runs ({len(dataset)} samples), {args.test} held-out conditions, {args.epochs} epochs",
         "",
-        "| method | compliance / optimizer's (median) | 90th percentile | violation rate | s per design | speed-up |",
-        "|---|---|---|---|---|---|",
+        "| method | compliance / optimizer's (median) | 90th percentile | violation rate | s per design | speed-up "
+        "| compliance (median): true / surrogate |",
+        "|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         lines.append(
             f"| {name} | {r['median_ratio']:.3f} | {r['ratio_q90']:.3f} | {r['violation_rate']:.2f} | "
-            f"{r['seconds_per_design']:.3g} | {r['speedup']:.3g}x |"
+            f"{r['seconds_per_design']:.3g} | {r['speedup']:.3g}x | "
+            f"{r['median_objective']:.4g} / {r['surrogate_median_objective']:.4g} |"
         )
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
