@@ -11,7 +11,6 @@ from __future__ import annotations
 from typing import Any, cast
 
 import numpy as np
-import torch
 from torch import Tensor
 
 from .problem import AbstractProblem, Conditioned, ProblemError
@@ -66,10 +65,3 @@ def conditioned_goal(
     if conditions is None:
         return problem.goal(theta, u, rng)
     return cast(Any, problem).goal(theta, u, rng, conditions=conditions)
-
-
-def conditions_tensor(problem: Any, g: Tensor) -> Tensor | None:
-    """The conditions of goal tensor ``g`` in its dtype, or None without conditions."""
-    if not isinstance(problem, Conditioned):
-        return None
-    return torch.as_tensor(problem.conditions(g), dtype=g.dtype)
