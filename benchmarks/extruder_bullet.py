@@ -3,7 +3,7 @@
 Run from the repository root (needs ``pip install amorsyn[bullet]``):
 
     python benchmarks/extruder_bullet.py [--paths 3] [--seed 0] [--material carbon-fiber]
-                                         [--dask] [--crosscheck]
+                                         [--dask] [--crosscheck] [--baseline REV [--repeats 2]]
 
 Designs are seeded smooth closed curves: a radial Fourier series with 1/k^2-decaying
 harmonics, scaled to perimeter 10 and started at the origin, like the problem's GP loops
@@ -17,6 +17,12 @@ rebuilds and solver iterations.
 threads_per_worker=1)``. Each path is one ``client.map`` task calling
 ``simulate_paths_bullet`` (the problem wiring is not needed), and the script reports paths per
 second.
+
+``--baseline REV`` loads ``bullet.py`` as it was at git revision REV (for example the commit
+before a speed-up) beside the current one, lays the same paths with both, alternating, and
+prints CPU and wall seconds per path for each and their ratio (the best of ``--repeats`` runs
+of each, since other jobs on the machine slow single runs). It also checks that both engines
+lay bit-identical fibers and fails if they do not.
 
 ``--crosscheck`` lays the paper's square, star and H shapes (length 4.35) with both simulators.
 It prints the Chamfer distance between the two fibers for the leash preset, then fits the
@@ -32,7 +38,12 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse
+import importlib.util
+import math
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -132,6 +143,68 @@ def with_dask(paths: list[np.ndarray], bullet: BulletParams, serial_seconds: flo
     )
 
 
+def load_engine_at(rev: str):
+    """The Bullet engine module as it was at git revision ``rev``, imported under its own name."""
+    root = Path(__file__).resolve().parents[1]
+    source = subprocess.run(
+        ["git", "show", f"{rev}:src/amorsyn/problems/extruder_path/bullet.py"],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if source.returncode != 0:
+        sys.exit(f"extruder_bullet.py: error: cannot read bullet.py at {rev!r}: {source.stderr.strip()}")
+    name = "bullet_at_" + rev.replace("~", "_").replace("^", "_")
+    spec = importlib.util.spec_from_loader(name, loader=None)
+    assert spec is not None
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up here
+    exec(compile(source.stdout, f"{rev}:bullet.py", "exec"), module.__dict__)
+    return module
+
+
+def against_baseline(paths: list[np.ndarray], rev: str, material_name: str, repeats: int) -> None:
+    """Seconds per path, the engine at ``rev`` vs the current one, and a bit-identity check."""
+    from amorsyn.problems.extruder_path import bullet as current
+
+    baseline = load_engine_at(rev)
+    engines = {"baseline": baseline, "current": current}
+    print(f"baseline: bullet.py at {rev}; best of {repeats} alternating runs per engine and path")
+    print(f"{'path':>4} {'base CPU s':>10} {'new CPU s':>9} {'ratio':>5} {'base wall':>9} {'new wall':>8} {'same':>5}")
+    totals = {name: [0.0, 0.0] for name in engines}
+    mismatches = 0
+    for i, path in enumerate(paths):
+        best = {name: [math.inf, math.inf] for name in engines}
+        fibers = {}
+        for _ in range(repeats):
+            for name, engine in engines.items():
+                params = engine.bullet_material(material_name)
+                start_wall, start_cpu = time.perf_counter(), time.process_time()
+                fibers[name] = engine.lay_fiber_bullet(path, params)
+                cpu, wall = time.process_time() - start_cpu, time.perf_counter() - start_wall
+                best[name] = [min(best[name][0], cpu), min(best[name][1], wall)]
+        old, new = fibers["baseline"], fibers["current"]
+        identical = old.ran_out_of_fiber == new.ran_out_of_fiber and all(
+            np.array_equal(getattr(old, f), getattr(new, f)) for f in ("extruder", "fiber", "extruder_arclength")
+        )
+        mismatches += not identical
+        for name in engines:
+            totals[name][0] += best[name][0]
+            totals[name][1] += best[name][1]
+        (bc, bw), (nc, nw) = best["baseline"], best["current"]
+        print(f"{i:4d} {bc:10.2f} {nc:9.2f} {bc / nc:5.2f} {bw:9.2f} {nw:8.2f} {str(identical):>5}")
+    (bc, bw), (nc, nw) = totals["baseline"], totals["current"]
+    n = len(paths)
+    print(
+        f"mean: baseline {bc / n:.2f} CPU s/path ({bw / n:.2f} wall), current {nc / n:.2f} CPU s/path "
+        f"({nw / n:.2f} wall); speed-up {bc / nc:.2f}x CPU, {bw / nw:.2f}x wall; "
+        f"{n - mismatches} of {n} fibers bit-identical"
+    )
+    if mismatches:
+        sys.exit(f"extruder_bullet.py: error: {mismatches} of {n} fibers differ from the baseline's")
+
+
 def crosscheck(bullet: BulletParams, leash) -> None:
     """Chamfer Bullet vs leash on the paper's shapes, and the best-fitting leash."""
     from amorsyn.applications.printing.crosscheck import (
@@ -172,12 +245,17 @@ def main() -> None:
     parser.add_argument("--material", default="carbon-fiber", choices=("carbon-fiber", "kevlar"))
     parser.add_argument("--dask", action="store_true", help="also run on a 2-worker cluster")
     parser.add_argument("--crosscheck", action="store_true", help="square/star/H vs the leash")
+    parser.add_argument("--baseline", metavar="REV", help="compare with bullet.py at this git revision")
+    parser.add_argument("--repeats", type=int, default=2, help="runs per engine and path with --baseline")
     args = parser.parse_args()
 
     bullet, leash = bullet_material(args.material), material(args.material)
     curves = smooth_closed_curves(args.paths, args.points, np.random.default_rng(args.seed))
     paths = [printed_prefix(c, leash) for c in curves]
     print(f"{args.paths} curves (perimeter 10), cut to 4.35 of fiber; material {args.material}")
+    if args.baseline:
+        against_baseline(paths, args.baseline, args.material, max(1, args.repeats))
+        return
     seconds = serial(paths, curves, bullet, leash)
     if args.dask:
         with_dask(paths, bullet, seconds)

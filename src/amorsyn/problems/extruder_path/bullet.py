@@ -477,19 +477,34 @@ class _Client:
 _IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
+# The products below are written as whole-array operations on permuted columns: on the 15-20
+# links of a step, NumPy's per-call overhead dominates, so fewer, larger calls are faster. Each
+# element is still computed by the same IEEE operations in the same order as the textbook
+# formulas (a + (-b) == a - b and (-a) b == -(a b) exactly), so results are bit-identical.
+# ``take`` with index arrays is the cheapest column permutation (fancy indexing costs twice as much).
+_QMUL_PERM = (np.array([3, 2, 1, 0]), np.array([2, 3, 0, 1]), np.array([1, 0, 3, 2]))  # b's columns under ax, ay, az
+_QMUL_SIGN = (np.array([1.0, -1.0, 1.0, -1.0]), np.array([1.0, 1.0, -1.0, -1.0]), np.array([-1.0, 1.0, 1.0, -1.0]))
+_NEXT, _AFTER = np.array([1, 2, 0]), np.array([2, 0, 1])  # cyclic column shifts for cross products
+
+
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton products a b, `(k, 4)`."""
-    ax, ay, az, aw = a.T
-    bx, by, bz, bw = b.T
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
+    """Hamilton products a b, `(k, 4)`.
+
+    Component by component: x = aw bx + ax bw + ay bz - az by, y = aw by - ax bz + ay bw + az bx,
+    z = aw bz + ax by - ay bx + az bw, w = aw bw - ax bx - ay by - az bz.
+    """
+    out = a[:, 3:] * b
+    for col in range(3):
+        out += a[:, col : col + 1] * (b.take(_QMUL_PERM[col], 1) * _QMUL_SIGN[col])
+    return out
+
+
+def _qconj_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``_qmul(_qconj(a), b)``, bit for bit, without forming the conjugate."""
+    out = a[:, 3:] * b
+    for col in range(3):
+        out -= a[:, col : col + 1] * (b.take(_QMUL_PERM[col], 1) * _QMUL_SIGN[col])
+    return out
 
 
 def _qconj(q: np.ndarray) -> np.ndarray:
@@ -498,9 +513,7 @@ def _qconj(q: np.ndarray) -> np.ndarray:
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of `(k, 3)` arrays (``np.cross`` is slow on small arrays)."""
-    ax, ay, az = a.T
-    bx, by, bz = b.T
-    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+    return a.take(_NEXT, 1) * b.take(_AFTER, 1) - a.take(_AFTER, 1) * b.take(_NEXT, 1)
 
 
 def _qrotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -516,13 +529,19 @@ def _qaxis(q: np.ndarray) -> np.ndarray:
     return np.stack([2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)], -1)
 
 
+def _qaxis_one(q: Sequence[float]) -> np.ndarray:
+    """``_qaxis`` of one quaternion, `(3,)`, in Python floats (the same IEEE operations)."""
+    x, y, z, w = q
+    return np.array([2 * (x * z + y * w), 2 * (y * z - x * w), 1 - 2 * (x * x + y * y)])
+
+
 def _quat_from_z(direction: np.ndarray) -> np.ndarray:
     """The shortest rotation taking +z to a unit vector, `(4,)`."""
     x, y, z = direction
     if z < -1.0 + 1e-9:  # opposite to +z: any half turn about a horizontal axis
         return np.array([1.0, 0.0, 0.0, 0.0])
     q = np.array([-y, x, 0.0, 1.0 + z])
-    return q / np.linalg.norm(q)
+    return q / math.sqrt(q.dot(q))  # np.linalg.norm's own sum, without its overhead
 
 
 def _rotvec(q: np.ndarray) -> np.ndarray:
@@ -568,11 +587,11 @@ class _Nozzle:
         self.path = path
         self.cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
         self.length = float(self.cum[-1])
+        # Contiguous columns: np.interp would copy a strided column at every call.
+        self.xs, self.ys = path[:, 0].copy(), path[:, 1].copy()
 
     def at(self, sigma: float) -> np.ndarray:
-        x = np.interp(sigma, self.cum, self.path[:, 0])
-        y = np.interp(sigma, self.cum, self.path[:, 1])
-        return np.array([x, y])
+        return np.array([np.interp(sigma, self.cum, self.xs), np.interp(sigma, self.cum, self.ys)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -581,7 +600,6 @@ class _State:
 
     pos: np.ndarray  # (k, 3) centres of mass
     quat: np.ndarray  # (k, 4); each link's local z runs along the fiber, toward the nozzle
-    axis: np.ndarray  # (k, 3) local z in the world
     lin: np.ndarray  # (k, 3) linear velocities
     ang: np.ndarray  # (k, 3) angular velocities
     bend: np.ndarray  # (k, 3) rotation vector of each link relative to its parent, world frame
@@ -610,6 +628,7 @@ class _FiberWorld:
             deterministicOverlappingPairs=1,
         )
         self.half = params.link_length / 2.0
+        self.max_links = params.max_links  # read every step: the property costs more than the test
         self.radius = params.link_thickness / 2.0
         # Collision shapes are placed in the link frame, which sits at the link's rear end.
         self.shape = sim.createCollisionShape(
@@ -785,7 +804,7 @@ class _FiberWorld:
         """
         parent = np.concatenate([self.base_quat[None], quat[:-1]])
         parent_ang = np.concatenate([np.zeros((1, 3)), ang[:-1]])
-        relative = _qmul(_qconj(parent), quat)
+        relative = _qconj_mul(parent, quat)
         return relative, _qrotate(_qconj(quat), ang - parent_ang)
 
     def _reset_joints(self, quats: np.ndarray, vels: np.ndarray) -> None:
@@ -864,18 +883,11 @@ class _FiberWorld:
                 "with the leash simulator (--simulator leash)"
             )
         parent = np.concatenate([self.base_quat[None], quat[:-1]])
-        parent_ang = np.concatenate([np.zeros((1, 3)), ang[:-1]])
+        bend_rate = ang.copy()
+        bend_rate[1:] -= ang[:-1]  # relative to the parent (the base does not move)
         # A joint's rotation vector is the same in the parent and the child frame.
-        bend = _qrotate(quat, _rotvec(_qmul(_qconj(parent), quat)))
-        return _State(
-            pos=pos,
-            quat=quat,
-            axis=_qaxis(quat),
-            lin=lin,
-            ang=ang,
-            bend=bend,
-            bend_rate=ang - parent_ang,
-        )
+        bend = _qrotate(quat, _rotvec(_qconj_mul(parent, quat)))
+        return _State(pos=pos, quat=quat, lin=lin, ang=ang, bend=bend, bend_rate=bend_rate)
 
     def bending_torques(self, state: _State) -> np.ndarray:
         """Joint spring and damper torques on links 0..top, world frame, `(k, 3)`."""
@@ -905,10 +917,11 @@ class _FiberWorld:
             changed = True
         if changed:
             state = self.read_state()
-        for i, torque in enumerate(self.bending_torques(state)):
-            sim.applyExternalTorque(self.body, i, torque.tolist(), self.pb.WORLD_FRAME)
+        apply, body, frame = sim.applyExternalTorque, self.body, self.pb.WORLD_FRAME
+        for i, torque in enumerate(self.bending_torques(state).tolist()):  # one call per link: no batch call
+            apply(body, i, torque, frame)
         if self.pin is not None:
-            self._move_nozzle(state.axis[-1])
+            self._move_nozzle(_qaxis_one(state.quat[-1].tolist()))
         sim.stepSimulation()
         self.steps += 1
         self.live_links_sum += self.top + 1
@@ -955,7 +968,7 @@ class _FiberWorld:
         """Bond the links that touched down and stopped, each with all links before it."""
         lo = self.bonded - self.first
         hi = self.top if self.pin is not None else self.top + 1  # the nozzle link never bonds
-        hi = min(hi, lo + self.p.max_links - self.bonded)
+        hi = min(hi, lo + self.max_links - self.bonded)
         if hi <= lo:
             return
         down = state.pos[lo:hi, 2] <= self.radius + self.p.bond_height
@@ -979,7 +992,7 @@ class _FiberWorld:
 
     @property
     def done(self) -> bool:
-        return self.bonded >= self.p.max_links or self.finished
+        return self.bonded >= self.max_links or self.finished
 
     @property
     def finished(self) -> bool:
@@ -990,7 +1003,7 @@ class _FiberWorld:
         """The laid fiber: the retired links' recorded far ends, then the live bonded ones."""
         state = self.read_state()
         live = self.bonded - self.first
-        far_ends = state.pos[:live, :2] + self.half * state.axis[:live, :2]
+        far_ends = state.pos[:live, :2] + self.half * _qaxis(state.quat)[:live, :2]
         for i in range(live):
             self.fiber[self.first + i] = far_ends[i]
         start = np.zeros((1, 2))
