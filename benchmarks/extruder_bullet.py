@@ -3,7 +3,8 @@
 Run from the repository root (needs ``pip install amorsyn[bullet]``):
 
     python benchmarks/extruder_bullet.py [--paths 3] [--seed 0] [--material carbon-fiber]
-                                         [--dask] [--crosscheck] [--baseline REV [--repeats 2]]
+                                         [--dask] [--crosscheck]
+                                         [--baseline REV [--repeats 2] [--failure-cases]]
 
 Designs are seeded smooth closed curves: a radial Fourier series with 1/k^2-decaying
 harmonics, scaled to perimeter 10 and started at the origin, like the problem's GP loops
@@ -22,7 +23,9 @@ second.
 before a speed-up) beside the current one, lays the same paths with both, alternating, and
 prints CPU and wall seconds per path for each and their ratio (the best of ``--repeats`` runs
 of each, since other jobs on the machine slow single runs). It also checks that both engines
-lay bit-identical fibers and fails if they do not.
+lay bit-identical fibers and fails if they do not. With ``--failure-cases`` the paths are
+instead a fixed selection from ``extruder_bullet_failures.py``'s groups (``IDENTITY_CASES``:
+ellipses, a rounded triangle, the three shapes, three of the sampler's test paths).
 
 ``--crosscheck`` lays the paper's square, star and H shapes (length 4.35) with both simulators.
 It prints the Chamfer distance between the two fibers for the leash preset, then fits the
@@ -143,6 +146,31 @@ def with_dask(paths: list[np.ndarray], bullet: BulletParams, serial_seconds: flo
     )
 
 
+IDENTITY_CASES = (
+    "ellipse-p4.3-a2",
+    "ellipse-p1-a1",
+    "rounded-3gon-p4.3",
+    "square-0deg",
+    "star-90deg",
+    "H-180deg",
+    "test-0",
+    "test-1",
+    "test-2",
+)
+"""Paths of the failure benchmark laid by both engines with ``--baseline --failure-cases``."""
+
+
+def failure_cases(material_name: str, seed: int) -> dict[str, np.ndarray]:
+    """``IDENTITY_CASES`` from the failure benchmark's groups (its test paths at ``seed``)."""
+    import tempfile
+
+    from extruder_bullet_failures import shape_paths, smooth_paths, test_paths
+
+    cache = Path(tempfile.gettempdir()) / f"amorsyn-bullet-test-paths-{material_name}-seed{seed}.npy"
+    cases = {**smooth_paths(), **shape_paths(), **test_paths(material_name, seed, 3, cache)}
+    return {name: cases[name] for name in IDENTITY_CASES}
+
+
 def load_engine_at(rev: str):
     """The Bullet engine module as it was at git revision ``rev``, imported under its own name."""
     root = Path(__file__).resolve().parents[1]
@@ -164,17 +192,17 @@ def load_engine_at(rev: str):
     return module
 
 
-def against_baseline(paths: list[np.ndarray], rev: str, material_name: str, repeats: int) -> None:
+def against_baseline(paths: dict[str, np.ndarray], rev: str, material_name: str, repeats: int) -> None:
     """Seconds per path, the engine at ``rev`` vs the current one, and a bit-identity check."""
     from amorsyn.problems.extruder_path import bullet as current
 
     baseline = load_engine_at(rev)
     engines = {"baseline": baseline, "current": current}
     print(f"baseline: bullet.py at {rev}; best of {repeats} alternating runs per engine and path")
-    print(f"{'path':>4} {'base CPU s':>10} {'new CPU s':>9} {'ratio':>5} {'base wall':>9} {'new wall':>8} {'same':>5}")
+    print(f"{'path':>17} {'base CPU s':>10} {'new CPU s':>9} {'ratio':>5} {'base wall':>9} {'new wall':>8} {'same':>5}")
     totals = {name: [0.0, 0.0] for name in engines}
     mismatches = 0
-    for i, path in enumerate(paths):
+    for label, path in paths.items():
         best = {name: [math.inf, math.inf] for name in engines}
         fibers = {}
         for _ in range(repeats):
@@ -193,7 +221,7 @@ def against_baseline(paths: list[np.ndarray], rev: str, material_name: str, repe
             totals[name][0] += best[name][0]
             totals[name][1] += best[name][1]
         (bc, bw), (nc, nw) = best["baseline"], best["current"]
-        print(f"{i:4d} {bc:10.2f} {nc:9.2f} {bc / nc:5.2f} {bw:9.2f} {nw:8.2f} {str(identical):>5}")
+        print(f"{label:>17} {bc:10.2f} {nc:9.2f} {bc / nc:5.2f} {bw:9.2f} {nw:8.2f} {str(identical):>5}")
     (bc, bw), (nc, nw) = totals["baseline"], totals["current"]
     n = len(paths)
     print(
@@ -247,15 +275,22 @@ def main() -> None:
     parser.add_argument("--crosscheck", action="store_true", help="square/star/H vs the leash")
     parser.add_argument("--baseline", metavar="REV", help="compare with bullet.py at this git revision")
     parser.add_argument("--repeats", type=int, default=2, help="runs per engine and path with --baseline")
+    parser.add_argument("--failure-cases", action="store_true", help="with --baseline: IDENTITY_CASES' paths")
     args = parser.parse_args()
 
     bullet, leash = bullet_material(args.material), material(args.material)
     curves = smooth_closed_curves(args.paths, args.points, np.random.default_rng(args.seed))
     paths = [printed_prefix(c, leash) for c in curves]
-    print(f"{args.paths} curves (perimeter 10), cut to 4.35 of fiber; material {args.material}")
     if args.baseline:
-        against_baseline(paths, args.baseline, args.material, max(1, args.repeats))
+        if args.failure_cases:
+            print(f"the failure benchmark's paths {', '.join(IDENTITY_CASES)}; material {args.material}")
+            cases = failure_cases(args.material, args.seed)
+        else:
+            print(f"{args.paths} curves (perimeter 10), cut to 4.35 of fiber; material {args.material}")
+            cases = {f"curve-{i}": p for i, p in enumerate(paths)}
+        against_baseline(cases, args.baseline, args.material, max(1, args.repeats))
         return
+    print(f"{args.paths} curves (perimeter 10), cut to 4.35 of fiber; material {args.material}")
     seconds = serial(paths, curves, bullet, leash)
     if args.dask:
         with_dask(paths, bullet, seconds)

@@ -149,3 +149,33 @@ def test_params_presets_and_validation():
             BulletParams(**bad)
     with pytest.raises(ValueError, match="unknown material"):
         bullet_material("glass")
+
+
+def test_array_quaternion_helpers_match_the_textbook_formulas_bit_for_bit():
+    # The stepping loop's products are written on permuted columns for speed; they must give
+    # exactly the floats of the component-wise formulas, so the engine's fibers stay the same.
+    from amorsyn.problems.extruder_path import bullet
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(2, 19, 4))
+    a[3, 1] = b[4, 2] = -0.0  # signed zeros must come out the same too
+    (ax, ay, az, aw), (bx, by, bz, bw) = a.T, b.T
+    textbook = np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ],
+        axis=-1,
+    )
+    assert bullet._qmul(a, b).tobytes() == textbook.tobytes()
+    conj = a * np.array([-1.0, -1.0, -1.0, 1.0])
+    assert bullet._qconj_mul(a, b).tobytes() == bullet._qmul(conj, b).tobytes()
+    u, v = a[:, :3], b[:, :3]
+    (ux, uy, uz), (vx, vy, vz) = u.T, v.T
+    cross = np.stack([uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx], axis=-1)
+    assert bullet._cross(u, v).tobytes() == cross.tobytes()
+    unit = a / np.linalg.norm(a, axis=1, keepdims=True)
+    for q in unit:
+        assert bullet._qaxis_one(q.tolist()).tobytes() == bullet._qaxis(q[None])[0].tobytes()
