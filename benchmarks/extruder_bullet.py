@@ -26,6 +26,9 @@ of each, since other jobs on the machine slow single runs). It also checks that 
 lay bit-identical fibers and fails if they do not. With ``--failure-cases`` the paths are
 instead a fixed selection from ``extruder_bullet_failures.py``'s groups (``IDENTITY_CASES``:
 ellipses, a rounded triangle, the three shapes, three of the sampler's test paths).
+``--time-step DT`` runs the current engine at time step DT instead, a physics change: the table
+then gives the Chamfer distance between the two engines' fibers, and of each to the leash
+preset's fiber, in place of the identity check.
 
 ``--crosscheck`` lays the paper's square, star and H shapes (length 4.35) with both simulators.
 It prints the Chamfer distance between the two fibers for the leash preset, then fits the
@@ -41,6 +44,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse
+import dataclasses
 import importlib.util
 import math
 import subprocess
@@ -192,14 +196,27 @@ def load_engine_at(rev: str):
     return module
 
 
-def against_baseline(paths: dict[str, np.ndarray], rev: str, material_name: str, repeats: int) -> None:
-    """Seconds per path, the engine at ``rev`` vs the current one, and a bit-identity check."""
+def against_baseline(
+    paths: dict[str, np.ndarray], rev: str, material_name: str, repeats: int, time_step: float | None = None
+) -> None:
+    """Seconds per path, the engine at ``rev`` vs the current one, and a bit-identity check.
+
+    With ``time_step``, the current engine runs at that time step instead (a physics change, so
+    no bit identity): the table then gives the Chamfer distance between the two engines' fibers
+    and of each to the leash preset's fiber.
+    """
     from amorsyn.problems.extruder_path import bullet as current
+    from amorsyn.problems.extruder_path.geometry import chamfer_distance
 
     baseline = load_engine_at(rev)
     engines = {"baseline": baseline, "current": current}
+    leash = material(material_name)
     print(f"baseline: bullet.py at {rev}; best of {repeats} alternating runs per engine and path")
-    print(f"{'path':>17} {'base CPU s':>10} {'new CPU s':>9} {'ratio':>5} {'base wall':>9} {'new wall':>8} {'same':>5}")
+    if time_step is not None:
+        print(f"the current engine at time step {time_step} (the baseline at its default)")
+    last = f"{'same':>5}" if time_step is None else f"{'B-vs-B':>7} {'base-vs-leash':>13} {'new-vs-leash':>12}"
+    print(f"{'path':>17} {'base CPU s':>10} {'new CPU s':>9} {'ratio':>5} {'base wall':>9} {'new wall':>8} {last}")
+    chamfers = []
     totals = {name: [0.0, 0.0] for name in engines}
     mismatches = 0
     for label, path in paths.items():
@@ -208,6 +225,8 @@ def against_baseline(paths: dict[str, np.ndarray], rev: str, material_name: str,
         for _ in range(repeats):
             for name, engine in engines.items():
                 params = engine.bullet_material(material_name)
+                if time_step is not None and engine is current:
+                    params = dataclasses.replace(params, time_step=time_step)
                 start_wall, start_cpu = time.perf_counter(), time.process_time()
                 fibers[name] = engine.lay_fiber_bullet(path, params)
                 cpu, wall = time.process_time() - start_cpu, time.perf_counter() - start_wall
@@ -221,7 +240,18 @@ def against_baseline(paths: dict[str, np.ndarray], rev: str, material_name: str,
             totals[name][0] += best[name][0]
             totals[name][1] += best[name][1]
         (bc, bw), (nc, nw) = best["baseline"], best["current"]
-        print(f"{label:>17} {bc:10.2f} {nc:9.2f} {bc / nc:5.2f} {bw:9.2f} {nw:8.2f} {str(identical):>5}")
+        if time_step is None:
+            last = f"{str(identical):>5}"
+        else:
+            leash_fiber = lay_fiber(path, leash).fiber
+            row = (
+                chamfer_distance(old.fiber, new.fiber),
+                chamfer_distance(old.fiber, leash_fiber),
+                chamfer_distance(new.fiber, leash_fiber),
+            )
+            chamfers.append(row)
+            last = f"{row[0]:7.4f} {row[1]:13.4f} {row[2]:12.4f}"
+        print(f"{label:>17} {bc:10.2f} {nc:9.2f} {bc / nc:5.2f} {bw:9.2f} {nw:8.2f} {last}")
     (bc, bw), (nc, nw) = totals["baseline"], totals["current"]
     n = len(paths)
     print(
@@ -229,7 +259,13 @@ def against_baseline(paths: dict[str, np.ndarray], rev: str, material_name: str,
         f"({nw / n:.2f} wall); speed-up {bc / nc:.2f}x CPU, {bw / nw:.2f}x wall; "
         f"{n - mismatches} of {n} fibers bit-identical"
     )
-    if mismatches:
+    if time_step is not None:
+        mean = np.mean(chamfers, axis=0)
+        print(
+            f"mean Chamfer: baseline vs time step {time_step} {mean[0]:.4f}; to the leash preset: "
+            f"baseline {mean[1]:.4f}, time step {time_step} {mean[2]:.4f}"
+        )
+    elif mismatches:
         sys.exit(f"extruder_bullet.py: error: {mismatches} of {n} fibers differ from the baseline's")
 
 
@@ -275,6 +311,7 @@ def main() -> None:
     parser.add_argument("--crosscheck", action="store_true", help="square/star/H vs the leash")
     parser.add_argument("--baseline", metavar="REV", help="compare with bullet.py at this git revision")
     parser.add_argument("--repeats", type=int, default=2, help="runs per engine and path with --baseline")
+    parser.add_argument("--time-step", type=float, help="with --baseline: run the current engine at this step")
     parser.add_argument("--failure-cases", action="store_true", help="with --baseline: IDENTITY_CASES' paths")
     args = parser.parse_args()
 
@@ -288,7 +325,7 @@ def main() -> None:
         else:
             print(f"{args.paths} curves (perimeter 10), cut to 4.35 of fiber; material {args.material}")
             cases = {f"curve-{i}": p for i, p in enumerate(paths)}
-        against_baseline(cases, args.baseline, args.material, max(1, args.repeats))
+        against_baseline(cases, args.baseline, args.material, max(1, args.repeats), args.time_step)
         return
     print(f"{args.paths} curves (perimeter 10), cut to 4.35 of fiber; material {args.material}")
     seconds = serial(paths, curves, bullet, leash)

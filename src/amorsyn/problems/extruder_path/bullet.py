@@ -126,7 +126,13 @@ fiber within one pybullet build and machine.
 15k-30k steps of 0.005 s. Each step takes about 0.5 ms of CPU (0.8 ms wall on a loaded 2-core
 machine), so 8-12 s per print. About half of that is Bullet's multibody step, whose cost grows
 with live links x (contact + pin + motor) rows x solver iterations. The rest is Python: one
-state read, the spring torques, one torque call per live link, and the nozzle update.
+state read, the spring torques, one torque call per live link, and the nozzle update. That is
+about 100 NumPy calls and 25 pybullet calls per step on arrays of 15-20 rows, so the per-call
+overhead, not the arithmetic, is what costs. The quaternion and cross products are therefore
+written as whole-array operations on permuted columns, which give the same floats as the
+component formulas. That makes a print about 10 % faster, with bit-identical fibers
+(``python benchmarks/extruder_bullet.py --baseline REV`` compares an earlier engine in one run). A faster print needs a physics change: a time step of
+0.01 instead of 0.005 halves the steps (``--baseline REV --time-step 0.01`` measures it).
 
 **Numerical convergence** (corner cut on the L of 0.6 legs, 0.082 with the defaults):
 - solver iterations 10 / 20 / 40: within 0.001;
