@@ -131,8 +131,10 @@ about 100 NumPy calls and 25 pybullet calls per step on arrays of 15-20 rows, so
 overhead, not the arithmetic, is what costs. The quaternion and cross products are therefore
 written as whole-array operations on permuted columns, which give the same floats as the
 component formulas. That makes a print about 10 % faster, with bit-identical fibers
-(``python benchmarks/extruder_bullet.py --baseline REV`` compares an earlier engine in one run). A faster print needs a physics change: a time step of
-0.01 instead of 0.005 halves the steps (``--baseline REV --time-step 0.01`` measures it).
+(``python benchmarks/extruder_bullet.py --baseline REV`` compares an earlier engine in one
+run). A faster print needs a physics change: a time step of 0.01 instead of 0.005 halves the
+steps, but moves the fibers about as far as Bullet and the fitted leash differ
+(``--baseline REV --failure-cases --time-step 0.01`` measures it), so it is not the default.
 
 **Numerical convergence** (corner cut on the L of 0.6 legs, 0.082 with the defaults):
 - solver iterations 10 / 20 / 40: within 0.001;
