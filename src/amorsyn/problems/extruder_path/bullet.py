@@ -120,7 +120,8 @@ returns a fiber. ``benchmarks/extruder_bullet_failures.py`` counts failures by c
 
 **Determinism.** Each print runs in a fresh DIRECT client. The time step, the solver iterations
 and the broadphase pair order are fixed. So the same path and parameters give a bit-identical
-fiber within one pybullet build and machine.
+fiber within one pybullet and NumPy build and machine (NumPy picks its SIMD kernels, e.g. for
+``arctan2``, by CPU, and they may round differently from the C library's).
 
 **Cost.** A 4.35-fiber print needs 4.4-9 units of nozzle travel at 0.06 per second, i.e.
 15k-30k steps of 0.005 s. Each step takes about 0.5 ms of CPU (0.8 ms wall on a loaded 2-core
