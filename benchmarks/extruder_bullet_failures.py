@@ -4,6 +4,7 @@ Run from the repository root (needs ``pip install amorsyn[bullet]``):
 
     python benchmarks/extruder_bullet_failures.py OUT.jsonl [--limit N] [--groups smooth,shapes,test]
                                                   [--material carbon-fiber] [--seed 0]
+                                                  [--wall-time-limit SECONDS]
 
 The paths, in three groups:
 
@@ -22,6 +23,8 @@ Each path is laid once with ``lay_fiber_bullet``. A failure is counted under its
 ``cause`` of a ``BulletSimulationError``; for an engine without one, read from its message).
 Results are appended to OUT.jsonl one path per line, and a rerun skips the paths already there,
 so an interrupted run resumes. The table is printed at the end (and alone with ``--report``).
+``--wall-time-limit`` raises the engine's wall-clock limit (600 s) for runs on a busy machine, or
+at a low priority, whose prints would otherwise fail for the machine's load, not the engine's.
 Run it with another engine on the path (``PYTHONPATH=other/src``) and another OUT to compare.
 """
 
@@ -34,6 +37,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
@@ -130,12 +134,16 @@ def cause_of(error: BulletSimulationError) -> str:
     return next((c for key, c in _MESSAGE_CAUSES if key in message), "other")
 
 
-def run(cases: dict[str, tuple[str, np.ndarray]], out: Path, material: str) -> None:
+def run(
+    cases: dict[str, tuple[str, np.ndarray]], out: Path, material: str, wall_time_limit: float | None = None
+) -> None:
     done = set()
     if out.exists():
         done = {json.loads(line)["case"] for line in out.read_text().splitlines() if line.strip()}
     todo = [(name, group, path) for name, (group, path) in cases.items() if name not in done]
     params = bullet_material(material)
+    if wall_time_limit is not None:
+        params = dataclasses.replace(params, wall_time_limit=wall_time_limit)
     with out.open("a") as log:
         for name, group, path in tqdm(todo, desc="Bullet paths", unit="path"):
             stats: dict = {}
@@ -191,6 +199,7 @@ def main() -> None:
     parser.add_argument("--material", default="carbon-fiber", choices=("carbon-fiber", "kevlar"))
     parser.add_argument("--seed", type=int, default=0, help="seed of the test paths")
     parser.add_argument("--report", action="store_true", help="only print the table of OUT")
+    parser.add_argument("--wall-time-limit", type=float, help="wall-clock seconds per print (engine: 600)")
     args = parser.parse_args()
     groups = [g for g in args.groups.split(",") if g]
     if unknown := set(groups) - set(GROUPS):
@@ -206,7 +215,9 @@ def main() -> None:
         tests = test_paths(args.material, args.seed, min(args.limit, 500), cache)
         cases.update({k: ("test", v) for k, v in tests.items()})
     if not args.report:
-        run(cases, out, args.material)
+        if args.wall_time_limit is not None and not args.wall_time_limit > 0:
+            parser.error("--wall-time-limit must be > 0")
+        run(cases, out, args.material, args.wall_time_limit)
     tests = f"; test paths: seed {args.seed}, the first {min(args.limit, 500)} of 500" if "test" in groups else ""
     print(f"material {args.material}; groups {', '.join(groups)}{tests}")
     report(out, set(cases))
