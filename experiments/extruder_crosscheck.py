@@ -50,7 +50,7 @@ def main() -> None:
     designs = problem.sample(args.paths, np.random.default_rng(args.seed))
     cases.update({f"random-{i}": d for i, d in enumerate(designs)})
     t0 = time.perf_counter()
-    fibers = lay_bullet_fibers(list(cases.values()), bullet)
+    fibers = lay_bullet_fibers(list(cases.values()), bullet, progress=True)
     seconds = (time.perf_counter() - t0) / len(cases)
     report = cross_check(list(cases.values()), bullet, leash, bullet_fibers=fibers)
     best = fit_leash_to_bullet(list(cases.values()), bullet, bullet_fibers=fibers)

@@ -41,15 +41,20 @@ def _as_path_list(paths: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
     return out
 
 
-def lay_bullet_fibers(paths: np.ndarray | Sequence[np.ndarray], params: BulletParams) -> list[LaidFiber | None]:
+def lay_bullet_fibers(
+    paths: np.ndarray | Sequence[np.ndarray], params: BulletParams, progress: bool = False
+) -> list[LaidFiber | None]:
     """Bullet-laid fiber of each path; None where the run failed.
 
     Args:
         paths: `(b, n, 2)` or a sequence of `(n_i, 2)` extruder paths.
         params: Bullet parameters.
+        progress: a progress bar over the paths (a Bullet print takes seconds to minutes).
     """
+    from tqdm import tqdm
+
     fibers: list[LaidFiber | None] = []
-    for path in _as_path_list(paths):
+    for path in tqdm(_as_path_list(paths), desc="Bullet paths", unit="path", disable=not progress):
         try:
             fibers.append(lay_fiber_bullet(path, params))
         except BulletSimulationError:
