@@ -308,23 +308,11 @@ class Engine:
         }
 
 
-SIMULATED: set[type] = set()
-"""Problem classes :func:`true_realizations` has simulated once outside inference mode."""
-
-
 def true_realizations(problem: Any, designs: np.ndarray) -> np.ndarray:
     """``problem.simulate(designs)`` in PyTorch's inference mode: the same numbers, and the FEM's
-    many small tensor operations skip the autograd bookkeeping (about a sixth of a solve).
-
-    The first simulation of each problem class runs outside it: the constant tensors a simulator
-    caches on first use (the FEM's mesh) must be ordinary ones, or autograd through them fails later
-    in the process (the verify ladder's true gradients, anyone's ``fem.positions``)."""
+    many small tensor operations skip the autograd bookkeeping (about a sixth of a solve)."""
     import torch
 
-    if type(problem) not in SIMULATED:
-        u = np.asarray(problem.simulate(designs), dtype=np.float64)
-        SIMULATED.add(type(problem))
-        return u
     with torch.inference_mode():
         return np.asarray(problem.simulate(designs), dtype=np.float64)
 

@@ -198,6 +198,13 @@ def _assembly_maps(triangles: np.ndarray, slot: np.ndarray, n_chain: int) -> dic
 
 @functools.cache
 def _model() -> _Model:
+    # ordinary tensors even when first called under torch.inference_mode (the studio's solves):
+    # cached inference tensors could never take part in autograd later in the process
+    with torch.inference_mode(False):
+        return _build_model()
+
+
+def _build_model() -> _Model:
     mesh = make_mesh()
     vertices, triangles = mesh.vertices, mesh.triangles
     gradients, areas = _shape_gradients(vertices, triangles)
