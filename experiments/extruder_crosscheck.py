@@ -18,6 +18,9 @@ and 0.0181 on average over 50 random printed paths; 0.0032 / 0.0034 / 0.0042 and
 the leash that best fits Bullet (l = 0.116, lambda_b = 0.015): once fitted the two engines agree
 nearly to the metric's floor (the data's own floor is 0.0048). 2 of the 53 Bullet runs failed
 (time limit; reported, not dropped).
+After the Bullet engine's fix (its oldest link without bed contact), run into a fresh DIR: all 53
+lay; 0.0028 / 0.0038 / 0.0033 and 0.0050 against the best-fitting leash (l = 0.118, lambda_b =
+0.0142), 0.0172 on average against the preset.
 """
 
 from __future__ import annotations
