@@ -146,6 +146,7 @@ def as_float64(module: nn.Module) -> nn.Module:
 
 __all__ = [
     "BoxOutput",
+    "ConditionedMLP",
     "Reshape",
     "Standardize",
     "as_float64",
