@@ -14,18 +14,24 @@ conditions drawn from another seed; EngiBench's ``optimize`` is the reference on
 
 Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under the condition:
 * ``encoder``: the paper's method, a convolutional decoder trained through the convolutional
-  surrogate on freshly drawn conditions each step;
-* ``encoder+correctionsK``: K true-simulator corrections of 10 BFGS steps each from its designs
-  (K + 1 simulations per condition);
+  surrogate (fitted on log compliance) on freshly drawn conditions each step;
+* ``encoder-refined``: after ``--rounds`` refinement rounds, each simulating the encoder's designs
+  for ``--round-samples`` freshly drawn conditions (never the held-out ones) into the surrogate's
+  data and fine-tuning both networks;
+* ``encoder-refined+correctionsK``: K true-simulator corrections of 10 L-BFGS-B steps each through
+  the surrogate (K + 1 simulations per condition);
+* ``encoder-refined+true-optN``: N L-BFGS-B iterations through the true compliance with its
+  adjoint gradient (one simulation per evaluation, counted);
 * ``direct-learning``: the same decoder trained supervised on the optimizer's final designs (the
-  EngiOpt kind of baseline), on the same runs;
+  EngiOpt kind of baseline), on the same runs, and ``direct-learning+true-optN`` polished alike;
 * ``nearest-neighbour``: the final design of the run whose condition is nearest (scaled);
 * ``engibench-optimizer``: ``optimize`` itself.
 
-Prints, per method: the median over conditions of its compliance / the optimizer's, the share of
-conditions whose design violates a constraint, seconds per design, and the speed-up over the
-optimizer measured in the same run, and the median compliance the true simulator and the
-surrogate give the same designs; writes DIR/results.json and DIR/results.md.
+Prints, per method: the median over conditions of its compliance / the optimizer's, its 90th
+percentile, the share of conditions whose design violates a constraint, true simulations and
+seconds per design, the speed-up over the optimizer measured in the same run, and the median
+compliance the true simulator and the surrogate give the same designs; writes DIR/results.json
+and DIR/results.md.
 """
 
 from __future__ import annotations
@@ -45,7 +51,9 @@ from amorsyn.adapters.engibench.problem import Beams2D
 from amorsyn.data import Dataset
 from amorsyn.evaluate import nearest_neighbour_method, network_method
 from amorsyn.files import atomic_save_npy, atomic_write_text
-from amorsyn.refine import corrected_designs
+from amorsyn.config import RefinementConfig
+from amorsyn.optimize import direct_optimize
+from amorsyn.refine import corrected_designs, refine_with_true_simulations
 from amorsyn.runs import load_model, save_model
 from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
 
@@ -88,6 +96,30 @@ def network(path: Path, fit, problem: Beams2D, role: str, config: TrainConfig):
     return result.model
 
 
+def true_polished(
+    problem: Beams2D, goals: np.ndarray, start: np.ndarray, steps: int, path: Path, seconds: dict, name: str
+) -> tuple[np.ndarray, float]:
+    """``steps`` L-BFGS-B iterations from ``start`` through the true compliance and its adjoint
+    gradient; (designs, true simulations per design, counted as the optimizer asks for them)."""
+    count = path.with_suffix(".simulations.json")
+    realize = problem.true_realization_model()
+    calls = [0]
+
+    def counted(theta: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        calls[0] += len(theta)
+        return realize(theta, c)
+
+    def polish() -> np.ndarray:
+        return direct_optimize(
+            problem, counted, goals, theta0=np.clip(start, 0, 1), maxiter=steps, method="L-BFGS-B", progress=True
+        ).theta
+
+    theta = cached(path, polish, seconds=seconds, name=name)
+    if not count.is_file():
+        atomic_write_text(count, json.dumps({"simulations_per_design": calls[0] / len(goals)}))
+    return theta, json.loads(count.read_text())["simulations_per_design"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True)
@@ -98,6 +130,9 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=30)
     parser.add_argument("--max-iter", type=int, default=100)
     parser.add_argument("--corrections", type=int, default=2)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--round-samples", type=int, default=600)
+    parser.add_argument("--true-steps", type=int, default=8, help="L-BFGS-B iterations of the true-opt rows")
     args = parser.parse_args()
     torch.set_num_threads(1)
     problem = Beams2D(max_iter=args.max_iter, history_stride=STRIDE)
@@ -164,6 +199,26 @@ def main() -> None:
     designs["encoder"] = cached(
         out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
     )
+    sims: dict[str, float] = {}
+    if args.rounds:
+        refined = out / "refined"
+        schedule = config.replace(epochs=max(args.epochs // 3, 1), lr=3e-4)
+        if not (refined / "encoder" / "model.pt").is_file():  # the rounds run whole: about 10 min each
+            rounds = RefinementConfig(
+                rounds=args.rounds, samples=args.round_samples, surrogate=schedule, encoder=schedule
+            )
+            s_ref, e_ref, reports = refine_with_true_simulations(
+                problem, surrogate, encoder, train, val, rounds, workers=args.workers, log=print
+            )
+            for role, model in (("surrogate", s_ref), ("encoder", e_ref)):
+                save_model(refined / role, model, problem=problem, role=role, train_config=dataclasses.asdict(schedule))
+            atomic_write_text(refined / "rounds.json", json.dumps([r.to_dict() for r in reports], indent=2))
+        surrogate = load_model(refined / "surrogate" / "model.pt", problem)[0]
+        encoder = load_model(refined / "encoder" / "model.pt", problem)[0]
+        designs["encoder-refined"] = cached(
+            out / "encoder-refined.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder-refined"
+        )
+    best = "encoder-refined" if args.rounds else "encoder"
     designs["direct-learning"] = cached(
         out / "direct-learning.npy", lambda: network_method(direct)(goals), seconds=seconds, name="direct-learning"
     )
@@ -175,14 +230,22 @@ def main() -> None:
     )
     k = args.corrections
     if k:
-        name = f"encoder+corrections{k}"
-        start = designs["encoder"]
+        name = f"{best}+corrections{k}"
+        start = designs[best]
 
         def correct() -> np.ndarray:
             return corrected_designs(problem, surrogate, goals, np.clip(start, 0, 1), 10, k, method="L-BFGS-B")
 
         designs[name] = cached(out / f"{name}.npy", correct, seconds=seconds, name=name)
-        seconds[name] += seconds["encoder"]
+        seconds[name] += seconds[best]
+        sims[name] = k + 1
+    if args.true_steps:
+        for base in (best, "direct-learning"):
+            name = f"{base}+true-opt{args.true_steps}"
+            designs[name], sims[name] = true_polished(
+                problem, goals, designs[base], args.true_steps, out / f"{name}.npy", seconds, name
+            )
+            seconds[name] += seconds[base]
 
     # judged by EngiBench: simulate and check_constraints under each condition
     results = {}
@@ -204,7 +267,7 @@ def main() -> None:
             "violation_rate": float(violated.mean()),
             "seconds_per_design": seconds[name],
             "speedup": seconds["engibench-optimizer"] / seconds[name],
-            "simulations_per_design": (k + 1) if name.startswith("encoder+corrections") else 0,
+            "simulations_per_design": sims.get(name, 0),
         }
     meta = {
         "optimizer_runs": len(finals),
@@ -212,18 +275,22 @@ def main() -> None:
         "held_out_conditions": args.test,
         "epochs": args.epochs,
         "max_iter": args.max_iter,
+        "rounds": args.rounds,
+        "round_samples": args.round_samples,
+        "true_steps": args.true_steps,
     }
     atomic_write_text(out / "results.json", json.dumps({"meta": meta, "methods": results}, indent=2))
     lines = [
         f"{len(finals)} optimizer runs ({len(dataset)} samples), {args.test} held-out conditions, {args.epochs} epochs",
         "",
-        "| method | compliance / optimizer's (median) | 90th percentile | violation rate | s per design | speed-up "
-        "| compliance (median): true / surrogate |",
-        "|---|---|---|---|---|---|---|",
+        "| method | compliance / optimizer's (median) | 90th percentile | violation rate | true simulations "
+        "| s per design | speed-up | compliance (median): true / surrogate |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         lines.append(
-            f"| {name} | {r['median_ratio']:.3f} | {r['ratio_q90']:.3f} | {r['violation_rate']:.2f} | "
+            f"| {name} | {r['median_ratio']:.3f} | {r['ratio_q90']:.3f} | {r['violation_rate']:.3f} | "
+            f"{r['simulations_per_design']:.3g} | "
             f"{r['seconds_per_design']:.3g} | {r['speedup']:.3g}x | "
             f"{r['median_objective']:.4g} / {r['surrogate_median_objective']:.4g} |"
         )

@@ -226,3 +226,19 @@ def test_the_cpu_named_explicitly_gives_the_default_bits(splits, surrogate):
         identical(default, fit)
         assert all(p.device.type == "cpu" for p in fit.model.parameters())
     assert TrainConfig(device="cpu").recipe() == TrainConfig(device="cuda").recipe() == TrainConfig().to_dict()
+
+
+class Doubled(Ballistic):
+    """Ballistic whose surrogate is fitted on twice the realization: every squared error is 4x."""
+
+    def surrogate_space(self, u):
+        return 2 * u
+
+
+def test_the_surrogate_is_fitted_in_the_problems_surrogate_space(splits):
+    train, val, _ = splits
+    frozen_steps = CONFIG.replace(epochs=1, lr=0.0)  # no step moves the network: the same model is scored
+    plain = fit_surrogate(Ballistic(), train, val, frozen_steps, progress=False)
+    doubled = fit_surrogate(Doubled(), train, val, frozen_steps, progress=False)
+    assert doubled.history["val"][0] == pytest.approx(4 * plain.history["val"][0], rel=1e-6)
+    assert doubled.history["train"][0] == pytest.approx(4 * plain.history["train"][0], rel=1e-6)

@@ -163,7 +163,8 @@ def fit_ensemble(
         # which of target and realized a role has: per_sample_loss gives them by role
         if role == "surrogate":
             assert target is not None
-            return surrogate_error(out, target)
+            space = m.problem.surrogate_space
+            return surrogate_error(space(out), space(target))
         if role == "encoder":
             assert realized is not None
             return m.problem.cost(out, realized, inputs)

@@ -271,6 +271,11 @@ class AbstractProblem(ABC):
     def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
         """Goal part of L_g, ``(n,)``."""
 
+    def surrogate_space(self, u: Tensor) -> Tensor:
+        """The map of realizations under which the surrogate's squared error is taken (Eq. 2):
+        the identity (the default), or e.g. a log for a positive realization spanning decades."""
+        return u
+
     def regularizer(self, theta: Tensor) -> Tensor:
         """Design regularizer R(theta), ``(n,)``; also the R_dl of direct-learning (Eq. 4)."""
         return theta.new_zeros(theta.shape[0])

@@ -53,7 +53,10 @@ class RoundReport:
 
 
 def _mse(problem: AbstractProblem, surrogate: nn.Module, held: Dataset) -> float:
-    return float(np.mean((predict(surrogate, held.theta, *condition_args(problem, held.g)) - held.u) ** 2))
+    """The surrogate's mean squared error on ``held``, in the space it is fitted in."""
+    space = problem.surrogate_space
+    predicted = torch.as_tensor(predict(surrogate, held.theta, *condition_args(problem, held.g)))
+    return float(np.mean((space(predicted) - space(torch.as_tensor(held.u))).numpy() ** 2))
 
 
 def sample_training_goals(problem: AbstractProblem, train: Dataset, n: int, seed: int) -> np.ndarray:

@@ -325,7 +325,7 @@ def fit_surrogate(
     checkpoint: Path | None = None,
 ) -> FitResult:
     """Eq. (2): fit U_hat(theta) ~ u (U_hat(theta, c) for a conditioned problem, c from the
-    stored goals) by least squares on the true simulator's data.
+    stored goals) by least squares on the true simulator's data, in ``problem.surrogate_space``.
 
     ``init``: fine-tune a copy of this surrogate instead of starting from scratch.
     ``checkpoint``: resume file, written after every epoch (see :func:`train_loop`).
@@ -335,10 +335,16 @@ def fit_surrogate(
     model = initial_model(init, lambda: problem.make_surrogate(train, **config.architecture))
     theta, u, g = dataset_tensors(train, device)
     vtheta, vu, vg = dataset_tensors(val, device)
+    space = problem.surrogate_space
+    u, vu = space(u), space(vu)
+
+    def error(theta: Tensor, g: Tensor, target: Tensor) -> Tensor:
+        return surrogate_error(space(realized(problem, model, theta, g)), target)
+
     return fit_model(
         model,
-        lambda rows, _: surrogate_error(realized(problem, model, theta[rows], g[rows]), u[rows]).mean(),
-        lambda: batched_mean(lambda r: surrogate_error(realized(problem, model, vtheta[r], vg[r]), vu[r]), len(val)),
+        lambda rows, _: error(theta[rows], g[rows], u[rows]).mean(),
+        lambda: batched_mean(lambda r: error(vtheta[r], vg[r], vu[r]), len(val)),
         len(train),
         config,
         desc="surrogate",

@@ -76,3 +76,46 @@ def test_smoke_preset_reproduces(tmp_path):
     for method in ("encoder", "direct-learning", "nearest-neighbour"):
         assert f'"{method}"' in text
     assert "violation_rate" in text and (out / "results.md").is_file()
+
+
+def test_simulate_is_engibench_simulate_to_the_last_bit(beams):
+    from engibench.problems.beams2d.v0 import Beams2D as Engine
+
+    rng = np.random.default_rng(5)
+    c = beams.sample_conditions(6, rng)
+    c[0, 2], c[1, 2] = 0.0, 1.0  # the load at either end of the top edge
+    theta = rng.random((6, 50, 100))
+    theta[2] = 0.0  # void: compliance 1/E_min scale, as EngiBench gives it
+    mine = beams.simulate(theta, c)
+    for d, ci, u in zip(theta, c, mine, strict=True):
+        engine = Engine(seed=0)
+        assert engine.simulate(d, config=beams.engine_config(ci))[0] == u[0]
+
+
+def test_true_gradient_is_the_adjoint_and_converges_as_central_differences_do(beams):
+    realize = beams.true_realization_model()
+    rng = np.random.default_rng(6)
+    theta = torch.tensor(0.2 + 0.6 * rng.random((1, 50, 100)), requires_grad=True)
+    c = torch.as_tensor(CONDITIONS)
+    u = realize(theta, c)
+    assert u.item() == beams.simulate(theta.detach().numpy(), CONDITIONS)[0, 0]
+    (grad,) = torch.autograd.grad(u.sum(), theta)
+    direction = torch.as_tensor(rng.standard_normal((1, 50, 100)))
+    exact = float((grad * direction).sum())
+    errors = []
+    for h in (1e-2, 1e-3):
+        with torch.no_grad():
+            fd = (realize(theta + h * direction, c) - realize(theta - h * direction, c)).item() / (2 * h)
+        errors.append(abs(fd - exact) / abs(exact))
+    assert errors[1] < 1e-4 and errors[1] < errors[0] / 50  # second order: 100x per decade of h
+    # outside [0, 1] the design is clipped, as evaluation clips it, and the clipped pixels get no gradient
+    outside = theta.detach().clone()
+    outside[0, 0, 0] = 1.5
+    outside.requires_grad_(True)
+    (g2,) = torch.autograd.grad(realize(outside, c).sum(), outside)
+    assert g2[0, 0, 0] == 0 and realize(outside, c).item() == beams.simulate(outside.detach().clamp(0, 1).numpy(), CONDITIONS)[0, 0]
+
+
+def test_the_surrogate_is_fitted_on_log_compliance(beams):
+    u = torch.tensor([[10.0], [1e6]])
+    np.testing.assert_allclose(beams.surrogate_space(u).numpy(), np.log([[10.0], [1e6]]))

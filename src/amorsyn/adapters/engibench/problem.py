@@ -36,6 +36,7 @@ from ...convnets import ConvDecoder, ConvSurrogate
 from ...nets import BoxOutput, ConditionedMLP, standardized_mlp
 from ...problem import AbstractProblem, ProblemError
 from ...registry import resolve_reference
+from . import beams2d_fem
 
 
 class EngiBenchProblem(AbstractProblem):
@@ -140,6 +141,17 @@ class EngiBenchProblem(AbstractProblem):
             self.engine.reset(self.engine_seed)
             out[i] = np.asarray(self.engine.simulate(design, config=self.engine_config(c)), dtype=np.float64)
         return self.failed_as_nan(out)
+
+    def true_realization_model(self) -> Any:
+        """A differentiable ``(theta, c) -> u`` of the engine's simulator, or None (the default:
+        EngiBench declares no gradients; a subclass with an adjoint supplies one)."""
+        return None
+
+    def surrogate_space(self, u: Tensor) -> Tensor:
+        """Where the surrogate's squared error is taken: the log of a positive objective spanning
+        decades (a fit on raw compliances is ruled by the largest ones and is wrong by orders of
+        magnitude on stiff designs), the objective itself otherwise."""
+        return u.clamp_min(1e-12).log() if self.log_objective else u
 
     def failed_as_nan(self, u: np.ndarray) -> np.ndarray:
         """Objectives with NaN rows where a positive objective came out zero or negative (a
@@ -326,7 +338,28 @@ class Beams2D(EngiBenchProblem):
         height, width = self.design_shape  # EngiBench's flat order is column-major (x, y)
         return np.asarray(design, dtype=np.float64).reshape(width, height).T
 
+    def simulate(self, theta: np.ndarray, conditions: np.ndarray | None = None) -> np.ndarray:
+        """EngiBench's compliance of each design (:mod:`.beams2d_fem`: its own solve, without
+        rebuilding the optimizer's filter for every design)."""
+        if conditions is None:
+            raise ProblemError(f"{self.name} simulates under conditions: give the designs' goals")
+        forcedist = np.asarray(conditions, dtype=np.float64)[:, self.condition_names.index("forcedist")]
+        config = self.engine.simulate_config
+        out = np.array(
+            [
+                [beams2d_fem.compliance_and_gradient(d, f, config)[0]]
+                for d, f in zip(np.asarray(theta, dtype=np.float64), forcedist, strict=True)
+            ]
+        )
+        return self.failed_as_nan(out.reshape(len(theta), *self.realization_shape))
+
+    def true_realization_model(self) -> Any:
+        """The compliance with its adjoint gradient (:func:`.beams2d_fem.compliance`)."""
+        column, config = self.condition_names.index("forcedist"), self.engine.simulate_config
+        return lambda theta, c: beams2d_fem.compliance(theta, c[:, column], config)
+
     def constraint_penalty(self, theta: Tensor, g: Tensor) -> Tensor:
         volfrac = g[:, self.condition_names.index("volfrac")]
-        excess = (theta.flatten(1).mean(1) - volfrac).abs() - self.VOLUME_MARGIN
+        # of the design as simulated and checked (clipped into the box): a pixel below 0 buys no volume
+        excess = (theta.clamp(0.0, 1.0).flatten(1).mean(1) - volfrac).abs() - self.VOLUME_MARGIN
         return torch.relu(excess).pow(2)
