@@ -165,13 +165,10 @@ def main() -> None:
         flush=True,
     )
 
-    # held-out conditions and the optimizer's designs for them
+    # held-out conditions (the optimizer's designs for them are made last)
     goals = problem.sample_conditions(args.test, np.random.default_rng(10_000))
     seconds: dict[str, float] = {}
     designs: dict[str, np.ndarray] = {}
-    designs["engibench-optimizer"] = cached(
-        out / "optimizer.npy", lambda: problem.optimizer_designs(goals), seconds=seconds, name="engibench-optimizer"
-    )
 
     config = TrainConfig(epochs=args.epochs, batch_size=32, lr=1e-3, lr_decay=0.95)
     surrogate = network(
@@ -246,6 +243,12 @@ def main() -> None:
                 problem, goals, designs[base], args.true_steps, out / f"{name}.npy", seconds, name
             )
             seconds[name] += seconds[base]
+
+    # the reference last: the networks need not wait for its 5-10 s per condition
+    reference = cached(
+        out / "optimizer.npy", lambda: problem.optimizer_designs(goals), seconds=seconds, name="engibench-optimizer"
+    )
+    designs = {"engibench-optimizer": reference, **designs}
 
     # judged by EngiBench: simulate and check_constraints under each condition
     results = {}
