@@ -353,6 +353,12 @@ class Beams2D(EngiBenchProblem):
         )
         return self.failed_as_nan(out.reshape(len(theta), *self.realization_shape))
 
+    def initial_design(self, g: Tensor) -> Tensor:
+        """Where per-goal optimization starts: every density at the goal's volume fraction, as
+        EngiBench's optimizer starts (the box's centre, 0.5, is off the volume constraint)."""
+        volfrac = g[:, self.condition_names.index("volfrac")]
+        return volfrac[:, None, None].expand(g.shape[0], *self.design_shape).clone()
+
     def true_realization_model(self) -> Any:
         """The compliance with its adjoint gradient (:func:`.beams2d_fem.compliance`)."""
         column, config = self.condition_names.index("forcedist"), self.engine.simulate_config
