@@ -115,3 +115,27 @@ def test_encoder_direct_optimization_corrections_and_verification(spring_models)
     verified = synthesize_verified(problem, encoder, goals[:10], surrogate=surrogate, budget_sims=12)
     np.testing.assert_allclose(verified.u[:, 0], goals[:10, 0] / verified.theta[:, 0] + verified.theta[:, 1])
     assert verified.passed.mean() >= 0.8
+
+
+def test_the_simulate_command_takes_the_goals_of_a_conditioned_problem(tmp_path, capsys):
+    from amorsyn.cli import main
+
+    theta = np.array([[2.0, 0.1], [4.0, 0.0]])
+    goals = np.array([[1.0, 0.0], [2.0, 0.0]])  # loads 1 and 2; the targets play no part in simulate
+    np.save(tmp_path / "d.npy", theta)
+    np.save(tmp_path / "g.npy", goals)
+    out = tmp_path / "u.npy"
+    base = ["simulate", "conditioned_toy:LoadedSpring", "--designs", str(tmp_path / "d.npy"), "--out", str(out)]
+    assert main([*base, "--goals", str(tmp_path / "g.npy")]) == 0
+    np.testing.assert_allclose(np.load(out), [[1.0 / 2.0 + 0.1], [2.0 / 4.0]])
+    capsys.readouterr()
+    out.unlink()
+    assert main(base) != 0 and not out.exists()  # no goals: no conditions to simulate under
+    assert "give --goals" in capsys.readouterr().err
+    np.save(tmp_path / "g3.npy", np.ones((3, 2)))
+    assert main([*base, "--goals", str(tmp_path / "g3.npy")]) != 0
+    assert "3 goals for 2 designs" in capsys.readouterr().err
+    np.save(tmp_path / "b.npy", np.array([[0.7], [0.9]]))  # ballistic launch angles
+    plain = ["simulate", "ballistic", "--designs", str(tmp_path / "b.npy"), "--out", str(out)]
+    assert main([*plain, "--goals", str(tmp_path / "g.npy")]) != 0
+    assert "takes no conditions" in capsys.readouterr().err

@@ -267,6 +267,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("problem")
     p.add_argument("--designs", required=True, help="designs .npy, shape (n, *design_shape)")
     p.add_argument("--out", required=True, help="realizations .npy to write")
+    p.add_argument(
+        "--goals",
+        help="goals .npy, shape (n, *goal_shape), one per design: the conditions of a problem whose goals "
+        "condition its simulator (an EngiBench load, say); required there, refused elsewhere",
+    )
     p.add_argument("--workers", type=int, default=1)
     add_problem_options(p)
     p.set_defaults(func=cmd_simulate)

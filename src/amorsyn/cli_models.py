@@ -208,6 +208,7 @@ def best_of_candidates(args: argparse.Namespace, problem, model, surrogate, goal
 def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from .conditions import is_conditioned
     from .data import atomic_save_npy, simulate
     from .executors import check_workers
     from .files import check_writable
@@ -216,8 +217,17 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     check_writable(Path(args.out), "realizations file")
     problem = problem_from_args(args.problem, None, args)
     theta = problem.check_designs(load_npy(Path(args.designs), "designs"))
+    goals = None
+    if is_conditioned(problem):
+        if args.goals is None:
+            raise UsageError(f"{args.problem} simulates under the goals' conditions: give --goals (one per design)")
+        goals = problem.check_goals(load_npy(Path(args.goals), "goals"))
+        if len(goals) != len(theta):
+            raise UsageError(f"--goals holds {len(goals)} goals for {len(theta)} designs: give one per design")
+    elif args.goals is not None:
+        raise UsageError(f"{args.problem}'s simulator takes no conditions: --goals applies to conditioned problems")
     t0 = time.perf_counter()
-    u = simulate(problem, theta, workers=args.workers)
+    u = simulate(problem, theta, workers=args.workers, goals=goals)
     failed = int((~np.isfinite(u.reshape(len(u), -1)).all(axis=1)).sum())
     atomic_save_npy(Path(args.out), u)
     print(
