@@ -48,12 +48,12 @@ import torch
 
 from amorsyn import data
 from amorsyn.adapters.engibench.problem import Beams2D
+from amorsyn.config import RefinementConfig
 from amorsyn.data import Dataset
 from amorsyn.evaluate import nearest_neighbour_method, network_method
 from amorsyn.files import atomic_save_npy, atomic_write_text
-from amorsyn.config import RefinementConfig
 from amorsyn.optimize import direct_optimize
-from amorsyn.refine import corrected_designs, refine_with_true_simulations
+from amorsyn.refine import corrected_designs, refine_with_true_simulations, tune_through_true_gradients
 from amorsyn.runs import load_model, save_model
 from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
 
@@ -133,6 +133,14 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--round-samples", type=int, default=600)
     parser.add_argument("--true-steps", type=int, default=8, help="L-BFGS-B iterations of the true-opt rows")
+    parser.add_argument("--tune-goals", type=int, default=400, help="training goals per epoch of true-gradient tuning")
+    parser.add_argument("--tune-epochs", type=int, default=4, help="epochs of true-gradient tuning (0: none)")
+    parser.add_argument("--tune-lr", type=float, default=1e-4)
+    parser.add_argument(
+        "--tune-from",
+        default="direct-learning",
+        help="networks to tune, comma-separated: encoder, encoder-refined, direct-learning",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     problem = Beams2D(max_iter=args.max_iter, history_stride=STRIDE)
@@ -197,6 +205,7 @@ def main() -> None:
         out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
     )
     sims: dict[str, float] = {}
+    encoder_base = encoder
     if args.rounds:
         refined = out / "refined"
         schedule = config.replace(epochs=max(args.epochs // 3, 1), lr=3e-4)
@@ -225,6 +234,25 @@ def main() -> None:
         seconds=seconds,
         name="nearest-neighbour",
     )
+    # true-gradient tuning: each network named in --tune-from, fine-tuned through the adjoint compliance
+    starts = {"encoder": encoder_base, "encoder-refined": encoder, "direct-learning": direct}
+    tune_config = TrainConfig(epochs=args.tune_epochs, batch_size=16, lr=args.tune_lr, lr_decay=0.8)
+    tune_train, tune_val = train.subset(slice(0, args.tune_goals)), val.subset(slice(0, 64))
+    tuned_names = []
+    for base in args.tune_from.split(",") if args.tune_epochs else ():
+        if base not in starts or base not in designs:
+            parser.error(f"--tune-from: {base!r} is not one of this run's networks ({', '.join(designs)})")
+        name = f"{base}+true-tuned"
+
+        def tune(ck: Path, start=starts[base]):
+            return tune_through_true_gradients(problem, start, tune_train, tune_val, tune_config, checkpoint=ck)
+
+        tuned = network(out / name, tune, problem, "encoder", tune_config)
+        designs[name] = cached(
+            out / f"{name}.npy", lambda tuned=tuned: network_method(tuned)(goals), seconds=seconds, name=name
+        )
+        tuned_names.append(name)
+
     k = args.corrections
     if k:
         name = f"{best}+corrections{k}"
@@ -237,7 +265,7 @@ def main() -> None:
         seconds[name] += seconds[best]
         sims[name] = k + 1
     if args.true_steps:
-        for base in (best, "direct-learning"):
+        for base in dict.fromkeys((best, "direct-learning", *tuned_names)):
             name = f"{base}+true-opt{args.true_steps}"
             designs[name], sims[name] = true_polished(
                 problem, goals, designs[base], args.true_steps, out / f"{name}.npy", seconds, name
@@ -281,6 +309,10 @@ def main() -> None:
         "rounds": args.rounds,
         "round_samples": args.round_samples,
         "true_steps": args.true_steps,
+        "tune_goals": args.tune_goals,
+        "tune_epochs": args.tune_epochs,
+        # one true simulation per training and per validation goal of every tuning epoch
+        "tune_simulations_per_network": args.tune_epochs * (min(args.tune_goals, len(train)) + min(64, len(val))),
     }
     atomic_write_text(out / "results.json", json.dumps({"meta": meta, "methods": results}, indent=2))
     lines = [

@@ -270,3 +270,26 @@ def test_a_correction_that_gains_only_through_the_regularizer_is_rejected():
     short = np.array([[0.25], [0.45]])
     out = corrected_designs(problem, _ballistic_distance, goals, short, steps=20, corrections=3)
     assert np.all(np.abs(problem.simulate(out) - goals) < np.abs(problem.simulate(short) - goals))
+
+
+def test_tuning_through_the_true_gradients_lowers_the_true_cost(splits):
+    from amorsyn import data as datamod2
+    from amorsyn.evaluate import network_method, per_goal_cost
+    from amorsyn.optimize import clip_to_design_space
+    from amorsyn.problem import ProblemError
+    from amorsyn.refine import TrueRealization, tune_through_true_gradients
+
+    train, val, test = splits
+    problem = make_problem("ballistic")
+    quick = TrainConfig(epochs=2, batch_size=32, lr=3e-3)
+    surrogate = fit_surrogate(problem, train, val, quick, progress=False).model
+    encoder = fit_encoder(problem, surrogate, train, val, quick, progress=False).model
+    tuned = tune_through_true_gradients(problem, encoder, train, val, SHORT, progress=False).model
+
+    def true_cost(model):
+        theta = clip_to_design_space(problem, network_method(model)(test.g))
+        return per_goal_cost(problem, theta, datamod2.simulate(problem, theta), test.g).mean()
+
+    assert true_cost(tuned) < 0.5 * true_cost(encoder)
+    with pytest.raises(ProblemError, match="declares no true gradients"):
+        TrueRealization(make_problem("ballistic", simulator="drag"))

@@ -18,6 +18,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -30,8 +31,8 @@ from .data import Dataset
 from .evaluate import Synthesize, network_method, per_goal_cost
 from .nets import as_float64, frozen, predict
 from .optimize import clip_to_design_space, direct_optimize
-from .problem import AbstractProblem, DeploymentGoals, ProblemError, deployment_families
-from .train import fit_encoder, fit_surrogate
+from .problem import AbstractProblem, DeploymentGoals, ProblemError, deployment_families, true_realization_model
+from .train import FitResult, TrainConfig, fit_encoder, fit_surrogate
 
 
 @dataclass
@@ -159,6 +160,43 @@ def refine_with_true_simulations(
             f"the encoder's designs {before:.3g} -> {after:.3g}"
         )
     return surrogate, encoder, reports
+
+
+class TrueRealization(nn.Module):
+    """A problem's differentiable true simulator (:class:`amorsyn.problem.TrueGradients`) as a
+    module without parameters, so it stands where a frozen surrogate does: values and gradients
+    in the module's caller's dtype, evaluated in float64."""
+
+    def __init__(self, problem: AbstractProblem):
+        super().__init__()
+        realize = true_realization_model(problem)
+        if realize is None:
+            raise ProblemError(f"{problem.name} declares no true gradients (true_realization_model)")
+        self.realize = realize
+
+    def forward(self, theta: torch.Tensor, *conditions: torch.Tensor) -> torch.Tensor:
+        more = tuple(c.double() for c in conditions)
+        return self.realize(theta.double(), *more).to(theta.dtype)
+
+
+def tune_through_true_gradients(
+    problem: AbstractProblem,
+    encoder: nn.Module,
+    train: Dataset,
+    val: Dataset,
+    config: TrainConfig,
+    *,
+    progress: bool = True,
+    checkpoint: Path | None = None,
+) -> FitResult:
+    """Fine-tune ``encoder`` through the true simulator itself (Eq. 3 with U in place of U_hat),
+    for a problem that declares its gradients: every training and validation goal of an epoch
+    costs one true simulation, so ``train`` and ``val`` are best small (a few hundred goals).
+    Where the surrogate is wrong at the encoder's designs, no surrogate round can fix what this
+    sees directly; it needs exact sensitivities, which the paper's setting (a black-box U) lacks.
+    ``checkpoint``: resume file, as :func:`amorsyn.train.fit_encoder`'s."""
+    realization = TrueRealization(problem)
+    return fit_encoder(problem, realization, train, val, config, init=encoder, progress=progress, checkpoint=checkpoint)
 
 
 def _simulate_designs(

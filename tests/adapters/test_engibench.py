@@ -113,7 +113,10 @@ def test_true_gradient_is_the_adjoint_and_converges_as_central_differences_do(be
     outside[0, 0, 0] = 1.5
     outside.requires_grad_(True)
     (g2,) = torch.autograd.grad(realize(outside, c).sum(), outside)
-    assert g2[0, 0, 0] == 0 and realize(outside, c).item() == beams.simulate(outside.detach().clamp(0, 1).numpy(), CONDITIONS)[0, 0]
+    assert (
+        g2[0, 0, 0] == 0
+        and realize(outside, c).item() == beams.simulate(outside.detach().clamp(0, 1).numpy(), CONDITIONS)[0, 0]
+    )
 
 
 def test_the_surrogate_is_fitted_on_log_compliance(beams):
