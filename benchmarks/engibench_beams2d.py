@@ -92,7 +92,14 @@ def network(path: Path, fit, problem: Beams2D, role: str, config: TrainConfig):
     if (path / "model.pt").is_file():
         return load_model(path / "model.pt", problem)[0]
     result = fit(path.parent / f"{path.name}.resume.pt")
-    save_model(path, result.model, problem=problem, role=role, train_config=dataclasses.asdict(config))
+    save_model(
+        path,
+        result.model,
+        problem=problem,
+        role=role,
+        train_config=dataclasses.asdict(config),
+        architecture=dict(config.architecture),
+    )
     return result.model
 
 
@@ -130,12 +137,16 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=30)
     parser.add_argument("--max-iter", type=int, default=100)
     parser.add_argument("--corrections", type=int, default=2)
+    parser.add_argument(
+        "--encoder-filter", type=float, default=0.0, help="density-filter radius of the encoder's designs (0: none)"
+    )
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--round-samples", type=int, default=600)
     parser.add_argument("--true-steps", type=int, default=8, help="L-BFGS-B iterations of the true-opt rows")
-    parser.add_argument("--tune-goals", type=int, default=400, help="training goals per epoch of true-gradient tuning")
+    parser.add_argument("--tune-goals", type=int, default=2000, help="training goals per epoch of true-gradient tuning")
     parser.add_argument("--tune-epochs", type=int, default=4, help="epochs of true-gradient tuning (0: none)")
-    parser.add_argument("--tune-lr", type=float, default=1e-4)
+    parser.add_argument("--tune-lr", type=float, default=1e-3)
+    parser.add_argument("--tune-lr-decay", type=float, default=0.8, help="per tuning epoch")
     parser.add_argument(
         "--tune-from",
         default="direct-learning",
@@ -186,12 +197,15 @@ def main() -> None:
         "surrogate",
         config,
     )
+    encoder_config = (
+        config.replace(architecture={"filter_radius": args.encoder_filter}) if args.encoder_filter else config
+    )
     encoder = network(
         out / "encoder",
-        lambda ck: fit_encoder(problem, surrogate, train, val, config, checkpoint=ck),
+        lambda ck: fit_encoder(problem, surrogate, train, val, encoder_config, checkpoint=ck),
         problem,
         "encoder",
-        config,
+        encoder_config,
     )
     direct_config = config.replace(epochs=4 * args.epochs, batch_size=8)
     direct = network(
@@ -216,8 +230,15 @@ def main() -> None:
             s_ref, e_ref, reports = refine_with_true_simulations(
                 problem, surrogate, encoder, train, val, rounds, workers=args.workers, log=print
             )
-            for role, model in (("surrogate", s_ref), ("encoder", e_ref)):
-                save_model(refined / role, model, problem=problem, role=role, train_config=dataclasses.asdict(schedule))
+            for role, model, arch in (("surrogate", s_ref, {}), ("encoder", e_ref, encoder_config.architecture)):
+                save_model(
+                    refined / role,
+                    model,
+                    problem=problem,
+                    role=role,
+                    train_config=dataclasses.asdict(schedule),
+                    architecture=dict(arch),
+                )
             atomic_write_text(refined / "rounds.json", json.dumps([r.to_dict() for r in reports], indent=2))
         surrogate = load_model(refined / "surrogate" / "model.pt", problem)[0]
         encoder = load_model(refined / "encoder" / "model.pt", problem)[0]
@@ -236,18 +257,19 @@ def main() -> None:
     )
     # true-gradient tuning: each network named in --tune-from, fine-tuned through the adjoint compliance
     starts = {"encoder": encoder_base, "encoder-refined": encoder, "direct-learning": direct}
-    tune_config = TrainConfig(epochs=args.tune_epochs, batch_size=16, lr=args.tune_lr, lr_decay=0.8)
+    tune_config = TrainConfig(epochs=args.tune_epochs, batch_size=16, lr=args.tune_lr, lr_decay=args.tune_lr_decay)
     tune_train, tune_val = train.subset(slice(0, args.tune_goals)), val.subset(slice(0, 64))
     tuned_names = []
     for base in args.tune_from.split(",") if args.tune_epochs else ():
         if base not in starts or base not in designs:
             parser.error(f"--tune-from: {base!r} is not one of this run's networks ({', '.join(designs)})")
-        name = f"{base}+true-tuned"
+        name = f"{base}+true-tuned{args.tune_epochs}"
 
         def tune(ck: Path, start=starts[base]):
             return tune_through_true_gradients(problem, start, tune_train, tune_val, tune_config, checkpoint=ck)
 
-        tuned = network(out / name, tune, problem, "encoder", tune_config)
+        arch = {} if base == "direct-learning" else encoder_config.architecture  # the start's network
+        tuned = network(out / name, tune, problem, "encoder", tune_config.replace(architecture=arch))
         designs[name] = cached(
             out / f"{name}.npy", lambda tuned=tuned: network_method(tuned)(goals), seconds=seconds, name=name
         )
@@ -331,6 +353,33 @@ def main() -> None:
         )
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
+    draw_designs(problem, designs, goals, out / "designs.png")
+
+
+def draw_designs(problem: Beams2D, designs: dict[str, np.ndarray], goals: np.ndarray, path: Path, n: int = 4) -> None:
+    """The first ``n`` held-out conditions' designs, a row per method, each titled with its true
+    compliance and the condition (written through a temporary file, as every output here)."""
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from amorsyn.files import atomic_write_bytes
+
+    fig, axes = plt.subplots(len(designs), n, figsize=(2.2 * n, 1.5 * len(designs)), squeeze=False)
+    for row, (name, theta) in zip(axes, designs.items(), strict=True):
+        theta = np.clip(theta[:n], 0.0, 1.0)
+        u = problem.simulate(theta, goals[:n])
+        for ax, t, ui, g in zip(row, theta, u, goals[:n], strict=True):
+            problem.draw(ax, t, ui, g)
+        row[0].text(-0.08, 0.5, name, transform=row[0].transAxes, ha="right", va="center", fontsize=7)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buffer.getvalue())
 
 
 if __name__ == "__main__":

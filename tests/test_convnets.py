@@ -60,3 +60,22 @@ def test_surrogate_fits_a_known_functional_of_the_image():
     with torch.no_grad():
         error = (net(x[300:], cc[300:]) - y[300:]).abs().mean() / y[300:].abs().mean()
     assert float(error) < 0.1
+
+
+def test_the_density_filter_keeps_the_box_and_constants_and_smooths_a_checkerboard():
+    from amorsyn.convnets import density_filter_kernel, density_filtered
+
+    cone = density_filter_kernel(2.0)
+    assert cone.shape == (1, 1, 3, 3) and float(cone[0, 0, 1, 1]) == 2.0  # r - distance: 2 at the centre
+    assert float(cone[0, 0, 0, 0]) == pytest.approx(2 - 2**0.5) and float(cone[0, 0, 0, 1]) == 1.0
+    constant = torch.full((1, *SHAPE), 0.3)
+    torch.testing.assert_close(density_filtered(constant, cone), constant)  # edges too: H x / H 1
+    checker = torch.as_tensor((np.indices(SHAPE).sum(0) % 2).astype(np.float32))[None]
+    smooth = density_filtered(checker, cone)
+    assert float(smooth[0, 2:-2, 2:-2].std()) < 0.2 * float(checker.std())
+    assert float(smooth.min()) >= 0.0 and float(smooth.max()) <= 1.0
+    net = ConvDecoder(2, SHAPE, 0.0, 1.0, channels=(8, 4), hidden=(8,), filter_radius=2.0)
+    out = net(torch.randn(5, 2))
+    assert out.shape == (5, *SHAPE) and float(out.min()) >= 0 and float(out.max()) <= 1
+    plain = ConvDecoder(2, SHAPE, 0.0, 1.0, channels=(8, 4), hidden=(8,))
+    assert "cone" not in plain.state_dict() and "cone" in net.state_dict()  # old checkpoints load as before

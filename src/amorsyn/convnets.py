@@ -79,7 +79,9 @@ class ConvSurrogate(nn.Module):
 class ConvDecoder(nn.Module):
     """Goals ``(n, k)`` -> designs ``(n, H, W)`` inside the box ``[low, high]``: an MLP from the
     standardized goal to a coarse feature grid, transposed convolutions doubling it up to at least
-    ``(H, W)``, cropped, and a sigmoid onto the box (:class:`amorsyn.nets.BoxOutput`)."""
+    ``(H, W)``, cropped, and a sigmoid onto the box (:class:`amorsyn.nets.BoxOutput`); with
+    ``filter_radius`` r > 0 the design is then density-filtered (:func:`density_filtered`), for
+    a box of one low and one high bound."""
 
     def __init__(
         self,
@@ -92,9 +94,13 @@ class ConvDecoder(nn.Module):
         hidden: Sequence[int] = (128,),
         goals: np.ndarray | None = None,
         initial_design: float | None = None,
+        filter_radius: float = 0.0,
     ):
         super().__init__()
         self.design_shape = (int(design_shape[0]), int(design_shape[1]))
+        self.filter_radius = float(filter_radius)
+        if self.filter_radius > 0:  # a fixed buffer, in the state dict only of decoders that have it
+            self.register_buffer("cone", density_filter_kernel(self.filter_radius))
         self.goal_in = Standardize((goal_dim,))
         if goals is not None:
             self.goal_in.fit(np.asarray(goals).reshape(len(goals), -1))
@@ -117,4 +123,24 @@ class ConvDecoder(nn.Module):
     def forward(self, g: Tensor) -> Tensor:
         x = self.head(self.goal_in(g.flatten(1))).reshape(len(g), *self.coarse)
         logits = self.up(x)[:, 0, : self.design_shape[0], : self.design_shape[1]]
-        return self.box(logits)
+        design = self.box(logits)
+        return density_filtered(design, self.cone) if self.filter_radius > 0 else design
+
+
+def density_filter_kernel(radius: float) -> Tensor:
+    """The cone weights max(0, r - distance) of topology optimization's density filter, on the
+    pixels within ``ceil(r) - 1`` of the centre (EngiBench's Beams2D filter), ``(1, 1, k, k)``."""
+    reach = math.ceil(radius) - 1
+    offsets = torch.arange(-reach, reach + 1, dtype=torch.float64)
+    distance = torch.hypot(offsets[:, None], offsets[None, :])
+    return (radius - distance).clamp_min(0.0)[None, None].float()
+
+
+def density_filtered(design: Tensor, cone: Tensor) -> Tensor:
+    """Each pixel the cone-weighted mean of its neighbours inside the image (H x / H 1): a
+    convex combination, so a design in a uniform box stays in it, and a checkerboard, which a
+    finite-element solve rewards and a surrogate cannot judge, is smoothed away."""
+    reach = cone.shape[-1] // 2
+    x = design[:, None].to(cone.dtype)
+    weights = torch.nn.functional.conv2d(torch.ones_like(x[:1]), cone, padding=reach)
+    return (torch.nn.functional.conv2d(x, cone, padding=reach) / weights)[:, 0].to(design.dtype)

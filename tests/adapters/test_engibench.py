@@ -122,3 +122,16 @@ def test_true_gradient_is_the_adjoint_and_converges_as_central_differences_do(be
 def test_the_surrogate_is_fitted_on_log_compliance(beams):
     u = torch.tensor([[10.0], [1e6]])
     np.testing.assert_allclose(beams.surrogate_space(u).numpy(), np.log([[10.0], [1e6]]))
+
+
+def test_the_encoders_density_filter_is_engibenchs():
+    from engibench.problems.beams2d.backend import design_to_image, h_mat, image_to_design
+
+    from amorsyn.convnets import density_filter_kernel, density_filtered
+
+    for radius in (1.5, 2.0, 3.2):
+        H = h_mat(100, 50, radius)
+        x = np.random.default_rng(1).random((50, 100))
+        reference = design_to_image((H @ image_to_design(x)) / np.asarray(H.sum(1)).ravel(), 100, 50)
+        ours = density_filtered(torch.as_tensor(x[None]), density_filter_kernel(radius).double())[0].numpy()
+        np.testing.assert_allclose(ours, reference, atol=1e-6)

@@ -300,6 +300,7 @@ class EngiBenchProblem(AbstractProblem):
                 hidden=tuple(arch.get("hidden", (128,))),
                 goals=goals,
                 initial_design=None if data is None else float(np.mean(data.theta)),
+                filter_radius=float(arch.get("filter_radius", 0.0)),
             )
         hidden = tuple(arch.get("hidden", (256, 256)))
         return standardized_mlp(self.goal_shape, self.design_shape, hidden, x=goals, output=BoxOutput(low, high))
