@@ -75,7 +75,8 @@ def test_the_density_filter_keeps_the_box_and_constants_and_smooths_a_checkerboa
     assert float(smooth[0, 2:-2, 2:-2].std()) < 0.2 * float(checker.std())
     assert float(smooth.min()) >= 0.0 and float(smooth.max()) <= 1.0
     net = ConvDecoder(2, SHAPE, 0.0, 1.0, channels=(8, 4), hidden=(8,), filter_radius=2.0)
-    out = net(torch.randn(5, 2))
+    with torch.no_grad():
+        out = net(torch.randn(5, 2))
     assert out.shape == (5, *SHAPE) and float(out.min()) >= 0 and float(out.max()) <= 1
     plain = ConvDecoder(2, SHAPE, 0.0, 1.0, channels=(8, 4), hidden=(8,))
     assert "cone" not in plain.state_dict() and "cone" in net.state_dict()  # old checkpoints load as before
