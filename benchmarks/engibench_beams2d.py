@@ -358,7 +358,7 @@ def main() -> None:
 
 def draw_designs(problem: Beams2D, designs: dict[str, np.ndarray], goals: np.ndarray, path: Path, n: int = 4) -> None:
     """The first ``n`` held-out conditions' designs, a row per method, each titled with its true
-    compliance and the condition (written through a temporary file, as every output here)."""
+    compliance, the columns with their condition (written whole or not at all, as every output here)."""
     import io
 
     import matplotlib
@@ -373,11 +373,14 @@ def draw_designs(problem: Beams2D, designs: dict[str, np.ndarray], goals: np.nda
         theta = np.clip(theta[:n], 0.0, 1.0)
         u = problem.simulate(theta, goals[:n])
         for ax, t, ui, g in zip(row, theta, u, goals[:n], strict=True):
-            problem.draw(ax, t, ui, g)
+            ax.imshow(t, cmap="Greys", vmin=0, vmax=1)
+            ax.set_axis_off()
+            head = f"volfrac {g[0]:.2f}, forcedist {g[2]:.2f}\n" if row is axes[0] else ""
+            ax.set_title(f"{head}compliance {float(ui[0]):.4g}", fontsize=6)
         row[0].text(-0.08, 0.5, name, transform=row[0].transAxes, ha="right", va="center", fontsize=7)
     fig.tight_layout()
     buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=110)
+    fig.savefig(buffer, format="png", dpi=80)
     plt.close(fig)
     atomic_write_bytes(path, buffer.getvalue())
 

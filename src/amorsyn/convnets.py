@@ -83,6 +83,8 @@ class ConvDecoder(nn.Module):
     ``filter_radius`` r > 0 the design is then density-filtered (:func:`density_filtered`), for
     a box of one low and one high bound."""
 
+    cone: Tensor  # the density filter's weights, a buffer (with ``filter_radius`` only)
+
     def __init__(
         self,
         goal_dim: int,

@@ -272,8 +272,7 @@ class AbstractProblem(ABC):
         """Goal part of L_g, ``(n,)``."""
 
     def surrogate_space(self, u: Tensor) -> Tensor:
-        """The map of realizations under which the surrogate's squared error is taken (Eq. 2):
-        the identity (the default), or e.g. a log for a positive realization spanning decades."""
+        """Where the surrogate's squared error is taken (Eq. 2): u itself, or e.g. its log."""
         return u
 
     def regularizer(self, theta: Tensor) -> Tensor:
@@ -338,8 +337,7 @@ class AbstractProblem(ABC):
     @staticmethod
     def simulated_rows(u: np.ndarray) -> np.ndarray:
         """Which realizations ``(n, *realization_shape)`` were simulated (finite), ``(n,)`` bool."""
-        u = np.asarray(u)
-        # np.asarray: numpy's stubs type an axis reduction as "a scalar or an array"
+        u = np.asarray(u)  # and np.asarray below: numpy's stubs type an axis reduction "a scalar or an array"
         return np.asarray(np.isfinite(u.reshape(len(u), -1)).all(axis=1))
 
     # ---- models ---------------------------------------------------------------------------------
