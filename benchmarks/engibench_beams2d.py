@@ -1,7 +1,9 @@
 """amorsyn on EngiBench Beams2D: amortized designs against EngiBench's own optimizer, on held-out conditions.
 
     python benchmarks/engibench_beams2d.py --out DIR [--runs 120] [--test 24] [--workers 2]
-        [--scheduler tcp://HOST:PORT] [--epochs 30] [--max-iter 100]
+        [--scheduler tcp://HOST:PORT] [--epochs 30] [--max-iter 100] [--encoder-filter R]
+        [--rounds 3] [--round-samples 600] [--true-steps 8]
+        [--tune-from direct-learning] [--tune-epochs 4] [--tune-goals 2000]
 
 Every step keeps its result in DIR and a rerun resumes after the last finished one: the data
 (``amorsyn.data.generate``: sharded, resumable, on local processes or a Dask cluster given with
@@ -15,6 +17,8 @@ conditions drawn from another seed; EngiBench's ``optimize`` is the reference on
 Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under the condition:
 * ``encoder``: the paper's method, a convolutional decoder trained through the convolutional
   surrogate (fitted on log compliance) on freshly drawn conditions each step;
+  With ``--encoder-filter R`` its designs pass through the density filter of radius R that
+  EngiBench's optimizer uses (no checkerboards);
 * ``encoder-refined``: after ``--rounds`` refinement rounds, each simulating the encoder's designs
   for ``--round-samples`` freshly drawn conditions (never the held-out ones) into the surrogate's
   data and fine-tuning both networks;
@@ -24,14 +28,18 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
   adjoint gradient (one simulation per evaluation, counted);
 * ``direct-learning``: the same decoder trained supervised on the optimizer's final designs (the
   EngiOpt kind of baseline), on the same runs, and ``direct-learning+true-optN`` polished alike;
+* ``NAME+true-tunedE``: each network of ``--tune-from`` fine-tuned for E epochs through the true
+  compliance and its adjoint gradient (``amorsyn.refine.tune_through_true_gradients``; one
+  simulation per training and validation goal of every epoch, written in results.json), and
+  polished like the others;
 * ``nearest-neighbour``: the final design of the run whose condition is nearest (scaled);
 * ``engibench-optimizer``: ``optimize`` itself.
 
 Prints, per method: the median over conditions of its compliance / the optimizer's, its 90th
 percentile, the share of conditions whose design violates a constraint, true simulations and
 seconds per design, the speed-up over the optimizer measured in the same run, and the median
-compliance the true simulator and the surrogate give the same designs; writes DIR/results.json
-and DIR/results.md.
+compliance the true simulator and the surrogate give the same designs; writes DIR/results.json,
+DIR/results.md and DIR/designs.png (the first four conditions' designs, a row per method).
 """
 
 from __future__ import annotations
@@ -347,13 +355,20 @@ def main() -> None:
     for name, r in results.items():
         lines.append(
             f"| {name} | {r['median_ratio']:.3f} | {r['ratio_q90']:.3f} | {r['violation_rate']:.3f} | "
-            f"{r['simulations_per_design']:.3g} | "
+            f"{simulations_text(r['simulations_per_design'], name, args.max_iter)} | "
             f"{r['seconds_per_design']:.3g} | {r['speedup']:.3g}x | "
             f"{r['median_objective']:.4g} / {r['surrogate_median_objective']:.4g} |"
         )
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     draw_designs(problem, designs, goals, out / "designs.png")
+
+
+def simulations_text(n: float, name: str, max_iter: int) -> str:
+    """True simulations per design as the table shows them: the optimizer's are its iterations."""
+    if name == "engibench-optimizer":
+        return f"up to {max_iter}"
+    return f"{n:.3g}" if n else "0"
 
 
 def draw_designs(problem: Beams2D, designs: dict[str, np.ndarray], goals: np.ndarray, path: Path, n: int = 4) -> None:
