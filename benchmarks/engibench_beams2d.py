@@ -384,13 +384,13 @@ def draw_designs(problem: Beams2D, designs: dict[str, np.ndarray], goals: np.nda
     from amorsyn.files import atomic_write_bytes
 
     fig, axes = plt.subplots(len(designs), n, figsize=(2.2 * n, 1.5 * len(designs)), squeeze=False)
-    for row, (name, theta) in zip(axes, designs.items(), strict=True):
+    for i, (row, (name, theta)) in enumerate(zip(axes, designs.items(), strict=True)):
         theta = np.clip(theta[:n], 0.0, 1.0)
         u = problem.simulate(theta, goals[:n])
         for ax, t, ui, g in zip(row, theta, u, goals[:n], strict=True):
             ax.imshow(t, cmap="Greys", vmin=0, vmax=1)
             ax.set_axis_off()
-            head = f"volfrac {g[0]:.2f}, forcedist {g[2]:.2f}\n" if row is axes[0] else ""
+            head = f"volfrac {g[0]:.2f}, forcedist {g[2]:.2f}\n" if i == 0 else ""
             ax.set_title(f"{head}compliance {float(ui[0]):.4g}", fontsize=6)
         row[0].text(-0.08, 0.5, name, transform=row[0].transAxes, ha="right", va="center", fontsize=7)
     fig.tight_layout()
