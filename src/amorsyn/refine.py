@@ -11,6 +11,9 @@ the surrogate is wrong at those designs, BFGS follows its error; *corrections* t
 step against the true simulator and shift the surrogate by the misfit it shows (defect
 correction, as in space mapping and trust-region model management), one true simulation per goal
 and correction.
+
+Where the problem declares exact gradients, :func:`tune_through_true_gradients` trains a network
+through the true simulator itself, which no surrogate blind spot can mislead.
 """
 
 from __future__ import annotations
