@@ -388,8 +388,7 @@ def draw_designs(problem: Beams2D, designs: dict[str, np.ndarray], goals: np.nda
         theta = np.clip(theta[:n], 0.0, 1.0)
         u = problem.simulate(theta, goals[:n])
         for ax, t, ui, g in zip(row, theta, u, goals[:n], strict=True):
-            ax.imshow(t, cmap="Greys", vmin=0, vmax=1)
-            ax.set_axis_off()
+            problem.draw(ax, t, ui, g)  # its title, every condition, is too long here: replaced
             head = f"volfrac {g[0]:.2f}, forcedist {g[2]:.2f}\n" if i == 0 else ""
             ax.set_title(f"{head}compliance {float(ui[0]):.4g}", fontsize=6)
         row[0].text(-0.08, 0.5, name, transform=row[0].transAxes, ha="right", va="center", fontsize=7)

@@ -105,13 +105,19 @@ def optimization_method(problem: AbstractProblem, realize: Any, *, batched: bool
     return synthesize
 
 
-def true_optimization_method(problem: AbstractProblem, **options: Any) -> Synthesize:
-    """Per-goal BFGS through the true simulator itself, for a problem that declares its gradients
-    (:class:`amorsyn.problem.TrueGradients`); ``options`` as :func:`optimization_method`'s."""
+def required_true_realization(problem: AbstractProblem) -> Any:
+    """The problem's differentiable true simulator (:class:`amorsyn.problem.TrueGradients`); a
+    one-line :class:`ProblemError` where it (or its configuration) has none."""
     realize = true_realization_model(problem)
     if realize is None:
         raise ProblemError(f"{problem.name} declares no true gradients (true_realization_model)")
-    return optimization_method(problem, realize, **options)
+    return realize
+
+
+def true_optimization_method(problem: AbstractProblem, **options: Any) -> Synthesize:
+    """Per-goal BFGS through the true simulator itself, for a problem that declares its gradients
+    (:class:`amorsyn.problem.TrueGradients`); ``options`` as :func:`optimization_method`'s."""
+    return optimization_method(problem, required_true_realization(problem), **options)
 
 
 def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 16, rerank: bool = True) -> Synthesize:

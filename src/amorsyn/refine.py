@@ -31,10 +31,10 @@ from . import data as datamod
 from .conditions import condition_args
 from .config import RefinementConfig
 from .data import Dataset
-from .evaluate import Synthesize, network_method, per_goal_cost
+from .evaluate import Synthesize, network_method, per_goal_cost, required_true_realization
 from .nets import as_float64, frozen, predict
 from .optimize import clip_to_design_space, direct_optimize
-from .problem import AbstractProblem, DeploymentGoals, ProblemError, deployment_families, true_realization_model
+from .problem import AbstractProblem, DeploymentGoals, ProblemError, deployment_families
 from .train import FitResult, TrainConfig, fit_encoder, fit_surrogate
 
 
@@ -172,10 +172,7 @@ class TrueRealization(nn.Module):
 
     def __init__(self, problem: AbstractProblem):
         super().__init__()
-        realize = true_realization_model(problem)
-        if realize is None:
-            raise ProblemError(f"{problem.name} declares no true gradients (true_realization_model)")
-        self.realize = realize
+        self.realize = required_true_realization(problem)
 
     def forward(self, theta: torch.Tensor, *conditions: torch.Tensor) -> torch.Tensor:
         more = tuple(c.double() for c in conditions)
