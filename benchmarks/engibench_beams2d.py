@@ -2,7 +2,7 @@
 
     python benchmarks/engibench_beams2d.py --out DIR [--runs 120] [--test 24] [--workers 2]
         [--scheduler tcp://HOST:PORT] [--epochs 30] [--max-iter 100] [--encoder-filter R]
-        [--rounds 3] [--round-samples 600] [--true-steps 8]
+        [--rounds 3] [--round-samples 600] [--true-steps 8] [--optimizer-sims 10]
         [--tune-from direct-learning] [--tune-epochs 4] [--tune-goals 2000]
 
 Every step keeps its result in DIR and a rerun resumes after the last finished one: the data
@@ -26,6 +26,9 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
   the surrogate (K + 1 simulations per condition);
 * ``encoder-refined+true-optN``: N L-BFGS-B iterations through the true compliance with its
   adjoint gradient (one simulation per evaluation, counted);
+* ``NAME+optimizerK``: EngiBench's own optimizer warm-started from the network's designs and
+  stopped after K true simulations (its warm start solves the start once, then one per iteration;
+  fewer where it converges first, counted as used);
 * ``direct-learning``: the same decoder trained supervised on the optimizer's final designs (the
   EngiOpt kind of baseline), on the same runs, and ``direct-learning+true-optN`` polished alike;
 * ``NAME+true-tunedE``: each network of ``--tune-from`` fine-tuned for E epochs through the true
@@ -135,6 +138,68 @@ def true_polished(
     return theta, json.loads(count.read_text())["simulations_per_design"]
 
 
+def surrogate_route(
+    args: argparse.Namespace,
+    problem: Beams2D,
+    train: Dataset,
+    val: Dataset,
+    goals: np.ndarray,
+    config: TrainConfig,
+    encoder_config: TrainConfig,
+    designs: dict[str, np.ndarray],
+    seconds: dict[str, float],
+) -> tuple[torch.nn.Module, dict[str, torch.nn.Module], str]:
+    """The paper's route: the surrogate, the encoder through it and its refinement rounds, each
+    network kept in ``args.out``; their designs for ``goals`` go into ``designs``. Returns the
+    (refined) surrogate, the networks by name and the name of the last encoder."""
+    out = args.out
+    surrogate = network(
+        out / "surrogate",
+        lambda ck: fit_surrogate(problem, train, val, config, checkpoint=ck),
+        problem,
+        "surrogate",
+        config,
+    )
+    encoder = network(
+        out / "encoder",
+        lambda ck: fit_encoder(problem, surrogate, train, val, encoder_config, checkpoint=ck),
+        problem,
+        "encoder",
+        encoder_config,
+    )
+    designs["encoder"] = cached(
+        out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
+    )
+    encoder_base = encoder
+    if args.rounds:
+        refined = out / "refined"
+        schedule = config.replace(epochs=max(args.epochs // 3, 1), lr=3e-4)
+        if not (refined / "encoder" / "model.pt").is_file():  # the rounds run whole: about 10 min each
+            rounds = RefinementConfig(
+                rounds=args.rounds, samples=args.round_samples, surrogate=schedule, encoder=schedule
+            )
+            s_ref, e_ref, reports = refine_with_true_simulations(
+                problem, surrogate, encoder, train, val, rounds, workers=args.workers, log=print
+            )
+            for role, model, arch in (("surrogate", s_ref, {}), ("encoder", e_ref, encoder_config.architecture)):
+                save_model(
+                    refined / role,
+                    model,
+                    problem=problem,
+                    role=role,
+                    train_config=dataclasses.asdict(schedule),
+                    architecture=dict(arch),
+                )
+            atomic_write_text(refined / "rounds.json", json.dumps([r.to_dict() for r in reports], indent=2))
+        surrogate = load_model(refined / "surrogate" / "model.pt", problem)[0]
+        encoder = load_model(refined / "encoder" / "model.pt", problem)[0]
+        designs["encoder-refined"] = cached(
+            out / "encoder-refined.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder-refined"
+        )
+    best = "encoder-refined" if args.rounds else "encoder"
+    return surrogate, {"encoder": encoder_base, "encoder-refined": encoder}, best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True)
@@ -148,9 +213,21 @@ def main() -> None:
     parser.add_argument(
         "--encoder-filter", type=float, default=0.0, help="density-filter radius of the encoder's designs (0: none)"
     )
+    parser.add_argument(
+        "--surrogate-route",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the surrogate, the encoder through it, its rounds and corrections (off: the networks without it)",
+    )
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--round-samples", type=int, default=600)
     parser.add_argument("--true-steps", type=int, default=8, help="L-BFGS-B iterations of the true-opt rows")
+    parser.add_argument(
+        "--optimizer-sims",
+        type=int,
+        default=10,
+        help="true simulations of the rows warm-starting EngiBench's optimizer from a network's designs (0: none)",
+    )
     parser.add_argument("--tune-goals", type=int, default=2000, help="training goals per epoch of true-gradient tuning")
     parser.add_argument("--tune-epochs", type=int, default=4, help="epochs of true-gradient tuning (0: none)")
     parser.add_argument("--tune-lr", type=float, default=1e-3)
@@ -198,23 +275,15 @@ def main() -> None:
     designs: dict[str, np.ndarray] = {}
 
     config = TrainConfig(epochs=args.epochs, batch_size=32, lr=1e-3, lr_decay=0.95)
-    surrogate = network(
-        out / "surrogate",
-        lambda ck: fit_surrogate(problem, train, val, config, checkpoint=ck),
-        problem,
-        "surrogate",
-        config,
-    )
     encoder_config = (
         config.replace(architecture={"filter_radius": args.encoder_filter}) if args.encoder_filter else config
     )
-    encoder = network(
-        out / "encoder",
-        lambda ck: fit_encoder(problem, surrogate, train, val, encoder_config, checkpoint=ck),
-        problem,
-        "encoder",
-        encoder_config,
-    )
+    sims: dict[str, float] = {}
+    surrogate, starts, best = None, {}, None
+    if args.surrogate_route:
+        surrogate, starts, best = surrogate_route(
+            args, problem, train, val, goals, config, encoder_config, designs, seconds
+        )
     direct_config = config.replace(epochs=4 * args.epochs, batch_size=8)
     direct = network(
         out / "direct-learning",
@@ -223,37 +292,6 @@ def main() -> None:
         "direct-learning",
         direct_config,
     )
-    designs["encoder"] = cached(
-        out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
-    )
-    sims: dict[str, float] = {}
-    encoder_base = encoder
-    if args.rounds:
-        refined = out / "refined"
-        schedule = config.replace(epochs=max(args.epochs // 3, 1), lr=3e-4)
-        if not (refined / "encoder" / "model.pt").is_file():  # the rounds run whole: about 10 min each
-            rounds = RefinementConfig(
-                rounds=args.rounds, samples=args.round_samples, surrogate=schedule, encoder=schedule
-            )
-            s_ref, e_ref, reports = refine_with_true_simulations(
-                problem, surrogate, encoder, train, val, rounds, workers=args.workers, log=print
-            )
-            for role, model, arch in (("surrogate", s_ref, {}), ("encoder", e_ref, encoder_config.architecture)):
-                save_model(
-                    refined / role,
-                    model,
-                    problem=problem,
-                    role=role,
-                    train_config=dataclasses.asdict(schedule),
-                    architecture=dict(arch),
-                )
-            atomic_write_text(refined / "rounds.json", json.dumps([r.to_dict() for r in reports], indent=2))
-        surrogate = load_model(refined / "surrogate" / "model.pt", problem)[0]
-        encoder = load_model(refined / "encoder" / "model.pt", problem)[0]
-        designs["encoder-refined"] = cached(
-            out / "encoder-refined.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder-refined"
-        )
-    best = "encoder-refined" if args.rounds else "encoder"
     designs["direct-learning"] = cached(
         out / "direct-learning.npy", lambda: network_method(direct)(goals), seconds=seconds, name="direct-learning"
     )
@@ -264,7 +302,7 @@ def main() -> None:
         name="nearest-neighbour",
     )
     # true-gradient tuning: each network named in --tune-from, fine-tuned through the adjoint compliance
-    starts = {"encoder": encoder_base, "encoder-refined": encoder, "direct-learning": direct}
+    starts["direct-learning"] = direct
     tune_config = TrainConfig(epochs=args.tune_epochs, batch_size=16, lr=args.tune_lr, lr_decay=args.tune_lr_decay)
     tune_train, tune_val = train.subset(slice(0, args.tune_goals)), val.subset(slice(0, 64))
     tuned_names = []
@@ -284,7 +322,7 @@ def main() -> None:
         tuned_names.append(name)
 
     k = args.corrections
-    if k:
+    if k and best is not None:
         name = f"{best}+corrections{k}"
         start = designs[best]
 
@@ -295,10 +333,18 @@ def main() -> None:
         seconds[name] += seconds[best]
         sims[name] = k + 1
     if args.true_steps:
-        for base in dict.fromkeys((best, "direct-learning", *tuned_names)):
+        for base in dict.fromkeys(b for b in (best, "direct-learning", *tuned_names) if b is not None):
             name = f"{base}+true-opt{args.true_steps}"
             designs[name], sims[name] = true_polished(
                 problem, goals, designs[base], args.true_steps, out / f"{name}.npy", seconds, name
+            )
+            seconds[name] += seconds[base]
+
+    if args.optimizer_sims:
+        for base in dict.fromkeys(b for b in (best, "direct-learning", *tuned_names) if b is not None):
+            name = f"{base}+optimizer{args.optimizer_sims}"
+            designs[name], sims[name] = warm_optimized(
+                problem, goals, designs[base], args.optimizer_sims, out / f"{name}.npy", seconds, name
             )
             seconds[name] += seconds[base]
 
@@ -316,14 +362,16 @@ def main() -> None:
         u = u_ref if name == "engibench-optimizer" else problem.simulate(theta, goals)[:, 0]
         violated = ~np.isfinite(u) | problem.violations(theta, goals)
         ratio = u / u_ref
-        with torch.no_grad():  # what the surrogate believes of the same designs
-            predicted = surrogate(
-                torch.as_tensor(theta, dtype=torch.float32), torch.as_tensor(goals, dtype=torch.float32)
-            )
+        predicted = np.array([np.nan])
+        if surrogate is not None:
+            with torch.no_grad():  # what the surrogate believes of the same designs
+                predicted = surrogate(
+                    torch.as_tensor(theta, dtype=torch.float32), torch.as_tensor(goals, dtype=torch.float32)
+                ).numpy()
         results[name] = {
             "median_ratio": float(np.nanmedian(ratio)),
             "median_objective": float(np.nanmedian(u)),
-            "surrogate_median_objective": float(np.median(predicted.numpy())),
+            "surrogate_median_objective": float(np.median(predicted)),
             "ratio_q90": float(np.nanquantile(ratio, 0.9)),
             "violation_rate": float(violated.mean()),
             "seconds_per_design": seconds[name],
@@ -339,6 +387,7 @@ def main() -> None:
         "rounds": args.rounds,
         "round_samples": args.round_samples,
         "true_steps": args.true_steps,
+        "optimizer_sims": args.optimizer_sims,
         "tune_goals": args.tune_goals,
         "tune_epochs": args.tune_epochs,
         # one true simulation per training and per validation goal of every tuning epoch
@@ -364,6 +413,25 @@ def main() -> None:
     draw_designs(problem, designs, goals, out / "designs.png")
 
 
+def warm_optimized(
+    problem: Beams2D, goals: np.ndarray, start: np.ndarray, simulations: int, path: Path, seconds: dict, name: str
+) -> tuple[np.ndarray, float]:
+    """EngiBench's optimizer warm-started from ``start``, at most ``simulations`` true simulations
+    per design; (designs, true simulations per design as used)."""
+    count = path.with_suffix(".simulations.json")
+    used: list[float] = []
+
+    def polish() -> np.ndarray:
+        theta, n = problem.warm_optimized(start, goals, simulations, progress=True)
+        used.append(float(n.mean()))
+        return theta
+
+    theta = cached(path, polish, seconds=seconds, name=name)
+    if not count.is_file():
+        atomic_write_text(count, json.dumps({"simulations_per_design": used[0]}))
+    return theta, json.loads(count.read_text())["simulations_per_design"]
+
+
 def simulations_text(n: float, name: str, max_iter: int) -> str:
     """True simulations per design as the table shows them: the optimizer's are its iterations."""
     if name == "engibench-optimizer":
@@ -383,6 +451,7 @@ def draw_designs(problem: Beams2D, designs: dict[str, np.ndarray], goals: np.nda
 
     from amorsyn.files import atomic_write_bytes
 
+    n = min(n, len(goals))
     fig, axes = plt.subplots(len(designs), n, figsize=(2.2 * n, 1.5 * len(designs)), squeeze=False)
     for i, (row, (name, theta)) in enumerate(zip(axes, designs.items(), strict=True)):
         theta = np.clip(theta[:n], 0.0, 1.0)

@@ -135,3 +135,25 @@ def test_the_encoders_density_filter_is_engibenchs():
         reference = design_to_image((H @ image_to_design(x)) / np.asarray(H.sum(1)).ravel(), 100, 50)
         ours = density_filtered(torch.as_tensor(x[None]), density_filter_kernel(radius).double())[0].numpy()
         np.testing.assert_allclose(ours, reference, atol=1e-6)
+
+
+def test_warm_started_optimizer_counts_its_solves_and_keeps_the_volume(beams, monkeypatch):
+    import engibench.problems.beams2d.v0 as v0
+
+    solves = [0]
+    solve = v0.calc_sensitivity
+
+    def counted(*args, **kwargs):
+        solves[0] += 1
+        return solve(*args, **kwargs)
+
+    monkeypatch.setattr(v0, "calc_sensitivity", counted)
+    goals = np.array([[0.3, 2.0, 0.4, 0.0], [0.25, 3.0, 0.9, 0.0]])
+    start = np.clip(np.random.default_rng(0).normal(0.3, 0.2, (2, 50, 100)), 0, 1)
+    designs, used = beams.warm_optimized(start, goals, simulations=4)
+    assert solves[0] == used.sum() and np.all(used <= 4) and np.all(used >= 2)
+    assert designs.shape == start.shape and not beams.violations(designs, goals).any()
+    u_start, u_end = beams.simulate(start, goals)[:, 0], beams.simulate(designs, goals)[:, 0]
+    assert np.all(u_end < u_start)  # three optimality-criteria steps stiffen a noisy start
+    with pytest.raises(Exception, match="at least 2 simulations"):
+        beams.warm_optimized(start, goals, simulations=1)

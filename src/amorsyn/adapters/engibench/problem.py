@@ -171,13 +171,17 @@ class EngiBenchProblem(AbstractProblem):
         design = getattr(step, "design", None)
         return None if design is None else np.asarray(design, dtype=np.float64).reshape(self.design_shape)
 
-    def optimize_one(self, conditions: np.ndarray) -> tuple[np.ndarray, list[Any]]:
-        """EngiBench's optimizer for one condition vector: (design, history)."""
+    def optimize_one(
+        self, conditions: np.ndarray, start: np.ndarray | None = None, max_iter: int | None = None
+    ) -> tuple[np.ndarray, list[Any]]:
+        """EngiBench's optimizer for one condition vector: (design, history). ``start``: EngiBench's
+        warm start from that design; ``max_iter``: its iteration limit (default: the problem's)."""
         self.engine.reset(self.engine_seed)
         config = self.engine_config(conditions)
-        if self.max_iter is not None:  # an optimizer setting, read from optimize's config only
-            config["max_iter"] = self.max_iter
-        design, history = self.engine.optimize(None, config=config)
+        max_iter = self.max_iter if max_iter is None else max_iter
+        if max_iter is not None:  # an optimizer setting, read from optimize's config only
+            config["max_iter"] = max_iter
+        design, history = self.engine.optimize(start, config=config)
         return np.asarray(design, dtype=np.float64).reshape(self.design_shape), list(history)
 
     def simulated_samples(self, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -203,6 +207,34 @@ class EngiBenchProblem(AbstractProblem):
     def optimizer_designs(self, g: np.ndarray) -> np.ndarray:
         """The reference method: EngiBench's optimizer run for each goal's conditions."""
         return np.stack([self.optimize_one(c)[0] for c in np.asarray(self.conditions(np.asarray(g)))])
+
+    warm_start_solves: ClassVar[int] = 0
+    """True simulations EngiBench's ``optimize`` spends on a warm start before its first recorded
+    step (each recorded step is one simulation)."""
+
+    def warm_optimized(
+        self, theta: np.ndarray, g: np.ndarray, simulations: int, *, progress: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """EngiBench's optimizer warm-started from each design, stopped after at most ``simulations``
+        true simulations (its warm start's and one per iteration); (designs, simulations each used:
+        fewer where it converged first). ``progress``: a progress bar over the designs."""
+        from tqdm.auto import tqdm
+
+        iterations = simulations - self.warm_start_solves
+        if iterations < 1:
+            raise ProblemError(
+                f"{self.name}'s warm-started optimizer needs at least {self.warm_start_solves + 1} simulations"
+            )
+        low, high = self.design_bounds()
+        out, used = [], []
+        pairs = zip(np.asarray(theta, dtype=np.float64), np.asarray(self.conditions(g)), strict=True)
+        for design, c in tqdm(
+            pairs, total=len(theta), desc="warm-started optimizer", unit="design", disable=not progress
+        ):
+            final, history = self.optimize_one(c, start=np.clip(design, low, high), max_iter=iterations)
+            out.append(final)
+            used.append(len(history) + self.warm_start_solves)
+        return np.stack(out), np.array(used, dtype=np.float64)
 
     # ---- cost side ------------------------------------------------------------------------------
     def constraint_penalty(self, theta: Tensor, g: Tensor) -> Tensor:
@@ -329,6 +361,8 @@ class Beams2D(EngiBenchProblem):
     log_objective = True
     presets: ClassVar[dict[str, Preset]] = load_presets(Path(__file__).parent / "presets.toml")
 
+    # its warm start solves the start design once, then its loop solves the same design again
+    warm_start_solves: ClassVar[int] = 1
     VOLUME_MARGIN: ClassVar[float] = 0.005
     """Half EngiBench's volume-fraction tolerance (0.01): the penalty starts inside it."""
 
