@@ -29,6 +29,8 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 * ``NAME+optimizerK``: EngiBench's own optimizer warm-started from the network's designs and
   stopped after K true simulations (its warm start solves the start once, then one per iteration;
   fewer where it converges first, counted as used);
+* ``engibench-optimizerK``: the optimizer from its own start (every density at the volume
+  fraction) stopped after K iterations, one simulation each: the same budget without a network;
 * ``direct-learning``: the same decoder trained supervised on the optimizer's final designs (the
   EngiOpt kind of baseline), on the same runs, and ``direct-learning+true-optN`` polished alike;
 * ``NAME+true-tunedE``: each network of ``--tune-from`` fine-tuned for E epochs through the true
@@ -347,6 +349,16 @@ def main() -> None:
                 problem, goals, designs[base], args.optimizer_sims, out / f"{name}.npy", seconds, name
             )
             seconds[name] += seconds[base]
+        # the same budget from the optimizer's own start: what a network's start must beat
+        k = args.optimizer_sims
+        name = f"engibench-optimizer{k}"
+        designs[name] = cached(
+            out / f"{name}.npy",
+            lambda: np.stack([problem.optimize_one(c, max_iter=k)[0] for c in problem.conditions(goals)]),
+            seconds=seconds,
+            name=name,
+        )
+        sims[name] = k
 
     # the reference last: the networks need not wait for its 5-10 s per condition
     reference = cached(

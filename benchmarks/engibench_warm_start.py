@@ -1,0 +1,104 @@
+"""How many true simulations EngiBench's Beams2D optimizer needs from a network's designs, against
+its own start (every density at the volume fraction).
+
+    python benchmarks/engibench_warm_start.py --out DIR [--starts direct-learning,...]
+        [--simulations 2,4,6,10,20] [--conditions 50]
+
+``DIR`` is a finished ``benchmarks/engibench_beams2d.py`` run: its held-out conditions (drawn
+from the same seed), the optimizer's designs for them (the reference) and each method's designs
+(``DIR/NAME.npy``). For every budget K of true simulations and the first ``--conditions`` held-out
+conditions: the optimizer cold-started for K iterations (K simulations), and warm-started from each
+``--starts`` method's designs (``Beams2D.warm_optimized``: K simulations, its warm start's solve
+among them). Prints the median compliance / the reference's per budget and start and writes
+DIR/warm-start.json and DIR/warm-start.png (the curves).
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from amorsyn.adapters.engibench.problem import Beams2D
+from amorsyn.files import atomic_write_bytes, atomic_write_text
+
+
+def cold_started(problem: Beams2D, goals: np.ndarray, iterations: int) -> np.ndarray:
+    """The optimizer from its own start, stopped after ``iterations`` (one simulation each)."""
+    return np.stack([problem.optimize_one(c, max_iter=iterations)[0] for c in problem.conditions(goals)])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, required=True, help="a finished engibench_beams2d.py run")
+    parser.add_argument("--starts", default="direct-learning", help="methods whose designs start it, comma-separated")
+    parser.add_argument("--simulations", default="2,4,6,10,20", help="budgets of true simulations, comma-separated")
+    parser.add_argument("--conditions", type=int, default=50, help="the first N held-out conditions")
+    args = parser.parse_args()
+    try:
+        budgets = sorted({int(k) for k in args.simulations.split(",")})
+    except ValueError:
+        parser.error(f"--simulations: integers, comma-separated (got {args.simulations!r})")
+    if budgets[0] < 2:
+        parser.error("--simulations: at least 2 (a warm start spends one)")
+    reference_path = args.out / "optimizer.npy"
+    starts = [s.strip() for s in args.starts.split(",") if s.strip()]
+    missing = [p for p in [reference_path, *(args.out / f"{s}.npy" for s in starts)] if not p.is_file()]
+    if missing:
+        parser.error(f"{missing[0]} is missing: run benchmarks/engibench_beams2d.py --out {args.out} first")
+
+    problem = Beams2D(max_iter=100, history_stride=5)
+    reference = np.load(reference_path)
+    n = min(args.conditions, len(reference))
+    goals = problem.sample_conditions(len(reference), np.random.default_rng(10_000))[:n]  # the benchmark's
+    u_ref = problem.simulate(reference[:n], goals)[:, 0]
+    curves: dict[str, dict[int, float]] = {"optimizer from its own start": {}}
+    for k in budgets:
+        u = problem.simulate(cold_started(problem, goals, k), goals)[:, 0]
+        curves["optimizer from its own start"][k] = float(np.nanmedian(u / u_ref))
+        print(f"own start, {k} simulations: {curves['optimizer from its own start'][k]:.3f}", flush=True)
+    for name in starts:
+        start = np.load(args.out / f"{name}.npy")[:n]
+        u0 = problem.simulate(np.clip(start, 0, 1), goals)[:, 0]
+        curves[f"from {name}"] = {0: float(np.nanmedian(u0 / u_ref))}
+        for k in budgets:
+            designs, _ = problem.warm_optimized(start, goals, k, progress=True)
+            u = problem.simulate(designs, goals)[:, 0]
+            curves[f"from {name}"][k] = float(np.nanmedian(u / u_ref))
+            print(f"from {name}, {k} simulations: {curves[f'from {name}'][k]:.3f}", flush=True)
+
+    result = {"conditions": n, "median_ratio": {c: {str(k): v for k, v in r.items()} for c, r in curves.items()}}
+    atomic_write_text(args.out / "warm-start.json", json.dumps(result, indent=2))
+    lines = ["| start | " + " | ".join(f"{k} sims" for k in budgets) + " |", "|---|" + "---|" * len(budgets)]
+    for c, r in curves.items():
+        lines.append(f"| {c} | " + " | ".join(f"{r[k]:.3f}" for k in budgets) + " |")
+    print(f"median compliance / the optimizer's (100 iterations at most), {n} held-out conditions")
+    print("\n".join(lines))
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    for c, r in curves.items():
+        ks = [k for k in sorted(r) if k > 0]
+        ax.plot(ks, [r[k] for k in ks], marker="o", label=c)
+    ax.axhline(1.02, color="gray", lw=0.8, ls="--")
+    ax.set_xlabel("true simulations per condition")
+    ax.set_ylabel("compliance / optimizer's (median)")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(args.out / "warm-start.png", buffer.getvalue())
+
+
+if __name__ == "__main__":
+    sys.exit(main())
