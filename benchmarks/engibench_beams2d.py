@@ -354,7 +354,7 @@ def main() -> None:
         name = f"engibench-optimizer{k}"
         designs[name] = cached(
             out / f"{name}.npy",
-            lambda: np.stack([problem.optimize_one(c, max_iter=k)[0] for c in problem.conditions(goals)]),
+            lambda: problem.optimizer_designs(goals, max_iter=k, progress=True),
             seconds=seconds,
             name=name,
         )
@@ -362,7 +362,10 @@ def main() -> None:
 
     # the reference last: the networks need not wait for its 5-10 s per condition
     reference = cached(
-        out / "optimizer.npy", lambda: problem.optimizer_designs(goals), seconds=seconds, name="engibench-optimizer"
+        out / "optimizer.npy",
+        lambda: problem.optimizer_designs(goals, progress=True),
+        seconds=seconds,
+        name="engibench-optimizer",
     )
     designs = {"engibench-optimizer": reference, **designs}
 

@@ -27,11 +27,6 @@ from amorsyn.adapters.engibench.problem import Beams2D
 from amorsyn.files import atomic_write_bytes, atomic_write_text
 
 
-def cold_started(problem: Beams2D, goals: np.ndarray, iterations: int) -> np.ndarray:
-    """The optimizer from its own start, stopped after ``iterations`` (one simulation each)."""
-    return np.stack([problem.optimize_one(c, max_iter=iterations)[0] for c in problem.conditions(goals)])
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True, help="a finished engibench_beams2d.py run")
@@ -58,7 +53,7 @@ def main() -> None:
     u_ref = problem.simulate(reference[:n], goals)[:, 0]
     curves: dict[str, dict[int, float]] = {"optimizer from its own start": {}}
     for k in budgets:
-        u = problem.simulate(cold_started(problem, goals, k), goals)[:, 0]
+        u = problem.simulate(problem.optimizer_designs(goals, max_iter=k, progress=True), goals)[:, 0]
         curves["optimizer from its own start"][k] = float(np.nanmedian(u / u_ref))
         print(f"own start, {k} simulations: {curves['optimizer from its own start'][k]:.3f}", flush=True)
     for name in starts:

@@ -204,9 +204,14 @@ class EngiBenchProblem(AbstractProblem):
             total += len(theta[-1])
         return np.concatenate(theta)[:n], self.failed_as_nan(np.concatenate(u)[:n]), np.concatenate(c)[:n]
 
-    def optimizer_designs(self, g: np.ndarray) -> np.ndarray:
-        """The reference method: EngiBench's optimizer run for each goal's conditions."""
-        return np.stack([self.optimize_one(c)[0] for c in np.asarray(self.conditions(np.asarray(g)))])
+    def optimizer_designs(self, g: np.ndarray, max_iter: int | None = None, *, progress: bool = False) -> np.ndarray:
+        """The reference method: EngiBench's optimizer run for each goal's conditions (``max_iter``:
+        its iteration limit, default the problem's). ``progress``: a progress bar over the goals."""
+        from tqdm.auto import tqdm
+
+        conditions = np.asarray(self.conditions(np.asarray(g)))
+        bar = tqdm(conditions, desc="EngiBench optimizer", unit="condition", disable=not progress)
+        return np.stack([self.optimize_one(c, max_iter=max_iter)[0] for c in bar])
 
     warm_start_solves: ClassVar[int] = 0
     """True simulations EngiBench's ``optimize`` spends on a warm start before its first recorded
@@ -333,6 +338,7 @@ class EngiBenchProblem(AbstractProblem):
                 goals=goals,
                 initial_design=None if data is None else float(np.mean(data.theta)),
                 filter_radius=float(arch.get("filter_radius", 0.0)),
+                condition_channels=bool(arch.get("condition_channels", False)),
             )
         hidden = tuple(arch.get("hidden", (256, 256)))
         return standardized_mlp(self.goal_shape, self.design_shape, hidden, x=goals, output=BoxOutput(low, high))
