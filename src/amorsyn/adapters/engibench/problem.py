@@ -338,7 +338,6 @@ class EngiBenchProblem(AbstractProblem):
                 goals=goals,
                 initial_design=None if data is None else float(np.mean(data.theta)),
                 filter_radius=float(arch.get("filter_radius", 0.0)),
-                condition_channels=bool(arch.get("condition_channels", False)),
             )
         hidden = tuple(arch.get("hidden", (256, 256)))
         return standardized_mlp(self.goal_shape, self.design_shape, hidden, x=goals, output=BoxOutput(low, high))
