@@ -10,7 +10,7 @@ from the same seed), the optimizer's designs for them (the reference) and each m
 conditions: the optimizer cold-started for K iterations (K simulations), and warm-started from each
 ``--starts`` method's designs (``Beams2D.warm_optimized``: K simulations, its warm start's solve
 among them). Prints the median compliance / the reference's per budget and start and writes
-DIR/warm-start.json and DIR/warm-start.png (the curves).
+DIR/warm-start.json (each point as it is measured; a rerun resumes) and DIR/warm-start.png.
 """
 
 from __future__ import annotations
@@ -25,6 +25,8 @@ import numpy as np
 
 from amorsyn.adapters.engibench.problem import Beams2D
 from amorsyn.files import atomic_write_bytes, atomic_write_text
+
+OWN_START = "optimizer from its own start"
 
 
 def main() -> None:
@@ -51,42 +53,56 @@ def main() -> None:
     n = min(args.conditions, len(reference))
     goals = problem.sample_conditions(len(reference), np.random.default_rng(10_000))[:n]  # the benchmark's
     u_ref = problem.simulate(reference[:n], goals)[:, 0]
-    curves: dict[str, dict[int, float]] = {"optimizer from its own start": {}}
+    # every point is kept in DIR/warm-start.json as soon as it is measured: a rerun resumes
+    path = args.out / "warm-start.json"
+    kept = json.loads(path.read_text()) if path.is_file() else {}
+    if kept.get("conditions") != n:
+        kept = {"conditions": n, "median_ratio": {}}
+    curves: dict[str, dict[str, float]] = kept["median_ratio"]
+
+    def point(curve: str, k: int, make) -> None:
+        if str(k) not in curves.setdefault(curve, {}):
+            u = problem.simulate(np.clip(make(), 0, 1), goals)[:, 0]
+            curves[curve][str(k)] = float(np.nanmedian(u / u_ref))
+            atomic_write_text(path, json.dumps(kept, indent=2))
+        print(f"{curve}, {k} simulations: {curves[curve][str(k)]:.3f}", flush=True)
+
     for k in budgets:
-        u = problem.simulate(problem.optimizer_designs(goals, max_iter=k, progress=True), goals)[:, 0]
-        curves["optimizer from its own start"][k] = float(np.nanmedian(u / u_ref))
-        print(f"own start, {k} simulations: {curves['optimizer from its own start'][k]:.3f}", flush=True)
+        point(OWN_START, k, lambda k=k: problem.optimizer_designs(goals, max_iter=k, progress=True))
     for name in starts:
         start = np.load(args.out / f"{name}.npy")[:n]
-        u0 = problem.simulate(np.clip(start, 0, 1), goals)[:, 0]
-        curves[f"from {name}"] = {0: float(np.nanmedian(u0 / u_ref))}
+        point(f"from {name}", 0, lambda start=start: start)
         for k in budgets:
-            designs, _ = problem.warm_optimized(start, goals, k, progress=True)
-            u = problem.simulate(designs, goals)[:, 0]
-            curves[f"from {name}"][k] = float(np.nanmedian(u / u_ref))
-            print(f"from {name}, {k} simulations: {curves[f'from {name}'][k]:.3f}", flush=True)
+            point(f"from {name}", k, lambda k=k, start=start: problem.warm_optimized(start, goals, k, progress=True)[0])
 
-    result = {"conditions": n, "median_ratio": {c: {str(k): v for k, v in r.items()} for c, r in curves.items()}}
-    atomic_write_text(args.out / "warm-start.json", json.dumps(result, indent=2))
+    shown = [OWN_START, *(f"from {name}" for name in starts)]
     lines = ["| start | " + " | ".join(f"{k} sims" for k in budgets) + " |", "|---|" + "---|" * len(budgets)]
-    for c, r in curves.items():
-        lines.append(f"| {c} | " + " | ".join(f"{r[k]:.3f}" for k in budgets) + " |")
+    for c in shown:
+        lines.append(f"| {c} | " + " | ".join(f"{curves[c][str(k)]:.3f}" for k in budgets) + " |")
     print(f"median compliance / the optimizer's (100 iterations at most), {n} held-out conditions")
     print("\n".join(lines))
 
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5, 3.2))
-    for c, r in curves.items():
-        ks = [k for k in sorted(r) if k > 0]
-        ax.plot(ks, [r[k] for k in ks], marker="o", label=c)
+    fig, ax = plt.subplots(figsize=(5.5, 3.4))
+    for c in shown:
+        ks = sorted(int(k) for k in curves[c] if int(k) == 0 or int(k) in budgets)
+        ax.plot(
+            ks, [curves[c][str(k)] for k in ks], marker="o", label=c + (" (0: the start itself)" if 0 in ks else "")
+        )
     ax.axhline(1.02, color="gray", lw=0.8, ls="--")
+    ax.text(0.6 * max(budgets), 1.02, "1.02", color="gray", fontsize=7, va="bottom")
     ax.set_xlabel("true simulations per condition")
     ax.set_ylabel("compliance / optimizer's (median)")
     ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(matplotlib.ticker.FormatStrFormatter("%.2g"))
+    ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    ax.set_yticks([1, 1.2, 1.5, 2, 3, 5, 10])
+    ax.set_title(f"EngiBench Beams2D, {n} held-out conditions", fontsize=8)
     ax.legend(fontsize=7)
     fig.tight_layout()
     buffer = io.BytesIO()
