@@ -421,7 +421,7 @@ def main() -> None:
             f"| {name} | {r['median_ratio']:.3f} | {r['ratio_q90']:.3f} | {r['violation_rate']:.3f} | "
             f"{simulations_text(r['simulations_per_design'], name, args.max_iter)} | "
             f"{r['seconds_per_design']:.3g} | {r['speedup']:.3g}x | "
-            f"{r['median_objective']:.4g} / {r['surrogate_median_objective']:.4g} |"
+            f"{r['median_objective']:.4g} / {believed(r['surrogate_median_objective'])} |"
         )
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
@@ -445,6 +445,11 @@ def warm_optimized(
     if not count.is_file():
         atomic_write_text(count, json.dumps({"simulations_per_design": used[0]}))
     return theta, json.loads(count.read_text())["simulations_per_design"]
+
+
+def believed(value: float) -> str:
+    """The surrogate's median compliance as the table shows it ("none" without the surrogate route)."""
+    return "none" if np.isnan(value) else f"{value:.4g}"
 
 
 def simulations_text(n: float, name: str, max_iter: int) -> str:
