@@ -42,8 +42,9 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 
 Prints, per method: the median over conditions of its compliance / the optimizer's, its 90th
 percentile, the share of conditions whose design violates a constraint, true simulations and
-seconds per design, the speed-up over the optimizer measured in the same run, and the median
-compliance the true simulator and the surrogate give the same designs; writes DIR/results.json,
+seconds per design, the speed-up over the optimizer measured in the same run, the median
+compliance the true simulator and the surrogate give the same designs, and the mean squared
+distance of the designs to the optimizer's (summed over the densities); writes DIR/results.json,
 DIR/results.md and DIR/designs.png (the first four conditions' designs, a row per method).
 """
 
@@ -392,6 +393,8 @@ def main() -> None:
             "seconds_per_design": seconds[name],
             "speedup": seconds["engibench-optimizer"] / seconds[name],
             "simulations_per_design": sims.get(name, 0),
+            # how far from the optimizer's design: the sum of squared density differences
+            "distance_to_optimizer": float(np.mean(np.sum((theta - reference) ** 2, axis=(1, 2)))),
         }
     meta = {
         "optimizer_runs": len(finals),
@@ -413,15 +416,17 @@ def main() -> None:
         f"{len(finals)} optimizer runs ({len(dataset)} samples), {args.test} held-out conditions, {args.epochs} epochs",
         "",
         "| method | compliance / optimizer's (median) | 90th percentile | violation rate | true simulations "
-        "| s per design | speed-up | compliance (median): true / surrogate |",
-        "|---|---|---|---|---|---|---|---|",
+        "| s per design | speed-up | compliance (median): true / surrogate "
+        "| squared distance to the optimizer's design |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         lines.append(
             f"| {name} | {r['median_ratio']:.3f} | {r['ratio_q90']:.3f} | {r['violation_rate']:.3f} | "
             f"{simulations_text(r['simulations_per_design'], name, args.max_iter)} | "
             f"{r['seconds_per_design']:.3g} | {r['speedup']:.3g}x | "
-            f"{r['median_objective']:.4g} / {believed(r['surrogate_median_objective'])} |"
+            f"{r['median_objective']:.4g} / {believed(r['surrogate_median_objective'])} | "
+            f"{r['distance_to_optimizer']:.4g} |"
         )
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
