@@ -117,12 +117,28 @@ def network(path: Path, fit, problem: Beams2D, role: str, config: TrainConfig):
     return result.model
 
 
-def true_polished(
-    problem: Beams2D, goals: np.ndarray, start: np.ndarray, steps: int, path: Path, seconds: dict, name: str
-) -> tuple[np.ndarray, float]:
+def counted_cached(path: Path, make, *, seconds: dict, name: str) -> tuple[np.ndarray, float]:
+    """``cached`` for a method that also reports its true simulations per design (``make`` returns
+    both), the count kept beside the designs; designs without their count are made again."""
+    count = path.with_suffix(".simulations.json")
+    if not count.is_file():
+        path.unlink(missing_ok=True)
+    used: list[float] = []
+
+    def designs() -> np.ndarray:
+        theta, n = make()
+        used.append(n)
+        return theta
+
+    theta = cached(path, designs, seconds=seconds, name=name)
+    if not count.is_file():
+        atomic_write_text(count, json.dumps({"simulations_per_design": used[0]}))
+    return theta, json.loads(count.read_text())["simulations_per_design"]
+
+
+def true_polished(problem: Beams2D, goals: np.ndarray, start: np.ndarray, steps: int) -> tuple[np.ndarray, float]:
     """``steps`` L-BFGS-B iterations from ``start`` through the true compliance and its adjoint
     gradient; (designs, true simulations per design, counted as the optimizer asks for them)."""
-    count = path.with_suffix(".simulations.json")
     realize = problem.true_realization_model()
     calls = [0]
 
@@ -130,15 +146,19 @@ def true_polished(
         calls[0] += len(theta)
         return realize(theta, c)
 
-    def polish() -> np.ndarray:
-        return direct_optimize(
-            problem, counted, goals, theta0=np.clip(start, 0, 1), maxiter=steps, method="L-BFGS-B", progress=True
-        ).theta
+    theta = direct_optimize(
+        problem, counted, goals, theta0=np.clip(start, 0, 1), maxiter=steps, method="L-BFGS-B", progress=True
+    ).theta
+    return theta, calls[0] / len(goals)
 
-    theta = cached(path, polish, seconds=seconds, name=name)
-    if not count.is_file():
-        atomic_write_text(count, json.dumps({"simulations_per_design": calls[0] / len(goals)}))
-    return theta, json.loads(count.read_text())["simulations_per_design"]
+
+def warm_optimized(
+    problem: Beams2D, goals: np.ndarray, start: np.ndarray, simulations: int
+) -> tuple[np.ndarray, float]:
+    """EngiBench's optimizer warm-started from ``start``, at most ``simulations`` true simulations
+    per design; (designs, true simulations per design as used)."""
+    theta, used = problem.warm_optimized(start, goals, simulations, progress=True)
+    return theta, float(used.mean())
 
 
 def surrogate_route(
@@ -335,21 +355,24 @@ def main() -> None:
         designs[name] = cached(out / f"{name}.npy", correct, seconds=seconds, name=name)
         seconds[name] += seconds[best]
         sims[name] = k + 1
+    polishers = {}  # row suffix -> start designs -> (designs, true simulations per design)
     if args.true_steps:
-        for base in dict.fromkeys(b for b in (best, "direct-learning", *tuned_names) if b is not None):
-            name = f"{base}+true-opt{args.true_steps}"
-            designs[name], sims[name] = true_polished(
-                problem, goals, designs[base], args.true_steps, out / f"{name}.npy", seconds, name
-            )
-            seconds[name] += seconds[base]
-
+        polishers[f"true-opt{args.true_steps}"] = lambda start: true_polished(problem, goals, start, args.true_steps)
     if args.optimizer_sims:
+        polishers[f"optimizer{args.optimizer_sims}"] = lambda start: warm_optimized(
+            problem, goals, start, args.optimizer_sims
+        )
+    for suffix, polish in polishers.items():
         for base in dict.fromkeys(b for b in (best, "direct-learning", *tuned_names) if b is not None):
-            name = f"{base}+optimizer{args.optimizer_sims}"
-            designs[name], sims[name] = warm_optimized(
-                problem, goals, designs[base], args.optimizer_sims, out / f"{name}.npy", seconds, name
+            name = f"{base}+{suffix}"
+            designs[name], sims[name] = counted_cached(
+                out / f"{name}.npy",
+                lambda start=designs[base], polish=polish: polish(start),
+                seconds=seconds,
+                name=name,
             )
             seconds[name] += seconds[base]
+    if args.optimizer_sims:
         # the same budget from the optimizer's own start: what a network's start must beat
         k = args.optimizer_sims
         name = f"engibench-optimizer{k}"
@@ -431,25 +454,6 @@ def main() -> None:
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     draw_designs(problem, designs, goals, out / "designs.png")
-
-
-def warm_optimized(
-    problem: Beams2D, goals: np.ndarray, start: np.ndarray, simulations: int, path: Path, seconds: dict, name: str
-) -> tuple[np.ndarray, float]:
-    """EngiBench's optimizer warm-started from ``start``, at most ``simulations`` true simulations
-    per design; (designs, true simulations per design as used)."""
-    count = path.with_suffix(".simulations.json")
-    used: list[float] = []
-
-    def polish() -> np.ndarray:
-        theta, n = problem.warm_optimized(start, goals, simulations, progress=True)
-        used.append(float(n.mean()))
-        return theta
-
-    theta = cached(path, polish, seconds=seconds, name=name)
-    if not count.is_file():
-        atomic_write_text(count, json.dumps({"simulations_per_design": used[0]}))
-    return theta, json.loads(count.read_text())["simulations_per_design"]
 
 
 def believed(value: float) -> str:
