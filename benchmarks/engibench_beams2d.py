@@ -72,6 +72,12 @@ from amorsyn.runs import load_model, save_model
 from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
 
 STRIDE = 5
+HELD_OUT_SEED = 10_000
+
+
+def held_out_conditions(problem: Beams2D, n: int) -> np.ndarray:
+    """The ``n`` held-out conditions, drawn from their own seed (never the data's)."""
+    return problem.sample_conditions(n, np.random.default_rng(HELD_OUT_SEED))
 
 
 def final_designs(dataset: Dataset, shard_size: int) -> Dataset:
@@ -293,7 +299,7 @@ def main() -> None:
     )
 
     # held-out conditions (the optimizer's designs for them are made last)
-    goals = problem.sample_conditions(args.test, np.random.default_rng(10_000))
+    goals = held_out_conditions(problem, args.test)
     seconds: dict[str, float] = {}
     designs: dict[str, np.ndarray] = {}
 

@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from engibench_beams2d import STRIDE, held_out_conditions  # this directory's comparison
 
 from amorsyn.adapters.engibench.problem import Beams2D
 from amorsyn.files import atomic_write_bytes, atomic_write_text
@@ -48,10 +49,10 @@ def main() -> None:
     if missing:
         parser.error(f"{missing[0]} is missing: run benchmarks/engibench_beams2d.py --out {args.out} first")
 
-    problem = Beams2D(max_iter=100, history_stride=5)
+    problem = Beams2D(max_iter=100, history_stride=STRIDE)
     reference = np.load(reference_path)
     n = min(args.conditions, len(reference))
-    goals = problem.sample_conditions(len(reference), np.random.default_rng(10_000))[:n]  # the benchmark's
+    goals = held_out_conditions(problem, len(reference))[:n]
     u_ref = problem.simulate(reference[:n], goals)[:, 0]
     # every point is kept in DIR/warm-start.json as soon as it is measured: a rerun resumes
     path = args.out / "warm-start.json"
