@@ -7,28 +7,34 @@ PyTorch, NumPy and problem are imported when the command runs.
 from __future__ import annotations
 
 import argparse
+import re
+
+
+ORIGIN = re.compile(r"^-?\d*\.?\d+(e[-+]?\d+)?,\s*-?\d*\.?\d+(e[-+]?\d+)?$", re.IGNORECASE)
+"""An X,Y pair: ``--origin -8,-8`` is read as the option's value, not as an unknown option."""
 
 
 class PlanCommand:
-    """``amorsyn plan TARGET --out DIR``: :func:`amorsyn.applications.printing.plan.plan` on one target;
-    with ``--printer`` (or ``--path``, ``--layer``, a DXF): :func:`amorsyn.applications.printing.job.plan_job`
-    on every path of a drawing."""
+    """``amorsyn plan DRAWING --out DIR``: :func:`amorsyn.applications.printing.job.plan_job` on every
+    path of a drawing (SVG, DXF or CSV) for a printer profile (default ``generic-marlin``);
+    ``--list``: :func:`amorsyn.applications.printing.job.list_drawing`, the paths as read."""
 
     name = "plan"
-    help = "plan an extruder path that lays fiber along a target shape, or a printer program for a drawing"
+    help = "plan a printer program that lays fiber along every path of a drawing (SVG, DXF or CSV)"
 
     def add_arguments(self, p: argparse.ArgumentParser) -> None:
-        p.add_argument(
-            "target",
-            help="target shape: CSV of x,y points or an SVG file (its first path); with --printer a drawing "
-            "(SVG, DXF or CSV) whose every path is planned",
-        )
-        p.add_argument("--out", required=True, help="output directory")
+        # argparse takes "-8,-8" for an option unless it looks like a negative number: the pattern
+        # argparse checks is widened to X,Y pairs on this subcommand's parser only
+        default = p._negative_number_matcher  # noqa: SLF001 - argparse has no public hook for this
+        p._negative_number_matcher = re.compile(f"(?:{default.pattern})|(?:{ORIGIN.pattern})", re.IGNORECASE)
+        p.add_argument("target", help="the drawing: an SVG, a DXF, or a CSV of x,y points (one path)")
+        p.add_argument("--out", help="output directory (replaced whole; required unless --list)")
         p.add_argument(
             "--printer",
             metavar="PROFILE",
-            help="plan every path of the drawing into one program for this printer: a shipped profile "
-            "(generic-marlin, cutter-mcode-axis, servo-cut-e) or a profile .toml",
+            default="generic-marlin",
+            help="printer profile: a shipped one (generic-marlin, cutter-mcode-axis, servo-cut-e, klipper-cut) "
+            "or a profile .toml (default: generic-marlin)",
         )
         p.add_argument(
             "--path", action="append", metavar="ID", help="plan only this drawing path (SVG id, DXF handle); repeatable"
@@ -39,6 +45,9 @@ class PlanCommand:
             metavar="NAME",
             help="plan only the paths in this layer (SVG group id or label, DXF layer); repeatable",
         )
+        p.add_argument("--list", action="store_true", help="list the drawing's paths as read, with their lengths; no plan")
+        p.add_argument("--strict", action="store_true", help="a path that cannot be laid fails the job (default: skipped)")
+        p.add_argument("--quiet", action="store_true", help="no progress bar and no summary; warnings and errors only")
         p.add_argument("--material", default="carbon-fiber", help="carbon-fiber, kevlar or a preset .toml")
         p.add_argument("--model", help="encoder run directory (default: the model shipped for the material)")
         p.add_argument("--refine-steps", type=int, default=0, help="BFGS steps through the surrogate after the encoder")
@@ -54,20 +63,32 @@ class PlanCommand:
         p.add_argument(
             "--units",
             default="mm",
-            help="units of the target and the outputs: mm, cm, in or unit (10 cm); with --printer the unit of a "
-            "CSV or of a drawing without a physical size (outputs in mm)",
+            help="unit of a CSV and of a drawing without a physical size: mm, cm, in or unit (10 cm); outputs in mm",
         )
-        p.add_argument("--feed-rate", type=float, help="G-code feed rate F (units per minute); without --printer only")
+        p.add_argument(
+            "--feed-rate", type=float, help="laying speed F, the profile's units per minute (default: its print_speed)"
+        )
         p.add_argument(
             "--origin",
-            help="X,Y bed position of the first point in the G-code (default: as in the target); with --printer "
-            "the bed position (mm) of the drawing's origin",
+            metavar="X,Y",
+            help="bed position (mm) of the drawing's origin (default: the drawing centred on the bed)",
         )
 
     def run(self, args: argparse.Namespace) -> int:
         import json
+        import sys
         from pathlib import Path
 
+        from .job import list_drawing, plan_job
+
+        selection = dict(printer=args.printer, material=args.material, units=args.units)
+        selection |= dict(path_ids=args.path, layers=args.layer)
+        if args.list:
+            for row in list_drawing(Path(args.target), **selection):
+                print(_row(row))
+            return 0
+        if not args.out:
+            raise ValueError("--out DIR is required (or --list to see the drawing's paths)")
         origin = None
         if args.origin:
             try:
@@ -75,32 +96,29 @@ class PlanCommand:
                 assert len(origin) == 2
             except (ValueError, AssertionError):
                 raise ValueError(f"--origin expects X,Y, got {args.origin!r}") from None
-        common = dict(
-            material=args.material,
+        summary = plan_job(
+            Path(args.target),
+            Path(args.out),
             model_dir=Path(args.model) if args.model else None,
             refine_steps=args.refine_steps,
             corrections=args.corrections,
             simulator=args.simulator,
-            units=args.units,
             origin=origin,
+            feed_rate=args.feed_rate,
+            strict=args.strict,
+            warn=lambda line: print(f"amorsyn plan: warning: {line}", file=sys.stderr),
+            progress=not args.quiet,
+            **selection,
         )
-        if args.printer or args.path or args.layer or Path(args.target).suffix.lower() == ".dxf":
-            if args.feed_rate is not None:
-                raise ValueError("--feed-rate is the printer profile's print_speed with --printer")
-            from .job import plan_job
-
-            summary = plan_job(
-                Path(args.target),
-                Path(args.out),
-                printer=args.printer or "generic-marlin",
-                path_ids=args.path,
-                layers=args.layer,
-                **common,
-            )
+        if not args.quiet:
             print(json.dumps(summary["job"], indent=2, default=float))
-            return 0
-        from .plan import plan
-
-        summary = plan(Path(args.target), Path(args.out), feed_rate=args.feed_rate, **common)
-        print(json.dumps(summary, indent=2, default=float))
         return 0
+
+
+def _row(row: dict) -> str:
+    """One line of ``--list``: name, kind, layers, open/closed, length, and the reason it is skipped."""
+    layers = ",".join(row["layers"]) or "-"
+    shape = "" if row["closed"] is None else ("closed" if row["closed"] else "open")
+    length = "" if row["length"] is None else f"{row['length']:.1f} mm"
+    status = f"skipped: {row['skip']}" if row["skip"] else "planned"
+    return f"{row['name']}\t{row['kind']}\t{layers}\t{shape}\t{length}\t{status}"

@@ -41,7 +41,7 @@ from .targets import UNITS, check_target, read_target
 DENSIFY_STEP = 0.005
 """Extra points inserted along a path before laying it, so the output fiber is dense (model units)."""
 
-__all__ = ["chamfer_points", "laid_fiber", "laid_fibers", "load_planner", "plan", "write_points"]
+__all__ = ["chamfer_points", "laid_fiber", "laid_fibers", "lay_paths", "load_planner", "plan", "write_points"]
 
 
 def load_planner(
@@ -227,17 +227,62 @@ def laid_fiber(problem: Any, path: np.ndarray, what: str = "the path") -> np.nda
         ValueError: the simulator failed or laid no finite fiber: one line naming ``what`` (e.g.
             "the planned fiber of path 'p1'"), the simulator's own cause and what to change.
     """
+    return _distinct(_lay_dense(problem, densify(np.asarray(path, dtype=np.float64)), what))
+
+
+def _lay_dense(problem: Any, dense: np.ndarray, what: str) -> np.ndarray:
+    """The touchdown paired with every point of a densified path, or the one-line error of :func:`laid_fiber`."""
     engine = getattr(problem, "simulator", "leash")
     hint = "scale the drawing or simplify the path" + ("" if engine == "leash" else ", or try --simulator leash")
     try:
-        u = problem.lay(densify(np.asarray(path, dtype=np.float64))[None], strict=True)[0]
+        u = problem.lay(dense[None], strict=True)[0]
     except (RuntimeError, ValueError, ArithmeticError) as e:  # the engines' failures (Bullet's is a RuntimeError)
         cause = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise ValueError(f"the {engine} simulator could not lay {what}: {cause}; {hint}") from None
     if not np.isfinite(u).all():
         raise ValueError(f"the {engine} simulator laid no finite fiber along {what}; {hint}")
+    return u
+
+
+def _distinct(u: np.ndarray) -> np.ndarray:
     keep = np.concatenate([[True], np.any(np.abs(np.diff(u, axis=0)) > 1e-12, axis=1)])
     return u[keep]
+
+
+def lay_paths(problem: Any, paths: Sequence[np.ndarray], whats: Sequence[str]) -> list[tuple[np.ndarray, np.ndarray] | str]:
+    """Per path, ``(fiber, laid)`` or the simulator's one-line error (:func:`laid_fiber`'s) as text.
+
+    ``fiber`` is the laid fiber as :func:`laid_fiber` gives it; ``laid`` the fiber length (model
+    units) laid when the nozzle reaches each vertex of the path: the arc length of the touchdowns
+    up to that vertex's place in the densified path. The leash lays all paths in one batch (as
+    :func:`laid_fibers`); a failed batch, or a path that fails in it, is laid alone, so one path's
+    failure never costs the others theirs."""
+    paths = [np.asarray(p, dtype=np.float64) for p in paths]
+    dense = [densify(p) for p in paths]
+    at_vertex = [
+        np.concatenate([[0], np.cumsum(np.maximum(1, np.ceil(np.hypot(*np.diff(p, axis=0).T) / DENSIFY_STEP)))])
+        .astype(np.intp)
+        for p in paths
+    ]
+    batch = None
+    if getattr(problem, "simulator", "leash") == "leash" and len(paths) > 1:
+        count = max(len(d) for d in dense)
+        try:
+            batch = problem.lay(np.stack([np.concatenate([d, np.repeat(d[-1:], count - len(d), axis=0)]) for d in dense]))
+        except (RuntimeError, ValueError, ArithmeticError):
+            batch = None
+    out: list[tuple[np.ndarray, np.ndarray] | str] = []
+    for k, (d, what) in enumerate(zip(dense, whats, strict=True)):
+        u = batch[k] if batch is not None and np.isfinite(batch[k]).all() else None
+        if u is None:
+            try:
+                u = _lay_dense(problem, d, what)
+            except ValueError as e:
+                out.append(str(e))
+                continue
+        run = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(u[: len(d)], axis=0).T))])
+        out.append((_distinct(u), run[at_vertex[k]]))
+    return out
 
 
 def laid_fibers(problem: Any, paths: Sequence[np.ndarray], whats: Sequence[str]) -> list[np.ndarray]:

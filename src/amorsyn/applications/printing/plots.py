@@ -61,9 +61,12 @@ def plot_job(
     extruder_paths: list[np.ndarray],
     bed: tuple[float, float],
     names: list[str],
+    *,
+    drawing: list[np.ndarray] | None = None,
 ) -> Path:
-    """``preview.png``: the whole job on the bed (mm): every target, its planned fiber, and the
-    travel moves from the bed's origin through the paths in printing order (numbered)."""
+    """``preview.png``: the whole job on the bed (mm): the drawing as read (every selected path,
+    skipped ones too, in grey), every target, its planned fiber, and the travel moves from the
+    bed's origin through the paths in printing order (numbered)."""
     from matplotlib.patches import Rectangle
 
     from ...report import pyplot
@@ -71,6 +74,8 @@ def plot_job(
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, max(3.0, min(10.0, 7 * bed[1] / bed[0]))))
     ax.add_patch(Rectangle((0, 0), bed[0], bed[1], fill=False, color="0.6", lw=1))
+    for k, curve in enumerate(drawing or []):
+        ax.plot(*np.asarray(curve).T, color="0.75", lw=2.0, label="drawing as read" if k == 0 else None)
     position = np.zeros(2)
     for k, (target, fiber, extruder) in enumerate(zip(targets, fibers, extruder_paths, strict=True)):
         ax.plot(*target.T, color="k", ls="--", lw=0.8, alpha=0.6, label="target" if k == 0 else None)

@@ -18,8 +18,23 @@ PROFILE_DIR = Path(__file__).with_name("profiles")
 """The shipped profiles, one ``NAME.toml`` each."""
 
 FEED_MODES = ("relative", "absolute")
+FIRMWARES = ("marlin", "klipper", "any")
 
-__all__ = ["PROFILE_DIR", "PrinterProfile", "load_profile", "shipped_profiles"]
+MIN_EXTRUDE_TEMPERATURE = 170.0
+"""Marlin's ``EXTRUDE_MINTEMP`` and Klipper's ``min_extrude_temp`` default: colder, E moves are refused."""
+
+LIMITS_MM = {
+    "bed": (1.0, 10_000.0),
+    "print_height": (0.0, 1000.0),
+    "travel_height": (0.0, 1000.0),
+    "print_speed": (1.0, 60_000.0),
+    "travel_speed": (1.0, 60_000.0),
+    "min_fiber_length": (0.0, 10_000.0),
+    "cutter_offset": (0.0, 1000.0),
+}
+"""The range of each length (mm) and speed (mm/min) a profile may hold; outside it the value is a typo."""
+
+__all__ = ["PROFILE_DIR", "PrinterProfile", "load_profile", "shipped_profiles", "with_print_speed"]
 
 
 @dataclass(frozen=True)
@@ -45,6 +60,16 @@ class PrinterProfile:
             position, set to 0 by ``G92`` at each path's start).
         start_gcode: lines before the job (after the units and positioning lines).
         end_gcode: lines after the job.
+        nozzle_temperature: degrees C the nozzle is heated to before the job (0: not heated; an
+            ``E``-fed profile needs at least ``MIN_EXTRUDE_TEMPERATURE``, below which Marlin and
+            Klipper refuse E moves, unless its start G-code allows cold extrusion with ``M302``).
+        bed_temperature: degrees C of the bed (0: not heated).
+        firmware: the firmware the program is written for (``marlin``, ``klipper`` or ``any``).
+        requires: the firmware features the program relies on, one line each (printed in the
+            program's header and in ``plan.json``).
+        macros: firmware configuration that defines the program's custom commands (a Klipper
+            ``[gcode_macro CUT]`` section, a Marlin ``M810`` definition), written beside the job as
+            ``macros.txt``.
     """
 
     name: str
@@ -63,6 +88,11 @@ class PrinterProfile:
     feed_mode: str
     start_gcode: str = ""
     end_gcode: str = ""
+    nozzle_temperature: float = 0.0
+    bed_temperature: float = 0.0
+    firmware: str = "any"
+    requires: tuple[str, ...] = ()
+    macros: str = ""
 
     @property
     def mm_per_unit(self) -> float:
@@ -103,7 +133,8 @@ def load_profile(name_or_path: str | Path) -> PrinterProfile:
     unknown = sorted(set(data) - known)
     if unknown:
         raise ValueError(f"printer profile {path}: unknown field {unknown[0]!r} (fields: {', '.join(sorted(known))})")
-    required = {f.name for f in fields(PrinterProfile) if f.name not in ("name", "start_gcode", "end_gcode")}
+    optional = ("name", "start_gcode", "end_gcode", "nozzle_temperature", "bed_temperature", "firmware", "requires")
+    required = {f.name for f in fields(PrinterProfile) if f.name not in (*optional, "macros")}
     missing = sorted(required - set(data))
     if missing:
         raise ValueError(f"printer profile {path}: missing field {missing[0]!r}")
@@ -125,9 +156,17 @@ def _typed(data: dict) -> dict:
     if not (isinstance(bed, list) and len(bed) == 2):
         raise ValueError(f"bed must be [x, y], got {bed!r}")
     out["bed"] = (_number(bed[0], "bed x"), _number(bed[1], "bed y"))
-    for key in ("description", "units", "cut_gcode", "feed_axis", "feed_mode", "start_gcode", "end_gcode"):
+    for key in ("nozzle_temperature", "bed_temperature"):
+        if key in data:
+            out[key] = _number(data[key], key)
+    texts = ("description", "units", "cut_gcode", "feed_axis", "feed_mode", "start_gcode", "end_gcode", "firmware")
+    for key in (*texts, "macros"):
         if key in data and not isinstance(data[key], str):
             raise ValueError(f"{key} must be text, got {data[key]!r}")
+    if "requires" in data:
+        if not (isinstance(data["requires"], list) and all(isinstance(r, str) for r in data["requires"])):
+            raise ValueError(f"requires must be a list of text, got {data['requires']!r}")
+        out["requires"] = tuple(data["requires"])
     return out
 
 
@@ -159,5 +198,36 @@ def _check(p: PrinterProfile, path: Path) -> None:
         problems.append(f"feed_mode must be one of {', '.join(FEED_MODES)}, got {p.feed_mode!r}")
     if not p.cut_gcode.strip():
         problems.append("cut_gcode is empty")
+    for key, (low, high) in LIMITS_MM.items():
+        values = p.bed if key == "bed" else (getattr(p, key),)
+        for value in values:
+            if not low <= value * p.mm_per_unit <= high:
+                problems.append(f"{key} {value:g} {p.units} is outside {low:g}..{high:g} mm (per minute for speeds)")
+    if not 0 < p.feed_ratio <= 100:
+        problems.append(f"feed_ratio must be in (0, 100], got {p.feed_ratio:g}")
+    for key, high in (("nozzle_temperature", 500.0), ("bed_temperature", 200.0)):
+        if not 0 <= getattr(p, key) <= high:
+            problems.append(f"{key} must be in 0..{high:g} degrees C, got {getattr(p, key):g}")
+    if p.firmware not in FIRMWARES:
+        problems.append(f"firmware must be one of {', '.join(FIRMWARES)}, got {p.firmware!r}")
+    cold_ok = "M302" in p.start_gcode.upper()
+    if p.feed_axis.upper() == "E" and p.nozzle_temperature < MIN_EXTRUDE_TEMPERATURE and not cold_ok:
+        problems.append(
+            f"the fiber is fed on E but nozzle_temperature is {p.nozzle_temperature:g} C: Marlin and Klipper "
+            f"refuse E moves below {MIN_EXTRUDE_TEMPERATURE:g} C; set nozzle_temperature or allow cold "
+            "extrusion with M302 in start_gcode"
+        )
     if problems:
         raise ValueError(f"printer profile {path}: {problems[0]}")
+
+
+def with_print_speed(profile: PrinterProfile, speed: float) -> PrinterProfile:
+    """``profile`` laying fiber at ``speed`` (its units per minute; ``--feed-rate``), range-checked."""
+    from dataclasses import replace
+
+    changed = replace(profile, print_speed=_number(speed, "feed rate"))
+    try:
+        _check(changed, Path(profile.name))
+    except ValueError as e:
+        raise ValueError(f"--feed-rate: {str(e).split(': ', 1)[-1]}") from None
+    return changed

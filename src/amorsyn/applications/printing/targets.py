@@ -76,7 +76,7 @@ def _read_csv(path: Path) -> np.ndarray:
 def _read_svg(path: Path, units: str) -> np.ndarray:
     from .drawings import read_svg
 
-    paths, physical = read_svg(path, units, page_origin=False)
+    paths, _, _ = read_svg(path, units, page_origin=False)
     if not paths:
         raise ValueError(f"SVG target {path} contains no path")
     first = paths[0].points
