@@ -20,16 +20,26 @@ SVG_HEAD = '<svg xmlns="http://www.w3.org/2000/svg" width="200mm" height="200mm"
 
 
 def read_program(text, profile):
-    """The program as the printer runs it: per printed path its G1 points, the feed, and where the cut is."""
-    cut_command = next(parse_gcode_lines(profile.cut_gcode)).command
+    """The program as the printer runs it: per printed path its G1 points, the feed while laying
+    (before the cut and after it), the re-feed before it, and where the cut is."""
+    parsed = list(parse_gcode_lines(profile.cut_gcode))
+    if parsed:
+        cut_command = parsed[0].command
+    else:  # a Klipper macro (CUT), which a G-code parser does not know: seen as an unused M-code
+        cut_command, macro = ("M", 9999), profile.cut_gcode.strip()
+        text = "\n".join("M9999" if line.strip() == macro else line for line in text.splitlines())
     axis = profile.feed_axis.upper()
     x = y = z = None
     feed_position = 0.0
-    paths, current, travel = [], None, []
+    paths, current, travel, refeed = [], None, [], 0.0
     for line in parse_gcode_lines(text):
         command, params = line.command, line.params
         if command == ("G", 92) and axis in params:
             feed_position = float(params[axis])
+        elif command == ("G", 1) and "X" not in params and "Y" not in params and axis in params:
+            value = float(params[axis])  # a feed-only move: the re-feed before a path
+            refeed += value - feed_position if profile.feed_mode == "absolute" else value
+            feed_position = value if profile.feed_mode == "absolute" else feed_position
         elif command in (("G", 0), ("G", 1)):
             nx, ny = params.get("X", x), params.get("Y", y)
             z = params.get("Z", z)
@@ -42,14 +52,13 @@ def read_program(text, profile):
             else:
                 assert z == pytest.approx(profile.print_height), "fiber is laid at the print height"
                 if current is None:
-                    current = {"points": [(x, y)], "feed": 0.0, "cut_after": None}
+                    current = {"points": [(x, y)], "feed": 0.0, "feed_after_cut": 0.0, "cut_after": None}
+                    current["refeed"], refeed = refeed, 0.0
                 current["points"].append((nx, ny))
                 value = float(params[axis])
                 if profile.feed_mode == "absolute":
-                    current["feed"] += value - feed_position
-                    feed_position = value
-                else:
-                    current["feed"] += value
+                    value, feed_position = value - feed_position, value
+                current["feed_after_cut" if current["cut_after"] is not None else "feed"] += value
             x, y = nx, ny
         elif command == cut_command and current is not None and current["cut_after"] is None:
             current["cut_after"] = len(current["points"])
@@ -58,15 +67,17 @@ def read_program(text, profile):
     return paths, travel
 
 
-def check_program(text, profile, planned):
-    """The parser's checks: moves follow ``planned`` (mm), the cut at the cutter offset, on the bed, feed = length."""
+def check_program(text, profile, planned, fiber=None):
+    """The parser's checks: moves follow ``planned`` (mm), the cut at the cutter offset, on the bed;
+    the feed: ``fiber`` (mm, per path, default the nozzle path's length) times the feed ratio, of
+    which an upstream cutter's last ``cutter_offset`` is fed again before the next path."""
     paths, travel = read_program(text, profile)
     assert len(paths) == len(planned)
     bed = np.asarray(profile.bed)
     for x, y, z in travel:
         assert z == pytest.approx(profile.travel_height), "travel at the travel height"
         assert 0 <= x <= bed[0] and 0 <= y <= bed[1]
-    for path, expected in zip(paths, planned, strict=True):
+    for k, (path, expected) in enumerate(zip(paths, planned, strict=True)):
         points = np.asarray(path["points"], dtype=float)
         assert ((points >= 0) & (points <= bed)).all(), "no move leaves the bed"
         steps = np.hypot(*np.diff(points, axis=0).T)
@@ -74,7 +85,14 @@ def check_program(text, profile, planned):
         expected = np.asarray(expected) / profile.mm_per_unit
         expected_length = np.hypot(*np.diff(expected, axis=0).T).sum()
         assert length == pytest.approx(expected_length, abs=1e-3)
-        assert path["feed"] == pytest.approx(profile.feed_ratio * expected_length, rel=1e-4, abs=1e-3)
+        laid = (expected_length if fiber is None else fiber[k] / profile.mm_per_unit) * profile.feed_ratio
+        upstream = profile.cutter_offset > 0
+        assert path["feed_after_cut"] == 0.0, "nothing is fed after the cut"
+        assert path["refeed"] == pytest.approx(profile.feed_ratio * profile.cutter_offset if upstream and k else 0.0)
+        if upstream:
+            assert 0 < path["feed"] < laid + 1e-3
+        else:
+            assert path["feed"] == pytest.approx(laid, rel=1e-4, abs=1e-3)
         assert path["cut_after"] is not None, "every path is cut"
         remaining = steps[path["cut_after"] - 1 :].sum()
         assert remaining == pytest.approx(profile.cutter_offset, abs=2e-3)
@@ -137,6 +155,7 @@ def test_inch_profiles_write_inches(bracket_job, tmp_path):
     source = (load_profile.__globals__["PROFILE_DIR"] / "servo-cut-e.toml").read_text()
     path = tmp_path / "inch.toml"
     inches = {'units = "mm"': 'units = "in"', "bed = [235.0, 235.0]": "bed = [9.25, 9.25]", "= 12.0": "= 0.5"}
+    inches |= {"print_speed = 240.0": "print_speed = 9.45", "travel_speed = 3600.0": "travel_speed = 141.7"}
     for old, new in inches.items():
         source = source.replace(old, new)
     path.write_text(source)
@@ -152,25 +171,48 @@ def svg(tmp_path, body, name="d.svg"):
     return path
 
 
-BAD_DRAWINGS = {
-    "no path": ("<text>hi</text>", "contains no path"),
+BAD_CONTOURS = {
     "one point": ('<path id="dot" d="M 10 10 L 10 10"/>', "path 'dot' .*fewer than 2 distinct"),
     "a bare move": ('<path id="move" d="M 10 10"/>', "path 'move' .*fewer than 2 distinct"),
     "too long": ('<path id="long" d="M 10 10 H 190 V 190 H 10 V 20"/>', "path 'long' .*more than the 435 mm"),
-    "outside the bed": ('<path id="far" d="M 150 100 H 250"/>', "path 'far' .*outside the 2.. x 2.. mm bed"),
     "too short": ('<path id="stub" d="M 10 10 H 25"/>', "path 'stub' .*shorter"),
     "shorter than the printer lays": ('<path id="s" d="M 10 10 H 45"/>', "path 's' .*shorter than the 40 mm printer"),
-    "crossing": ('<path id="x" d="M 10 10 L 80 80 L 80 10 L 10 80"/>', "path 'x' .*crosses or touches itself"),
+    "crossing itself": ('<path id="x" d="M 10 10 L 80 80 L 80 10 L 10 80"/>', "path 'x' .*crosses or touches itself"),
+    "no area": ('<path id="flat" d="M 10 10 H 80 H 10 Z"/>', "path 'flat' .*"),
 }
 
 
-@pytest.mark.parametrize("case", list(BAD_DRAWINGS))
-def test_bad_drawings_are_one_line_errors_and_write_nothing(tmp_path, capsys, case):
-    body, message = BAD_DRAWINGS[case]
-    # a good path first: the bad one must stop the whole job
-    drawing = svg(tmp_path, ("" if case == "no path" else '<path id="ok" d="M 20 150 H 120"/>') + body)
+@pytest.mark.parametrize("case", list(BAD_CONTOURS))
+def test_a_bad_contour_is_skipped_with_a_warning_and_strict_makes_it_an_error(tmp_path, capsys, case):
+    body, message = BAD_CONTOURS[case]
+    drawing = svg(tmp_path, '<path id="ok" d="M 20 150 H 120"/>' + body)
     printer = "cutter-mcode-axis" if "printer" in case else "generic-marlin"
-    code = main(["plan", str(drawing), "--printer", printer, "--out", str(tmp_path / "out")])
+    args = ["plan", str(drawing), "--printer", printer, "--out", str(tmp_path / "out"), "--quiet"]
+    assert main(args) == 0
+    captured = capsys.readouterr()
+    assert captured.out == ""  # --quiet: no summary
+    (warning,) = captured.err.strip().splitlines()
+    assert warning.startswith("amorsyn plan: warning: ") and re.search(message, warning), warning
+    summary = json.loads((tmp_path / "out" / "plan.json").read_text())
+    assert summary["job"]["order"] == ["ok"] and summary["job"]["n_skipped"] == 1
+    (skipped,) = summary["skipped"]
+    assert skipped["name"] == body.split('"')[1] and skipped["reason"] in warning
+    assert main(args[:-3] + ["--out", str(tmp_path / "strict"), "--strict"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("amorsyn plan: error: ") and "\n" not in err and re.search(message, err), err
+    assert "--strict" in err and not (tmp_path / "strict").exists()
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        ("<text>hi</text>", "contains no path to plan: '1' text: convert it to paths"),
+        ('<path id="ok" d="M 20 150 H 120"/><path id="far" d="M 150 100 H 250"/>', "spans x .* outside the 220 x 220"),
+        ('<path id="stub" d="M 10 10 H 25"/>', "no path of .* can be laid; 'stub': .*shorter"),
+    ],
+)
+def test_drawings_with_nothing_to_lay_or_off_the_bed_are_one_line_errors(tmp_path, capsys, body, message):
+    code = main(["plan", str(svg(tmp_path, body)), "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err.strip()
     assert code == 2 and err.startswith("amorsyn plan: error: ") and "\n" not in err
     assert re.search(message, err), err
@@ -181,7 +223,7 @@ def test_bad_drawings_are_one_line_errors_and_write_nothing(tmp_path, capsys, ca
     "name, content, message",
     [
         ("broken.svg", "<svg><path d=", "cannot read SVG"),
-        ("nan.csv", "x,y\n0,0\nnan,5\n100,0\n", "NaN"),
+        ("nan.csv", "x,y\n0,0\nnan,5\n100,0\n", "no path of .* can be laid; '1': the target has NaN"),
         (
             "bomb.svg",
             '<?xml version="1.0"?><!DOCTYPE svg [<!ENTITY a "aaaaaaaaaa">'
@@ -195,7 +237,7 @@ def test_unreadable_drawings_are_one_line_errors(tmp_path, capsys, name, content
     (tmp_path / name).write_text(content)
     code = main(["plan", str(tmp_path / name), "--printer", "generic-marlin", "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err.strip()
-    assert code == 2 and message in err and "\n" not in err
+    assert code == 2 and re.search(message, err) and "\n" not in err
     assert not (tmp_path / "out").exists()
 
 
@@ -206,12 +248,16 @@ def test_unknown_printer_profile_is_a_one_line_error(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
-def test_a_planned_path_off_the_bed_is_refused(tmp_path):
-    # the target fits, but the planned extruder path swings wider than the 1 mm margin left
-    drawing = svg(tmp_path, '<rect id="edge" x="1" y="1" width="100" height="60"/>')
-    with pytest.raises(ValueError, match="planned extruder path of path 'edge'.*outside the"):
-        plan_job(drawing, tmp_path / "out", printer="generic-marlin")
-    assert not (tmp_path / "out").exists()
+def test_a_planned_path_off_the_bed_is_skipped_and_strict_refuses_it(tmp_path):
+    # placed by --origin, the target fits, but the planned extruder path swings wider than the 1 mm margin left
+    drawing = svg(tmp_path, '<rect id="edge" x="0" y="0" width="100" height="60"/><path id="ok" d="M 40 50 H 140"/>')
+    summary = plan_job(drawing, tmp_path / "out", printer="generic-marlin", origin=(1.0, -139.0))
+    assert summary["job"]["order"] == ["ok"]
+    (skipped,) = summary["skipped"]
+    assert skipped["name"] == "edge" and skipped["stage"] == "plan" and "planned extruder path" in skipped["reason"]
+    with pytest.raises(ValueError, match="planned extruder path .*outside the"):
+        plan_job(drawing, tmp_path / "strict", printer="generic-marlin", origin=(1.0, -139.0), strict=True)
+    assert not (tmp_path / "strict").exists()
 
 
 def test_a_simulator_failure_names_the_path_and_its_cause(tmp_path, monkeypatch):
@@ -250,9 +296,46 @@ def test_a_dxf_through_the_command_line_with_a_layer(tmp_path, capsys):
     check_program((out / "job.gcode").read_text(), load_profile("servo-cut-e"), planned_paths(out, summary))
 
 
-def test_feed_rate_belongs_to_the_profile(tmp_path, capsys):
-    code = main(
-        ["plan", str(BRACKET), "--printer", "generic-marlin", "--feed-rate", "500", "--out", str(tmp_path / "o")]
-    )
-    assert code == 2 and "print_speed" in capsys.readouterr().err
-    assert not (tmp_path / "o").exists()
+def test_feed_rate_overrides_the_profile_and_is_range_checked(tmp_path, capsys):
+    out = tmp_path / "o"
+    code = main(["plan", str(BRACKET), "--layer", "fiber", "--feed-rate", "500", "--out", str(out), "--quiet"])
+    assert code == 0, capsys.readouterr().err
+    laying = [line for line in (out / "job.gcode").read_text().splitlines() if line.startswith("G1 X")]
+    speeds = {m.group(1) for m in (re.search(r" F(\S+)", line) for line in laying) if m}
+    assert speeds == {"500"} and json.loads((out / "plan.json").read_text())["job"]["print_speed"] == 500
+    assert main(["plan", str(BRACKET), "--feed-rate", "1e300", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--feed-rate" in err and "outside" in err and "\n" not in err and not (tmp_path / "x").exists()
+
+
+def test_the_comparison_fiber_never_decides(tmp_path, monkeypatch):
+    real = ExtruderPath.lay
+
+    def fail_on_a_straight_target(self, paths, strict=False):
+        if any(np.abs(np.asarray(p)[:, 1]).max() < 1e-12 for p in paths):  # the unplanned fiber of the line
+            raise RuntimeError("the comparison failed")
+        return real(self, paths, strict)
+
+    monkeypatch.setattr(ExtruderPath, "lay", fail_on_a_straight_target)
+    drawing = svg(tmp_path, '<path id="ok" d="M 20 150 H 120"/><path id="rib" d="M 20 50 Q 70 90 120 50"/>')
+    summary = plan_job(drawing, tmp_path / "out", printer="generic-marlin")
+    assert sorted(summary["job"]["order"]) == ["ok", "rib"] and not summary["skipped"]
+    by_name = {e["name"]: e for e in summary["paths"]}
+    assert by_name["ok"]["chamfer_unplanned"] is None and "comparison failed" in by_name["ok"]["unplanned_error"]
+    assert by_name["rib"]["chamfer_unplanned"] > 0
+
+
+def test_a_planned_fiber_the_simulator_cannot_lay_skips_only_its_path(tmp_path, monkeypatch):
+    real = ExtruderPath.lay
+
+    def fail_on_the_wave(self, paths, strict=False):
+        if any(np.ptp(np.asarray(p)[:, 1]) > 0.25 for p in paths):  # the planned path of the tall wave
+            raise RuntimeError("the fiber's link 12 left the bed")
+        return real(self, paths, strict)
+
+    monkeypatch.setattr(ExtruderPath, "lay", fail_on_the_wave)
+    drawing = svg(tmp_path, '<path id="ok" d="M 20 150 H 120"/><path id="wave" d="M 20 20 Q 60 90 100 20"/>')
+    summary = plan_job(drawing, tmp_path / "out", printer="generic-marlin")
+    assert summary["job"]["order"] == ["ok"]
+    (skipped,) = summary["skipped"]
+    assert skipped["name"] == "wave" and skipped["stage"] == "simulate" and "link 12" in skipped["reason"]

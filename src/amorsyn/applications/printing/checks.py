@@ -32,6 +32,9 @@ def placement(paths: Sequence[np.ndarray], bed: Sequence[float], origin: Sequenc
     """
     bed_xy = np.asarray(bed, dtype=np.float64)
     every = np.concatenate([np.asarray(p, dtype=np.float64) for p in paths])
+    every = every[np.isfinite(every).all(axis=1)]  # a path with NaN is skipped later, by its own check
+    if not len(every):
+        raise ValueError("the drawing has no finite coordinates")
     low, high = every.min(axis=0), every.max(axis=0)
     if origin is not None:
         shift = np.asarray(origin, dtype=np.float64)

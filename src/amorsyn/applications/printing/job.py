@@ -125,13 +125,14 @@ def plan_job(
     for p in every:
         p.points = np.asarray(p.points, dtype=np.float64) + shift
 
+    warnings: list[str] = []  # told once the job is written (a failed job is one error line)
+
     def skip(p: DrawingPath, reason: str, stage: str) -> None:
         label = _label(p, index[id(p)])
         if strict:
             raise ValueError(f"{label}: {reason} (--strict)")
         skipped.append({"name": p.name, "kind": "path", "reason": reason, "layers": list(p.layers), "stage": stage})
-        if warn:
-            warn(f"{label} skipped: {reason}")
+        warnings.append(f"{label} skipped: {reason}")
 
     drawn = []
     for p in every:
@@ -277,6 +278,8 @@ def plan_job(
     replace_directory(out_dir, write)
     bar.update()
     bar.close()
+    for line in warnings if warn else []:
+        warn(line)  # type: ignore[misc]
     return summary
 
 
