@@ -86,15 +86,21 @@ def read_svg(
                     skipped.append(Skipped(name, "shape", reason, layers))
                     continue
                 try:
-                    # abs(): the shape's segments with its transform applied (Path(shape) keeps the
-                    # transform aside, and a rotated or skewed rect, circle or ellipse is not reified)
-                    subpaths = list(abs(SvgPath(element)).as_subpaths())
+                    # sampled in the shape's own coordinates, then mapped through its whole transform
+                    # chain: svgelements leaves rotated or skewed rects, circles and ellipses unreified
+                    # (their Path keeps the transform aside), and its Arc under a skew loses the axes'
+                    # rotation, so the transform is applied to the points here
+                    matrix = element.transform
+                    subpaths = list(SvgPath(element).as_subpaths())
                 except Exception as e:
                     raise ValueError(f"cannot read SVG {path}: element {name!r}: {first_line(e)}") from None
+                linear = np.array([[matrix.a, matrix.c], [matrix.b, matrix.d]], dtype=np.float64)
+                stretch = max(float(np.linalg.norm(linear, 2)), 1e-12)
                 for k, sub in enumerate(s for s in subpaths if len(s)):
-                    xy = _svg_points(sub, CURVE_TOLERANCE_MM / mm)
-                    if len(xy) == 0:
+                    local = _svg_points(sub, CURVE_TOLERANCE_MM / mm / stretch)
+                    if len(local) == 0:
                         continue
+                    xy = local @ linear.T + [matrix.e, matrix.f]
                     xy = np.stack([xy[:, 0], page_height - xy[:, 1]], axis=1) * mm
                     paths.append(DrawingPath(name if k == 0 else f"{name}.{k + 1}", xy, layers))
 
