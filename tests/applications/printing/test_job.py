@@ -134,7 +134,53 @@ def test_the_shipped_bracket_plans_into_one_program(bracket_job):
     by_name = {e["name"]: e for e in summary["paths"]}
     assert by_name["outline"]["closed"] and not by_name["web"]["closed"]
     assert by_name["outline"]["target_length"] == pytest.approx(2 * (110 + 70) - 8 * 8 + 2 * np.pi * 8, rel=1e-3)
-    check_program((out / "job.gcode").read_text(), load_profile("cutter-mcode-axis"), planned_paths(out, summary))
+    fiber = [e["fiber_length_planned"] for e in summary["paths"]]
+    check_program((out / "job.gcode").read_text(), load_profile("cutter-mcode-axis"), planned_paths(out, summary), fiber)
+
+
+def motion_seconds(text, travel_height):
+    """Seconds of the job's moves (first travel to the last lift) at their programmed speeds, replayed."""
+    lines = text.splitlines()
+    first = next(i for i, line in enumerate(lines) if line.startswith("; path 1:"))
+    last = max(i for i, line in enumerate(lines) if line.startswith(f"G0 Z{travel_height:.4f}"))
+    position, feed, seconds = {"X": 0.0, "Y": 0.0, "Z": None}, None, 0.0
+    for line in parse_gcode_lines("\n".join(lines[first : last + 1])):
+        if line.command not in (("G", 0), ("G", 1)):
+            continue
+        feed = line.params.get("F", feed)
+        moved = [line.params[k] - position[k] for k in "XYZ" if k in line.params and position[k] is not None]
+        if not moved and "X" not in line.params and "Y" not in line.params and "Z" not in line.params:
+            moved = [v for k, v in line.params.items() if k not in "XYZF"]  # the re-feed: the feed axis alone
+        seconds += float(np.sqrt(np.sum(np.square(moved)))) / feed * 60
+        position.update({k: line.params[k] for k in "XYZ" if k in line.params})
+    return seconds
+
+
+@pytest.mark.parametrize("name", ["generic-marlin", "klipper-cut"])
+def test_the_feed_follows_the_fiber_laid_and_the_header_tells_time_and_fiber(tmp_path, name):
+    out = tmp_path / name
+    summary = plan_job(BRACKET, out, printer=name, layers=["fiber"], figures=False)
+    profile = load_profile(name)
+    text = (out / "job.gcode").read_text()
+    fiber = [e["fiber_length_planned"] for e in summary["paths"]]
+    nozzle = [e["extruder_path_length"] for e in summary["paths"]]
+    assert max(abs(f - n) for f, n in zip(fiber, nozzle, strict=True)) > 2  # the fiber is not the nozzle's travel
+    check_program(text, profile, planned_paths(out, summary), fiber)  # hand cut: feed = laid fiber; cutter: re-feed
+    job = summary["job"]
+    assert job["fiber_length_laid"] == pytest.approx(sum(fiber), rel=1e-6)
+    assert job["estimated_seconds"] == pytest.approx(motion_seconds(text, profile.travel_height), rel=1e-6)
+    assert f"fiber laid {job['fiber_length_laid']:.1f} mm" in text
+    assert f"estimated time {job['estimated_seconds'] / 60:.2f} min" in text
+    assert all(f"; requires: {line}" in text for line in profile.requires)
+    heating = [line.split(" ;")[0] for line in text.splitlines() if line.startswith(("M104", "M109", "M140", "M190"))]
+    t_nozzle, t_bed = f"{profile.nozzle_temperature:g}", f"{profile.bed_temperature:g}"
+    assert heating[:4] == [f"M140 S{t_bed}", f"M104 S{t_nozzle}", f"M190 S{t_bed}", f"M109 S{t_nozzle}"]
+    first_e = next(i for i, line in enumerate(text.splitlines()) if line.startswith("G1 ") and " E" in line)
+    assert text.splitlines().index(f"M109 S{t_nozzle} ; wait for the nozzle") < first_e
+    if profile.macros:
+        assert (out / "macros.txt").read_text().strip() == profile.macros.strip()
+    else:
+        assert not (out / "macros.txt").exists()
 
 
 @pytest.mark.parametrize("name", shipped_profiles())

@@ -146,7 +146,7 @@ def job_program(
             value = feed_position if absolute else refeed
             body.append(f"G1 {axis}{value:.5f} F{profile.print_speed:g} ; re-feed the cutter-to-nozzle fiber")
             seconds += profile.cutter_offset / profile.print_speed
-        body.append(f"G0 Z{profile.print_height:.4f}")
+        body.append(f"G0 Z{profile.print_height:.4f} F{profile.travel_speed:g}")
         seconds += (profile.travel_height - profile.print_height) / profile.travel_speed
         cut_at = total - profile.cutter_offset  # path length laid when the cut is issued
         done = 0.0
@@ -180,6 +180,7 @@ def job_program(
         seconds += total / profile.print_speed
         position, z = xy[-1], profile.print_height
     body += [f"G0 Z{profile.travel_height:.4f} F{profile.travel_speed:g}", *_block(profile.end_gcode)]
+    seconds += (profile.travel_height - profile.print_height) / profile.travel_speed if paths else 0.0
     if profile.nozzle_temperature > 0:
         body.append("M104 S0 ; nozzle heater off")
     if profile.bed_temperature > 0:

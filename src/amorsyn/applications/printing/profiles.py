@@ -202,7 +202,8 @@ def _check(p: PrinterProfile, path: Path) -> None:
         values = p.bed if key == "bed" else (getattr(p, key),)
         for value in values:
             if not low <= value * p.mm_per_unit <= high:
-                problems.append(f"{key} {value:g} {p.units} is outside {low:g}..{high:g} mm (per minute for speeds)")
+                per = "/min" if key.endswith("speed") else ""
+                problems.append(f"{key} {value:g} {p.units}{per} is outside {low:g}..{high:g} mm{per}")
     if not 0 < p.feed_ratio <= 100:
         problems.append(f"feed_ratio must be in (0, 100], got {p.feed_ratio:g}")
     for key, high in (("nozzle_temperature", 500.0), ("bed_temperature", 200.0)):
