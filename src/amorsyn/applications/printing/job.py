@@ -334,7 +334,7 @@ def _require_some(kept: list, drawing: Any, skipped: list[dict]) -> None:
 
 def _as_drawn(drawn: np.ndarray, fiber: np.ndarray) -> dict[str, Any]:
     """The laid fiber against the drawn path itself (mm): Chamfer distance and largest deviation,
-    both sampled every 0.25 mm, and whether they are within the printable-as-drawn limits."""
+    both sampled evenly every 0.25 mm at most, and whether they are within the printable-as-drawn limits."""
     from scipy.spatial import KDTree
 
     a, b = _sampled(drawn, 0.25), _sampled(fiber, 0.25)
@@ -347,10 +347,11 @@ def _as_drawn(drawn: np.ndarray, fiber: np.ndarray) -> dict[str, Any]:
 
 
 def _sampled(points: np.ndarray, step: float) -> np.ndarray:
-    """Points every ``step`` along a polyline (its vertices kept)."""
-    from .plan import densify
-
-    return densify(np.asarray(points, dtype=np.float64), step)
+    """Points evenly spaced along a polyline, at most ``step`` apart (so dense vertices weigh no more)."""
+    points = np.asarray(points, dtype=np.float64)
+    run = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+    at = np.linspace(0.0, run[-1], max(2, int(np.ceil(run[-1] / step)) + 1))
+    return np.stack([np.interp(at, run, points[:, 0]), np.interp(at, run, points[:, 1])], axis=1)
 
 
 def _write_single_target(out: Path, plan: list, entry: dict, shift: np.ndarray, units: str, profile, figures) -> None:
