@@ -59,7 +59,9 @@ def glyphs(directory: Path) -> tuple[Path, list[np.ndarray]]:
             contours[-1] += list((1 - s) ** 2 * start + 2 * s * (1 - s) * points[0] + s**2 * points[1])
         elif code == MplPath.CURVE4:
             c1, c2, end = points
-            contours[-1] += list((1 - s) ** 3 * start + 3 * s * (1 - s) ** 2 * c1 + 3 * s**2 * (1 - s) * c2 + s**3 * end)
+            contours[-1] += list(
+                (1 - s) ** 3 * start + 3 * s * (1 - s) ** 2 * c1 + 3 * s**2 * (1 - s) * c2 + s**3 * end
+            )
     path = directory / "glyphs.svg"
     path.write_text(_svg(f'<path id="Rie" d="{" ".join(d)}"/>'))
     return path, [np.asarray(c) for c in contours]
@@ -84,7 +86,10 @@ def blocks(directory: Path) -> tuple[Path, list[np.ndarray]]:
     path = directory / "blocks.dxf"
     doc.saveas(path)
     t = np.linspace(0, 2 * np.pi, 2000)
-    circles = [np.stack([40 + 8 * np.cos(t), 40 + 8 * np.sin(t)], 1), np.stack([100 + 12 * np.cos(t), 40 + 12 * np.sin(t)], 1)]
+    circles = [
+        np.stack([40 + 8 * np.cos(t), 40 + 8 * np.sin(t)], 1),
+        np.stack([100 + 12 * np.cos(t), 40 + 12 * np.sin(t)], 1),
+    ]
     slot = _bulge_slot()
     knots = np.asarray(spline.knots, dtype=float)
     curve = BSpline(knots, np.asarray(control, dtype=float), 3)(np.linspace(knots[3], knots[-4], 4000))

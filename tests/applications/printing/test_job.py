@@ -135,7 +135,9 @@ def test_the_shipped_bracket_plans_into_one_program(bracket_job):
     assert by_name["outline"]["closed"] and not by_name["web"]["closed"]
     assert by_name["outline"]["target_length"] == pytest.approx(2 * (110 + 70) - 8 * 8 + 2 * np.pi * 8, rel=1e-3)
     fiber = [e["fiber_length_planned"] for e in summary["paths"]]
-    check_program((out / "job.gcode").read_text(), load_profile("cutter-mcode-axis"), planned_paths(out, summary), fiber)
+    check_program(
+        (out / "job.gcode").read_text(), load_profile("cutter-mcode-axis"), planned_paths(out, summary), fiber
+    )
 
 
 def motion_seconds(text, travel_height):

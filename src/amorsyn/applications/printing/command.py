@@ -7,11 +7,9 @@ PyTorch, NumPy and problem are imported when the command runs.
 from __future__ import annotations
 
 import argparse
-import re
 
-
-ORIGIN = re.compile(r"^-?\d*\.?\d+(e[-+]?\d+)?,\s*-?\d*\.?\d+(e[-+]?\d+)?$", re.IGNORECASE)
-"""An X,Y pair: ``--origin -8,-8`` is read as the option's value, not as an unknown option."""
+ORIGIN = r"^-?\d*\.?\d+(e[-+]?\d+)?,\s*-?\d*\.?\d+(e[-+]?\d+)?$"
+"""An X,Y pair (a pattern): ``--origin -8,-8`` is read as the option's value, not as an unknown option."""
 
 
 class PlanCommand:
@@ -25,8 +23,10 @@ class PlanCommand:
     def add_arguments(self, p: argparse.ArgumentParser) -> None:
         # argparse takes "-8,-8" for an option unless it looks like a negative number: the pattern
         # argparse checks is widened to X,Y pairs on this subcommand's parser only
-        default = p._negative_number_matcher  # noqa: SLF001 - argparse has no public hook for this
-        p._negative_number_matcher = re.compile(f"(?:{default.pattern})|(?:{ORIGIN.pattern})", re.IGNORECASE)
+        import re
+
+        default = p._negative_number_matcher  # argparse has no public hook for this
+        p._negative_number_matcher = re.compile(f"(?:{default.pattern})|(?:{ORIGIN})", re.IGNORECASE)
         p.add_argument("target", help="the drawing: an SVG, a DXF, or a CSV of x,y points (one path)")
         p.add_argument("--out", help="output directory (replaced whole; required unless --list)")
         p.add_argument(
@@ -45,8 +45,12 @@ class PlanCommand:
             metavar="NAME",
             help="plan only the paths in this layer (SVG group id or label, DXF layer); repeatable",
         )
-        p.add_argument("--list", action="store_true", help="list the drawing's paths as read, with their lengths; no plan")
-        p.add_argument("--strict", action="store_true", help="a path that cannot be laid fails the job (default: skipped)")
+        p.add_argument(
+            "--list", action="store_true", help="list the drawing's paths as read, with their lengths; no plan"
+        )
+        p.add_argument(
+            "--strict", action="store_true", help="a path that cannot be laid fails the job (default: skipped)"
+        )
         p.add_argument("--quiet", action="store_true", help="no progress bar and no summary; warnings and errors only")
         p.add_argument("--material", default="carbon-fiber", help="carbon-fiber, kevlar or a preset .toml")
         p.add_argument("--model", help="encoder run directory (default: the model shipped for the material)")

@@ -120,7 +120,7 @@ def chain(pieces: list[tuple[str, str, np.ndarray]], tolerance: float = JOIN_TOL
     most one other (the closest first), and the chains are then walked from their open ends (a
     loop: from its first piece). A chain is named by its first piece in the file.
     """
-    from scipy.spatial import cKDTree
+    from scipy.spatial import KDTree
 
     from .drawings import DrawingPath
 
@@ -132,7 +132,7 @@ def chain(pieces: list[tuple[str, str, np.ndarray]], tolerance: float = JOIN_TOL
         ends = np.array([p[[0, -1]] for p in points]).reshape(-1, 2)  # node 2k: start of piece k, 2k+1: end
         loop = np.array([len(p) > 2 and np.hypot(*(p[0] - p[-1])) <= tolerance for p in points])
         match = np.full(len(ends), -1)
-        pairs = cKDTree(ends).query_pairs(tolerance, output_type="ndarray")
+        pairs = KDTree(ends).query_pairs(tolerance, output_type="ndarray")
         if len(pairs):
             pairs = pairs[(pairs[:, 0] // 2 != pairs[:, 1] // 2) & ~loop[pairs[:, 0] // 2] & ~loop[pairs[:, 1] // 2]]
             gaps = np.hypot(*(ends[pairs[:, 0]] - ends[pairs[:, 1]]).T)
@@ -140,21 +140,10 @@ def chain(pieces: list[tuple[str, str, np.ndarray]], tolerance: float = JOIN_TOL
                 if match[a] < 0 and match[b] < 0:
                     match[a], match[b] = b, a
         seen = np.zeros(len(points), dtype=bool)
-
-        def walk(first: int, entry: int) -> list[tuple[int, bool]]:
-            run, piece, node = [], first, entry
-            while not seen[piece]:
-                seen[piece] = True
-                run.append((piece, node % 2 == 1))  # entered at its end: laid reversed
-                node = match[node ^ 1]
-                if node < 0:
-                    break
-                piece = node // 2
-            return run
-
-        runs = [walk(k, 2 * k + (match[2 * k] >= 0)) for k in range(len(points)) if not seen[k]
-                and (match[2 * k] < 0 or match[2 * k + 1] < 0)]  # fmt: skip
-        runs += [walk(k, 2 * k) for k in range(len(points)) if not seen[k]]  # the loops left
+        ends_open = [k for k in range(len(points)) if match[2 * k] < 0 or match[2 * k + 1] < 0]
+        # a chain from its open end (entered at its start unless only its end is free), then the loops left
+        runs = [_walk(k, 2 * k + int(match[2 * k] >= 0), match, seen) for k in ends_open if not seen[k]]
+        runs += [_walk(k, 2 * k, match, seen) for k in range(len(points)) if not seen[k]]
         for run in runs:
             parts = [points[k][::-1] if flipped else points[k] for k, flipped in run]
             xy = np.concatenate([parts[0], *(p[1:] for p in parts[1:])])
@@ -163,3 +152,17 @@ def chain(pieces: list[tuple[str, str, np.ndarray]], tolerance: float = JOIN_TOL
             first = min(index[k] for k, _ in run)
             paths.append((first, DrawingPath(pieces[first][0], xy, (layer,))))
     return [p for _, p in sorted(paths, key=lambda item: item[0])]
+
+
+def _walk(first: int, entry: int, match: np.ndarray, seen: np.ndarray) -> list[tuple[int, bool]]:
+    """The pieces of one chain from piece ``first`` entered at end node ``entry``, each with whether
+    it is laid reversed (entered at its end); marks them ``seen``."""
+    run, piece, node = [], first, entry
+    while not seen[piece]:
+        seen[piece] = True
+        run.append((piece, node % 2 == 1))
+        node = int(match[node ^ 1])
+        if node < 0:
+            break
+        piece = node // 2
+    return run

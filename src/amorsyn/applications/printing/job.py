@@ -357,30 +357,23 @@ def _sampled(points: np.ndarray, step: float) -> np.ndarray:
 def _write_single_target(out: Path, plan: list, entry: dict, shift: np.ndarray, units: str, profile, figures) -> None:
     """A CSV target's files as a one-target plan writes them, in the target's units and frame."""
     scale = UNITS["mm"] / UNITS[units]  # target units per mm
-    design, planned, unplanned, target = ((a - shift) * scale if a is not None else None for a in plan)
+    design, planned, target = ((plan[i] - shift) * scale for i in (0, 1, 3))
+    unplanned = None if plan[2] is None else (plan[2] - shift) * scale
     write_points(out / "extruder_path.csv", design)
     write_points(out / "fiber_planned.csv", planned)
     if unplanned is not None:
         write_points(out / "fiber_unplanned.csv", unplanned)
-    inches = units == "in"
     write_gcode(
         out / "extruder_path.gcode",
         design,
         units=units,
-        feed_rate=profile.print_speed * profile.mm_per_unit / (25.4 if inches else 1.0),
+        feed_rate=profile.print_speed * profile.mm_per_unit / (25.4 if units == "in" else 1.0),
         comment="amorsyn plan: the planned path alone, in the target's frame (job.gcode is the printer's program)",
     )
     if figures:
-        plot_plan(
-            out / "plan.png",
-            target,
-            unplanned if unplanned is not None else planned[:1],
-            planned,
-            design,
-            (entry["chamfer_unplanned"] or 0.0) * scale,
-            entry["chamfer_planned"] * scale,
-            units,
-        )
+        chamfers = ((entry["chamfer_unplanned"] or 0.0) * scale, entry["chamfer_planned"] * scale)
+        comparison = unplanned if unplanned is not None else planned[:1]
+        plot_plan(out / "plan.png", target, comparison, planned, design, *chamfers, units)
 
 
 def _label(p: DrawingPath, drawing_index: int) -> str:

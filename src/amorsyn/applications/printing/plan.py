@@ -249,7 +249,9 @@ def _distinct(u: np.ndarray) -> np.ndarray:
     return u[keep]
 
 
-def lay_paths(problem: Any, paths: Sequence[np.ndarray], whats: Sequence[str]) -> list[tuple[np.ndarray, np.ndarray] | str]:
+def lay_paths(
+    problem: Any, paths: Sequence[np.ndarray], whats: Sequence[str]
+) -> list[tuple[np.ndarray, np.ndarray] | str]:
     """Per path, ``(fiber, laid)`` or the simulator's one-line error (:func:`laid_fiber`'s) as text.
 
     ``fiber`` is the laid fiber as :func:`laid_fiber` gives it; ``laid`` the fiber length (model
@@ -260,15 +262,18 @@ def lay_paths(problem: Any, paths: Sequence[np.ndarray], whats: Sequence[str]) -
     paths = [np.asarray(p, dtype=np.float64) for p in paths]
     dense = [densify(p) for p in paths]
     at_vertex = [
-        np.concatenate([[0], np.cumsum(np.maximum(1, np.ceil(np.hypot(*np.diff(p, axis=0).T) / DENSIFY_STEP)))])
-        .astype(np.intp)
+        np.concatenate([[0], np.cumsum(np.maximum(1, np.ceil(np.hypot(*np.diff(p, axis=0).T) / DENSIFY_STEP)))]).astype(
+            np.intp
+        )
         for p in paths
     ]
     batch = None
     if getattr(problem, "simulator", "leash") == "leash" and len(paths) > 1:
         count = max(len(d) for d in dense)
         try:
-            batch = problem.lay(np.stack([np.concatenate([d, np.repeat(d[-1:], count - len(d), axis=0)]) for d in dense]))
+            batch = problem.lay(
+                np.stack([np.concatenate([d, np.repeat(d[-1:], count - len(d), axis=0)]) for d in dense])
+            )
         except (RuntimeError, ValueError, ArithmeticError):
             batch = None
     out: list[tuple[np.ndarray, np.ndarray] | str] = []
