@@ -87,12 +87,16 @@ def check_program(text, profile, planned, fiber=None):
         assert length == pytest.approx(expected_length, abs=1e-3)
         laid = (expected_length if fiber is None else fiber[k] / profile.mm_per_unit) * profile.feed_ratio
         upstream = profile.cutter_offset > 0
-        assert path["feed_after_cut"] == 0.0, "nothing is fed after the cut"
-        assert path["refeed"] == pytest.approx(profile.feed_ratio * profile.cutter_offset if upstream and k else 0.0)
-        if upstream:
-            assert 0 < path["feed"] < laid + 1e-3
+        if fiber is None:  # without the laid fiber: the feed follows the nozzle through the cut, no re-feed
+            assert path["refeed"] == 0.0
+            assert path["feed"] + path["feed_after_cut"] == pytest.approx(laid, rel=1e-4, abs=1e-3)
         else:
-            assert path["feed"] == pytest.approx(laid, rel=1e-4, abs=1e-3)
+            assert path["feed_after_cut"] == 0.0, "nothing is fed after the cut"
+            assert path["refeed"] == pytest.approx(profile.feed_ratio * profile.cutter_offset if upstream and k else 0)
+            if upstream:
+                assert 0 < path["feed"] < laid + 1e-3
+            else:
+                assert path["feed"] == pytest.approx(laid, rel=1e-4, abs=1e-3)
         assert path["cut_after"] is not None, "every path is cut"
         remaining = steps[path["cut_after"] - 1 :].sum()
         assert remaining == pytest.approx(profile.cutter_offset, abs=2e-3)
@@ -341,7 +345,8 @@ def test_a_dxf_through_the_command_line_with_a_layer(tmp_path, capsys):
     summary = json.loads((out / "plan.json").read_text())
     lengths = sorted(e["target_length"] for e in summary["paths"])
     assert lengths == pytest.approx(sorted([200.0, 40 + 20 * np.pi]), rel=1e-3)
-    check_program((out / "job.gcode").read_text(), load_profile("servo-cut-e"), planned_paths(out, summary))
+    fiber = [e["fiber_length_planned"] for e in summary["paths"]]
+    check_program((out / "job.gcode").read_text(), load_profile("servo-cut-e"), planned_paths(out, summary), fiber)
 
 
 def test_feed_rate_overrides_the_profile_and_is_range_checked(tmp_path, capsys):

@@ -101,7 +101,8 @@ def job_program(
     axis position reset by ``G92`` at the path's start). The segment in which the nozzle has
     ``cutter_offset`` of path left is split there and ``cut_gcode`` issued at that point (after the
     last move when the offset is 0); the moves after an upstream cut feed nothing, the fiber below
-    the cutter being drawn out by the nozzle.
+    the cutter being drawn out by the nozzle. Without any ``fiber`` the feed follows the nozzle's
+    travel, through the cut, and nothing is re-fed (the convention of the studio's programs).
     """
     to_units = 1.0 / profile.mm_per_unit
     axis = profile.feed_axis.upper()
@@ -109,6 +110,9 @@ def job_program(
     name = profile.units
     ratio = profile.feed_ratio
     upstream = profile.cutter_offset > 0
+    # without the laid fiber (the studio's one-target programs) the earlier convention: the feed
+    # follows the nozzle's travel through the cut, and nothing is re-fed
+    as_laid = any(len(entry) > 2 for entry in paths)
     body: list[str] = []
     seconds = 0.0  # minutes until the end, converted below
     fed_total = 0.0
@@ -139,7 +143,7 @@ def job_program(
         feed_position = 0.0
         if absolute:
             body.append(f"G92 {axis}0")
-        if upstream and index > 1:
+        if upstream and as_laid and index > 1:
             refeed = profile.cutter_offset * ratio
             feed_position += refeed
             fed_total += refeed
@@ -167,7 +171,7 @@ def job_program(
                     cut = True
                     continue
                 px, py, length, fiber_length = piece
-                feed = 0.0 if cut else fiber_length * ratio
+                feed = 0.0 if cut and as_laid else fiber_length * ratio
                 feed_position += feed
                 fed_total += feed
                 value = feed_position if absolute else feed
