@@ -392,3 +392,21 @@ def test_a_planned_fiber_the_simulator_cannot_lay_skips_only_its_path(tmp_path, 
     assert summary["job"]["order"] == ["ok"]
     (skipped,) = summary["skipped"]
     assert skipped["name"] == "wave" and skipped["stage"] == "simulate" and "link 12" in skipped["reason"]
+
+
+def test_each_verdict_is_the_true_simulation_of_the_path_written_ends_trimmed(bracket_job):
+    from amorsyn.applications.printing.plan import laid_fiber
+
+    out, summary = bracket_job
+    problem = ExtruderPath(n_points=146)
+    by_name = {e["name"]: e for e in summary["paths"]}
+    for entry in summary["paths"]:
+        design = np.loadtxt(out / entry["dir"] / "extruder_path.csv", delimiter=",", skiprows=1)
+        fiber = np.loadtxt(out / entry["dir"] / "fiber_planned.csv", delimiter=",", skiprows=1)
+        again = laid_fiber(problem, (design - design[0]) * 0.01) / 0.01 + design[0]
+        np.testing.assert_allclose(again, fiber, atol=1e-4)
+        assert len(design) == 146 - entry["end_trimmed"]
+    # the encoder's paths run on past the ribs' ends; trimmed, their fibers end within 1.5 mm of the drawing
+    for name in ("rib-upper", "rib-lower"):
+        assert by_name[name]["end_trimmed"] > 0 and by_name[name]["deviation_drawn"] < 1.5
+        assert by_name[name]["printable_as_drawn"]

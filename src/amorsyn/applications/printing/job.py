@@ -164,6 +164,7 @@ def plan_job(
         [f"the planned fiber of {label}" for label in labels]
         + [f"the unplanned fiber of {label} (the target itself)" for label in labels],
     )
+    designs, trimmed = _trim_ends(problem, list(designs), laid, targets, labels)
     bar.update()
     entries, plans, feeds = [], [], []
     for k, ((p, points), label, goal, design, start) in enumerate(
@@ -191,6 +192,7 @@ def plan_job(
             "target_length": _length(targets[k]) / MM,
             "extruder_path_length": _length(extruder),
             "fiber_length_planned": _length(fiber),
+            "end_trimmed": trimmed[k],
             "chamfer_planned": float(geometry.chamfer_distance(chamfer_points(planned[0]), goal) / MM),
             "chamfer_unplanned": None,
             **_as_drawn(points, fiber),
@@ -281,6 +283,41 @@ def plan_job(
     for line in warnings if warn else []:
         warn(line)  # type: ignore[misc]
     return summary
+
+
+def _trim_ends(
+    problem: Any, designs: list[np.ndarray], laid: list, targets: list[np.ndarray], labels: list[str]
+) -> tuple[list[np.ndarray], list[int]]:
+    """Each planned path with its end trimmed where that lays the fiber closer to the drawing.
+
+    The encoder's path often runs on past the target's end, and the fiber is laid to where the
+    nozzle stops (the leash lays its free span there), so the fiber overshoots. The candidate is
+    the path cut at the vertex of its second half nearest the target's end; it is laid with the
+    true simulator and kept when it lowers ``chamfer / 1 mm + deviation / 3 mm`` against the drawn
+    path (:func:`_as_drawn`). ``laid`` is updated in place; returns the designs and the number of
+    vertices cut from each (0: kept whole)."""
+    candidates = {}
+    for k, (design, target) in enumerate(zip(designs, targets, strict=True)):
+        if isinstance(laid[k], str):
+            continue
+        half = len(design) // 2
+        j = half + int(np.argmin(np.hypot(*(design[half:] - (target[-1] - target[0])).T)))
+        if j < len(design) - 1:
+            candidates[k] = design[: j + 1]
+    trimmed = [0] * len(designs)
+    if not candidates:
+        return designs, trimmed
+    again = lay_paths(problem, list(candidates.values()), [f"the trimmed fiber of {labels[k]}" for k in candidates])
+
+    def score(target: np.ndarray, fiber: np.ndarray) -> float:
+        found = _as_drawn((target - target[0]) / MM, fiber / MM)
+        return found["chamfer_drawn"] / PRINTABLE_CHAMFER_MM + found["deviation_drawn"] / PRINTABLE_DEVIATION_MM
+
+    for (k, design), result in zip(candidates.items(), again, strict=True):
+        if not isinstance(result, str) and score(targets[k], result[0]) < score(targets[k], laid[k][0]):
+            trimmed[k] = len(designs[k]) - len(design)
+            designs[k], laid[k] = design, result
+    return designs, trimmed
 
 
 def list_drawing(
