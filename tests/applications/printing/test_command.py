@@ -120,6 +120,11 @@ def test_a_csv_target_is_one_path_with_today_s_file_names(tmp_path, capsys):
         assert (out / name).stat().st_size > 0, name
     design = np.loadtxt(out / "extruder_path.csv", delimiter=",", skiprows=1)
     assert np.abs(design[0]).max() < 1.5  # in cm, in the target's own frame (it starts at 0, 0)
+    summary = json.loads((out / "plan.json").read_text())  # a one-target plan's keys, in its units, beside the job's
+    assert summary["units"] == "cm" and summary["chamfer_planned"] == pytest.approx(
+        summary["paths"][0]["chamfer_planned"] / 10
+    )
+    assert summary["target_length"] == pytest.approx(np.hypot(*np.diff(points, axis=0).T).sum() / 10, rel=1e-6)
 
 
 def test_toolpath_svg_is_the_job_at_true_size(tmp_path):

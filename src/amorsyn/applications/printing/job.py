@@ -274,6 +274,7 @@ def plan_job(
             )
         if csv_units is not None:
             _write_single_target(out, plans[0], entries[0], shift, csv_units, profile, figures)
+            summary.update(_single_target_keys(entries[0], plans[0], csv_units, summary["job"]))
         summary["job"]["seconds_total"] = float(time.perf_counter() - t_start)
         atomic_write_text(out / "plan.json", json.dumps(summary, indent=2) + "\n")
 
@@ -411,6 +412,24 @@ def _write_single_target(out: Path, plan: list, entry: dict, shift: np.ndarray, 
         chamfers = ((entry["chamfer_unplanned"] or 0.0) * scale, entry["chamfer_planned"] * scale)
         comparison = unplanned if unplanned is not None else planned[:1]
         plot_plan(out / "plan.png", target, comparison, planned, design, *chamfers, units)
+
+
+def _single_target_keys(entry: dict, plan: list, units: str, job: dict) -> dict[str, Any]:
+    """The keys a one-target ``plan.json`` has always had, in the target's units, for a CSV target."""
+    scale = UNITS["mm"] / UNITS[units]  # target units per mm
+    unplanned = entry["chamfer_unplanned"]
+    return {
+        "chamfer_planned": entry["chamfer_planned"] * scale,
+        "chamfer_unplanned": None if unplanned is None else unplanned * scale,
+        "n_points": len(plan[0]),
+        "seconds": job["seconds"],
+        "units": units,
+        "material": job["material"],
+        "model": job["model"],
+        "refine_steps": job["refine_steps"],
+        "corrections": job["corrections"],
+        "target_length": entry["target_length"] * scale,
+    }
 
 
 def _label(p: DrawingPath, drawing_index: int) -> str:
