@@ -142,3 +142,21 @@ def test_toolpath_svg_is_the_job_at_true_size(tmp_path):
         drawn = np.array([[p.x, p.y] for p in element.points]) * 25.4 / 96  # px -> mm, y down
         np.testing.assert_allclose(drawn[:, 0], fiber[:, 0], atol=2e-3)
         np.testing.assert_allclose(220 - drawn[:, 1], fiber[:, 1], atol=2e-3)
+
+
+def test_the_preview_overlays_the_drawing_as_read(tmp_path, monkeypatch):
+    from amorsyn.applications.printing import job
+
+    seen = {}
+
+    def capture(path, targets, fibers, extruder_paths, bed, names, *, drawing=None):
+        seen["drawing"], seen["targets"] = drawing, targets
+        path.write_bytes(b"png")
+        return path
+
+    monkeypatch.setattr(job, "plot_job", capture)
+    svg = drawing(tmp_path, THREE + '<path id="stub" d="M 10 190 H 20"/>')
+    summary = plan_job(svg, tmp_path / "out")
+    assert len(seen["targets"]) == 3 and len(seen["drawing"]) == 4  # the skipped stub drawn too, on the bed
+    shift = np.array(summary["job"]["origin"])
+    np.testing.assert_allclose(seen["drawing"][3], [[10, 10], [20, 10]] + shift, atol=1e-9)

@@ -2,6 +2,7 @@
 splines, bulges and bounds; chaining many segments; crossings between paths."""
 
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -151,3 +152,35 @@ def test_crossings_between_paths_are_found():
     across = np.array([[0.0, 10.0], [10.0, 0.0]])
     apart = np.array([[20.0, 0.0], [30.0, 0.0]])
     assert crossings([line, across, apart]) == [(0, 1)]
+
+
+def test_an_svg_shape_larger_than_the_bed_is_skipped_before_sampling(tmp_path):
+    t0 = time.perf_counter()
+    drawing = load_drawing(_write(tmp_path, '<circle id="huge" cx="0" cy="0" r="1e13"/>'), max_extent_mm=220)
+    assert time.perf_counter() - t0 < 5
+    (skipped,) = drawing.skipped
+    assert drawing.paths == [] and skipped.name == "huge" and "larger than the bed" in skipped.reason
+
+
+def _write(tmp_path, body):
+    path = tmp_path / "big.svg"
+    path.write_text(HEAD + body + "</svg>")
+    return path
+
+
+def test_the_svg_icons_matplotlib_ships_are_read_and_one_is_planned(tmp_path):
+    import matplotlib
+
+    from amorsyn.applications.printing.job import plan_job
+
+    icons = sorted((Path(matplotlib.get_data_path()) / "images").glob("*.svg"))
+    assert len(icons) >= 10
+    for icon in icons:  # real files written by drawing tools: each read, nothing fails
+        drawing = load_drawing(icon)
+        assert drawing.paths or drawing.skipped, icon.name
+        assert all(s.reason for s in drawing.skipped)
+        assert all(np.isfinite(p.points).all() and len(p.points) >= 2 for p in drawing.paths)
+    hand = Path(matplotlib.get_data_path()) / "images" / "hand.svg"
+    summary = plan_job(hand, tmp_path / "hand", figures=False)
+    assert summary["job"]["n_paths"] + len(summary["skipped"]) == len(load_drawing(hand).paths)
+    assert summary["job"]["n_paths"] >= 1
