@@ -50,8 +50,10 @@ def test_skewed_ellipses_nested_groups_and_use_clones(tmp_path):
         '<use id="u1" xlink:href="#hole" x="300" y="300"/>'
         '<use id="u2" href="#hole" transform="translate(100,300) scale(1.5)"/>'
     )
+    body += '<defs><g id="pair"><circle cx="0" cy="0" r="5"/><circle cx="20" cy="0" r="5"/></g></defs>'
+    body += '<use id="twice" href="#pair" x="100" y="100"/>'
     paths = {p.name: p for p in svg(tmp_path, body).paths}
-    assert sorted(paths) == ["c", "e", "u1", "u2"]
+    assert sorted(paths) == ["c", "e", "twice", "twice-2", "u1", "u2"]  # a clone's shapes are told apart
     # the circle in nested groups: centre (100, 100) user units = (50, 150) mm with y up, radius 10 mm
     np.testing.assert_allclose(np.hypot(*(paths["c"].points - [50, 150]).T), 10, atol=1e-6)
     np.testing.assert_allclose(np.hypot(*(paths["u1"].points - [150, 50]).T), 10, atol=1e-6)
@@ -94,6 +96,7 @@ def test_dxf_blocks_are_expanded_with_scale_rotation_and_nesting(tmp_path):
     msp.add_blockref("HOLE", (100, 50), dxfattribs={"layer": "fiber", "xscale": 2, "yscale": 2})
     msp.add_blockref("BOSS", (50, 120), dxfattribs={"layer": "fiber", "rotation": 90})
     msp.add_text("note", dxfattribs={"layer": "notes"})
+    msp.add_point((5, 5))
     msp.add_spline([(0, 0), (30, 20), (60, 0), (90, 20)], dxfattribs={"layer": "spline"})
     doc.saveas(tmp_path / "blocks.dxf")
     drawing = load_drawing(tmp_path / "blocks.dxf")
@@ -109,7 +112,10 @@ def test_dxf_blocks_are_expanded_with_scale_rotation_and_nesting(tmp_path):
     assert np.abs(slot.points[:, 0] - 50).max() == pytest.approx(10, abs=1e-3)  # rotated: the arc swings in x
     (spline,) = by_layer["spline"]
     assert spline.points[0] == pytest.approx([0, 0]) and spline.points[-1] == pytest.approx([90, 20])
-    assert [s.kind for s in drawing.skipped] == ["text"]
+    assert [(s.kind, s.reason) for s in drawing.skipped] == [
+        ("text", "text: convert it to paths (Inkscape: Path > Object to Path)"),
+        ("point", "a POINT entity is not a curve"),
+    ]
 
 
 def test_an_entity_larger_than_the_bed_is_refused_before_sampling(tmp_path):

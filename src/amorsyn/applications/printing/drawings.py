@@ -107,6 +107,11 @@ def load_drawing(path: str | Path, units: str = "mm", *, max_extent_mm: float | 
 
         mm = UNITS[units] / UNITS["mm"]
         paths, skipped = [DrawingPath("1", read_target(path) * mm)], []
+    seen: dict[str, int] = {}
+    for p in paths:  # names are unique: a clone's several shapes, or ids a file repeats, get -2, -3, ...
+        seen[p.name] = seen.get(p.name, 0) + 1
+        if seen[p.name] > 1:
+            p.name = f"{p.name}-{seen[p.name]}"
     return Drawing(paths, skipped)
 
 

@@ -71,6 +71,8 @@ def read_dxf(path: Path, units: str, *, max_extent_mm: float | None = None) -> t
                 skipped.append(Skipped(name, kind.lower(), reason, (layer,)))
             elif points is not None and len(points):
                 pieces.append((name, layer, points))
+        else:  # POINT, SOLID, 3DFACE, IMAGE, ...: nothing a fiber can follow
+            skipped.append(Skipped(name, kind.lower(), f"a {kind} entity is not a curve", (layer,)))
 
     for entity in document.modelspace():
         handle = str(entity.dxf.handle)

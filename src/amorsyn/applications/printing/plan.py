@@ -1,10 +1,12 @@
-"""``amorsyn plan``: a target fiber shape in, a planned extruder path (CSV and G-code) out.
+"""One target fiber shape in, a planned extruder path (CSV and G-code) out, and the fiber laying
+that ``amorsyn plan`` (:mod:`.job`), the studio and this function share.
 
-:func:`plan` is the single entry point. It reads a target (:func:`.targets.read_target`: a CSV of
-x,y points or the first path of an SVG file), checks that one print can lay it
-(:func:`.targets.check_target`), runs a trained encoder on it (optionally refined by a few BFGS
-steps through the surrogate stored beside the encoder), lays the fiber of both the planned path
-and the target itself with the true simulator, and writes into the output directory:
+:func:`plan` plans one target (the command plans whole drawings: :func:`.job.plan_job`). It
+reads a target (:func:`.targets.read_target`: a CSV of x,y points or the first path of an SVG
+file), checks that one print can lay it (:func:`.targets.check_target`), runs a trained encoder
+on it (optionally refined by a few BFGS steps through the surrogate stored beside the encoder),
+lays the fiber of both the planned path and the target itself with the true simulator, and
+writes into the output directory:
 
 * ``extruder_path.csv`` -- the planned extruder path, x,y per line, in the target's units;
 * ``extruder_path.gcode`` -- the same path as G1 moves (:func:`.gcode.write_gcode`: G21
