@@ -30,7 +30,7 @@ def run(capsys, *args):
 def test_a_drawing_without_flags_plans_every_path_with_the_default_profile(tmp_path, capsys):
     out = tmp_path / "out"
     code, stdout, err = run(capsys, drawing(tmp_path), "--out", out)
-    assert code == 0, err
+    assert code == 0 and err == "", err  # no warning, and the progress bar only on a terminal
     job = json.loads(stdout)
     assert job["n_paths"] == 3 and job["printer"] == "generic-marlin" and sorted(job["order"]) == ["a", "b", "c"]
     gcode = (out / "job.gcode").read_text()

@@ -190,3 +190,16 @@ def test_the_svg_icons_matplotlib_ships_are_read_and_one_is_planned(tmp_path):
     summary = plan_job(hand, tmp_path / "hand", figures=False)
     assert summary["job"]["n_paths"] + len(summary["skipped"]) == len(load_drawing(hand).paths)
     assert summary["job"]["n_paths"] >= 1
+
+
+def test_a_closed_outline_enclosing_no_area_is_refused():
+    from amorsyn.applications.printing.checks import path_problem
+    from amorsyn.applications.printing.profiles import load_profile
+    from amorsyn.problems.extruder_path.materials import load_material
+
+    t = np.linspace(0, 2 * np.pi, 200)
+    sliver = np.stack([100 + 40 * np.cos(t), 100 + 4e-6 * np.sin(t)], axis=1)  # ratio 1e-7: distinct points
+    sliver[-1] = sliver[0]
+    params, profile = load_material("carbon-fiber"), load_profile("generic-marlin")
+    assert "encloses no area" in path_problem(sliver, True, params, profile)
+    assert path_problem(sliver * [1, 1e5] - [0, 1e7], True, params, profile) is None  # the same ellipse, ratio 0.01
