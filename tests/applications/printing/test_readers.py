@@ -73,11 +73,13 @@ def test_invisible_elements_and_text_are_listed_as_skipped(tmp_path):
         '<rect id="unpainted" x="10" y="10" width="100" height="60" fill="none"/>'
         '<rect id="outlined" x="10" y="10" width="100" height="60" fill="none" stroke="black"/>'
         '<text id="label" x="10" y="10">part 7</text>'
+        '<image id="photo" x="0" y="0" width="10" height="10" href="data:image/png;base64,iVBORw0KGgo="/>'
     )
     drawing = svg(tmp_path, body)
     assert [p.name for p in drawing.paths] == ["seen", "outlined"]
     reasons = {s.name: s.reason for s in drawing.skipped}
-    assert set(reasons) == {"clear", "in-clear-group", "hidden", "unpainted", "label"}
+    assert set(reasons) == {"clear", "in-clear-group", "hidden", "unpainted", "label", "photo"}
+    assert "Trace Bitmap" in reasons["photo"]
     assert "invisible" in reasons["hidden"] and "convert it to paths" in reasons["label"]
 
 

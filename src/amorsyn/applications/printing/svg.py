@@ -8,7 +8,7 @@ units are mapped through the ``viewBox`` to that size (CSS units: ``mm``, ``cm``
 chain (the element's, its groups', the clone's, the viewBox scale) applied; a path with several
 subpaths gives one per subpath (``id``, ``id.2``, ...; a clone's shapes are named after the
 ``<use>``). Elements that draw nothing (``opacity`` 0 on them or a group, ``visibility: hidden``,
-neither stroked nor filled) and text are listed as skipped; svgelements itself drops
+neither stroked nor filled), text and raster images are listed as skipped; svgelements itself drops
 ``display: none``. y is flipped to point up: ``y = page height - y_svg``.
 
 XML is parsed by the standard library's expat through svgelements; expat (>= 2.4) refuses
@@ -49,7 +49,7 @@ def read_svg(
     ``page_origin``: y is measured up from the page's lower edge (False: the SVG's y negated).
     ``max_extent_mm``: a shape whose bounding box is wider or taller is skipped before it is sampled.
     """
-    from svgelements import SVG, Group, Shape, Text, Use
+    from svgelements import SVG, Group, Image, Shape, Text, Use
     from svgelements import Path as SvgPath
 
     from .drawings import DrawingPath, Skipped
@@ -78,6 +78,10 @@ def read_svg(
             name = clone or getattr(element, "id", None) or str(len(paths) + len(skipped) + 1)
             if isinstance(element, Text):
                 skipped.append(Skipped(name, "text", TEXT_HINT, layers))
+            elif isinstance(element, Image):
+                skipped.append(
+                    Skipped(name, "image", "a raster image: trace it to paths (Inkscape: Path > Trace Bitmap)", layers)
+                )
             elif isinstance(element, Shape):
                 reason = "invisible: " + why if (why := _invisible(element, values, gone)) else None
                 if reason is None and max_extent_mm is not None:
