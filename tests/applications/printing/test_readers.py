@@ -205,3 +205,13 @@ def test_a_closed_outline_enclosing_no_area_is_refused():
     params, profile = load_material("carbon-fiber"), load_profile("generic-marlin")
     assert "encloses no area" in path_problem(sliver, True, params, profile)
     assert path_problem(sliver * [1, 1e5] - [0, 1e7], True, params, profile) is None  # the same ellipse, ratio 0.01
+
+
+def test_strict_refuses_a_contour_larger_than_the_bed_but_not_text(tmp_path):
+    from amorsyn.applications.printing.job import plan_job
+
+    body = '<path id="ok" d="M 20 20 H 120"/><text id="t" x="5" y="5">note</text>'
+    plan_job(_write(tmp_path, body), tmp_path / "text", strict=True, figures=False)  # text is not a contour
+    with pytest.raises(ValueError, match=r"shape 'huge': spans .* larger than the bed .*--strict"):
+        plan_job(_write(tmp_path, body + '<circle id="huge" r="1e6"/>'), tmp_path / "big", strict=True)
+    assert not (tmp_path / "big").exists()

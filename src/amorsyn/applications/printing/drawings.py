@@ -62,12 +62,15 @@ class DrawingPath:
 @dataclass(frozen=True)
 class Skipped:
     """An element of a drawing that is not a fiber path: its name, kind (``text``, ``shape``, a
-    DXF entity type), why it is skipped, and its layers."""
+    DXF entity type), why it is skipped, its layers, and whether it is a contour that cannot be
+    laid (larger than the bed, degenerate: ``unlayable``, an error with ``--strict``) rather than
+    something that is not a contour (text, an invisible element)."""
 
     name: str
     kind: str
     reason: str
     layers: tuple[str, ...] = ()
+    unlayable: bool = False
 
     def to_dict(self) -> dict:
         return {"name": self.name, "kind": self.kind, "reason": self.reason, "layers": list(self.layers)}

@@ -68,7 +68,7 @@ def read_dxf(path: Path, units: str, *, max_extent_mm: float | None = None) -> t
         elif kind in CURVES:
             reason, points = _flatten(entity, mm, max_extent_mm)
             if reason:
-                skipped.append(Skipped(name, kind.lower(), reason, (layer,)))
+                skipped.append(Skipped(name, kind.lower(), reason, (layer,), unlayable=True))
             elif points is not None and len(points):
                 pieces.append((name, layer, points))
         else:  # POINT, SOLID, 3DFACE, IMAGE, ...: nothing a fiber can follow

@@ -117,6 +117,9 @@ def plan_job(
     read = load_drawing(drawing, units, max_extent_mm=max(profile.bed_mm))
     every = select_paths(read.paths, list(path_ids or []), list(layers or []))
     skipped = [s.to_dict() | {"stage": "read"} for s in read.skipped if _selected(s, path_ids, layers)]
+    bad = [s for s in read.skipped if s.unlayable and _selected(s, path_ids, layers)]
+    if strict and bad:
+        raise ValueError(f"{bad[0].kind} {bad[0].name!r}: {bad[0].reason} (--strict)")
     if not every:
         why = f": {skipped[0]['name']!r} {skipped[0]['reason']}" if skipped else ""
         raise ValueError(f"drawing {drawing} contains no path to plan{why}")

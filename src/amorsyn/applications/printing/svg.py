@@ -84,10 +84,12 @@ def read_svg(
                 )
             elif isinstance(element, Shape):
                 reason = "invisible: " + why if (why := _invisible(element, values, gone)) else None
-                if reason is None and max_extent_mm is not None:
-                    reason = _too_large(element, mm, max_extent_mm)
                 if reason:
                     skipped.append(Skipped(name, "shape", reason, layers))
+                    continue
+                reason = None if max_extent_mm is None else _too_large(element, mm, max_extent_mm)
+                if reason:
+                    skipped.append(Skipped(name, "shape", reason, layers, unlayable=True))
                     continue
                 try:
                     # sampled in the shape's own coordinates, then mapped through its whole transform
