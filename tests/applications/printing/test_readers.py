@@ -99,6 +99,7 @@ def test_dxf_blocks_are_expanded_with_scale_rotation_and_nesting(tmp_path):
     msp.add_blockref("BOSS", (50, 120), dxfattribs={"layer": "fiber", "rotation": 90})
     msp.add_text("note", dxfattribs={"layer": "notes"})
     msp.add_point((5, 5))
+    msp.add_ellipse((150, 150), major_axis=(0, 20), ratio=0.5, dxfattribs={"layer": "ellipse"})  # upright
     msp.add_spline([(0, 0), (30, 20), (60, 0), (90, 20)], dxfattribs={"layer": "spline"})
     doc.saveas(tmp_path / "blocks.dxf")
     drawing = load_drawing(tmp_path / "blocks.dxf")
@@ -112,6 +113,10 @@ def test_dxf_blocks_are_expanded_with_scale_rotation_and_nesting(tmp_path):
     (slot,) = [p for p in by_layer["fiber"] if not p.closed]
     assert slot.length == pytest.approx(10 * np.pi, rel=3e-3)  # the bulge's half circle
     assert np.abs(slot.points[:, 0] - 50).max() == pytest.approx(10, abs=1e-3)  # rotated: the arc swings in x
+    (ellipse,) = by_layer["ellipse"]
+    h = (20 - 10) ** 2 / (20 + 10) ** 2  # Ramanujan's perimeter of the 20 x 10 mm semi-axes
+    assert ellipse.length == pytest.approx(np.pi * 30 * (1 + 3 * h / (10 + np.sqrt(4 - 3 * h))), rel=1e-3)
+    assert np.ptp(ellipse.points, axis=0) == pytest.approx([20, 40], abs=1e-3)
     (spline,) = by_layer["spline"]
     assert spline.points[0] == pytest.approx([0, 0]) and spline.points[-1] == pytest.approx([90, 20])
     assert [(s.kind, s.reason) for s in drawing.skipped] == [
