@@ -52,13 +52,14 @@ def read_program(text, profile):
             else:
                 assert z == pytest.approx(profile.print_height), "fiber is laid at the print height"
                 if current is None:
-                    current = {"points": [(x, y)], "feed": 0.0, "feed_after_cut": 0.0, "cut_after": None}
+                    current = {"points": [(x, y)], "feed": 0.0, "feed_after_cut": 0.0, "cut_after": None, "feeds": []}
                     current["refeed"], refeed = refeed, 0.0
                 current["points"].append((nx, ny))
                 value = float(params[axis])
                 if profile.feed_mode == "absolute":
                     value, feed_position = value - feed_position, value
                 current["feed_after_cut" if current["cut_after"] is not None else "feed"] += value
+                current["feeds"].append(value)
             x, y = nx, ny
         elif command == cut_command and current is not None and current["cut_after"] is None:
             current["cut_after"] = len(current["points"])
@@ -67,13 +68,26 @@ def read_program(text, profile):
     return paths, travel
 
 
+def fiber_out(design):
+    """The fiber (mm) out of the nozzle at each point of a planned path (mm), the simulator laying it again."""
+    from amorsyn.applications.printing.plan import lay_paths
+
+    ((_, out),) = lay_paths(ExtruderPath(n_points=146), [(np.asarray(design) - design[0]) * 0.01], ["the path"])
+    return out / 0.01
+
+
 def check_program(text, profile, planned, fiber=None):
-    """The parser's checks: moves follow ``planned`` (mm), the cut at the cutter offset, on the bed;
-    the feed: ``fiber`` (mm, per path, default the nozzle path's length) times the feed ratio, of
-    which an upstream cutter's last ``cutter_offset`` is fed again before the next path."""
+    """The parser's checks: moves follow ``planned`` (mm) and stay on the bed, each path is cut.
+
+    Without ``fiber`` (per path, the fiber out of the nozzle at each planned point, mm): the feed
+    is ``feed_ratio`` times the nozzle's travel, the cut when ``cutter_offset`` of path is left.
+    With it: each move feeds ``feed_ratio`` times the fiber out of the nozzle during it, the cut
+    comes when ``cutter_offset`` of fiber is left to go out, nothing is fed after it, and an
+    upstream cutter's offset is re-fed before every later path."""
     paths, travel = read_program(text, profile)
     assert len(paths) == len(planned)
     bed = np.asarray(profile.bed)
+    ratio, offset = profile.feed_ratio, profile.cutter_offset
     for x, y, z in travel:
         assert z == pytest.approx(profile.travel_height), "travel at the travel height"
         assert 0 <= x <= bed[0] and 0 <= y <= bed[1]
@@ -81,35 +95,34 @@ def check_program(text, profile, planned, fiber=None):
         points = np.asarray(path["points"], dtype=float)
         assert ((points >= 0) & (points <= bed)).all(), "no move leaves the bed"
         steps = np.hypot(*np.diff(points, axis=0).T)
-        length = steps.sum()
         expected = np.asarray(expected) / profile.mm_per_unit
-        expected_length = np.hypot(*np.diff(expected, axis=0).T).sum()
-        assert length == pytest.approx(expected_length, abs=1e-3)
-        laid = (expected_length if fiber is None else fiber[k] / profile.mm_per_unit) * profile.feed_ratio
-        upstream = profile.cutter_offset > 0
-        if fiber is None:  # without the laid fiber: the feed follows the nozzle through the cut, no re-feed
-            assert path["refeed"] == 0.0
-            assert path["feed"] + path["feed_after_cut"] == pytest.approx(laid, rel=1e-4, abs=1e-3)
-        else:
-            assert path["feed_after_cut"] == 0.0, "nothing is fed after the cut"
-            assert path["refeed"] == pytest.approx(profile.feed_ratio * profile.cutter_offset if upstream and k else 0)
-            if upstream:
-                assert 0 < path["feed"] < laid + 1e-3
-            else:
-                assert path["feed"] == pytest.approx(laid, rel=1e-4, abs=1e-3)
+        assert steps.sum() == pytest.approx(np.hypot(*np.diff(expected, axis=0).T).sum(), abs=1e-3)
         assert path["cut_after"] is not None, "every path is cut"
-        remaining = steps[path["cut_after"] - 1 :].sum()
-        assert remaining == pytest.approx(profile.cutter_offset, abs=2e-3)
         # the moves visit the planned points in order; the one extra point (the cut) lies on the path
         extra = len(points) - len(expected)
-        assert extra == (1 if 0 < profile.cutter_offset else 0) or extra == 0
+        assert extra == (1 if 0 < offset else 0) or extra == 0
+        cut = path["cut_after"] - 1
         if extra:
-            cut = path["cut_after"] - 1
             np.testing.assert_allclose(np.delete(points, cut, axis=0), expected, atol=1e-4)
             a, b, c = points[cut - 1], points[cut], points[cut + 1]
             assert np.hypot(*(b - a)) + np.hypot(*(c - b)) == pytest.approx(np.hypot(*(c - a)), abs=1e-3)
         else:
             np.testing.assert_allclose(points, expected, atol=1e-4)
+        if fiber is None:
+            assert path["refeed"] == 0.0
+            assert path["feed"] + path["feed_after_cut"] == pytest.approx(ratio * steps.sum(), rel=1e-4, abs=1e-3)
+            assert steps[cut:].sum() == pytest.approx(offset, abs=2e-3)
+            continue
+        out = np.asarray(fiber[k], dtype=float) / profile.mm_per_unit
+        if extra:  # the fiber out at the cut point, by where it splits its move
+            f = np.hypot(*(points[cut] - points[cut - 1])) / np.hypot(*(points[cut + 1] - points[cut - 1]))
+            out = np.insert(out, cut, out[cut - 1] + f * (out[cut] - out[cut - 1]))
+        feeds = np.asarray(path["feeds"])
+        np.testing.assert_allclose(feeds[:cut], ratio * np.diff(out)[:cut], atol=1e-4)
+        assert path["feed_after_cut"] == 0.0, "nothing is fed after the cut"
+        assert out[-1] - out[cut if extra else -1] == pytest.approx(offset if extra else 0.0, abs=2e-3)
+        assert path["refeed"] == pytest.approx(ratio * offset if offset and k else 0.0)
+        assert path["feed"] + path["refeed"] + (0 if k else ratio * offset) == pytest.approx(ratio * out[-1], abs=1e-3)
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +151,7 @@ def test_the_shipped_bracket_plans_into_one_program(bracket_job):
     by_name = {e["name"]: e for e in summary["paths"]}
     assert by_name["outline"]["closed"] and not by_name["web"]["closed"]
     assert by_name["outline"]["target_length"] == pytest.approx(2 * (110 + 70) - 8 * 8 + 2 * np.pi * 8, rel=1e-3)
-    fiber = [e["fiber_length_planned"] for e in summary["paths"]]
+    fiber = [fiber_out(design) for design in planned_paths(out, summary)]
     check_program(
         (out / "job.gcode").read_text(), load_profile("cutter-mcode-axis"), planned_paths(out, summary), fiber
     )
@@ -168,14 +181,16 @@ def test_the_feed_follows_the_fiber_laid_and_the_header_tells_time_and_fiber(tmp
     summary = plan_job(BRACKET, out, printer=name, layers=["fiber"], figures=False)
     profile = load_profile(name)
     text = (out / "job.gcode").read_text()
-    fiber = [e["fiber_length_planned"] for e in summary["paths"]]
+    fiber = [fiber_out(design) for design in planned_paths(out, summary)]
     nozzle = [e["extruder_path_length"] for e in summary["paths"]]
-    assert max(abs(f - n) for f, n in zip(fiber, nozzle, strict=True)) > 2  # the fiber is not the nozzle's travel
-    check_program(text, profile, planned_paths(out, summary), fiber)  # hand cut: feed = laid fiber; cutter: re-feed
+    assert max(abs(f[-1] - n) for f, n in zip(fiber, nozzle, strict=True)) > 2  # the fiber is not the nozzle's travel
+    check_program(text, profile, planned_paths(out, summary), fiber)
     job = summary["job"]
-    assert job["fiber_length_laid"] == pytest.approx(sum(fiber), rel=1e-6)
+    assert [e["fiber_length_out"] for e in summary["paths"]] == pytest.approx([f[-1] for f in fiber], abs=1e-6)
+    assert job["fiber_length_out"] == pytest.approx(sum(f[-1] for f in fiber), rel=1e-6)
+    assert job["fiber_length_laid"] == pytest.approx(sum(e["fiber_length_planned"] for e in summary["paths"]))
     assert job["estimated_seconds"] == pytest.approx(motion_seconds(text, profile.travel_height), rel=1e-6)
-    assert f"fiber laid {job['fiber_length_laid']:.1f} mm" in text
+    assert f"fiber out of the nozzle {job['fiber_length_out']:.1f} mm" in text
     assert f"estimated time {job['estimated_seconds'] / 60:.2f} min" in text
     assert all(f"; requires: {line}" in text for line in profile.requires)
     heating = [line.split(" ;")[0] for line in text.splitlines() if line.startswith(("M104", "M109", "M140", "M190"))]
@@ -345,7 +360,7 @@ def test_a_dxf_through_the_command_line_with_a_layer(tmp_path, capsys):
     summary = json.loads((out / "plan.json").read_text())
     lengths = sorted(e["target_length"] for e in summary["paths"])
     assert lengths == pytest.approx(sorted([200.0, 40 + 20 * np.pi]), rel=1e-3)
-    fiber = [e["fiber_length_planned"] for e in summary["paths"]]
+    fiber = [fiber_out(design) for design in planned_paths(out, summary)]
     check_program((out / "job.gcode").read_text(), load_profile("servo-cut-e"), planned_paths(out, summary), fiber)
 
 

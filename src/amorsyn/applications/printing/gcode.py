@@ -66,8 +66,8 @@ def write_gcode(
 @dataclass(frozen=True)
 class Program:
     """A job's G-code and what it does: ``seconds`` of motion at the programmed speeds (no
-    acceleration, heating, dwells or pauses), fiber fed (the profile's units; re-feeds included)
-    and laid per path (mm)."""
+    acceleration, heating, dwells or pauses), the feed axis's travel (its units; re-feeds
+    included) and the fiber that leaves the nozzle per path (mm)."""
 
     text: str
     seconds: float
@@ -91,18 +91,20 @@ def job_program(
 ) -> Program:
     """The program of a job: each ``(name, points (k, 2) in mm on the bed[, fiber (k,)])`` laid in order.
 
-    ``fiber`` is the fiber length (mm) the simulator has laid when the nozzle reaches each point
-    (0 at the first); without it the fiber is taken to follow the nozzle's travel. Before the
+    ``fiber`` is the fiber length (mm) that has left the nozzle when it reaches each point (0 at
+    the first; :func:`.plan.lay_paths`); without it the fiber is taken to follow the nozzle's travel. Before the
     job: the profile's temperatures (bed and nozzle heated and waited for), then its start G-code.
     Per path: lift to ``travel_height``, travel (G0) to its first point; after the first path of
     a profile with an upstream cutter, re-feed ``cutter_offset`` of fiber (the cut left its end at
     the cutter); lower to ``print_height``; then G1 moves along it at ``print_speed``, each feeding
-    on ``feed_axis`` ``feed_ratio`` times the fiber laid during the move (relative values, or the
-    axis position reset by ``G92`` at the path's start). The segment in which the nozzle has
-    ``cutter_offset`` of path left is split there and ``cut_gcode`` issued at that point (after the
-    last move when the offset is 0); the moves after an upstream cut feed nothing, the fiber below
-    the cutter being drawn out by the nozzle. Without any ``fiber`` the feed follows the nozzle's
-    travel, through the cut, and nothing is re-fed (the convention of the studio's programs).
+    on ``feed_axis`` ``feed_ratio`` times the fiber that leaves the nozzle during the move (relative values, or the
+    axis position reset by ``G92`` at the path's start). The move during which ``cutter_offset``
+    of the path's fiber is left to leave the nozzle is split there and ``cut_gcode`` issued at
+    that point (after the last move when the offset is 0): the piece cut off, the fiber already
+    out and the ``cutter_offset`` between cutter and tip, is the path's fiber. The moves after an
+    upstream cut feed nothing (the nozzle draws out the fiber below the cutter). Without any
+    ``fiber`` the feed follows the nozzle's travel through the cut, the cut comes when the nozzle
+    has ``cutter_offset`` of path left, and nothing is re-fed (the studio's programs).
     """
     to_units = 1.0 / profile.mm_per_unit
     axis = profile.feed_axis.upper()
@@ -130,7 +132,7 @@ def job_program(
         keep[0] = True
         xy, fiber = xy[keep], fiber[keep]
         steps = np.hypot(*np.diff(xy, axis=0).T)
-        laid = np.maximum(np.diff(fiber), 0.0)  # fiber per move
+        laid = np.maximum(np.diff(fiber), 0.0)  # fiber out of the nozzle per move
         total = float(steps.sum())
         per_path.append(float(laid.sum()) * profile.mm_per_unit)
         body += [
@@ -152,14 +154,18 @@ def job_program(
             seconds += profile.cutter_offset / profile.print_speed
         body.append(f"G0 Z{profile.print_height:.4f} F{profile.travel_speed:g}")
         seconds += (profile.travel_height - profile.print_height) / profile.travel_speed
-        cut_at = total - profile.cutter_offset  # path length laid when the cut is issued
+        # the cut comes when cutter_offset is left of the fiber to leave the nozzle (without the
+        # fiber: of the nozzle's path), so the piece cut off is exactly the path's fiber
+        measure = np.concatenate([[0.0], np.cumsum(laid if as_laid else steps)])
+        cut_at = float(measure[-1]) - profile.cutter_offset
         done = 0.0
         cut = False
         first = True
         for (x, y), step, (x0, y0), fiber_step in zip(xy[1:], steps, xy[:-1], laid, strict=True):
             pieces = [(x, y, step, fiber_step)]
-            if not cut and upstream and done + step > cut_at + 1e-9:
-                f = (cut_at - done) / step
+            advance = fiber_step if as_laid else step
+            if not cut and upstream and done + advance > cut_at + 1e-9:
+                f = (cut_at - done) / advance
                 if f > 1e-9:
                     before = (x0 + f * (x - x0), y0 + f * (y - y0), f * step, f * fiber_step)
                     pieces = [before, None, (x, y, (1 - f) * step, (1 - f) * fiber_step)]
@@ -178,7 +184,7 @@ def job_program(
                 speed = f" F{profile.print_speed:g}" if first else ""
                 body.append(f"G1 X{px:.4f} Y{py:.4f} {axis}{value:.5f}{speed}")
                 first = False
-            done += step
+            done += advance
         if not cut:
             body += _block(profile.cut_gcode)
         seconds += total / profile.print_speed
@@ -196,7 +202,8 @@ def job_program(
         f"; printer profile {profile.name} ({profile.firmware}): {profile.description}",
         f"; {len(paths)} fiber paths, {name}; fiber fed on {axis} ({profile.feed_mode}, ratio {ratio:g}) as the "
         f"simulator lays it; cut {profile.cutter_offset:g} {name} before each path's end",
-        f"; fiber laid {fiber_mm:.1f} mm; fed on {axis} {fed_total:.3f} {name}; estimated time {seconds / 60:.2f} min "
+        f"; fiber out of the nozzle {fiber_mm:.1f} mm; fed on {axis} {fed_total:.3f} {name}; "
+        f"estimated time {seconds / 60:.2f} min "
         "(moves at their programmed speeds; no acceleration, heating, dwells or pauses)",
         *(f"; requires: {line}" for line in profile.requires),
         "G20 ; inches" if profile.units == "in" else "G21 ; millimetres",

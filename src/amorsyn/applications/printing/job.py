@@ -183,6 +183,11 @@ def plan_job(
         except ValueError as e:
             skip(p, str(e).replace(f" of {label}", ""), "plan")
             continue
+        offset = profile.cutter_offset * profile.mm_per_unit
+        if planned[1][-1] / MM < offset:
+            shortfall = f"it lays {planned[1][-1] / MM:.4g} mm of fiber, less than the {offset:g} mm"
+            skip(p, f"{shortfall} between cutter and nozzle", "plan")
+            continue
         fiber = (planned[0] + start) / MM
         entry = {
             "name": p.name,
@@ -195,6 +200,7 @@ def plan_job(
             "target_length": _length(targets[k]) / MM,
             "extruder_path_length": _length(extruder),
             "fiber_length_planned": _length(fiber),
+            "fiber_length_out": float(planned[1][-1] / MM),
             "end_trimmed": trimmed[k],
             "chamfer_planned": float(geometry.chamfer_distance(chamfer_points(planned[0]), goal) / MM),
             "chamfer_unplanned": None,
@@ -233,7 +239,8 @@ def plan_job(
             "n_skipped": len(skipped),
             "n_points": int(problem.n_points),
             "fiber_length": float(sum(e["target_length"] for e in entries)),
-            "fiber_length_laid": float(sum(program.fiber_per_path)),
+            "fiber_length_laid": float(sum(e["fiber_length_planned"] for e in entries)),
+            "fiber_length_out": float(sum(program.fiber_per_path)),
             "fiber_fed": float(program.fiber_fed),
             "print_speed": float(profile.print_speed),
             "estimated_seconds": float(program.seconds),
@@ -267,8 +274,8 @@ def plan_job(
         atomic_write_text(out / "toolpath.svg", svg)
         if figures:
             fibers = [p[1] for p in plans]
-            plot_job(out / "preview.png", [p[3] for p in plans], fibers, [p[0] for p in plans], profile.bed_mm, names,
-                     drawing=as_read)  # fmt: skip
+            previewed = ([p[3] for p in plans], fibers, [p[0] for p in plans], profile.bed_mm, names)
+            plot_job(out / "preview.png", *previewed, drawing=as_read)
             plot_job_paths(
                 out / "paths.png",
                 [[d, f, u if u is not None else f[:1], t] for d, f, u, t in plans],

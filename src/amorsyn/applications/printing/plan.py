@@ -254,13 +254,15 @@ def _distinct(u: np.ndarray) -> np.ndarray:
 def lay_paths(
     problem: Any, paths: Sequence[np.ndarray], whats: Sequence[str]
 ) -> list[tuple[np.ndarray, np.ndarray] | str]:
-    """Per path, ``(fiber, laid)`` or the simulator's one-line error (:func:`laid_fiber`'s) as text.
+    """Per path, ``(fiber, out)`` or the simulator's one-line error (:func:`laid_fiber`'s) as text.
 
-    ``fiber`` is the laid fiber as :func:`laid_fiber` gives it; ``laid`` the fiber length (model
-    units) laid when the nozzle reaches each vertex of the path: the arc length of the touchdowns
-    up to that vertex's place in the densified path. The leash lays all paths in one batch (as
-    :func:`laid_fibers`); a failed batch, or a path that fails in it, is laid alone, so one path's
-    failure never costs the others theirs."""
+    ``fiber`` is the laid fiber as :func:`laid_fiber` gives it; ``out`` the fiber length (model
+    units) that has left the nozzle when it reaches each vertex of the path: the fiber laid (the
+    arc length of the touchdowns up to that vertex's place in the densified path) and the free
+    span from the last touchdown up to the nozzle (its horizontal length), never decreasing. At
+    the end the last value is the fiber the path takes, the span still hanging included. The leash
+    lays all paths in one batch (as :func:`laid_fibers`); a failed batch, or a path that fails in
+    it, is laid alone, so one path's failure never costs the others theirs."""
     paths = [np.asarray(p, dtype=np.float64) for p in paths]
     dense = [densify(p) for p in paths]
     at_vertex = [
@@ -287,8 +289,10 @@ def lay_paths(
             except ValueError as e:
                 out.append(str(e))
                 continue
-        run = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(u[: len(d)], axis=0).T))])
-        out.append((_distinct(u), run[at_vertex[k]]))
+        touchdowns = u[: len(d)]
+        run = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(touchdowns, axis=0).T))])
+        span = np.hypot(*(d - touchdowns).T)  # the fiber between the last touchdown and the nozzle
+        out.append((_distinct(u), np.maximum.accumulate((run + span)[at_vertex[k]])))
     return out
 
 

@@ -52,10 +52,11 @@ class PrinterProfile:
         travel_speed: feed rate F of travel moves.
         min_fiber_length: shortest fiber path the printer can lay (and cut).
         cutter_offset: fiber length between the cutter and the nozzle tip: the cut is issued
-            when the nozzle has this much of its path left (0: at the path's end).
+            when this much of the path's fiber is left to leave the nozzle, and this much is
+            re-fed before the next path (0: at the path's end, nothing re-fed).
         cut_gcode: the line(s) that cut the fiber.
         feed_axis: the axis letter driving the fiber (``E`` or a separate axis such as ``A``).
-        feed_ratio: feed-axis units per unit of nozzle travel while laying.
+        feed_ratio: feed-axis units per unit of fiber.
         feed_mode: ``relative`` (each move carries its own feed) or ``absolute`` (the axis
             position, set to 0 by ``G92`` at each path's start).
         start_gcode: lines before the job (after the units and positioning lines).
