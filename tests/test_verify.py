@@ -204,13 +204,14 @@ def test_synthesize_verify_writes_designs_and_verdicts(ballistic_model, tmp_path
     goals = np.array([[2.0], [4.0], [6.0], [8.0], [1.2 * Ballistic().max_distance]])
     np.save(tmp_path / "g.npy", goals)
     argv = ["synthesize", "ballistic", "--model", str(ballistic_model), "--goals", str(tmp_path / "g.npy")]
-    code = main([*argv, "--out", str(tmp_path / "t.npy"), "--verify", "--budget-sims", "8"])
+    # 12 true simulations per goal, shared by the rungs: the encoder's 1, then equal shares of the rest
+    code = main([*argv, "--out", str(tmp_path / "t.npy"), "--verify", "--budget-sims", "12"])
     out = capsys.readouterr().out
     assert code == 3  # the unreachable goal fails
     verdicts = json.loads((tmp_path / "t.verdicts.json").read_text())
     assert verdicts["summary"]["goals"] == 5 and verdicts["summary"]["failed"] == 1
     assert [g["verdict"] for g in verdicts["goals"]] == ["passed"] * 4 + ["failed"]
-    assert all(g["simulations"] <= 8 for g in verdicts["goals"])
+    assert all(g["simulations"] <= 12 for g in verdicts["goals"])
     assert (tmp_path / "t.verdicts.csv").read_text().splitlines()[0].startswith("goal,verdict,rung")
     theta = np.load(tmp_path / "t.npy")
     assert theta.shape == (5, 1) and "4/5 goals pass" in out

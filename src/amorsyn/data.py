@@ -167,8 +167,6 @@ def _simulate_safely(
 
 
 def _describe_current_exception() -> str:
-    import sys
-
     exc = sys.exc_info()[1]
     return f"{type(exc).__name__}: {exc}"
 
@@ -265,9 +263,8 @@ def generate(
         ProblemError: the sampler draws designs outside ``design_bounds()``; checked on every
             shard's designs before anything is simulated or written.
     """
-    from tqdm.auto import tqdm
-
     from .executors import capped_workers, open_executor, run_all
+    from .progress import progress as progress_bar
     from .shards import DIGESTS, WriterLock
 
     check_generate_arguments(n, seed, shard_size, workers)
@@ -302,13 +299,12 @@ def generate(
         done_samples = n - sum(sizes[k] for k in todo)
         failed = 0
         t0 = time.perf_counter()
-        bar = tqdm(
+        bar = progress_bar(
             total=n,
             initial=done_samples,
             unit="sample",
             desc=f"generate {problem.name}",
             disable=not progress,
-            dynamic_ncols=True,
             smoothing=0.1,
         )
 
@@ -456,7 +452,14 @@ def failures(directory: Path) -> list[tuple[int, str]]:
     return out
 
 
-def simulate(
+def simulate(problem: AbstractProblem, theta: np.ndarray, **options: Any) -> np.ndarray:
+    """Run the true simulator on ``theta`` in parallel; failed samples are NaN rows. A conditioned
+    problem needs the designs' ``goals`` (row-aligned), whose conditions it simulates under.
+    ``options``: ``workers``, ``scheduler``, ``chunk``, ``goals`` of :func:`simulate_with_errors`."""
+    return simulate_with_errors(problem, theta, **options)[0]
+
+
+def simulate_with_errors(
     problem: AbstractProblem,
     theta: np.ndarray,
     *,
@@ -464,28 +467,27 @@ def simulate(
     scheduler: str | None = None,
     chunk: int | None = None,
     goals: np.ndarray | None = None,
-) -> np.ndarray:
-    """Run the true simulator on ``theta`` in parallel; failed samples are NaN rows. A conditioned
-    problem needs the designs' ``goals`` (row-aligned), whose conditions it simulates under."""
+) -> tuple[np.ndarray, list[str]]:
+    """:func:`simulate`, and each sample's simulator error ('' where it was simulated)."""
     from .executors import capped_workers, check_workers, open_executor
 
-    theta = np.asarray(theta)
-    conditions = goal_conditions(problem, goals)
+    theta, conditions = np.asarray(theta), goal_conditions(problem, goals)
     check_workers(workers)
-    if chunk is None:
-        chunk = max(1, -(-len(theta) // max(4 * workers, 1)))
-    starts = range(0, len(theta), chunk)
-    chunks = [(theta[i : i + chunk], None if conditions is None else conditions[i : i + chunk]) for i in starts]
+    chunk = max(1, -(-len(theta) // max(4 * workers, 1))) if chunk is None else chunk
+    chunks = [
+        (theta[i : i + chunk], None if conditions is None else conditions[i : i + chunk])
+        for i in range(0, len(theta), chunk)
+    ]
     if not scheduler and workers > 1:
         workers = capped_workers(workers, len(chunks), "batches")
     with open_executor(workers, scheduler) as executor:
         if executor is None:
-            results = [_simulate_safely(problem, *c)[0] for c in chunks]
+            results = [_simulate_safely(problem, *c) for c in chunks]
         else:
-            results = [f.result()[0] for f in [executor.submit(_simulate_safely, problem, *c) for c in chunks]]
+            results = [f.result() for f in [executor.submit(_simulate_safely, problem, *c) for c in chunks]]
     if not results:
-        return np.zeros((0, *problem.realization_shape))
-    return np.concatenate(results)
+        return np.zeros((0, *problem.realization_shape)), []
+    return np.concatenate([r[0] for r in results]), [e for r in results for e in r[1]]
 
 
 def __getattr__(name: str) -> Any:

@@ -209,14 +209,14 @@ def evaluate(
         theta = synthesize(goals)
         throughput = len(goals) / max(time.perf_counter() - t0, 1e-12)
     else:
-        from tqdm.auto import tqdm
+        from .progress import progress as bar
 
         synthesize(goals[:1])  # warm-up
         t0 = time.perf_counter()
         theta = np.concatenate(
             [
                 synthesize(goals[i : i + 1])
-                for i in tqdm(range(len(goals)), desc="per-goal", unit="goal", disable=not progress)
+                for i in bar(range(len(goals)), desc="per-goal", unit="goal", disable=not progress)
             ]
         )
         seconds = (time.perf_counter() - t0) / len(goals)

@@ -20,8 +20,18 @@ The rungs, cheapest first (:data:`RUNGS`):
 * ``direct-optimization``: BFGS through the surrogate from several starts (the best design, the
   problem's initial design, sampled designs), one simulation per start;
 * ``true-optimization``: BFGS through the true simulator, for a problem that declares its gradients
-  (:class:`amorsyn.problem.TrueGradients`); every evaluation is a true simulation, and every design
-  it evaluates is a candidate.
+  (:class:`amorsyn.problem.TrueGradients`), L-BFGS-B within the design bounds; every evaluation is
+  a counted true simulation, and the best design it evaluated is simulated once more by the
+  problem's own ``simulate`` before it is offered.
+
+One invariant holds every verdict: a goal's design, realization and verdict change only in
+:meth:`Ladder.try_designs`, which clips the designs into the bounds, simulates exactly those designs
+with the true simulator and judges those realizations. The design returned is the design simulated.
+
+Budget shares: each rung a goal climbs is given an equal share of what remains of the goal's
+budget (true simulations rounded up, and seconds) among the rungs still to run, itself included;
+what a rung leaves unspent passes on to the next ones. No listed rung is starved by an earlier one
+while budget remains, and the last rung may spend all that is left.
 """
 
 from __future__ import annotations
@@ -31,11 +41,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.optimize
 import torch
 from torch import Tensor, nn
 
 from . import data
-from .conditions import condition_args
+from .conditions import condition_args, realized
 from .evaluate import better, verdict_keys
 from .nets import as_float64, frozen
 from .optimize import clip_to_design_space, direct_optimize
@@ -128,38 +139,73 @@ class Ladder:
         self.passed = np.zeros(n, dtype=bool)
         self.sims = np.zeros(n, dtype=int)
         self.seconds = np.zeros(n)
+        self.errors = [""] * n
+        """Each goal's first simulator error ('' while none failed)."""
+        self.failed_sims = np.zeros(n, dtype=int)
+        # the current rung's share of each goal's budget: the simulation count and seconds it ends at
+        self.sims_cap = np.full(n, self.budget_sims)
+        self.seconds_cap = np.full(n, np.inf if budget_seconds is None else float(budget_seconds))
 
     # ---- bookkeeping -------------------------------------------------------------------------
     def sims_left(self, i: int) -> int:
+        """True simulations the goal may still spend in the current rung."""
+        return int(min(self.budget_sims, self.sims_cap[i])) - int(self.sims[i])
+
+    def budget_left(self, i: int) -> int:
+        """True simulations left of the goal's whole budget."""
         return self.budget_sims - int(self.sims[i])
 
     def time_left(self, i: int, since: float) -> bool:
         spent = self.seconds[i] + time.perf_counter() - since
-        return self.budget_seconds is None or spent < self.budget_seconds
+        return spent < self.seconds_cap[i]
 
     def can_try(self, i: int) -> bool:
-        """The goal still fails and has true simulations and seconds left."""
+        """The goal still fails and has true simulations and seconds left in the current rung's share."""
         return not self.passed[i] and self.sims_left(i) > 0 and self.time_left(i, time.perf_counter())
 
+    def may_climb(self, i: int) -> bool:
+        """The goal still fails and has true simulations and seconds left of its whole budget."""
+        seconds_left = self.budget_seconds is None or self.seconds[i] < self.budget_seconds
+        return not self.passed[i] and self.budget_left(i) > 0 and seconds_left
+
+    def give(self, i: int, rungs_to_run: int) -> tuple[int, float | None]:
+        """Give the goal's next rung its share of what remains, one of ``rungs_to_run`` equal
+        shares (simulations rounded up); returns the simulations and seconds given."""
+        sims = -(-self.budget_left(i) // max(rungs_to_run, 1))
+        self.sims_cap[i] = self.sims[i] + sims
+        if self.budget_seconds is None:
+            return sims, None
+        seconds = max(self.budget_seconds - self.seconds[i], 0.0) / max(rungs_to_run, 1)
+        self.seconds_cap[i] = self.seconds[i] + seconds
+        return sims, seconds
+
     def simulate(self, rows: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        """True realizations of designs, one per row of ``rows`` (goal indices), each counted."""
+        """True realizations of designs, one per row of ``rows`` (goal indices), each counted; the
+        first simulator error of each goal is kept."""
         np.add.at(self.sims, rows, 1)
-        return data.simulate(self.problem, theta, goals=self.goals[rows])
+        u, errors = data.simulate_with_errors(self.problem, theta, goals=self.goals[rows])
+        for i, error in zip(rows, errors, strict=True):
+            if error:
+                self.failed_sims[i] += 1
+                self.errors[i] = self.errors[i] or error
+        return u
 
     def keys_of(self, i: int, theta: np.ndarray, u: np.ndarray) -> np.ndarray:
         goals = np.repeat(self.goals[i : i + 1], len(theta), axis=0)
         return verdict_keys(self.problem, theta, u, goals, tolerance=self.tolerance)
 
-    def offer(self, i: int, theta: np.ndarray, u: np.ndarray, keys: np.ndarray | None = None) -> bool:
-        """Keep the best of simulated designs ``(m, *design_shape)`` for goal ``i`` if it ranks
-        before the goal's best; returns whether it did."""
-        keys = self.keys_of(i, theta, u) if keys is None else keys
+    def try_designs(self, i: int, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Clip designs ``(m, *design_shape)`` for goal ``i`` into the bounds, simulate exactly
+        those (counted), and keep the best if it ranks before the goal's best. The only place a
+        goal's design, realization or verdict changes. Returns (designs, realizations, keys)."""
+        theta = clip_to_design_space(self.problem, np.asarray(theta, dtype=np.float64))
+        u = self.simulate(np.full(len(theta), i), theta)
+        keys = self.keys_of(i, theta, u)
         j = int(np.lexsort(keys.T[::-1])[0])
-        if not better(keys[j : j + 1], self.keys[i : i + 1])[0]:
-            return False
-        self.theta[i], self.u[i], self.keys[i] = theta[j], u[j], keys[j]
-        self.passed[i] = keys[j, 0] == 0
-        return True
+        if better(keys[j : j + 1], self.keys[i : i + 1])[0]:
+            self.theta[i], self.u[i], self.keys[i] = theta[j], u[j], keys[j]
+            self.passed[i] = keys[j, 0] == 0
+        return theta, u, keys
 
     def verify_designs(self) -> None:
         """Simulate the first design of every goal (one true simulation each) and judge it."""
@@ -182,7 +228,7 @@ class Ladder:
     def candidates_rung(self, i: int) -> None:
         others = self.candidates[i, 1 : 1 + self.sims_left(i)]
         if len(others):
-            self.offer(i, others, self.simulate(np.full(len(others), i), others))
+            self.try_designs(i, others)
 
     def _surrogate_bfgs(
         self,
@@ -206,7 +252,7 @@ class Ladder:
 
     def refine_rung(self, i: int) -> None:
         theta = self._surrogate_bfgs(self.problem.refinement_problem(), i, self.theta[i], self.settings.refine_steps)
-        self.offer(i, theta, self.simulate(np.array([i]), theta))
+        self.try_designs(i, theta)
 
     def corrections_rung(self, i: int) -> None:
         """Proposals through the surrogate shifted by its misfit at the current design, judged by the
@@ -234,11 +280,8 @@ class Ladder:
                 proposal = self._surrogate_bfgs(
                     objective, i, theta, steps, realize=lambda d, *c, m=misfit: base(d, *c) + m
                 )[0]
-            trial = clip_to_design_space(self.problem, theta + step * (proposal - theta))[None]
-            u_trial = self.simulate(np.array([i]), trial)
+            trial, u_trial, trial_keys = self.try_designs(i, (theta + step * (proposal - theta))[None])
             made += 1
-            trial_keys = self.keys_of(i, trial, u_trial)
-            self.offer(i, trial, u_trial, trial_keys)
             fresh = bool(better(trial_keys, keys)[0])
             if fresh:
                 theta, u, keys, step = trial[0], u_trial[0], trial_keys, 1.0
@@ -259,28 +302,63 @@ class Ladder:
         theta = np.concatenate(
             [self._surrogate_bfgs(objective, i, s, self.settings.optimize_steps) for s in starts[:n_starts]]
         )
-        self.offer(i, theta, self.simulate(np.full(len(theta), i), theta))
+        self.try_designs(i, theta)
 
     def true_optimization_rung(self, i: int) -> None:
-        """BFGS through the true simulator's own gradients; each evaluation is one counted true
-        simulation and offers the design it evaluated."""
+        """BFGS through the true simulator's own gradients, each evaluation one counted true
+        simulation; within the design bounds, L-BFGS-B, whose every evaluation lies inside them
+        (BFGS steps past a bound, and a clipped design is not the one it evaluated). The best
+        design evaluated is then simulated by the problem's ``simulate`` (one more, kept in
+        reserve) and offered: the verdict is of exactly that design and that simulation."""
         realize = true_realization_model(self.problem)
         assert realize is not None
-        t0, seen_theta, seen_u = time.perf_counter(), [], []
+        t0, best = time.perf_counter(), {"keys": self.keys[i : i + 1].copy(), "theta": None}
+        reserve = 1  # the confirming simulation of the best design
 
         def counted(design: Tensor, *conditions: Tensor) -> Tensor:
-            if self.sims_left(i) < len(design) or not self.time_left(i, t0) or self.passed[i]:
+            if self.sims_left(i) - reserve < len(design) or not self.time_left(i, t0):
                 raise _BudgetSpent
+            if best["theta"] is not None and best["keys"][0, 0] == 0:
+                raise _BudgetSpent  # a design that passes has been found: confirm it
             self.sims[i] += len(design)
             out = realize(design, *conditions)
-            seen_theta.append(design.detach().numpy().copy())
-            seen_u.append(out.detach().numpy().copy())
-            self.offer(i, clip_to_design_space(self.problem, seen_theta[-1]), seen_u[-1])
+            theta, u = design.detach().numpy().copy(), out.detach().numpy().copy()
+            keys = self.keys_of(i, theta, u)
+            j = int(np.lexsort(keys.T[::-1])[0])
+            if better(keys[j : j + 1], best["keys"])[0]:
+                best["keys"], best["theta"] = keys[j : j + 1], theta[j : j + 1]
             return out
 
         try:
-            self._surrogate_bfgs(
-                self.problem.optimization_problem(), i, self.theta[i], self.settings.true_steps, realize=counted
-            )
+            if self.problem.design_bounds() is None:
+                objective = self.problem.optimization_problem()
+                self._surrogate_bfgs(objective, i, self.theta[i], self.settings.true_steps, realize=counted)
+            else:
+                self._bounded_bfgs(i, counted)
         except _BudgetSpent:
             pass
+        if best["theta"] is not None and self.sims_left(i) > 0:
+            self.try_designs(i, best["theta"])
+
+    def _bounded_bfgs(self, i: int, realize: Callable[..., Tensor]) -> None:
+        """L-BFGS-B on the optimization objective in the design space, from the goal's best design."""
+        objective, shape = self.problem.optimization_problem(), self.problem.design_shape
+        bounds = self.problem.design_bounds()
+        assert bounds is not None
+        low, high = (np.broadcast_to(np.asarray(b, dtype=np.float64), shape).ravel() for b in bounds)
+        goal = torch.as_tensor(self.goals[i : i + 1])
+
+        def value_and_grad(x: np.ndarray) -> tuple[float, np.ndarray]:
+            theta = torch.tensor(x.reshape(1, *shape), dtype=torch.float64, requires_grad=True)
+            cost = objective.cost(theta, realized(objective, realize, theta, goal), goal).sum()
+            (grad,) = torch.autograd.grad(cost, theta)
+            return float(cost.detach()), grad.numpy().ravel()
+
+        scipy.optimize.minimize(
+            value_and_grad,
+            np.clip(self.theta[i].ravel(), low, high),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=scipy.optimize.Bounds(low, high),
+            options={"maxiter": self.settings.true_steps, "gtol": self.settings.gtol},
+        )

@@ -62,7 +62,7 @@ def direct_optimize(
         method: passed to ``scipy.optimize.minimize`` (the paper's BFGS).
         progress: show a tqdm progress bar over the goals.
     """
-    from tqdm.auto import tqdm
+    from .progress import progress as bar
 
     realize, goals, start = _setup(problem, realize, g, theta0)
     start = start.numpy()
@@ -74,7 +74,7 @@ def direct_optimize(
     options = {"gtol": gtol}
     if maxiter is not None:
         options["maxiter"] = int(maxiter)
-    for i in tqdm(range(len(goals)), desc=method, unit="goal", disable=not progress, dynamic_ncols=True):
+    for i in bar(range(len(goals)), desc=method, unit="goal", disable=not progress):
         gi = goals[i : i + 1]
 
         def value_and_grad(x: np.ndarray, gi: Tensor = gi) -> tuple[float, np.ndarray]:

@@ -178,7 +178,7 @@ def train_loop(
     Returns:
         The members' histories and best epochs, and the seconds spent (over all resumed runs).
     """
-    from tqdm.auto import tqdm
+    from .progress import progress as progress_bar
 
     device = training_device(config)
     stacked = seeds is not None
@@ -212,12 +212,11 @@ def train_loop(
             histories, best, best_state = state["histories"], state["best"], state["best_state"]
             best_epochs, first_epoch, elapsed = state["best_epochs"], state["epoch"] + 1, state["seconds"]
     t0 = time.perf_counter() - elapsed
-    bar = tqdm(
+    bar = progress_bar(
         range(first_epoch, config.epochs),
         desc=desc,
         unit="epoch",
         disable=not progress,
-        dynamic_ncols=True,
         initial=first_epoch,
         total=config.epochs,
     )

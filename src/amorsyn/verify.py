@@ -33,13 +33,16 @@ ENCODER = "encoder"
 
 @dataclass
 class RungRecord:
-    """What one rung did: goals that ran it, goals it passed, true simulations and seconds it took."""
+    """What one rung did: goals that ran it, goals it passed, true simulations and seconds it took,
+    and the true simulations (and seconds, under a time budget) it was given over those goals."""
 
     rung: str
     tried: int
     passed: int
     simulations: int
     seconds: float
+    given_simulations: int = 0
+    given_seconds: float | None = None
 
 
 @dataclass
@@ -58,6 +61,8 @@ class VerifiedSynthesis:
         true_cost: L_g on the true realizations; primary: the primary metric per goal (NaN where
             it has none).
         simulations, seconds: true simulations and seconds spent per goal.
+        failed_simulations: true simulations per goal that failed (NaN realizations).
+        errors: each goal's first simulator error ('' where none failed).
         records: one per rung, in the order they ran, the encoder first.
     """
 
@@ -77,6 +82,12 @@ class VerifiedSynthesis:
     seconds: np.ndarray = field(repr=False)
     records: list[RungRecord]
     tails: dict[str, float]
+    failed_simulations: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int), repr=False)
+    errors: list[str] = field(default_factory=list)
+
+    def first_error(self) -> str:
+        """The first simulator error of any goal ('' where every simulation ran)."""
+        return next((e for e in self.errors if e), "")
 
     def summary(self) -> dict[str, Any]:
         n = len(self.passed)
@@ -86,6 +97,9 @@ class VerifiedSynthesis:
             "failed": int(n - self.passed.sum()),
             "mean_simulations": float(self.simulations.mean()) if n else 0.0,
             "max_simulations": int(self.simulations.max()) if n else 0,
+            "simulations": int(self.simulations.sum()),
+            "failed_simulations": int(self.failed_simulations.sum()),
+            "first_error": self.first_error(),
             "mean_seconds": float(self.seconds.mean()) if n else 0.0,
             "total_seconds": float(self.seconds.sum()),
             "tails": {k: _json_float(v) for k, v in self.tails.items()},
@@ -102,7 +116,9 @@ class VerifiedSynthesis:
                 "true_cost": _json_float(self.true_cost[i]),
                 self.primary_metric: _json_float(self.primary[i]),
                 "simulations": int(self.simulations[i]),
+                "failed_simulations": int(self.failed_simulations[i]) if len(self.failed_simulations) else 0,
                 "seconds": float(self.seconds[i]),
+                "simulator_error": self.errors[i] if self.errors else "",
             }
             for i in range(len(self.passed))
         ]
@@ -132,7 +148,7 @@ class VerifiedSynthesis:
         """The ladder's summary: goals passed at each rung, simulations, cumulative time."""
         n = len(self.passed)
         lines = [
-            f"{'rung':<20} {'tried':>6} {'passed':>7} {'passed so far':>14} {'true sims':>10} "
+            f"{'rung':<20} {'tried':>6} {'passed':>7} {'passed so far':>14} {'sims given':>11} {'true sims':>10} "
             f"{'seconds':>9} {'cumulative s':>13}"
         ]
         so_far, elapsed = 0, 0.0
@@ -140,14 +156,19 @@ class VerifiedSynthesis:
             so_far += r.passed
             elapsed += r.seconds
             lines.append(
-                f"{r.rung:<20} {r.tried:>6} {r.passed:>7} {f'{so_far}/{n}':>14} {r.simulations:>10} "
-                f"{r.seconds:>9.3f} {elapsed:>13.3f}"
+                f"{r.rung:<20} {r.tried:>6} {r.passed:>7} {f'{so_far}/{n}':>14} {r.given_simulations:>11} "
+                f"{r.simulations:>10} {r.seconds:>9.3f} {elapsed:>13.3f}"
             )
         s = self.summary()
         lines.append(
             f"{s['passed']}/{n} goals pass; per goal {s['mean_simulations']:.2f} true simulations "
             f"(at most {s['max_simulations']}) and {s['mean_seconds']:.4f} s on average"
         )
+        if s["failed_simulations"]:
+            lines.append(
+                f"{s['failed_simulations']} of {s['simulations']} true simulations failed; "
+                f"the first error: {s['first_error']}"
+            )
         return "\n".join(lines)
 
 
@@ -236,7 +257,7 @@ def synthesize_verified(
         settings: how hard each rung tries (:class:`amorsyn.ladder.RungSettings`).
         progress: a progress bar per rung.
     """
-    from tqdm.auto import tqdm
+    from .progress import progress as bar
 
     goals = problem.check_goals(goals)
     settings = settings or RungSettings()
@@ -272,13 +293,17 @@ def synthesize_verified(
     first = time.perf_counter() - t0
     ladder.seconds += first / max(n, 1)  # one batch for every goal: each its share
     passed_at = np.where(ladder.passed, ENCODER, "failed").astype(object)
-    records = [RungRecord(ENCODER, n, int(ladder.passed.sum()), n, first)]
-    for rung in rungs:
-        todo = [i for i in range(n) if ladder.can_try(i)]
+    records = [RungRecord(ENCODER, n, int(ladder.passed.sum()), n, first, n, None)]
+    for k, rung in enumerate(rungs):
+        todo = [i for i in range(n) if ladder.may_climb(i)]
         sims0, seconds0, passed0 = int(ladder.sims.sum()), float(ladder.seconds.sum()), ladder.passed.copy()
-        for i in tqdm(todo, desc=rung, unit="goal", disable=not progress or not todo, dynamic_ncols=True):
+        given_sims, given_seconds = 0, 0.0
+        for i in bar(todo, desc=rung, unit="goal", disable=not progress or not todo):
+            sims, seconds = ladder.give(i, len(rungs) - k)  # an equal share of what remains
+            given_sims, given_seconds = given_sims + sims, given_seconds + (seconds or 0.0)
             start = time.perf_counter()
-            ladder.run(rung, i)
+            if ladder.can_try(i):
+                ladder.run(rung, i)
             ladder.seconds[i] += time.perf_counter() - start
         newly = ladder.passed & ~passed0
         passed_at[newly] = rung
@@ -289,13 +314,15 @@ def synthesize_verified(
                 int(newly.sum()),
                 int(ladder.sims.sum()) - sims0,
                 float(ladder.seconds.sum()) - seconds0,
+                given_sims,
+                given_seconds if budget_seconds is not None else None,
             )
         )
     stopped = [
         ""
         if ladder.passed[i]
         else "true-simulation budget"
-        if ladder.sims_left(i) <= 0
+        if ladder.budget_left(i) <= 0
         else "time budget"
         if budget_seconds is not None and ladder.seconds[i] >= budget_seconds
         else "every rung tried"
@@ -319,4 +346,6 @@ def synthesize_verified(
         seconds=ladder.seconds.copy(),
         records=records,
         tails=tails(problem, ladder.theta, ladder.u, goals, tolerance=tolerance, primary=primary),
+        failed_simulations=ladder.failed_sims.copy(),
+        errors=list(ladder.errors),
     )

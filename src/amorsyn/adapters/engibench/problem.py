@@ -207,11 +207,11 @@ class EngiBenchProblem(AbstractProblem):
     def optimizer_designs(self, g: np.ndarray, max_iter: int | None = None, *, progress: bool = False) -> np.ndarray:
         """The reference method: EngiBench's optimizer run for each goal's conditions (``max_iter``:
         its iteration limit, default the problem's). ``progress``: a progress bar over the goals."""
-        from tqdm.auto import tqdm
+        from ...progress import progress as bar
 
         conditions = np.asarray(self.conditions(np.asarray(g)))
-        bar = tqdm(conditions, desc="EngiBench optimizer", unit="condition", disable=not progress)
-        return np.stack([self.optimize_one(c, max_iter=max_iter)[0] for c in bar])
+        steps = bar(conditions, desc="EngiBench optimizer", unit="condition", disable=not progress)
+        return np.stack([self.optimize_one(c, max_iter=max_iter)[0] for c in steps])
 
     warm_start_solves: ClassVar[int] = 0
     """True simulations EngiBench's ``optimize`` spends on a warm start before its first recorded
@@ -223,7 +223,7 @@ class EngiBenchProblem(AbstractProblem):
         """EngiBench's optimizer warm-started from each design, stopped after at most ``simulations``
         true simulations (its warm start's and one per iteration); (designs, simulations each used:
         fewer where it converged first). ``progress``: a progress bar over the designs."""
-        from tqdm.auto import tqdm
+        from ...progress import progress as bar
 
         iterations = simulations - self.warm_start_solves
         if iterations < 1:
@@ -233,7 +233,7 @@ class EngiBenchProblem(AbstractProblem):
         low, high = self.design_bounds()
         out, used = [], []
         pairs = zip(np.asarray(theta, dtype=np.float64), np.asarray(self.conditions(g)), strict=True)
-        for design, c in tqdm(
+        for design, c in bar(
             pairs, total=len(theta), desc="warm-started optimizer", unit="design", disable=not progress
         ):
             final, history = self.optimize_one(c, start=np.clip(design, low, high), max_iter=iterations)

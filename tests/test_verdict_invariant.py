@@ -1,0 +1,163 @@
+"""One invariant behind every verdict: it is computed from the true simulation of exactly the design
+returned. Each rung of the verified ladder (alone and all together), each evaluation route and each
+shipped problem is run, and every returned design is simulated again by a fresh problem: the
+realization must be the one reported, bit for bit, and the verdict the one the success test gives.
+
+Problems: a planar 3-link arm whose obstacle is a goal condition (tests/arm_problem.py, written as
+a new user writes one, with true gradients and joint angles bounded at -pi/pi), a ramp whose
+optimum sits on its upper bound, and the shipped soft robot and extruder path with their models.
+"""
+
+import numpy as np
+import pytest
+import torch
+from torch import Tensor, nn
+
+from amorsyn import data
+from amorsyn.evaluate import (
+    candidates_method,
+    evaluate,
+    nearest_neighbour_method,
+    network_method,
+    optimization_method,
+    per_goal_primary,
+    score,
+    true_optimization_method,
+)
+from amorsyn.ladder import RUNGS, RungSettings
+from amorsyn.problem import AbstractProblem
+from amorsyn.verify import synthesize_verified
+from arm_problem import ThreeLinkArm, reachable_goals
+
+N_GOALS = 200
+QUICK = RungSettings(refine_steps=10, correction_steps=5, starts=2, optimize_steps=20, true_steps=10)
+RUNG_SETS = [(r,) for r in RUNGS] + [RUNGS]
+
+
+def contradictions(problem: AbstractProblem, result, goals: np.ndarray, tolerance=None) -> dict[str, int]:
+    """Re-simulate every returned design with a fresh problem: goals whose verdict or realization
+    disagrees with what was reported."""
+    fresh = type(problem)(**problem.config())
+    u = data.simulate(fresh, result.theta.copy(), goals=goals)
+    passed = fresh.succeeded(result.theta, u, goals, tolerance=tolerance)
+    same_u = np.array([np.array_equal(a, b, equal_nan=True) for a, b in zip(u, result.u, strict=True)])
+    return {
+        "goals": len(goals),
+        "passed": int(result.passed.sum()),
+        "contradicted": int((passed != result.passed).sum()),
+        "realization differs": int((~same_u).sum()),
+    }
+
+
+@pytest.fixture(scope="module")
+def arm_models():
+    from amorsyn.candidates import fit_candidates
+    from amorsyn.testing import sample_dataset
+    from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
+
+    torch.manual_seed(0)
+    problem = ThreeLinkArm()
+    train, val, _ = sample_dataset(problem, 1500, seed=0).split((1300, 200, 0))
+    config = TrainConfig(epochs=12, batch_size=64, lr=3e-3)
+    surrogate = fit_surrogate(problem, train, val, config, progress=False).model
+    heads = fit_candidates(problem, surrogate, train, val, config.replace(epochs=6), k=3, progress=False).model
+    encoder = fit_encoder(problem, surrogate, train, val, config.replace(epochs=6), progress=False).model
+    return problem, surrogate, heads, encoder, train
+
+
+@pytest.mark.parametrize("rungs", RUNG_SETS, ids=["+".join(r) if len(r) < 5 else "every-rung" for r in RUNG_SETS])
+def test_no_verdict_of_the_ladder_is_contradicted_on_the_arm(arm_models, rungs):
+    problem, surrogate, heads, _, _ = arm_models
+    goals = reachable_goals(N_GOALS)
+    result = synthesize_verified(problem, heads, goals, surrogate=surrogate, rungs=rungs, budget_sims=6, settings=QUICK)
+    table = contradictions(problem, result, goals)
+    assert table["contradicted"] == 0 and table["realization differs"] == 0, table
+    assert ((result.theta >= -np.pi) & (result.theta <= np.pi)).all()
+    print(f"three-link-arm {'+'.join(rungs)}: {table}")
+    if "true-optimization" in rungs:  # the test sees goals pass, not only goals fail
+        assert table["passed"] > result.records[0].passed
+
+
+class Ramp(AbstractProblem):
+    """u = theta on [0, 1]; goals past 1 put the optimum on the upper bound, where BFGS steps out."""
+
+    name = "ramp"
+    design_shape = realization_shape = goal_shape = (1,)
+    primary_metric = ("mean_abs_error", "min")
+    success_tolerance = 0.05**2
+
+    def sample(self, n, rng):
+        return rng.uniform(0.0, 1.0, (n, 1))
+
+    def simulate(self, theta):
+        return np.asarray(theta, dtype=np.float64).copy()
+
+    def goal(self, theta, u, rng):
+        return np.asarray(u)
+
+    def design_bounds(self):
+        return np.zeros(1), np.ones(1)
+
+    def true_realization_model(self):
+        return lambda theta: theta
+
+    def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
+        return ((u - g) ** 2).sum(1)
+
+    def metrics(self, theta, u, g):
+        ok = self.simulated_rows(u)
+        return {"mean_abs_error": float(np.abs(u[ok] - g[ok]).mean()) if ok.any() else float("nan")}
+
+    def make_surrogate(self, data=None, **architecture) -> nn.Module:
+        return nn.Identity()
+
+    def make_encoder(self, data=None, **architecture) -> nn.Module:
+        return nn.Identity()
+
+
+@pytest.mark.parametrize("rungs", [("refine",), ("corrections",), ("direct-optimization",), ("true-optimization",)])
+def test_an_optimum_on_a_bound_is_judged_where_it_is_clipped(rungs):
+    # goals in [0.905, 1.295]: only those within 0.05 of the bound pass, at the bound itself
+    problem, goals = Ramp(), np.linspace(0.905, 1.295, 40)[:, None]
+    result = synthesize_verified(
+        problem, lambda g: np.full_like(g, 0.5), goals, surrogate=nn.Identity(), rungs=rungs, budget_sims=8
+    )
+    table = contradictions(problem, result, goals)
+    print(f"ramp {'+'.join(rungs)}: {table}")
+    assert table["contradicted"] == 0 and table["realization differs"] == 0, table
+    assert (result.theta <= 1.0).all() and result.passed.tolist() == (goals[:, 0] < 1.05).tolist()
+
+
+def test_every_evaluation_route_scores_the_designs_it_returns(arm_models):
+    problem, surrogate, heads, encoder, train = arm_models
+    goals = reachable_goals(60, seed=11)
+    routes = {
+        "encoder": network_method(encoder),
+        "candidates": candidates_method(problem, heads, surrogate),
+        "direct-optimization": optimization_method(problem, surrogate, maxiter=20),
+        "direct-optimization-batched": optimization_method(problem, surrogate, batched=True, maxiter=20),
+        "true-optimization": true_optimization_method(problem, maxiter=20),
+        "nearest-neighbour": nearest_neighbour_method(problem, train),
+    }
+    for name, method in routes.items():
+        result = evaluate(problem, method, goals, timing_repeats=1)
+        u = data.simulate(ThreeLinkArm(), result.theta.copy(), goals=goals)
+        assert np.array_equal(u, result.u, equal_nan=True), name
+        assert score(problem, result.theta, u, goals) == result.metrics, name
+        assert np.array_equal(per_goal_primary(problem, result.theta, u, goals), result.primary, equal_nan=True)
+
+
+@pytest.mark.parametrize("model", ["soft-robot", "extruder-path-carbon-fiber"])
+def test_no_verdict_is_contradicted_on_the_shipped_problems(model):
+    from amorsyn.runs import load_companion_surrogate, load_model, resolve_model
+    from amorsyn.testing import sample_dataset
+
+    path = resolve_model(model, model)
+    encoder, problem, _ = load_model(path)
+    surrogate = load_companion_surrogate(path.parent, problem)
+    goals = problem.evaluation_goals(sample_dataset(problem, 6, seed=3))[:6]
+    settings = RungSettings(refine_steps=5, correction_steps=3, starts=2, optimize_steps=10, true_steps=5)
+    result = synthesize_verified(problem, encoder, goals, surrogate=surrogate, budget_sims=4, settings=settings)
+    table = contradictions(problem, result, goals)
+    print(f"{model} every rung: {table}")
+    assert table["contradicted"] == 0 and table["realization differs"] == 0, table
