@@ -146,3 +146,62 @@ def test_reproduce_jobs_start_no_more_workers_than_cores(monkeypatch, capsys):
     jobs.run_jobs(["a", "b"], ran.append, workers=1000, worker=print)  # capped to 1: in this process
     assert ran == ["a", "b"]
     assert capsys.readouterr().err.strip() == "amorsyn: using 1 worker processes, not 1000 (1 cores available)"
+
+
+def test_a_lost_dask_scheduler_is_one_line_on_stderr_of_the_command(tmp_path):
+    """The command line, with a scheduler in its own process killed mid-run: amorsyn's one line,
+    none of distributed's or tornado's tracebacks (they go to the Dask log file)."""
+    import socket
+    import subprocess
+    import sys
+
+    pytest.importorskip("distributed")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen(
+        [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port)]
+        + ["--dashboard-address", ":0"],
+        **quiet,
+    )
+    worker = subprocess.Popen(
+        [sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1", "--no-dashboard"], **quiet
+    )
+    out = tmp_path / "d"
+    try:
+        run = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "amorsyn",
+                "generate",
+                "toy_problems:SlowBallistic",
+                "--n",
+                "400",
+                "--shard-size",
+                "4",
+                "--out",
+                str(out),
+                "--scheduler",
+                address,
+                "--quiet",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "AMORSYN_DASK_LOG": str(tmp_path / "dask.log")},
+        )
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list(out.glob("shard-*.npz"))) < 2 and run.poll() is None:
+            time.sleep(0.05)
+        scheduler.kill()
+        _, err = run.communicate(timeout=120)
+    finally:
+        for p in (scheduler, worker):
+            p.kill()
+            p.wait()
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert run.returncode == 2 and len(lines) == 1, err
+    assert lines[0].startswith(f"amorsyn generate: error: lost the Dask scheduler at {address}")

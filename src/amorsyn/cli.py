@@ -260,6 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--maxiter", type=int, help="BFGS iteration limit")
     add_network_options(p)
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--quiet", action="store_true", help="no progress bars or notes on stderr")
     add_problem_options(p)
     p.set_defaults(func=cmd_evaluate)
 
@@ -273,6 +274,7 @@ def build_parser() -> argparse.ArgumentParser:
         "condition its simulator (an EngiBench load, say); required there, refused elsewhere",
     )
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--quiet", action="store_true", help="no summary line; errors still print")
     add_problem_options(p)
     p.set_defaults(func=cmd_simulate)
 
@@ -303,6 +305,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--tolerance", type=float, help="with --verify: tolerance of the success test (default: the problem's)"
     )
+    p.add_argument("--quiet", action="store_true", help="no progress bars or ladder table: the final line only")
     add_problem_options(p)
     p.set_defaults(func=cmd_synthesize)
 

@@ -42,10 +42,12 @@ def load_npy(path: Path, what: str) -> np.ndarray:
 
 def cmd_train(args: argparse.Namespace) -> int:
     from .data import load
+    from .files import check_writable_directory
     from .runs import load_model, save_model
     from .splits import choose
     from .train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
 
+    check_writable_directory(Path(args.out), "run directory")
     problem = dataset_problem(args.problem, Path(args.data), args)
     dataset = load(Path(args.data))
     (train, val, _), split, split_line = choose(dataset, Path(args.data), args.split)
@@ -160,9 +162,16 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     else:
         synthesize, surrogate = network_synthesizer(args, problem, model)
         batched = not args.refine_steps
-    print(f"{split_line}; evaluating {len(goals)} test goals", file=sys.stderr)  # stdout is the JSON
+    if not args.quiet:
+        print(f"{split_line}; evaluating {len(goals)} test goals", file=sys.stderr)  # stdout is the JSON
     result = evaluate(
-        problem, synthesize, goals, batched=batched, workers=args.workers, progress=True, timing_repeats=timing_repeats
+        problem,
+        synthesize,
+        goals,
+        batched=batched,
+        workers=args.workers,
+        progress=not args.quiet,
+        timing_repeats=timing_repeats,
     )
     ranked = best_of_candidates(args, problem, model, surrogate, goals)
     summary = {
@@ -177,9 +186,21 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         **result.summary(),
         **ranked,
     }
+    failed = int(result.metrics["simulation_failures"])
+    if failed:
+        summary["first_simulator_error"] = result.first_error()
     text = json.dumps(finite_or_null(summary), indent=2)  # strict JSON: a NaN metric is null
     atomic_write_text(Path(args.out), text)
     print(text)
+    if failed == len(goals):
+        print(
+            f"amorsyn evaluate: error: every one of the {failed} simulations failed; the first error: "
+            f"{result.first_error()}",
+            file=sys.stderr,
+        )
+        return 3
+    if failed:
+        print(f"{failed} of {len(goals)} simulations failed; the first error: {result.first_error()}", file=sys.stderr)
     return 0
 
 
@@ -209,7 +230,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
     from .conditions import is_conditioned
-    from .data import atomic_save_npy, simulate
+    from .data import atomic_save_npy, simulate_with_errors
     from .executors import check_workers
     from .files import check_writable
 
@@ -227,22 +248,31 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     elif args.goals is not None:
         raise UsageError(f"{args.problem}'s simulator takes no conditions: --goals applies to conditioned problems")
     t0 = time.perf_counter()
-    u = simulate(problem, theta, workers=args.workers, goals=goals)
+    u, errors = simulate_with_errors(problem, theta, workers=args.workers, goals=goals)
     failed = int((~np.isfinite(u.reshape(len(u), -1)).all(axis=1)).sum())
     atomic_save_npy(Path(args.out), u)
-    print(
-        f"{args.out}: {len(u)} realizations {tuple(u.shape)} in {time.perf_counter() - t0:.2f} s"
-        + (f", {failed} failed (NaN rows)" if failed else "")
-    )
+    if not args.quiet:
+        print(
+            f"{args.out}: {len(u)} realizations {tuple(u.shape)} in {time.perf_counter() - t0:.2f} s"
+            + (f", {failed} failed (NaN rows)" if failed else "")
+        )
+    if failed:
+        first = next((e for e in errors if e), "simulation failed (non-finite realization)")
+        print(f"amorsyn simulate: {failed} of {len(u)} simulations failed; the first error: {first}", file=sys.stderr)
     return 0 if not failed else 3
 
 
 def cmd_synthesize(args: argparse.Namespace) -> int:
     from .candidates import CandidateEncoder, ranked_candidates, refine_candidates
     from .data import atomic_save_npy
+    from .files import check_writable
     from .optimize import clip_to_design_space
     from .runs import load_model, resolve_model
 
+    check_writable(Path(args.out), "designs file")
+    if args.verify:
+        for path in verdict_paths(Path(args.out)):
+            check_writable(path, "verdicts file")
     problem = problem_from_args(args.problem, None, args)
     model_path = resolve_model(args.model, args.problem)
     args.model = str(model_path.parent if model_path.name == "model.pt" else model_path)
@@ -272,10 +302,11 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
         theta = synthesize(goals)
     theta = clip_to_design_space(problem, theta)
     atomic_save_npy(Path(args.out), theta)
-    print(
-        f"{args.out}: {len(theta)} designs {tuple(theta.shape)} from {meta['role']} at {model_path} "
-        f"in {time.perf_counter() - t0:.3f} s"
-    )
+    if not args.quiet:
+        print(
+            f"{args.out}: {len(theta)} designs {tuple(theta.shape)} from {meta['role']} at {model_path} "
+            f"in {time.perf_counter() - t0:.3f} s"
+        )
     return 0
 
 
@@ -317,7 +348,7 @@ def verified_synthesis(args: argparse.Namespace, problem, model, goals, model_pa
         budget_seconds=args.budget_seconds,
         tolerance=args.tolerance,
         settings=settings,
-        progress=True,
+        progress=not args.quiet,
     )
     out = Path(args.out)
     verdicts_json, verdicts_csv = verdict_paths(out)
@@ -326,11 +357,25 @@ def verified_synthesis(args: argparse.Namespace, problem, model, goals, model_pa
         verdicts_json, json.dumps(finite_or_null({"model": str(model_path), **result.to_dict()}), indent=2)
     )
     atomic_write_text(verdicts_csv, result.csv())
-    print(result.table())
+    if not args.quiet:
+        print(result.table())
     failed = int((~result.passed).sum())
     print(
         f"{out}: {len(result.theta)} verified designs {tuple(result.theta.shape)} from {model_path}; "
         f"verdicts in {verdicts_json} and {verdicts_csv}"
         + (f"; {failed} goals failed (best designs kept)" if failed else "")
     )
+    summary = result.summary()
+    if summary["simulations"] and summary["failed_simulations"] == summary["simulations"]:
+        print(
+            f"amorsyn synthesize: error: every one of the {summary['simulations']} true simulations failed; "
+            f"the first error: {summary['first_error']}",
+            file=sys.stderr,
+        )
+    elif summary["failed_simulations"] and args.quiet:
+        print(
+            f"{summary['failed_simulations']} of {summary['simulations']} true simulations failed; "
+            f"the first error: {summary['first_error']}",
+            file=sys.stderr,
+        )
     return 0 if not failed else 3

@@ -57,6 +57,12 @@ class Evaluation:
     tails: dict[str, float] | None = None
     primary: np.ndarray | None = field(default=None, repr=False)
     """Each goal's primary metric on its own (NaN where it has none), behind ``tails``."""
+    errors: list[str] = field(default_factory=list, repr=False)
+    """Each goal's simulator error ('' where it was simulated)."""
+
+    def first_error(self) -> str:
+        """The first goal's simulator error ('' where every simulation ran)."""
+        return next((e for e in self.errors if e), "")
 
     def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -249,7 +255,7 @@ def judge(
 ) -> Evaluation:
     """Score designs already made (and timed) for ``goals``: re-simulate them with the true U and,
     with ``surrogate``, also report what it predicts for them."""
-    u = data.simulate(problem, theta, workers=workers, scheduler=scheduler, goals=goals)
+    u, errors = data.simulate_with_errors(problem, theta, workers=workers, scheduler=scheduler, goals=goals)
     primary = per_goal_primary(problem, theta, u, goals)
     result = Evaluation(
         score(problem, theta, u, goals),
@@ -260,6 +266,7 @@ def judge(
         true_cost=per_goal_cost(problem, theta, u, goals),
         tails=tails(problem, theta, u, goals, tolerance=tolerance, primary=primary),
         primary=primary,
+        errors=errors,
     )
     if surrogate is not None:
         u_hat = predict(surrogate, theta, *condition_args(problem, np.asarray(goals, dtype=np.float64)))

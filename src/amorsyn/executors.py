@@ -78,17 +78,19 @@ def open_executor(workers: int = 1, scheduler: str | None = None) -> Iterator[Ex
             from distributed import Client
         except ImportError as e:  # pragma: no cover - dask is a dependency
             raise DataError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from e
-        try:
-            client = Client(scheduler, timeout="5s")
-        except (OSError, TimeoutError) as e:
-            raise DataError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
-        try:
-            yield client.get_executor()
-        finally:
+        with dask_logs_to_file() as logs:
             try:
-                client.close(timeout=5)
-            except Exception:  # noqa: BLE001 - a lost scheduler cannot be closed cleanly; nothing is left to save
-                pass
+                client = Client(scheduler, timeout="5s")
+            except (OSError, TimeoutError) as e:
+                raise DataError(f"cannot reach the Dask scheduler at {scheduler}: {e}") from None
+            try:
+                yield client.get_executor()
+            finally:
+                try:
+                    client.close(timeout=5)
+                    logs.restore = client.status == "closed"
+                except Exception:  # noqa: BLE001 - a lost scheduler cannot be closed cleanly; nothing is left to save
+                    pass
     elif workers > 1:
         import multiprocessing as mp
 
@@ -102,6 +104,49 @@ def open_executor(workers: int = 1, scheduler: str | None = None) -> Iterator[Ex
             yield pool
     else:
         yield None
+
+
+DASK_LOG = "AMORSYN_DASK_LOG"
+"""Where the Dask client's own log goes (default: amorsyn-dask.log in the temporary directory)."""
+DASK_LOGGERS = ("distributed", "tornado", "asyncio", "bokeh")
+
+
+class _LogRoute:
+    restore = False
+
+
+@contextmanager
+def dask_logs_to_file() -> Iterator[_LogRoute]:
+    """Send what distributed, tornado and asyncio log while a Dask client is open to a log file,
+    not to stderr: losing the scheduler makes them print dozens of lines of tracebacks before the
+    one line that says what happened. The handlers are restored only after a clean close (set
+    ``restore``): a client whose scheduler is lost goes on logging from its own thread."""
+    import logging
+    import tempfile
+
+    path = os.environ.get(DASK_LOG) or os.path.join(tempfile.gettempdir(), "amorsyn-dask.log")
+    try:
+        handler: logging.Handler = logging.FileHandler(path, delay=True)
+    except OSError:
+        handler = logging.NullHandler()
+    handler.setFormatter(logging.Formatter("%(asctime)s %(name)s %(levelname)s %(message)s"))
+    saved = []
+    # distributed gives some of its child loggers handlers of their own (distributed.client, ...)
+    names = {n for n in logging.Logger.manager.loggerDict if n.split(".")[0] in DASK_LOGGERS} | set(DASK_LOGGERS)
+    for name in sorted(names):
+        logger = logging.getLogger(name)
+        saved.append((logger, logger.handlers[:], logger.propagate))
+        logger.handlers[:] = [handler] if name in DASK_LOGGERS else []
+        logger.propagate = name not in DASK_LOGGERS
+    route = _LogRoute()
+    try:
+        yield route
+    finally:
+        if route.restore:
+            for logger, handlers, propagate in saved:
+                logger.handlers[:] = handlers
+                logger.propagate = propagate
+            handler.close()
 
 
 def run_all(

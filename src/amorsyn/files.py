@@ -86,3 +86,12 @@ def check_writable(path: Path, what: str = "output") -> None:
             pass
     except OSError as e:
         raise OSError(f"cannot write {what} {path}: {e.strerror or type(e).__name__}") from None
+
+
+def check_writable_directory(path: Path, what: str = "output directory") -> None:
+    """:func:`check_writable` for a directory to be created or filled: the directory itself if it
+    exists, else the nearest existing one above it, must take a new file."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise OSError(f"{what} {path} is a file, expected a directory")
+    check_writable(path / ".amorsyn-write-check", what)
