@@ -80,5 +80,25 @@ def test_keys_a_writer_adds_to_the_description_are_covered_and_shipped_checkpoin
     meta = json.loads(raw["meta"])
     assert meta["meta_sha256"] == meta_digest(meta) == meta_digest({**meta, "meta_sha256": "x"})
     assert meta_digest({**meta, "environment": {"host": "a"}}) != meta_digest(meta)
-    legacy, _, legacy_meta = load_model(shipped_model("soft-robot"))  # written before descriptions had a checksum
-    assert legacy_meta["format"] == "amorsyn-checkpoint-1"
+    shipped_meta = load_model(shipped_model("soft-robot"))[2]  # re-saved in the current format
+    assert shipped_meta["format"] == "amorsyn-checkpoint-2" and shipped_meta["meta_sha256"] == meta_digest(shipped_meta)
+
+
+def test_a_checkpoint_relabelled_with_the_old_format_is_refused_until_resaved(tmp_path):
+    from amorsyn.runs import resave_checkpoint
+
+    p = Ballistic(reg_weight=0.5)
+    path = save_model(tmp_path, p.make_encoder(None), problem=p, role="encoder", train_config={"epochs": 1})
+
+    def downgrade(meta):  # the old format name, and an edited weight the old format would not see
+        meta.update(format="amorsyn-checkpoint-1", problem_config={**meta["problem_config"], "reg_weight": 9.0})
+        meta.pop("meta_sha256")
+
+    _rewrite_meta(path, downgrade)
+    with pytest.raises(CheckpointError, match=r"old format amorsyn-checkpoint-1.*re-save it: python -c") as e:
+        load_model(path)
+    assert "\n" not in str(e.value)
+    resave_checkpoint(path)  # the user's explicit trust
+    meta = read_checkpoint(path)[0]
+    assert meta["format"] == "amorsyn-checkpoint-2" and meta["problem_config"]["reg_weight"] == 9.0
+    load_model(path)

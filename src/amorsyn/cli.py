@@ -338,7 +338,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--compare-to",
         metavar="REPORT_DIR",
         help="then compare every method and metric with this report's results.json, in units of the combined "
-        "standard error; exit 1 if one is farther than --compare-threshold (a finished directory is not rerun)",
+        "standard error; exit 1 if one is farther than --compare-threshold, 2 if a report is not a reproduce "
+        "report (a finished directory is not rerun)",
     )
     p.add_argument("--compare-threshold", type=float, default=3.0, metavar="Z", help="|z| that disagrees (default 3)")
     p.add_argument("--quiet", action="store_true")

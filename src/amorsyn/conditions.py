@@ -13,7 +13,7 @@ from typing import Any, cast
 import numpy as np
 from torch import Tensor
 
-from .problem import AbstractProblem, Conditioned, ProblemError
+from .problem import AbstractProblem, Conditioned, ProblemError, check_conditions
 
 
 def is_conditioned(problem: Any) -> bool:
@@ -48,7 +48,9 @@ def goal_conditions(problem: AbstractProblem, g: Any) -> np.ndarray | None:
         return None
     if g is None:
         raise ProblemError(f"{problem.name} conditions its simulator on the goals: give the designs' goals")
-    return np.asarray(problem.conditions(np.asarray(g, dtype=np.float64)), dtype=np.float64)
+    conditions = np.asarray(problem.conditions(np.asarray(g, dtype=np.float64)), dtype=np.float64)
+    check_conditions(problem, conditions)
+    return conditions
 
 
 def simulate_under(problem: AbstractProblem, theta: np.ndarray, conditions: np.ndarray | None) -> np.ndarray:

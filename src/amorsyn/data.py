@@ -30,7 +30,7 @@ from .files import atomic_save_npy as atomic_save_npy
 from .files import atomic_torch_save as atomic_torch_save
 from .files import atomic_write_bytes as atomic_write_bytes
 from .files import atomic_write_text as atomic_write_text
-from .problem import AbstractProblem, Conditioned, ProblemError, SimulatedSamples
+from .problem import AbstractProblem, Conditioned, ProblemError, SimulatedSamples, check_conditions
 
 MANIFEST = "dataset.json"
 FORMAT = "amorsyn-dataset-1"
@@ -128,10 +128,10 @@ def simulate_shard(problem: AbstractProblem, seed: int, shard: int, size: int) -
     else:
         theta = problem.sample(size, shard_rng(seed, shard, 0))
         c = problem.sample_conditions(size, shard_rng(seed, shard, 2)) if isinstance(problem, Conditioned) else None
+        check_conditions(problem, c, "drawn conditions")
         t0 = time.perf_counter()
         u, errors = _simulate_safely(problem, theta, c)
-    seconds = time.perf_counter() - t0
-    ok = np.asarray(np.isfinite(u.reshape(len(u), -1)).all(axis=1))
+    seconds, ok = time.perf_counter() - t0, np.asarray(np.isfinite(u.reshape(len(u), -1)).all(axis=1))
     g = np.full((size, *problem.goal_shape), np.nan)
     if ok.any():
         g[ok] = conditioned_goal(problem, theta[ok], u[ok], shard_rng(seed, shard, 1), None if c is None else c[ok])

@@ -24,28 +24,26 @@ Two boxes describe the design space, each with one meaning:
   problem's encoder may map its output onto either box (``nets.BoxOutput``): onto the bounds, every
   encoder design is valid; onto the soft box, none leaves it.
 
-Hooks few problems need are optional protocols beside the class rather than methods of it, found
-by ``isinstance`` and checked by ``amorsyn.testing.check_problem`` where present:
-:class:`Calibratable` (``amorsyn calibrate``), :class:`Conditioned` (goals that condition the
-simulator), :class:`DeploymentGoals` (goals unlike the data's,
-for refinement rounds), :class:`TrueGradients` (the true simulator as a differentiable map, for
-``true-optimization`` and the verified ladder's last rung) and :class:`ExtraParts` (parts the
-report section reads beyond the method tables, on goal sets of the problem's own).
-``AbstractProblem`` itself holds the paper's minimum and the defaults of the hooks most problems
-meet, among them ``succeeded``, the success test of verified synthesis (:mod:`amorsyn.verify`).
+Hooks few problems need are optional protocols beside the class, found by ``isinstance`` and
+checked by ``amorsyn.testing.check_problem``: :class:`Calibratable`, :class:`Conditioned`,
+:class:`BoundedConditions`, :class:`DeploymentGoals`, :class:`TrueGradients`, :class:`ExtraParts`.
+``AbstractProblem`` holds the paper's minimum and the defaults most problems meet, among them
+``succeeded``, the success test of verified synthesis (:mod:`amorsyn.verify`).
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 import torch
 from torch import Tensor, nn
+
+from .sections import PanelFigure as PanelFigure
+from .sections import ReportSection as ReportSection
 
 if TYPE_CHECKING:
     from .config import ExtraPart
@@ -133,6 +131,29 @@ class Conditioned(Protocol):
     def conditions(self, g: Any) -> Any: ...
 
     def sample_conditions(self, n: int, rng: np.random.Generator) -> np.ndarray: ...
+
+
+@runtime_checkable
+class BoundedConditions(Protocol):
+    """A conditioned problem whose conditions have bounds of their own (an EngiBench volume
+    fraction in [0, 1]): ``condition_errors`` gives each row of ``(n, condition_dim)`` '' or why it
+    is out of bounds, and every way in (goals given to a command, generation, simulation, import)
+    refuses such rows. Problems without it take any finite conditions."""
+
+    def condition_errors(self, conditions: np.ndarray) -> list[str]: ...
+
+
+def check_conditions(problem: Any, conditions: np.ndarray | None, what: str = "goals") -> None:
+    """Raise a one-line :class:`ProblemError` if any row of ``conditions`` is out of the problem's bounds."""
+    if conditions is None or not isinstance(problem, BoundedConditions) or not len(conditions):
+        return
+    errors = problem.condition_errors(np.asarray(conditions, dtype=np.float64))
+    bad = [i for i, e in enumerate(errors) if e]
+    if bad:
+        raise ProblemError(
+            f"{len(bad)} of {len(errors)} {what} have conditions outside {problem.name}'s bounds "
+            f"(first: row {bad[0]}: {errors[bad[0]]})"
+        )
 
 
 @runtime_checkable
@@ -436,6 +457,8 @@ class AbstractProblem(ABC):
         return theta
 
     def check_goals(self, g: np.ndarray) -> np.ndarray:
+        """Goals as float64 ``(n, *goal_shape)``; raises on a wrong shape, non-finite or huge values,
+        or conditions outside the problem's own bounds (:class:`BoundedConditions`)."""
         g = _check_array(g, self.goal_shape, "goals")
         huge = np.abs(g).reshape(len(g), -1).max(axis=1) > GOAL_LIMIT
         if huge.any():  # the networks compute in float32: normalizing such a goal overflows to NaN
@@ -443,38 +466,12 @@ class AbstractProblem(ABC):
                 f"goals exceed {GOAL_LIMIT:g} in magnitude in {int(huge.sum())} rows "
                 f"(first: row {int(np.argmax(huge))}); the networks compute in float32"
             )
+        if isinstance(self, Conditioned):
+            check_conditions(self, self.conditions(g))
         return g
 
     def check_realizations(self, u: np.ndarray) -> np.ndarray:
         return _check_array(u, self.realization_shape, "realizations")
-
-
-@dataclass
-class PanelFigure:
-    """A figure a report section asks for: one row per goal, one column per design set, each
-    sample drawn by ``problem.draw`` from its stored true realization.
-
-    Attributes:
-        file: its file name under the report's ``figures/``.
-        goals: ``(k, *goal_shape)``.
-        designs, realizations: column title -> ``(k, *design_shape)`` and ``(k, *realization_shape)``.
-    """
-
-    file: str
-    goals: np.ndarray
-    designs: dict[str, np.ndarray]
-    realizations: dict[str, np.ndarray]
-
-
-@dataclass
-class ReportSection:
-    """A problem's section of ``results.md``: its markdown, the figures it shows (drawn by the
-    report before it writes the text) and tables it writes beside it (path under the reproduce
-    directory -> text)."""
-
-    markdown: str
-    figures: list[PanelFigure] = field(default_factory=list)
-    files: dict[str, str] = field(default_factory=dict)
 
 
 GOAL_LIMIT = 1e30

@@ -15,8 +15,9 @@ from .environment import library_versions  # re-exported: checkpoints record it
 from .problem import AbstractProblem
 
 FORMAT = "amorsyn-checkpoint-2"
-"""Checkpoints whose description is checksummed too (``meta_sha256``); ``LEGACY_FORMAT`` ones (the
-weights' checksum only) still load."""
+"""Checkpoints whose description is checksummed too (``meta_sha256``). ``LEGACY_FORMAT`` ones (the
+weights' checksum only) are refused: relabelling a file with the old name would skip the check of
+an edited description. :func:`resave_checkpoint` brings a trusted one to this format."""
 LEGACY_FORMAT = "amorsyn-checkpoint-1"
 MODEL_FILE = "model.pt"
 ROLES = ("surrogate", "encoder", "direct-learning")
@@ -73,8 +74,9 @@ def save_model(
     return run_dir / MODEL_FILE
 
 
-def read_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
-    """(description, state_dict) of a checkpoint file or run directory, loaded without unpickling."""
+def read_checkpoint(path: Path, *, trust_legacy: bool = False) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    """(description, state_dict) of a checkpoint file or run directory, loaded without unpickling;
+    a file of the old format only with ``trust_legacy`` (:func:`resave_checkpoint`)."""
     path = Path(path)
     if path.is_dir():
         path = path / MODEL_FILE
@@ -97,9 +99,28 @@ def read_checkpoint(path: Path) -> tuple[dict[str, Any], dict[str, torch.Tensor]
         raise CheckpointError(f"{path} is not an amorsyn checkpoint") from None
     if meta.get("sha256") != state_digest(state):
         raise CheckpointError(f"{path} has been modified or damaged (weights do not match their checksum)")
+    if meta["format"] == LEGACY_FORMAT and not trust_legacy:
+        raise CheckpointError(
+            f"{path} is in the old format {LEGACY_FORMAT}, whose description has no checksum; if you trust it, "
+            f"re-save it: python -c \"from amorsyn.runs import resave_checkpoint; resave_checkpoint('{path}')\""
+        )
     if meta["format"] == FORMAT and meta.get("meta_sha256") != meta_digest(meta):
         raise CheckpointError(f"{path} has been modified or damaged (its description does not match its checksum)")
     return meta, state
+
+
+def resave_checkpoint(path: Path | str) -> Path:
+    """Rewrite a checkpoint of the old format (:data:`LEGACY_FORMAT`) in the current one, its weights
+    and description unchanged but for the format and the description's checksum; a checkpoint
+    already current is left as it is. Only for a file whose description you trust."""
+    meta, state = read_checkpoint(Path(path), trust_legacy=True)
+    target = Path(path) / MODEL_FILE if Path(path).is_dir() else Path(path)
+    if meta["format"] != FORMAT:
+        meta = {k: v for k, v in meta.items() if k != "meta_sha256"}
+        meta["format"] = FORMAT
+        meta["meta_sha256"] = meta_digest(meta)
+        atomic_torch_save(target, {"meta": json.dumps(meta), "state_dict": state})
+    return target
 
 
 def meta_digest(meta: dict[str, Any]) -> str:
@@ -148,7 +169,15 @@ def load_model(
             f"{path} does not match the {meta['role']} network of {meta['problem']}: {str(e).splitlines()[0]}"
         ) from None
     model.eval()
+    model.register_forward_pre_hook(_inputs_in_model_dtype)
     return model, (problem if problem is not None else built), meta
+
+
+def _inputs_in_model_dtype(module: nn.Module, args: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Floating-point inputs cast to the parameters' dtype: float64 goals given to a float32 model
+    would otherwise fail in its first layer with torch's dtype error."""
+    dtype = next(iter(module.parameters()), torch.empty(0)).dtype
+    return tuple(a.to(dtype) if isinstance(a, torch.Tensor) and a.is_floating_point() else a for a in args)
 
 
 def build_model(problem: AbstractProblem, role: str, architecture: dict[str, Any], data: Any = None) -> nn.Module:

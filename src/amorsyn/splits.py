@@ -117,8 +117,15 @@ def describe(split: dict[str, Any] | None) -> str:
 def apply_split(dataset: Any, split: dict[str, Any]) -> tuple[Any, Any, Any]:
     """(train, val, test) of a loaded :class:`~amorsyn.data.Dataset` under a recorded split."""
     if "sizes" in split:
-        return dataset.split(tuple(split["sizes"]))
-    parts = []
+        sizes = split["sizes"]
+        if not isinstance(sizes, list) or len(sizes) != 3 or not all(_count(c) for c in sizes):
+            raise SplitError(f"a split's sizes must be three whole counts >= 0, got {sizes!r}")
+        if sum(sizes) > len(dataset):
+            raise SplitError(
+                f"split {','.join(map(str, sizes))} asks for {sum(sizes)} rows, the data have {len(dataset)}"
+            )
+        return dataset.split(tuple(sizes))
+    parts, owner = [], {}
     for part in PARTS:
         try:
             rows = np.asarray(split[part], dtype=np.int64).reshape(-1)
@@ -126,6 +133,11 @@ def apply_split(dataset: Any, split: dict[str, Any]) -> tuple[Any, Any, Any]:
             raise SplitError(
                 f"a split needs sizes or the lists train, val and test, got keys {sorted(split)}"
             ) from None
+        for r in rows.tolist():  # a hand-edited split must not test on rows it trains on
+            if r in owner:
+                where = f"twice in {part}" if owner[r] == part else f"in both {owner[r]} and {part}"
+                raise SplitError(f"row {r} is {where}")
+            owner[r] = part
         pos = np.minimum(np.searchsorted(dataset.index, rows), max(len(dataset) - 1, 0))
         missing = rows[dataset.index[pos] != rows] if len(rows) else rows
         if len(missing):
@@ -135,6 +147,10 @@ def apply_split(dataset: Any, split: dict[str, Any]) -> tuple[Any, Any, Any]:
             )
         parts.append(dataset.subset(pos))
     return parts[0], parts[1], parts[2]
+
+
+def _count(c: Any) -> bool:
+    return isinstance(c, int) and not isinstance(c, bool) and c >= 0
 
 
 def dataset_split(data_dir: Path) -> dict[str, Any] | None:

@@ -60,7 +60,33 @@ def load_results(where: Path | str) -> dict[str, Any]:
         raise ValueError(f"cannot read {path}: {e}") from None
     if not isinstance(results, dict) or "methods" not in results:
         raise ValueError(f"{path} is not a reproduce report's results.json (no 'methods')")
+    problem = structure_problem(results)
+    if problem:
+        raise ValueError(f"{path} is not a reproduce report's results.json: {problem}")
     return results
+
+
+def structure_problem(results: dict[str, Any]) -> str:
+    """What makes a parsed results.json unusable for a comparison ('' where nothing does): every
+    table must map methods to rows whose ``metrics`` (and ``metrics_se``) map names to numbers."""
+    by_weight = results.get("tables", {}).get("by_reg_weight") if isinstance(results.get("tables"), dict) else None
+    candidates = by_weight if by_weight else {"default": results["methods"]}
+    if not isinstance(candidates, dict):
+        return "'tables.by_reg_weight' is not a mapping of weights to tables"
+    for weight, methods in candidates.items():
+        if not isinstance(methods, dict):
+            return f"the table at weight {weight} is not a mapping of methods to rows"
+        for method, row in methods.items():
+            if not isinstance(row, dict) or not isinstance(row.get("metrics"), dict):
+                return f"method {method!r} has no 'metrics' mapping"
+            for key in ("metrics", "metrics_se"):
+                values = row.get(key, {})
+                if not isinstance(values, dict):
+                    return f"method {method!r}: '{key}' is not a mapping"
+                for name, value in values.items():
+                    if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)):
+                        return f"method {method!r}: {key} {name!r} is {value!r}, not a number"
+    return ""
 
 
 def tables(results: dict[str, Any]) -> dict[str, dict[str, Any]]:

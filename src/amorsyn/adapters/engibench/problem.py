@@ -133,6 +133,24 @@ class EngiBenchProblem(AbstractProblem):
     def conditions(self, g: Any) -> Any:
         return g[:, : self.condition_dim]
 
+    def condition_errors(self, conditions: np.ndarray) -> list[str]:
+        """EngiBench's own constraints on its conditions (:class:`amorsyn.problem.BoundedConditions`):
+        per row, its violations that are errors (its warnings, such as a volume fraction outside
+        [0.1, 0.9], pass)."""
+        from engibench.constraint import Criticality, check_field_constraints
+
+        out = []
+        for c in np.asarray(conditions, dtype=np.float64):
+            causes = [
+                f"{n} is {v:g}, not 0 or 1"
+                for n, f, v in zip(self.condition_names, self.flags, c, strict=True)
+                if f and v not in (0, 1)
+            ]
+            violations = check_field_constraints(type(self.engine).Conditions(**self.engine_config(c)))
+            causes += [v.cause for v in violations.by_criticality(Criticality.Error).violations]
+            out.append("; ".join(causes))
+        return out
+
     def simulate(self, theta: np.ndarray, conditions: np.ndarray | None = None) -> np.ndarray:
         if conditions is None:
             raise ProblemError(f"{self.name} simulates under conditions: give the designs' goals")
