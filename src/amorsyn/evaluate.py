@@ -70,8 +70,9 @@ class Evaluation:
             "seconds_per_design": float(self.seconds_per_design),
             "designs_per_second": float(self.designs_per_second),
         }
-        if self.true_cost is not None:
-            out["true_cost"] = float(np.nanmean(self.true_cost))
+        if self.true_cost is not None:  # over the simulated goals; NaN where none was
+            finite = self.true_cost[~np.isnan(self.true_cost)]
+            out["true_cost"] = float(finite.mean()) if len(finite) else float("nan")
         if self.surrogate_metrics is not None:
             out["surrogate_metrics"] = {k: float(v) for k, v in self.surrogate_metrics.items()}
         if self.surrogate_cost is not None:
