@@ -108,6 +108,8 @@ TESTED_ELSEWHERE = {
     "cli_models.py": "test_cli.py",  # train, evaluate, simulate, synthesize through the command line
     "ladder.py": "test_verify.py",  # the rungs, through verified synthesis
     "problem.py": "test_contract.py",  # the contract, with testing.py's check_problem
+    "progress.py": "test_failures_speak.py",  # progress lines off a terminal, TQDM_DISABLE
+    "sections.py": "test_report.py",  # the sections a problem's report hands the report
     "testing.py": "test_contract.py",
 }
 """Core modules whose tests live in a module named for what they test rather than for the file."""

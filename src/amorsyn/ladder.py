@@ -359,6 +359,6 @@ class Ladder:
             np.clip(self.theta[i].ravel(), low, high),
             jac=True,
             method="L-BFGS-B",
-            bounds=scipy.optimize.Bounds(low, high),
+            bounds=list(zip(low.tolist(), high.tolist(), strict=True)),
             options={"maxiter": self.settings.true_steps, "gtol": self.settings.gtol},
         )

@@ -145,13 +145,14 @@ class BoundedConditions(Protocol):
 
 def check_conditions(problem: Any, conditions: np.ndarray | None, what: str = "goals") -> None:
     """Raise a one-line :class:`ProblemError` if any row of ``conditions`` is out of the problem's bounds."""
+    name = problem.name
     if conditions is None or not isinstance(problem, BoundedConditions) or not len(conditions):
         return
     errors = problem.condition_errors(np.asarray(conditions, dtype=np.float64))
     bad = [i for i, e in enumerate(errors) if e]
     if bad:
         raise ProblemError(
-            f"{len(bad)} of {len(errors)} {what} have conditions outside {problem.name}'s bounds "
+            f"{len(bad)} of {len(errors)} {what} have conditions outside {name}'s bounds "
             f"(first: row {bad[0]}: {errors[bad[0]]})"
         )
 
