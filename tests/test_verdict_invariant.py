@@ -147,12 +147,14 @@ def test_every_evaluation_route_scores_the_designs_it_returns(arm_models):
         assert np.array_equal(per_goal_primary(problem, result.theta, u, goals), result.primary, equal_nan=True)
 
 
-@pytest.mark.parametrize("model", ["soft-robot", "extruder-path-carbon-fiber"])
+@pytest.mark.parametrize(
+    "model", ["soft-robot", "soft-robot-paper", "extruder-path-carbon-fiber", "extruder-path-kevlar"]
+)
 def test_no_verdict_is_contradicted_on_the_shipped_problems(model):
     from amorsyn.runs import load_companion_surrogate, load_model, resolve_model
     from amorsyn.testing import sample_dataset
 
-    path = resolve_model(model, model)
+    path = resolve_model(model, model.split("-paper")[0])
     encoder, problem, _ = load_model(path)
     surrogate = load_companion_surrogate(path.parent, problem)
     goals = problem.evaluation_goals(sample_dataset(problem, 6, seed=3))[:6]
@@ -161,3 +163,32 @@ def test_no_verdict_is_contradicted_on_the_shipped_problems(model):
     table = contradictions(problem, result, goals)
     print(f"{model} every rung: {table}")
     assert table["contradicted"] == 0 and table["realization differs"] == 0, table
+
+
+def test_the_designs_synthesize_verify_writes_pass_as_its_verdicts_say(arm_models, tmp_path, capsys):
+    """The new user's command: ``synthesize --verify --rungs true-optimization`` on 200 arm goals;
+    the written designs, simulated again, pass exactly where verdicts.json says they pass."""
+    import json
+
+    from amorsyn.cli import main
+    from amorsyn.runs import save_model
+
+    problem, surrogate, _, encoder, _ = arm_models
+    save_model(tmp_path / "enc", encoder, problem=problem, role="encoder", train_config={}, companion=surrogate)
+    goals = reachable_goals(N_GOALS, seed=3)
+    np.save(tmp_path / "g.npy", goals)
+    argv = [
+        "synthesize",
+        "arm_problem:ThreeLinkArm",
+        "--model",
+        str(tmp_path / "enc"),
+        "--goals",
+        str(tmp_path / "g.npy"),
+    ]
+    main([*argv, "--out", str(tmp_path / "t.npy"), "--verify", "--rungs", "true-optimization", "--quiet"])
+    capsys.readouterr()
+    theta = np.load(tmp_path / "t.npy")
+    verdicts = json.loads((tmp_path / "t.verdicts.json").read_text())
+    claimed = np.array([g["verdict"] == "passed" for g in verdicts["goals"]])
+    passed = ThreeLinkArm().succeeded(theta, ThreeLinkArm().simulate(theta, goals[:, 2:]), goals)
+    assert claimed.sum() > 0 and (passed == claimed).all()
