@@ -52,7 +52,9 @@ def cmd_problems(args: argparse.Namespace) -> int:
 
 def cmd_generate(args: argparse.Namespace) -> int:
     from .data import generate
+    from .files import check_writable_directory
 
+    check_writable_directory(Path(args.out), "dataset directory")
     problem = problem_from_args(args.problem, None, args)
     summary = generate(
         problem,
@@ -91,8 +93,11 @@ def cmd_import(args: argparse.Namespace) -> int:
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .files import check_writable_directory
     from .pipeline import Reproduction
 
+    if not args.status:
+        check_writable_directory(Path(args.out), "reproduce directory")
     repro = Reproduction(
         args.problem,
         args.preset,
@@ -146,6 +151,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     calibrate = calibration(problem)
     if calibrate is None:
         raise UsageError(f"problem {args.problem!r} has no calibration procedure")
+    from .files import check_writable
+
+    check_writable(Path(args.out), "preset file")
     summary = calibrate(path, Path(args.out))
     print(json.dumps(summary, indent=2, default=float))
     return 0

@@ -94,4 +94,8 @@ def check_writable_directory(path: Path, what: str = "output directory") -> None
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OSError(f"{what} {path} is a file, expected a directory")
-    check_writable(path / ".amorsyn-write-check", what)
+    probe = path / ".amorsyn-write-check"
+    try:
+        check_writable(probe, what)
+    except OSError as e:
+        raise OSError(str(e).replace(str(probe), str(path))) from None
