@@ -88,7 +88,8 @@ def cmd_import(args: argparse.Namespace) -> int:
         shuffle_seed=args.shuffle_seed,
         split_file=args.split_file and Path(args.split_file),
     )
-    print(f"{args.out}: {summary['n']} samples imported (goals {summary['goals']}), {describe(summary['split'])}")
+    if not args.quiet:
+        print(f"{args.out}: {summary['n']} samples imported (goals {summary['goals']}), {describe(summary['split'])}")
     return 0
 
 
@@ -208,6 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split-file", help='JSON {"train": [rows], "val": [...], "test": [...]} recorded as the split')
     p.add_argument("--split", help="TRAIN,VAL,TEST row counts recorded as the split (by position, or shuffled)")
     p.add_argument("--shuffle-seed", type=int, help="shuffle the rows with this seed before splitting by --split")
+    p.add_argument("--quiet", action="store_true", help="no summary line; errors still print")
     add_problem_options(p)
     p.set_defaults(func=cmd_import)
 
