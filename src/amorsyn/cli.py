@@ -52,7 +52,9 @@ def cmd_problems(args: argparse.Namespace) -> int:
 
 def cmd_generate(args: argparse.Namespace) -> int:
     from .data import generate
+    from .files import check_writable_directory
 
+    check_writable_directory(Path(args.out), "dataset directory")
     problem = problem_from_args(args.problem, None, args)
     summary = generate(
         problem,
@@ -86,13 +88,17 @@ def cmd_import(args: argparse.Namespace) -> int:
         shuffle_seed=args.shuffle_seed,
         split_file=args.split_file and Path(args.split_file),
     )
-    print(f"{args.out}: {summary['n']} samples imported (goals {summary['goals']}), {describe(summary['split'])}")
+    if not args.quiet:
+        print(f"{args.out}: {summary['n']} samples imported (goals {summary['goals']}), {describe(summary['split'])}")
     return 0
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
+    from .files import check_writable_directory
     from .pipeline import Reproduction
 
+    if not args.status:
+        check_writable_directory(Path(args.out), "reproduce directory")
     repro = Reproduction(
         args.problem,
         args.preset,
@@ -146,6 +152,9 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     calibrate = calibration(problem)
     if calibrate is None:
         raise UsageError(f"problem {args.problem!r} has no calibration procedure")
+    from .files import check_writable
+
+    check_writable(Path(args.out), "preset file")
     summary = calibrate(path, Path(args.out))
     print(json.dumps(summary, indent=2, default=float))
     return 0
@@ -200,6 +209,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split-file", help='JSON {"train": [rows], "val": [...], "test": [...]} recorded as the split')
     p.add_argument("--split", help="TRAIN,VAL,TEST row counts recorded as the split (by position, or shuffled)")
     p.add_argument("--shuffle-seed", type=int, help="shuffle the rows with this seed before splitting by --split")
+    p.add_argument("--quiet", action="store_true", help="no summary line; errors still print")
     add_problem_options(p)
     p.set_defaults(func=cmd_import)
 
@@ -260,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--maxiter", type=int, help="BFGS iteration limit")
     add_network_options(p)
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--quiet", action="store_true", help="no progress bars or notes on stderr")
     add_problem_options(p)
     p.set_defaults(func=cmd_evaluate)
 
@@ -273,6 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
         "condition its simulator (an EngiBench load, say); required there, refused elsewhere",
     )
     p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--quiet", action="store_true", help="no summary line; errors still print")
     add_problem_options(p)
     p.set_defaults(func=cmd_simulate)
 
@@ -303,6 +315,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--tolerance", type=float, help="with --verify: tolerance of the success test (default: the problem's)"
     )
+    p.add_argument("--quiet", action="store_true", help="no progress bars or ladder table: the final line only")
     add_problem_options(p)
     p.set_defaults(func=cmd_synthesize)
 
@@ -335,7 +348,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--compare-to",
         metavar="REPORT_DIR",
         help="then compare every method and metric with this report's results.json, in units of the combined "
-        "standard error; exit 1 if one is farther than --compare-threshold (a finished directory is not rerun)",
+        "standard error; exit 1 if one is farther than --compare-threshold, 2 if a report is not a reproduce "
+        "report (a finished directory is not rerun)",
     )
     p.add_argument("--compare-threshold", type=float, default=3.0, metavar="Z", help="|z| that disagrees (default 3)")
     p.add_argument("--quiet", action="store_true")

@@ -57,6 +57,12 @@ class Evaluation:
     tails: dict[str, float] | None = None
     primary: np.ndarray | None = field(default=None, repr=False)
     """Each goal's primary metric on its own (NaN where it has none), behind ``tails``."""
+    errors: list[str] = field(default_factory=list, repr=False)
+    """Each goal's simulator error ('' where it was simulated)."""
+
+    def first_error(self) -> str:
+        """The first goal's simulator error ('' where every simulation ran)."""
+        return next((e for e in self.errors if e), "")
 
     def summary(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -64,8 +70,9 @@ class Evaluation:
             "seconds_per_design": float(self.seconds_per_design),
             "designs_per_second": float(self.designs_per_second),
         }
-        if self.true_cost is not None:
-            out["true_cost"] = float(np.nanmean(self.true_cost))
+        if self.true_cost is not None:  # over the simulated goals; NaN where none was
+            finite = self.true_cost[~np.isnan(self.true_cost)]
+            out["true_cost"] = float(finite.mean()) if len(finite) else float("nan")
         if self.surrogate_metrics is not None:
             out["surrogate_metrics"] = {k: float(v) for k, v in self.surrogate_metrics.items()}
         if self.surrogate_cost is not None:
@@ -209,14 +216,14 @@ def evaluate(
         theta = synthesize(goals)
         throughput = len(goals) / max(time.perf_counter() - t0, 1e-12)
     else:
-        from tqdm.auto import tqdm
+        from .progress import progress as bar
 
         synthesize(goals[:1])  # warm-up
         t0 = time.perf_counter()
         theta = np.concatenate(
             [
                 synthesize(goals[i : i + 1])
-                for i in tqdm(range(len(goals)), desc="per-goal", unit="goal", disable=not progress)
+                for i in bar(range(len(goals)), desc="per-goal", unit="goal", disable=not progress)
             ]
         )
         seconds = (time.perf_counter() - t0) / len(goals)
@@ -249,7 +256,7 @@ def judge(
 ) -> Evaluation:
     """Score designs already made (and timed) for ``goals``: re-simulate them with the true U and,
     with ``surrogate``, also report what it predicts for them."""
-    u = data.simulate(problem, theta, workers=workers, scheduler=scheduler, goals=goals)
+    u, errors = data.simulate_with_errors(problem, theta, workers=workers, scheduler=scheduler, goals=goals)
     primary = per_goal_primary(problem, theta, u, goals)
     result = Evaluation(
         score(problem, theta, u, goals),
@@ -260,6 +267,7 @@ def judge(
         true_cost=per_goal_cost(problem, theta, u, goals),
         tails=tails(problem, theta, u, goals, tolerance=tolerance, primary=primary),
         primary=primary,
+        errors=errors,
     )
     if surrogate is not None:
         u_hat = predict(surrogate, theta, *condition_args(problem, np.asarray(goals, dtype=np.float64)))

@@ -133,6 +133,24 @@ class EngiBenchProblem(AbstractProblem):
     def conditions(self, g: Any) -> Any:
         return g[:, : self.condition_dim]
 
+    def condition_errors(self, conditions: np.ndarray) -> list[str]:
+        """EngiBench's own constraints on its conditions (:class:`amorsyn.problem.BoundedConditions`):
+        per row, its violations that are errors (its warnings, such as a volume fraction outside
+        [0.1, 0.9], pass)."""
+        from engibench.constraint import Criticality, check_field_constraints
+
+        out = []
+        for c in np.asarray(conditions, dtype=np.float64):
+            causes = [
+                f"{n} is {v:g}, not 0 or 1"
+                for n, f, v in zip(self.condition_names, self.flags, c, strict=True)
+                if f and v not in (0, 1)
+            ]
+            violations = check_field_constraints(type(self.engine).Conditions(**self.engine_config(c)))
+            causes += [v.cause for v in violations.by_criticality(Criticality.Error).violations]
+            out.append("; ".join(causes))
+        return out
+
     def simulate(self, theta: np.ndarray, conditions: np.ndarray | None = None) -> np.ndarray:
         if conditions is None:
             raise ProblemError(f"{self.name} simulates under conditions: give the designs' goals")
@@ -207,11 +225,11 @@ class EngiBenchProblem(AbstractProblem):
     def optimizer_designs(self, g: np.ndarray, max_iter: int | None = None, *, progress: bool = False) -> np.ndarray:
         """The reference method: EngiBench's optimizer run for each goal's conditions (``max_iter``:
         its iteration limit, default the problem's). ``progress``: a progress bar over the goals."""
-        from tqdm.auto import tqdm
+        from ...progress import progress as bar
 
         conditions = np.asarray(self.conditions(np.asarray(g)))
-        bar = tqdm(conditions, desc="EngiBench optimizer", unit="condition", disable=not progress)
-        return np.stack([self.optimize_one(c, max_iter=max_iter)[0] for c in bar])
+        steps = bar(conditions, desc="EngiBench optimizer", unit="condition", disable=not progress)
+        return np.stack([self.optimize_one(c, max_iter=max_iter)[0] for c in steps])
 
     warm_start_solves: ClassVar[int] = 0
     """True simulations EngiBench's ``optimize`` spends on a warm start before its first recorded
@@ -223,7 +241,7 @@ class EngiBenchProblem(AbstractProblem):
         """EngiBench's optimizer warm-started from each design, stopped after at most ``simulations``
         true simulations (its warm start's and one per iteration); (designs, simulations each used:
         fewer where it converged first). ``progress``: a progress bar over the designs."""
-        from tqdm.auto import tqdm
+        from ...progress import progress as bar
 
         iterations = simulations - self.warm_start_solves
         if iterations < 1:
@@ -233,7 +251,7 @@ class EngiBenchProblem(AbstractProblem):
         low, high = self.design_bounds()
         out, used = [], []
         pairs = zip(np.asarray(theta, dtype=np.float64), np.asarray(self.conditions(g)), strict=True)
-        for design, c in tqdm(
+        for design, c in bar(
             pairs, total=len(theta), desc="warm-started optimizer", unit="design", disable=not progress
         ):
             final, history = self.optimize_one(c, start=np.clip(design, low, high), max_iter=iterations)
