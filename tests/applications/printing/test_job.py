@@ -425,3 +425,20 @@ def test_each_verdict_is_the_true_simulation_of_the_path_written_ends_trimmed(br
     for name in ("rib-upper", "rib-lower"):
         assert by_name[name]["end_trimmed"] > 0 and by_name[name]["deviation_drawn"] < 1.5
         assert by_name[name]["printable_as_drawn"]
+
+
+def test_a_path_laying_less_fiber_than_lies_between_cutter_and_nozzle_is_skipped(tmp_path, monkeypatch):
+    from amorsyn.applications.printing import job
+
+    real = job.lay_paths
+
+    def short_fiber(problem, paths, whats):  # as if the fiber slid back: a tenth of it leaves the nozzle
+        return [r if isinstance(r, str) else (r[0], r[1] * 0.1) for r in real(problem, paths, whats)]
+
+    monkeypatch.setattr(job, "lay_paths", short_fiber)
+    long = '<path id="long" d="M 10 150 H 190 V 190 H 100"/>'  # 310 mm: 31 mm of it out, more than the 25 mm
+    drawing = svg(tmp_path, long + '<path id="rib" d="M 20 50 Q 70 90 120 50"/>')
+    summary = plan_job(drawing, tmp_path / "out", printer="cutter-mcode-axis")
+    assert summary["job"]["order"] == ["long"]
+    (skipped,) = summary["skipped"]
+    assert skipped["name"] == "rib" and "between cutter and nozzle" in skipped["reason"]
