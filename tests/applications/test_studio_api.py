@@ -32,12 +32,13 @@ GOAL = [3.0, 8.0, -3.0, 4.0]
 
 @pytest.fixture(scope="module")
 def client():
-    with TestClient(create_app(warm=False), raise_server_exceptions=False) as c:
+    with TestClient(create_app(warm=False), base_url="http://127.0.0.1:8000", raise_server_exceptions=False) as c:
         yield c
 
 
 def post(client, path, body):
-    return client.post(path, content=body if isinstance(body, (bytes, str)) else json.dumps(body))
+    content = body if isinstance(body, (bytes, str)) else json.dumps(body)
+    return client.post(path, content=content, headers={"Content-Type": "application/json"})
 
 
 def test_page_and_its_assets_are_served_from_the_package(client):
@@ -45,7 +46,11 @@ def test_page_and_its_assets_are_served_from_the_package(client):
     assert page.status_code == 200 and "amorsyn studio" in page.text
     for asset in ("/static/studio.js", "/static/studio.css"):
         assert client.get(asset).status_code == 200
-    assert "http" not in client.get("/static/studio.js").text.replace("HTTP ", "")  # nothing fetched from elsewhere
+    assert client.get("/favicon.ico").headers["content-type"] == "image/svg+xml"
+    for script in ("studio.js", "soft-robot.js", "fiber.js", "ballistic.js", "draw.js"):
+        text = client.get(f"/static/{script}").text
+        assert text and "https:" not in text  # nothing fetched from elsewhere
+        assert "http:" not in text.replace("http://www.w3.org/2000/svg", "")  # the SVG namespace is no address
 
 
 def test_soft_robot_answer_is_the_shipped_encoder_and_the_fem(client):
@@ -59,8 +64,35 @@ def test_soft_robot_answer_is_the_shipped_encoder_and_the_fem(client):
     np.testing.assert_allclose(answer["realization"], u[0], rtol=0, atol=1e-9)
     assert answer["clearance"] == pytest.approx(problem.clearance(u, g)[0], abs=1e-9)
     assert answer["tip_distance"] == pytest.approx(np.linalg.norm(u[0, TOP_MIDPOINT] - g[0, :2]), abs=1e-9)
-    assert answer["success"] == (answer["clearance"] >= 0.9)
+    assert answer["success"] == bool(problem.succeeded(theta, u, g)[0])
+    assert answer["clear"] == (answer["clearance"] >= 0.9)
     assert answer["seconds"]["total"] >= answer["seconds"]["simulate"] > 0
+
+
+def twenty_goals() -> np.ndarray:
+    """20 soft-robot goals of the evaluation's kind (targets the robot reaches, obstacles beside it)."""
+    problem = SoftRobot()
+    rng = np.random.default_rng(7)
+    theta = problem.sample(20, rng)
+    return problem.goal(theta, problem.simulate(theta), rng)
+
+
+@pytest.mark.parametrize("mode", ["encoder", "verify"])
+def test_success_is_the_problem_s_success_test_and_clear_the_paper_s(client, mode):
+    problem = SoftRobot()
+    goals = twenty_goals()
+    seen = set()
+    for g in goals:
+        body = {"target": g[:2].tolist(), "obstacle": g[2:].tolist(), "mode": mode}
+        answer = post(client, "/api/soft-robot", body).json()
+        theta, u = np.array([answer["design"]]), np.array([answer["realization"]])
+        assert answer["success"] == bool(problem.succeeded(theta, u, g[None])[0])
+        assert answer["clear"] == bool(problem.clearance(u, g[None])[0] >= problem.obstacle_radius)
+        if mode == "verify":
+            assert answer["success"] == (answer["verification"]["verdict"] == "passed")
+        seen.add((answer["success"], answer["clear"]))
+    if mode == "encoder":  # the two criteria differ on these goals: clear designs that miss the target
+        assert (False, True) in seen
 
 
 @pytest.mark.parametrize("model", ["soft-robot", "soft-robot-paper"])

@@ -13,7 +13,8 @@ Endpoints (``docs/studio-api.md`` has the schema of each):
   ``GET /api/soft-robot/mesh``: the soft-robot tab;
 * ``POST /api/ballistic`` ``{distance}``: both launch angles and their flights.
 
-Every refusal is a 4xx with ``{"error": message}``; an unexpected failure is a 500 with a
+In front of them :class:`.guard.LoopbackGuard` refuses foreign ``Host`` headers, cross-site POSTs
+and bodies that are not JSON. Every refusal is a 4xx with ``{"error": message}``; an unexpected failure is a 500 with a
 one-line message, never a traceback. Numeric work runs on worker threads, at most
 :data:`.engine.WORKERS` simulations or plans at a time, and quick answers (one network pass, the
 ball) on threads of their own, so the event loop keeps answering and a slow request does not hold
@@ -25,7 +26,7 @@ from __future__ import annotations
 import functools
 import logging
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,7 @@ import orjson
 from anyio import CapacityLimiter
 from starlette.applications import Starlette
 from starlette.exceptions import HTTPException
+from starlette.middleware import Middleware
 from starlette.requests import ClientDisconnect, Request
 from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.routing import Mount, Route
@@ -43,6 +45,7 @@ from starlette.staticfiles import StaticFiles
 
 from . import validation as v
 from .engine import LIGHT_WORKERS, WORKERS, Engine, VerifyBudget
+from .guard import LoopbackGuard
 
 STATIC = Path(__file__).parent / "static"
 MATERIALS = ("carbon-fiber", "kevlar")
@@ -88,8 +91,9 @@ def verify_budget(data: dict[str, Any], mode: str) -> VerifyBudget | None:
     )
 
 
-def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
-    """The studio app; ``warm`` loads the models on a background thread at start-up."""
+def create_app(engine: Engine | None = None, *, warm: bool = True, hosts: Iterable[str] = ()) -> Starlette:
+    """The studio app; ``warm`` loads the models on a background thread at start-up; ``hosts``:
+    names the ``Host`` header may carry besides the loopback ones (:class:`.guard.LoopbackGuard`)."""
     engine = engine or Engine()
     heavy, light = CapacityLimiter(WORKERS), CapacityLimiter(LIGHT_WORKERS)
 
@@ -195,6 +199,9 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
     async def page(request: Request) -> Response:
         return FileResponse(STATIC / "index.html", media_type="text/html")
 
+    async def favicon(request: Request) -> Response:
+        return FileResponse(STATIC / "favicon.svg", media_type="image/svg+xml")
+
     @asynccontextmanager
     async def lifespan(app: Starlette):
         if warm:
@@ -203,6 +210,7 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
 
     routes = [
         Route("/", page),
+        Route("/favicon.ico", favicon),
         Route("/api/status", endpoint(status)),
         Route("/api/models", endpoint(models)),
         Route("/api/printers", endpoint(printers)),
@@ -220,6 +228,11 @@ def create_app(engine: Engine | None = None, *, warm: bool = True) -> Starlette:
         detail = exc.detail if isinstance(exc, HTTPException) else "internal error"
         return Answer({"error": f"{request.url.path}: {detail}"}, status_code=status)
 
-    app = Starlette(routes=routes, lifespan=lifespan, exception_handlers={HTTPException: http_error})
+    app = Starlette(
+        routes=routes,
+        lifespan=lifespan,
+        exception_handlers={HTTPException: http_error},
+        middleware=[Middleware(LoopbackGuard, hosts=hosts)],
+    )
     app.state.engine = engine
     return app

@@ -23,7 +23,7 @@ def is_loopback(host: str) -> bool:
 
 
 class ServeCommand:
-    """``amorsyn serve [--port P] [--host H]``: the studio on http://HOST:PORT/."""
+    """``amorsyn serve [--port P] [--host H] [--allow-host NAME] [--quiet]``: the studio on http://HOST:PORT/."""
 
     name = "serve"
     help = "the studio: move a goal in a local web page and see the synthesized design at once"
@@ -35,6 +35,15 @@ class ServeCommand:
             default="127.0.0.1",
             help="address to listen on (default: 127.0.0.1, this machine only; any other prints a warning)",
         )
+        p.add_argument(
+            "--allow-host",
+            action="append",
+            default=[],
+            metavar="NAME",
+            help="a name the page may be opened by besides 127.0.0.1, localhost and --host "
+            "(repeatable; other Host headers are refused, against DNS rebinding)",
+        )
+        p.add_argument("--quiet", action="store_true", help="print nothing but warnings and errors")
 
     def run(self, args: argparse.Namespace) -> int:
         import sys
@@ -51,6 +60,7 @@ class ServeCommand:
             import uvicorn
 
             from .app import create_app
+            from .guard import host_name
         except ImportError as e:
             raise ValueError(
                 f'the studio needs the studio extra ({e.name} is missing): pip install "amorsyn[studio]"'
@@ -59,7 +69,8 @@ class ServeCommand:
         import threading
         import time
 
-        app = create_app(warm=False)
+        hosts = [args.host, *args.allow_host]
+        app = create_app(warm=False, hosts=hosts)
         server = uvicorn.Server(
             uvicorn.Config(app, host=args.host, port=args.port, log_level="warning", access_log=False)
         )
@@ -72,6 +83,13 @@ class ServeCommand:
             app.state.engine.warm_up()
 
         threading.Thread(target=warm_up_once_listening, name="amorsyn-studio-warm-up", daemon=True).start()
-        print(f"amorsyn studio on http://{args.host}:{args.port}/ (Ctrl-C stops it)", flush=True)
-        server.run()
+        url = f"http://{host_name(args.host)}:{args.port}/"
+        if not args.quiet:
+            print(f"amorsyn studio on {url} (Ctrl-C stops it)", flush=True)
+        try:
+            server.run()
+        except KeyboardInterrupt:  # uvicorn shuts down cleanly, then raises the Ctrl-C again
+            pass
+        if not args.quiet:
+            print(f"amorsyn studio stopped; {url} no longer answers (open pages say so)", flush=True)
         return 0

@@ -228,9 +228,13 @@ class Engine:
             design=theta[0].tolist(),
             realization=u[0].tolist() if solved else None,
             solved=solved,
+            # the problem's own success test, the one verification and `synthesize --verify` use
+            success=bool(problem.succeeded(theta, u, g)[0]),
+            # the paper's criterion: collision-free, wherever the tip is
+            clear=bool(solved and clearance >= problem.obstacle_radius),
             clearance=clearance if solved else None,
-            success=bool(solved and clearance >= problem.obstacle_radius),
             tip_distance=tip if solved else None,
+            tip_tolerance=problem.success_tolerance,
             obstacle_radius=problem.obstacle_radius,
             seconds={**seconds, "total": time.perf_counter() - t0},
         )
@@ -275,8 +279,15 @@ class Engine:
     def soft_robot_mesh(self) -> dict[str, Any]:
         from ...problems.soft_robot.mesh import TOP_MIDPOINT, make_mesh
 
+        from .validation import SOFT_ROBOT_AREA
+
         mesh = make_mesh()
-        return {"rest": mesh.vertices.tolist(), "triangles": mesh.triangles.tolist(), "tip": TOP_MIDPOINT}
+        return {
+            "rest": mesh.vertices.tolist(),
+            "triangles": mesh.triangles.tolist(),
+            "tip": TOP_MIDPOINT,
+            "area": [list(corner) for corner in SOFT_ROBOT_AREA],
+        }
 
     def ballistic(self, distance: float) -> dict[str, Any]:
         """Both launch angles of the ball toy landing at ``distance`` and their drag-free flights."""

@@ -9,12 +9,21 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from typing import Any
 
 import numpy as np
 
 MAX_BODY_BYTES = 1_000_000
 """Largest request body accepted (413 above it)."""
+
+MAX_DEPTH = 16
+"""Deepest nesting of arrays and objects in a request body (the deepest request, an array of
+designs of points, nests 4 deep): Python's parser recurses and a deeper body exhausts its stack."""
+
+MAX_NUMBER_CHARS = 40
+"""Longest number literal: 17 significant digits and an exponent fit many times over, while a
+5,000-digit integer would cost the parser quadratic time and a 400-digit one overflow a float."""
 
 MAX_BATCH = 64
 """Goals or designs per synthesize/simulate call: 64 FEM solves of the soft robot take about 1.5 s."""
@@ -48,12 +57,32 @@ class RequestError(ValueError):
         self.status = status
 
 
+_STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+_NUMBER = re.compile(rb"[-+0-9.eE]{%d,}" % (MAX_NUMBER_CHARS + 1))
+
+
+def check_shape(body: bytes) -> None:
+    """Refuse a body nested deeper than :data:`MAX_DEPTH` or with a number literal longer than
+    :data:`MAX_NUMBER_CHARS`, by a scan of its bytes before the parser sees it (400)."""
+    bare = _STRING.sub(b'""', body)  # brackets and digits inside strings do not count
+    if _NUMBER.search(bare):
+        raise RequestError(f"the request body has a number longer than {MAX_NUMBER_CHARS} characters", 400)
+    codes = np.frombuffer(bare, dtype=np.uint8)
+    if len(codes):
+        step = np.isin(codes, (ord("["), ord("{"))).astype(np.int32) - np.isin(codes, (ord("]"), ord("}")))
+        if int(np.cumsum(step).max()) > MAX_DEPTH:
+            raise RequestError(f"the request body nests deeper than {MAX_DEPTH} levels", 400)
+
+
 def parse_json(body: bytes) -> dict[str, Any]:
-    """The request body as a JSON object (400 when it is not one)."""
+    """The request body as a JSON object (400 when it is not one), after :func:`check_shape`."""
+    check_shape(body)
     try:
         data = json.loads(body.decode("utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise RequestError(f"the request body is not JSON: {str(e).splitlines()[0]}", 400) from None
+    except (ValueError, RecursionError):  # a bound the scan did not catch: still the client's body
+        raise RequestError("the request body is not JSON the studio reads", 400) from None
     if not isinstance(data, dict):
         raise RequestError(f"the request body must be a JSON object, got {type(data).__name__}", 400)
     return data
