@@ -43,7 +43,9 @@ def one_line_error(response, status):
     return error
 
 
-@pytest.mark.parametrize("host", ["127.0.0.1:8000", "localhost:8000", "LOCALHOST:8000", "[::1]:8000", "studio.lan:8000"])
+@pytest.mark.parametrize(
+    "host", ["127.0.0.1:8000", "localhost:8000", "LOCALHOST:8000", "[::1]:8000", "studio.lan:8000"]
+)
 def test_the_loopback_names_and_added_ones_are_served(client, host):
     assert client.get("/api/status", headers={"Host": host}).status_code == 200
     assert client.post("/api/ballistic", content='{"distance": 3}', headers={**JSON, "Host": host}).status_code == 200
@@ -122,13 +124,29 @@ def garbage(rng: random.Random) -> tuple[str, str, bytes, dict[str, str]]:
         body = b'{"goals": ' + b"[" * depth + b"]" * depth + b"}"
     elif kind == 3:
         value = rng.choice([None, True, "x", -1e308, 1e308, [], {}, [[1, 2]] * 3, "NaN", 10**39])
-        body = json.dumps({"target": value, "obstacle": value, "distance": value, "model": value,
-                           "goals": value, "designs": value, "points": value, "mode": value}).encode()
+        body = json.dumps(
+            {
+                "target": value,
+                "obstacle": value,
+                "distance": value,
+                "model": value,
+                "goals": value,
+                "designs": value,
+                "points": value,
+                "mode": value,
+            }
+        ).encode()
     elif kind == 4:
         body = b'{"distance": NaN, "target": [Infinity, -Infinity]}'
     elif kind == 5:
-        body = json.dumps({"file": {"name": rng.choice(["a.svg", "b.csv", "c.exe", "../x.svg"]),
-                                    "text": rng.choice(["<svg>", "x,y\n1,2\n", "\x00" * 50, "<svg><path d='M 0 0 L"])}}).encode()
+        body = json.dumps(
+            {
+                "file": {
+                    "name": rng.choice(["a.svg", "b.csv", "c.exe", "../x.svg"]),
+                    "text": rng.choice(["<svg>", "x,y\n1,2\n", "\x00" * 50, "<svg><path d='M 0 0 L"]),
+                }
+            }
+        ).encode()
         path = "/api/plan"
     elif kind == 6:
         body = json.dumps({"model": "soft-robot", "goals": [[rng.uniform(-50, 50) for _ in range(4)]]}).encode()

@@ -278,7 +278,6 @@ class Engine:
 
     def soft_robot_mesh(self) -> dict[str, Any]:
         from ...problems.soft_robot.mesh import TOP_MIDPOINT, make_mesh
-
         from .validation import SOFT_ROBOT_AREA
 
         mesh = make_mesh()
