@@ -2,99 +2,41 @@
 drag of the soft robot's target redraws the design with the API's numbers, a drawn curve is
 planned and its G-code downloads, a malformed upload shows its error.
 
-Playwright drives the system's Chromium (Debian's ``chromium``; ``AMORSYN_CHROMIUM`` names
-another); without a browser the tests are skipped with the reason, never passed.
+Playwright drives the system's Chromium (:mod:`studio_pages` says how it is found); without a
+browser the tests are skipped with the reason, or fail where ``.ci/run`` requires them.
 """
 
-import json
-import os
-import shutil
-import socket
-import threading
-import time
-import urllib.request
+import math
 
 import pytest
 
 pytest.importorskip("uvicorn", reason="the studio extra is not installed (pip install -e '.[studio]')")
 playwright_api = pytest.importorskip("playwright.sync_api", reason="Playwright is not installed (the test extra)")
 
-
-def chromium_path() -> str | None:
-    if os.environ.get("AMORSYN_CHROMIUM"):
-        return os.environ["AMORSYN_CHROMIUM"]
-    for name in ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable"):
-        if shutil.which(name):
-            return shutil.which(name)
-    return None
-
-
-CHROMIUM = chromium_path()
-pytestmark = pytest.mark.skipif(
-    CHROMIUM is None, reason="no Chromium on this machine (apt-get install chromium, or set AMORSYN_CHROMIUM)"
-)
+from studio_pages import client_point, launch, open_page, start_studio, stop_studio  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def server():
-    import uvicorn
-
-    from amorsyn.applications.studio.app import create_app
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    config = uvicorn.Config(create_app(), host="127.0.0.1", port=port, log_level="warning", lifespan="on")
-    instance = uvicorn.Server(config)
-    thread = threading.Thread(target=instance.run, daemon=True)
-    thread.start()
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 120
-    while True:  # the page answers at once; the models load in the background
-        try:
-            if json.load(urllib.request.urlopen(f"{url}/api/status", timeout=2))["ready"]:
-                break
-        except OSError:
-            pass
-        assert time.monotonic() < deadline, "the studio's models did not load"
-        time.sleep(0.2)
+    url, instance, thread = start_studio()
     yield url
-    instance.should_exit = True
-    thread.join(timeout=10)
+    stop_studio(instance, thread)
 
 
 @pytest.fixture(scope="module")
 def browser():
     with playwright_api.sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=["--no-sandbox"])
+        b = launch(p)
         yield b
         b.close()
 
 
 @pytest.fixture
 def page(browser, server):
-    context = browser.new_context(viewport={"width": 1200, "height": 760}, accept_downloads=True)
-    page = context.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(server)
-    page.wait_for_function("window.studio && window.studio.soft.answers >= 1 && window.studio.ballistic.last")
+    page, context, errors, _ = open_page(browser, server)
     yield page
     context.close()
     assert not errors, f"JavaScript errors: {errors}"
-
-
-def client_point(page, canvas: str, view: str, x: float, y: float) -> tuple[float, float]:
-    """The page coordinates of world point (x, y) on a canvas drawn with ``studio.<view>``."""
-    return page.evaluate(
-        """([canvas, view, x, y]) => {
-            const c = document.getElementById(canvas), r = c.getBoundingClientRect();
-            const v = view === "soft" ? null : window.studio.fiber.view;
-            const px = v ? v.px(x) : (x + 10.5) * 30, py = v ? v.py(y) : c.height - (y + 5) * 30;
-            return [r.left + px * r.width / c.width, r.top + py * r.height / c.height];
-        }""",
-        [canvas, view, x, y],
-    )
 
 
 def test_each_tab_loads(page):
@@ -111,10 +53,10 @@ def test_dragging_the_target_redraws_the_design_with_the_api_s_numbers(page, ser
     before = page.evaluate("document.getElementById('sr-canvas').toDataURL()")
     design_before = page.evaluate("window.studio.soft.last.design")
     start = page.evaluate("window.studio.soft.target")
-    page.mouse.move(*client_point(page, "sr-canvas", "soft", *start))
+    page.mouse.move(*client_point(page, "sr-canvas", *start))
     page.mouse.down()
     for k in range(1, 11):
-        page.mouse.move(*client_point(page, "sr-canvas", "soft", start[0] - 0.7 * k, start[1] - 0.15 * k))
+        page.mouse.move(*client_point(page, "sr-canvas", start[0] - 0.7 * k, start[1] - 0.15 * k))
     page.mouse.up()
     page.wait_for_function(
         """() => { const s = window.studio.soft;
@@ -149,11 +91,11 @@ def test_verify_switch_shows_the_ladder_s_verdict_within_the_budget(page, server
 
 def test_a_drawn_curve_is_planned_and_its_g_code_downloads(page, tmp_path):
     page.click("button[data-tab=fiber]")
-    page.mouse.move(*client_point(page, "fiber-canvas", "fiber", 30, 80))
+    page.mouse.move(*client_point(page, "fiber-canvas", 30, 80))
     page.mouse.down()
     for k in range(1, 41):
         x = 30 + 4.5 * k
-        page.mouse.move(*client_point(page, "fiber-canvas", "fiber", x, 80 + 25 * ((k % 20) / 10 - 1) ** 2))
+        page.mouse.move(*client_point(page, "fiber-canvas", x, 80 + 25 * ((k % 20) / 10 - 1) ** 2))
     page.mouse.up()
     page.wait_for_function("window.studio.fiber.last")
     planned = float(page.get_attribute("#fiber-chamfer-planned", "data-value"))
@@ -174,10 +116,10 @@ def test_a_printer_profile_s_program_downloads(page, tmp_path):
     page.click("button[data-tab=fiber]")
     page.wait_for_function("document.querySelectorAll('#fiber-printer option').length > 1")
     page.select_option("#fiber-printer", "servo-cut-e")
-    page.mouse.move(*client_point(page, "fiber-canvas", "fiber", 30, 60))
+    page.mouse.move(*client_point(page, "fiber-canvas", 30, 60))
     page.mouse.down()
     for k in range(1, 31):
-        page.mouse.move(*client_point(page, "fiber-canvas", "fiber", 30 + 5 * k, 60 + 20 * ((k % 15) / 7.5 - 1) ** 2))
+        page.mouse.move(*client_point(page, "fiber-canvas", 30 + 5 * k, 60 + 20 * ((k % 15) / 7.5 - 1) ** 2))
     page.mouse.up()
     page.wait_for_function("window.studio.fiber.last && window.studio.fiber.last.printer === 'servo-cut-e'")
     with page.expect_download() as info:
@@ -199,7 +141,7 @@ def test_a_malformed_upload_shows_its_error(page):
         "#fiber-file", files=[{"name": "broken.svg", "mimeType": "image/svg+xml", "buffer": b"<svg><path d='M 0"}]
     )
     page.wait_for_function("document.getElementById('fiber-error').textContent.length > 0")
-    assert "cannot read SVG broken.svg" in page.inner_text("#fiber-error")
+    assert "cannot read svg broken.svg" in page.inner_text("#fiber-error").lower()
 
 
 def test_the_distance_slider_redraws_both_launch_angles(page):
@@ -207,4 +149,4 @@ def test_the_distance_slider_redraws_both_launch_angles(page):
     page.eval_on_selector("#bal-distance", "el => { el.value = '3'; el.dispatchEvent(new Event('input')); }")
     page.wait_for_function("window.studio.ballistic.last.distance === 3 && !window.studio.ballistic.inFlight")
     low, high = (float(page.get_attribute(f"#bal-{k}", "data-value")) for k in ("low", "high"))
-    assert low == pytest.approx(0.5 * __import__("math").asin(3 * 9.81 / 100)) and high > low
+    assert low == pytest.approx(0.5 * math.asin(3 * 9.81 / 100)) and high > low

@@ -33,6 +33,7 @@
     for (const [x, y] of curves.flat()) { x0 = Math.min(x0, x - 4); x1 = Math.max(x1, x + 4); y0 = Math.min(y0, y - 4); y1 = Math.max(y1, y + 4); }
     fb.view = draw.view(canvas.width, canvas.height, [x0, x1, y0, y1]);
   }
+  makeView();
 
   function render(p) {
     const v = fb.view, [w, h] = bed(), a = fb.last, current = fb.isCurrent();
