@@ -406,3 +406,31 @@ def test_a_slow_request_does_not_hold_up_quick_ones():
         slow.join()
     finally:
         server.should_exit = True
+
+
+def contrast(hex_colour: str, background: str = "#ffffff") -> float:
+    """WCAG contrast ratio of two sRGB colours."""
+
+    def luminance(h: str) -> float:
+        rgb = [int(h[i : i + 2], 16) / 255 for i in (1, 3, 5)]
+        lin = [c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in rgb]
+        return 0.2126 * lin[0] + 0.7152 * lin[1] + 0.0722 * lin[2]
+
+    high, low = sorted((luminance(hex_colour), luminance(background)), reverse=True)
+    return (high + 0.05) / (low + 0.05)
+
+
+def test_the_drawings_colours_have_aa_contrast_on_white(client):
+    import re
+
+    script = client.get("/static/draw.js").text
+    table = re.search(r"draw\.colors = \{(.*?)\};", script, re.S).group(1)
+    colours = dict(re.findall(r"(\w+): \"(#[0-9a-f]{6})\"", table))
+    assert {"ink", "muted", "rest", "blue", "red", "orange", "obstacle", "area", "bed"} <= colours.keys()
+    decoration = {"grid", "gridMajor", "outside"}  # background tints behind the information, not information
+    for name, colour in colours.items():
+        if name not in decoration:
+            assert contrast(colour) >= 3.0, (name, colour, contrast(colour))  # graphics: 3:1
+    for name in ("ink", "muted", "blue", "red", "orange", "bed"):  # also used for text on the canvas
+        assert contrast(colours[name]) >= 4.5, (name, colours[name])
+    assert contrast("#ffffff", "#595959") == pytest.approx(7.0, abs=0.01)  # the formula, on a known pair
