@@ -190,6 +190,17 @@ def test_the_phone_layout_has_no_horizontal_scroll(browser, server, width):
         assert page.evaluate("document.documentElement.scrollWidth") <= width, tab
         canvas = {"soft-robot": "#sr-canvas", "fiber": "#fiber-canvas", "ballistic": "#bal-canvas"}[tab]
         assert page.evaluate(f"document.querySelector('{canvas}').getBoundingClientRect().right") <= width
+    # on the small drawing, a press 15 CSS pixels beside the target still picks it up
+    page.click("#tab-button-soft-robot")
+    page.locator("#sr-canvas").scroll_into_view_if_needed()
+    start = page.evaluate("studio.soft.target")
+    x, y = client_point(page, "sr-canvas", *start)
+    page.mouse.move(x + 15, y)
+    page.mouse.down()
+    page.mouse.move(x + 15, y + 40, steps=4)
+    page.mouse.up()
+    wait_soft_current(page)
+    assert page.evaluate("studio.soft.target[1]") < start[1] - 1
     context.close()
     assert not errors
 

@@ -172,7 +172,9 @@
     const dTarget = Math.hypot(x - sr.target[0], y - sr.target[1]);
     const dObstacle = Math.hypot(x - sr.obstacle[0], y - sr.obstacle[1]);
     const radius = sr.last ? sr.last.obstacle_radius : 0.9;
-    sr.dragging = dTarget < 0.7 ? "target" : dObstacle < radius + 0.2 ? "obstacle" : null;
+    // at least 22 CSS pixels around each, so that a finger on a phone-sized drawing finds them
+    const r = canvas.getBoundingClientRect(), reach = (22 * canvas.width) / r.width / sr.view.s;
+    sr.dragging = dTarget < Math.max(0.7, reach) ? "target" : dObstacle < Math.max(radius + 0.2, reach) ? "obstacle" : null;
     if (sr.dragging) { select(sr.dragging); canvas.setPointerCapture(event.pointerId); }
   });
   canvas.addEventListener("pointermove", (event) => { if (sr.dragging) move(sr.dragging, worldPoint(event)); });
