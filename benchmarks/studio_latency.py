@@ -16,8 +16,9 @@ the order alternating, so that a busy moment of the shared machine touches both 
 Prints p50/p95/p99 per request kind and server, the server process's CPU time per request (user
 plus system, which a busy machine inflates far less than the wall-clock times), the load average
 of the machine (``os.getloadavg``) sampled every second during the run, and how many answers of
-the two servers were identical (every number except the timings). Verify answers can differ when
-a rung is stopped by its time budget.
+the two servers were identical (every number except the timings) and, for the others, the fields
+they differ in (a field one tree's API has and the other's lacks counts). Verify answers can
+differ when a rung is stopped by its time budget.
 """
 
 from __future__ import annotations
@@ -101,6 +102,16 @@ def without_timings(answer: object) -> object:
     return answer
 
 
+def differing(answers: list[object]) -> set[str]:
+    """Fields (top level) the answers disagree on, timings aside: on a field only some of them have
+    (an API that gained a field), or with other values (a field whose meaning changed)."""
+    kept = [without_timings(a) for a in answers]
+    if not all(isinstance(a, dict) for a in kept):
+        return set() if all(a == kept[0] for a in kept) else {"(whole answer)"}
+    keys = set().union(*kept)
+    return {k for k in keys if any(k not in a or a[k] != kept[0].get(k) for a in kept)}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--baseline-src", type=Path, help="source directory of the code to compare against")
@@ -123,6 +134,7 @@ def main() -> None:
                 s.ask(*request(kind, 0))
         times = {(kind, s.label): [] for kind in KINDS for s in servers}
         same = dict.fromkeys(KINDS, 0)
+        fields: dict[str, set[str]] = {kind: set() for kind in KINDS}
         sampler = LoadSampler()
         sampler.start()
         cpu = {}
@@ -134,8 +146,9 @@ def main() -> None:
                 for s in order:
                     seconds, answers[s.label] = s.ask(*request(kind, k))
                     times[kind, s.label].append(1000 * seconds)
-                kept = [without_timings(a) for a in answers.values()]
-                same[kind] += all(a == kept[0] for a in kept)
+                differ = differing(list(answers.values()))
+                same[kind] += not differ
+                fields[kind] |= differ
             for s in servers:
                 cpu[kind, s.label] = 1000 * (s.cpu_seconds() - cpu_before[s.label]) / counts[kind]
         load = sampler.finish()
@@ -156,6 +169,8 @@ def main() -> None:
         for kind in KINDS:
             p95 = [percentile(times[kind, s.label], 95) for s in servers]
             identical = f"identical answers {same[kind]} of {counts[kind]}"
+            if fields[kind]:
+                identical += f" (the others differ in {', '.join(sorted(fields[kind]))} only)"
             print(f"{kind}: p95 this tree / baseline = {p95[0] / p95[1]:.2f}; {identical}")
 
 
