@@ -1,16 +1,23 @@
-"""Throughput of the soft robot's true simulator (``amorsyn.problems.soft_robot.fem.solve``).
+"""Throughput of the soft robot's true simulator (``amorsyn.problems.soft_robot.fem.solve``): the
+compiled Newton solver (``solve(..., solver="compiled")``) against the PyTorch one (the default),
+measured in the same run.
 
-Times batched solves of uniform random designs in [0.8, 1.2]^40 on one thread, projects the
-40,000-sample data set onto 2 processes, and compares with unbatched solves (batch size 1)
-measured in the same run. Times are process CPU time, which is what a core delivers even when
-the machine is shared; wall time is printed beside it.
+Times solves of uniform random designs in [0.8, 1.2]^40 on one thread: in batches (``--batch-size``,
+32 by default), one at a time (batch size 1 in one call), and one design per call (as the studio
+solves a drag). Each is run ``--rounds`` times, the two solvers alternating, and the median rate is
+kept, so that a busy moment of a shared machine touches both. Times are process CPU time, which
+is what a core delivers even when the machine is shared. Prints each solver's rate, the ratio,
+the Newton steps, the largest difference of the realizations and the 40,000-sample data set
+projected onto 2 processes.
 
-    python benchmarks/soft_robot_solver.py --n 2000 --batch-size 32
+    python benchmarks/soft_robot_solver.py --n 640 --batch-size 32
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
 import time
 
 import numpy as np
@@ -20,50 +27,65 @@ from amorsyn.problems.soft_robot import fem
 
 DATASET_SIZE = 40_000
 PROCESSES = 2
-TARGET_SECONDS = 300.0
+SOLVER = {True: "pytorch", False: "compiled"}  # reference -> solver name
 
 
-def _timed_solve(theta: np.ndarray, batch_size: int) -> tuple[fem.SolveResult, float, float]:
-    wall, cpu = time.perf_counter(), time.process_time()
-    result = fem.solve(theta, batch_size=batch_size)
-    return result, time.process_time() - cpu, time.perf_counter() - wall
+def rate(theta: np.ndarray, reference: bool, batch_size: int, per_call: bool) -> tuple[float, fem.SolveResult]:
+    """Designs per CPU second, and the last result."""
+    cpu = time.process_time()
+    if per_call:
+        for row in theta:
+            result = fem.solve(row[None], batch_size=1, solver=SOLVER[reference])
+    else:
+        result = fem.solve(theta, batch_size=batch_size, solver=SOLVER[reference])
+    return len(theta) / (time.process_time() - cpu), result
+
+
+def compare(label: str, theta: np.ndarray, batch_size: int, rounds: int, per_call: bool = False) -> None:
+    rates: dict[bool, list[float]] = {True: [], False: []}
+    results = {}
+    for k in range(rounds):
+        for reference in (k % 2 == 0, k % 2 == 1):
+            r, results[reference] = rate(theta, reference, batch_size, per_call)
+            rates[reference].append(r)
+    new, old = (statistics.median(rates[ref]) for ref in (False, True))
+    fast, slow = results[False], results[True]
+    agreement = np.nanmax(np.abs(fast.u - slow.u)) if not per_call else float("nan")
+    steps = fast.iterations[fast.converged]
+    print(f"{label}: {len(theta)} designs, median of {rounds} rounds")
+    print(f"  compiled  {new:8.1f} solves/s per core ({1e3 / new:.2f} ms CPU per solve)")
+    print(f"  pytorch   {old:8.1f} solves/s per core ({1e3 / old:.2f} ms CPU per solve)")
+    print(f"  ratio compiled / pytorch: {new / old:.2f}x")
+    if not per_call:
+        same = np.array_equal(fast.converged, slow.converged)
+        print(
+            f"  converged {int(fast.converged.sum())}/{len(theta)} (the same designs: {same}); Newton steps mean "
+            f"{steps.mean():.2f}, max {steps.max()}; max |u difference| {agreement:.1e}"
+        )
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, default=2000, help="designs in the batched run")
+    parser.add_argument("--n", type=int, default=640, help="designs in the batched run")
     parser.add_argument("--batch-size", type=int, default=fem.DEFAULT_BATCH_SIZE)
-    parser.add_argument("--baseline-n", type=int, default=50, help="designs solved one by one")
+    parser.add_argument("--single-n", type=int, default=100, help="designs solved one at a time")
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
 
     torch.set_num_threads(1)
     theta = np.random.default_rng(args.seed).uniform(0.8, 1.2, (args.n, fem.N_CONTROLS))
-    fem.solve(theta[:2])  # warm-up: builds the cached mesh operators
-
-    result, cpu, wall = _timed_solve(theta, args.batch_size)
-    rate = args.n / cpu
-    projected = DATASET_SIZE / (PROCESSES * rate)
-    print(f"batched (batch size {args.batch_size}, 1 thread): {args.n} solves")
-    print(f"  {rate:.1f} solves/s per core ({1e3 / rate:.2f} ms CPU per solve; wall {wall:.1f} s)")
-    print(
-        f"  projected {DATASET_SIZE} solves on {PROCESSES} processes: {projected:.0f} s "
-        f"({projected / 60:.1f} min; target {TARGET_SECONDS / 60:.0f} min)"
-    )
-    iterations = result.iterations[result.converged]
-    print(
-        f"  converged {int(result.converged.sum())}/{args.n} "
-        f"(failure rate {result.n_failed / args.n:.2%}); Newton steps mean "
-        f"{iterations.mean():.2f}, max {iterations.max()}; max residual "
-        f"{result.residual[result.converged].max():.1e}"
-    )
-
-    baseline_n = min(args.baseline_n, args.n)
-    baseline, baseline_cpu, _ = _timed_solve(theta[:baseline_n], batch_size=1)
-    baseline_rate = baseline_n / baseline_cpu
-    agreement = np.nanmax(np.abs(baseline.u - result.u[:baseline_n]))
-    print(f"baseline (batch size 1): {baseline_n} solves, {baseline_rate:.1f} solves/s per core")
-    print(f"  batching speed-up: {rate / baseline_rate:.1f}x; max |u difference| {agreement:.1e}")
+    for reference in (False, True):  # warm-up: the mesh operators, numba's compiled code
+        fem.solve(theta[:2], solver=SOLVER[reference])
+    print(f"machine load (1-minute load average, {os.cpu_count()} cores) at start: {os.getloadavg()[0]:.2f}")
+    compare(f"batched (batch size {args.batch_size}, 1 thread)", theta, args.batch_size, args.rounds)
+    single = theta[: args.single_n]
+    compare("one at a time (batch size 1)", single, 1, args.rounds)
+    compare("one design per call (a studio drag)", single, 1, args.rounds, per_call=True)
+    new, _ = rate(theta, False, args.batch_size, False)
+    projected = DATASET_SIZE / (PROCESSES * new)
+    print(f"projected {DATASET_SIZE} solves on {PROCESSES} processes with the compiled solver: {projected:.0f} s")
+    print(f"machine load at the end: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -104,6 +104,8 @@ class Engine:
             synthesize, problem, _ = load_planner(str(meta["problem_config"]["material"]), directory)
             return ShippedModel(name, meta["problem"], problem, synthesize, directory)
         problem = make_problem(meta["problem"])  # evaluation options: the problem's defaults
+        if hasattr(problem, "fem_solver"):  # the soft robot's compiled FEM: the same realizations to 1e-10
+            problem.fem_solver = "compiled"
         entry = ShippedModel(name, meta["problem"], problem, network_method(model), directory, encoder=model)
         if isinstance(model, CandidateEncoder):
             entry.surrogate = load_companion_surrogate(directory, problem)

@@ -99,6 +99,7 @@ REST_EDGE_LENGTH = HEIGHT / N_ROWS  # edge k has length REST_EDGE_LENGTH * theta
 DEFAULT_TOL = 1e-10  # on max |dE/dq|; forces are O(1..10), so this is ~1e-11 relative
 DEFAULT_MAX_ITER = 50
 DEFAULT_BATCH_SIZE = 32  # fastest on one core: larger batches fall out of cache
+SOLVERS = ("pytorch", "compiled")
 _ARMIJO = 1e-4
 _MAX_HALVINGS = 30
 _ENERGY_ROUNDOFF = 1e-12  # relative; lets a full step through when E only changes by roundoff
@@ -630,11 +631,16 @@ def newton(theta: Tensor, q0: Tensor, *, tol: float = DEFAULT_TOL, max_iter: int
     return NewtonResult(q, converged, iterations, residual, history)
 
 
-def _solve_designs(theta: Tensor, tol: float, max_iter: int, batch_size: int) -> NewtonResult:
-    """Newton from the kinematic guess, ``batch_size`` designs at a time."""
+def _solve_designs(theta: Tensor, tol: float, max_iter: int, batch_size: int, solver: str = "pytorch") -> NewtonResult:
+    """Newton from the kinematic guess, ``batch_size`` designs at a time: :func:`newton`, or with
+    ``solver="compiled"`` the same algorithm compiled (:mod:`.compiled_newton`)."""
     if batch_size < 1:
         raise ValueError(f"batch_size must be positive, got {batch_size}")
+    if solver not in SOLVERS:
+        raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
     chunks = theta.split(batch_size) if len(theta) else [theta]
+    if solver == "compiled":
+        return _solve_compiled(chunks, tol, max_iter)
     parts = [newton(chunk, kinematic_guess(chunk), tol=tol, max_iter=max_iter) for chunk in chunks]
     return NewtonResult(
         q=torch.cat([p.q for p in parts]),
@@ -643,6 +649,23 @@ def _solve_designs(theta: Tensor, tol: float, max_iter: int, batch_size: int) ->
         residual=torch.cat([p.residual for p in parts]),
         history=torch.cat([p.history for p in parts], dim=1),
     )
+
+
+def _solve_compiled(chunks: list[Tensor], tol: float, max_iter: int) -> NewtonResult:
+    from .compiled_newton import mesh_arrays, newton_designs
+
+    constants = (REST_EDGE_LENGTH, SHEAR_MODULUS, BULK_MODULUS, *mesh_arrays())
+    parts = []
+    for chunk in chunks:  # the kinematic guess is batched tensor work: a chunk at a time
+        with torch.no_grad():
+            q0 = kinematic_guess(chunk)
+        theta, q0 = (np.ascontiguousarray(t.detach().numpy()) for t in (chunk, q0))
+        arrays = newton_designs(theta, q0, float(tol), int(max_iter), *constants)
+        parts.append([torch.from_numpy(a) for a in arrays])
+    q, converged, iterations, residual, history = (
+        torch.cat(p, dim=1 if k == 4 else 0) for k, p in enumerate(zip(*parts, strict=True))
+    )
+    return NewtonResult(q=q, converged=converged, iterations=iterations, residual=residual, history=history)
 
 
 def _as_designs(theta: np.ndarray | Tensor) -> Tensor:
@@ -685,6 +708,7 @@ def solve(
     tol: float = DEFAULT_TOL,
     max_iter: int = DEFAULT_MAX_ITER,
     batch_size: int = DEFAULT_BATCH_SIZE,
+    solver: str = "pytorch",
 ) -> SolveResult:
     """Simulate designs: static equilibria of the robot for given stretch ratios.
 
@@ -693,6 +717,10 @@ def solve(
         tol: convergence threshold on ``max |dE/dq|``.
         max_iter: maximum number of Newton steps per design.
         batch_size: designs solved together.
+        solver: ``"pytorch"``, :func:`newton` on batches of tensors, whose numbers the committed
+            results were made with; or ``"compiled"``, the same algorithm compiled with numba
+            (:mod:`.compiled_newton`): the same realizations to 1e-10, several times faster, but
+            not bit for bit (a long optimization downstream can amplify the last digits).
 
     Returns:
         The :class:`SolveResult`; failed samples are NaN rows, never unconverged states.
@@ -702,7 +730,7 @@ def solve(
     """
     theta_t = _as_designs(theta)
     with torch.no_grad():
-        solution = _solve_designs(theta_t, tol, max_iter, batch_size)
+        solution = _solve_designs(theta_t, tol, max_iter, batch_size, solver)
         u = positions(solution.q, theta_t)
         u[~solution.converged] = torch.nan
     return SolveResult(

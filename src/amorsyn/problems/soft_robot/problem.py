@@ -125,8 +125,15 @@ class SoftRobot(AbstractProblem):
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         return rng.uniform(LOW, HIGH, size=(n, N_CONTROLS))
 
+    fem_solver = "pytorch"
+    """The solver ``simulate`` uses (:func:`.fem.solve`'s ``solver``): ``"pytorch"``, whose numbers
+    the committed results were made with, or ``"compiled"``, the same realizations to 1e-10 several
+    times faster (the studio's). Not an option of the problem: it changes no figure beyond 1e-10
+    of one solve, only the last digits a long optimization downstream could amplify."""
+
     def simulate(self, theta: np.ndarray) -> np.ndarray:
-        return fem.solve(np.asarray(theta, dtype=np.float64)).u  # unconverged samples are NaN rows
+        # unconverged samples are NaN rows
+        return fem.solve(np.asarray(theta, dtype=np.float64), solver=self.fem_solver).u
 
     @staticmethod
     def obstacle_centres(angle_deg: np.ndarray, radius: np.ndarray) -> np.ndarray:
