@@ -11,7 +11,7 @@ from amorsyn.problems.soft_robot import fem
 
 
 def compiled_system(q: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    triangles, areas, gradients, kind, index, chain, anchors, rest, _ = cn.mesh_arrays()
+    triangles, areas, gradients, kind, index, chain, anchors, rest, _ = fem._compiled_mesh()
     interior = np.empty((len(q) - fem.N_CONTROLS) // 2, dtype=np.int64)
     interior[index[kind == 1]] = np.flatnonzero(kind == 1)
     lengths = fem.REST_EDGE_LENGTH * theta

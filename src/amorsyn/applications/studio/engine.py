@@ -94,6 +94,7 @@ class Engine:
     def _load(self, name: str) -> ShippedModel:
         from ...candidates import CandidateEncoder
         from ...evaluate import candidates_method, network_method
+        from ...problems.soft_robot.problem import SoftRobot
         from ...registry import make_problem
         from ...runs import SHIPPED, load_companion_surrogate, load_model
         from ..printing.plan import load_planner
@@ -104,7 +105,7 @@ class Engine:
             synthesize, problem, _ = load_planner(str(meta["problem_config"]["material"]), directory)
             return ShippedModel(name, meta["problem"], problem, synthesize, directory)
         problem = make_problem(meta["problem"])  # evaluation options: the problem's defaults
-        if hasattr(problem, "fem_solver"):  # the soft robot's compiled FEM: the same realizations to 1e-10
+        if isinstance(problem, SoftRobot):  # the compiled FEM: the same realizations to 1e-10
             problem.fem_solver = "compiled"
         entry = ShippedModel(name, meta["problem"], problem, network_method(model), directory, encoder=model)
         if isinstance(model, CandidateEncoder):

@@ -21,8 +21,8 @@ numba compiles on first use and caches the machine code on disk (``__pycache__``
 
 from __future__ import annotations
 
-import functools
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -33,12 +33,8 @@ MAX_HALVINGS = 30
 ENERGY_ROUNDOFF = 1e-12
 
 
-@functools.cache
-def mesh_arrays() -> tuple[np.ndarray, ...]:
-    """The mesh as the compiled code reads it (NumPy arrays built from :func:`.fem._model`)."""
-    from .fem import _model
-
-    model = _model()
+def mesh_arrays(model: Any) -> tuple[Any, ...]:
+    """The mesh as the compiled code reads it: NumPy arrays from ``fem``'s mesh operators ``model``."""
     n_vertices = model.rest.shape[0]
     kind = np.full(n_vertices, 2, dtype=np.int64)  # 0 chain, 1 interior, 2 clamped
     index = np.zeros(n_vertices, dtype=np.int64)  # chain: side * 20 + k; interior: j

@@ -53,8 +53,9 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, overload
+from typing import Any, Literal, overload
 
 import numpy as np
 import torch
@@ -651,10 +652,17 @@ def _solve_designs(theta: Tensor, tol: float, max_iter: int, batch_size: int, so
     )
 
 
-def _solve_compiled(chunks: list[Tensor], tol: float, max_iter: int) -> NewtonResult:
-    from .compiled_newton import mesh_arrays, newton_designs
+@functools.cache
+def _compiled_mesh() -> tuple[Any, ...]:
+    from .compiled_newton import mesh_arrays
 
-    constants = (REST_EDGE_LENGTH, SHEAR_MODULUS, BULK_MODULUS, *mesh_arrays())
+    return mesh_arrays(_model())
+
+
+def _solve_compiled(chunks: Sequence[Tensor], tol: float, max_iter: int) -> NewtonResult:
+    from .compiled_newton import newton_designs
+
+    constants = (REST_EDGE_LENGTH, SHEAR_MODULUS, BULK_MODULUS, *_compiled_mesh())
     parts = []
     for chunk in chunks:  # the kinematic guess is batched tensor work: a chunk at a time
         with torch.no_grad():
