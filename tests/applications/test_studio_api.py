@@ -396,14 +396,21 @@ def test_a_slow_request_does_not_hold_up_quick_ones():
             time.sleep(0.02)
         call("/api/synthesize", {"model": "soft-robot", "goals": [GOAL]})  # the model loaded
         designs = np.random.default_rng(0).uniform(0.85, 1.15, (64, 40)).tolist()
-        slow = threading.Thread(target=call, args=("/api/simulate", {"model": "soft-robot", "designs": designs}))
-        slow.start()
-        time.sleep(0.2)  # the 64 FEM solves are under way
+        # more batches of 64 FEM solves than heavy workers: they queue for a while, however fast the FEM
+        slow = [
+            threading.Thread(target=call, args=("/api/simulate", {"model": "soft-robot", "designs": designs}))
+            for _ in range(8)
+        ]
+        for thread in slow:
+            thread.start()
+        time.sleep(0.05)  # the FEM solves are under way
         assert call("/api/status")["models"]
         assert call("/api/ballistic", {"distance": 5.0})["landing"] == pytest.approx([5.0, 5.0])
         assert call("/api/synthesize", {"model": "soft-robot", "goals": [GOAL]})["designs"]
-        assert slow.is_alive(), "the quick requests should have been answered while the simulations ran"
-        slow.join()
+        waiting = sum(thread.is_alive() for thread in slow)
+        assert waiting >= 3, "the quick requests should have been answered while the simulations ran"
+        for thread in slow:
+            thread.join()
     finally:
         server.should_exit = True
 
