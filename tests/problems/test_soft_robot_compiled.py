@@ -99,3 +99,17 @@ def test_realizations_are_the_reference_solver_s_to_1e_10(low, high):
 def test_an_unknown_solver_is_refused():
     with pytest.raises(ValueError, match="solver must be one of pytorch, compiled"):
         fem.solve(np.ones((1, fem.N_CONTROLS)), solver="fast")
+
+
+@pytest.mark.parametrize("max_iter", [0, 1, 3])
+def test_a_newton_stopped_early_stops_where_the_reference_does(max_iter):
+    theta = np.random.default_rng(6).uniform(0.8, 1.2, (8, fem.N_CONTROLS))
+    compiled, reference = fem.solve(theta, solver="compiled", max_iter=max_iter), fem.solve(theta, max_iter=max_iter)
+    np.testing.assert_array_equal(compiled.converged, reference.converged)
+    np.testing.assert_array_equal(compiled.iterations, reference.iterations)
+    np.testing.assert_allclose(compiled.residual, reference.residual, rtol=1e-6)
+
+
+def test_no_designs_is_an_empty_answer():
+    result = fem.solve(np.zeros((0, fem.N_CONTROLS)), solver="compiled")
+    assert result.u.shape == (0, 103, 2) and result.converged.shape == (0,)
