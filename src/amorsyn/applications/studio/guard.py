@@ -78,7 +78,10 @@ class LoopbackGuard:
         host = headers.get("host", "")
         if not self.allowed_host(host, server[1]):
             shown = host[:80] or "(none)"
-            return 403, f"host {shown!r} is not this studio's address; open it at http://127.0.0.1:{server[1]}/"
+            return 403, (
+                f"host {shown!r} is not this studio's address: open http://127.0.0.1:{server[1]}/, "
+                "or start amorsyn serve with --allow-host NAME"
+            )
         if scope.get("method") != "POST":
             return None
         origin = headers.get("origin")
