@@ -32,12 +32,13 @@ GOAL = [3.0, 8.0, -3.0, 4.0]
 
 @pytest.fixture(scope="module")
 def client():
-    with TestClient(create_app(warm=False), raise_server_exceptions=False) as c:
+    with TestClient(create_app(warm=False), base_url="http://127.0.0.1:8000", raise_server_exceptions=False) as c:
         yield c
 
 
 def post(client, path, body):
-    return client.post(path, content=body if isinstance(body, (bytes, str)) else json.dumps(body))
+    content = body if isinstance(body, (bytes, str)) else json.dumps(body)
+    return client.post(path, content=content, headers={"Content-Type": "application/json"})
 
 
 def test_page_and_its_assets_are_served_from_the_package(client):
@@ -45,7 +46,11 @@ def test_page_and_its_assets_are_served_from_the_package(client):
     assert page.status_code == 200 and "amorsyn studio" in page.text
     for asset in ("/static/studio.js", "/static/studio.css"):
         assert client.get(asset).status_code == 200
-    assert "http" not in client.get("/static/studio.js").text.replace("HTTP ", "")  # nothing fetched from elsewhere
+    assert client.get("/favicon.ico").headers["content-type"] == "image/svg+xml"
+    for script in ("studio.js", "soft-robot.js", "fiber.js", "ballistic.js", "draw.js"):
+        text = client.get(f"/static/{script}").text
+        assert text and "https:" not in text  # nothing fetched from elsewhere
+        assert "http:" not in text.replace("http://www.w3.org/2000/svg", "")  # the SVG namespace is no address
 
 
 def test_soft_robot_answer_is_the_shipped_encoder_and_the_fem(client):
@@ -59,8 +64,35 @@ def test_soft_robot_answer_is_the_shipped_encoder_and_the_fem(client):
     np.testing.assert_allclose(answer["realization"], u[0], rtol=0, atol=1e-9)
     assert answer["clearance"] == pytest.approx(problem.clearance(u, g)[0], abs=1e-9)
     assert answer["tip_distance"] == pytest.approx(np.linalg.norm(u[0, TOP_MIDPOINT] - g[0, :2]), abs=1e-9)
-    assert answer["success"] == (answer["clearance"] >= 0.9)
+    assert answer["success"] == bool(problem.succeeded(theta, u, g)[0])
+    assert answer["clear"] == (answer["clearance"] >= 0.9)
     assert answer["seconds"]["total"] >= answer["seconds"]["simulate"] > 0
+
+
+def twenty_goals() -> np.ndarray:
+    """20 soft-robot goals of the evaluation's kind (targets the robot reaches, obstacles beside it)."""
+    problem = SoftRobot()
+    rng = np.random.default_rng(7)
+    theta = problem.sample(20, rng)
+    return problem.goal(theta, problem.simulate(theta), rng)
+
+
+@pytest.mark.parametrize("mode", ["encoder", "verify"])
+def test_success_is_the_problem_s_success_test_and_clear_the_paper_s(client, mode):
+    problem = SoftRobot()
+    goals = twenty_goals()
+    seen = set()
+    for g in goals:
+        body = {"target": g[:2].tolist(), "obstacle": g[2:].tolist(), "mode": mode}
+        answer = post(client, "/api/soft-robot", body).json()
+        theta, u = np.array([answer["design"]]), np.array([answer["realization"]])
+        assert answer["success"] == bool(problem.succeeded(theta, u, g[None])[0])
+        assert answer["clear"] == bool(problem.clearance(u, g[None])[0] >= problem.obstacle_radius)
+        if mode == "verify":
+            assert answer["success"] == (answer["verification"]["verdict"] == "passed")
+        seen.add((answer["success"], answer["clear"]))
+    if mode == "encoder":  # the two criteria differ on these goals: clear designs that miss the target
+        assert (False, True) in seen
 
 
 @pytest.mark.parametrize("model", ["soft-robot", "soft-robot-paper"])
@@ -364,13 +396,48 @@ def test_a_slow_request_does_not_hold_up_quick_ones():
             time.sleep(0.02)
         call("/api/synthesize", {"model": "soft-robot", "goals": [GOAL]})  # the model loaded
         designs = np.random.default_rng(0).uniform(0.85, 1.15, (64, 40)).tolist()
-        slow = threading.Thread(target=call, args=("/api/simulate", {"model": "soft-robot", "designs": designs}))
-        slow.start()
-        time.sleep(0.2)  # the 64 FEM solves are under way
+        # more batches of 64 FEM solves than heavy workers: they queue for a while, however fast the FEM
+        slow = [
+            threading.Thread(target=call, args=("/api/simulate", {"model": "soft-robot", "designs": designs}))
+            for _ in range(8)
+        ]
+        for thread in slow:
+            thread.start()
+        time.sleep(0.05)  # the FEM solves are under way
         assert call("/api/status")["models"]
         assert call("/api/ballistic", {"distance": 5.0})["landing"] == pytest.approx([5.0, 5.0])
         assert call("/api/synthesize", {"model": "soft-robot", "goals": [GOAL]})["designs"]
-        assert slow.is_alive(), "the quick requests should have been answered while the simulations ran"
-        slow.join()
+        waiting = sum(thread.is_alive() for thread in slow)
+        assert waiting >= 3, "the quick requests should have been answered while the simulations ran"
+        for thread in slow:
+            thread.join()
     finally:
         server.should_exit = True
+
+
+def contrast(hex_colour: str, background: str = "#ffffff") -> float:
+    """WCAG contrast ratio of two sRGB colours."""
+
+    def luminance(h: str) -> float:
+        rgb = [int(h[i : i + 2], 16) / 255 for i in (1, 3, 5)]
+        lin = [c / 12.92 if c <= 0.04045 else ((c + 0.055) / 1.055) ** 2.4 for c in rgb]
+        return 0.2126 * lin[0] + 0.7152 * lin[1] + 0.0722 * lin[2]
+
+    high, low = sorted((luminance(hex_colour), luminance(background)), reverse=True)
+    return (high + 0.05) / (low + 0.05)
+
+
+def test_the_drawings_colours_have_aa_contrast_on_white(client):
+    import re
+
+    script = client.get("/static/draw.js").text
+    table = re.search(r"draw\.colors = \{(.*?)\};", script, re.S).group(1)
+    colours = dict(re.findall(r"(\w+): \"(#[0-9a-f]{6})\"", table))
+    assert {"ink", "muted", "rest", "blue", "red", "orange", "obstacle", "area", "bed"} <= colours.keys()
+    decoration = {"grid", "gridMajor", "outside"}  # background tints behind the information, not information
+    for name, colour in colours.items():
+        if name not in decoration:
+            assert contrast(colour) >= 3.0, (name, colour, contrast(colour))  # graphics: 3:1
+    for name in ("ink", "muted", "blue", "red", "orange", "bed"):  # also used for text on the canvas
+        assert contrast(colours[name]) >= 4.5, (name, colours[name])
+    assert contrast("#ffffff", "#595959") == pytest.approx(7.0, abs=0.01)  # the formula, on a known pair

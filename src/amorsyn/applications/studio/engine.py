@@ -94,6 +94,7 @@ class Engine:
     def _load(self, name: str) -> ShippedModel:
         from ...candidates import CandidateEncoder
         from ...evaluate import candidates_method, network_method
+        from ...problems.soft_robot.problem import SoftRobot
         from ...registry import make_problem
         from ...runs import SHIPPED, load_companion_surrogate, load_model
         from ..printing.plan import load_planner
@@ -104,6 +105,8 @@ class Engine:
             synthesize, problem, _ = load_planner(str(meta["problem_config"]["material"]), directory)
             return ShippedModel(name, meta["problem"], problem, synthesize, directory)
         problem = make_problem(meta["problem"])  # evaluation options: the problem's defaults
+        if isinstance(problem, SoftRobot):  # the compiled FEM: the same realizations to 1e-10
+            problem.fem_solver = "compiled"
         entry = ShippedModel(name, meta["problem"], problem, network_method(model), directory, encoder=model)
         if isinstance(model, CandidateEncoder):
             entry.surrogate = load_companion_surrogate(directory, problem)
@@ -228,9 +231,13 @@ class Engine:
             design=theta[0].tolist(),
             realization=u[0].tolist() if solved else None,
             solved=solved,
+            # the problem's own success test, the one verification and `synthesize --verify` use
+            success=bool(problem.succeeded(theta, u, g)[0]),
+            # the paper's criterion: collision-free, wherever the tip is
+            clear=bool(solved and clearance >= problem.obstacle_radius),
             clearance=clearance if solved else None,
-            success=bool(solved and clearance >= problem.obstacle_radius),
             tip_distance=tip if solved else None,
+            tip_tolerance=problem.success_tolerance,
             obstacle_radius=problem.obstacle_radius,
             seconds={**seconds, "total": time.perf_counter() - t0},
         )
@@ -274,9 +281,15 @@ class Engine:
 
     def soft_robot_mesh(self) -> dict[str, Any]:
         from ...problems.soft_robot.mesh import TOP_MIDPOINT, make_mesh
+        from .validation import SOFT_ROBOT_AREA
 
         mesh = make_mesh()
-        return {"rest": mesh.vertices.tolist(), "triangles": mesh.triangles.tolist(), "tip": TOP_MIDPOINT}
+        return {
+            "rest": mesh.vertices.tolist(),
+            "triangles": mesh.triangles.tolist(),
+            "tip": TOP_MIDPOINT,
+            "area": [list(corner) for corner in SOFT_ROBOT_AREA],
+        }
 
     def ballistic(self, distance: float) -> dict[str, Any]:
         """Both launch angles of the ball toy landing at ``distance`` and their drag-free flights."""
