@@ -178,11 +178,16 @@ def test_float64_goals_go_to_a_loaded_float32_model():
 
 
 def test_progress_off_a_terminal_is_whole_lines(tmp_path):
-    code = "from amorsyn.progress import progress\nfor _ in progress(range(1000), desc='work', unit='step'): pass\n"
+    code = (
+        "import time\nfrom amorsyn import progress as p\np.MIN_INTERVAL = 0.01\n"
+        "for _ in p.progress(range(100), desc='work', unit='step'): time.sleep(0.002)\n"
+    )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     lines = run.stderr.splitlines()
     assert "\r" not in run.stderr and 9 <= len(lines) <= 11, run.stderr
-    assert lines[-1].startswith("work: 1000/1000 step (100 %)")
+    assert lines[-1].startswith("work: 100/100 step (100 %)")
+    quick = subprocess.run([sys.executable, "-c", code.replace("0.01", "60")], capture_output=True, text=True)
+    assert quick.stderr == ""  # a job shorter than the interval writes nothing
     quiet = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, env={**os.environ, "TQDM_DISABLE": "1"}
     )

@@ -15,6 +15,8 @@ from typing import Any
 
 LOG_STEP = 10
 """Percent of the total between two lines of :class:`LineProgress`."""
+MIN_INTERVAL = 2.0
+"""Seconds at least between two lines of :class:`LineProgress` (a job shorter than that writes none)."""
 
 
 def disabled_by_environment() -> bool:
@@ -45,7 +47,8 @@ def progress(
 
 class LineProgress:
     """Progress written as whole lines to stderr: one each time another :data:`LOG_STEP` percent
-    of the total is done (and at the end), with the rate and any postfix."""
+    of the total is done (and at the end), with the rate and any postfix, at most one per
+    :data:`MIN_INTERVAL` seconds (a quick job writes none)."""
 
     def __init__(
         self, iterable: Iterable[Any] | None, *, total: int | None, desc: str, unit: str, initial: int = 0
@@ -56,7 +59,7 @@ class LineProgress:
         self.total, self.desc, self.unit = total, desc, unit
         self.n = self.start = initial
         self.postfix = ""
-        self.t0 = time.perf_counter()
+        self.t0 = self.last = time.perf_counter()
         self.next_percent = LOG_STEP
         self.closed = False
 
@@ -91,7 +94,8 @@ class LineProgress:
             return
         percent = 100 * self.n / self.total
         if percent >= self.next_percent and self.n < self.total:
-            self._line()
+            if time.perf_counter() - self.last >= MIN_INTERVAL:
+                self._line()
             while self.next_percent <= percent:
                 self.next_percent += LOG_STEP
 
@@ -99,11 +103,12 @@ class LineProgress:
         if self.closed:
             return
         self.closed = True
-        if self.n > self.start or self.total == 0:
+        if (self.n > self.start or self.total == 0) and time.perf_counter() - self.t0 >= MIN_INTERVAL:
             self._line()
 
     def _line(self) -> None:
-        seconds = time.perf_counter() - self.t0
+        self.last = time.perf_counter()
+        seconds = self.last - self.t0
         done = self.n - self.start
         rate = f", {done / seconds:.3g} {self.unit}/s" if seconds > 0 and done else ""
         of = f"/{self.total}" if self.total is not None else ""

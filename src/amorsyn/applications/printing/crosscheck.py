@@ -51,10 +51,10 @@ def lay_bullet_fibers(
         params: Bullet parameters.
         progress: a progress bar over the paths (a Bullet print takes seconds to minutes).
     """
-    from tqdm import tqdm
+    from ...progress import progress as progress_bar
 
     fibers: list[LaidFiber | None] = []
-    for path in tqdm(_as_path_list(paths), desc="Bullet paths", unit="path", disable=not progress):
+    for path in progress_bar(_as_path_list(paths), desc="Bullet paths", unit="path", disable=not progress):
         try:
             fibers.append(lay_fiber_bullet(path, params))
         except BulletSimulationError:

@@ -98,7 +98,7 @@ def plan_job(
         ValueError: a bad drawing, selection, placement, profile or model, no path left to lay,
             or (``strict``) a path that cannot be laid: one line.
     """
-    from tqdm.auto import tqdm
+    from ...progress import progress as progress_bar
 
     t_start = time.perf_counter()
     if refine_steps < 0 or corrections < 0 or (corrections and not refine_steps):
@@ -109,7 +109,7 @@ def plan_job(
     from ...problems.extruder_path.materials import load_material
     from ...problems.extruder_path.problem import uniform_resample
 
-    bar = tqdm(total=5, desc="plan", unit="step", disable=not progress or None, leave=False)
+    bar = progress_bar(total=5, desc="plan", unit="step", disable=not progress, leave=False)
     profile = load_profile(printer)
     if feed_rate is not None:
         profile = with_print_speed(profile, feed_rate)
