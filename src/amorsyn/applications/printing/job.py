@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import json
 import re
+import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -109,7 +110,8 @@ def plan_job(
     from ...problems.extruder_path.materials import load_material
     from ...problems.extruder_path.problem import uniform_resample
 
-    bar = progress_bar(total=5, desc="plan", unit="step", disable=not progress, leave=False)
+    # a job of seconds: a bar on a terminal, nothing in a log
+    bar = progress_bar(total=5, desc="plan", unit="step", disable=not progress or not sys.stderr.isatty(), leave=False)
     profile = load_profile(printer)
     if feed_rate is not None:
         profile = with_print_speed(profile, feed_rate)
