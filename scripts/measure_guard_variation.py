@@ -2,14 +2,15 @@
 guard's tolerances from it (tests/expected/PROBLEM-PRESET/tolerances.json, tests/expected/TOLERANCES.md).
 
 Each guarded preset (tests/pipeline/test_quick_guard.py: GUARDS) is run ``--runs`` times in each
-setting: OpenBLAS's kernel (``OPENBLAS_CORETYPE`` unset, i.e. what the processor selects, and each
-of ``--kernels``) times the thread count (``AMORSYN_THREADS``, each of ``--threads``). Every run is a
-fresh ``amorsyn reproduce`` in its own process; its results.json is kept under ``--cache`` so that
-a rerun resumes. A figure's spread is the largest minus the smallest value over every run; its
-tolerance is 3 times its spread (0 where every run agrees bitwise: the guard then asks for equality).
-A figure whose spread exceeds 5 % of its size is dropped from the guard, and the table says so.
+setting: the kernels (``OPENBLAS_CORETYPE`` unset, i.e. what the processor selects; each of
+``--kernels``, by default OpenBLAS's Haswell and an AVX2-only processor) times the thread count
+(``AMORSYN_THREADS``, each of ``--threads``). Every run is a fresh ``amorsyn reproduce`` in its own
+process; its results.json is kept under ``--cache`` so that a rerun resumes. A figure's spread is
+the largest minus the smallest value over every run; its tolerance is 3 times its spread (0 where
+every run agrees bitwise: the guard then asks for equality). A figure whose spread exceeds 5 % of
+its size is dropped from the guard, and the table says so.
 
-    python scripts/measure_guard_variation.py                       # 3 runs x 2 kernels x 2 thread counts
+    python scripts/measure_guard_variation.py                       # 3 runs x 3 kernels x 2 thread counts
     python scripts/measure_guard_variation.py soft-robot --runs 1    # one problem's
 """
 
@@ -37,11 +38,22 @@ UNSTABLE = 0.05
 """Relative spread above which a figure is dropped from the guard."""
 NATIVE = "native"
 """The kernel setting with OPENBLAS_CORETYPE unset."""
+AVX2 = "avx2"
+"""A processor without AVX-512, as far as the libraries can be told: OpenBLAS's Haswell kernel, and
+PyTorch's own, MKL's and oneDNN's code paths held to AVX2."""
+AVX2_ENVIRONMENT = {
+    "OPENBLAS_CORETYPE": "Haswell",
+    "ATEN_CPU_CAPABILITY": "avx2",
+    "MKL_ENABLE_INSTRUCTIONS": "AVX2",
+    "ONEDNN_MAX_CPU_ISA": "AVX2",
+}
 
 
 def run_once(problem: str, preset: str, kernel: str, threads: int, target: Path) -> None:
-    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
-    if kernel != NATIVE:
+    env = {k: v for k, v in os.environ.items() if k not in AVX2_ENVIRONMENT}
+    if kernel == AVX2:
+        env.update(AVX2_ENVIRONMENT)
+    elif kernel != NATIVE:
         env["OPENBLAS_CORETYPE"] = kernel
     env["AMORSYN_THREADS"] = str(threads)
     with tempfile.TemporaryDirectory() as tmp:
@@ -91,7 +103,11 @@ def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("problems", nargs="*", help="guarded problems (default: every one)")
     parser.add_argument("--runs", type=int, default=3, help="runs per setting (default 3)")
-    parser.add_argument("--kernels", default="Haswell", help="OPENBLAS_CORETYPE values beside the native one")
+    parser.add_argument(
+        "--kernels",
+        default=f"Haswell,{AVX2}",
+        help=f"OPENBLAS_CORETYPE values beside the native one, or {AVX2} (every library held to AVX2)",
+    )
     parser.add_argument("--threads", default="1,2", help="thread counts (default 1,2)")
     parser.add_argument("--cache", type=Path, default=ROOT / ".cache" / "guard-variation")
     args = parser.parse_args(argv)
