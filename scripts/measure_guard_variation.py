@@ -88,11 +88,15 @@ def table(problem: str, preset: str, rows: dict[str, dict], settings: list[str])
         "",
         f"Runs: {', '.join(settings)}.",
         "",
+        f"{sum(r.get('tolerance') == 0 for r in rows.values())} of {len(rows)} figures agree bit for bit.",
+        "",
         "| figure | expected | min | max | spread | tolerance |",
         "|---|---|---|---|---|---|",
     ]
     for name, r in rows.items():
-        tol = r["dropped"] if "dropped" in r else ("equal" if r["tolerance"] == 0 else f"{r['tolerance']:.3g}")
+        if r.get("tolerance") == 0:
+            continue
+        tol = r["dropped"] if "dropped" in r else f"{r['tolerance']:.3g}"
         lines.append(
             f"| `{name}` | {r['expected']:.6g} | {r['min']:.6g} | {r['max']:.6g} | {r['spread']:.3g} | {tol} |"
         )
@@ -118,9 +122,11 @@ def main(argv: list[str]) -> int:
         "# Tolerances of the quick-preset guard",
         "",
         "Written by `python scripts/measure_guard_variation.py`: each guarded preset run "
-        f"{args.runs} times with OpenBLAS's kernel {' and '.join(kernels)} (OPENBLAS_CORETYPE unset is the native "
-        f"one) at {' and '.join(map(str, threads))} threads. A figure's tolerance is {TOLERANCE_FACTOR:g} times "
-        f"the spread of its values over every run; one that moves more than {100 * UNSTABLE:g} % is not guarded.",
+        f"{args.runs} times in each kernel setting ({', '.join(kernels)}; {NATIVE}: OPENBLAS_CORETYPE unset, "
+        f"the processor's own; {AVX2}: OpenBLAS's Haswell kernel with PyTorch, MKL and oneDNN held to AVX2) "
+        f"at {' and '.join(map(str, threads))} threads. A figure's tolerance is {TOLERANCE_FACTOR:g} times "
+        f"the spread of its values over every run (equal where every run agrees bit for bit); one that moves "
+        f"more than {100 * UNSTABLE:g} % is not guarded. Figures not listed below agree bit for bit.",
         "",
     ]
     for problem, preset in chosen:
