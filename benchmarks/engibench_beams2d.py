@@ -3,7 +3,7 @@
     python benchmarks/engibench_beams2d.py --out DIR [--runs 120] [--test 24] [--workers 2]
         [--scheduler tcp://HOST:PORT] [--epochs 30] [--max-iter 100] [--encoder-filter R]
         [--rounds 3] [--round-samples 600] [--true-steps 8] [--optimizer-sims 10]
-        [--tune-from direct-learning] [--tune-epochs 4] [--tune-goals 2000]
+        [--tune-from direct-learning] [--tune-epochs 4] [--tune-goals 2000] [--engibench-version 1]
 
 Every step keeps its result in DIR and a rerun resumes after the last finished one: the data
 (``amorsyn.data.generate``: sharded, resumable, on local processes or a Dask cluster given with
@@ -13,6 +13,9 @@ file written every epoch), each method's designs.
 Data: ``--runs`` optimizer runs on conditions drawn uniformly (volfrac 0.15-0.5, rmin 1.5-4,
 forcedist 0-1, overhang off), every 5th step of each history and its last. Held out: ``--test``
 conditions drawn from another seed; EngiBench's ``optimize`` is the reference on each.
+
+EngiBench's Beams2D v1 (``--engibench-version 0``: v0, whose warm start keeps a density at 0 at 0;
+a directory holds one version's run, and a rerun with the other is refused).
 
 Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under the condition:
 * ``encoder``: the paper's method, a convolutional decoder trained through the convolutional
@@ -61,7 +64,7 @@ import numpy as np
 import torch
 
 from amorsyn import data
-from amorsyn.adapters.engibench.problem import Beams2D
+from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0
 from amorsyn.config import RefinementConfig
 from amorsyn.data import Dataset
 from amorsyn.evaluate import nearest_neighbour_method, network_method
@@ -266,12 +269,19 @@ def main() -> None:
         default="direct-learning",
         help="networks to tune, comma-separated: encoder, encoder-refined, direct-learning",
     )
+    parser.add_argument(
+        "--engibench-version", type=int, choices=(0, 1), default=1, help="EngiBench's Beams2D version (0: v0)"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
-    problem = Beams2D(max_iter=args.max_iter, history_stride=STRIDE)
+    problem = (Beams2D if args.engibench_version == 1 else Beams2DV0)(max_iter=args.max_iter, history_stride=STRIDE)
     per_run = len(range(0, args.max_iter, STRIDE)) + (0 if (args.max_iter - 1) % STRIDE == 0 else 1)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
+    version_file = out / "engibench-version.json"  # the warm-started rows differ between versions
+    if version_file.is_file() and json.loads(version_file.read_text())["version"] != args.engibench_version:
+        parser.error(f"{out} holds a run of another Beams2D version: give another --out")
+    atomic_write_text(version_file, json.dumps({"version": args.engibench_version}))
 
     # data: optimizer histories, resumable shards of 5 runs each
     t0 = time.perf_counter()
@@ -435,6 +445,7 @@ def main() -> None:
         "round_samples": args.round_samples,
         "true_steps": args.true_steps,
         "optimizer_sims": args.optimizer_sims,
+        "engibench_version": args.engibench_version,
         "tune_goals": args.tune_goals,
         "tune_epochs": args.tune_epochs,
         # one true simulation per training and per validation goal of every tuning epoch

@@ -1,6 +1,6 @@
 """The EngiBench adapter on Beams2D: the contract, the true simulator against EngiBench's own, the
 optimizer's history as data, the volume constraint in the cost against check_constraints, the
-registry, and the smoke preset end to end."""
+registry, the smoke preset end to end, and what EngiBench's v1 changes over v0 (warm starts)."""
 
 import json
 import pickle
@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-pytest.importorskip("engibench.problems.beams2d.v0")
+pytest.importorskip("engibench.problems.beams2d.v1")
 
 from amorsyn.adapters.engibench import ADAPTED  # noqa: E402
-from amorsyn.adapters.engibench.problem import Beams2D  # noqa: E402
+from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0  # noqa: E402
 from amorsyn.cli import main  # noqa: E402
 from amorsyn.registry import make_problem, problem_reference, problem_references  # noqa: E402
 from amorsyn.testing import check_problem  # noqa: E402
@@ -33,7 +33,7 @@ def test_contract(beams):
 
 
 def test_history_samples_are_true_samples_and_match_engibench(beams):
-    from engibench.problems.beams2d.v0 import Beams2D as Engine
+    from engibench.problems.beams2d.v1 import Beams2D as Engine
 
     theta, u, c = beams.simulated_samples(3, np.random.default_rng(3))  # one run of 3 iterations
     assert theta.shape == (3, 50, 100) and u.shape == (3, 1) and c.shape == (3, 4)
@@ -63,9 +63,21 @@ def test_registry_lists_it_and_it_travels_to_workers(beams, capsys):
     assert copy.config() == beams.config() and copy._engine is None
     assert main(["problems"]) == 0
     assert "engibench:beams2d" in capsys.readouterr().out
-    card = ADAPTED["engibench:beams2d"]  # what `amorsyn problems` shows without importing it
-    assert card["summary"] == (Beams2D.__doc__ or "").strip().splitlines()[0]
-    assert tuple(card["presets"]) == tuple(Beams2D.presets) and tuple(card["simulators"]) == Beams2D.simulators
+    for version in (Beams2D, Beams2DV0):  # what `amorsyn problems` shows without importing them
+        card = ADAPTED[version.name]
+        assert card["reference"] == f"{version.__module__}:{version.__qualname__}"
+        assert card["summary"] == (version.__doc__ or "").strip().splitlines()[0]
+        assert tuple(card["presets"]) == tuple(version.presets) and tuple(card["simulators"]) == version.simulators
+        assert card["module_file"] == f"problems/beams2d/v{version().engine.version}.py"
+
+
+def test_the_default_is_v1_and_v0_is_selectable():
+    from engibench.problems.beams2d import Beams2D as EngiBenchDefault
+
+    assert make_problem("engibench:beams2d").engine.version == 1 == EngiBenchDefault.version
+    v0 = make_problem("engibench:beams2d-v0", max_iter=3)
+    assert v0.engine.version == 0 and type(v0) is Beams2DV0 and problem_reference(v0) == "engibench:beams2d-v0"
+    assert "engibench:beams2d-v0" in problem_references()
 
 
 def test_smoke_preset_reproduces(tmp_path):
@@ -79,7 +91,7 @@ def test_smoke_preset_reproduces(tmp_path):
 
 
 def test_simulate_is_engibench_simulate_to_the_last_bit(beams):
-    from engibench.problems.beams2d.v0 import Beams2D as Engine
+    from engibench.problems.beams2d.v1 import Beams2D as Engine
 
     rng = np.random.default_rng(5)
     c = beams.sample_conditions(6, rng)
@@ -137,23 +149,52 @@ def test_the_encoders_density_filter_is_engibenchs():
         np.testing.assert_allclose(ours, reference, atol=1e-6)
 
 
-def test_warm_started_optimizer_counts_its_solves_and_keeps_the_volume(beams, monkeypatch):
-    import engibench.problems.beams2d.v0 as v0
+@pytest.mark.parametrize("version", [Beams2D, Beams2DV0], ids=["v1", "v0"])
+def test_warm_started_optimizer_counts_its_solves_and_keeps_the_volume(version, monkeypatch):
+    import importlib
 
+    beams = version(max_iter=3, history_stride=1)
+    engine_module = importlib.import_module(beams.engine_reference.partition(":")[0])
     solves = [0]
-    solve = v0.calc_sensitivity
+    solve = engine_module.calc_sensitivity
 
     def counted(*args, **kwargs):
         solves[0] += 1
         return solve(*args, **kwargs)
 
-    monkeypatch.setattr(v0, "calc_sensitivity", counted)
+    monkeypatch.setattr(engine_module, "calc_sensitivity", counted)
     goals = np.array([[0.3, 2.0, 0.4, 0.0], [0.25, 3.0, 0.9, 0.0]])
     start = np.clip(np.random.default_rng(0).normal(0.3, 0.2, (2, 50, 100)), 0, 1)
     designs, used = beams.warm_optimized(start, goals, simulations=4)
     assert solves[0] == used.sum() and np.all(used <= 4) and np.all(used >= 2)
     assert designs.shape == start.shape and not beams.violations(designs, goals).any()
     u_start, u_end = beams.simulate(start, goals)[:, 0], beams.simulate(designs, goals)[:, 0]
-    assert np.all(u_end < u_start)  # three optimality-criteria steps stiffen a noisy start
-    with pytest.raises(Exception, match="at least 2 simulations"):
-        beams.warm_optimized(start, goals, simulations=1)
+    assert np.all(u_end < u_start)  # optimality-criteria steps stiffen a noisy start
+    least = beams.warm_start_solves + 1
+    with pytest.raises(Exception, match=f"at least {least} simulation"):
+        beams.warm_optimized(start, goals, simulations=least - 1)
+
+
+def test_v1_regrows_a_void_under_the_load_that_v0_keeps_at_zero():
+    """The one thing v1 changes: its warm start mixes 1e-4 of the volume fraction into the start, so
+    the optimality-criteria update (multiplicative: x times a factor) can regrow a density at 0.
+    A start with a void under the load (compliance about 5e9) stays there under v0's update."""
+    goals = np.array([[0.3, 2.0, 0.0, 0.0]])  # the load at the top-left corner
+    start = np.full((1, 50, 100), 0.3)
+    start[0, :8, :8] = 0.0
+    start[0, start[0] > 0] = 0.3 * 5000 / (5000 - 64)  # the volume fraction kept
+    u_start = Beams2D().simulate(start, goals)[0, 0]
+    result = {}
+    for version in (Beams2D, Beams2DV0):
+        beams = version()
+        designs, used = beams.warm_optimized(start, goals, simulations=4)
+        assert used[0] == 4
+        result[version.name] = (designs[0, :5, :5], beams.simulate(designs, goals)[0, 0])
+    void_v0, u_v0 = result["engibench:beams2d-v0"]
+    void_v1, u_v1 = result["engibench:beams2d"]
+    # farther than the filter radius from the void's edge, v0's filtered densities stay exactly 0
+    assert np.all(void_v0 == 0) and u_v0 > 0.9 * u_start > 1e9
+    assert void_v1.max() > 0.5 and u_v1 < 1e-5 * u_start  # v1 fills the void: the beam carries the load
+    # from its own uniform start the two are the same optimizer: the data do not change
+    v0, v1 = Beams2DV0(max_iter=3), Beams2D(max_iter=3)
+    np.testing.assert_array_equal(v0.optimize_one(goals[0])[0], v1.optimize_one(goals[0])[0])

@@ -10,17 +10,28 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+_BEAMS2D_CARD = {
+    "requires": ("cvxopt",),  # engibench[beams2d]
+    "presets": ("smoke", "quick"),
+    "simulators": (),
+}
 ADAPTED = {
     "engibench:beams2d": {
         "reference": "amorsyn.adapters.engibench.problem:Beams2D",
-        "module_file": "problems/beams2d/v0.py",
-        "requires": ("cvxopt",),  # engibench[beams2d]
+        "module_file": "problems/beams2d/v1.py",
         "summary": (
             "EngiBench Beams2D: 50 x 100 densities of an MBB half-beam -> compliance, given volfrac, rmin, forcedist."
         ),
-        "presets": ("smoke", "quick"),
-        "simulators": (),
-    }
+        **_BEAMS2D_CARD,
+    },
+    "engibench:beams2d-v0": {
+        "reference": "amorsyn.adapters.engibench.problem:Beams2DV0",
+        "module_file": "problems/beams2d/v0.py",
+        "summary": (
+            "EngiBench Beams2D v0: as engibench:beams2d, but its optimizer's warm start keeps a density at 0 at 0."
+        ),
+        **_BEAMS2D_CARD,
+    },
 }
 """The EngiBench problems with an adapter, by amorsyn name: the class, the EngiBench file and the
 packages its extra installs, and the card ``amorsyn problems`` shows (tests check it against the class)."""

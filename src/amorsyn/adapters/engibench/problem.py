@@ -372,7 +372,9 @@ class Beams2D(EngiBenchProblem):
     """EngiBench Beams2D: 50 x 100 densities of an MBB half-beam -> compliance, given volfrac, rmin, forcedist."""
 
     name = "engibench:beams2d"
-    engine_reference = "engibench.problems.beams2d.v0:Beams2D"
+    # v1: v0 with a warm start that can regrow a density at 0 (its start is mixed with 1e-4 of the
+    # volume fraction); simulate, check_constraints and the optimizer's own start are v0's
+    engine_reference = "engibench.problems.beams2d.v1:Beams2D"
     # overhang_constraint stays off: it changes the optimizer only, not simulate or check_constraints,
     # so no cost could tell an overhang-free design from another
     default_condition_ranges: ClassVar[dict[str, tuple[float, float]]] = {
@@ -384,8 +386,8 @@ class Beams2D(EngiBenchProblem):
     log_objective = True
     presets: ClassVar[dict[str, Preset]] = load_presets(Path(__file__).parent / "presets.toml")
 
-    # its warm start solves the start design once, then its loop solves the same design again
-    warm_start_solves: ClassVar[int] = 1
+    # v1's warm start goes straight into its loop, whose first step solves the start
+    warm_start_solves: ClassVar[int] = 0
     VOLUME_MARGIN: ClassVar[float] = 0.005
     """Half EngiBench's volume-fraction tolerance (0.01): the penalty starts inside it."""
 
@@ -427,3 +429,12 @@ class Beams2D(EngiBenchProblem):
         # of the design as simulated and checked (clipped into the box): a pixel below 0 buys no volume
         excess = (theta.clamp(0.0, 1.0).flatten(1).mean(1) - volfrac).abs() - self.VOLUME_MARGIN
         return torch.relu(excess).pow(2)
+
+
+class Beams2DV0(Beams2D):
+    """EngiBench Beams2D v0: as engibench:beams2d, but its optimizer's warm start keeps a density at 0 at 0."""
+
+    name = "engibench:beams2d-v0"
+    engine_reference = "engibench.problems.beams2d.v0:Beams2D"
+    # v0's warm start solves the start once, then its loop solves the same design again
+    warm_start_solves: ClassVar[int] = 1
