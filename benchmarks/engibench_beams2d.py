@@ -46,8 +46,11 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 Prints, per method: the median over conditions of its compliance / the optimizer's, its 90th
 percentile, the share of conditions whose design violates a constraint, true simulations and
 seconds per design, the speed-up over the optimizer measured in the same run, the median
-compliance the true simulator and the surrogate give the same designs, and the mean squared
-distance of the designs to the optimizer's (summed over the densities); writes DIR/results.json,
+compliance the true simulator and the surrogate give the same designs, the mean squared
+distance of the designs to the optimizer's (summed over the densities) and, beside every row made
+through a surrogate, its exploitation ratio (``amorsyn.exploitation``: that surrogate's error in
+log compliance at the row's designs over its error on the validation split, never fitted on;
+over 2 the table says the row exploits it); writes DIR/results.json,
 DIR/results.md and DIR/designs.png (the first four conditions' designs, a row per method).
 """
 
@@ -68,6 +71,7 @@ from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0
 from amorsyn.config import RefinementConfig
 from amorsyn.data import Dataset
 from amorsyn.evaluate import nearest_neighbour_method, network_method
+from amorsyn.exploitation import describe, exploitation
 from amorsyn.files import atomic_save_npy, atomic_write_text
 from amorsyn.optimize import direct_optimize
 from amorsyn.refine import corrected_designs, refine_with_true_simulations, tune_through_true_gradients
@@ -180,10 +184,12 @@ def surrogate_route(
     encoder_config: TrainConfig,
     designs: dict[str, np.ndarray],
     seconds: dict[str, float],
+    through: dict[str, torch.nn.Module],
 ) -> tuple[torch.nn.Module, dict[str, torch.nn.Module], str]:
     """The paper's route: the surrogate, the encoder through it and its refinement rounds, each
-    network kept in ``args.out``; their designs for ``goals`` go into ``designs``. Returns the
-    (refined) surrogate, the networks by name and the name of the last encoder."""
+    network kept in ``args.out``; their designs for ``goals`` go into ``designs``, and the surrogate
+    each row's designs were made through into ``through``. Returns the (refined) surrogate, the
+    networks by name and the name of the last encoder."""
     out = args.out
     surrogate = network(
         out / "surrogate",
@@ -202,6 +208,7 @@ def surrogate_route(
     designs["encoder"] = cached(
         out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
     )
+    through["encoder"] = surrogate
     encoder_base = encoder
     if args.rounds:
         refined = out / "refined"
@@ -228,6 +235,7 @@ def surrogate_route(
         designs["encoder-refined"] = cached(
             out / "encoder-refined.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder-refined"
         )
+        through["encoder-refined"] = surrogate
     best = "encoder-refined" if args.rounds else "encoder"
     return surrogate, {"encoder": encoder_base, "encoder-refined": encoder}, best
 
@@ -319,9 +327,10 @@ def main() -> None:
     )
     sims: dict[str, float] = {}
     surrogate, starts, best = None, {}, None
+    through: dict[str, torch.nn.Module] = {}  # row -> the surrogate its designs were made through
     if args.surrogate_route:
         surrogate, starts, best = surrogate_route(
-            args, problem, train, val, goals, config, encoder_config, designs, seconds
+            args, problem, train, val, goals, config, encoder_config, designs, seconds, through
         )
     direct_config = config.replace(epochs=4 * args.epochs, batch_size=8)
     direct = network(
@@ -371,6 +380,7 @@ def main() -> None:
         designs[name] = cached(out / f"{name}.npy", correct, seconds=seconds, name=name)
         seconds[name] += seconds[best]
         sims[name] = k + 1
+        through[name] = surrogate
     polishers = {}  # row suffix -> start designs -> (designs, true simulations per design)
     if args.true_steps:
         polishers[f"true-opt{args.true_steps}"] = lambda start: true_polished(problem, goals, start, args.true_steps)
@@ -435,6 +445,10 @@ def main() -> None:
             # how far from the optimizer's design: the sum of squared density differences
             "distance_to_optimizer": float(np.mean(np.sum((theta - reference) ** 2, axis=(1, 2)))),
         }
+        if name in through:  # its surrogate's error at these designs over its error on the validation split
+            results[name]["exploitation"] = exploitation(
+                problem, through[name], theta, u[:, None], goals, val
+            ).to_dict()
     meta = {
         "optimizer_runs": len(finals),
         "samples": len(dataset),
@@ -457,8 +471,8 @@ def main() -> None:
         "",
         "| method | compliance / optimizer's (median) | 90th percentile | violation rate | true simulations "
         "| s per design | speed-up | compliance (median): true / surrogate "
-        "| squared distance to the optimizer's design |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| squared distance to the optimizer's design | exploitation ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         lines.append(
@@ -466,7 +480,7 @@ def main() -> None:
             f"{simulations_text(r['simulations_per_design'], name, args.max_iter)} | "
             f"{r['seconds_per_design']:.3g} | {r['speedup']:.3g}x | "
             f"{r['median_objective']:.4g} / {believed(r['surrogate_median_objective'])} | "
-            f"{r['distance_to_optimizer']:.4g} |"
+            f"{r['distance_to_optimizer']:.4g} | {describe(r.get('exploitation', {}).get('ratio'))} |"
         )
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))

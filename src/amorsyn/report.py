@@ -15,6 +15,7 @@ import numpy as np
 
 from .conditions import goal_conditions, simulate_under
 from .data import atomic_write_text
+from .exploitation import describe
 from .formatting import fmt
 from .problem import AbstractProblem
 
@@ -64,6 +65,13 @@ def methods_table(methods: dict[str, dict[str, Any]], paper: dict[str, dict[str,
     return "\n".join(rows)
 
 
+EXPLOITATION_NOTE = (
+    " The exploitation ratio, beside every row made through a surrogate, is that surrogate's error at"
+    " the row's designs over its error on the held-out split (`amorsyn.exploitation`); over 2, the"
+    " row exploits it."
+)
+
+
 def gap_table(methods: dict[str, dict[str, Any]], metric_names: list[str]) -> str:
     """True-simulator figures beside what the surrogate predicts for the same designs."""
     rows = []
@@ -72,6 +80,10 @@ def gap_table(methods: dict[str, dict[str, Any]], metric_names: list[str]) -> st
         + [f"{k} (true / surrogate)" for k in metric_names]
         + ["cost L_g (true / surrogate)", "amortization gap"]
     )
+    # runs made before the diagnostic have none: their tables stay as they were
+    exploited = any("exploitation" in m for m in methods.values())
+    if exploited:
+        header.append("exploitation ratio")
     rows.append("| " + " | ".join(header) + " |")
     rows.append("|" + "---|" * len(header))
     for method, m in methods.items():
@@ -83,6 +95,8 @@ def gap_table(methods: dict[str, dict[str, Any]], metric_names: list[str]) -> st
             cells.append(f"{fmt(m['metrics'].get(k))} / {fmt(sm.get(k))}")
         cells.append(f"{fmt(m.get('true_cost'))} / {fmt(m.get('surrogate_cost'))}")
         cells.append(fmt(m.get("amortization_gap")))
+        if exploited:
+            cells.append(describe(m.get("exploitation", {}).get("ratio")))
         rows.append("| " + " | ".join(cells) + " |")
     return "\n".join(rows) if len(rows) > 2 else ""
 
@@ -203,7 +217,8 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
             "What the surrogate a method was judged by predicts for the same designs, beside the "
             "true-simulator figures; the amortization gap is the method's surrogate cost minus "
             "direct-optimization's per-goal optimum on the same surrogate and goals (methods on the "
-            "refined surrogate are not comparable and left blank).",
+            "refined surrogate are not comparable and left blank)."
+            + (EXPLOITATION_NOTE if any("exploitation" in m for m in results["methods"].values()) else ""),
             "",
             gaps,
             "",

@@ -88,6 +88,10 @@ def test_smoke_preset_reproduces(tmp_path):
     for method in ("encoder", "direct-learning", "nearest-neighbour"):
         assert f'"{method}"' in text
     assert "violation_rate" in text and (out / "results.md").is_file()
+    methods = results["methods"]  # the exploitation ratio beside the rows made through the surrogate
+    assert "exploitation" in methods["encoder"] and "exploitation" in methods["direct-optimization"]
+    assert "exploitation" not in methods["direct-learning"] and "exploitation" not in methods["nearest-neighbour"]
+    assert "| exploitation ratio |" in (out / "results.md").read_text()
 
 
 def test_simulate_is_engibench_simulate_to_the_last_bit(beams):

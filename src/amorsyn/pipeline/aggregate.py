@@ -43,6 +43,8 @@ def mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
         out["true_cost"] = _stats([p["true_cost"] for p in parts])[0]
     if all("tails" in p for p in parts):  # parts made before evaluations recorded tails have none
         out["tails"], out["tails_se"] = stats_of_keys([p["tails"] for p in parts])
+    if all("exploitation" in p for p in parts):  # surrogate-route rows (amorsyn.exploitation)
+        out["exploitation"] = stats_of_keys([p["exploitation"] for p in parts])[0]
     if all("best_of_k" in p for p in parts):
         out["best_of_k"] = {
             "k": parts[0]["best_of_k"]["k"],  # true simulations per goal

@@ -20,6 +20,7 @@ from ..config import ADDITIVE_SETTINGS, finite_or_null, migrate_record, preset_r
 from ..data import Dataset, atomic_save_npy, atomic_write_text
 from ..environment import environment, library_versions
 from ..evaluate import Evaluation, best_of_k, evaluate, judge
+from ..exploitation import SURROGATE_ROUTE_KINDS, exploitation
 from ..methods import TRUE_OPTIMIZATION, Method, MethodSpec, ablation_weights, method_table
 from ..problem import AbstractProblem, true_realization_model
 from ..runs import RunDir, format_weight
@@ -226,6 +227,11 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
             shared = {"designs_from_reg_weight": source}
         if spec.candidates is not None:  # r_K: all K designs of each goal simulated, K per goal counted
             shared["best_of_k"] = best_of_k(problem, spec.candidates(goals), goals)
+        if spec.surrogate is not None and self.method_table()[method].kind in SURROGATE_ROUTE_KINDS:
+            # the surrogate the row's designs were made through, at them and on the held-out split
+            shared["exploitation"] = exploitation(
+                problem, spec.surrogate, result.theta, result.u, goals, self.splits(seed)[2]
+            ).to_dict()
         summary = {
             "method": method,
             "seed": seed,
