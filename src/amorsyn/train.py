@@ -151,7 +151,9 @@ def train_loop(
     stacked along the leading dimension of every tensor of its ``state_dict`` (``seeds``: one per
     member). Every epoch each member's training rows are shuffled by its own generator (seeded with
     its seed) and cut into batches of ``config.batch_size``; the summed member losses are
-    minimized, so each member's gradient is its own loss's. After every epoch ``val_loss`` is taken
+    minimized, so each member's gradient is its own loss's. Before each epoch every submodule with a
+    ``start_epoch(epoch, epochs)`` method is told which it is (continuation schedules, as
+    :class:`amorsyn.projection.FilteredProjection`'s). After every epoch ``val_loss`` is taken
     (eval mode, no gradients) and each member's state at its lowest validation loss is kept (NaN
     never counts as better); at the end that state is loaded and the model left in eval mode.
 
@@ -223,6 +225,10 @@ def train_loop(
     with denormals_flushed(config.flush_denormal):
         for epoch in bar:
             model.train()
+            for module in model.modules():  # a schedule by epoch, such as amorsyn.projection's continuation
+                start_epoch = getattr(module, "start_epoch", None)
+                if callable(start_epoch):
+                    start_epoch(epoch, config.epochs)
             order = torch.stack([torch.randperm(n_train, generator=g) for g in generators]).to(device)
             total = torch.zeros(n_members, dtype=history_dtype)
             for start in range(0, n_train, config.batch_size):

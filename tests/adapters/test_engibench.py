@@ -202,3 +202,22 @@ def test_v1_regrows_a_void_under_the_load_that_v0_keeps_at_zero():
     # from its own uniform start the two are the same optimizer: the data do not change
     v0, v1 = Beams2DV0(max_iter=3), Beams2D(max_iter=3)
     np.testing.assert_array_equal(v0.optimize_one(goals[0])[0], v1.optimize_one(goals[0])[0])
+
+
+def test_the_encoder_can_filter_and_project_its_designs_and_comes_back_from_its_file(beams, tmp_path):
+    from amorsyn.projection import FilteredProjection
+    from amorsyn.runs import load_model, save_model
+
+    architecture = {"filter_radius": 2.0, "projection_beta": [1.0, 64.0]}
+    encoder = beams.make_encoder(None, **architecture)
+    assert isinstance(encoder, FilteredProjection) and encoder.radius == 2.0
+    encoder.start_epoch(9, 10)  # trained to the end of its continuation
+    goals = torch.as_tensor(np.repeat(CONDITIONS, 2, axis=0), dtype=torch.float32)
+    with torch.no_grad():
+        designs = encoder(goals)
+    assert designs.shape == (2, 50, 100) and designs.min() >= 0 and designs.max() <= 1
+    save_model(tmp_path / "e", encoder, problem=beams, role="encoder", train_config={}, architecture=architecture)
+    again = load_model(tmp_path / "e" / "model.pt", beams)[0]
+    assert again.beta.item() == 64.0
+    with torch.no_grad():
+        assert torch.equal(again(goals), designs)

@@ -15,8 +15,9 @@ EngiBench's ``Problem`` has a design space, conditions, objectives, ``simulate(d
   reference method (``optimizer_designs``, which ``benchmarks/engibench_beams2d.py`` compares
   against; not a reproduce row, whose rows are timed by repeated calls).
 
-The networks are convolutional for a two-dimensional design (:mod:`amorsyn.convnets`) and MLPs
-otherwise; ``architecture = {factory = "module:function"}`` in a preset replaces either with the
+The networks are convolutional for a two-dimensional design (:mod:`amorsyn.convnets`; with
+``architecture = {filter_radius = r, projection_beta = [b0, b1]}`` the decoder's designs are
+density-filtered and Heaviside-projected, :mod:`amorsyn.projection`) and MLPs otherwise; ``architecture = {factory = "module:function"}`` in a preset replaces either with the
 user's own (called as ``function(problem, data, **rest)``).
 """
 
@@ -35,6 +36,7 @@ from ...config import Preset, load_presets
 from ...convnets import ConvDecoder, ConvSurrogate
 from ...nets import BoxOutput, ConditionedMLP, standardized_mlp
 from ...problem import AbstractProblem, ProblemError
+from ...projection import FilteredProjection
 from ...registry import resolve_reference
 from . import beams2d_fem
 
@@ -346,7 +348,8 @@ class EngiBenchProblem(AbstractProblem):
         low, high = self.design_bounds()
         goals = None if data is None else data.g
         if len(self.design_shape) == 2:
-            return ConvDecoder(
+            radius, projection = float(arch.get("filter_radius", 0.0)), arch.get("projection_beta")
+            decoder = ConvDecoder(
                 self.goal_shape[0],
                 self.design_shape,
                 low,
@@ -355,8 +358,13 @@ class EngiBenchProblem(AbstractProblem):
                 hidden=tuple(arch.get("hidden", (128,))),
                 goals=goals,
                 initial_design=None if data is None else float(np.mean(data.theta)),
-                filter_radius=float(arch.get("filter_radius", 0.0)),
+                filter_radius=0.0 if projection else radius,
             )
+            if not projection:
+                return decoder
+            # the filter, then a Heaviside projection sharpened from beta_start to beta_end over the epochs
+            beta_start, beta_end = (float(b) for b in projection)
+            return FilteredProjection(decoder, low, high, radius=radius, beta_start=beta_start, beta_end=beta_end)
         hidden = tuple(arch.get("hidden", (256, 256)))
         return standardized_mlp(self.goal_shape, self.design_shape, hidden, x=goals, output=BoxOutput(low, high))
 
