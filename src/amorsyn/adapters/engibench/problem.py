@@ -17,8 +17,9 @@ EngiBench's ``Problem`` has a design space, conditions, objectives, ``simulate(d
 
 The networks are convolutional for a two-dimensional design (:mod:`amorsyn.convnets`; with
 ``architecture = {filter_radius = r, projection_beta = [b0, b1]}`` the decoder's designs are
-density-filtered and Heaviside-projected, :mod:`amorsyn.projection`) and MLPs otherwise; ``architecture = {factory = "module:function"}`` in a preset replaces either with the
-user's own (called as ``function(problem, data, **rest)``).
+density-filtered and Heaviside-projected, :mod:`amorsyn.projection`) and MLPs otherwise;
+``architecture = {factory = "module:function"}`` in a preset replaces either with the user's own
+(called as ``function(problem, data, **rest)``).
 """
 
 from __future__ import annotations
