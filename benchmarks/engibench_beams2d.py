@@ -4,6 +4,7 @@
         [--scheduler tcp://HOST:PORT] [--epochs 30] [--max-iter 100] [--encoder-filter R]
         [--rounds 3] [--round-samples 600] [--true-steps 8] [--optimizer-sims 10]
         [--tune-from direct-learning] [--tune-epochs 4] [--tune-goals 2000] [--engibench-version 1]
+        [--pessimism K] [--surrogates 4] [--projection B0,B1]
 
 Every step keeps its result in DIR and a rerun resumes after the last finished one: the data
 (``amorsyn.data.generate``: sharded, resumable, on local processes or a Dask cluster given with
@@ -22,6 +23,12 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
   surrogate (fitted on log compliance) on freshly drawn conditions each step;
   With ``--encoder-filter R`` its designs pass through the density filter of radius R that
   EngiBench's optimizer uses (no checkerboards);
+* ``encoder-pessimisticK`` (with ``--pessimism K``): the encoder trained through ``--surrogates``
+  surrogates fitted from successive seeds (the first is the encoder's), on their mean cost plus K
+  times its spread (``amorsyn.pessimism``), its exploitation ratio taken against their mean;
+* ``--projection B0,B1``: every encoder of the surrogate route density-filtered with radius
+  ``--encoder-filter`` and Heaviside-projected, its sharpness growing from B0 to B1 over its epochs
+  (``amorsyn.projection``);
 * ``encoder-refined``: after ``--rounds`` refinement rounds, each simulating the encoder's designs
   for ``--round-samples`` freshly drawn conditions (never the held-out ones) into the surrogate's
   data and fine-tuning both networks;
@@ -74,6 +81,7 @@ from amorsyn.evaluate import nearest_neighbour_method, network_method
 from amorsyn.exploitation import describe, exploitation
 from amorsyn.files import atomic_save_npy, atomic_write_text
 from amorsyn.optimize import direct_optimize
+from amorsyn.pessimism import MeanSurrogate, fit_pessimistic_encoder
 from amorsyn.refine import corrected_designs, refine_with_true_simulations, tune_through_true_gradients
 from amorsyn.runs import load_model, save_model
 from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
@@ -209,6 +217,33 @@ def surrogate_route(
         out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
     )
     through["encoder"] = surrogate
+    if args.pessimism:
+        members = [surrogate]
+        for i in range(1, args.surrogates):
+            member = config.replace(seed=config.seed + i)
+            members.append(
+                network(
+                    out / f"surrogate-{i}",
+                    lambda ck, member=member: fit_surrogate(problem, train, val, member, checkpoint=ck),
+                    problem,
+                    "surrogate",
+                    member,
+                )
+            )
+        name = f"encoder-pessimistic{args.pessimism:g}"
+        pessimistic = network(
+            out / name,
+            lambda ck: fit_pessimistic_encoder(
+                problem, members, train, val, encoder_config, args.pessimism, checkpoint=ck
+            ),
+            problem,
+            "encoder",
+            encoder_config,
+        )
+        designs[name] = cached(
+            out / f"{name}.npy", lambda: network_method(pessimistic)(goals), seconds=seconds, name=name
+        )
+        through[name] = MeanSurrogate(members)
     encoder_base = encoder
     if args.rounds:
         refined = out / "refined"
@@ -258,6 +293,13 @@ def main() -> None:
         action=argparse.BooleanOptionalAction,
         default=True,
         help="the surrogate, the encoder through it, its rounds and corrections (off: the networks without it)",
+    )
+    parser.add_argument(
+        "--pessimism", type=float, default=0.0, help="K of the encoder-pessimisticK row (0: no such row)"
+    )
+    parser.add_argument("--surrogates", type=int, default=4, help="surrogates of the pessimistic row's ensemble")
+    parser.add_argument(
+        "--projection", default=None, help="B0,B1: the surrogate route's encoders filtered and projected"
     )
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--round-samples", type=int, default=600)
@@ -322,9 +364,15 @@ def main() -> None:
     designs: dict[str, np.ndarray] = {}
 
     config = TrainConfig(epochs=args.epochs, batch_size=32, lr=1e-3, lr_decay=0.95)
-    encoder_config = (
-        config.replace(architecture={"filter_radius": args.encoder_filter}) if args.encoder_filter else config
-    )
+    architecture: dict = {"filter_radius": args.encoder_filter} if args.encoder_filter else {}
+    if args.projection:
+        try:
+            architecture["projection_beta"] = [float(b) for b in args.projection.split(",")]
+        except ValueError:
+            parser.error(f"--projection: two numbers B0,B1 (got {args.projection!r})")
+        if len(architecture["projection_beta"]) != 2:
+            parser.error(f"--projection: two numbers B0,B1 (got {args.projection!r})")
+    encoder_config = config.replace(architecture=architecture) if architecture else config
     sims: dict[str, float] = {}
     surrogate, starts, best = None, {}, None
     through: dict[str, torch.nn.Module] = {}  # row -> the surrogate its designs were made through
@@ -460,6 +508,9 @@ def main() -> None:
         "true_steps": args.true_steps,
         "optimizer_sims": args.optimizer_sims,
         "engibench_version": args.engibench_version,
+        "pessimism": args.pessimism,
+        "surrogates": args.surrogates if args.pessimism else 1,
+        "encoder_architecture": encoder_config.architecture,
         "tune_goals": args.tune_goals,
         "tune_epochs": args.tune_epochs,
         # one true simulation per training and per validation goal of every tuning epoch
