@@ -37,7 +37,7 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 * ``encoder-refined+true-optN``: N L-BFGS-B iterations through the true compliance with its
   adjoint gradient (one simulation per evaluation, counted);
 * ``NAME+optimizerK``: EngiBench's own optimizer warm-started from the network's designs and
-  stopped after K true simulations (its warm start solves the start once, then one per iteration;
+  stopped after K true simulations (v0's warm start solves the start once first, then one per iteration;
   fewer where it converges first, counted as used);
 * ``engibench-optimizerK``: the optimizer from its own start (every density at the volume
   fraction) stopped after K iterations, one simulation each: the same budget without a network;

@@ -8,8 +8,8 @@ its own start (every density at the volume fraction).
 from the same seed), the optimizer's designs for them (the reference) and each method's designs
 (``DIR/NAME.npy``). For every budget K of true simulations and the first ``--conditions`` held-out
 conditions: the optimizer cold-started for K iterations (K simulations), and warm-started from each
-``--starts`` method's designs (``Beams2D.warm_optimized``: K simulations, its warm start's solve
-among them). Prints the median compliance / the reference's per budget and start and writes
+``--starts`` method's designs (``Beams2D.warm_optimized``: K simulations, v0's extra
+solve of the start among them). Prints the median compliance / the reference's per budget and start and writes
 DIR/warm-start-v1.json (each point as it is measured; a rerun resumes) and DIR/warm-start-v1.png.
 ``--engibench-version 0``: EngiBench's Beams2D v0, whose warm start keeps a density at 0 at 0
 (DIR/warm-start.json and DIR/warm-start.png, the names from before v1); the default, v1, lets it regrow.
