@@ -8,7 +8,8 @@ feature finer than r; the projection then pushes each filtered density towards t
 density scaled into [0, 1] (Wang, Lazarov and Sigmund, 2011), so the designs become nearly
 binary. A sharp projection from the start leaves almost no gradient, so ``beta`` starts small and
 grows geometrically epoch by epoch (:meth:`FilteredProjection.start_epoch`, which
-:func:`amorsyn.train.train_loop` calls on every module that has it).
+:func:`amorsyn.train.train_loop` calls on every module that has it; the stacked fits of
+:mod:`amorsyn.ensemble` hide it behind their stacked state, so there ``beta`` stays at its start).
 """
 
 from __future__ import annotations
