@@ -4,7 +4,7 @@
         [--scheduler tcp://HOST:PORT] [--epochs 30] [--max-iter 100] [--encoder-filter R]
         [--rounds 3] [--round-samples 600] [--true-steps 8] [--optimizer-sims 10]
         [--tune-from direct-learning] [--tune-epochs 4] [--tune-goals 2000] [--engibench-version 1]
-        [--pessimism K] [--surrogates 4] [--projection B0,B1]
+        [--pessimism K] [--surrogates 4] [--projection B0,B1] [--conservative ALPHA]
 
 Every step keeps its result in DIR and a rerun resumes after the last finished one: the data
 (``amorsyn.data.generate``: sharded, resumable, on local processes or a Dask cluster given with
@@ -26,6 +26,9 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 * ``encoder-pessimisticK`` (with ``--pessimism K``): the encoder trained through ``--surrogates``
   surrogates fitted from successive seeds (the first is the encoder's), on their mean cost plus K
   times its spread (``amorsyn.pessimism``), its exploitation ratio taken against their mean;
+* ``encoder-conservativeA`` (with ``--conservative A``): the encoder trained through a surrogate
+  fitted with COMs' conservative term of weight A (``amorsyn.conservative``), its exploitation
+  ratio taken against that surrogate;
 * ``--projection B0,B1``: every encoder of the surrogate route density-filtered with radius
   ``--encoder-filter`` and Heaviside-projected, its sharpness growing from B0 to B1 over its epochs
   (``amorsyn.projection``);
@@ -76,6 +79,7 @@ import torch
 from amorsyn import data
 from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0
 from amorsyn.config import RefinementConfig
+from amorsyn.conservative import fit_conservative_surrogate
 from amorsyn.data import Dataset
 from amorsyn.evaluate import nearest_neighbour_method, network_method
 from amorsyn.exploitation import describe, exploitation
@@ -217,6 +221,26 @@ def surrogate_route(
         out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
     )
     through["encoder"] = surrogate
+    if args.conservative:
+        name = f"encoder-conservative{args.conservative:g}"
+        conservative = network(
+            out / f"surrogate-conservative{args.conservative:g}",
+            lambda ck: fit_conservative_surrogate(problem, train, val, config, args.conservative, checkpoint=ck),
+            problem,
+            "surrogate",
+            config,
+        )
+        through_conservative = network(
+            out / name,
+            lambda ck: fit_encoder(problem, conservative, train, val, encoder_config, checkpoint=ck),
+            problem,
+            "encoder",
+            encoder_config,
+        )
+        designs[name] = cached(
+            out / f"{name}.npy", lambda: network_method(through_conservative)(goals), seconds=seconds, name=name
+        )
+        through[name] = conservative
     if args.pessimism:
         members = [surrogate]
         for i in range(1, args.surrogates):
@@ -300,6 +324,9 @@ def main() -> None:
     parser.add_argument("--surrogates", type=int, default=4, help="surrogates of the pessimistic row's ensemble")
     parser.add_argument(
         "--projection", default=None, help="B0,B1: the surrogate route's encoders filtered and projected"
+    )
+    parser.add_argument(
+        "--conservative", type=float, default=0.0, help="alpha of the encoder-conservativeA row (0: no such row)"
     )
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--round-samples", type=int, default=600)
@@ -509,6 +536,7 @@ def main() -> None:
         "optimizer_sims": args.optimizer_sims,
         "engibench_version": args.engibench_version,
         "pessimism": args.pessimism,
+        "conservative": args.conservative,
         "surrogates": args.surrogates if args.pessimism else 1,
         "encoder_architecture": encoder_config.architecture,
         "tune_goals": args.tune_goals,
