@@ -3,7 +3,8 @@
     python benchmarks/engibench_beams2d.py --out DIR [--runs 120] [--test 24] [--workers 2]
         [--scheduler tcp://HOST:PORT] [--epochs 30] [--max-iter 100] [--encoder-filter R]
         [--rounds 3] [--round-samples 600] [--true-steps 8] [--optimizer-sims 10]
-        [--tune-from direct-learning] [--tune-epochs 4] [--tune-goals 2000]
+        [--tune-from direct-learning] [--tune-epochs 4] [--tune-goals 2000] [--engibench-version 1]
+        [--pessimism K] [--surrogates 4] [--projection B0,B1] [--conservative ALPHA]
 
 Every step keeps its result in DIR and a rerun resumes after the last finished one: the data
 (``amorsyn.data.generate``: sharded, resumable, on local processes or a Dask cluster given with
@@ -14,11 +15,23 @@ Data: ``--runs`` optimizer runs on conditions drawn uniformly (volfrac 0.15-0.5,
 forcedist 0-1, overhang off), every 5th step of each history and its last. Held out: ``--test``
 conditions drawn from another seed; EngiBench's ``optimize`` is the reference on each.
 
+EngiBench's Beams2D v1 (``--engibench-version 0``: v0, whose warm start keeps a density at 0 at 0;
+a directory holds one version's run, and a rerun with the other is refused).
+
 Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under the condition:
 * ``encoder``: the paper's method, a convolutional decoder trained through the convolutional
   surrogate (fitted on log compliance) on freshly drawn conditions each step;
   With ``--encoder-filter R`` its designs pass through the density filter of radius R that
   EngiBench's optimizer uses (no checkerboards);
+* ``encoder-pessimisticK`` (with ``--pessimism K``): the encoder trained through ``--surrogates``
+  surrogates fitted from successive seeds (the first is the encoder's), on their mean cost plus K
+  times its spread (``amorsyn.pessimism``), its exploitation ratio taken against their mean;
+* ``encoder-conservativeA`` (with ``--conservative A``): the encoder trained through a surrogate
+  fitted with COMs' conservative term of weight A (``amorsyn.conservative``), its exploitation
+  ratio taken against that surrogate;
+* ``--projection B0,B1``: every encoder of the surrogate route density-filtered with radius
+  ``--encoder-filter`` and Heaviside-projected, its sharpness growing from B0 to B1 over its epochs
+  (``amorsyn.projection``);
 * ``encoder-refined``: after ``--rounds`` refinement rounds, each simulating the encoder's designs
   for ``--round-samples`` freshly drawn conditions (never the held-out ones) into the surrogate's
   data and fine-tuning both networks;
@@ -27,7 +40,7 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 * ``encoder-refined+true-optN``: N L-BFGS-B iterations through the true compliance with its
   adjoint gradient (one simulation per evaluation, counted);
 * ``NAME+optimizerK``: EngiBench's own optimizer warm-started from the network's designs and
-  stopped after K true simulations (its warm start solves the start once, then one per iteration;
+  stopped after K true simulations (v0's warm start solves the start once first, then one per iteration;
   fewer where it converges first, counted as used);
 * ``engibench-optimizerK``: the optimizer from its own start (every density at the volume
   fraction) stopped after K iterations, one simulation each: the same budget without a network;
@@ -43,8 +56,11 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 Prints, per method: the median over conditions of its compliance / the optimizer's, its 90th
 percentile, the share of conditions whose design violates a constraint, true simulations and
 seconds per design, the speed-up over the optimizer measured in the same run, the median
-compliance the true simulator and the surrogate give the same designs, and the mean squared
-distance of the designs to the optimizer's (summed over the densities); writes DIR/results.json,
+compliance the true simulator and the surrogate give the same designs, the mean squared
+distance of the designs to the optimizer's (summed over the densities) and, beside every row made
+through a surrogate, its exploitation ratio (``amorsyn.exploitation``: that surrogate's error in
+log compliance at the row's designs over its error on the validation split, never fitted on;
+over 2 the table says the row exploits it); writes DIR/results.json,
 DIR/results.md and DIR/designs.png (the first four conditions' designs, a row per method).
 """
 
@@ -61,12 +77,15 @@ import numpy as np
 import torch
 
 from amorsyn import data
-from amorsyn.adapters.engibench.problem import Beams2D
+from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0
 from amorsyn.config import RefinementConfig
+from amorsyn.conservative import fit_conservative_surrogate
 from amorsyn.data import Dataset
 from amorsyn.evaluate import nearest_neighbour_method, network_method
+from amorsyn.exploitation import describe, exploitation
 from amorsyn.files import atomic_save_npy, atomic_write_text
 from amorsyn.optimize import direct_optimize
+from amorsyn.pessimism import MeanSurrogate, fit_pessimistic_encoder
 from amorsyn.refine import corrected_designs, refine_with_true_simulations, tune_through_true_gradients
 from amorsyn.runs import load_model, save_model
 from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
@@ -177,10 +196,12 @@ def surrogate_route(
     encoder_config: TrainConfig,
     designs: dict[str, np.ndarray],
     seconds: dict[str, float],
+    through: dict[str, torch.nn.Module],
 ) -> tuple[torch.nn.Module, dict[str, torch.nn.Module], str]:
     """The paper's route: the surrogate, the encoder through it and its refinement rounds, each
-    network kept in ``args.out``; their designs for ``goals`` go into ``designs``. Returns the
-    (refined) surrogate, the networks by name and the name of the last encoder."""
+    network kept in ``args.out``; their designs for ``goals`` go into ``designs``, and the surrogate
+    each row's designs were made through into ``through``. Returns the (refined) surrogate, the
+    networks by name and the name of the last encoder."""
     out = args.out
     surrogate = network(
         out / "surrogate",
@@ -199,6 +220,54 @@ def surrogate_route(
     designs["encoder"] = cached(
         out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
     )
+    through["encoder"] = surrogate
+    if args.conservative:
+        name = f"encoder-conservative{args.conservative:g}"
+        conservative = network(
+            out / f"surrogate-conservative{args.conservative:g}",
+            lambda ck: fit_conservative_surrogate(problem, train, val, config, args.conservative, checkpoint=ck),
+            problem,
+            "surrogate",
+            config,
+        )
+        through_conservative = network(
+            out / name,
+            lambda ck: fit_encoder(problem, conservative, train, val, encoder_config, checkpoint=ck),
+            problem,
+            "encoder",
+            encoder_config,
+        )
+        designs[name] = cached(
+            out / f"{name}.npy", lambda: network_method(through_conservative)(goals), seconds=seconds, name=name
+        )
+        through[name] = conservative
+    if args.pessimism:
+        members = [surrogate]
+        for i in range(1, args.surrogates):
+            member = config.replace(seed=config.seed + i)
+            members.append(
+                network(
+                    out / f"surrogate-{i}",
+                    lambda ck, member=member: fit_surrogate(problem, train, val, member, checkpoint=ck),
+                    problem,
+                    "surrogate",
+                    member,
+                )
+            )
+        name = f"encoder-pessimistic{args.pessimism:g}"
+        pessimistic = network(
+            out / name,
+            lambda ck: fit_pessimistic_encoder(
+                problem, members, train, val, encoder_config, args.pessimism, checkpoint=ck
+            ),
+            problem,
+            "encoder",
+            encoder_config,
+        )
+        designs[name] = cached(
+            out / f"{name}.npy", lambda: network_method(pessimistic)(goals), seconds=seconds, name=name
+        )
+        through[name] = MeanSurrogate(members)
     encoder_base = encoder
     if args.rounds:
         refined = out / "refined"
@@ -225,6 +294,7 @@ def surrogate_route(
         designs["encoder-refined"] = cached(
             out / "encoder-refined.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder-refined"
         )
+        through["encoder-refined"] = surrogate
     best = "encoder-refined" if args.rounds else "encoder"
     return surrogate, {"encoder": encoder_base, "encoder-refined": encoder}, best
 
@@ -248,6 +318,16 @@ def main() -> None:
         default=True,
         help="the surrogate, the encoder through it, its rounds and corrections (off: the networks without it)",
     )
+    parser.add_argument(
+        "--pessimism", type=float, default=0.0, help="K of the encoder-pessimisticK row (0: no such row)"
+    )
+    parser.add_argument("--surrogates", type=int, default=4, help="surrogates of the pessimistic row's ensemble")
+    parser.add_argument(
+        "--projection", default=None, help="B0,B1: the surrogate route's encoders filtered and projected"
+    )
+    parser.add_argument(
+        "--conservative", type=float, default=0.0, help="alpha of the encoder-conservativeA row (0: no such row)"
+    )
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--round-samples", type=int, default=600)
     parser.add_argument("--true-steps", type=int, default=8, help="L-BFGS-B iterations of the true-opt rows")
@@ -266,12 +346,19 @@ def main() -> None:
         default="direct-learning",
         help="networks to tune, comma-separated: encoder, encoder-refined, direct-learning",
     )
+    parser.add_argument(
+        "--engibench-version", type=int, choices=(0, 1), default=1, help="EngiBench's Beams2D version (0: v0)"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
-    problem = Beams2D(max_iter=args.max_iter, history_stride=STRIDE)
+    problem = (Beams2D if args.engibench_version == 1 else Beams2DV0)(max_iter=args.max_iter, history_stride=STRIDE)
     per_run = len(range(0, args.max_iter, STRIDE)) + (0 if (args.max_iter - 1) % STRIDE == 0 else 1)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
+    version_file = out / "engibench-version.json"  # the warm-started rows differ between versions
+    if version_file.is_file() and json.loads(version_file.read_text())["version"] != args.engibench_version:
+        parser.error(f"{out} holds a run of another Beams2D version: give another --out")
+    atomic_write_text(version_file, json.dumps({"version": args.engibench_version}))
 
     # data: optimizer histories, resumable shards of 5 runs each
     t0 = time.perf_counter()
@@ -304,14 +391,21 @@ def main() -> None:
     designs: dict[str, np.ndarray] = {}
 
     config = TrainConfig(epochs=args.epochs, batch_size=32, lr=1e-3, lr_decay=0.95)
-    encoder_config = (
-        config.replace(architecture={"filter_radius": args.encoder_filter}) if args.encoder_filter else config
-    )
+    architecture: dict = {"filter_radius": args.encoder_filter} if args.encoder_filter else {}
+    if args.projection:
+        try:
+            architecture["projection_beta"] = [float(b) for b in args.projection.split(",")]
+        except ValueError:
+            parser.error(f"--projection: two numbers B0,B1 (got {args.projection!r})")
+        if len(architecture["projection_beta"]) != 2:
+            parser.error(f"--projection: two numbers B0,B1 (got {args.projection!r})")
+    encoder_config = config.replace(architecture=architecture) if architecture else config
     sims: dict[str, float] = {}
     surrogate, starts, best = None, {}, None
+    through: dict[str, torch.nn.Module] = {}  # row -> the surrogate its designs were made through
     if args.surrogate_route:
         surrogate, starts, best = surrogate_route(
-            args, problem, train, val, goals, config, encoder_config, designs, seconds
+            args, problem, train, val, goals, config, encoder_config, designs, seconds, through
         )
     direct_config = config.replace(epochs=4 * args.epochs, batch_size=8)
     direct = network(
@@ -361,6 +455,7 @@ def main() -> None:
         designs[name] = cached(out / f"{name}.npy", correct, seconds=seconds, name=name)
         seconds[name] += seconds[best]
         sims[name] = k + 1
+        through[name] = surrogate
     polishers = {}  # row suffix -> start designs -> (designs, true simulations per design)
     if args.true_steps:
         polishers[f"true-opt{args.true_steps}"] = lambda start: true_polished(problem, goals, start, args.true_steps)
@@ -425,6 +520,10 @@ def main() -> None:
             # how far from the optimizer's design: the sum of squared density differences
             "distance_to_optimizer": float(np.mean(np.sum((theta - reference) ** 2, axis=(1, 2)))),
         }
+        if name in through:  # its surrogate's error at these designs over its error on the validation split
+            results[name]["exploitation"] = exploitation(
+                problem, through[name], theta, u[:, None], goals, val
+            ).to_dict()
     meta = {
         "optimizer_runs": len(finals),
         "samples": len(dataset),
@@ -435,6 +534,11 @@ def main() -> None:
         "round_samples": args.round_samples,
         "true_steps": args.true_steps,
         "optimizer_sims": args.optimizer_sims,
+        "engibench_version": args.engibench_version,
+        "pessimism": args.pessimism,
+        "conservative": args.conservative,
+        "surrogates": args.surrogates if args.pessimism else 1,
+        "encoder_architecture": encoder_config.architecture,
         "tune_goals": args.tune_goals,
         "tune_epochs": args.tune_epochs,
         # one true simulation per training and per validation goal of every tuning epoch
@@ -446,8 +550,8 @@ def main() -> None:
         "",
         "| method | compliance / optimizer's (median) | 90th percentile | violation rate | true simulations "
         "| s per design | speed-up | compliance (median): true / surrogate "
-        "| squared distance to the optimizer's design |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| squared distance to the optimizer's design | exploitation ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         lines.append(
@@ -455,7 +559,7 @@ def main() -> None:
             f"{simulations_text(r['simulations_per_design'], name, args.max_iter)} | "
             f"{r['seconds_per_design']:.3g} | {r['speedup']:.3g}x | "
             f"{r['median_objective']:.4g} / {believed(r['surrogate_median_objective'])} | "
-            f"{r['distance_to_optimizer']:.4g} |"
+            f"{r['distance_to_optimizer']:.4g} | {describe(r.get('exploitation', {}).get('ratio'))} |"
         )
     atomic_write_text(out / "results.md", "\n".join(lines) + "\n")
     print("\n".join(lines))

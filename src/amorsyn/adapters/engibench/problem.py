@@ -15,9 +15,11 @@ EngiBench's ``Problem`` has a design space, conditions, objectives, ``simulate(d
   reference method (``optimizer_designs``, which ``benchmarks/engibench_beams2d.py`` compares
   against; not a reproduce row, whose rows are timed by repeated calls).
 
-The networks are convolutional for a two-dimensional design (:mod:`amorsyn.convnets`) and MLPs
-otherwise; ``architecture = {factory = "module:function"}`` in a preset replaces either with the
-user's own (called as ``function(problem, data, **rest)``).
+The networks are convolutional for a two-dimensional design (:mod:`amorsyn.convnets`; with
+``architecture = {filter_radius = r, projection_beta = [b0, b1]}`` the decoder's designs are
+density-filtered and Heaviside-projected, :mod:`amorsyn.projection`) and MLPs otherwise;
+``architecture = {factory = "module:function"}`` in a preset replaces either with the user's own
+(called as ``function(problem, data, **rest)``).
 """
 
 from __future__ import annotations
@@ -35,6 +37,7 @@ from ...config import Preset, load_presets
 from ...convnets import ConvDecoder, ConvSurrogate
 from ...nets import BoxOutput, ConditionedMLP, standardized_mlp
 from ...problem import AbstractProblem, ProblemError
+from ...projection import FilteredProjection
 from ...registry import resolve_reference
 from . import beams2d_fem
 
@@ -346,7 +349,8 @@ class EngiBenchProblem(AbstractProblem):
         low, high = self.design_bounds()
         goals = None if data is None else data.g
         if len(self.design_shape) == 2:
-            return ConvDecoder(
+            radius, projection = float(arch.get("filter_radius", 0.0)), arch.get("projection_beta")
+            decoder = ConvDecoder(
                 self.goal_shape[0],
                 self.design_shape,
                 low,
@@ -355,8 +359,13 @@ class EngiBenchProblem(AbstractProblem):
                 hidden=tuple(arch.get("hidden", (128,))),
                 goals=goals,
                 initial_design=None if data is None else float(np.mean(data.theta)),
-                filter_radius=float(arch.get("filter_radius", 0.0)),
+                filter_radius=0.0 if projection else radius,
             )
+            if not projection:
+                return decoder
+            # the filter, then a Heaviside projection sharpened from beta_start to beta_end over the epochs
+            beta_start, beta_end = (float(b) for b in projection)
+            return FilteredProjection(decoder, low, high, radius=radius, beta_start=beta_start, beta_end=beta_end)
         hidden = tuple(arch.get("hidden", (256, 256)))
         return standardized_mlp(self.goal_shape, self.design_shape, hidden, x=goals, output=BoxOutput(low, high))
 
@@ -372,7 +381,9 @@ class Beams2D(EngiBenchProblem):
     """EngiBench Beams2D: 50 x 100 densities of an MBB half-beam -> compliance, given volfrac, rmin, forcedist."""
 
     name = "engibench:beams2d"
-    engine_reference = "engibench.problems.beams2d.v0:Beams2D"
+    # v1: v0 with a warm start that can regrow a density at 0 (its start is mixed with 1e-4 of the
+    # volume fraction); simulate, check_constraints and the optimizer's own start are v0's
+    engine_reference = "engibench.problems.beams2d.v1:Beams2D"
     # overhang_constraint stays off: it changes the optimizer only, not simulate or check_constraints,
     # so no cost could tell an overhang-free design from another
     default_condition_ranges: ClassVar[dict[str, tuple[float, float]]] = {
@@ -384,8 +395,8 @@ class Beams2D(EngiBenchProblem):
     log_objective = True
     presets: ClassVar[dict[str, Preset]] = load_presets(Path(__file__).parent / "presets.toml")
 
-    # its warm start solves the start design once, then its loop solves the same design again
-    warm_start_solves: ClassVar[int] = 1
+    # v1's warm start goes straight into its loop, whose first step solves the start
+    warm_start_solves: ClassVar[int] = 0
     VOLUME_MARGIN: ClassVar[float] = 0.005
     """Half EngiBench's volume-fraction tolerance (0.01): the penalty starts inside it."""
 
@@ -427,3 +438,12 @@ class Beams2D(EngiBenchProblem):
         # of the design as simulated and checked (clipped into the box): a pixel below 0 buys no volume
         excess = (theta.clamp(0.0, 1.0).flatten(1).mean(1) - volfrac).abs() - self.VOLUME_MARGIN
         return torch.relu(excess).pow(2)
+
+
+class Beams2DV0(Beams2D):
+    """EngiBench Beams2D v0: as engibench:beams2d, but its optimizer's warm start keeps a density at 0 at 0."""
+
+    name = "engibench:beams2d-v0"
+    engine_reference = "engibench.problems.beams2d.v0:Beams2D"
+    # v0's warm start solves the start once, then its loop solves the same design again
+    warm_start_solves: ClassVar[int] = 1
