@@ -44,6 +44,9 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
+from .errors import CommandError as CommandError
+from .errors import UsageError as UsageError
+
 COMMAND_GROUP = "amorsyn.commands"
 CALIBRATION_GROUP = "amorsyn.calibrations"
 
@@ -55,14 +58,6 @@ BUILTIN_COMMANDS = {
 
 CALIBRATIONS = {"extruder-path": "amorsyn.applications.printing.calibrate:calibrate_extruder"}
 """Calibrations registered for shipped problems: problem name -> ``module:function``."""
-
-
-class UsageError(ValueError):
-    """Bad command-line input."""
-
-
-class CommandError(ValueError):
-    """A contributed command or calibration that cannot be loaded."""
 
 
 @runtime_checkable

@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from .conditions import conditioned_goal, goal_conditions, simulate_under
+from .errors import DataError as DataError
 from .files import atomic_save_npy as atomic_save_npy
 from .files import atomic_torch_save as atomic_torch_save
 from .files import atomic_write_bytes as atomic_write_bytes
@@ -34,10 +35,6 @@ from .problem import AbstractProblem, Conditioned, ProblemError, SimulatedSample
 
 MANIFEST = "dataset.json"
 FORMAT = "amorsyn-dataset-1"
-
-
-class DataError(ValueError):
-    """A dataset directory that is missing, foreign, inconsistent or corrupt."""
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExe
 from contextlib import contextmanager
 from typing import Any
 
-from .data import DataError
+from .errors import DataError
 
 NO_WORKERS_TIMEOUT = "AMORSYN_DASK_NO_WORKERS_TIMEOUT"
 

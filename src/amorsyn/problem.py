@@ -42,16 +42,13 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from .errors import ProblemError as ProblemError
 from .sections import PanelFigure as PanelFigure
 from .sections import ReportSection as ReportSection
 
 if TYPE_CHECKING:
     from .config import ExtraPart
     from .runs import RunDir
-
-
-class ProblemError(ValueError):
-    """Bad input for a problem (wrong shape, non-finite values, outside the design space)."""
 
 
 @runtime_checkable

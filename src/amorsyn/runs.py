@@ -12,6 +12,7 @@ from torch import nn
 
 from .data import atomic_torch_save, atomic_write_text
 from .environment import library_versions  # re-exported: checkpoints record it
+from .errors import CheckpointError as CheckpointError
 from .problem import AbstractProblem
 
 FORMAT = "amorsyn-checkpoint-2"
@@ -21,10 +22,6 @@ an edited description. :func:`resave_checkpoint` brings a trusted one to this fo
 LEGACY_FORMAT = "amorsyn-checkpoint-1"
 MODEL_FILE = "model.pt"
 ROLES = ("surrogate", "encoder", "direct-learning")
-
-
-class CheckpointError(ValueError):
-    """A checkpoint that is missing, tampered with, foreign or for another problem."""
 
 
 def save_model(

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from .data import DataError
+from .errors import DataError
+from .errors import ShardError as ShardError
 from .files import atomic_write_bytes
 
 SHARD_FORMAT = "amorsyn-shard-1"
@@ -30,10 +31,6 @@ DIGESTS = "shard_sha256"
 """Manifest key: shard file name -> SHA-256 of its bytes, for every finished shard."""
 LOCK_FILE = ".amorsyn-writer.lock"
 ARRAYS = ("theta", "u", "g", "ok", "errors")
-
-
-class ShardError(DataError):
-    """A shard that is missing, unreadable, damaged, foreign or not what its dataset says."""
 
 
 @dataclass(frozen=True)

@@ -20,12 +20,10 @@ from typing import Any
 
 import numpy as np
 
+from .errors import SplitError as SplitError
+
 PARTS = ("train", "val", "test")
 DEFAULT = "the default: 90/5/5 % by position"
-
-
-class SplitError(ValueError):
-    """A split that is malformed or does not fit the dataset."""
 
 
 def default_sizes(n: int) -> tuple[int, int, int]:

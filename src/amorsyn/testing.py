@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from .conditions import conditioned_goal, realized, simulate_under
+from .errors import ContractError as ContractError
 from .problem import (
     AbstractProblem,
     Calibratable,
@@ -55,10 +56,6 @@ def sample_dataset(problem: AbstractProblem, n: int, seed: int = 0) -> Dataset:
     c = problem.sample_conditions(n, rng) if isinstance(problem, Conditioned) else None
     u = simulate_under(problem, theta, c)
     return Dataset(theta, u, conditioned_goal(problem, theta, u, rng, c), np.arange(n))
-
-
-class ContractError(AssertionError):
-    """A problem breaks the amorsyn problem contract."""
 
 
 def _require(condition: bool, message: str) -> None:

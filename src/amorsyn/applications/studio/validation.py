@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from ...errors import AmorsynError
+
 MAX_BODY_BYTES = 1_000_000
 """Largest request body accepted (413 above it)."""
 
@@ -49,7 +51,7 @@ SOFT_ROBOT_AREA = ((-11.0, -5.0), (11.0, 12.0))
 robot (height 10, base at the origin) reaches no further."""
 
 
-class RequestError(ValueError):
+class RequestError(AmorsynError, ValueError):
     """A request the studio refuses: ``status`` (4xx) and a one-line message."""
 
     def __init__(self, message: str, status: int = 422):

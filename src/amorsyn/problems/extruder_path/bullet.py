@@ -164,6 +164,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from amorsyn.errors import AmorsynError
 from amorsyn.problems.extruder_path.leash import FIBER_LIMIT, LaidFiber
 
 __all__ = [
@@ -189,7 +190,7 @@ _FIBER_GROUP, _BED_GROUP = 1, 2  # collision filter bits: fiber links touch the 
 _INERTIA_FACTOR = 8.0  # J >= 8 k dt^2 keeps the zigzag mode at omega dt <= 1 / sqrt(2)
 
 
-class BulletSimulationError(RuntimeError):
+class BulletSimulationError(AmorsynError, RuntimeError):
     """A Bullet run failed. ``cause`` names why, one of ``FAILURE_CAUSES``; the message says what
     happened, with the run's figures, and what to change. Each cause has its own subclass."""
 
