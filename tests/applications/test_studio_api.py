@@ -396,10 +396,11 @@ def test_a_slow_request_does_not_hold_up_quick_ones():
             time.sleep(0.02)
         call("/api/synthesize", {"model": "soft-robot", "goals": [GOAL]})  # the model loaded
         designs = np.random.default_rng(0).uniform(0.85, 1.15, (64, 40)).tolist()
-        # more batches of 64 FEM solves than heavy workers: they queue for a while, however fast the FEM
+        # many more batches of 64 FEM solves than heavy workers (2,048 solves: seconds even with the
+        # compiled FEM on an idle machine), so they are still queued when the quick requests return
         slow = [
             threading.Thread(target=call, args=("/api/simulate", {"model": "soft-robot", "designs": designs}))
-            for _ in range(8)
+            for _ in range(32)
         ]
         for thread in slow:
             thread.start()
