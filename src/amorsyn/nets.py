@@ -138,9 +138,15 @@ def predict(module: nn.Module, x: np.ndarray, *more: np.ndarray) -> np.ndarray:
 
 
 def as_float64(module: nn.Module) -> nn.Module:
-    """A float64 copy of ``module`` (BFGS to gtol 1e-7 stalls on float32 gradients)."""
+    """A float64 copy of ``module`` (BFGS to gtol 1e-7 stalls on float32 gradients). A module that
+    is already float64 and frozen (:func:`frozen`) is returned as it is: a copy would hold the same
+    numbers, and per-goal optimizations made one per goal."""
     import copy
 
+    tensors = [*module.parameters(), *module.buffers()]
+    done = all(t.dtype == torch.float64 for t in tensors if t.is_floating_point())
+    if done and not module.training and not any(p.requires_grad for p in module.parameters()):
+        return module
     return copy.deepcopy(module).double()
 
 
