@@ -1,0 +1,87 @@
+"""Goals the verified ladder passes at each budget, on the 3-link arm whose obstacle is a goal condition.
+
+    python benchmarks/ladder_shares.py [--budgets 6,12,20] [--baseline-src DIR]
+
+Trains the arm's surrogate and a 3-head encoder as tests/test_verdict_invariant.py does (seeded,
+about 10 s), then runs every rung on 200 reachable goals at each budget and prints the goals passed
+in all and at each rung. With ``--baseline-src`` (another tree's ``src``, e.g. ``git archive COMMIT
+src | tar -x -C /tmp/old``) it runs the same in a second process on that tree, so two ways of
+sharing a budget are measured side by side.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def measure(budgets: list[int]) -> dict[str, dict]:
+    import torch
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from amorsyn.candidates import fit_candidates
+    from amorsyn.ladder import RUNGS, RungSettings
+    from amorsyn.testing import sample_dataset
+    from amorsyn.train import TrainConfig, fit_surrogate
+    from amorsyn.verify import synthesize_verified
+    from arm_problem import ThreeLinkArm, reachable_goals
+
+    torch.manual_seed(0)
+    torch.set_num_threads(1)
+    problem = ThreeLinkArm()
+    train, val, _ = sample_dataset(problem, 1500, seed=0).split((1300, 200, 0))
+    config = TrainConfig(epochs=12, batch_size=64, lr=3e-3)
+    surrogate = fit_surrogate(problem, train, val, config, progress=False).model
+    heads = fit_candidates(problem, surrogate, train, val, config.replace(epochs=6), k=3, progress=False).model
+    goals = reachable_goals(200)
+    settings = RungSettings(refine_steps=10, correction_steps=5, starts=2, optimize_steps=20, true_steps=10)
+    out = {}
+    for budget in budgets:
+        result = synthesize_verified(
+            problem, heads, goals, surrogate=surrogate, rungs=RUNGS, budget_sims=budget, settings=settings
+        )
+        out[str(budget)] = {
+            "passed": int(result.passed.sum()),
+            "by_rung": {r.rung: r.passed for r in result.records},
+        }
+    return out
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--budgets", default="6,12,20", help="true simulations per goal, comma-separated")
+    parser.add_argument("--baseline-src", type=Path, help="another tree's src directory to measure beside")
+    parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # the baseline's own run
+    args = parser.parse_args()
+    budgets = [int(b) for b in args.budgets.split(",")]
+    if args.json:
+        print(json.dumps(measure(budgets)))
+        return 0
+    trees = {"this tree": measure(budgets)}
+    if args.baseline_src:
+        env = {**os.environ, "PYTHONPATH": f"{args.baseline_src}{os.pathsep}{ROOT / 'tests'}"}
+        run = subprocess.run(
+            [sys.executable, __file__, "--budgets", args.budgets, "--json"],
+            env=env,
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        trees[f"baseline {args.baseline_src}"] = json.loads(run.stdout.strip().splitlines()[-1])
+    print("| tree | budget | goals passed of 200 | passed at each rung |")
+    print("|---|---|---|---|")
+    for name, rows in trees.items():
+        for budget, row in rows.items():
+            rungs = ", ".join(f"{r} {n}" for r, n in row["by_rung"].items() if n)
+            print(f"| {name} | {budget} | {row['passed']} | {rungs} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
