@@ -25,22 +25,14 @@ def measure(budgets: list[int]) -> dict[str, dict]:
     import torch
 
     sys.path.insert(0, str(ROOT / "tests"))
-    from amorsyn.candidates import fit_candidates
-    from amorsyn.ladder import RUNGS, RungSettings
-    from amorsyn.testing import sample_dataset
-    from amorsyn.train import TrainConfig, fit_surrogate
+    from amorsyn.ladder import RUNGS
     from amorsyn.verify import synthesize_verified
-    from arm_problem import ThreeLinkArm, reachable_goals
+    from arm_problem import QUICK_RUNGS, reachable_goals, trained_models
 
-    torch.manual_seed(0)
     torch.set_num_threads(1)
-    problem = ThreeLinkArm()
-    train, val, _ = sample_dataset(problem, 1500, seed=0).split((1300, 200, 0))
-    config = TrainConfig(epochs=12, batch_size=64, lr=3e-3)
-    surrogate = fit_surrogate(problem, train, val, config, progress=False).model
-    heads = fit_candidates(problem, surrogate, train, val, config.replace(epochs=6), k=3, progress=False).model
+    problem, surrogate, heads, _, _ = trained_models()
     goals = reachable_goals(200)
-    settings = RungSettings(refine_steps=10, correction_steps=5, starts=2, optimize_steps=20, true_steps=10)
+    settings = QUICK_RUNGS
     out = {}
     for budget in budgets:
         result = synthesize_verified(

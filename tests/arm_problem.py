@@ -15,6 +15,7 @@ import torch
 from torch import Tensor, nn
 
 from amorsyn.config import Preset, TrainConfig
+from amorsyn.ladder import RungSettings
 from amorsyn.nets import BoxOutput, ConditionedMLP, standardized_mlp
 from amorsyn.problem import AbstractProblem, ProblemError
 
@@ -142,3 +143,24 @@ def reachable_goals(n: int, seed: int = 7) -> np.ndarray:
         keep = u[:, 2] > 0.02
         out += list(np.concatenate([u[keep, :2], c[keep]], axis=1))
     return np.asarray(out[:n])
+
+
+QUICK_RUNGS = RungSettings(refine_steps=10, correction_steps=5, starts=2, optimize_steps=20, true_steps=10)
+"""How hard each rung tries in the arm's property test and benchmarks/ladder_shares.py."""
+
+
+def trained_models(seed: int = 0):
+    """The arm's surrogate, a 3-head encoder and a single encoder, trained briefly from ``seed``:
+    (problem, surrogate, heads, encoder, train)."""
+    from amorsyn.candidates import fit_candidates
+    from amorsyn.testing import sample_dataset
+    from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
+
+    torch.manual_seed(seed)
+    problem = ThreeLinkArm()
+    train, val, _ = sample_dataset(problem, 1500, seed=seed).split((1300, 200, 0))
+    config = TrainConfig(epochs=12, batch_size=64, lr=3e-3)
+    surrogate = fit_surrogate(problem, train, val, config, progress=False).model
+    heads = fit_candidates(problem, surrogate, train, val, config.replace(epochs=6), k=3, progress=False).model
+    encoder = fit_encoder(problem, surrogate, train, val, config.replace(epochs=6), progress=False).model
+    return problem, surrogate, heads, encoder, train

@@ -10,7 +10,6 @@ optimum sits on its upper bound, and the shipped soft robot and extruder path wi
 
 import numpy as np
 import pytest
-import torch
 from torch import Tensor, nn
 
 from amorsyn import data
@@ -27,10 +26,9 @@ from amorsyn.evaluate import (
 from amorsyn.ladder import RUNGS, RungSettings
 from amorsyn.problem import AbstractProblem
 from amorsyn.verify import synthesize_verified
-from arm_problem import ThreeLinkArm, reachable_goals
+from arm_problem import QUICK_RUNGS, ThreeLinkArm, reachable_goals, trained_models
 
 N_GOALS = 200
-QUICK = RungSettings(refine_steps=10, correction_steps=5, starts=2, optimize_steps=20, true_steps=10)
 RUNG_SETS = [(r,) for r in RUNGS] + [RUNGS]
 
 
@@ -51,25 +49,16 @@ def contradictions(problem: AbstractProblem, result, goals: np.ndarray, toleranc
 
 @pytest.fixture(scope="module")
 def arm_models():
-    from amorsyn.candidates import fit_candidates
-    from amorsyn.testing import sample_dataset
-    from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
-
-    torch.manual_seed(0)
-    problem = ThreeLinkArm()
-    train, val, _ = sample_dataset(problem, 1500, seed=0).split((1300, 200, 0))
-    config = TrainConfig(epochs=12, batch_size=64, lr=3e-3)
-    surrogate = fit_surrogate(problem, train, val, config, progress=False).model
-    heads = fit_candidates(problem, surrogate, train, val, config.replace(epochs=6), k=3, progress=False).model
-    encoder = fit_encoder(problem, surrogate, train, val, config.replace(epochs=6), progress=False).model
-    return problem, surrogate, heads, encoder, train
+    return trained_models()
 
 
 @pytest.mark.parametrize("rungs", RUNG_SETS, ids=["+".join(r) if len(r) < 5 else "every-rung" for r in RUNG_SETS])
 def test_no_verdict_of_the_ladder_is_contradicted_on_the_arm(arm_models, rungs):
     problem, surrogate, heads, _, _ = arm_models
     goals = reachable_goals(N_GOALS)
-    result = synthesize_verified(problem, heads, goals, surrogate=surrogate, rungs=rungs, budget_sims=6, settings=QUICK)
+    result = synthesize_verified(
+        problem, heads, goals, surrogate=surrogate, rungs=rungs, budget_sims=6, settings=QUICK_RUNGS
+    )
     table = contradictions(problem, result, goals)
     assert table["contradicted"] == 0 and table["realization differs"] == 0, table
     assert ((result.theta >= -np.pi) & (result.theta <= np.pi)).all()

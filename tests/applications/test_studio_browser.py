@@ -13,22 +13,7 @@ import pytest
 pytest.importorskip("uvicorn", reason="the studio extra is not installed (pip install -e '.[studio]')")
 playwright_api = pytest.importorskip("playwright.sync_api", reason="Playwright is not installed (the test extra)")
 
-from studio_pages import client_point, launch, open_page, start_studio, stop_studio  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def server():
-    url, instance, thread = start_studio()
-    yield url
-    stop_studio(instance, thread)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        b = launch(p)
-        yield b
-        b.close()
+from studio_pages import client_point, open_page  # noqa: E402
 
 
 @pytest.fixture

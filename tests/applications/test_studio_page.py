@@ -17,7 +17,6 @@ from studio_pages import (  # noqa: E402
     AXE,
     client_point,
     drag,
-    launch,
     need,
     open_page,
     set_field,
@@ -29,21 +28,6 @@ from studio_pages import (  # noqa: E402
 )
 
 from amorsyn.problems.soft_robot.problem import SoftRobot  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def server():
-    url, instance, thread = start_studio()
-    yield url
-    stop_studio(instance, thread)
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with playwright_api.sync_playwright() as p:
-        b = launch(p)
-        yield b
-        b.close()
 
 
 @pytest.fixture
