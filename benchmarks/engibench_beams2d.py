@@ -76,19 +76,19 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from amorsyn import data
 from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0
 from amorsyn.config import RefinementConfig
-from amorsyn.conservative import fit_conservative_surrogate
-from amorsyn.data import Dataset
-from amorsyn.evaluate import nearest_neighbour_method, network_method
-from amorsyn.exploitation import describe, exploitation
-from amorsyn.files import atomic_save_npy, atomic_write_text
-from amorsyn.optimize import direct_optimize
-from amorsyn.pessimism import MeanSurrogate, fit_pessimistic_encoder
-from amorsyn.refine import corrected_designs, refine_with_true_simulations, tune_through_true_gradients
-from amorsyn.runs import load_model, save_model
-from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
+from amorsyn.data import dataset as data
+from amorsyn.data.dataset import Dataset
+from amorsyn.data.files import atomic_save_npy, atomic_write_text
+from amorsyn.fit.conservative import fit_conservative_surrogate
+from amorsyn.fit.optimize import direct_optimize
+from amorsyn.fit.pessimism import MeanSurrogate, fit_pessimistic_encoder
+from amorsyn.fit.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
+from amorsyn.judge.evaluation import nearest_neighbour_method, network_method
+from amorsyn.judge.exploitation import describe, exploitation
+from amorsyn.judge.refine import corrected_designs, refine_with_true_simulations, tune_through_true_gradients
+from amorsyn.store.checkpoints import load_model, save_model
 
 STRIDE = 5
 HELD_OUT_SEED = 10_000
@@ -588,7 +588,7 @@ def draw_designs(problem: Beams2D, designs: dict[str, np.ndarray], goals: np.nda
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from amorsyn.files import atomic_write_bytes
+    from amorsyn.data.files import atomic_write_bytes
 
     n = min(n, len(goals))
     fig, axes = plt.subplots(len(designs), n, figsize=(2.2 * n, 1.5 * len(designs)), squeeze=False)

@@ -27,7 +27,7 @@ import numpy as np
 from engibench_beams2d import STRIDE, held_out_conditions  # this directory's comparison
 
 from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0
-from amorsyn.files import atomic_write_bytes, atomic_write_text
+from amorsyn.data.files import atomic_write_bytes, atomic_write_text
 
 OWN_START = "optimizer from its own start"
 

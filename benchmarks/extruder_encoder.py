@@ -33,12 +33,12 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from amorsyn.data import Dataset  # noqa: E402
-from amorsyn.evaluate import network_method, time_per_design  # noqa: E402
-from amorsyn.optimize import direct_optimize  # noqa: E402
+from amorsyn.data.dataset import Dataset  # noqa: E402
+from amorsyn.fit.optimize import direct_optimize  # noqa: E402
+from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate  # noqa: E402
+from amorsyn.judge.evaluation import network_method, time_per_design  # noqa: E402
 from amorsyn.problems.extruder_path.problem import ExtruderPath  # noqa: E402
-from amorsyn.runs import load_model  # noqa: E402
-from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate  # noqa: E402
+from amorsyn.store.checkpoints import load_model  # noqa: E402
 
 
 def tiled(data: Dataset, n: int) -> Dataset:

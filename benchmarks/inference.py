@@ -20,9 +20,9 @@ import time
 import numpy as np
 import torch
 
-from amorsyn.evaluate import network_method, optimization_method, time_per_design
-from amorsyn.registry import make_problem
-from amorsyn.runs import CheckpointError, load_model, shipped_model
+from amorsyn.judge.evaluation import network_method, optimization_method, time_per_design
+from amorsyn.problem.registry import make_problem
+from amorsyn.store.checkpoints import CheckpointError, load_model, shipped_model
 
 
 def main() -> None:

@@ -25,8 +25,8 @@ def measure(budgets: list[int]) -> dict[str, dict]:
     import torch
 
     sys.path.insert(0, str(ROOT / "tests"))
-    from amorsyn.ladder import RUNGS
-    from amorsyn.verify import synthesize_verified
+    from amorsyn.judge.ladder import RUNGS
+    from amorsyn.judge.verify import synthesize_verified
     from arm_problem import QUICK_RUNGS, reachable_goals, trained_models
 
     torch.set_num_threads(1)

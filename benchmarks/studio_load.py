@@ -221,9 +221,9 @@ def baselines(scratch: str) -> dict:
 
     torch.set_num_threads(1)
     from amorsyn.applications.printing.plan import plan
-    from amorsyn.evaluate import network_method
-    from amorsyn.registry import make_problem
-    from amorsyn.runs import load_model, shipped_model
+    from amorsyn.judge.evaluation import network_method
+    from amorsyn.problem.registry import make_problem
+    from amorsyn.store.checkpoints import load_model, shipped_model
 
     model = network_method(load_model(shipped_model("soft-robot"))[0])
     problem = make_problem("soft-robot")

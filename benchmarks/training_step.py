@@ -24,10 +24,10 @@ import time
 import numpy as np
 import torch
 
-from amorsyn.commands import UsageError, problem_overrides  # the CLI's own --option parsing
-from amorsyn.data import Dataset
-from amorsyn.nets import frozen
-from amorsyn.registry import make_problem
+from amorsyn.cli.commands import UsageError, problem_overrides  # the CLI's own --option parsing
+from amorsyn.data.dataset import Dataset
+from amorsyn.nn.nets import frozen
+from amorsyn.problem.registry import make_problem
 
 
 def _steps(step, n: int) -> float:
@@ -121,8 +121,8 @@ def main() -> None:
 
     # The engine the `paper` preset trains with: whole one-epoch fits, lone (the baseline, plain and
     # fused Adam) and as ensembles of M encoders through their surrogates (amorsyn.ensemble).
-    from amorsyn.ensemble import Member, fit_ensemble
-    from amorsyn.train import TrainConfig, fit_encoder
+    from amorsyn.fit.ensemble import Member, fit_ensemble
+    from amorsyn.fit.train import TrainConfig, fit_encoder
 
     n_fit = min(len(data), args.fit_samples)
     train, val = data.subset(slice(0, n_fit)), data.subset(slice(n_fit, len(data)))
@@ -157,7 +157,7 @@ def main() -> None:
     # Late in a long schedule: Adam's moments of inactive weights have decayed below float32's
     # normal range (71 % of a paper-preset surrogate's Adam state after 164 epochs, zero gradients
     # keep decaying them); one fused step on such a state, without and with subnormals flushed.
-    from amorsyn.train import denormals_flushed
+    from amorsyn.fit.train import denormals_flushed
 
     params = [
         torch.zeros(p.shape, requires_grad=True) for p in problem.make_encoder(data).parameters() for _ in range(12)

@@ -38,15 +38,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from amorsyn.evaluate import network_method, per_goal_primary
-from amorsyn.registry import make_problem
-from amorsyn.runs import load_companion_surrogate, load_model, resolve_model
-from amorsyn.verify import VerifiedSynthesis, synthesize_verified
+from amorsyn.judge.evaluation import network_method, per_goal_primary
+from amorsyn.judge.verify import VerifiedSynthesis, synthesize_verified
+from amorsyn.problem.registry import make_problem
+from amorsyn.store.checkpoints import load_companion_surrogate, load_model, resolve_model
 
 
 def soft_robot_test_goals(problem, data: Path | None, cache: Path) -> np.ndarray:
     """The 1,000 test goals of the soft robot's 40,000-sample seed-0 dataset."""
-    from amorsyn import data as datamod
+    from amorsyn.data import dataset as datamod
 
     if data is not None:
         return problem.evaluation_goals(datamod.load(data).split((36000, 3000, 1000))[2])
@@ -72,8 +72,8 @@ def soft_robot_test_goals(problem, data: Path | None, cache: Path) -> np.ndarray
 
 def ballistic_networks(problem):
     """The quick preset's surrogate and encoder, trained on its seeded data; and its test goals."""
+    from amorsyn.fit.train import fit_encoder, fit_surrogate
     from amorsyn.testing import sample_dataset
-    from amorsyn.train import fit_encoder, fit_surrogate
 
     preset = problem.presets["quick"]
     train, val, test = sample_dataset(problem, preset.n_samples, seed=0).split(preset.split)

@@ -21,10 +21,10 @@ import time
 import numpy as np
 import torch
 
-from amorsyn.candidates import fit_candidates, ranked_candidates, refine_candidates
-from amorsyn.data import Dataset
+from amorsyn.data.dataset import Dataset
+from amorsyn.fit.candidates import fit_candidates, ranked_candidates, refine_candidates
+from amorsyn.fit.train import TrainConfig, fit_surrogate
 from amorsyn.problems.ballistic import Ballistic
-from amorsyn.train import TrainConfig, fit_surrogate
 
 
 def dataset(problem: Ballistic, n: int, seed: int) -> Dataset:

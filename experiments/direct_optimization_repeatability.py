@@ -28,9 +28,9 @@ import numpy as np
 import torch
 from threadpoolctl import threadpool_limits
 
-from amorsyn.evaluate import optimization_method
+from amorsyn.judge.evaluation import optimization_method
 from amorsyn.pipeline import Reproduction
-from amorsyn.runs import library_versions
+from amorsyn.store.checkpoints import library_versions
 
 
 def main() -> None:

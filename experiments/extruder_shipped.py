@@ -48,12 +48,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from amorsyn.evaluate import network_method
-from amorsyn.nets import predict
+from amorsyn.judge.evaluation import network_method
+from amorsyn.judge.refine import refined_method
+from amorsyn.nn.nets import predict
 from amorsyn.problems.extruder_path.problem import shape_goals
 from amorsyn.problems.extruder_path.shapes import SHAPES
-from amorsyn.refine import refined_method
-from amorsyn.runs import load_companion_surrogate, load_model, shipped_model
+from amorsyn.store.checkpoints import load_companion_surrogate, load_model, shipped_model
 
 
 def main() -> None:

@@ -33,12 +33,12 @@ import numpy as np
 import torch
 from torch import nn
 
-from amorsyn import data as datamod
-from amorsyn.nets import predict
+from amorsyn.data import dataset as datamod
+from amorsyn.fit.train import TrainConfig, fit_surrogate
+from amorsyn.nn.nets import predict
 from amorsyn.problems.extruder_path.problem import ExtruderPath, shape_goals
 from amorsyn.problems.extruder_path.shapes import SHAPES
-from amorsyn.runs import load_model
-from amorsyn.train import TrainConfig, fit_surrogate
+from amorsyn.store.checkpoints import load_model
 
 TURNS = 12
 

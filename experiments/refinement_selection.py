@@ -47,11 +47,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from amorsyn.evaluate import evaluate, network_method
+from amorsyn.fit.train import fit_encoder
+from amorsyn.judge.evaluation import evaluate, network_method
+from amorsyn.judge.refine import RefinementConfig, refine_with_true_simulations
 from amorsyn.pipeline import Reproduction
-from amorsyn.refine import RefinementConfig, refine_with_true_simulations
-from amorsyn.runs import load_companion_surrogate, load_model, save_model
-from amorsyn.train import fit_encoder
+from amorsyn.store.checkpoints import load_companion_surrogate, load_model, save_model
 
 ARMS: dict[str, Callable[[RefinementConfig, int], dict | None]] = {
     "random": lambda config, pool: {},

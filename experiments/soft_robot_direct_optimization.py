@@ -21,7 +21,7 @@ from pathlib import Path
 
 import torch
 
-from amorsyn.evaluate import evaluate, optimization_method
+from amorsyn.judge.evaluation import evaluate, optimization_method
 from amorsyn.pipeline import Reproduction
 
 

@@ -25,11 +25,11 @@ from pathlib import Path
 
 import torch
 
-from amorsyn import data as datamod
-from amorsyn.evaluate import evaluate, network_method
-from amorsyn.refine import refined_method
-from amorsyn.registry import make_problem
-from amorsyn.runs import load_companion_surrogate, load_model, resolve_model
+from amorsyn.data import dataset as datamod
+from amorsyn.judge.evaluation import evaluate, network_method
+from amorsyn.judge.refine import refined_method
+from amorsyn.problem.registry import make_problem
+from amorsyn.store.checkpoints import load_companion_surrogate, load_model, resolve_model
 
 
 def main() -> None:

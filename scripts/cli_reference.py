@@ -37,7 +37,7 @@ may be repeated says so. Bad input exits with status 2 and one line naming the p
 
 def _parser() -> argparse.ArgumentParser:
     sys.path.insert(0, str(ROOT / "src"))
-    from amorsyn.cli import build_parser
+    from amorsyn.cli.main import build_parser
 
     return build_parser()
 

@@ -17,8 +17,8 @@ import math
 import sys
 from pathlib import Path
 
-from amorsyn.registry import problem_class
-from amorsyn.report import fmt
+from amorsyn.pipeline.report import fmt
+from amorsyn.problem.registry import problem_class
 
 
 def _cell(r: dict | None, p: dict, metric: str) -> str:

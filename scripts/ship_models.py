@@ -3,7 +3,7 @@
     python scripts/ship_models.py --run runs/sr-fast --problem soft-robot --method encoder-refined \
         --seed 0 --reg-weight 0.05 [--name soft-robot]
 
-Writes src/amorsyn/models/NAME/encoder/model.pt, .../encoder/surrogate/model.pt and
+Writes src/amorsyn/store/shipped/NAME/encoder/model.pt, .../encoder/surrogate/model.pt and
 .../encoder/provenance.json (the run, the preset, the method and its true-simulator metrics, the
 environment it was trained in and the source commit it was shipped from), so that
 `amorsyn synthesize PROBLEM --goals G.npy --out T.npy` works without training.
@@ -16,11 +16,11 @@ import json
 import sys
 from pathlib import Path
 
-from amorsyn.data import atomic_write_bytes, atomic_write_text
-from amorsyn.environment import source_revision
-from amorsyn.runs import MODEL_FILE, read_checkpoint
+from amorsyn.data.dataset import atomic_write_bytes, atomic_write_text
+from amorsyn.store.checkpoints import MODEL_FILE, read_checkpoint
+from amorsyn.store.environment import source_revision
 
-PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "src" / "amorsyn" / "models"
+PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "src" / "amorsyn" / "store" / "shipped"
 
 
 def main() -> None:

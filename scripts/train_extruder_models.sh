@@ -21,7 +21,7 @@ import json, sys
 from pathlib import Path
 from amorsyn.data import atomic_write_bytes, atomic_write_text
 run, material = Path(sys.argv[1]), sys.argv[2]
-target = Path("src/amorsyn/models") / f"extruder-path-{material}" / "encoder"
+target = Path("src/amorsyn/store/shipped") / f"extruder-path-{material}" / "encoder"
 for rel in ("model.pt", "surrogate/model.pt"):
     atomic_write_bytes(target / rel, (run / "encoder" / rel).read_bytes())
 atomic_write_text(target / "provenance.json", json.dumps({

@@ -63,7 +63,9 @@ def digest(path: Path) -> str:
             h.update(value.numpy().tobytes() if hasattr(value, "numpy") else repr(value).encode())
         return h.hexdigest()
     if path.suffix == ".md":
-        lines = [line for line in path.read_text().splitlines() if not any(w in line.lower() for w in ("seconds", " s)"))]
+        lines = [
+            line for line in path.read_text().splitlines() if not any(w in line.lower() for w in ("seconds", " s)"))
+        ]
         return hashlib.sha256("\n".join(lines).encode()).hexdigest()
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -79,7 +81,7 @@ def amorsyn(*args: str, cwd: Path) -> None:
 
 
 def quick_presets(work: Path, out: dict[str, str]) -> None:
-    from amorsyn.registry import make_problem, problem_class
+    from amorsyn.problem.registry import problem_class
 
     for problem, preset in QUICK:
         try:
@@ -112,11 +114,11 @@ def committed_reports(work: Path, out: dict[str, str]) -> None:
 def shipped_models(work: Path, out: dict[str, str]) -> None:
     import numpy as np
 
-    from amorsyn.registry import make_problem, problem_class
+    from amorsyn.problem.registry import make_problem
 
     models = ROOT / "src" / "amorsyn" / "models"
     if not models.is_dir():
-        models = ROOT / "src" / "amorsyn" / "store" / "models"
+        models = ROOT / "src" / "amorsyn" / "store" / "shipped"
     for model in sorted(p.name for p in models.iterdir() if p.is_dir()):
         problem_name = "extruder-path" if model.startswith("extruder-path") else "soft-robot"
         problem = make_problem(problem_name)

@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 
-from amorsyn.nets import BoxOutput, standardized_mlp
-from amorsyn.problem import AbstractProblem
+from amorsyn.nn.nets import BoxOutput, standardized_mlp
+from amorsyn.problem.base import AbstractProblem
 from amorsyn.problems.ballistic import Ballistic
 
 

@@ -15,9 +15,9 @@ import torch
 from torch import Tensor, nn
 
 from amorsyn.config import Preset, TrainConfig
-from amorsyn.ladder import RungSettings
-from amorsyn.nets import BoxOutput, ConditionedMLP, standardized_mlp
-from amorsyn.problem import AbstractProblem, ProblemError
+from amorsyn.judge.ladder import RungSettings
+from amorsyn.nn.nets import BoxOutput, ConditionedMLP, standardized_mlp
+from amorsyn.problem.base import AbstractProblem, ProblemError
 
 LINKS = np.array([0.5, 0.3, 0.2])
 RADIUS = 0.1
@@ -152,9 +152,9 @@ QUICK_RUNGS = RungSettings(refine_steps=10, correction_steps=5, starts=2, optimi
 def trained_models(seed: int = 0):
     """The arm's surrogate, a 3-head encoder and a single encoder, trained briefly from ``seed``:
     (problem, surrogate, heads, encoder, train)."""
-    from amorsyn.candidates import fit_candidates
+    from amorsyn.fit.candidates import fit_candidates
+    from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
     from amorsyn.testing import sample_dataset
-    from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
 
     torch.manual_seed(seed)
     problem = ThreeLinkArm()

@@ -8,8 +8,8 @@ import math
 
 import numpy as np
 
-from amorsyn.nets import BoxOutput, standardized_mlp
-from amorsyn.problem import AbstractProblem
+from amorsyn.nn.nets import BoxOutput, standardized_mlp
+from amorsyn.problem.base import AbstractProblem
 
 WALL = 10.0
 RIPPLE = 0.05
@@ -65,7 +65,7 @@ class Wall(AbstractProblem):
 
 def toy_data(problem, n=600, seed=0):
     """(train, val, test) of the toy, 3 : 1 : 1."""
-    from amorsyn.data import Dataset
+    from amorsyn.data.dataset import Dataset
 
     rng = np.random.default_rng(seed)
     theta = problem.sample(n, rng)

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn import data
-from amorsyn.evaluate import evaluate
-from amorsyn.problem import ProblemError
-from amorsyn.registry import make_problem
+from amorsyn.data import dataset as data
+from amorsyn.judge.evaluation import evaluate
+from amorsyn.problem.base import ProblemError
+from amorsyn.problem.registry import make_problem
 from amorsyn.testing import ContractError, check_problem
 from api_toys import Plane, WideSamplerBallistic
 

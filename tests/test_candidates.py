@@ -3,10 +3,10 @@
 import numpy as np
 import torch
 
-from amorsyn.candidates import candidate_costs, fit_candidates, ranked_candidates, spread_penalty
-from amorsyn.data import Dataset
+from amorsyn.data.dataset import Dataset
+from amorsyn.fit.candidates import candidate_costs, fit_candidates, ranked_candidates, spread_penalty
+from amorsyn.fit.train import TrainConfig, fit_surrogate
 from amorsyn.problems.ballistic import Ballistic
-from amorsyn.train import TrainConfig, fit_surrogate
 
 
 def test_spread_penalty_is_zero_for_distant_heads_and_positive_for_close_ones():

@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from amorsyn.cli import main
+from amorsyn.cli.main import main
 
 ROOT = Path(__file__).parents[1]
 
@@ -91,7 +91,7 @@ def test_evaluate_every_method(pipeline, capsys):
 
 
 def test_evaluate_writes_strict_json_a_figure_that_is_not_finite_being_null(pipeline, capsys, monkeypatch, tmp_path):
-    from amorsyn.evaluate import Evaluation
+    from amorsyn.judge.evaluation import Evaluation
 
     summary = Evaluation.summary
     monkeypatch.setattr(Evaluation, "summary", lambda self: {**summary(self), "extra": [float("nan"), 1.0]})
@@ -227,7 +227,7 @@ def test_the_demo_runs_end_to_end(tmp_path, capsys):
 
 
 def test_same_seed_same_trained_model(pipeline, tmp_path):
-    from amorsyn.runs import read_checkpoint
+    from amorsyn.store.checkpoints import read_checkpoint
 
     fast = ["--epochs", "15", "--batch-size", "32", "--lr", "3e-3", "--quiet"]
     assert (
@@ -496,7 +496,7 @@ def test_a_shipped_model_is_chosen_by_name(capsys, tmp_path):
         "--out",
         tmp_path / "t.npy",
     )
-    assert code == 0 and "models/soft-robot/encoder" in out, err
+    assert code == 0 and "shipped/soft-robot/encoder" in out, err
     code, _, err = run(
         capsys,
         "synthesize",

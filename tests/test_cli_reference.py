@@ -23,7 +23,7 @@ def test_cli_reference_is_up_to_date():
 
 
 def test_every_subcommand_and_flag_is_documented():
-    from amorsyn.cli import build_parser
+    from amorsyn.cli.main import build_parser
 
     page = (ROOT / "docs" / "cli.md").read_text()
     parser = build_parser()

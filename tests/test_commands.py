@@ -8,8 +8,8 @@ import textwrap
 
 import pytest
 
-from amorsyn.cli import main
-from amorsyn.commands import BUILTIN_COMMANDS, Command, load_command
+from amorsyn.cli.commands import BUILTIN_COMMANDS, Command, load_command
+from amorsyn.cli.main import main
 
 PLUGIN = """
 class Hello:
@@ -153,9 +153,9 @@ def test_help_listing_and_usage_errors_import_neither_numpy_nor_torch(argv):
 def test_the_guide_names_the_hooks_as_they_are():
     from pathlib import Path
 
-    import amorsyn.commands as commands
+    import amorsyn.cli.commands as commands
     from amorsyn.applications.printing import command
-    from amorsyn.problem import Calibratable  # noqa: F401 - named in the guide
+    from amorsyn.problem.base import Calibratable  # noqa: F401 - named in the guide
 
     guide = (Path(__file__).parents[1] / "docs" / "adding-a-problem.md").read_text()
     for name in ("Command", "CALIBRATIONS", "add_problem_options", "problem_from_args"):

@@ -6,16 +6,16 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn import data
-from amorsyn.conditions import bound_to_goals, condition_args, goal_conditions, is_conditioned, realized
-from amorsyn.evaluate import evaluate, network_method
-from amorsyn.optimize import direct_optimize
-from amorsyn.problem import ProblemError
+from amorsyn.data import dataset as data
+from amorsyn.fit.optimize import direct_optimize
+from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
+from amorsyn.judge.evaluation import evaluate, network_method
+from amorsyn.judge.refine import corrected_designs
+from amorsyn.judge.verify import synthesize_verified
+from amorsyn.problem.base import ProblemError
+from amorsyn.problem.conditions import bound_to_goals, condition_args, goal_conditions, is_conditioned, realized
 from amorsyn.problems.ballistic import Ballistic
-from amorsyn.refine import corrected_designs
 from amorsyn.testing import ContractError, check_problem
-from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
-from amorsyn.verify import synthesize_verified
 from conditioned_toy import LoadedSpring, as_tensor, spring_goals
 
 torch.set_num_threads(1)
@@ -118,7 +118,7 @@ def test_encoder_direct_optimization_corrections_and_verification(spring_models)
 
 
 def test_the_simulate_command_takes_the_goals_of_a_conditioned_problem(tmp_path, capsys):
-    from amorsyn.cli import main
+    from amorsyn.cli.main import main
 
     theta = np.array([[2.0, 0.1], [4.0, 0.0]])
     goals = np.array([[1.0, 0.0], [2.0, 0.0]])  # loads 1 and 2; the targets play no part in simulate

@@ -90,7 +90,7 @@ def test_the_device_is_not_part_of_a_fits_recipe():
 
 
 def test_the_shipped_presets_load():
-    from amorsyn.registry import problem_class
+    from amorsyn.problem.registry import problem_class
 
     for name in ("ballistic", "soft-robot", "extruder-path"):
         presets = problem_class(name).presets

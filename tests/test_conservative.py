@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.conservative import descended_designs, fit_conservative_surrogate
-from amorsyn.evaluate import network_method
-from amorsyn.exploitation import exploitation
-from amorsyn.train import TrainConfig, fit_encoder
+from amorsyn.fit.conservative import descended_designs, fit_conservative_surrogate
+from amorsyn.fit.train import TrainConfig, fit_encoder
+from amorsyn.judge.evaluation import network_method
+from amorsyn.judge.exploitation import exploitation
 from surrogate_toys import Wall, toy_data
 
 torch.set_num_threads(1)

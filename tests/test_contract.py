@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from amorsyn.registry import make_problem, problem_references
+from amorsyn.problem.registry import make_problem, problem_references
 from amorsyn.testing import ContractError, check_problem, sample_dataset
 from toy_problems import CalibratedBallistic, FlakyBallistic
 
@@ -97,7 +97,7 @@ def test_contract_catches_a_regularizer_that_ignores_theta(seed):
 
 
 def test_contract_checks_the_calibration_protocol_where_offered():
-    from amorsyn.problem import Calibratable
+    from amorsyn.problem.base import Calibratable
 
     assert isinstance(CalibratedBallistic(), Calibratable)
     assert not isinstance(make_problem("ballistic"), Calibratable)
@@ -119,9 +119,9 @@ def test_contract_checks_the_calibration_protocol_where_offered():
 
 
 def test_the_contract_checks_a_true_simulator_that_claims_gradients():
-    from amorsyn.problem import TrueGradients, true_realization_model
+    from amorsyn.problem.base import TrueGradients, true_realization_model
+    from amorsyn.problem.registry import make_problem
     from amorsyn.problems.ballistic import Ballistic
-    from amorsyn.registry import make_problem
 
     class Off(Ballistic):
         def true_realization_model(self):  # the right shape, the wrong physics

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.convnets import ConvDecoder, ConvSurrogate
+from amorsyn.nn.convnets import ConvDecoder, ConvSurrogate
 
 torch.set_num_threads(1)
 SHAPE = (10, 20)
@@ -63,7 +63,7 @@ def test_surrogate_fits_a_known_functional_of_the_image():
 
 
 def test_the_density_filter_keeps_the_box_and_constants_and_smooths_a_checkerboard():
-    from amorsyn.convnets import density_filter_kernel, density_filtered
+    from amorsyn.nn.convnets import density_filter_kernel, density_filtered
 
     cone = density_filter_kernel(2.0)
     assert cone.shape == (1, 1, 3, 3) and float(cone[0, 0, 1, 1]) == 2.0  # r - distance: 2 at the centre

@@ -13,8 +13,8 @@ import zipfile
 import numpy as np
 import pytest
 
-from amorsyn import data
-from amorsyn.cli import main
+from amorsyn.cli.main import main
+from amorsyn.data import dataset as data
 from amorsyn.problems.ballistic import Ballistic
 
 DIGESTS = "shard_sha256"  # the manifest key (amorsyn.shards.DIGESTS), spelled out: it is a contract
@@ -66,7 +66,7 @@ def test_flipped_bytes_are_refused_by_load_and_repaired_by_generate(tmp_path, ca
 
 
 def test_a_shard_of_another_problem_or_shape_is_named(tmp_path, capsys):
-    from amorsyn.registry import make_problem
+    from amorsyn.problem.registry import make_problem
 
     ref, bad = make(tmp_path / "ref"), make(tmp_path / "bad")
     other = make(tmp_path / "other", n=20, problem=make_problem("soft-robot"))
@@ -168,7 +168,7 @@ def test_a_second_writer_refuses_and_leaves_the_first_ones_temp_files(tmp_path):
     (out / "shard-000003.npz").unlink()
     in_flight = out / ".shard-000003.npz.abc123.tmp"
     in_flight.write_bytes(b"partial")
-    from amorsyn.shards import WriterLock
+    from amorsyn.data.shards import WriterLock
 
     with WriterLock(out):  # the first writer, still running
         with pytest.raises(data.DataError, match="being written by another run"):

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from amorsyn.cli import main
+from amorsyn.cli.main import main
 from amorsyn.testing import check_problem
 
 ROOT = Path(__file__).parents[1]
@@ -33,7 +33,7 @@ def test_example_through_the_cli(tmp_path, monkeypatch):
     fast = ["--epochs", "30", "--batch-size", "32", "--lr", "3e-3", "--quiet"]
     assert main(["generate", ref, "--n", "1500", "--out", str(d / "data"), "--quiet"]) == 0
     # the same samples brought in as arrays (guide section 8), with a split of their own
-    from amorsyn.data import load
+    from amorsyn.data.dataset import load
 
     arm = load(d / "data")
     np.save(d / "D.npy", arm.theta)

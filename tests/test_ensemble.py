@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn import data as datamod
-from amorsyn.ensemble import Member, fit_ensemble
-from amorsyn.registry import make_problem
-from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate, parameters_snapshot
+from amorsyn.data import dataset as datamod
+from amorsyn.fit.ensemble import Member, fit_ensemble
+from amorsyn.fit.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate, parameters_snapshot
+from amorsyn.problem.registry import make_problem
 
 CONFIG = TrainConfig(epochs=2, batch_size=8, lr=1e-3, lr_decay=0.98, fused_adam=True)
 
@@ -85,7 +85,7 @@ def test_a_killed_ensemble_continues_where_it_stopped(splits, surrogates, tmp_pa
     whole = fit_ensemble("direct-learning", team, train, val, progress=False)
     state = tmp_path / "state.pt"
 
-    import amorsyn.train as loop  # the training loop every fit runs writes the resume file
+    import amorsyn.fit.train as loop  # the training loop every fit runs writes the resume file
 
     saves = []
     real_save = loop.atomic_torch_save
@@ -183,7 +183,7 @@ def test_a_preset_with_ensembles_trains_each_method_once_and_evaluates_every_par
     alone = fit_ensemble(
         "encoder", [Member(repro.encoder_problem(0.05), short.replace(seed=1), surrogate)], train, val, progress=False
     )[0]
-    from amorsyn.runs import load_model
+    from amorsyn.store.checkpoints import load_model
 
     same(alone.model, load_model(tmp_path / "runs/seed-1/reg-0.05/encoder", repro.problem(0.05))[0], atol=1e-6)
 
@@ -220,7 +220,7 @@ def test_fused_adam_is_recorded_only_when_on():
 
 
 def test_flushing_subnormals_is_recorded_and_scoped():
-    from amorsyn.train import denormals_flushed
+    from amorsyn.fit.train import denormals_flushed
 
     assert "flush_denormal" not in TrainConfig().to_dict()
     assert TrainConfig(flush_denormal=True).to_dict()["flush_denormal"] is True
@@ -237,7 +237,7 @@ def test_worker_processes_give_the_same_models_and_parts(tmp_path):
     import json
 
     from amorsyn.pipeline import Reproduction
-    from amorsyn.runs import read_checkpoint
+    from amorsyn.store.checkpoints import read_checkpoint
 
     outs = {}
     for workers in (1, 2):

@@ -8,7 +8,8 @@ import subprocess
 import numpy
 import torch
 
-from amorsyn import __version__, environment
+from amorsyn import __version__
+from amorsyn.store import environment
 
 
 def test_the_record_names_versions_blas_threads_and_cpu():

@@ -6,11 +6,18 @@ import json
 import numpy as np
 import pytest
 
-from amorsyn import data
-from amorsyn.cli import main
-from amorsyn.evaluate import best_of_k, evaluate, nearest_neighbour_method, score, tails, true_optimization_method
+from amorsyn.cli.main import main
+from amorsyn.data import dataset as data
+from amorsyn.judge.evaluation import (
+    best_of_k,
+    evaluate,
+    nearest_neighbour_method,
+    score,
+    tails,
+    true_optimization_method,
+)
+from amorsyn.problem.registry import make_problem
 from amorsyn.problems.ballistic import Ballistic
-from amorsyn.registry import make_problem
 from api_toys import FailingBallistic
 
 

@@ -13,7 +13,8 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from amorsyn import data, executors
+from amorsyn.data import dataset as data
+from amorsyn.data import executors
 from amorsyn.problems.ballistic import Ballistic
 
 

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.cli import main
-from amorsyn.ladder import RungSettings
+from amorsyn.cli.main import main
+from amorsyn.judge.ladder import RungSettings
+from amorsyn.judge.verify import synthesize_verified
 from amorsyn.problems.ballistic import Ballistic
-from amorsyn.verify import synthesize_verified
 from test_verify import ClosedForm, low_angles
 from toy_problems import CountingBallistic
 
@@ -67,9 +67,9 @@ def test_a_verify_whose_every_simulation_fails_says_why(tmp_path, capsys):
 
 @pytest.fixture(scope="module")
 def ballistic_run(tmp_path_factory):
-    from amorsyn.runs import save_model
+    from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
+    from amorsyn.store.checkpoints import save_model
     from amorsyn.testing import sample_dataset
-    from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
 
     root = tmp_path_factory.mktemp("run")
     problem = Ballistic()
@@ -125,9 +125,9 @@ def test_an_unwritable_out_is_refused_before_the_work(ballistic_run, tmp_path, c
 
 def test_engibench_conditions_outside_its_bounds_are_refused_on_every_way_in(tmp_path, capsys):
     pytest.importorskip("engibench")
-    from amorsyn import data
-    from amorsyn.problem import ProblemError
-    from amorsyn.registry import make_problem
+    from amorsyn.data import dataset as data
+    from amorsyn.problem.base import ProblemError
+    from amorsyn.problem.registry import make_problem
 
     problem = make_problem("engibench:beams2d")
     bad = np.array([[0.3, 2.0, 0.5, 0.0], [2.0, -1.0, 0.5, 0.0]])
@@ -170,7 +170,7 @@ def test_a_hand_edited_split_that_tests_on_training_rows_is_refused(ballistic_ru
 
 
 def test_float64_goals_go_to_a_loaded_float32_model():
-    from amorsyn.runs import load_model, shipped_model
+    from amorsyn.store.checkpoints import load_model, shipped_model
 
     model, problem, _ = load_model(shipped_model("soft-robot"))
     goals = torch.zeros((3, *problem.goal_shape), dtype=torch.float64) + 0.1

@@ -6,7 +6,7 @@ import stat
 import numpy as np
 import pytest
 
-from amorsyn import files
+from amorsyn.data import files
 
 
 def test_atomic_writes_leave_the_old_file_or_the_new_one(tmp_path, monkeypatch):

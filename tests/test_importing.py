@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import amorsyn
-from amorsyn import data
-from amorsyn.cli import main
-from amorsyn.problem import ProblemError
+from amorsyn.cli.main import main
+from amorsyn.data import dataset as data
+from amorsyn.data.splits import apply_split
+from amorsyn.problem.base import ProblemError
 from amorsyn.problems.ballistic import Ballistic
-from amorsyn.splits import apply_split
 from api_toys import NoisyGoalBallistic
 
 

@@ -4,7 +4,7 @@ measurements, goals, closed target paths whatever their start point, and outputs
 import numpy as np
 import pytest
 
-from amorsyn.cli import main
+from amorsyn.cli.main import main
 from amorsyn.problems.extruder_path.intersect import is_simple
 
 
@@ -56,7 +56,7 @@ def test_goals_a_problem_cannot_represent_are_refused(tmp_path, capsys, goals, s
 
 
 def test_ballistic_goals_beyond_float32_are_refused_not_clipped(tmp_path):
-    from amorsyn.problem import ProblemError
+    from amorsyn.problem.base import ProblemError
     from amorsyn.problems.ballistic import Ballistic
 
     with pytest.raises(ProblemError, match="exceed 1e"):
@@ -119,7 +119,7 @@ def test_closed_paths_get_one_verdict_whatever_their_start(rng):
 # ---- outputs checked first -----------------------------------------------------------------------
 @pytest.mark.parametrize("where", ["under-a-file", "proc"])
 def test_evaluate_checks_its_output_before_evaluating(tmp_path, capsys, where):
-    from amorsyn import data
+    from amorsyn.data import dataset as data
     from amorsyn.problems.ballistic import Ballistic
 
     data.generate(Ballistic(), 60, tmp_path / "d", progress=False)

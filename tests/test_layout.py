@@ -73,7 +73,7 @@ def test_only_report_and_plots_modules_import_matplotlib():
 
 
 def test_command_modules_import_only_argparse_at_module_level():
-    from amorsyn.commands import BUILTIN_COMMANDS
+    from amorsyn.cli.commands import BUILTIN_COMMANDS
 
     for ref in BUILTIN_COMMANDS.values():
         path = SRC.joinpath(*ref.partition(":")[0].split(".")[1:]).with_suffix(".py")

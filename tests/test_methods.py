@@ -4,7 +4,7 @@ from dataclasses import replace
 
 import pytest
 
-from amorsyn.methods import Method, ablation_weights, method_table, report_order
+from amorsyn.pipeline.methods import Method, ablation_weights, method_table, report_order
 from amorsyn.problems.soft_robot.problem import SoftRobot
 
 

@@ -4,7 +4,17 @@ import numpy as np
 import torch
 from torch import nn
 
-from amorsyn.nets import BoxOutput, Reshape, Standardize, as_float64, flat_size, frozen, mlp, predict, standardized_mlp
+from amorsyn.nn.nets import (
+    BoxOutput,
+    Reshape,
+    Standardize,
+    as_float64,
+    flat_size,
+    frozen,
+    mlp,
+    predict,
+    standardized_mlp,
+)
 
 
 def test_standardize_and_its_inverse_round_trip_and_fit_the_statistics(rng):

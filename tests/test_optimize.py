@@ -3,7 +3,7 @@
 import numpy as np
 import torch
 
-from amorsyn.optimize import direct_optimize, direct_optimize_batched
+from amorsyn.fit.optimize import direct_optimize, direct_optimize_batched
 from amorsyn.problems.ballistic import Ballistic
 from amorsyn.problems.soft_robot.problem import SoftRobot
 

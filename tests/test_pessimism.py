@@ -7,11 +7,11 @@ import pytest
 import torch
 from torch import nn
 
-from amorsyn.evaluate import network_method
-from amorsyn.exploitation import exploitation
-from amorsyn.nets import predict
-from amorsyn.pessimism import MeanSurrogate, fit_pessimistic_encoder, fit_surrogates, pessimistic_cost
-from amorsyn.train import TrainConfig
+from amorsyn.fit.pessimism import MeanSurrogate, fit_pessimistic_encoder, fit_surrogates, pessimistic_cost
+from amorsyn.fit.train import TrainConfig
+from amorsyn.judge.evaluation import network_method
+from amorsyn.judge.exploitation import exploitation
+from amorsyn.nn.nets import predict
 from surrogate_toys import Wall, toy_data
 
 torch.set_num_threads(1)

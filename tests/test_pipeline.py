@@ -80,7 +80,7 @@ def test_a_directory_made_before_a_config_gained_a_field_stays_valid(tmp_path):
 
 
 def test_seeds_and_weights_outside_the_preset_are_refused_in_one_line(tmp_path, capsys):
-    from amorsyn.cli import main
+    from amorsyn.cli.main import main
 
     code = main(
         ["reproduce", "ballistic", "--preset", "quick", "--out", str(tmp_path / "r"), "--seeds", "1", "--quiet"]
@@ -107,7 +107,7 @@ def test_every_committed_reproduce_directory_still_matches_its_preset(tmp_path):
     from pathlib import Path
 
     from amorsyn.config import preset_from_record
-    from amorsyn.registry import problem_class
+    from amorsyn.problem.registry import problem_class
 
     records = sorted((Path(__file__).parents[1] / "results").glob("*/preset.json"))
     assert records
@@ -128,8 +128,8 @@ def test_every_committed_reproduce_directory_still_matches_its_preset(tmp_path):
 
 def test_a_reproduce_model_is_evaluated_on_its_presets_split(tmp_path, capsys):
     """The CLI's evaluate takes the split a pipeline-trained model records (the preset's), not 90/5/5."""
-    from amorsyn.cli import main
-    from amorsyn.runs import RunDir
+    from amorsyn.cli.main import main
+    from amorsyn.store.checkpoints import RunDir
 
     out = tmp_path / "grid"
     Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False, log=lambda m: None).run(

@@ -9,8 +9,8 @@ import pytest
 import torch
 from torch import nn
 
-from amorsyn.projection import FilteredProjection, heaviside_projection
-from amorsyn.train import TrainConfig, fit_model
+from amorsyn.fit.train import TrainConfig, fit_model
+from amorsyn.nn.projection import FilteredProjection, heaviside_projection
 
 torch.set_num_threads(1)
 

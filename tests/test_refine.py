@@ -6,12 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from amorsyn import data as datamod
+from amorsyn.data import dataset as datamod
+from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
+from amorsyn.judge.refine import RefinementConfig, refine_with_true_simulations
 from amorsyn.pipeline import Preset, Reproduction
+from amorsyn.problem.registry import make_problem
 from amorsyn.problems.ballistic import Ballistic
-from amorsyn.refine import RefinementConfig, refine_with_true_simulations
-from amorsyn.registry import make_problem
-from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
 
 SHORT = TrainConfig(epochs=8, batch_size=32, lr=3e-3, lr_decay=0.95)
 
@@ -41,9 +41,9 @@ def test_a_round_fits_the_surrogate_where_the_encoder_designs(splits):
 
 
 def test_a_pool_keeps_the_goals_where_the_encoder_does_worst(splits, monkeypatch):
-    import amorsyn.refine as refine
-    from amorsyn.evaluate import network_method, per_goal_cost
-    from amorsyn.optimize import clip_to_design_space
+    import amorsyn.judge.refine as refine
+    from amorsyn.fit.optimize import clip_to_design_space
+    from amorsyn.judge.evaluation import network_method, per_goal_cost
 
     train, val, _ = splits
     problem = make_problem("ballistic")
@@ -83,8 +83,8 @@ class _WithDeployment(Ballistic):
 
 
 def test_deployment_goals_are_simulated_and_join_the_encoder_goals(splits, monkeypatch):
-    import amorsyn.refine as refine
-    from amorsyn.problem import ProblemError
+    import amorsyn.judge.refine as refine
+    from amorsyn.problem.base import ProblemError
 
     train, val, _ = splits
     problem = _WithDeployment()
@@ -164,7 +164,7 @@ def test_an_interrupted_fit_resumes_to_the_same_model(splits, tmp_path, monkeypa
     """Training state is written after every epoch; a killed fit resumes where it stopped, bit for bit."""
     import torch
 
-    import amorsyn.train as train_module
+    import amorsyn.fit.train as train_module
 
     train, val, _ = splits
     problem = make_problem("ballistic")
@@ -204,7 +204,7 @@ def _ballistic_distance(theta):
 def test_corrections_remove_a_constant_surrogate_bias_exactly():
     # a surrogate that is the true simulator shifted by 0.5 m: BFGS through it lands 0.5 m short,
     # one correction (shift by the misfit at the current design) makes it exact
-    from amorsyn.refine import corrected_designs, refined_method
+    from amorsyn.judge.refine import corrected_designs, refined_method
 
     problem = make_problem("ballistic")
     goals = np.array([[3.0], [6.0], [9.0]])
@@ -221,7 +221,7 @@ def test_corrections_never_accept_a_design_the_true_simulator_rejects(splits):
     # true simulator confirms the new design is better
     import torch
 
-    from amorsyn.refine import corrected_designs
+    from amorsyn.judge.refine import corrected_designs
 
     train, _, test = splits
     problem = make_problem("ballistic")
@@ -241,7 +241,7 @@ def test_a_rejected_correction_is_retried_with_half_the_step():
     # a surrogate with 0.4x the true slope: corrected at the current design it is exact there, but
     # BFGS through it overshoots 2.5x, which the true simulator rejects; half that step lands
     # within 0.25x of the start's error, so two rounds must cut the error by more than half
-    from amorsyn.refine import corrected_designs
+    from amorsyn.judge.refine import corrected_designs
 
     problem = make_problem("ballistic")
     goals = np.array([[5.0], [4.5]])
@@ -258,7 +258,7 @@ def test_a_rejected_correction_is_retried_with_half_the_step():
 def test_a_correction_that_gains_only_through_the_regularizer_is_rejected():
     # designs that land exactly on their goals, under a strong pull of the regularizer towards
     # theta = 0: steps lower the objective by shooting short, which must not count as a correction
-    from amorsyn.refine import corrected_designs
+    from amorsyn.judge.refine import corrected_designs
     from toy_problems import FixedObjectiveBallistic
 
     problem = FixedObjectiveBallistic(reg_weight=5.0)
@@ -273,11 +273,11 @@ def test_a_correction_that_gains_only_through_the_regularizer_is_rejected():
 
 
 def test_tuning_through_the_true_gradients_lowers_the_true_cost(splits):
-    from amorsyn import data as datamod2
-    from amorsyn.evaluate import network_method, per_goal_cost
-    from amorsyn.optimize import clip_to_design_space
-    from amorsyn.problem import ProblemError
-    from amorsyn.refine import TrueRealization, tune_through_true_gradients
+    from amorsyn.data import dataset as datamod2
+    from amorsyn.fit.optimize import clip_to_design_space
+    from amorsyn.judge.evaluation import network_method, per_goal_cost
+    from amorsyn.judge.refine import TrueRealization, tune_through_true_gradients
+    from amorsyn.problem.base import ProblemError
 
     train, val, test = splits
     problem = make_problem("ballistic")

@@ -5,8 +5,8 @@ import sys
 
 import pytest
 
-from amorsyn.problem import ProblemError
-from amorsyn.registry import builtin_cards, make_problem, problem_cards, problem_class, problem_reference
+from amorsyn.problem.base import ProblemError
+from amorsyn.problem.registry import builtin_cards, make_problem, problem_cards, problem_class, problem_reference
 
 
 @pytest.mark.parametrize("name", sorted(builtin_cards()))

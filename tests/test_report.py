@@ -42,12 +42,12 @@ def test_figures_skip_the_worst_cases_when_no_designs_cover_them(tmp_path):
     # draw what it can, not fail on a figure with no columns
     from types import SimpleNamespace
 
-    from amorsyn.data import Dataset
-    from amorsyn.report import write_figures
+    from amorsyn.data.dataset import Dataset
+    from amorsyn.pipeline.report import write_figures
 
     n = 10
     test = Dataset(np.zeros((n, 2)), np.zeros((n, 2)), np.arange(2 * n, dtype=float).reshape(n, 2), np.arange(n))
-    from amorsyn.runs import RunDir
+    from amorsyn.store.checkpoints import RunDir
 
     runs = RunDir(tmp_path)
     parts = runs.part(0, 1.0, "encoder").parent
@@ -117,7 +117,7 @@ def test_the_report_shows_each_methods_tails_and_the_best_of_k_by_the_true_simul
 
 
 def test_methods_whose_parts_recorded_no_tails_are_named_not_given_numbers():
-    from amorsyn.report import tails_table
+    from amorsyn.pipeline.report import tails_table
 
     row = {"metrics": {"err": 1.0}, "seconds_per_design": 1.0, "designs_per_second": 1.0}
     with_tails = {**row, "tails": {"p50": 0.5, "p90": 0.9, "p99": 1.5, "max": 2.0, "failure_rate": 0.1}}

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from amorsyn.problems.ballistic import Ballistic
-from amorsyn.runs import CheckpointError, load_model, read_checkpoint, save_model
+from amorsyn.store.checkpoints import CheckpointError, load_model, read_checkpoint, save_model
 
 
 def test_checkpoint_round_trip_describes_itself(tmp_path):
@@ -72,7 +72,7 @@ def test_the_checksum_covers_the_whole_description(tmp_path, change):
 
 
 def test_keys_a_writer_adds_to_the_description_are_covered_and_shipped_checkpoints_still_load(tmp_path):
-    from amorsyn.runs import meta_digest, shipped_model
+    from amorsyn.store.checkpoints import meta_digest, shipped_model
 
     p = Ballistic()
     path = save_model(tmp_path, p.make_encoder(None), problem=p, role="encoder", train_config={})
@@ -85,7 +85,7 @@ def test_keys_a_writer_adds_to_the_description_are_covered_and_shipped_checkpoin
 
 
 def test_a_checkpoint_relabelled_with_the_old_format_is_refused_until_resaved(tmp_path):
-    from amorsyn.runs import resave_checkpoint
+    from amorsyn.store.checkpoints import resave_checkpoint
 
     p = Ballistic(reg_weight=0.5)
     path = save_model(tmp_path, p.make_encoder(None), problem=p, role="encoder", train_config={"epochs": 1})

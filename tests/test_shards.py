@@ -8,7 +8,8 @@ import textwrap
 import numpy as np
 import pytest
 
-from amorsyn import data, shards
+from amorsyn.data import dataset as data
+from amorsyn.data import shards
 from amorsyn.problems.ballistic import Ballistic
 
 

@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from amorsyn.data import Dataset
-from amorsyn.splits import (
+from amorsyn.data.dataset import Dataset
+from amorsyn.data.splits import (
     SplitError,
     apply_split,
     by_counts,

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn import data as datamod
-from amorsyn.ensemble import Member, StackedModules, fit_ensemble
+from amorsyn.data import dataset as datamod
+from amorsyn.fit.ensemble import Member, StackedModules, fit_ensemble
+from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate, parameters_snapshot, train_loop
 from amorsyn.problems.ballistic import Ballistic
-from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate, parameters_snapshot, train_loop
 
 CONFIG = TrainConfig(epochs=4, batch_size=16, lr=1e-2, lr_decay=0.9)
 
@@ -207,7 +207,7 @@ def test_a_device_torch_does_not_have_is_a_one_line_error_before_training(splits
 
 
 def test_the_train_command_takes_the_device(splits, tmp_path, capsys):
-    from amorsyn.cli import main
+    from amorsyn.cli.main import main
 
     d = tmp_path / "data"
     datamod.generate(Ballistic(), 60, d, seed=0, progress=False)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from torch import Tensor, nn
 
-from amorsyn import data
-from amorsyn.evaluate import (
+from amorsyn.data import dataset as data
+from amorsyn.judge.evaluation import (
     candidates_method,
     evaluate,
     nearest_neighbour_method,
@@ -23,9 +23,9 @@ from amorsyn.evaluate import (
     score,
     true_optimization_method,
 )
-from amorsyn.ladder import RUNGS, RungSettings
-from amorsyn.problem import AbstractProblem
-from amorsyn.verify import synthesize_verified
+from amorsyn.judge.ladder import RUNGS, RungSettings
+from amorsyn.judge.verify import synthesize_verified
+from amorsyn.problem.base import AbstractProblem
 from arm_problem import QUICK_RUNGS, ThreeLinkArm, reachable_goals, trained_models
 
 N_GOALS = 200
@@ -140,7 +140,7 @@ def test_every_evaluation_route_scores_the_designs_it_returns(arm_models):
     "model", ["soft-robot", "soft-robot-paper", "extruder-path-carbon-fiber", "extruder-path-kevlar"]
 )
 def test_no_verdict_is_contradicted_on_the_shipped_problems(model):
-    from amorsyn.runs import load_companion_surrogate, load_model, resolve_model
+    from amorsyn.store.checkpoints import load_companion_surrogate, load_model, resolve_model
     from amorsyn.testing import sample_dataset
 
     path = resolve_model(model, model.split("-paper")[0])
@@ -159,8 +159,8 @@ def test_the_designs_synthesize_verify_writes_pass_as_its_verdicts_say(arm_model
     the written designs, simulated again, pass exactly where verdicts.json says they pass."""
     import json
 
-    from amorsyn.cli import main
-    from amorsyn.runs import save_model
+    from amorsyn.cli.main import main
+    from amorsyn.store.checkpoints import save_model
 
     problem, surrogate, _, encoder, _ = arm_models
     save_model(tmp_path / "enc", encoder, problem=problem, role="encoder", train_config={}, companion=surrogate)

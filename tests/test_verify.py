@@ -9,12 +9,12 @@ import pytest
 import torch
 from torch import nn
 
-from amorsyn.cli import main
-from amorsyn.ladder import RungSettings
-from amorsyn.problem import ProblemError
+from amorsyn.cli.main import main
+from amorsyn.judge.ladder import RungSettings
+from amorsyn.judge.verify import synthesize_verified
+from amorsyn.problem.base import ProblemError
 from amorsyn.problems.ballistic import Ballistic
 from amorsyn.testing import ContractError, check_problem
-from amorsyn.verify import synthesize_verified
 from toy_problems import BandedBallistic, CountingBallistic, TrueGradientBallistic
 
 
@@ -186,9 +186,9 @@ def test_check_problem_refuses_a_success_test_that_passes_a_failed_simulation():
 @pytest.fixture(scope="module")
 def ballistic_model(tmp_path_factory):
     """A small ballistic encoder and its surrogate, saved as a run directory."""
-    from amorsyn.runs import save_model
+    from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
+    from amorsyn.store.checkpoints import save_model
     from amorsyn.testing import sample_dataset
-    from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
 
     problem = Ballistic()
     train, val = sample_dataset(problem, 600, seed=0).split((500, 100, 0))[:2]

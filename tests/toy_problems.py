@@ -40,7 +40,7 @@ class EnsembleBallistic(Ballistic):
     which find presets by class, not by a test's monkeypatch)."""
 
     from amorsyn.config import Preset as _Preset
-    from amorsyn.train import TrainConfig as _Config
+    from amorsyn.fit.train import TrainConfig as _Config
 
     presets = {
         "ensembles": _Preset(
@@ -62,7 +62,7 @@ class FixedObjectiveBallistic(Ballistic):
     its direct-optimization designs do not depend on the grid's weight."""
 
     from amorsyn.config import Preset as _Preset
-    from amorsyn.train import TrainConfig as _Config
+    from amorsyn.fit.train import TrainConfig as _Config
 
     presets = {
         "grid": _Preset(

@@ -11,41 +11,43 @@ import sys
 import types
 from typing import TYPE_CHECKING, Any
 
+from . import _moved
+
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:  # what type checkers and editors see; at run time __getattr__ imports on first use
     from .config import Preset, RefinementConfig, TrainConfig
-    from .data import Dataset, generate, import_arrays, load
-    from .evaluate import Evaluation, evaluate, network_method, optimization_method
-    from .optimize import direct_optimize
-    from .problem import AbstractProblem, ProblemError
-    from .runs import RunDir, load_model, save_model
-    from .train import fit_direct, fit_encoder, fit_surrogate
-    from .verify import VerifiedSynthesis, synthesize_verified
+    from .data.dataset import Dataset, generate, import_arrays, load
+    from .fit.optimize import direct_optimize
+    from .fit.train import fit_direct, fit_encoder, fit_surrogate
+    from .judge.evaluation import Evaluation, evaluate, network_method, optimization_method
+    from .judge.verify import VerifiedSynthesis, synthesize_verified
+    from .problem.base import AbstractProblem, ProblemError
+    from .store.checkpoints import RunDir, load_model, save_model
 
 _EXPORTS = {
-    "AbstractProblem": "problem",
-    "ProblemError": "problem",
+    "AbstractProblem": "problem.base",
+    "ProblemError": "problem.base",
     "Preset": "config",
     "RefinementConfig": "config",
     "TrainConfig": "config",
-    "Dataset": "data",
-    "generate": "data",
-    "import_arrays": "data",
-    "load": "data",
-    "Evaluation": "evaluate",
-    "evaluate": "evaluate",
-    "network_method": "evaluate",
-    "optimization_method": "evaluate",
-    "direct_optimize": "optimize",
-    "fit_direct": "train",
-    "fit_encoder": "train",
-    "fit_surrogate": "train",
-    "RunDir": "runs",
-    "load_model": "runs",
-    "save_model": "runs",
-    "VerifiedSynthesis": "verify",
-    "synthesize_verified": "verify",
+    "Dataset": "data.dataset",
+    "generate": "data.dataset",
+    "import_arrays": "data.importing",
+    "load": "data.dataset",
+    "Evaluation": "judge.evaluation",
+    "evaluate": "judge.evaluation",
+    "network_method": "judge.evaluation",
+    "optimization_method": "judge.evaluation",
+    "direct_optimize": "fit.optimize",
+    "fit_direct": "fit.train",
+    "fit_encoder": "fit.train",
+    "fit_surrogate": "fit.train",
+    "RunDir": "store.checkpoints",
+    "load_model": "store.checkpoints",
+    "save_model": "store.checkpoints",
+    "VerifiedSynthesis": "judge.verify",
+    "synthesize_verified": "judge.verify",
 }
 
 # spelled out for type checkers; tests/test_metadata.py checks it is _EXPORTS and __version__
@@ -99,10 +101,11 @@ class _Package(types.ModuleType):
     """
 
     def __setattr__(self, name: str, value: Any) -> None:
-        if name in _EXPORTS and isinstance(value, types.ModuleType) and name == _EXPORTS[name]:
+        if name in _EXPORTS and isinstance(value, types.ModuleType):
             super().__setattr__(name, getattr(value, name))
             return
         super().__setattr__(name, value)
 
 
 sys.modules[__name__].__class__ = _Package
+_moved.install()

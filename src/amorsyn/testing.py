@@ -18,9 +18,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
-from .conditions import conditioned_goal, realized, simulate_under
 from .errors import ContractError as ContractError
-from .problem import (
+from .problem.base import (
     AbstractProblem,
     Calibratable,
     Conditioned,
@@ -33,9 +32,10 @@ from .problem import (
     goal_set,
     goal_sets,
 )
+from .problem.conditions import conditioned_goal, realized, simulate_under
 
 if TYPE_CHECKING:
-    from .data import Dataset
+    from .data.dataset import Dataset
 
 BOUNDS_SAMPLES = 256
 """Designs drawn (not simulated) to check that the sampler stays inside the hard bounds: at 3, a
@@ -49,7 +49,7 @@ def sample_dataset(problem: AbstractProblem, n: int, seed: int = 0) -> Dataset:
     One generator seeded with ``seed`` draws the designs, then (a conditioned problem's) the
     conditions, then the goals.
     """
-    from .data import Dataset
+    from .data.dataset import Dataset
 
     rng = np.random.default_rng(seed)
     theta = problem.sample(n, rng)
@@ -198,7 +198,7 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     _check_success_test(problem, theta, u, g)
 
     # networks
-    from .data import Dataset
+    from .data.dataset import Dataset
 
     dataset = Dataset(theta, u, g, np.arange(n))
     torch.manual_seed(seed)

@@ -13,8 +13,8 @@ pytest.importorskip("engibench.problems.beams2d.v1")
 
 from amorsyn.adapters.engibench import ADAPTED  # noqa: E402
 from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0  # noqa: E402
-from amorsyn.cli import main  # noqa: E402
-from amorsyn.registry import make_problem, problem_reference, problem_references  # noqa: E402
+from amorsyn.cli.main import main  # noqa: E402
+from amorsyn.problem.registry import make_problem, problem_reference, problem_references  # noqa: E402
 from amorsyn.testing import check_problem  # noqa: E402
 
 torch.set_num_threads(1)
@@ -143,7 +143,7 @@ def test_the_surrogate_is_fitted_on_log_compliance(beams):
 def test_the_encoders_density_filter_is_engibenchs():
     from engibench.problems.beams2d.backend import design_to_image, h_mat, image_to_design
 
-    from amorsyn.convnets import density_filter_kernel, density_filtered
+    from amorsyn.nn.convnets import density_filter_kernel, density_filtered
 
     for radius in (1.5, 2.0, 3.2):
         H = h_mat(100, 50, radius)
@@ -205,8 +205,8 @@ def test_v1_regrows_a_void_under_the_load_that_v0_keeps_at_zero():
 
 
 def test_the_encoder_can_filter_and_project_its_designs_and_comes_back_from_its_file(beams, tmp_path):
-    from amorsyn.projection import FilteredProjection
-    from amorsyn.runs import load_model, save_model
+    from amorsyn.nn.projection import FilteredProjection
+    from amorsyn.store.checkpoints import load_model, save_model
 
     architecture = {"filter_radius": 2.0, "projection_beta": [1.0, 64.0]}
     encoder = beams.make_encoder(None, **architecture)

@@ -22,10 +22,10 @@ from amorsyn.applications.studio import validation  # noqa: E402
 from amorsyn.applications.studio.app import create_app  # noqa: E402
 from amorsyn.applications.studio.command import is_loopback  # noqa: E402
 from amorsyn.applications.studio.fiber import demo_target  # noqa: E402
-from amorsyn.evaluate import network_method  # noqa: E402
+from amorsyn.judge.evaluation import network_method  # noqa: E402
 from amorsyn.problems.soft_robot.mesh import TOP_MIDPOINT  # noqa: E402
 from amorsyn.problems.soft_robot.problem import SoftRobot  # noqa: E402
-from amorsyn.runs import load_model, shipped_model  # noqa: E402
+from amorsyn.store.checkpoints import load_model, shipped_model  # noqa: E402
 
 GOAL = [3.0, 8.0, -3.0, 4.0]
 
@@ -138,7 +138,7 @@ def test_a_budget_of_one_simulation_is_the_encoder_s_check_alone(client):
 
 
 def test_refine_lowers_the_surrogate_cost_of_the_design(client):
-    from amorsyn.runs import load_companion_surrogate
+    from amorsyn.store.checkpoints import load_companion_surrogate
 
     body = {"target": [-4.0, 7.0], "obstacle": [-1.5, 4.2]}
     plain = post(client, "/api/soft-robot", body).json()
@@ -340,7 +340,7 @@ def test_serve_answers_and_warns_off_loopback(host):
 
 
 def test_serve_refuses_a_bad_port(capsys):
-    from amorsyn.cli import main
+    from amorsyn.cli.main import main
 
     assert main(["serve", "--port", "70000"]) == 2
     assert "amorsyn serve: error: --port must be in 0..65535" in capsys.readouterr().err

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from amorsyn.cli import main
+from amorsyn.cli.main import main
 from amorsyn.config import TrainConfig
 from amorsyn.pipeline.compare import RELATIVE_FLOOR, compare, load_results, z_score
 from amorsyn.problems.ballistic import Ballistic

@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.evaluate import evaluate, network_method, optimization_method
-from amorsyn.optimize import direct_optimize
+from amorsyn.fit.optimize import direct_optimize
+from amorsyn.fit.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate, parameters_snapshot
+from amorsyn.judge.evaluation import evaluate, network_method, optimization_method
 from amorsyn.problems.ballistic import Ballistic
 from amorsyn.testing import sample_dataset
-from amorsyn.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate, parameters_snapshot
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +48,7 @@ def test_drag_simulator_converges_to_closed_form_without_drag_and_falls_short_wi
 
 
 def test_the_closed_form_declares_true_gradients_that_pass_a_finite_difference_check():
-    from amorsyn.problem import TrueGradients, true_realization_model
+    from amorsyn.problem.base import TrueGradients, true_realization_model
 
     p = Ballistic(speed=12.0, gravity=9.81)
     realize = true_realization_model(p)
@@ -68,7 +68,7 @@ def test_the_closed_form_declares_true_gradients_that_pass_a_finite_difference_c
 
 
 def test_true_optimization_lands_every_reachable_goal_within_its_tolerance():
-    from amorsyn.evaluate import true_optimization_method
+    from amorsyn.judge.evaluation import true_optimization_method
 
     p = Ballistic()
     goals = np.linspace(0.05, 0.99, 25)[:, None] * p.max_distance

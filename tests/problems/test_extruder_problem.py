@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.optimize import direct_optimize
-from amorsyn.problem import ProblemError
+from amorsyn.fit.optimize import direct_optimize
+from amorsyn.problem.base import ProblemError
 from amorsyn.problems.extruder_path import geometry
 from amorsyn.problems.extruder_path.intersect import is_simple
 from amorsyn.problems.extruder_path.problem import (
@@ -16,7 +16,7 @@ from amorsyn.problems.extruder_path.problem import (
     uniform_resample,
 )
 from amorsyn.problems.extruder_path.shapes import SHAPES, shape
-from amorsyn.runs import load_model, save_model
+from amorsyn.store.checkpoints import load_model, save_model
 from amorsyn.testing import check_problem, sample_dataset
 
 

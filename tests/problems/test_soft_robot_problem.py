@@ -5,7 +5,7 @@ import pytest
 import torch
 from torch import nn
 
-from amorsyn.data import Dataset
+from amorsyn.data.dataset import Dataset
 from amorsyn.problems.soft_robot.mesh import TOP_MIDPOINT, make_mesh
 from amorsyn.problems.soft_robot.problem import SoftRobot
 

@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 
 from ..formatting import mean_and_se
-from ..methods import Method, report_order
-from ..runs import RunDir, format_weight
+from ..store.checkpoints import RunDir, format_weight
+from .methods import Method, report_order
 
 
 def _stats(values: list[float]) -> tuple[float, float]:

@@ -8,11 +8,11 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from ..config import Preset
-    from ..data import Dataset
-    from ..methods import Method, MethodSpec
-    from ..problem import AbstractProblem
-    from ..runs import RunDir
+    from ..data.dataset import Dataset
+    from ..problem.base import AbstractProblem
+    from ..store.checkpoints import RunDir
     from .jobs import Job
+    from .methods import Method, MethodSpec
 
 
 class ReproductionBase:

@@ -141,7 +141,7 @@ def comparison_lines(
     results: dict[str, Any], reference: dict[str, Any], rows: list[Comparison], threshold: float
 ) -> list[str]:
     """The printed comparison: a table of every row with its z and verdict, then a summary line."""
-    from ..environment import summary
+    from ..store.environment import summary
 
     several = len(tables(results)) > 1
     lines = [

@@ -7,11 +7,11 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from ..config import finite_or_null
-from ..data import atomic_write_text
-from ..methods import ablation_weights
-from ..runs import format_weight
+from ..data.dataset import atomic_write_text
+from ..store.checkpoints import format_weight
 from .base import ReproductionBase
 from .jobs import EvaluatePart, Job, TrainEnsemble, TrainSurrogate
+from .methods import ablation_weights
 
 if TYPE_CHECKING:
     pass
@@ -46,7 +46,7 @@ class EnsembleTraining(ReproductionBase):
     def train_ensemble(self, method: str, keys: Sequence[tuple[int, float]]) -> None:
         """Fit the networks of one method at these (seed, weight) pairs as one ensemble; save each
         where a lone fit would have been saved (so the evaluation parts load it)."""
-        from ..ensemble import Member, fit_ensemble
+        from ..fit.ensemble import Member, fit_ensemble
         from .networks import save_fit
 
         preset, table = self.preset, self.method_table()

@@ -23,14 +23,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config import STORED_DESIGNS, ExtraPart, as_record, finite_or_null
-from ..data import atomic_save_npy, atomic_write_bytes, atomic_write_text
-from ..environment import environment, library_versions
-from ..problem import extra_parts, goal_set
+from ..data.dataset import atomic_save_npy, atomic_write_bytes, atomic_write_text
+from ..problem.base import extra_parts, goal_set
+from ..store.environment import environment, library_versions
 from .base import ReproductionBase
 
 if TYPE_CHECKING:
-    from ..methods import Method
-    from ..problem import AbstractProblem
+    from ..problem.base import AbstractProblem
+    from .methods import Method
 
 PER_GOAL_KINDS = ("direct-optimization",)
 """Rows whose designs are made goal by goal (one independent BFGS per goal), so they resume goal by
@@ -82,8 +82,8 @@ class ExtraPartRuns(ReproductionBase):
 
     def evaluate_extra(self, seed: int, extra: ExtraPart) -> dict[str, Any] | None:
         """Make and judge one extra part once (None: it waits for its ``best_of`` parts)."""
-        from ..evaluate import judge
-        from ..optimize import clip_to_design_space
+        from ..fit.optimize import clip_to_design_space
+        from ..judge.evaluation import judge
 
         runs, reg = self.runs, self.default_reg
         done = runs.read_extra(seed, reg, extra.name)

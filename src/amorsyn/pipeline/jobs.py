@@ -12,7 +12,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ..executors import available_cores
+from ..data.executors import available_cores
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,7 @@ def run_jobs(
     import os
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 
-    from ..executors import exit_with_parent
+    from ..data.executors import exit_with_parent
 
     # our own queue rather than the pool's: follow-ups must overtake jobs submitted earlier
     with ProcessPoolExecutor(

@@ -7,12 +7,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..config import TrainConfig
-from ..environment import environment
-from ..evaluate import BATCHED_OPTIMIZATION_TIMING_REPEATS, network_method
-from ..methods import Method, MethodSpec
-from ..problem import AbstractProblem
-from ..runs import TRAINING_STATE
+from ..judge.evaluation import BATCHED_OPTIMIZATION_TIMING_REPEATS, network_method
+from ..problem.base import AbstractProblem
+from ..store.checkpoints import TRAINING_STATE
+from ..store.environment import environment
 from .base import ReproductionBase
+from .methods import Method, MethodSpec
 
 if TYPE_CHECKING:
     pass
@@ -23,8 +23,8 @@ class NetworkBuilding(ReproductionBase):
 
     # ---- networks -------------------------------------------------------------------------------
     def train(self, problem: AbstractProblem, role: str, config: TrainConfig, run_dir: Path, surrogate: Any = None):
-        from ..runs import load_model
-        from ..train import fit_direct, fit_encoder, fit_surrogate
+        from ..fit.train import fit_direct, fit_encoder, fit_surrogate
+        from ..store.checkpoints import load_model
 
         if (run_dir / "model.pt").exists():
             return load_model(run_dir, problem)[0]
@@ -47,8 +47,8 @@ class NetworkBuilding(ReproductionBase):
         return self.train(self.problem(), "surrogate", cfg, self.runs.model(seed, "surrogate"))
 
     def train_candidates(self, problem: AbstractProblem, seed: int, reg: float, surrogate: Any):
-        from ..candidates import fit_candidates
-        from ..runs import load_model, save_model
+        from ..fit.candidates import fit_candidates
+        from ..store.checkpoints import load_model, save_model
 
         k = self.preset.candidates
         run_dir = self.runs.model(seed, f"encoder-candidates{k}", reg)
@@ -74,8 +74,8 @@ class NetworkBuilding(ReproductionBase):
 
     def refined(self, seed: int, reg: float, surrogate: Any):
         """(surrogate, encoder) after the preset's refinement rounds, trained once and then loaded."""
-        from ..refine import refine_with_true_simulations
-        from ..runs import load_model, save_model
+        from ..judge.refine import refine_with_true_simulations
+        from ..store.checkpoints import load_model, save_model
 
         run_dir = self.runs.model(seed, "encoder-refined", reg)
         problem = self.encoder_problem(reg)
@@ -139,8 +139,8 @@ class NetworkBuilding(ReproductionBase):
         minimize (default: the preset's at ``reg``); ``optimize``: its BFGS options (default: the
         preset's). Networks are trained and loaded at ``reg`` either way.
         """
-        from ..evaluate import candidates_method, nearest_neighbour_method, optimization_method
-        from ..refine import refined_method
+        from ..judge.evaluation import candidates_method, nearest_neighbour_method, optimization_method
+        from ..judge.refine import refined_method
 
         preset = self.preset
         problem = self.problem(reg) if problem is None else problem
@@ -200,7 +200,7 @@ class NetworkBuilding(ReproductionBase):
         if kind == "candidates":
             sur = self.refined(seed, reg, surrogate)[0] if method.refined_surrogate else surrogate
             model = self.train_candidates(self.encoder_problem(reg), seed, reg, sur)
-            from ..candidates import ranked_candidates
+            from ..fit.candidates import ranked_candidates
 
             return MethodSpec(
                 candidates_method(problem, model, sur),
@@ -222,7 +222,7 @@ def save_fit(
     **history: Any,
 ) -> None:
     """Save a fitted model where its parts load it, with its schedule, history and data split."""
-    from ..runs import save_model
+    from ..store.checkpoints import save_model
 
     save_model(
         run_dir,

@@ -15,19 +15,19 @@ from typing import Any
 
 import numpy as np
 
-from .. import data as datamod
 from ..config import ADDITIVE_SETTINGS, finite_or_null, migrate_record, preset_record, without_runtime
-from ..data import Dataset, atomic_save_npy, atomic_write_text
-from ..environment import environment, library_versions
-from ..evaluate import Evaluation, best_of_k, evaluate, judge
-from ..exploitation import SURROGATE_ROUTE_KINDS, exploitation
-from ..methods import TRUE_OPTIMIZATION, Method, MethodSpec, ablation_weights, method_table
-from ..problem import AbstractProblem, true_realization_model
-from ..runs import RunDir, format_weight
+from ..data import dataset as datamod
+from ..data.dataset import Dataset, atomic_save_npy, atomic_write_text
+from ..judge.evaluation import Evaluation, best_of_k, evaluate, judge
+from ..judge.exploitation import SURROGATE_ROUTE_KINDS, exploitation
+from ..problem.base import AbstractProblem, true_realization_model
+from ..store.checkpoints import RunDir, format_weight
+from ..store.environment import environment, library_versions
 from . import aggregate as agg
 from .ensembles import EnsembleTraining
 from .extras import ExtraPartRuns
 from .jobs import EvaluatePart, Job, RunSeed, TrainEnsemble, TrainSurrogate, TrueOptimization, run_jobs
+from .methods import TRUE_OPTIMIZATION, Method, MethodSpec, ablation_weights, method_table
 from .networks import NetworkBuilding
 
 
@@ -64,7 +64,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
         device: str = "cpu",
         log: Callable[[str], None] = print,
     ):
-        from ..registry import problem_class
+        from ..problem.registry import problem_class
 
         cls = problem_class(problem_name)
         if preset_name not in cls.presets:
@@ -83,7 +83,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
         (:mod:`amorsyn.splits`), so ``amorsyn evaluate --model`` judges on the same test rows."""
 
     def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem:
-        from ..registry import make_problem
+        from ..problem.registry import make_problem
 
         options = {**self.preset.problem_options, **self.overrides, **extra}
         if reg_weight is not None:
@@ -290,7 +290,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
 
     def true_optimization(self, reg_filter: Sequence[float] | None = None) -> None:
         """The physical reference: BFGS through the true simulator, where the problem has gradients."""
-        from ..evaluate import optimization_method
+        from ..judge.evaluation import optimization_method
 
         for reg in self.wanted_weights(reg_filter):
             problem = self.problem(reg)
@@ -366,7 +366,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
             "part_environments": agg.environments(self.parts()),
         }
         write_json(self.runs.results_json, results)
-        from ..report import write_report
+        from .report import write_report
 
         write_report(self, problem, results)
         return results

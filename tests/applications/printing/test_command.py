@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from amorsyn.applications.printing.job import plan_job
-from amorsyn.cli import main
+from amorsyn.cli.main import main
 
 HEAD = '<svg xmlns="http://www.w3.org/2000/svg" width="200mm" height="200mm" viewBox="0 0 200 200">'
 THREE = (

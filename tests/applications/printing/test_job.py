@@ -11,7 +11,7 @@ from gcodeparser import parse_gcode_lines
 from amorsyn.applications.printing.gcode import job_gcode
 from amorsyn.applications.printing.job import plan_job
 from amorsyn.applications.printing.profiles import load_profile, shipped_profiles
-from amorsyn.cli import main
+from amorsyn.cli.main import main
 from amorsyn.problems.extruder_path.problem import ExtruderPath
 
 BRACKET = Path(__file__).parents[3] / "examples" / "bracket.svg"

@@ -8,12 +8,12 @@ import pytest
 from amorsyn.applications.printing.gcode import write_gcode
 from amorsyn.applications.printing.plan import DENSIFY_STEP, densify, laid_fiber, laid_fibers, plan
 from amorsyn.applications.printing.targets import check_target, read_target
-from amorsyn.data import Dataset
+from amorsyn.data.dataset import Dataset
+from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
 from amorsyn.problems.extruder_path.materials import material
 from amorsyn.problems.extruder_path.problem import ExtruderPath
 from amorsyn.problems.extruder_path.shapes import shape
-from amorsyn.runs import save_model
-from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
+from amorsyn.store.checkpoints import save_model
 
 OUTPUTS = (
     "extruder_path.csv",

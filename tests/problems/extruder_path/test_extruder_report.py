@@ -8,14 +8,14 @@ import pytest
 
 from amorsyn.problems.extruder_path.problem import ExtruderPath
 from amorsyn.problems.extruder_path.shapes import SHAPES
-from amorsyn.runs import RunDir
+from amorsyn.store.checkpoints import RunDir
 
 
 @pytest.mark.xdist_group("extruder-path-quick")  # the quick guard reads the same finished run
 def test_quick_preset_runs_end_to_end(tmp_path, reproduced):
-    from amorsyn.optimize import direct_optimize
+    from amorsyn.fit.optimize import direct_optimize
     from amorsyn.pipeline import Reproduction
-    from amorsyn.runs import load_model
+    from amorsyn.store.checkpoints import load_model
 
     reproduced("extruder-path", "quick").rename(tmp_path / "q")
     repro = Reproduction("extruder-path", "quick", tmp_path / "q", progress=False, log=lambda m: None)

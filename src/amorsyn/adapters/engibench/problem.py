@@ -34,11 +34,11 @@ import torch
 from torch import Tensor, nn
 
 from ...config import Preset, load_presets
-from ...convnets import ConvDecoder, ConvSurrogate
-from ...nets import BoxOutput, ConditionedMLP, standardized_mlp
-from ...problem import AbstractProblem, ProblemError
-from ...projection import FilteredProjection
-from ...registry import resolve_reference
+from ...nn.convnets import ConvDecoder, ConvSurrogate
+from ...nn.nets import BoxOutput, ConditionedMLP, standardized_mlp
+from ...nn.projection import FilteredProjection
+from ...problem.base import AbstractProblem, ProblemError
+from ...problem.registry import resolve_reference
 from . import beams2d_fem
 
 

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ...data import atomic_write_text
+from ...data.dataset import atomic_write_text
 from .gcode import write_gcode
 from .plots import plot_plan
 from .targets import UNITS, check_target, read_target
@@ -58,15 +58,15 @@ def load_planner(
     fibers with ``material`` and ``simulator``.
 
     Without ``model_dir`` the encoder shipped for the material is used
-    (``amorsyn/models/extruder-path-<material>/encoder``). A multi-head encoder is ranked by its
+    (``amorsyn/store/shipped/extruder-path-<material>/encoder``). A multi-head encoder is ranked by its
     companion surrogate; ``refine_steps`` adds BFGS steps through that surrogate, ``corrections``
     K repeats them K times, each checked and corrected by laying the fiber with ``simulator``.
     """
-    from ...evaluate import candidates_method, network_method
+    from ...judge.evaluation import candidates_method, network_method
+    from ...judge.refine import refined_method
     from ...problems.extruder_path.materials import MATERIALS
     from ...problems.extruder_path.problem import ExtruderPath
-    from ...refine import refined_method
-    from ...runs import SHIPPED, CheckpointError, load_companion_surrogate, load_model
+    from ...store.checkpoints import SHIPPED, CheckpointError, load_companion_surrogate, load_model
 
     if model_dir is None:
         if material not in MATERIALS:

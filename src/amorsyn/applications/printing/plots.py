@@ -28,8 +28,8 @@ def plot_plan(
     distance to the target; every array ``(k, 2)`` in ``units``, the Chamfer distances too."""
     from scipy.spatial import KDTree
 
+    from ...pipeline.report import pyplot
     from ...problems.extruder_path.problem import fiber_points
-    from ...report import pyplot
 
     plt = pyplot()
     tree = KDTree(target)
@@ -69,7 +69,7 @@ def plot_job(
     bed's origin through the paths in printing order (numbered)."""
     from matplotlib.patches import Rectangle
 
-    from ...report import pyplot
+    from ...pipeline.report import pyplot
 
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, max(3.0, min(10.0, 7 * bed[1] / bed[0]))))
@@ -105,7 +105,7 @@ def plot_job_paths(
     ``chamfers`` the (unplanned, planned) Chamfer distances. The cells share one set of axes: a
     figure of many small axes takes seconds to draw.
     """
-    from ...report import pyplot
+    from ...pipeline.report import pyplot
 
     plt = pyplot()
     n = len(plans)

@@ -75,7 +75,7 @@ class Engine:
     # ---- models -----------------------------------------------------------------------------------
     def model_names(self) -> list[str]:
         """The shipped models' names, read from the package once (every request checks a name)."""
-        from ...runs import shipped_names
+        from ...store.checkpoints import shipped_names
 
         if self._names is None:
             self._names = shipped_names()
@@ -92,11 +92,11 @@ class Engine:
             return self._models[name]
 
     def _load(self, name: str) -> ShippedModel:
-        from ...candidates import CandidateEncoder
-        from ...evaluate import candidates_method, network_method
+        from ...fit.candidates import CandidateEncoder
+        from ...judge.evaluation import candidates_method, network_method
+        from ...problem.registry import make_problem
         from ...problems.soft_robot.problem import SoftRobot
-        from ...registry import make_problem
-        from ...runs import SHIPPED, load_companion_surrogate, load_model
+        from ...store.checkpoints import SHIPPED, load_companion_surrogate, load_model
         from ..printing.plan import load_planner
 
         directory = SHIPPED / name / "encoder"
@@ -115,7 +115,7 @@ class Engine:
 
     def refined(self, entry: ShippedModel, steps: int) -> Callable[[np.ndarray], np.ndarray]:
         """The model's designs refined by ``steps`` BFGS steps through its companion surrogate."""
-        from ...refine import refined_method
+        from ...judge.refine import refined_method
 
         if steps == 0:
             return entry.synthesize
@@ -127,7 +127,7 @@ class Engine:
 
     def surrogate(self, entry: ShippedModel) -> Any:
         """The model's companion surrogate, loaded on first use."""
-        from ...runs import load_companion_surrogate
+        from ...store.checkpoints import load_companion_surrogate
 
         with self._lock:
             if entry.surrogate is None:
@@ -167,7 +167,7 @@ class Engine:
 
     # ---- generic endpoints --------------------------------------------------------------------------
     def synthesize(self, name: str, goals: np.ndarray, refine_steps: int) -> dict[str, Any]:
-        from ...optimize import clip_to_design_space
+        from ...fit.optimize import clip_to_design_space
 
         entry = self.model(name)
         goals = check(entry.problem.check_goals, goals)
@@ -249,7 +249,7 @@ class Engine:
         """Verified synthesis of goal ``g`` ``(1, 4)``: the encoder's design checked by the true
         simulator and, when it fails, the ladder's rungs (the problem's defaults) until one passes or
         the budget ends. Returns the best verified design, its realization and the verdict."""
-        from ...verify import synthesize_verified
+        from ...judge.verify import synthesize_verified
 
         result = synthesize_verified(
             entry.problem,

@@ -33,7 +33,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ...nets import Standardize, mlp
+from ...nn.nets import Standardize, mlp
 from .geometry import WINDOW_HALF_LENGTH, WINDOW_STEP, sliding_windows
 
 HIDDEN = (500, 200, 100, 50, 25)

@@ -71,12 +71,12 @@ import torch
 from torch import Tensor, nn
 
 from ...config import Preset, load_presets
-from ...problem import AbstractProblem, ProblemError
+from ...problem.base import AbstractProblem, ProblemError
 
 if TYPE_CHECKING:
     from ...config import ExtraPart
-    from ...problem import ReportSection
-    from ...runs import RunDir
+    from ...problem.base import ReportSection
+    from ...store.checkpoints import RunDir
 from . import geometry
 from .leash import LeashParams, lay_fibers, simulate_paths
 from .nets import HIDDEN, window_mlp

@@ -18,8 +18,8 @@ import torch
 from torch import Tensor, nn
 
 from ...config import Preset, load_presets
-from ...nets import BoxOutput, standardized_mlp
-from ...problem import AbstractProblem, ProblemError
+from ...nn.nets import BoxOutput, standardized_mlp
+from ...problem.base import AbstractProblem, ProblemError
 from . import fem
 from .mesh import BOTTOM_MIDPOINT, TOP_MIDPOINT, make_mesh
 

@@ -1,0 +1,349 @@
+"""Self-describing checkpoints: weights plus everything needed to rebuild the model, no pickles."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from ..data.dataset import atomic_torch_save, atomic_write_text
+from ..errors import CheckpointError as CheckpointError
+from ..problem.base import AbstractProblem
+from .environment import library_versions  # re-exported: checkpoints record it
+
+FORMAT = "amorsyn-checkpoint-2"
+"""Checkpoints whose description is checksummed too (``meta_sha256``). ``LEGACY_FORMAT`` ones (the
+weights' checksum only) are refused: relabelling a file with the old name would skip the check of
+an edited description. :func:`resave_checkpoint` brings a trusted one to this format."""
+LEGACY_FORMAT = "amorsyn-checkpoint-1"
+MODEL_FILE = "model.pt"
+ROLES = ("surrogate", "encoder", "direct-learning")
+
+
+def save_model(
+    run_dir: Path,
+    model: nn.Module,
+    *,
+    problem: AbstractProblem,
+    role: str,
+    train_config: dict[str, Any],
+    history: dict[str, Any] | None = None,
+    architecture: dict[str, Any] | None = None,
+    companion: nn.Module | None = None,
+    split: dict[str, Any] | None = None,
+) -> Path:
+    """Write ``run_dir/model.pt`` (weights + description) and ``run_dir/run.json`` (human-readable).
+
+    ``companion``: the surrogate an encoder was trained through, saved in ``run_dir/surrogate`` so
+    the run is self-contained (ranking candidates and refining designs need it).
+    ``split``: the data split the model was trained on (:mod:`amorsyn.splits`), written into
+    ``run.json`` only, where ``amorsyn evaluate --model`` finds it.
+    """
+    from .. import __version__
+    from ..problem.registry import problem_reference
+
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}, got {role!r}")
+    meta = {
+        "format": FORMAT,
+        "role": role,
+        "problem": problem_reference(problem),
+        "problem_config": problem.config(),
+        "architecture": architecture or {},
+        "train_config": train_config,
+        "amorsyn_version": __version__,
+        "versions": library_versions(),
+    }
+    state = model.state_dict()
+    meta["sha256"] = state_digest(state)
+    meta = json.loads(json.dumps(meta))  # digested as the loader will read it back (tuples are lists)
+    meta["meta_sha256"] = meta_digest(meta)
+    run_dir = Path(run_dir)
+    atomic_torch_save(run_dir / MODEL_FILE, {"meta": json.dumps(meta), "state_dict": state})
+    record = {**meta, "history": history or {}, **({"split": split} if split is not None else {})}
+    atomic_write_text(run_dir / "run.json", json.dumps(record, indent=2))
+    if companion is not None:
+        save_model(run_dir / COMPANION, companion, problem=problem, role="surrogate", train_config={})
+    return run_dir / MODEL_FILE
+
+
+def read_checkpoint(path: Path, *, trust_legacy: bool = False) -> tuple[dict[str, Any], dict[str, torch.Tensor]]:
+    """(description, state_dict) of a checkpoint file or run directory, loaded without unpickling;
+    a file of the old format only with ``trust_legacy`` (:func:`resave_checkpoint`)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / MODEL_FILE
+    if not path.is_file():
+        raise CheckpointError(f"no model checkpoint at {path}")
+    try:
+        with warnings.catch_warnings():
+            # a plain pickle (pickle.dumps' protocol 4, not torch.save's 2) is no checkpoint of ours: it
+            # is refused below, so torch's advice to report the protocol to PyTorch is noise
+            warnings.filterwarnings("ignore", message="Detected pickle protocol", category=UserWarning)
+            raw = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CheckpointError(f"{path} is not a readable amorsyn checkpoint ({first[:160]})") from None
+    try:
+        meta = json.loads(raw["meta"])
+        state = raw["state_dict"]
+        assert meta["format"] in (FORMAT, LEGACY_FORMAT) and isinstance(state, dict)
+    except Exception:
+        raise CheckpointError(f"{path} is not an amorsyn checkpoint") from None
+    if meta.get("sha256") != state_digest(state):
+        raise CheckpointError(f"{path} has been modified or damaged (weights do not match their checksum)")
+    if meta["format"] == LEGACY_FORMAT and not trust_legacy:
+        raise CheckpointError(
+            f"{path} is in the old format {LEGACY_FORMAT}, whose description has no checksum; if you trust it, "
+            f"re-save it: python -c \"from amorsyn.runs import resave_checkpoint; resave_checkpoint('{path}')\""
+        )
+    if meta["format"] == FORMAT and meta.get("meta_sha256") != meta_digest(meta):
+        raise CheckpointError(f"{path} has been modified or damaged (its description does not match its checksum)")
+    return meta, state
+
+
+def resave_checkpoint(path: Path | str) -> Path:
+    """Rewrite a checkpoint of the old format (:data:`LEGACY_FORMAT`) in the current one, its weights
+    and description unchanged but for the format and the description's checksum; a checkpoint
+    already current is left as it is. Only for a file whose description you trust."""
+    meta, state = read_checkpoint(Path(path), trust_legacy=True)
+    target = Path(path) / MODEL_FILE if Path(path).is_dir() else Path(path)
+    if meta["format"] != FORMAT:
+        meta = {k: v for k, v in meta.items() if k != "meta_sha256"}
+        meta["format"] = FORMAT
+        meta["meta_sha256"] = meta_digest(meta)
+        atomic_torch_save(target, {"meta": json.dumps(meta), "state_dict": state})
+    return target
+
+
+def meta_digest(meta: dict[str, Any]) -> str:
+    """SHA-256 of a checkpoint's whole description (every key but this digest, keys sorted): a key
+    added to the description is covered without changing this function."""
+    import hashlib
+
+    body = {key: value for key, value in meta.items() if key != "meta_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def state_digest(state: dict[str, torch.Tensor]) -> str:
+    """SHA-256 over names, dtypes, shapes and bytes of every tensor, in name order."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for name in sorted(state):
+        t = state[name].detach().cpu().contiguous()
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+    return h.hexdigest()
+
+
+def load_model(
+    path: Path, problem: AbstractProblem | None = None, *, role: str | tuple[str, ...] | None = None
+) -> tuple[nn.Module, AbstractProblem, dict[str, Any]]:
+    """Rebuild a model from its checkpoint: (module in eval mode, its problem, description).
+
+    If ``problem`` is given, the checkpoint must belong to a problem of the same name.
+    """
+    from ..problem.registry import make_problem, problem_reference
+
+    meta, state = read_checkpoint(path)
+    roles = (role,) if isinstance(role, str) else role
+    if roles and meta["role"] not in roles:
+        raise CheckpointError(f"{path} holds a {meta['role']} model, expected {' or '.join(roles)}")
+    if problem is not None and problem_reference(problem) != meta["problem"]:
+        raise CheckpointError(f"{path} was trained for problem {meta['problem']!r}, not {problem_reference(problem)!r}")
+    built = make_problem(meta["problem"], **meta["problem_config"])
+    arch = meta.get("architecture") or {}
+    model = build_model(built, meta["role"], arch)
+    try:
+        model.load_state_dict(state)
+    except RuntimeError as e:
+        raise CheckpointError(
+            f"{path} does not match the {meta['role']} network of {meta['problem']}: {str(e).splitlines()[0]}"
+        ) from None
+    model.eval()
+    model.register_forward_pre_hook(_inputs_in_model_dtype)
+    return model, (problem if problem is not None else built), meta
+
+
+def _inputs_in_model_dtype(module: nn.Module, args: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Floating-point inputs cast to the parameters' dtype: float64 goals given to a float32 model
+    would otherwise fail in its first layer with torch's dtype error."""
+    dtype = next(iter(module.parameters()), torch.empty(0)).dtype
+    return tuple(a.to(dtype) if isinstance(a, torch.Tensor) and a.is_floating_point() else a for a in args)
+
+
+def build_model(problem: AbstractProblem, role: str, architecture: dict[str, Any], data: Any = None) -> nn.Module:
+    """An untrained network for ``role``; ``architecture["candidates"] = K`` builds K encoder heads."""
+    arch = dict(architecture)
+    if role == "surrogate":
+        return problem.make_surrogate(data, **arch)
+    k = arch.pop("candidates", None)
+    if k is not None:
+        from ..fit.candidates import make_candidate_encoder
+
+        return make_candidate_encoder(problem, data, int(k), **arch)
+    return problem.make_encoder(data, **arch)
+
+
+COMPANION = "surrogate"
+
+
+def load_companion_surrogate(run_dir: Path, problem: AbstractProblem | None = None) -> nn.Module:
+    """The surrogate stored beside an encoder (needed to rank candidates or refine designs)."""
+    path = Path(run_dir)
+    path = path.parent if path.is_file() else path
+    if not (path / COMPANION / MODEL_FILE).is_file():
+        raise CheckpointError(f"{path} holds no surrogate beside its encoder; pass --surrogate RUN_DIR")
+    return load_model(path / COMPANION, problem, role="surrogate")[0]
+
+
+SHIPPED = Path(__file__).parent / "shipped"
+
+
+def shipped_model(problem_name: str, role: str = "encoder") -> Path:
+    """The trained model that ships with amorsyn for a problem (see docs/shipped-models.md)."""
+    path = SHIPPED / problem_name / role / MODEL_FILE
+    if not path.is_file():
+        raise CheckpointError(f"amorsyn ships no {role} model for {problem_name!r}; pass --model RUN_DIR")
+    return path
+
+
+def shipped_names() -> list[str]:
+    """Names of the models that ship with amorsyn (folders of ``amorsyn/models``)."""
+    return sorted(p.name for p in SHIPPED.iterdir() if (p / "encoder" / MODEL_FILE).is_file())
+
+
+def resolve_model(model: str | None, problem_name: str, role: str = "encoder") -> Path:
+    """``--model``: a run directory or checkpoint, else the name of a shipped model; none: the
+    problem's default shipped model."""
+    if model is None:
+        return shipped_model(problem_name, role)
+    if Path(model).exists():
+        return Path(model)
+    if (SHIPPED / model / role / MODEL_FILE).is_file():
+        return SHIPPED / model / role / MODEL_FILE
+    raise CheckpointError(
+        f"no model checkpoint at {model}, nor a shipped model of that name (shipped: {', '.join(shipped_names())})"
+    )
+
+
+def format_weight(reg: float) -> str:
+    """A regularizer weight as it appears in directory names and tables (``0.05``, ``1.5``, ``1``)."""
+    return f"{reg:g}"
+
+
+class RunDir:
+    """Where everything of one reproduce directory lives: the public layout its readers rely on.
+
+    Layout::
+
+        ROOT/preset.json                          the preset the directory was made with
+        ROOT/data/                                dataset shards
+        ROOT/runs/seed-S/surrogate/               surrogate of a seed (shared by every weight)
+        ROOT/runs/seed-S/reg-R/METHOD/            a method's trained network (encoders, direct-learning)
+        ROOT/runs/ensembles/NAME.pt, NAME.json    an ensemble in training: resume file, member list
+        ROOT/parts/seed-S/reg-R/METHOD.json       true-simulator evaluation of one method (its part)
+        ROOT/parts/seed-S/reg-R/METHOD.KIND.npy   arrays beside it: theta, true_cost, surrogate_cost
+        ROOT/extra/seed-S/reg-R/NAME.json         an extra part (:class:`amorsyn.config.ExtraPart`):
+                                                  what it is, its metrics and timing
+        ROOT/extra/seed-S/reg-R/NAME.KIND.npy     arrays beside it: theta, u (true realizations), g
+                                                  (its goals), seconds (per goal)
+        ROOT/extra/seed-S/reg-R/NAME.partial.npz  a per-goal run in progress: theta, seconds so far
+        ROOT/results.json, ROOT/results.md, ROOT/figures/
+
+    Extra parts live apart from ``parts/`` so they never enter the method tables.
+    """
+
+    def __init__(self, root: Path | str):
+        self.root = Path(root)
+
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.root)!r})"
+
+    @property
+    def data(self) -> Path:
+        return self.root / "data"
+
+    @property
+    def preset_file(self) -> Path:
+        return self.root / "preset.json"
+
+    @property
+    def results_json(self) -> Path:
+        return self.root / "results.json"
+
+    @property
+    def results_md(self) -> Path:
+        return self.root / "results.md"
+
+    @property
+    def figures(self) -> Path:
+        return self.root / "figures"
+
+    def model(self, seed: int, method: str, reg: float | None = None) -> Path:
+        """The run directory of a trained network; ``reg`` None for the seed's surrogate."""
+        base = self.root / "runs" / f"seed-{seed}"
+        return base / method if reg is None else base / f"reg-{format_weight(reg)}" / method
+
+    def has_model(self, seed: int, method: str, reg: float | None = None) -> bool:
+        return (self.model(seed, method, reg) / MODEL_FILE).is_file()
+
+    @property
+    def ensembles(self) -> Path:
+        return self.root / "runs" / "ensembles"
+
+    def part(self, seed: int, reg: float, method: str, kind: str = "json") -> Path:
+        """A part's file: its evaluation (``json``) or an array beside it (``theta.npy``, ...)."""
+        return self.root / "parts" / f"seed-{seed}" / f"reg-{format_weight(reg)}" / f"{method}.{kind}"
+
+    def has_part(self, seed: int, reg: float, method: str) -> bool:
+        return self.part(seed, reg, method).is_file()
+
+    def read_part(self, seed: int, reg: float, method: str) -> dict[str, Any] | None:
+        """A finished part's evaluation record, or None."""
+        path = self.part(seed, reg, method)
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def part_array(self, seed: int, reg: float, method: str, kind: str = "theta") -> Any:
+        """An array kept beside a part (``theta``, ``true_cost``, ``surrogate_cost``, ``primary``: each
+        goal's primary metric), or None."""
+        import numpy as np
+
+        path = self.part(seed, reg, method, f"{kind}.npy")
+        return np.load(path) if path.is_file() else None
+
+    def extra(self, seed: int, reg: float, name: str, kind: str = "json") -> Path:
+        """An extra part's file: its record (``json``), an array beside it (``theta.npy``, ``u.npy``,
+        ``g.npy``, ``seconds.npy``) or the progress of a per-goal run (``partial.npz``)."""
+        return self.root / "extra" / f"seed-{seed}" / f"reg-{format_weight(reg)}" / f"{name}.{kind}"
+
+    def has_extra(self, seed: int, reg: float, name: str) -> bool:
+        return self.extra(seed, reg, name).is_file()
+
+    def read_extra(self, seed: int, reg: float, name: str) -> dict[str, Any] | None:
+        """A finished extra part's record, or None."""
+        path = self.extra(seed, reg, name)
+        return json.loads(path.read_text()) if path.is_file() else None
+
+    def extra_array(self, seed: int, reg: float, name: str, kind: str) -> Any:
+        """An array of a finished extra part (``theta``, ``u``, ``g``, ``seconds``), or None."""
+        import numpy as np
+
+        if not self.has_extra(seed, reg, name):
+            return None
+        path = self.extra(seed, reg, name, f"{kind}.npy")
+        return np.load(path) if path.is_file() else None
+
+    def part_records(self) -> list[dict[str, Any]]:
+        """Every finished part's evaluation record, in path order."""
+        root = self.root / "parts"
+        return [json.loads(p.read_text()) for p in sorted(root.glob("seed-*/reg-*/*.json"))] if root.exists() else []
+
+
+TRAINING_STATE = "training-state.pt"
+"""Per-epoch resume file of a model being trained, beside where its checkpoint will be."""
