@@ -1,6 +1,6 @@
 # The documentation site: `pip install -e ".[docs]"`, then `mkdocs build --strict` (or `mkdocs serve`).
-# The build reads only this repository: nothing is fetched. MathJax and nothing else is loaded
-# from a CDN, by the reader's browser, to typeset the equations.
+# The build reads only this repository and the site loads nothing from elsewhere: the equations are
+# typeset by the KaTeX bundled in docs/vendor/katex (its source and license beside it).
 site_name: amorsyn
 site_description: Amortized synthesis of constrained physical designs through a differentiable surrogate
 docs_dir: docs
@@ -69,8 +69,11 @@ markdown_extensions:
       generic: true
 
 extra_javascript:
-  - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+  - vendor/katex/katex.min.js
+  - javascripts/math.js
+
+extra_css:
+  - vendor/katex/katex.min.css
 
 validation:
   nav:

@@ -1,29 +1,44 @@
 """The documentation site builds with `mkdocs build --strict`: every page of the nav exists, no
-link or anchor is broken, and every docstring mkdocstrings renders parses."""
+link or anchor is broken, and every docstring mkdocstrings renders parses. The built site loads
+nothing from elsewhere (its equations are typeset by the KaTeX bundled in docs/vendor/katex), and
+in a real browser the equations typeset, and no page throws when KaTeX is missing."""
 
+import functools
+import http.server
 import importlib.util
 import logging
 import os
+import re
 import subprocess
 import sys
+import threading
+from html.parser import HTMLParser
 from pathlib import Path
+from urllib.parse import urlparse
 
 import pytest
 
 ROOT = Path(__file__).parents[1]
 
 
-def _hooks():
-    spec = importlib.util.spec_from_file_location("mkdocs_hooks", ROOT / "scripts" / "mkdocs_hooks.py")
+def _load(name: str, path: Path):
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
 
 
-def test_site_builds_strict(tmp_path):
+def _hooks():
+    return _load("mkdocs_hooks", ROOT / "scripts" / "mkdocs_hooks.py")
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    """The site, built once per module with ``mkdocs build --strict``."""
     for module in ("mkdocs", "material", "mkdocstrings", "mkdocstrings_handlers.python"):
         if importlib.util.find_spec(module.split(".")[0]) is None or importlib.util.find_spec(module) is None:
             pytest.skip(f"{module} is not installed: pip install -e '.[docs]' to build the documentation site")
+    out = tmp_path_factory.mktemp("docs") / "site"
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
     result = subprocess.run(
         [
@@ -35,7 +50,7 @@ def test_site_builds_strict(tmp_path):
             "--config-file",
             str(ROOT / "mkdocs.yml"),
             "--site-dir",
-            str(tmp_path / "site"),
+            str(out),
         ],
         cwd=ROOT,
         env=env,
@@ -45,8 +60,155 @@ def test_site_builds_strict(tmp_path):
     )
     problems = [line for line in result.stderr.splitlines() if line.startswith(("WARNING", "ERROR"))]
     assert result.returncode == 0, "mkdocs build --strict failed:\n" + "\n".join(problems or [result.stderr[-3000:]])
-    assert (tmp_path / "site" / "index.html").is_file()
-    assert (tmp_path / "site" / "api" / "problem" / "index.html").is_file()
+    return out
+
+
+def test_site_builds_strict(site):
+    assert (site / "index.html").is_file()
+    assert (site / "api" / "problem" / "index.html").is_file()
+
+
+class _Assets(HTMLParser):
+    """The scripts and stylesheets a page loads."""
+
+    def __init__(self):
+        super().__init__()
+        self.found: list[str] = []
+
+    def handle_starttag(self, tag, attrs):
+        a = dict(attrs)
+        if tag == "script" and a.get("src"):
+            self.found.append(a["src"])
+        if tag == "link" and "stylesheet" in (a.get("rel") or "").split() and a.get("href"):
+            self.found.append(a["href"])
+
+
+def _external(url: str) -> bool:
+    return bool(urlparse(url).scheme in ("http", "https") or url.startswith("//"))
+
+
+def test_the_site_loads_no_script_or_stylesheet_from_elsewhere(site):
+    pages = sorted(site.rglob("*.html"))
+    assert len(pages) > 20
+    loaded = set()
+    for page in pages:
+        parser = _Assets()
+        parser.feed(page.read_text())
+        external = [url for url in parser.found if _external(url)]
+        assert not external, f"{page.relative_to(site)} loads {external}"
+        loaded.update(parser.found)
+    assert any(url.endswith("vendor/katex/katex.min.js") for url in loaded)
+    assert any(url.endswith("vendor/katex/katex.min.css") for url in loaded)
+    for css in site.rglob("*.css"):
+        remote = [u for u in re.findall(r"url\(\s*['\"]?([^'\")]+)", css.read_text()) if _external(u)]
+        assert not remote, f"{css.relative_to(site)} loads {remote}"
+
+
+def test_katex_s_fonts_are_bundled(site):
+    """The stylesheet names each font first as woff2; every one of those is in the site."""
+    css = site / "vendor" / "katex" / "katex.min.css"
+    fonts = re.findall(r"url\((fonts/[^)]+\.woff2)\)", css.read_text())
+    assert len(fonts) >= 15
+    missing = [f for f in fonts if not (css.parent / f).is_file()]
+    assert not missing, f"KaTeX fonts not bundled: {missing}"
+
+
+def test_mkdocs_yml_names_no_remote_asset():
+    text = (ROOT / "mkdocs.yml").read_text()
+    for key in ("extra_javascript", "extra_css"):
+        block = re.search(rf"^{key}:\n((?:  - .*\n)+)", text, re.M)
+        assert block, f"mkdocs.yml has no {key} list"
+        assert not [line for line in block.group(1).splitlines() if "//" in line], block.group(1)
+
+
+@pytest.fixture(scope="module")
+def served(site):
+    """The built site over HTTP on a free loopback port (the way a reader's browser gets it)."""
+    handler = functools.partial(_QuietHandler, directory=str(site))
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    yield f"http://127.0.0.1:{server.server_address[1]}"
+    server.shutdown()
+    thread.join(timeout=10)
+    server.server_close()
+
+
+class _QuietHandler(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, format, *args):
+        pass
+
+
+@pytest.fixture(scope="module")
+def browser():
+    sync_api = pytest.importorskip("playwright.sync_api", reason="Playwright is not installed (the test extra)")
+    pages = _load("studio_pages_for_docs", ROOT / "tests" / "applications" / "studio_pages.py")
+    with sync_api.sync_playwright() as p:
+        b = pages.launch(p)
+        yield b
+        b.close()
+
+
+def _open(browser, url: str, block_katex: bool = False):
+    """``url`` in a fresh context: (page, context, JavaScript errors, hosts other than loopback asked)."""
+    context = browser.new_context()
+    page = context.new_page()
+    errors: list[str] = []
+    elsewhere: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+
+    def route(r):
+        host = urlparse(r.request.url).hostname
+        if r.request.url.startswith(("http:", "https:")) and host != "127.0.0.1":
+            elsewhere.append(r.request.url)
+            return r.abort()
+        if block_katex and "/vendor/katex/" in r.request.url:
+            return r.abort()
+        return r.continue_()
+
+    page.route("**/*", route)
+    page.goto(url, wait_until="load")
+    return page, context, errors, elsewhere
+
+
+def test_equations_typeset_in_a_browser(browser, served):
+    page, context, errors, elsewhere = _open(browser, f"{served}/concepts/")
+    try:
+        page.wait_for_function(
+            "document.querySelectorAll('.arithmatex').length > 0 && "
+            "document.querySelectorAll('.arithmatex').length === document.querySelectorAll('.arithmatex .katex').length"
+        )
+        counts = page.evaluate(
+            """() => ({
+                math: document.querySelectorAll('.arithmatex').length,
+                display: document.querySelectorAll('div.arithmatex .katex-display').length,
+                divs: document.querySelectorAll('div.arithmatex').length,
+                faults: document.querySelectorAll('.katex-error').length,
+                raw: [...document.querySelectorAll('.arithmatex')].filter(e => e.innerText.includes('\\\\')).length,
+            })"""
+        )
+        page.wait_for_function("document.fonts.status === 'loaded'")
+        fonts = page.evaluate("[...document.fonts].filter(f => f.family.startsWith('KaTeX') && f.status === 'loaded')")
+    finally:
+        context.close()
+    assert counts["math"] >= 20 and counts["display"] == counts["divs"] > 0, counts
+    assert counts["faults"] == 0 and counts["raw"] == 0, counts
+    assert len(fonts) >= 1, "no KaTeX font loaded"
+    assert not errors, f"JavaScript errors: {errors}"
+    assert not elsewhere, f"the page asked other hosts for {elsewhere}"
+
+
+@pytest.mark.parametrize("path", ["/", "/concepts/", "/problems/ballistic/"])
+def test_no_page_throws_without_katex(browser, served, path):
+    page, context, errors, _ = _open(browser, served + path, block_katex=True)
+    try:
+        page.wait_for_load_state("networkidle")
+        tex = page.evaluate("[...document.querySelectorAll('.arithmatex')].map(e => e.textContent).join(' ')")
+    finally:
+        context.close()
+    assert not errors, f"JavaScript errors without KaTeX on {path}: {errors}"
+    if path == "/concepts/":
+        assert "\\theta" in tex, "without KaTeX the equations should stay readable as TeX"
 
 
 def test_links_to_repository_files(tmp_path, caplog):
