@@ -67,6 +67,10 @@ markdown_extensions:
   - pymdownx.inlinehilite
   - pymdownx.arithmatex:
       generic: true
+  # docs/changelog.md includes CHANGELOG.md from the repository root; a missing file fails the build
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
 
 extra_javascript:
   - vendor/katex/katex.min.js
@@ -109,7 +113,13 @@ nav:
       - Studio API: studio-api.md
       - Verified synthesis: verified-synthesis.md
       - Architecture: architecture.md
+  - Notes:
+      - Ballistic: notes/ballistic.md
+      - Soft robot: notes/soft-robot.md
+      - Extruder path: notes/extruder-path.md
+      - EngiBench: notes/engibench.md
   - CLI reference: cli.md
+  - Changelog: changelog.md
   - API reference:
       - api/index.md
       - Problems: api/problem.md
@@ -118,6 +128,10 @@ nav:
       - Evaluation: api/evaluation.md
       - Pipeline: api/pipeline.md
       - Extending: api/extending.md
+      - Shipped problems: api/problems.md
+      - EngiBench adapter: api/engibench.md
+      - Printing: api/printing.md
+      - Studio: api/studio.md
 
 hooks:
   - scripts/mkdocs_hooks.py

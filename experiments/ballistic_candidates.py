@@ -7,7 +7,7 @@ different branches. Target: both within 1 % for every such goal.
 
     python experiments/ballistic_candidates.py [--epochs 150] [--n 6000] [--refine-steps 20]
 
-Answer (docs/problems/ballistic.md; ``--refine-steps 20``): yes. For 400 goals across the middle 80 % of
+Answer (docs/notes/ballistic.md; ``--refine-steps 20``): yes. For 400 goals across the middle 80 % of
 the reachable range the two candidates are the two different launch angles for 100 % of goals, and
 both land within 0.37 % of the goal distance; without the BFGS steps 95.8 % of goals have both
 within 1 % (worst 1.26 %).

@@ -10,7 +10,7 @@ design difference from the first run, and the true-simulator metric of each run.
 amplifies rounding, so a change of thread count (or of NumPy / SciPy / PyTorch release) may move
 the designs although the code, data and surrogate are the same.
 
-Answer (docs/problems/extruder-path.md, ``paper`` preset): bit for bit in one environment; it moves once
+Answer (docs/notes/extruder-path.md, ``paper`` preset): bit for bit in one environment; it moves once
 NumPy's BLAS runs on two threads instead of one (design difference up to 0.046), since a BFGS of
 several hundred steps over 292 coordinates amplifies rounding. Remade seed-0 and seed-1 L_do designs
 scored 0.00973 and 0.01004 against the first runs' 0.00968 and 0.01012.

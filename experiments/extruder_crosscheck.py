@@ -11,7 +11,7 @@ puts it in DIR/results.md.
 The comparison and the fit are library code (:mod:`amorsyn.applications.printing.crosscheck`); the
 report section of the extruder problem reads the JSON.
 
-Answer (docs/problems/extruder-path.md; ``results/extruder-path-fast --paths 50``, carbon fiber): Chamfer
+Answer (docs/notes/extruder-path.md; ``results/extruder-path-fast --paths 50``, carbon fiber): Chamfer
 between the two
 fibers against the leash preset (l = 0.15, lambda_b = 0.05) square 0.0044, star 0.0144, H 0.0129,
 and 0.0181 on average over 50 random printed paths; 0.0032 / 0.0034 / 0.0042 and 0.0058 against

@@ -24,7 +24,7 @@ the mean squared error of the encoder's surrogate against the true fiber beside 
 ensemble of surrogates (the mean variance of their predicted fiber points): whether an ensemble's
 disagreement would flag where the surrogate is wrong.
 
-Answer (docs/problems/extruder-path.md and docs/shipped-models.md; shipped models, square / star / H): the corrections
+Answer (docs/notes/extruder-path.md and docs/shipped-models.md; shipped models, square / star / H): the corrections
 lower the encoder on all six shapes, 20 plain BFGS steps raise the kevlar H.
 
 * carbon fiber: no planning 0.00906 / 0.03578 / 0.03282; encoder 0.00694 / 0.00850 / 0.01122;

@@ -14,7 +14,7 @@ neither has seen, not from the window. The GRU is trained by the library's ``fit
 1e-3 decayed 0.8 per epoch, batches of 32, best validation epoch), about 20 minutes on one core;
 its checkpoint in ``--out`` resumes an interrupted fit and is loaded when finished.
 
-Answer (docs/problems/extruder-path.md, seed 0 of ``results/extruder-path-fast``): the data's. The GRU
+Answer (docs/notes/extruder-path.md, seed 0 of ``results/extruder-path-fast``): the data's. The GRU
 validates at an MSE of
 6.7e-5 against the window MLP's 6.0e-5; at the encoder's designs over 12 turns it predicts a Chamfer
 of 0.00641 / 0.00752 / 0.00765 (square / star / H) where the leash lays 0.00654 / 0.01059 / 0.01139

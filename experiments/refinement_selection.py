@@ -25,7 +25,7 @@ simulations and seconds. Each arm's encoder and surrogate are saved under
 ``experiments/extruder_shipped.py --model OUT/seed-0/hardest --rotations 12`` on the extruder's shapes.
 A finished arm is loaded, not retrained.
 
-Answer (docs/problems/extruder-path.md, ``extruder-path results/extruder-path-fast``, seeds 0-2, arms
+Answer (docs/notes/extruder-path.md, ``extruder-path results/extruder-path-fast``, seeds 0-2, arms
 ``random,hardest,no-new-data,random-2,deployment,deployment-rectilinear``): every round lowers the
 500 test paths, the control much less (+0.1 % / -3.4 % / -1.5 %); two rounds most (-7 % / -10 % /
 -7 %), deployment goals about as much. Deployment goals of either family are the only change that

@@ -8,7 +8,7 @@ SciPy BFGS per goal through the `paper` preset's surrogate of ``--seed`` at lamb
 on the test goals: successes, mean distance over the successes and seconds per goal (the
 evaluation's batch-1 timing), against the target (>= 997 of 1,000, <= 0.025, < 0.2 s).
 
-Answer (docs/problems/soft-robot.md, seed 0, ``--gtol 1e-7,1e-5``): the preset's tolerance is far tighter
+Answer (docs/notes/soft-robot.md, seed 0, ``--gtol 1e-7,1e-5``): the preset's tolerance is far tighter
 than the result
 needs. gtol 1e-5 gives 1000/1000 at 0.0220 in 0.019 s per goal, against 1000/1000 at 0.0218 in
 0.232 s at 1e-7 (same run, beside one other job on the two cores): the target, 10x inside the time.

@@ -11,7 +11,7 @@ at <= 0.022 under 0.1 s per goal).
 The test goals are the last 1,000 of the seed-0 dataset (`amorsyn generate soft-robot --n 40000
 --out DIR --seed 0`) with the paper's seed-0 obstacles, as in the reproduce runs.
 
-Answer (docs/problems/soft-robot.md and docs/shipped-models.md): the default model meets both. 998/1000 at 0.0151
+Answer (docs/notes/soft-robot.md and docs/shipped-models.md): the default model meets both. 998/1000 at 0.0151
 alone, 6e-5 s per goal; 1000/1000 at 0.0102 with ``--refine-steps 30``, 0.051 s per goal; 999/1000
 at 0.0008 with ``--refine-steps 0 --corrections 2 --correction-steps 10``, 0.083 s per goal with
 other jobs on the cores. ``--model soft-robot-paper --refine-steps 30``: 996/1000 at 0.0533, 0.035 s
