@@ -118,6 +118,9 @@ nav:
       - Soft robot: notes/soft-robot.md
       - Extruder path: notes/extruder-path.md
       - EngiBench: notes/engibench.md
+      - Verified synthesis: notes/verified-synthesis.md
+      - Studio speed: notes/studio.md
+      - Reproducing: notes/reproducing.md
   - CLI reference: cli.md
   - Changelog: changelog.md
   - API reference:
