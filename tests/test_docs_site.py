@@ -227,3 +227,69 @@ def test_links_to_repository_files(tmp_path, caplog):
     with caplog.at_level(logging.WARNING):
         hooks.repository_links("[x](../nowhere.py)\n", docs, docs, ROOT, None, "page.md")
     assert "nowhere.py" in caplog.text
+
+
+def test_the_site_shows_the_version_and_the_changelog(site):
+    hooks = _hooks()
+    version = hooks.version(ROOT)
+    assert f'__version__ = "{version}"' in (ROOT / "src" / "amorsyn" / "__init__.py").read_text()
+    assert f"amorsyn {version}" in (site / "index.html").read_text()
+    changelog = (site / "changelog" / "index.html").read_text()
+    assert "Unreleased" in changelog and f"[{version}]" in changelog
+    assert "changelog/" in (site / "index.html").read_text()
+
+
+def test_each_reader_has_an_entry_point_on_the_home_page():
+    home = (ROOT / "docs" / "index.md").read_text()
+    for page in (
+        "adding-a-problem.md",
+        "tutorials/fiber-printing.md",
+        "studio.md",
+        "architecture.md",
+        "reproducing.md",
+        "changelog.md",
+    ):
+        assert f"]({page}" in home, page
+
+
+def test_committed_figures_are_copied_into_the_site(site, tmp_path):
+    hooks = _hooks()
+    docs = ROOT / "docs"
+    page_dir = docs / "problems"
+    text = "![f](../../results/ballistic-quick/figures/goal_to_design.png)\n```\n![x](../../nowhere.png)\n```\n"
+    assert hooks.outside_images(text, page_dir, docs, ROOT) == [
+        ROOT / "results" / "ballistic-quick" / "figures" / "goal_to_design.png"
+    ]
+    assert hooks.copied_images(text, page_dir, docs, ROOT, "p.md").startswith(
+        "![f](../repository/results/ballistic-quick/figures/goal_to_design.png)"
+    )
+    for problem in ("ballistic", "soft-robot", "extruder-path"):
+        html = (site / "problems" / problem / "index.html").read_text()
+        images = re.findall(r'<img[^>]*src="([^"]+)"', html)
+        assert images, f"the {problem} page shows no figure"
+        for src in images:
+            assert (site / "problems" / problem / src).resolve().is_file(), src
+
+
+def test_parameter_tables_follow_the_constructors(caplog):
+    hooks = _hooks()
+    table = hooks.parameter_table("amorsyn.problems.ballistic.Ballistic", "", ROOT, "p.md")
+    rows = {line.split("|")[1].strip(): line for line in table.splitlines()[2:]}
+    assert list(rows) == ["`reg_weight`", "`speed`", "`gravity`", "`simulator`", "`drag`"]
+    assert "`10.0`" in rows["`speed`"] and "launch speed in m/s" in rows["`speed`"]
+    with caplog.at_level(logging.WARNING):
+        hooks.parameter_table("amorsyn.adapters.engibench.problem.Beams2D", "nonsense: x\n", ROOT, "p.md")
+    assert "'max_iter' is described nowhere" in caplog.text
+    assert "describes 'nonsense'" in caplog.text
+
+
+def test_problem_pages_are_reference_sized():
+    """A problem page holds its definition, presets, a figure, one table and how to reproduce;
+    the history of its measurements is in docs/notes/, which it links to."""
+    for page in ("ballistic", "soft-robot", "extruder-path", "engibench"):
+        text = (ROOT / "docs" / "problems" / f"{page}.md").read_text()
+        assert len(text.split()) <= 1600, f"{page}.md has {len(text.split())} words"
+        assert f"../notes/{page}.md" in text
+        assert "![" in text, f"{page}.md shows no figure"
+        commit = re.search(r"\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*[0-9])[0-9a-f]{7,40}\b", text)
+        assert not commit, f"{page}.md names a commit ({commit[0]}): history belongs in docs/notes/"
