@@ -293,3 +293,10 @@ def test_problem_pages_are_reference_sized():
         assert "![" in text, f"{page}.md shows no figure"
         commit = re.search(r"\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*[0-9])[0-9a-f]{7,40}\b", text)
         assert not commit, f"{page}.md names a commit ({commit[0]}): history belongs in docs/notes/"
+
+
+def test_every_changelog_entry_is_one_line():
+    text = (ROOT / "CHANGELOG.md").read_text()
+    continued = [line for line in text.splitlines() if line.startswith((" ", "\t")) and line.strip()]
+    assert not continued, f"CHANGELOG.md entries run over several lines: {continued[:3]}"
+    assert text.count("\n- ") > 50
