@@ -1,6 +1,6 @@
 # The documentation site: `pip install -e ".[docs]"`, then `mkdocs build --strict` (or `mkdocs serve`).
-# The build reads only this repository: nothing is fetched. MathJax and nothing else is loaded
-# from a CDN, by the reader's browser, to typeset the equations.
+# The build reads only this repository and the site loads nothing from elsewhere: the equations are
+# typeset by the KaTeX bundled in docs/vendor/katex (its source and license beside it).
 site_name: amorsyn
 site_description: Amortized synthesis of constrained physical designs through a differentiable surrogate
 docs_dir: docs
@@ -67,10 +67,17 @@ markdown_extensions:
   - pymdownx.inlinehilite
   - pymdownx.arithmatex:
       generic: true
+  # docs/changelog.md includes CHANGELOG.md from the repository root; a missing file fails the build
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
 
 extra_javascript:
-  - javascripts/mathjax.js
-  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+  - vendor/katex/katex.min.js
+  - javascripts/math.js
+
+extra_css:
+  - vendor/katex/katex.min.css
 
 validation:
   nav:
@@ -106,7 +113,16 @@ nav:
       - Studio API: studio-api.md
       - Verified synthesis: verified-synthesis.md
       - Architecture: architecture.md
+  - Notes:
+      - Ballistic: notes/ballistic.md
+      - Soft robot: notes/soft-robot.md
+      - Extruder path: notes/extruder-path.md
+      - EngiBench: notes/engibench.md
+      - Verified synthesis: notes/verified-synthesis.md
+      - Studio speed: notes/studio.md
+      - Reproducing: notes/reproducing.md
   - CLI reference: cli.md
+  - Changelog: changelog.md
   - API reference:
       - api/index.md
       - Problems: api/problem.md
@@ -115,6 +131,10 @@ nav:
       - Evaluation: api/evaluation.md
       - Pipeline: api/pipeline.md
       - Extending: api/extending.md
+      - Shipped problems: api/problems.md
+      - EngiBench adapter: api/engibench.md
+      - Printing: api/printing.md
+      - Studio: api/studio.md
 
 hooks:
   - scripts/mkdocs_hooks.py
