@@ -125,11 +125,11 @@ nav:
   - Changelog: changelog.md
   - API reference:
       - api/index.md
-      - Problems: api/problem.md
+      - Problem contract: api/problem.md
       - Data: api/data.md
-      - Training: api/training.md
-      - Evaluation: api/evaluation.md
-      - Pipeline: api/pipeline.md
+      - Networks and training: api/training.md
+      - Judging: api/evaluation.md
+      - Storage and pipeline: api/pipeline.md
       - Extending: api/extending.md
       - Shipped problems: api/problems.md
       - EngiBench adapter: api/engibench.md

@@ -25,13 +25,13 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
   EngiBench's optimizer uses (no checkerboards);
 * ``encoder-pessimisticK`` (with ``--pessimism K``): the encoder trained through ``--surrogates``
   surrogates fitted from successive seeds (the first is the encoder's), on their mean cost plus K
-  times its spread (``amorsyn.pessimism``), its exploitation ratio taken against their mean;
+  times its spread (``amorsyn.fit.pessimism``), its exploitation ratio taken against their mean;
 * ``encoder-conservativeA`` (with ``--conservative A``): the encoder trained through a surrogate
-  fitted with COMs' conservative term of weight A (``amorsyn.conservative``), its exploitation
+  fitted with COMs' conservative term of weight A (``amorsyn.fit.conservative``), its exploitation
   ratio taken against that surrogate;
 * ``--projection B0,B1``: every encoder of the surrogate route density-filtered with radius
   ``--encoder-filter`` and Heaviside-projected, its sharpness growing from B0 to B1 over its epochs
-  (``amorsyn.projection``);
+  (``amorsyn.nn.projection``);
 * ``encoder-refined``: after ``--rounds`` refinement rounds, each simulating the encoder's designs
   for ``--round-samples`` freshly drawn conditions (never the held-out ones) into the surrogate's
   data and fine-tuning both networks;
@@ -47,7 +47,7 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 * ``direct-learning``: the same decoder trained supervised on the optimizer's final designs (the
   EngiOpt kind of baseline), on the same runs, and ``direct-learning+true-optN`` polished alike;
 * ``NAME+true-tunedE``: each network of ``--tune-from`` fine-tuned for E epochs through the true
-  compliance and its adjoint gradient (``amorsyn.refine.tune_through_true_gradients``; one
+  compliance and its adjoint gradient (``amorsyn.judge.refine.tune_through_true_gradients``; one
   simulation per training and validation goal of every epoch, written in results.json), and
   polished like the others;
 * ``nearest-neighbour``: the final design of the run whose condition is nearest (scaled);
@@ -58,7 +58,7 @@ percentile, the share of conditions whose design violates a constraint, true sim
 seconds per design, the speed-up over the optimizer measured in the same run, the median
 compliance the true simulator and the surrogate give the same designs, the mean squared
 distance of the designs to the optimizer's (summed over the densities) and, beside every row made
-through a surrogate, its exploitation ratio (``amorsyn.exploitation``: that surrogate's error in
+through a surrogate, its exploitation ratio (``amorsyn.judge.exploitation``: that surrogate's error in
 log compliance at the row's designs over its error on the validation split, never fitted on;
 over 2 the table says the row exploits it); writes DIR/results.json,
 DIR/results.md and DIR/designs.png (the first four conditions' designs, a row per method).

@@ -22,7 +22,8 @@ import torch
 
 from amorsyn.judge.evaluation import network_method, optimization_method, time_per_design
 from amorsyn.problem.registry import make_problem
-from amorsyn.store.checkpoints import CheckpointError, load_model, shipped_model
+from amorsyn.store.checkpoints import CheckpointError, load_model
+from amorsyn.store.shipped import shipped_model
 
 
 def main() -> None:

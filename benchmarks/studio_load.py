@@ -223,7 +223,8 @@ def baselines(scratch: str) -> dict:
     from amorsyn.applications.printing.plan import plan
     from amorsyn.judge.evaluation import network_method
     from amorsyn.problem.registry import make_problem
-    from amorsyn.store.checkpoints import load_model, shipped_model
+    from amorsyn.store.checkpoints import load_model
+    from amorsyn.store.shipped import shipped_model
 
     model = network_method(load_model(shipped_model("soft-robot"))[0])
     problem = make_problem("soft-robot")

@@ -8,7 +8,7 @@ Prints milliseconds per step for the problem's surrogate, encoder (through a fro
 direct-learning network at ``--batch`` with the projected minutes per model for the `paper`
 preset's 200 epochs, the same step with PyTorch's fused Adam beside it; then whole one-epoch
 encoder fits: the lone fit (plain and fused Adam: the baseline, measured in the same run) and
-``amorsyn.ensemble.fit_ensemble`` with M members, in ms per model-step. Batch size, schedule and
+``amorsyn.fit.ensemble.fit_ensemble`` with M members, in ms per model-step. Batch size, schedule and
 weights are the problem's `paper` preset's (``--batch`` overrides the batch). The soft-robot networks
 are tiny, so a lone step costs per-call overhead more than arithmetic; an ensemble shares it.
 Last, one fused Adam step on a state most of which has decayed to subnormal floats, as happens
@@ -120,7 +120,7 @@ def main() -> None:
         print(f"  {name}: {ms:.2f} ms per step{projection}; with fused Adam {fused:.2f} ms ({fused / ms:.2f}x)")
 
     # The engine the `paper` preset trains with: whole one-epoch fits, lone (the baseline, plain and
-    # fused Adam) and as ensembles of M encoders through their surrogates (amorsyn.ensemble).
+    # fused Adam) and as ensembles of M encoders through their surrogates (amorsyn.fit.ensemble).
     from amorsyn.fit.ensemble import Member, fit_ensemble
     from amorsyn.fit.train import TrainConfig, fit_encoder
 

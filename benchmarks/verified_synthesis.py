@@ -5,7 +5,7 @@
     python benchmarks/verified_synthesis.py --problem extruder-path [--budget-sims 50]
 
 Every design is simulated by the true simulator and judged by the problem's success test; the
-goals that fail climb the ladder (``amorsyn.verify.synthesize_verified``). Prints the ladder's
+goals that fail climb the ladder (``amorsyn.judge.verify.synthesize_verified``). Prints the ladder's
 summary table (goals passed at each rung, true simulations, cumulative seconds) and the figures
 each problem is held to:
 
@@ -41,7 +41,8 @@ import torch
 from amorsyn.judge.evaluation import network_method, per_goal_primary
 from amorsyn.judge.verify import VerifiedSynthesis, synthesize_verified
 from amorsyn.problem.registry import make_problem
-from amorsyn.store.checkpoints import load_companion_surrogate, load_model, resolve_model
+from amorsyn.store.checkpoints import load_companion_surrogate, load_model
+from amorsyn.store.shipped import resolve_model
 
 
 def soft_robot_test_goals(problem, data: Path | None, cache: Path) -> np.ndarray:

@@ -30,7 +30,7 @@ from threadpoolctl import threadpool_limits
 
 from amorsyn.judge.evaluation import optimization_method
 from amorsyn.pipeline import Reproduction
-from amorsyn.store.checkpoints import library_versions
+from amorsyn.store.environment import library_versions
 
 
 def main() -> None:

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from amorsyn.applications.printing.crosscheck import cross_check, fit_leash_to_bullet, lay_bullet_fibers
-from amorsyn.data.dataset import atomic_write_text
+from amorsyn.data.files import atomic_write_text
 from amorsyn.problems.extruder_path.bullet import bullet_material
 from amorsyn.problems.extruder_path.materials import material
 from amorsyn.problems.extruder_path.problem import ExtruderPath

@@ -53,7 +53,8 @@ from amorsyn.judge.refine import refined_method
 from amorsyn.nn.nets import predict
 from amorsyn.problems.extruder_path.problem import shape_goals
 from amorsyn.problems.extruder_path.shapes import SHAPES
-from amorsyn.store.checkpoints import load_companion_surrogate, load_model, shipped_model
+from amorsyn.store.checkpoints import load_companion_surrogate, load_model
+from amorsyn.store.shipped import shipped_model
 
 
 def main() -> None:

@@ -29,7 +29,8 @@ from amorsyn.data import dataset as datamod
 from amorsyn.judge.evaluation import evaluate, network_method
 from amorsyn.judge.refine import refined_method
 from amorsyn.problem.registry import make_problem
-from amorsyn.store.checkpoints import load_companion_surrogate, load_model, resolve_model
+from amorsyn.store.checkpoints import load_companion_surrogate, load_model
+from amorsyn.store.shipped import resolve_model
 
 
 def main() -> None:

@@ -5,7 +5,7 @@
 
 Every subcommand of ``amorsyn.cli.build_parser()`` is listed with its usage and its arguments:
 the core's commands and the ones the applications shipped with amorsyn contribute (``plan``).
-Commands that other installed packages add through the ``amorsyn.commands`` entry points are
+Commands that other installed packages add through the ``amorsyn.cli.commands`` entry points are
 left out, so the page is the same on every machine. The text is built here rather than taken
 from argparse's help formatter, whose layout changes with the terminal width and the Python version.
 """

@@ -16,7 +16,7 @@ from pathlib import Path
 def main() -> None:
     from distributed import LocalCluster
 
-    from amorsyn.data.dataset import atomic_write_text
+    from amorsyn.data.files import atomic_write_text
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("address_file", type=Path)

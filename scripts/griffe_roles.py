@@ -1,6 +1,6 @@
 """A griffe extension for the documentation site: Sphinx roles in docstrings shown as code.
 
-The docstrings cross-reference with Sphinx roles (``:func:`train_loop```, ``:class:`~amorsyn.runs.RunDir```).
+The docstrings cross-reference with Sphinx roles (``:func:`train_loop```, ``:class:`~amorsyn.store.rundir.RunDir```).
 mkdocstrings renders docstrings as Markdown, where such a role would print its ``:func:`` prefix;
 this extension, named in ``mkdocs.yml``, drops the prefix and keeps the name as a code span (the
 last component only where the role starts with ``~``, as Sphinx shows it). The source is not touched.

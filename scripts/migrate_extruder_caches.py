@@ -35,7 +35,9 @@ import numpy as np
 import torch
 from threadpoolctl import threadpool_limits
 
-from amorsyn.data.dataset import Dataset, atomic_write_bytes, default_shard_size, simulate_shard
+from amorsyn.data.dataset import Dataset
+from amorsyn.data.files import atomic_write_bytes
+from amorsyn.data.generation import default_shard_size, simulate_shard
 from amorsyn.judge.evaluation import per_goal_cost
 from amorsyn.pipeline import Reproduction
 from amorsyn.pipeline.extras import save_partial

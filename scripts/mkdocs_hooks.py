@@ -1,7 +1,7 @@
 """mkdocs hooks for the documentation site (named in ``mkdocs.yml``): the version, and links to
 repository files.
 
-The version is read from ``src/amorsyn/__init__.py`` (where it is defined once) without importing
+The version is read from ``src/amorsyn/_version.py`` (where it is defined once) without importing
 amorsyn, and shown in every page's footer.
 
 The guides are written to be read in the repository too, so they link to files beside ``docs/``
@@ -47,10 +47,10 @@ REG_WEIGHT = "lambda, the weight of the regularizer in the cost; `None` takes th
 
 
 def version(root: Path) -> str:
-    """amorsyn's version as ``src/amorsyn/__init__.py`` defines it."""
-    match = VERSION.search((root / "src" / "amorsyn" / "__init__.py").read_text())
+    """amorsyn's version as ``src/amorsyn/_version.py`` defines it."""
+    match = VERSION.search((root / "src" / "amorsyn" / "_version.py").read_text())
     if not match:
-        raise ValueError("src/amorsyn/__init__.py defines no __version__")
+        raise ValueError("src/amorsyn/_version.py defines no __version__")
     return match[1]
 
 

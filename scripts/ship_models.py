@@ -16,7 +16,7 @@ import json
 import sys
 from pathlib import Path
 
-from amorsyn.data.dataset import atomic_write_bytes, atomic_write_text
+from amorsyn.data.files import atomic_write_bytes, atomic_write_text
 from amorsyn.store.checkpoints import MODEL_FILE, read_checkpoint
 from amorsyn.store.environment import source_revision
 

@@ -15,9 +15,10 @@ import torch
 from torch import Tensor, nn
 
 from amorsyn.config import Preset, TrainConfig
+from amorsyn.errors import ProblemError
 from amorsyn.judge.ladder import RungSettings
 from amorsyn.nn.nets import BoxOutput, ConditionedMLP, standardized_mlp
-from amorsyn.problem.base import AbstractProblem, ProblemError
+from amorsyn.problem.base import AbstractProblem
 
 LINKS = np.array([0.5, 0.3, 0.2])
 RADIUS = 0.1

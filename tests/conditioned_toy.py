@@ -7,8 +7,9 @@ import torch
 from torch import Tensor, nn
 
 from amorsyn.config import Preset, TrainConfig
+from amorsyn.errors import ProblemError
 from amorsyn.nn.nets import BoxOutput, ConditionedMLP, standardized_mlp
-from amorsyn.problem.base import AbstractProblem, ProblemError
+from amorsyn.problem.base import AbstractProblem
 
 LOW, HIGH = np.array([1.0, 0.0]), np.array([4.0, 1.0])
 

@@ -6,8 +6,8 @@ import pytest
 import torch
 
 from amorsyn.data import dataset as data
+from amorsyn.errors import ProblemError
 from amorsyn.judge.evaluation import evaluate
-from amorsyn.problem.base import ProblemError
 from amorsyn.problem.registry import make_problem
 from amorsyn.testing import ContractError, check_problem
 from api_toys import Plane, WideSamplerBallistic

@@ -37,7 +37,7 @@ def calibrate_ballistic(problem, measurements, out):
 """
 
 ENTRY_POINTS = """
-[amorsyn.commands]
+[amorsyn.cli.commands]
 hello = hello_plugin:Hello
 grumble = hello_plugin:Grumble
 train = hello_plugin:Hello
@@ -155,7 +155,7 @@ def test_the_guide_names_the_hooks_as_they_are():
 
     import amorsyn.cli.commands as commands
     from amorsyn.applications.printing import command
-    from amorsyn.problem.base import Calibratable  # noqa: F401 - named in the guide
+    from amorsyn.problem.protocols import Calibratable  # noqa: F401 - named in the guide
 
     guide = (Path(__file__).parents[1] / "docs" / "adding-a-problem.md").read_text()
     for name in ("Command", "CALIBRATIONS", "add_problem_options", "problem_from_args"):

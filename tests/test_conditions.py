@@ -7,12 +7,12 @@ import pytest
 import torch
 
 from amorsyn.data import dataset as data
+from amorsyn.errors import ProblemError
 from amorsyn.fit.optimize import direct_optimize
 from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
 from amorsyn.judge.evaluation import evaluate, network_method
 from amorsyn.judge.refine import corrected_designs
 from amorsyn.judge.verify import synthesize_verified
-from amorsyn.problem.base import ProblemError
 from amorsyn.problem.conditions import bound_to_goals, condition_args, goal_conditions, is_conditioned, realized
 from amorsyn.problems.ballistic import Ballistic
 from amorsyn.testing import ContractError, check_problem

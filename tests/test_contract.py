@@ -97,7 +97,7 @@ def test_contract_catches_a_regularizer_that_ignores_theta(seed):
 
 
 def test_contract_checks_the_calibration_protocol_where_offered():
-    from amorsyn.problem.base import Calibratable
+    from amorsyn.problem.protocols import Calibratable
 
     assert isinstance(CalibratedBallistic(), Calibratable)
     assert not isinstance(make_problem("ballistic"), Calibratable)
@@ -119,7 +119,7 @@ def test_contract_checks_the_calibration_protocol_where_offered():
 
 
 def test_the_contract_checks_a_true_simulator_that_claims_gradients():
-    from amorsyn.problem.base import TrueGradients, true_realization_model
+    from amorsyn.problem.protocols import TrueGradients, true_realization_model
     from amorsyn.problem.registry import make_problem
     from amorsyn.problems.ballistic import Ballistic
 

@@ -17,7 +17,7 @@ from amorsyn.cli.main import main
 from amorsyn.data import dataset as data
 from amorsyn.problems.ballistic import Ballistic
 
-DIGESTS = "shard_sha256"  # the manifest key (amorsyn.shards.DIGESTS), spelled out: it is a contract
+DIGESTS = "shard_sha256"  # the manifest key (amorsyn.data.shards.DIGESTS), spelled out: it is a contract
 
 
 def run(capsys, *argv):

@@ -50,7 +50,7 @@ def test_spawn_workers_exit_when_their_parent_is_killed(tmp_path):
     script = textwrap.dedent(
         """
         import os, sys, time
-        from amorsyn.executors import open_executor
+        from amorsyn.data.executors import open_executor
 
         with open_executor(2) as pool:
             futures = [pool.submit(time.sleep, 0.3) for _ in range(4)]

@@ -126,7 +126,7 @@ def test_an_unwritable_out_is_refused_before_the_work(ballistic_run, tmp_path, c
 def test_engibench_conditions_outside_its_bounds_are_refused_on_every_way_in(tmp_path, capsys):
     pytest.importorskip("engibench")
     from amorsyn.data import dataset as data
-    from amorsyn.problem.base import ProblemError
+    from amorsyn.errors import ProblemError
     from amorsyn.problem.registry import make_problem
 
     problem = make_problem("engibench:beams2d")
@@ -170,7 +170,8 @@ def test_a_hand_edited_split_that_tests_on_training_rows_is_refused(ballistic_ru
 
 
 def test_float64_goals_go_to_a_loaded_float32_model():
-    from amorsyn.store.checkpoints import load_model, shipped_model
+    from amorsyn.store.checkpoints import load_model
+    from amorsyn.store.shipped import shipped_model
 
     model, problem, _ = load_model(shipped_model("soft-robot"))
     goals = torch.zeros((3, *problem.goal_shape), dtype=torch.float64) + 0.1

@@ -10,7 +10,7 @@ import amorsyn
 from amorsyn.cli.main import main
 from amorsyn.data import dataset as data
 from amorsyn.data.splits import apply_split
-from amorsyn.problem.base import ProblemError
+from amorsyn.errors import ProblemError
 from amorsyn.problems.ballistic import Ballistic
 from api_toys import NoisyGoalBallistic
 

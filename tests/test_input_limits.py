@@ -56,7 +56,7 @@ def test_goals_a_problem_cannot_represent_are_refused(tmp_path, capsys, goals, s
 
 
 def test_ballistic_goals_beyond_float32_are_refused_not_clipped(tmp_path):
-    from amorsyn.problem.base import ProblemError
+    from amorsyn.errors import ProblemError
     from amorsyn.problems.ballistic import Ballistic
 
     with pytest.raises(ProblemError, match="exceed 1e"):

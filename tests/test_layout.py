@@ -1,26 +1,13 @@
 """The package's layers point one way, and its modules stay small enough to read."""
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
 
 SRC = Path(__file__).parents[1] / "src" / "amorsyn"
 
-ORCHESTRATION = {
-    "pipeline",
-    "train",
-    "refine",
-    "evaluate",
-    "report",
-    "candidates",
-    "ensemble",
-    "methods",
-    "cli",
-    "cli_models",
-    "commands",
-    "applications",
-}
 PHYSICS_ENGINES = {"problems/soft_robot/fem.py", "problems/extruder_path/bullet.py", "problems/extruder_path/leash.py"}
 """Simulators whose derivations make them long."""
 
@@ -48,10 +35,79 @@ def _modules(under: str = "") -> list[Path]:
     return sorted((SRC / under).rglob("*.py"))
 
 
-@pytest.mark.parametrize("path", _modules("problems"), ids=lambda p: str(p.relative_to(SRC)))
-def test_problem_modules_import_no_layer_above_them(path):
-    above = {m for m in _imported_modules(path) if m.split(".")[1] in ORCHESTRATION}
-    assert not above, f"{path.relative_to(SRC)} imports {sorted(above)}"
+ARCHITECTURE = Path(__file__).parents[1] / "docs" / "architecture.md"
+LOCAL_IMPORT_LIMIT = 40
+"""Function-local imports of the package's own modules allowed outside cli/ (start-up speed and
+optional dependencies only)."""
+
+
+def _documented_layers() -> dict[str, int]:
+    """Top-level module or package name -> layer, from the layer table of docs/architecture.md."""
+    text = ARCHITECTURE.read_text()
+    table = text[text.index("<!-- layers: read by tests/test_layout.py -->") :]
+    layers = {}
+    for row in re.findall(r"^\| (\d+) \| (.*?) \|", table, re.M):
+        for name in re.findall(r"`([\w.]+)`", row[1]):
+            layers[name] = int(row[0])
+    return layers
+
+
+LAYERS = _documented_layers()
+
+
+def _layer_of(module: str) -> int:
+    """The layer of a dotted module name under amorsyn (``amorsyn`` itself is its __init__)."""
+    parts = module.split(".")
+    return LAYERS["__init__" if len(parts) == 1 else parts[1]]
+
+
+def _own_name(path: Path) -> str:
+    rel = path.relative_to(SRC).with_suffix("")
+    return ".".join(["amorsyn", *rel.parts])
+
+
+def test_every_module_belongs_to_one_documented_layer():
+    assert LAYERS, "no layer table in docs/architecture.md"
+    tops = {p.relative_to(SRC).parts[0].removesuffix(".py") for p in _modules()}
+    assert tops == set(LAYERS), f"undocumented: {sorted(tops - set(LAYERS))}; gone: {sorted(set(LAYERS) - tops)}"
+
+
+def _known(name: str) -> bool:
+    """An imported dotted name that is a module of the package (not ``from pkg import function``)."""
+    parts = name.split(".")
+    return len(parts) == 1 or parts[1] in LAYERS
+
+
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(SRC)))
+def test_imports_point_down_the_layers(path):
+    own = _layer_of(_own_name(path))
+    above = sorted(m for m in _imported_modules(path) if _known(m) and _layer_of(m) > own)
+    assert not above, f"{path.relative_to(SRC)} (layer {own}) imports {above}"
+
+
+def _local_own_imports(path: Path) -> list[int]:
+    """Line numbers of imports of the package's own modules inside functions."""
+    tree = ast.parse(path.read_text())
+    lines = set()
+    for function in ast.walk(tree):
+        if isinstance(function, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            for node in ast.walk(function):
+                if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("amorsyn")):
+                    lines.add(node.lineno)
+                elif isinstance(node, ast.Import) and any(a.name.startswith("amorsyn") for a in node.names):
+                    lines.add(node.lineno)
+    return sorted(lines)
+
+
+def test_function_local_imports_of_own_modules_stay_few_outside_the_command_line():
+    counts = {
+        path.relative_to(SRC).as_posix(): len(_local_own_imports(path))
+        for path in _modules()
+        if path.relative_to(SRC).parts[0] != "cli"
+    }
+    total = sum(counts.values())
+    worst = sorted(counts.items(), key=lambda kv: -kv[1])[:5]
+    assert total < LOCAL_IMPORT_LIMIT, f"{total} function-local imports of amorsyn modules outside cli/ (most: {worst})"
 
 
 def test_only_report_and_plots_modules_import_matplotlib():
@@ -69,7 +125,7 @@ def test_only_report_and_plots_modules_import_matplotlib():
         return False
 
     users = [p.relative_to(SRC).as_posix() for p in _modules() if imports_matplotlib(p)]
-    assert all(u == "report.py" or u.endswith("/plots.py") for u in users), users
+    assert all(u == "pipeline/report.py" or u.endswith("/plots.py") for u in users), users
 
 
 def test_command_modules_import_only_argparse_at_module_level():
@@ -105,17 +161,31 @@ def test_no_private_helper_is_used_across_modules():
 TESTED_ELSEWHERE = {
     "__init__.py": "test_metadata.py",  # the version and the lazy exports
     "__main__.py": "test_cli.py",  # python -m amorsyn
-    "cli_models.py": "test_cli.py",  # train, evaluate, simulate, synthesize through the command line
-    "ladder.py": "test_verify.py",  # the rungs, through verified synthesis
-    "problem.py": "test_contract.py",  # the contract, with testing.py's check_problem
+    "_version.py": "test_metadata.py",
+    "_exports.py": "test_moved.py",  # the packages' lazy names, beside the old paths
+    "_moved.py": "test_moved.py",
+    "problem/base.py": "test_contract.py",  # the contract, with testing.py's check_problem
+    "problem/protocols.py": "test_contract.py",
+    "problem/sections.py": "test_report.py",  # the sections a problem's report hands the report
+    "data/dataset.py": "test_data.py",
+    "data/generation.py": "test_data.py",
+    "judge/evaluation.py": "test_evaluate.py",
+    "judge/ladder.py": "test_verify.py",  # the rungs, through verified synthesis
+    "store/checkpoints.py": "test_runs.py",
+    "store/rundir.py": "test_runs.py",
+    "store/shipped.py": "test_cli.py",  # shipped models chosen by name
     "progress.py": "test_failures_speak.py",  # progress lines off a terminal, TQDM_DISABLE
-    "sections.py": "test_report.py",  # the sections a problem's report hands the report
     "testing.py": "test_contract.py",
 }
 """Core modules whose tests live in a module named for what they test rather than for the file."""
 
+CORE = [p for p in _modules() if LAYERS[p.relative_to(SRC).parts[0].removesuffix(".py")] <= 6]
 
-@pytest.mark.parametrize("path", sorted(SRC.glob("*.py")), ids=lambda p: p.name)
+
+@pytest.mark.parametrize("path", CORE, ids=lambda p: p.relative_to(SRC).as_posix())
 def test_every_core_module_has_its_test_module(path):
     tests = Path(__file__).parent
-    assert (tests / TESTED_ELSEWHERE.get(path.name, f"test_{path.name}")).is_file(), path.name
+    rel = path.relative_to(SRC).as_posix()
+    if path.name == "__init__.py" and rel != "__init__.py":
+        return  # a package's names: tested with its modules
+    assert (tests / TESTED_ELSEWHERE.get(rel, f"test_{path.name}")).is_file(), rel

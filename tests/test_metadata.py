@@ -20,7 +20,7 @@ def _cff_field(text: str, key: str, indent: str = "") -> str:
 def test_the_version_is_defined_once_in_the_package():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())
     assert "version" not in project["project"] and "version" in project["project"]["dynamic"]
-    assert project["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "amorsyn.__version__"}
+    assert project["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "amorsyn._version.__version__"}
     assert re.fullmatch(r"\d+\.\d+\.\d+", amorsyn.__version__)
 
 
@@ -53,14 +53,14 @@ def test_the_spelled_out_exports_are_the_lazy_ones():
 
 
 def test_an_exported_function_is_not_hidden_by_its_module():
-    """``amorsyn.evaluate`` is the function even when its module was imported first."""
+    """``amorsyn.judge.evaluation`` is the function even when its module was imported first."""
     import subprocess
     import sys
 
     code = (
         "import amorsyn.pipeline, types; from amorsyn import evaluate; "
         "assert isinstance(evaluate, types.FunctionType), evaluate; "
-        "from amorsyn.evaluate import network_method; assert callable(network_method)"
+        "from amorsyn.judge.evaluation import network_method; assert callable(network_method)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr

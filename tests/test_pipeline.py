@@ -129,7 +129,7 @@ def test_every_committed_reproduce_directory_still_matches_its_preset(tmp_path):
 def test_a_reproduce_model_is_evaluated_on_its_presets_split(tmp_path, capsys):
     """The CLI's evaluate takes the split a pipeline-trained model records (the preset's), not 90/5/5."""
     from amorsyn.cli.main import main
-    from amorsyn.store.checkpoints import RunDir
+    from amorsyn.store.rundir import RunDir
 
     out = tmp_path / "grid"
     Reproduction("toy_problems:FixedObjectiveBallistic", "grid", out, progress=False, log=lambda m: None).run(

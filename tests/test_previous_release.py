@@ -18,9 +18,9 @@ from scipy.integrate import solve_ivp
 
 from amorsyn.cli import main
 from amorsyn.data import generate, load
-from amorsyn.evaluate import evaluate, network_method
+from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
+from amorsyn.judge.evaluation import evaluate, network_method
 from amorsyn.testing import check_problem
-from amorsyn.train import TrainConfig, fit_encoder, fit_surrogate
 
 FIXTURES = Path(__file__).parent / "fixtures" / "previous_release"
 sys.path.insert(0, str(FIXTURES))  # as the 0.1.0 guide says: the problem's module on the path

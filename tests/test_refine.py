@@ -84,7 +84,7 @@ class _WithDeployment(Ballistic):
 
 def test_deployment_goals_are_simulated_and_join_the_encoder_goals(splits, monkeypatch):
     import amorsyn.judge.refine as refine
-    from amorsyn.problem.base import ProblemError
+    from amorsyn.errors import ProblemError
 
     train, val, _ = splits
     problem = _WithDeployment()
@@ -274,10 +274,10 @@ def test_a_correction_that_gains_only_through_the_regularizer_is_rejected():
 
 def test_tuning_through_the_true_gradients_lowers_the_true_cost(splits):
     from amorsyn.data import dataset as datamod2
+    from amorsyn.errors import ProblemError
     from amorsyn.fit.optimize import clip_to_design_space
     from amorsyn.judge.evaluation import network_method, per_goal_cost
     from amorsyn.judge.refine import TrueRealization, tune_through_true_gradients
-    from amorsyn.problem.base import ProblemError
 
     train, val, test = splits
     problem = make_problem("ballistic")

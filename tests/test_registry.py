@@ -5,7 +5,7 @@ import sys
 
 import pytest
 
-from amorsyn.problem.base import ProblemError
+from amorsyn.errors import ProblemError
 from amorsyn.problem.registry import builtin_cards, make_problem, problem_cards, problem_class, problem_reference
 
 

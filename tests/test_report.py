@@ -47,7 +47,7 @@ def test_figures_skip_the_worst_cases_when_no_designs_cover_them(tmp_path):
 
     n = 10
     test = Dataset(np.zeros((n, 2)), np.zeros((n, 2)), np.arange(2 * n, dtype=float).reshape(n, 2), np.arange(n))
-    from amorsyn.store.checkpoints import RunDir
+    from amorsyn.store.rundir import RunDir
 
     runs = RunDir(tmp_path)
     parts = runs.part(0, 1.0, "encoder").parent

@@ -72,7 +72,8 @@ def test_the_checksum_covers_the_whole_description(tmp_path, change):
 
 
 def test_keys_a_writer_adds_to_the_description_are_covered_and_shipped_checkpoints_still_load(tmp_path):
-    from amorsyn.store.checkpoints import meta_digest, shipped_model
+    from amorsyn.store.checkpoints import meta_digest
+    from amorsyn.store.shipped import shipped_model
 
     p = Ballistic()
     path = save_model(tmp_path, p.make_encoder(None), problem=p, role="encoder", train_config={})

@@ -98,7 +98,7 @@ def test_the_writer_lock_is_held_across_processes_and_released_by_death(tmp_path
     holder = textwrap.dedent(
         f"""
         import sys, time
-        from amorsyn.shards import WriterLock
+        from amorsyn.data.shards import WriterLock
         with WriterLock({str(tmp_path)!r}):
             print("held", flush=True)
             sys.stdin.readline()

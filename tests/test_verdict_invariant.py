@@ -140,7 +140,8 @@ def test_every_evaluation_route_scores_the_designs_it_returns(arm_models):
     "model", ["soft-robot", "soft-robot-paper", "extruder-path-carbon-fiber", "extruder-path-kevlar"]
 )
 def test_no_verdict_is_contradicted_on_the_shipped_problems(model):
-    from amorsyn.store.checkpoints import load_companion_surrogate, load_model, resolve_model
+    from amorsyn.store.checkpoints import load_companion_surrogate, load_model
+    from amorsyn.store.shipped import resolve_model
     from amorsyn.testing import sample_dataset
 
     path = resolve_model(model, model.split("-paper")[0])

@@ -10,9 +10,9 @@ import torch
 from torch import nn
 
 from amorsyn.cli.main import main
+from amorsyn.errors import ProblemError
 from amorsyn.judge.ladder import RungSettings
 from amorsyn.judge.verify import synthesize_verified
-from amorsyn.problem.base import ProblemError
 from amorsyn.problems.ballistic import Ballistic
 from amorsyn.testing import ContractError, check_problem
 from toy_problems import BandedBallistic, CountingBallistic, TrueGradientBallistic

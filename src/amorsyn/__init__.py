@@ -11,19 +11,22 @@ import sys
 import types
 from typing import TYPE_CHECKING, Any
 
-from . import _moved
-
-__version__ = "0.1.0"
+from ._moved import install as _install_moved_paths
+from ._version import __version__ as __version__
 
 if TYPE_CHECKING:  # what type checkers and editors see; at run time __getattr__ imports on first use
     from .config import Preset, RefinementConfig, TrainConfig
-    from .data.dataset import Dataset, generate, import_arrays, load
+    from .data.dataset import Dataset, load
+    from .data.generation import generate
+    from .data.importing import import_arrays
+    from .errors import ProblemError
     from .fit.optimize import direct_optimize
     from .fit.train import fit_direct, fit_encoder, fit_surrogate
     from .judge.evaluation import Evaluation, evaluate, network_method, optimization_method
     from .judge.verify import VerifiedSynthesis, synthesize_verified
-    from .problem.base import AbstractProblem, ProblemError
-    from .store.checkpoints import RunDir, load_model, save_model
+    from .problem.base import AbstractProblem
+    from .store.checkpoints import load_model, save_model
+    from .store.rundir import RunDir
 
 _EXPORTS = {
     "AbstractProblem": "problem.base",
@@ -32,7 +35,7 @@ _EXPORTS = {
     "RefinementConfig": "config",
     "TrainConfig": "config",
     "Dataset": "data.dataset",
-    "generate": "data.dataset",
+    "generate": "data.generation",
     "import_arrays": "data.importing",
     "load": "data.dataset",
     "Evaluation": "judge.evaluation",
@@ -43,7 +46,7 @@ _EXPORTS = {
     "fit_direct": "fit.train",
     "fit_encoder": "fit.train",
     "fit_surrogate": "fit.train",
-    "RunDir": "store.checkpoints",
+    "RunDir": "store.rundir",
     "load_model": "store.checkpoints",
     "save_model": "store.checkpoints",
     "VerifiedSynthesis": "judge.verify",
@@ -93,10 +96,10 @@ def __dir__() -> list[str]:
 class _Package(types.ModuleType):
     """The package module, keeping an exported name that is also a submodule's (``evaluate``).
 
-    Importing ``amorsyn.evaluate`` sets the package attribute ``evaluate`` to that module; with
-    the exports imported lazily this would hide the function ``amorsyn.evaluate`` behind its
+    Importing ``amorsyn.judge.evaluation`` sets the package attribute ``evaluate`` to that module; with
+    the exports imported lazily this would hide the function ``amorsyn.judge.evaluation`` behind its
     module for whoever imported the module first. The function stays the package's attribute,
-    as it was when the package imported its exports eagerly; ``from amorsyn.evaluate import ...``
+    as it was when the package imported its exports eagerly; ``from amorsyn.judge.evaluation import ...``
     still reaches the module (through ``sys.modules``).
     """
 
@@ -108,4 +111,4 @@ class _Package(types.ModuleType):
 
 
 sys.modules[__name__].__class__ = _Package
-_moved.install()
+_install_moved_paths()

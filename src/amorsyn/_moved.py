@@ -38,7 +38,7 @@ MOVED = {
     "amorsyn.refine": "amorsyn.judge.refine",
     "amorsyn.registry": "amorsyn.problem.registry",
     "amorsyn.report": "amorsyn.pipeline.report",
-    "amorsyn.runs": "amorsyn.store.checkpoints",
+    "amorsyn.runs": "amorsyn.store.checkpoints",  # with RunDir (store.rundir) and the shipped models (store.shipped)
     "amorsyn.sections": "amorsyn.problem.sections",
     "amorsyn.shards": "amorsyn.data.shards",
     "amorsyn.splits": "amorsyn.data.splits",
@@ -46,6 +46,9 @@ MOVED = {
     "amorsyn.verify": "amorsyn.judge.verify",
 }
 """Old module -> the module that holds its contents now."""
+
+SPREAD = {"amorsyn.runs": ("amorsyn.store.checkpoints", "amorsyn.store.rundir", "amorsyn.store.shipped")}
+"""Old modules whose contents went to several modules: the old name is a module that reads from them."""
 
 
 class _Alias(importlib.abc.Loader):
@@ -58,13 +61,30 @@ class _Alias(importlib.abc.Loader):
             DeprecationWarning,
             stacklevel=2,
         )
+        if spec.name in SPREAD:
+            return _spread(spec.name, SPREAD[spec.name])
         module = importlib.import_module(self.target)
         self.spec = module.__spec__
         return module
 
     def exec_module(self, module: ModuleType) -> None:
         # already executed under its new name; the import system set the old name's spec on it
-        module.__spec__ = self.spec
+        if hasattr(self, "spec"):
+            module.__spec__ = self.spec
+
+
+def _spread(name: str, targets: tuple[str, ...]) -> ModuleType:
+    module = ModuleType(name, f"{name}: its contents are now in {', '.join(targets)}")
+
+    def __getattr__(attribute: str) -> object:
+        for target in targets:
+            holder = importlib.import_module(target)
+            if hasattr(holder, attribute):
+                return getattr(holder, attribute)
+        raise AttributeError(f"module {name!r} has no attribute {attribute!r}")
+
+    module.__getattr__ = __getattr__  # type: ignore[method-assign]
+    return module
 
 
 class MovedModules(importlib.abc.MetaPathFinder):

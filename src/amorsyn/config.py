@@ -142,7 +142,7 @@ class Preset:
             obstacle barrier). Evaluation, direct-optimization and refine-after-amortize keep the
             problem's own cost; the trained checkpoints record the options they were trained with.
         ensembles: train the encoders, the direct-learning networks and each ablation of the
-            requested seeds and weights as one ensemble per method (:mod:`amorsyn.ensemble`: each
+            requested seeds and weights as one ensemble per method (:mod:`amorsyn.fit.ensemble`: each
             fit as it would be alone, in less time per fit when steps are overhead-bound);
             surrogates are always fitted alone, one per seed.
         nearest_neighbour_lookup: also report the plain nearest-neighbour lookup (the stored
@@ -224,7 +224,7 @@ class ExtraPart:
     """A part a problem's report section reads beyond the method tables: one method, built like a
     row of the method table, judged by the true simulator on a named goal set at the preset's
     default weight. Its designs, true realizations and goals are kept beside its record
-    (:meth:`amorsyn.runs.RunDir.extra`), so the section reads them without simulating; it stays
+    (:meth:`amorsyn.store.rundir.RunDir.extra`), so the section reads them without simulating; it stays
     out of the method tables.
 
     Attributes:
@@ -239,7 +239,7 @@ class ExtraPart:
             objective, e.g. ``{"objective": "do", "reg_weight": 6e-4}``); it is judged, as every
             part, by the preset's problem at the default weight.
         optimize: BFGS options on top of the preset's ``optimize``.
-        variant: changes to the row it is built like (fields of :class:`amorsyn.methods.Method`,
+        variant: changes to the row it is built like (fields of :class:`amorsyn.pipeline.methods.Method`,
             e.g. ``{"start": "encoder", "refined_surrogate": False}``).
         best_of: names of extra parts of the first seed: this part takes the ``objective`` of the
             one whose designs scored best on the problem's primary metric (its own ``objective``

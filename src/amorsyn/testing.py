@@ -19,20 +19,20 @@ import numpy as np
 import torch
 
 from .errors import ContractError as ContractError
-from .problem.base import (
-    AbstractProblem,
+from .errors import ProblemError
+from .problem.base import AbstractProblem
+from .problem.conditions import conditioned_goal, realized, simulate_under
+from .problem.protocols import (
     Calibratable,
     Conditioned,
     DeploymentGoals,
     ExtraParts,
-    ProblemError,
     TrueGradients,
     deployment_families,
     extra_parts,
     goal_set,
     goal_sets,
 )
-from .problem.conditions import conditioned_goal, realized, simulate_under
 
 if TYPE_CHECKING:
     from .data.dataset import Dataset

@@ -25,7 +25,8 @@ from amorsyn.applications.studio.fiber import demo_target  # noqa: E402
 from amorsyn.judge.evaluation import network_method  # noqa: E402
 from amorsyn.problems.soft_robot.mesh import TOP_MIDPOINT  # noqa: E402
 from amorsyn.problems.soft_robot.problem import SoftRobot  # noqa: E402
-from amorsyn.store.checkpoints import load_model, shipped_model  # noqa: E402
+from amorsyn.store.checkpoints import load_model
+from amorsyn.store.shipped import shipped_model  # noqa: E402
 
 GOAL = [3.0, 8.0, -3.0, 4.0]
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from amorsyn.pipeline import Reproduction
-from amorsyn.store.checkpoints import RunDir
+from amorsyn.store.rundir import RunDir
 
 TOY = "toy_problems:ReportingBallistic"
 

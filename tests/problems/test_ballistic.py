@@ -48,7 +48,7 @@ def test_drag_simulator_converges_to_closed_form_without_drag_and_falls_short_wi
 
 
 def test_the_closed_form_declares_true_gradients_that_pass_a_finite_difference_check():
-    from amorsyn.problem.base import TrueGradients, true_realization_model
+    from amorsyn.problem.protocols import TrueGradients, true_realization_model
 
     p = Ballistic(speed=12.0, gravity=9.81)
     realize = true_realization_model(p)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
+from amorsyn.errors import ProblemError
 from amorsyn.fit.optimize import direct_optimize
-from amorsyn.problem.base import ProblemError
 from amorsyn.problems.extruder_path import geometry
 from amorsyn.problems.extruder_path.intersect import is_simple
 from amorsyn.problems.extruder_path.problem import (

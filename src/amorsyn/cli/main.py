@@ -1,6 +1,6 @@
 """The ``amorsyn`` command line: generate, import, train, evaluate, simulate, synthesize, reproduce, demo.
 
-Packages add subcommands (``plan`` is the printing application's) through :mod:`amorsyn.commands`.
+Packages add subcommands (``plan`` is the printing application's) through :mod:`amorsyn.cli.commands`.
 NumPy and PyTorch are imported inside commands, so that ``--help`` and usage errors answer at once.
 """
 
@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .. import __version__
+from .._version import __version__
 from .commands import (
     UsageError,
     add_network_options,
@@ -51,8 +51,8 @@ def cmd_problems(args: argparse.Namespace) -> int:
 
 
 def cmd_generate(args: argparse.Namespace) -> int:
-    from ..data.dataset import generate
     from ..data.files import check_writable_directory
+    from ..data.generation import generate
 
     check_writable_directory(Path(args.out), "dataset directory")
     problem = problem_from_args(args.problem, None, args)

@@ -109,9 +109,9 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from ..config import finite_or_null
-    from ..data.dataset import atomic_write_text, load
+    from ..data.dataset import load
     from ..data.executors import check_workers
-    from ..data.files import check_writable
+    from ..data.files import atomic_write_text, check_writable
     from ..data.splits import choose
     from ..judge.evaluation import (
         BATCHED_OPTIMIZATION_TIMING_REPEATS,
@@ -206,7 +206,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def best_of_candidates(args: argparse.Namespace, problem, model, surrogate, goals: np.ndarray) -> dict[str, Any]:
     """For a K-candidate encoder judged without refinement, ``{"best_of_k": ...}``: its surrogate-
     ranked first candidate beside the best of its K by the true simulator (r_K, K true simulations
-    per goal, :func:`amorsyn.evaluate.best_of_k`), said in one line on stderr; else nothing."""
+    per goal, :func:`amorsyn.judge.evaluation.best_of_k`), said in one line on stderr; else nothing."""
     from ..fit.candidates import CandidateEncoder, ranked_candidates
     from ..judge.evaluation import best_of_k
 
@@ -228,9 +228,9 @@ def best_of_candidates(args: argparse.Namespace, problem, model, surrogate, goal
 def cmd_simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..data.dataset import atomic_save_npy, simulate_with_errors
     from ..data.executors import check_workers
-    from ..data.files import check_writable
+    from ..data.files import atomic_save_npy, check_writable
+    from ..data.generation import simulate_with_errors
     from ..problem.conditions import is_conditioned
 
     check_workers(args.workers)
@@ -262,11 +262,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_synthesize(args: argparse.Namespace) -> int:
-    from ..data.dataset import atomic_save_npy
-    from ..data.files import check_writable
+    from ..data.files import atomic_save_npy, check_writable
     from ..fit.candidates import CandidateEncoder, ranked_candidates, refine_candidates
     from ..fit.optimize import clip_to_design_space
-    from ..store.checkpoints import load_model, resolve_model
+    from ..store.checkpoints import load_model
+    from ..store.shipped import resolve_model
 
     check_writable(Path(args.out), "designs file")
     if args.verify:
@@ -319,7 +319,7 @@ def verdict_paths(out: Path) -> tuple[Path, Path]:
 def verified_synthesis(args: argparse.Namespace, problem, model, goals, model_path: Path) -> int:
     """``synthesize --verify``: every design checked by the true simulator, failing goals escalated."""
     from ..config import finite_or_null
-    from ..data.dataset import atomic_save_npy, atomic_write_text
+    from ..data.files import atomic_save_npy, atomic_write_text
     from ..judge.ladder import RungSettings
     from ..judge.verify import synthesize_verified
 

@@ -19,10 +19,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..problem.base import AbstractProblem, ProblemError
+from ..errors import DataError, ProblemError
+from ..problem.base import AbstractProblem
 from . import splits
-from .dataset import MANIFEST, DataError, dataset_manifest, default_shard_size, shard_rng, shard_sizes, write_shard
+from .dataset import MANIFEST, shard_sizes
 from .files import process_umask
+from .generation import dataset_manifest, default_shard_size, shard_rng, write_shard
 from .shards import DIGESTS
 
 GOAL_SEED = 0

@@ -94,7 +94,7 @@ def fit_candidates(
 
     Loss per goal: min_k c_k + relax * mean_k c_k + spread_weight * spread_penalty, where c_k is the
     surrogate cost L_g of head k. The validation figure is the best head's cost.
-    ``checkpoint``: resume file, written after every epoch (see :func:`amorsyn.train.train_loop`).
+    ``checkpoint``: resume file, written after every epoch (see :func:`amorsyn.fit.train.train_loop`).
     """
     device = training_device(config)
     torch.manual_seed(config.seed)

@@ -62,7 +62,7 @@ def fit_conservative_surrogate(
     checkpoint: Path | None = None,
 ) -> FitResult:
     """Eq. (2) plus the conservative term (module docstring), validated on the squared error alone
-    (in ``problem.surrogate_space``, as :func:`amorsyn.train.fit_surrogate`)."""
+    (in ``problem.surrogate_space``, as :func:`amorsyn.fit.train.fit_surrogate`)."""
     if alpha < 0:
         raise ValueError(f"alpha must be >= 0 (alpha < 0 makes the surrogate optimistic), got {alpha}")
     device = training_device(config)

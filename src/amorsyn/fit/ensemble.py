@@ -4,11 +4,11 @@ At the paper's batch of 8 a step of the soft robot's small networks costs call o
 than arithmetic, so M separate fits pay M times the overhead. Here the M networks are stacked
 (:class:`StackedModules`) and evaluated with one ``vmap`` per step, and one Adam (elementwise,
 hence per member the same update) steps them all, in the loop every fit runs
-(:func:`amorsyn.train.train_loop`, whose per-member bookkeeping this is). What makes a fit itself is
+(:func:`amorsyn.fit.train.train_loop`, whose per-member bookkeeping this is). What makes a fit itself is
 kept per member: its seed's initialization, its own random stream for the batch order and the goal
 redraws, its own problem (so its own regularizer weight) whose cost it is trained on, its own
 validation goals and best epoch. So a member's result does not depend on which others share its
-ensemble (tested), and it follows the recipe of :func:`amorsyn.train.fit_encoder` and friends; only
+ensemble (tested), and it follows the recipe of :func:`amorsyn.fit.train.fit_encoder` and friends; only
 the rounding of the batched kernels differs from a lone fit's.
 """
 
@@ -137,7 +137,7 @@ def fit_ensemble(
     Each member's loss is its lone fit's, on its own rows with its own problem: the surrogate's
     squared error, the problem's ``cost`` through the member's surrogate, or the direct-learning cost.
     ``checkpoint``: the ensemble's whole training state, written atomically after every epoch; an
-    existing one of the same members resumes after its last epoch (see :func:`amorsyn.train.train_loop`).
+    existing one of the same members resumes after its last epoch (see :func:`amorsyn.fit.train.train_loop`).
     Returns one :class:`FitResult` per member, in order, each at its own best validation epoch, on the CPU.
     """
     _check(role, members)

@@ -53,7 +53,7 @@ def direct_optimize(
         problem: supplies the cost and the starting design.
         realize: the frozen surrogate (direct-optimization) or any differentiable map theta -> u,
             e.g. the true simulator with adjoint gradients (true-optimization); (theta, c) -> u
-            for a conditioned problem (:mod:`amorsyn.conditions`).
+            for a conditioned problem (:mod:`amorsyn.problem.conditions`).
         g: goals ``(n, *goal_shape)``.
         theta0: starting designs ``(n, *design_shape)``; default ``problem.initial_design``.
             The optimization runs over ``z`` with ``theta = problem.to_design_space(z)``.

@@ -6,8 +6,8 @@ Here the encoder's cost of a design is its cost under each member's prediction, 
 the members, plus ``k`` times the members' standard deviation of it: designs the members
 disagree on cost more, so the encoder stays where they agree (``k = 0``: the ensemble's mean
 cost). The spread is taken of the cost, not of the prediction, so the penalty points the way the
-cost does for any problem. The members are fitted one by one with :func:`amorsyn.train.fit_surrogate`
-(:mod:`amorsyn.ensemble` stacks fits, but not a conditioned problem's).
+cost does for any problem. The members are fitted one by one with :func:`amorsyn.fit.train.fit_surrogate`
+(:mod:`amorsyn.fit.ensemble` stacks fits, but not a conditioned problem's).
 """
 
 from __future__ import annotations
@@ -93,7 +93,7 @@ def fit_pessimistic_encoder(
     checkpoint: Path | None = None,
 ) -> FitResult:
     """Eq. (3) through the frozen ensemble's :func:`pessimistic_cost`: as
-    :func:`amorsyn.train.fit_encoder`, on freshly drawn goals every step (``training_goals``) and
+    :func:`amorsyn.fit.train.fit_encoder`, on freshly drawn goals every step (``training_goals``) and
     validated on the same cost."""
     if k < 0:
         raise ValueError(f"the pessimism k must be >= 0 (k < 0 rewards disagreement), got {k}")

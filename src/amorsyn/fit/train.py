@@ -1,6 +1,6 @@
 """The paper's three learned maps, surrogate (Eq. 2), encoder (Eq. 3) and direct-learning (Eq. 4),
 and the one training loop every fit runs (:func:`train_loop`): a lone network, a K-head encoder
-(:mod:`amorsyn.candidates`) or M stacked networks trained side by side (:mod:`amorsyn.ensemble`)."""
+(:mod:`amorsyn.fit.candidates`) or M stacked networks trained side by side (:mod:`amorsyn.fit.ensemble`)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ import torch
 from torch import Tensor, nn
 
 from ..config import TrainConfig
-from ..data.dataset import Dataset, atomic_torch_save
+from ..data.dataset import Dataset
+from ..data.files import atomic_torch_save
 from ..nn.nets import frozen
 from ..problem.base import AbstractProblem
 from ..problem.conditions import realized
@@ -153,7 +154,7 @@ def train_loop(
     its seed) and cut into batches of ``config.batch_size``; the summed member losses are
     minimized, so each member's gradient is its own loss's. Before each epoch every submodule with a
     ``start_epoch(epoch, epochs)`` method is told which it is (continuation schedules, as
-    :class:`amorsyn.projection.FilteredProjection`'s). After every epoch ``val_loss`` is taken
+    :class:`amorsyn.nn.projection.FilteredProjection`'s). After every epoch ``val_loss`` is taken
     (eval mode, no gradients) and each member's state at its lowest validation loss is kept (NaN
     never counts as better); at the end that state is loaded and the model left in eval mode.
 
@@ -225,7 +226,7 @@ def train_loop(
     with denormals_flushed(config.flush_denormal):
         for epoch in bar:
             model.train()
-            for module in model.modules():  # a schedule by epoch, such as amorsyn.projection's continuation
+            for module in model.modules():  # a schedule by epoch, such as amorsyn.nn.projection's continuation
                 start_epoch = getattr(module, "start_epoch", None)
                 if callable(start_epoch):
                     start_epoch(epoch, config.epochs)

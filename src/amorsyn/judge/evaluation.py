@@ -25,10 +25,12 @@ import torch
 from torch import nn
 
 from ..data import dataset as data
+from ..errors import ProblemError
 from ..fit.optimize import clip_to_design_space, direct_optimize, direct_optimize_batched
 from ..nn.nets import predict
-from ..problem.base import AbstractProblem, ProblemError, true_realization_model
+from ..problem.base import AbstractProblem
 from ..problem.conditions import condition_args
+from ..problem.protocols import true_realization_model
 
 Synthesize = Callable[[np.ndarray], np.ndarray]
 """Everything evaluation knows about a method: goals ``(n, *goal_shape)`` -> designs."""

@@ -1,7 +1,7 @@
 """The rungs of verified synthesis: ways to find a working design for a goal whose design fails.
 
 Each rung proposes designs for one goal, and the true simulator judges every proposal: a design
-replaces the goal's best only if it ranks before it by :func:`amorsyn.evaluate.verdict_keys`
+replaces the goal's best only if it ranks before it by :func:`amorsyn.judge.evaluation.verdict_keys`
 (passes the success test first, then a lower primary error), so a proposal that lowers the cost
 but fails the test (a soft robot grazing its obstacle) never passes a goal and never displaces a
 design that passes. Every true simulation is counted against the goal's budget, and a rung stops
@@ -15,7 +15,7 @@ The rungs, cheapest first (:data:`RUNGS`):
   simulation;
 * ``corrections``: BFGS steps through the surrogate shifted by its misfit at the current design,
   each proposal simulated, with a backtracking step judged by the true simulator (as
-  :func:`amorsyn.refine.corrected_designs`, whose acceptance rule is the cost; here it is the
+  :func:`amorsyn.judge.refine.corrected_designs`, whose acceptance rule is the cost; here it is the
   success test first);
 * ``direct-optimization``: BFGS through the surrogate from several starts (the best design, the
   problem's initial design, sampled designs), one simulation per start;
@@ -48,8 +48,9 @@ from torch import Tensor, nn
 from ..data import dataset as data
 from ..fit.optimize import clip_to_design_space, direct_optimize
 from ..nn.nets import as_float64, frozen
-from ..problem.base import AbstractProblem, true_realization_model
+from ..problem.base import AbstractProblem
 from ..problem.conditions import condition_args, realized
+from ..problem.protocols import true_realization_model
 from .evaluation import better, verdict_keys
 
 RUNGS = ("candidates", "refine", "corrections", "direct-optimization", "true-optimization")

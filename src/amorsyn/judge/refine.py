@@ -30,11 +30,13 @@ from torch import nn
 from ..config import RefinementConfig
 from ..data import dataset as datamod
 from ..data.dataset import Dataset
+from ..errors import ProblemError
 from ..fit.optimize import clip_to_design_space, direct_optimize
 from ..fit.train import FitResult, TrainConfig, fit_encoder, fit_surrogate
 from ..nn.nets import as_float64, frozen, predict
-from ..problem.base import AbstractProblem, DeploymentGoals, ProblemError, deployment_families
+from ..problem.base import AbstractProblem
 from ..problem.conditions import condition_args
+from ..problem.protocols import DeploymentGoals, deployment_families
 from .evaluation import Synthesize, network_method, per_goal_cost, required_true_realization
 
 
@@ -194,7 +196,7 @@ def tune_through_true_gradients(
     costs one true simulation, so ``train`` and ``val`` are best small (a few hundred goals).
     Where the surrogate is wrong at the encoder's designs, no surrogate round can fix what this
     sees directly; it needs exact sensitivities, which the paper's setting (a black-box U) lacks.
-    ``checkpoint``: resume file, as :func:`amorsyn.train.fit_encoder`'s."""
+    ``checkpoint``: resume file, as :func:`amorsyn.fit.train.fit_encoder`'s."""
     realization = TrueRealization(problem)
     return fit_encoder(problem, realization, train, val, config, init=encoder, progress=progress, checkpoint=checkpoint)
 

@@ -3,7 +3,7 @@
 An encoder answers at once but promises nothing. :func:`synthesize_verified` simulates each goal's
 design with the true simulator and applies the problem's success test
 (``AbstractProblem.succeeded``); the goals that fail climb a ladder of rungs
-(:mod:`amorsyn.ladder`: more candidates, refinement through the surrogate, true-simulator
+(:mod:`amorsyn.judge.ladder`: more candidates, refinement through the surrogate, true-simulator
 corrections, multi-start direct-optimization, true-optimization), each rung only for the goals
 still failing, under a budget of true simulations and seconds per goal. A goal passes only when a
 design passes the test on the true simulator; a goal no rung passes within its budget is reported
@@ -23,7 +23,8 @@ from typing import Any
 import numpy as np
 from torch import nn
 
-from ..problem.base import AbstractProblem, ProblemError
+from ..errors import ProblemError
+from ..problem.base import AbstractProblem
 from .evaluation import network_method, per_goal_cost, per_goal_primary, success_test, tails
 from .ladder import RUNGS, Ladder, RungSettings, available_rungs
 
@@ -249,12 +250,12 @@ def synthesize_verified(
         goals: ``(n, *goal_shape)``.
         surrogate: the surrogate the refine, corrections and direct-optimization rungs descend
             (and that ranks a multi-head encoder's candidates); without one those rungs are off.
-        rungs: escalation rungs in order (see :data:`amorsyn.ladder.RUNGS`); default the
+        rungs: escalation rungs in order (see :data:`amorsyn.judge.ladder.RUNGS`); default the
             problem's ``verification_rungs``, else every rung that can run.
         budget_sims: true simulations per goal at most, the encoder's verification included.
         budget_seconds: seconds per goal at most (None: no limit).
         tolerance: of the success test, in its units (None: the problem's ``success_tolerance``).
-        settings: how hard each rung tries (:class:`amorsyn.ladder.RungSettings`).
+        settings: how hard each rung tries (:class:`amorsyn.judge.ladder.RungSettings`).
         progress: a progress bar per rung.
     """
     from ..progress import progress as bar

@@ -79,7 +79,7 @@ class ConvSurrogate(nn.Module):
 class ConvDecoder(nn.Module):
     """Goals ``(n, k)`` -> designs ``(n, H, W)`` inside the box ``[low, high]``: an MLP from the
     standardized goal to a coarse feature grid, transposed convolutions doubling it up to at least
-    ``(H, W)``, cropped, and a sigmoid onto the box (:class:`amorsyn.nets.BoxOutput`); with
+    ``(H, W)``, cropped, and a sigmoid onto the box (:class:`amorsyn.nn.nets.BoxOutput`); with
     ``filter_radius`` r > 0 the design is then density-filtered (:func:`density_filtered`), for
     a box of one low and one high bound."""
 

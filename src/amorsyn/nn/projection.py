@@ -2,14 +2,14 @@
 sharpness grows during training (continuation), as topology optimization does.
 
 An encoder trained through a surrogate finds what the surrogate cannot judge: checkerboards and
-gray pixels. The filter (:func:`amorsyn.convnets.density_filtered`, a cone of radius r) leaves no
+gray pixels. The filter (:func:`amorsyn.nn.convnets.density_filtered`, a cone of radius r) leaves no
 feature finer than r; the projection then pushes each filtered density towards the box's ends,
 ``(tanh(beta eta) + tanh(beta (x - eta))) / (tanh(beta eta) + tanh(beta (1 - eta)))`` of the
 density scaled into [0, 1] (Wang, Lazarov and Sigmund, 2011), so the designs become nearly
 binary. A sharp projection from the start leaves almost no gradient, so ``beta`` starts small and
 grows geometrically epoch by epoch (:meth:`FilteredProjection.start_epoch`, which
-:func:`amorsyn.train.train_loop` calls on every module that has it; the stacked fits of
-:mod:`amorsyn.ensemble` hide it behind their stacked state, so there ``beta`` stays at its start).
+:func:`amorsyn.fit.train.train_loop` calls on every module that has it; the stacked fits of
+:mod:`amorsyn.fit.ensemble` hide it behind their stacked state, so there ``beta`` stays at its start).
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@
 - :mod:`.aggregate`: tables over seeds; :mod:`.status`: where every part stands;
 - :mod:`.compare`: a report beside another (``reproduce --compare-to``).
 
-Where each file lives is :class:`amorsyn.runs.RunDir`; what each row is, :mod:`amorsyn.methods`.
+Where each file lives is :class:`amorsyn.store.rundir.RunDir`; what each row is, :mod:`amorsyn.pipeline.methods`.
 """
 
 from ..config import Preset

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..formatting import mean_and_se
-from ..store.checkpoints import RunDir, format_weight
+from ..store.rundir import RunDir, format_weight
 from .methods import Method, report_order
 
 
@@ -43,7 +43,7 @@ def mean_over_seeds(parts: list[dict]) -> dict[str, Any]:
         out["true_cost"] = _stats([p["true_cost"] for p in parts])[0]
     if all("tails" in p for p in parts):  # parts made before evaluations recorded tails have none
         out["tails"], out["tails_se"] = stats_of_keys([p["tails"] for p in parts])
-    if all("exploitation" in p for p in parts):  # surrogate-route rows (amorsyn.exploitation)
+    if all("exploitation" in p for p in parts):  # surrogate-route rows (amorsyn.judge.exploitation)
         out["exploitation"] = stats_of_keys([p["exploitation"] for p in parts])[0]
     if all("best_of_k" in p for p in parts):
         out["best_of_k"] = {

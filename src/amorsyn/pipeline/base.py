@@ -10,7 +10,7 @@ if TYPE_CHECKING:
     from ..config import Preset
     from ..data.dataset import Dataset
     from ..problem.base import AbstractProblem
-    from ..store.checkpoints import RunDir
+    from ..store.rundir import RunDir
     from .jobs import Job
     from .methods import Method, MethodSpec
 

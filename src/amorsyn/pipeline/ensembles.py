@@ -7,8 +7,8 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from ..config import finite_or_null
-from ..data.dataset import atomic_write_text
-from ..store.checkpoints import format_weight
+from ..data.files import atomic_write_text
+from ..store.rundir import format_weight
 from .base import ReproductionBase
 from .jobs import EvaluatePart, Job, TrainEnsemble, TrainSurrogate
 from .methods import ablation_weights

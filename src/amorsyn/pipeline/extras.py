@@ -7,7 +7,7 @@ finished one is skipped, and a per-goal optimization saves its designs goal by g
 run resumes at the next goal. Where another finished run made the same designs (the table's own
 part, or an extra part on a longer prefix of the same goals) they are taken from it instead of
 being made again. Their records, designs, true realizations and goals live under ``extra/``
-(:meth:`amorsyn.runs.RunDir.extra`), apart from the parts the tables are made of.
+(:meth:`amorsyn.store.rundir.RunDir.extra`), apart from the parts the tables are made of.
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..config import STORED_DESIGNS, ExtraPart, as_record, finite_or_null
-from ..data.dataset import atomic_save_npy, atomic_write_bytes, atomic_write_text
-from ..problem.base import extra_parts, goal_set
+from ..data.files import atomic_save_npy, atomic_write_bytes, atomic_write_text
+from ..problem.protocols import extra_parts, goal_set
 from ..store.environment import environment, library_versions
 from .base import ReproductionBase
 
@@ -113,7 +113,7 @@ class ExtraPartRuns(ReproductionBase):
             except TypeError:
                 raise ValueError(
                     f"extra part {extra.name!r}: variant {extra.variant} changes no field of a "
-                    "method row (amorsyn.methods.Method)"
+                    "method row (amorsyn.pipeline.methods.Method)"
                 ) from None
             theta, seconds, source = self.extra_designs(seed, extra, row, goals, objective, optimize)
         theta = clip_to_design_space(judge_by, np.asarray(theta, dtype=np.float64))

@@ -9,8 +9,8 @@ from typing import TYPE_CHECKING, Any
 from ..config import TrainConfig
 from ..judge.evaluation import BATCHED_OPTIMIZATION_TIMING_REPEATS, network_method
 from ..problem.base import AbstractProblem
-from ..store.checkpoints import TRAINING_STATE
 from ..store.environment import environment
+from ..store.rundir import TRAINING_STATE
 from .base import ReproductionBase
 from .methods import Method, MethodSpec
 

@@ -13,11 +13,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..data.dataset import atomic_write_text
+from ..data.files import atomic_write_text
 from ..formatting import fmt
 from ..judge.exploitation import describe
 from ..problem.base import AbstractProblem
 from ..problem.conditions import goal_conditions, simulate_under
+from ..problem.protocols import ReportSections
 
 if TYPE_CHECKING:
     from . import Reproduction
@@ -67,7 +68,7 @@ def methods_table(methods: dict[str, dict[str, Any]], paper: dict[str, dict[str,
 
 EXPLOITATION_NOTE = (
     " The exploitation ratio, beside every row made through a surrogate, is that surrogate's error at"
-    " the row's designs over its error on the held-out split (`amorsyn.exploitation`); over 2, the"
+    " the row's designs over its error on the held-out split (`amorsyn.judge.exploitation`); over 2, the"
     " row exploits it."
 )
 
@@ -135,7 +136,7 @@ def tails_table(methods: dict[str, dict[str, Any]]) -> str:
 
 
 def environment_lines(results: dict[str, Any]) -> list[str]:
-    """Where the parts were made: one line per distinct environment (:mod:`amorsyn.environment`)."""
+    """Where the parts were made: one line per distinct environment (:mod:`amorsyn.store.environment`)."""
     from ..store.environment import summary
 
     made = results.get("part_environments") or []
@@ -259,6 +260,8 @@ def write_report(repro: Reproduction, problem: AbstractProblem, results: dict[st
 
 def section_text(repro: Reproduction, problem: AbstractProblem, results: dict[str, Any]) -> str:
     """The problem's own section of ``results.md``, its figures drawn and its tables written."""
+    if not isinstance(problem, ReportSections):
+        return ""
     section = problem.report_section(repro.runs, repro.preset_name, results)
     if isinstance(section, str):
         return section

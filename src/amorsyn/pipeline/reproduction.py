@@ -1,6 +1,6 @@
 """One reproduce run: data, surrogates, every method of the preset, each judged by the true simulator.
 
-Every part is skipped when its output already exists (:class:`~amorsyn.runs.RunDir` says where),
+Every part is skipped when its output already exists (:class:`~amorsyn.store.rundir.RunDir` says where),
 so rerunning the same command resumes, and ``seeds`` / ``reg_weights`` filters split a long preset
 into jobs that aggregate at the end.
 """
@@ -17,12 +17,14 @@ import numpy as np
 
 from ..config import ADDITIVE_SETTINGS, finite_or_null, migrate_record, preset_record, without_runtime
 from ..data import dataset as datamod
-from ..data.dataset import Dataset, atomic_save_npy, atomic_write_text
+from ..data.dataset import Dataset
+from ..data.files import atomic_save_npy, atomic_write_text
 from ..judge.evaluation import Evaluation, best_of_k, evaluate, judge
 from ..judge.exploitation import SURROGATE_ROUTE_KINDS, exploitation
-from ..problem.base import AbstractProblem, true_realization_model
-from ..store.checkpoints import RunDir, format_weight
+from ..problem.base import AbstractProblem
+from ..problem.protocols import true_realization_model
 from ..store.environment import environment, library_versions
+from ..store.rundir import RunDir, format_weight
 from . import aggregate as agg
 from .ensembles import EnsembleTraining
 from .extras import ExtraPartRuns
@@ -80,7 +82,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
         self._splits: dict[Path, tuple[Dataset, Dataset, Dataset]] = {}
         self.split = {"sizes": list(self.preset.split)}
         """The data split every network of the directory trains on, as its run records it
-        (:mod:`amorsyn.splits`), so ``amorsyn evaluate --model`` judges on the same test rows."""
+        (:mod:`amorsyn.data.splits`), so ``amorsyn evaluate --model`` judges on the same test rows."""
 
     def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem:
         from ..problem.registry import make_problem

@@ -8,8 +8,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..problem.base import true_realization_model
-from ..store.checkpoints import TRAINING_STATE, RunDir
+from ..problem.protocols import true_realization_model
+from ..store.rundir import TRAINING_STATE, RunDir
 
 if TYPE_CHECKING:
     from .reproduction import Reproduction

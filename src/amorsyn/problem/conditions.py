@@ -13,7 +13,9 @@ from typing import Any, cast
 import numpy as np
 from torch import Tensor
 
-from .base import AbstractProblem, Conditioned, ProblemError, check_conditions
+from ..errors import ProblemError
+from .base import AbstractProblem
+from .protocols import Conditioned, check_conditions
 
 
 def is_conditioned(problem: Any) -> bool:

@@ -19,11 +19,14 @@ ENTRY_POINT_GROUP = "amorsyn.problems"
 
 INDEX = Path(__file__).parents[1] / "problems" / "index.toml"
 """The built-in problems and what ``amorsyn problems`` shows of them (read without importing them)."""
+ADAPTERS = "amorsyn.adapters.engibench"
+"""The adapter whose installed problems the registry lists (engibench:NAME), found by name as entry
+points are, so the contract imports no layer above it."""
 
 
 def _problem_error(message: str) -> Exception:
     # ProblemError lives beside AbstractProblem, whose module imports torch: only import it on failure
-    from .base import ProblemError
+    from ..errors import ProblemError
 
     return ProblemError(message)
 
@@ -63,7 +66,7 @@ def _available_builtins() -> dict[str, str]:
 def problem_references() -> dict[str, str]:
     """Registered problem names -> ``module:Class`` references: built-ins, the installed EngiBench
     problems (:mod:`amorsyn.adapters.engibench`), then entry points."""
-    from ..adapters.engibench import installed_references
+    installed_references = importlib.import_module(ADAPTERS).installed_references
 
     refs = {**_available_builtins(), **installed_references()}
     for ep in entry_points(group=ENTRY_POINT_GROUP):
@@ -119,7 +122,7 @@ def make_problem(name: str, **config: Any) -> AbstractProblem:
 def problem_cards() -> list[ProblemCard]:
     """Every registered problem's card, by name: built-ins from the index (no import), others from
     their classes (importing them)."""
-    from ..adapters.engibench import ADAPTED
+    ADAPTED = importlib.import_module(ADAPTERS).ADAPTED  # noqa: N806
 
     builtin = builtin_cards()
     for name, entry in ADAPTED.items():  # cards of their own: importing EngiBench takes seconds

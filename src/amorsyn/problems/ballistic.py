@@ -24,8 +24,9 @@ import torch
 from torch import Tensor, nn
 
 from ..config import Preset, load_presets
+from ..errors import ProblemError
 from ..nn.nets import BoxOutput, standardized_mlp
-from ..problem.base import AbstractProblem, ProblemError
+from ..problem.base import AbstractProblem
 
 ANGLE_EPS = 1e-3  # keep samples off the degenerate angles 0 and pi/2
 

@@ -10,7 +10,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from ..data.dataset import atomic_torch_save, atomic_write_text
+from ..data.files import atomic_torch_save, atomic_write_text
 from ..errors import CheckpointError as CheckpointError
 from ..problem.base import AbstractProblem
 from .environment import library_versions  # re-exported: checkpoints record it
@@ -40,10 +40,10 @@ def save_model(
 
     ``companion``: the surrogate an encoder was trained through, saved in ``run_dir/surrogate`` so
     the run is self-contained (ranking candidates and refining designs need it).
-    ``split``: the data split the model was trained on (:mod:`amorsyn.splits`), written into
+    ``split``: the data split the model was trained on (:mod:`amorsyn.data.splits`), written into
     ``run.json`` only, where ``amorsyn evaluate --model`` finds it.
     """
-    from .. import __version__
+    from .._version import __version__
     from ..problem.registry import problem_reference
 
     if role not in ROLES:
@@ -99,7 +99,8 @@ def read_checkpoint(path: Path, *, trust_legacy: bool = False) -> tuple[dict[str
     if meta["format"] == LEGACY_FORMAT and not trust_legacy:
         raise CheckpointError(
             f"{path} is in the old format {LEGACY_FORMAT}, whose description has no checksum; if you trust it, "
-            f"re-save it: python -c \"from amorsyn.runs import resave_checkpoint; resave_checkpoint('{path}')\""
+            "re-save it: python -c \"from amorsyn.store.checkpoints import resave_checkpoint; "
+            f"resave_checkpoint('{path}')\""
         )
     if meta["format"] == FORMAT and meta.get("meta_sha256") != meta_digest(meta):
         raise CheckpointError(f"{path} has been modified or damaged (its description does not match its checksum)")
@@ -200,150 +201,3 @@ def load_companion_surrogate(run_dir: Path, problem: AbstractProblem | None = No
     if not (path / COMPANION / MODEL_FILE).is_file():
         raise CheckpointError(f"{path} holds no surrogate beside its encoder; pass --surrogate RUN_DIR")
     return load_model(path / COMPANION, problem, role="surrogate")[0]
-
-
-SHIPPED = Path(__file__).parent / "shipped"
-
-
-def shipped_model(problem_name: str, role: str = "encoder") -> Path:
-    """The trained model that ships with amorsyn for a problem (see docs/shipped-models.md)."""
-    path = SHIPPED / problem_name / role / MODEL_FILE
-    if not path.is_file():
-        raise CheckpointError(f"amorsyn ships no {role} model for {problem_name!r}; pass --model RUN_DIR")
-    return path
-
-
-def shipped_names() -> list[str]:
-    """Names of the models that ship with amorsyn (folders of ``amorsyn/models``)."""
-    return sorted(p.name for p in SHIPPED.iterdir() if (p / "encoder" / MODEL_FILE).is_file())
-
-
-def resolve_model(model: str | None, problem_name: str, role: str = "encoder") -> Path:
-    """``--model``: a run directory or checkpoint, else the name of a shipped model; none: the
-    problem's default shipped model."""
-    if model is None:
-        return shipped_model(problem_name, role)
-    if Path(model).exists():
-        return Path(model)
-    if (SHIPPED / model / role / MODEL_FILE).is_file():
-        return SHIPPED / model / role / MODEL_FILE
-    raise CheckpointError(
-        f"no model checkpoint at {model}, nor a shipped model of that name (shipped: {', '.join(shipped_names())})"
-    )
-
-
-def format_weight(reg: float) -> str:
-    """A regularizer weight as it appears in directory names and tables (``0.05``, ``1.5``, ``1``)."""
-    return f"{reg:g}"
-
-
-class RunDir:
-    """Where everything of one reproduce directory lives: the public layout its readers rely on.
-
-    Layout::
-
-        ROOT/preset.json                          the preset the directory was made with
-        ROOT/data/                                dataset shards
-        ROOT/runs/seed-S/surrogate/               surrogate of a seed (shared by every weight)
-        ROOT/runs/seed-S/reg-R/METHOD/            a method's trained network (encoders, direct-learning)
-        ROOT/runs/ensembles/NAME.pt, NAME.json    an ensemble in training: resume file, member list
-        ROOT/parts/seed-S/reg-R/METHOD.json       true-simulator evaluation of one method (its part)
-        ROOT/parts/seed-S/reg-R/METHOD.KIND.npy   arrays beside it: theta, true_cost, surrogate_cost
-        ROOT/extra/seed-S/reg-R/NAME.json         an extra part (:class:`amorsyn.config.ExtraPart`):
-                                                  what it is, its metrics and timing
-        ROOT/extra/seed-S/reg-R/NAME.KIND.npy     arrays beside it: theta, u (true realizations), g
-                                                  (its goals), seconds (per goal)
-        ROOT/extra/seed-S/reg-R/NAME.partial.npz  a per-goal run in progress: theta, seconds so far
-        ROOT/results.json, ROOT/results.md, ROOT/figures/
-
-    Extra parts live apart from ``parts/`` so they never enter the method tables.
-    """
-
-    def __init__(self, root: Path | str):
-        self.root = Path(root)
-
-    def __repr__(self) -> str:
-        return f"RunDir({str(self.root)!r})"
-
-    @property
-    def data(self) -> Path:
-        return self.root / "data"
-
-    @property
-    def preset_file(self) -> Path:
-        return self.root / "preset.json"
-
-    @property
-    def results_json(self) -> Path:
-        return self.root / "results.json"
-
-    @property
-    def results_md(self) -> Path:
-        return self.root / "results.md"
-
-    @property
-    def figures(self) -> Path:
-        return self.root / "figures"
-
-    def model(self, seed: int, method: str, reg: float | None = None) -> Path:
-        """The run directory of a trained network; ``reg`` None for the seed's surrogate."""
-        base = self.root / "runs" / f"seed-{seed}"
-        return base / method if reg is None else base / f"reg-{format_weight(reg)}" / method
-
-    def has_model(self, seed: int, method: str, reg: float | None = None) -> bool:
-        return (self.model(seed, method, reg) / MODEL_FILE).is_file()
-
-    @property
-    def ensembles(self) -> Path:
-        return self.root / "runs" / "ensembles"
-
-    def part(self, seed: int, reg: float, method: str, kind: str = "json") -> Path:
-        """A part's file: its evaluation (``json``) or an array beside it (``theta.npy``, ...)."""
-        return self.root / "parts" / f"seed-{seed}" / f"reg-{format_weight(reg)}" / f"{method}.{kind}"
-
-    def has_part(self, seed: int, reg: float, method: str) -> bool:
-        return self.part(seed, reg, method).is_file()
-
-    def read_part(self, seed: int, reg: float, method: str) -> dict[str, Any] | None:
-        """A finished part's evaluation record, or None."""
-        path = self.part(seed, reg, method)
-        return json.loads(path.read_text()) if path.is_file() else None
-
-    def part_array(self, seed: int, reg: float, method: str, kind: str = "theta") -> Any:
-        """An array kept beside a part (``theta``, ``true_cost``, ``surrogate_cost``, ``primary``: each
-        goal's primary metric), or None."""
-        import numpy as np
-
-        path = self.part(seed, reg, method, f"{kind}.npy")
-        return np.load(path) if path.is_file() else None
-
-    def extra(self, seed: int, reg: float, name: str, kind: str = "json") -> Path:
-        """An extra part's file: its record (``json``), an array beside it (``theta.npy``, ``u.npy``,
-        ``g.npy``, ``seconds.npy``) or the progress of a per-goal run (``partial.npz``)."""
-        return self.root / "extra" / f"seed-{seed}" / f"reg-{format_weight(reg)}" / f"{name}.{kind}"
-
-    def has_extra(self, seed: int, reg: float, name: str) -> bool:
-        return self.extra(seed, reg, name).is_file()
-
-    def read_extra(self, seed: int, reg: float, name: str) -> dict[str, Any] | None:
-        """A finished extra part's record, or None."""
-        path = self.extra(seed, reg, name)
-        return json.loads(path.read_text()) if path.is_file() else None
-
-    def extra_array(self, seed: int, reg: float, name: str, kind: str) -> Any:
-        """An array of a finished extra part (``theta``, ``u``, ``g``, ``seconds``), or None."""
-        import numpy as np
-
-        if not self.has_extra(seed, reg, name):
-            return None
-        path = self.extra(seed, reg, name, f"{kind}.npy")
-        return np.load(path) if path.is_file() else None
-
-    def part_records(self) -> list[dict[str, Any]]:
-        """Every finished part's evaluation record, in path order."""
-        root = self.root / "parts"
-        return [json.loads(p.read_text()) for p in sorted(root.glob("seed-*/reg-*/*.json"))] if root.exists() else []
-
-
-TRAINING_STATE = "training-state.pt"
-"""Per-epoch resume file of a model being trained, beside where its checkpoint will be."""

@@ -92,7 +92,7 @@ def environment() -> dict[str, Any]:
     threads, torch's threads, CPU model and count, operating system. JSON-ready."""
     import torch
 
-    from .. import __version__
+    from .._version import __version__
 
     return {
         "amorsyn": __version__,

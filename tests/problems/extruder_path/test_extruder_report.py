@@ -8,7 +8,7 @@ import pytest
 
 from amorsyn.problems.extruder_path.problem import ExtruderPath
 from amorsyn.problems.extruder_path.shapes import SHAPES
-from amorsyn.store.checkpoints import RunDir
+from amorsyn.store.rundir import RunDir
 
 
 @pytest.mark.xdist_group("extruder-path-quick")  # the quick guard reads the same finished run

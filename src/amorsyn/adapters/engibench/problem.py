@@ -15,9 +15,9 @@ EngiBench's ``Problem`` has a design space, conditions, objectives, ``simulate(d
   reference method (``optimizer_designs``, which ``benchmarks/engibench_beams2d.py`` compares
   against; not a reproduce row, whose rows are timed by repeated calls).
 
-The networks are convolutional for a two-dimensional design (:mod:`amorsyn.convnets`; with
+The networks are convolutional for a two-dimensional design (:mod:`amorsyn.nn.convnets`; with
 ``architecture = {filter_radius = r, projection_beta = [b0, b1]}`` the decoder's designs are
-density-filtered and Heaviside-projected, :mod:`amorsyn.projection`) and MLPs otherwise;
+density-filtered and Heaviside-projected, :mod:`amorsyn.nn.projection`) and MLPs otherwise;
 ``architecture = {factory = "module:function"}`` in a preset replaces either with the user's own
 (called as ``function(problem, data, **rest)``).
 """
@@ -34,10 +34,11 @@ import torch
 from torch import Tensor, nn
 
 from ...config import Preset, load_presets
+from ...errors import ProblemError
 from ...nn.convnets import ConvDecoder, ConvSurrogate
 from ...nn.nets import BoxOutput, ConditionedMLP, standardized_mlp
 from ...nn.projection import FilteredProjection
-from ...problem.base import AbstractProblem, ProblemError
+from ...problem.base import AbstractProblem
 from ...problem.registry import resolve_reference
 from . import beams2d_fem
 

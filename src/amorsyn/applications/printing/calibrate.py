@@ -43,7 +43,7 @@ leave the fitted line unchanged. It was written by::
 
 Calibrating on it recovers l = 0.15, lambda_b = 0.05 (the test suite checks this).
 
-``amorsyn calibrate extruder-path`` runs :func:`calibrate_extruder` (``amorsyn.commands.CALIBRATIONS``).
+``amorsyn calibrate extruder-path`` runs :func:`calibrate_extruder` (``amorsyn.cli.commands.CALIBRATIONS``).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""``amorsyn plan``, the printing application's subcommand (registered in ``amorsyn.commands``).
+"""``amorsyn plan``, the printing application's subcommand (registered in ``amorsyn.cli.commands``).
 
 Only argparse at module level: ``amorsyn --help`` imports this module. The planner and its
 PyTorch, NumPy and problem are imported when the command runs.

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ...data.dataset import atomic_write_text
+from ...data.files import atomic_write_text
 from .profiles import PrinterProfile
 from .targets import UNITS
 

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ...data.dataset import atomic_write_text
+from ...data.files import atomic_write_text
 from .checks import check_on_printer, path_problem, placement
 from .drawings import DrawingPath, crossings, load_drawing, select_paths
 from .gcode import job_program, write_gcode

@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from ...data.dataset import atomic_write_text
+from ...data.files import atomic_write_text
 from .gcode import write_gcode
 from .plots import plot_plan
 from .targets import UNITS, check_target, read_target
@@ -66,7 +66,8 @@ def load_planner(
     from ...judge.refine import refined_method
     from ...problems.extruder_path.materials import MATERIALS
     from ...problems.extruder_path.problem import ExtruderPath
-    from ...store.checkpoints import SHIPPED, CheckpointError, load_companion_surrogate, load_model
+    from ...store.checkpoints import CheckpointError, load_companion_surrogate, load_model
+    from ...store.shipped import SHIPPED
 
     if model_dir is None:
         if material not in MATERIALS:

@@ -1,4 +1,4 @@
-"""``amorsyn serve``: the studio, a local web page on the shipped models (registered in ``amorsyn.commands``).
+"""``amorsyn serve``: the studio, a local web page on the shipped models (registered in ``amorsyn.cli.commands``).
 
 Only argparse and the standard library at module level: ``amorsyn --help`` imports this module.
 """

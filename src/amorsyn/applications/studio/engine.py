@@ -2,7 +2,7 @@
 what each endpoint computes. Nothing here knows HTTP; :mod:`.app` runs these functions off the
 event loop, at most :data:`WORKERS` at a time.
 
-Models are found by name among the shipped ones (``amorsyn.runs.shipped_names``): a client never
+Models are found by name among the shipped ones (``amorsyn.store.shipped.shipped_names``): a client never
 names a file. A model's problem is the one it was trained for with its evaluation options (the
 soft robot's paper cost; the printing planner's problem for the fiber encoders, as ``amorsyn plan``
 builds it).
@@ -75,7 +75,7 @@ class Engine:
     # ---- models -----------------------------------------------------------------------------------
     def model_names(self) -> list[str]:
         """The shipped models' names, read from the package once (every request checks a name)."""
-        from ...store.checkpoints import shipped_names
+        from ...store.shipped import shipped_names
 
         if self._names is None:
             self._names = shipped_names()
@@ -96,7 +96,8 @@ class Engine:
         from ...judge.evaluation import candidates_method, network_method
         from ...problem.registry import make_problem
         from ...problems.soft_robot.problem import SoftRobot
-        from ...store.checkpoints import SHIPPED, load_companion_surrogate, load_model
+        from ...store.checkpoints import load_companion_surrogate, load_model
+        from ...store.shipped import SHIPPED
         from ..printing.plan import load_planner
 
         directory = SHIPPED / name / "encoder"

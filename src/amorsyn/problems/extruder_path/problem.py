@@ -71,12 +71,13 @@ import torch
 from torch import Tensor, nn
 
 from ...config import Preset, load_presets
-from ...problem.base import AbstractProblem, ProblemError
+from ...errors import ProblemError
+from ...problem.base import AbstractProblem
 
 if TYPE_CHECKING:
     from ...config import ExtraPart
-    from ...problem.base import ReportSection
-    from ...store.checkpoints import RunDir
+    from ...problem.sections import ReportSection
+    from ...store.rundir import RunDir
 from . import geometry
 from .leash import LeashParams, lay_fibers, simulate_paths
 from .nets import HIDDEN, window_mlp

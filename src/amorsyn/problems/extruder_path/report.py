@@ -17,12 +17,12 @@ import numpy as np
 
 from ...config import STORED_DESIGNS, ExtraPart
 from ...formatting import fmt, mean_and_se
-from ...problem.base import PanelFigure, ReportSection
+from ...problem.sections import PanelFigure, ReportSection
 from .problem import DEFAULT_DO_WEIGHT, DO_WEIGHTS
 from .shapes import SHAPES
 
 if TYPE_CHECKING:
-    from ...store.checkpoints import RunDir
+    from ...store.rundir import RunDir
     from .problem import ExtruderPath
 
 # BFGS to gtol 1e-7 on 292 variables ends on precision loss after ~3,000 iterations (about 2 min per

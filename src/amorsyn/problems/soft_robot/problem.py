@@ -18,8 +18,9 @@ import torch
 from torch import Tensor, nn
 
 from ...config import Preset, load_presets
+from ...errors import ProblemError
 from ...nn.nets import BoxOutput, standardized_mlp
-from ...problem.base import AbstractProblem, ProblemError
+from ...problem.base import AbstractProblem
 from . import fem
 from .mesh import BOTTOM_MIDPOINT, TOP_MIDPOINT, make_mesh
 

@@ -1,0 +1,183 @@
+"""The optional protocols a problem may implement beside :class:`~amorsyn.problem.base.AbstractProblem`, found by
+``isinstance`` and checked by :func:`amorsyn.testing.check_problem`, and the calls the core makes through
+them (each returns the no-hook answer for a problem without the protocol).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import numpy as np
+from torch import Tensor
+
+from ..errors import ProblemError as ProblemError
+from .sections import PanelFigure as PanelFigure
+from .sections import ReportSection as ReportSection
+
+if TYPE_CHECKING:
+    from ..config import ExtraPart
+
+
+@runtime_checkable
+class Calibratable(Protocol):
+    """A problem that fits its own simulator to physical measurements (``amorsyn calibrate PROBLEM``).
+
+    ``calibrate`` reads the measurements file, writes the fitted parameters to ``out`` (a preset
+    file the problem's options accept) and returns a JSON-able summary, which the command prints.
+    Bad measurements raise ``ValueError`` with a one-line message.
+
+    A calibration that belongs to an application rather than to the problem (it needs code the
+    problem must not import) is registered for the problem instead: ``amorsyn.commands.CALIBRATIONS``.
+    """
+
+    def calibrate(self, measurements: Path, out: Path) -> dict[str, Any]: ...
+
+
+@runtime_checkable
+class DeploymentGoals(Protocol):
+    """A problem that can draw goals of a kind the method will meet in use but the data's goals do
+    not cover (extruder paths with sharp corners, say), for refinement rounds to re-simulate and
+    train on (``RefinementConfig.deployment``).
+
+    ``deployment_goals(n, rng)`` returns ``(n, *goal_shape)`` goals, the same for the same seed. A
+    problem offering several kinds takes a ``family`` keyword and names them in
+    ``deployment_families`` (a tuple of names, the first its default); one offering a single kind
+    has no such attribute.
+    """
+
+    def deployment_goals(self, n: int, rng: np.random.Generator, **family: str) -> np.ndarray: ...
+
+
+@runtime_checkable
+class TrueGradients(Protocol):
+    """A problem whose true simulator is also a differentiable torch map theta -> u (exact
+    sensitivities: an adjoint, autograd through a closed form): ``true-optimization`` (a reported
+    row, and the verified ladder's last rung) then runs per-goal BFGS through the physics itself.
+    ``true_realization_model()`` returns that map, or None where the problem's configuration has
+    none (the ball's simulator with drag, integrated numerically); its values must match
+    ``simulate`` and its gradients be finite (``check_problem`` compares them)."""
+
+    def true_realization_model(self) -> Callable[[Tensor], Tensor] | None: ...
+
+
+@runtime_checkable
+class ExtraParts(Protocol):
+    """A problem whose report section reads parts beyond the method tables.
+
+    ``extra_parts(preset_name)`` lists them (:class:`amorsyn.config.ExtraPart`): ``amorsyn
+    reproduce`` makes each once after a seed's parts and keeps its designs, true realizations and
+    goals (:meth:`amorsyn.runs.RunDir.extra`). ``goal_set(name, test)`` returns the goal sets they
+    name beyond ``"test"`` (the test split's evaluation goals), ``(n, *goal_shape)`` each;
+    ``goal_sets`` names them (a tuple).
+    """
+
+    goal_sets: tuple[str, ...]
+
+    def extra_parts(self, preset_name: str) -> list[ExtraPart]: ...
+
+    def goal_set(self, name: str, test: Any) -> np.ndarray: ...
+
+
+@runtime_checkable
+class Conditioned(Protocol):
+    """A problem part of whose goal conditions the physics: U(theta; c), c = ``conditions(g)``
+    (a load, a volume fraction). The surrogate is then ``surrogate(theta, c)``, a true-gradient map
+    ``realize(theta, c)``; data draw c with ``sample_conditions`` (stream 2 of a shard) and keep
+    it in the goals. Helpers that call either kind alike: :mod:`amorsyn.conditions`.
+
+    ``conditions(g)`` takes goals as an array or a tensor and returns ``(n, condition_dim)`` of
+    the same kind; ``simulate(theta, conditions)`` and ``goal(theta, u, rng, conditions)`` take
+    them as arrays ``(n, condition_dim)``.
+    """
+
+    condition_dim: int
+
+    def conditions(self, g: Any) -> Any: ...
+
+    def sample_conditions(self, n: int, rng: np.random.Generator) -> np.ndarray: ...
+
+
+@runtime_checkable
+class BoundedConditions(Protocol):
+    """A conditioned problem whose conditions have bounds of their own (an EngiBench volume
+    fraction in [0, 1]): ``condition_errors`` gives each row of ``(n, condition_dim)`` '' or why it
+    is out of bounds, and every way in (goals given to a command, generation, simulation, import)
+    refuses such rows. Problems without it take any finite conditions."""
+
+    def condition_errors(self, conditions: np.ndarray) -> list[str]: ...
+
+
+def check_conditions(problem: Any, conditions: np.ndarray | None, what: str = "goals") -> None:
+    """Raise a one-line :class:`ProblemError` if any row of ``conditions`` is out of the problem's bounds."""
+    name = problem.name
+    if conditions is None or not isinstance(problem, BoundedConditions) or not len(conditions):
+        return
+    errors = problem.condition_errors(np.asarray(conditions, dtype=np.float64))
+    bad = [i for i, e in enumerate(errors) if e]
+    if bad:
+        raise ProblemError(
+            f"{len(bad)} of {len(errors)} {what} have conditions outside {name}'s bounds "
+            f"(first: row {bad[0]}: {errors[bad[0]]})"
+        )
+
+
+@runtime_checkable
+class SimulatedSamples(Protocol):
+    """A problem whose data come with their true realizations (an optimizer's history: many designs
+    and objectives per condition): ``simulated_samples(n, rng)`` gives ``n`` rows of (theta, u,
+    conditions or None), which data generation stores as they are instead of simulating ``sample``'s."""
+
+    def simulated_samples(
+        self, n: int, rng: np.random.Generator
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]: ...
+
+
+def extra_parts(problem: Any, preset_name: str) -> list[ExtraPart]:
+    """The extra parts a problem's report reads for a preset (none where it offers none)."""
+    return list(problem.extra_parts(preset_name)) if isinstance(problem, ExtraParts) else []
+
+
+def goal_sets(problem: Any) -> tuple[str, ...]:
+    """Names of the goal sets a problem offers beyond ``"test"``."""
+    return tuple(problem.goal_sets or ()) if isinstance(problem, ExtraParts) else ()
+
+
+def goal_set(problem: Any, name: str, test: Any) -> np.ndarray:
+    """A named goal set: ``"test"`` is the evaluation goals of the test split ``test``; any other
+    name one of the problem's ``goal_sets``."""
+    if name == "test":
+        return problem.evaluation_goals(test)
+    if name not in goal_sets(problem):
+        raise ProblemError(
+            f"{type(problem).__name__} has no goal set {name!r} (has: test"
+            + "".join(f", {n}" for n in goal_sets(problem))
+            + ")"
+        )
+    return problem.goal_set(name, test)
+
+
+def deployment_families(problem: Any) -> tuple[str, ...]:
+    """The deployment-goal families a problem offers (empty: none, or one without a name)."""
+    return tuple(getattr(problem, "deployment_families", ()) or ())
+
+
+def true_realization_model(problem: Any) -> Callable[[Tensor], Tensor] | None:
+    """The problem's differentiable true simulator, or None where it (or its configuration) offers none."""
+    return problem.true_realization_model() if isinstance(problem, TrueGradients) else None
+
+
+@runtime_checkable
+class ReportSections(Protocol):
+    """A problem whose report (``results.md`` of ``amorsyn reproduce``) has a section of its own:
+    problem-specific tables or figures.
+
+    ``report_section(runs, preset_name, results)`` reads only: finished parts and extra parts
+    (:class:`ExtraParts`) through ``runs`` (the run directory, :class:`amorsyn.store.rundir.RunDir`)
+    and the aggregated ``results``; nothing is simulated or optimized there. It returns markdown, or
+    a :class:`amorsyn.problem.sections.ReportSection` whose figures (``PanelFigure`` data) the report
+    draws.
+    """
+
+    def report_section(self, runs: Any, preset_name: str, results: dict[str, Any]) -> Any: ...
