@@ -37,7 +37,7 @@ def calibrate_ballistic(problem, measurements, out):
 """
 
 ENTRY_POINTS = """
-[amorsyn.cli.commands]
+[amorsyn.commands]
 hello = hello_plugin:Hello
 grumble = hello_plugin:Grumble
 train = hello_plugin:Hello

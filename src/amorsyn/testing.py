@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 
+from .data.dataset import Dataset
 from .errors import ContractError as ContractError
 from .errors import ProblemError
 from .problem.base import AbstractProblem
@@ -49,7 +50,6 @@ def sample_dataset(problem: AbstractProblem, n: int, seed: int = 0) -> Dataset:
     One generator seeded with ``seed`` draws the designs, then (a conditioned problem's) the
     conditions, then the goals.
     """
-    from .data.dataset import Dataset
 
     rng = np.random.default_rng(seed)
     theta = problem.sample(n, rng)
@@ -198,7 +198,6 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     _check_success_test(problem, theta, u, g)
 
     # networks
-    from .data.dataset import Dataset
 
     dataset = Dataset(theta, u, g, np.arange(n))
     torch.manual_seed(seed)

@@ -4,7 +4,7 @@
 subcommand), ``help`` (its line in ``amorsyn --help``), ``add_arguments(parser)`` (declares its
 flags on the ``argparse`` subparser) and ``run(args) -> int`` (does the work; the exit status).
 ``amorsyn`` takes them from :data:`BUILTIN_COMMANDS` (the applications shipped with amorsyn, such as
-``plan``) and from the entry-point group ``amorsyn.cli.commands``, each entry a ``module:attribute``
+``plan``) and from the entry-point group ``amorsyn.commands``, each entry a ``module:attribute``
 naming a command object or a class whose no-argument instance is one::
 
     # pyproject.toml of your package

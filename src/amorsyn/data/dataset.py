@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import DataError
+from .shards import DIGESTS, ShardError, read_shard
 
 MANIFEST = "dataset.json"
 FORMAT = "amorsyn-dataset-1"
@@ -105,7 +106,6 @@ def load(directory: Path) -> Dataset:
     Raises:
         DataError: missing, foreign, incomplete or corrupt dataset, naming the file.
     """
-    from .shards import DIGESTS, ShardError, read_shard
 
     directory = Path(directory)
     manifest = read_manifest(directory)

@@ -17,16 +17,22 @@ from typing import Any
 
 import numpy as np
 
+from .._version import __version__
 from ..errors import DataError as DataError
 from ..errors import ProblemError
 from ..problem.base import AbstractProblem
 from ..problem.conditions import conditioned_goal, goal_conditions, simulate_under
 from ..problem.protocols import Conditioned, SimulatedSamples, check_conditions
+from ..problem.registry import problem_reference
+from ..progress import progress as progress_bar
 from .dataset import FORMAT, MANIFEST, read_manifest, shard_path, shard_sizes
+from .executors import capped_workers, check_workers, open_executor, run_all
 from .files import atomic_save_npy as atomic_save_npy
 from .files import atomic_torch_save as atomic_torch_save
 from .files import atomic_write_bytes as atomic_write_bytes
 from .files import atomic_write_text as atomic_write_text
+from .shards import DIGESTS, ShardError, WriterLock, read_shard, shard_identity
+from .shards import write_shard as write
 
 
 # ---- shards ------------------------------------------------------------------------------------
@@ -43,8 +49,6 @@ def write_shard(
 ) -> str:
     """Write shard ``k`` (samples ``start:``) of the dataset ``manifest`` atomically, in the layout
     :func:`load` reads; returns its SHA-256 for the manifest (:mod:`amorsyn.shards`)."""
-    from .shards import shard_identity
-    from .shards import write_shard as write
 
     identity = shard_identity(manifest, k, start, start + len(ok))
     arrays = {"theta": theta, "u": u, "g": g, "ok": ok, "errors": np.asarray(list(errors), dtype=str)}
@@ -120,8 +124,6 @@ def _limit_threads() -> None:
 # ---- generation --------------------------------------------------------------------------------
 def dataset_manifest(problem: AbstractProblem, n: int, seed: int, shard_size: int) -> dict[str, Any]:
     """What ``dataset.json`` records of a generated dataset (an imported one adds to it)."""
-    from .._version import __version__
-    from ..problem.registry import problem_reference
 
     return {
         "format": FORMAT,
@@ -146,7 +148,6 @@ def default_shard_size(n: int) -> int:
 
 def check_generate_arguments(n: Any, seed: Any, shard_size: Any, workers: Any) -> None:
     """Refuse settings that cannot make a dataset, before anything is written."""
-    from .executors import check_workers
 
     for flag, value, least in (("--n", n, 1), ("--seed", seed, 0), ("--shard-size", shard_size, 1)):
         if value is None and flag == "--shard-size":
@@ -180,9 +181,6 @@ def generate(
         ProblemError: the sampler draws designs outside ``design_bounds()``; checked on every
             shard's designs before anything is simulated or written.
     """
-    from ..progress import progress as progress_bar
-    from .executors import capped_workers, open_executor, run_all
-    from .shards import DIGESTS, WriterLock
 
     check_generate_arguments(n, seed, shard_size, workers)
     out = Path(out)
@@ -261,7 +259,6 @@ def generate(
 
 
 def _write_manifest(out: Path, manifest: dict[str, Any]) -> None:
-    from .shards import DIGESTS
 
     digests = manifest[DIGESTS]
     manifest[DIGESTS] = {name: digests[name] for name in sorted(digests)}  # the same file however the run went
@@ -273,7 +270,6 @@ def _verified_shards(
     problem: AbstractProblem, out: Path, manifest: dict[str, Any], sizes: list[int], starts: list[int]
 ) -> tuple[dict[str, str], list[int]]:
     """Digests of the shards already present that pass every check, and the shards to compute."""
-    from .shards import ShardError, read_shard
 
     digests: dict[str, str] = {}
     todo = []
@@ -333,7 +329,6 @@ def simulate_with_errors(
     goals: np.ndarray | None = None,
 ) -> tuple[np.ndarray, list[str]]:
     """:func:`simulate`, and each sample's simulator error ('' where it was simulated)."""
-    from .executors import capped_workers, check_workers, open_executor
 
     theta, conditions = np.asarray(theta), goal_conditions(problem, goals)
     check_workers(workers)

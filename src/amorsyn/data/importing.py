@@ -25,7 +25,7 @@ from . import splits
 from .dataset import MANIFEST, shard_sizes
 from .files import process_umask
 from .generation import dataset_manifest, default_shard_size, shard_rng, write_shard
-from .shards import DIGESTS
+from .shards import DIGESTS, load_npy
 
 GOAL_SEED = 0
 """Seed of the goal streams when goals are computed: shard k draws from ``shard_rng(0, k, 1)``, as
@@ -109,8 +109,6 @@ def _validated(check: Any, source: Any, what: str) -> np.ndarray:
     if not isinstance(source, (str, os.PathLike)):
         array = np.asarray(source)
     else:
-        from .shards import load_npy
-
         array = load_npy(Path(source), what)
     try:
         return check(array)

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SplitError as SplitError
+from .dataset import read_manifest
 
 PARTS = ("train", "val", "test")
 DEFAULT = "the default: 90/5/5 % by position"
@@ -153,7 +154,6 @@ def _count(c: Any) -> bool:
 
 def dataset_split(data_dir: Path) -> dict[str, Any] | None:
     """The split a dataset directory records, or None."""
-    from .dataset import read_manifest
 
     return read_manifest(Path(data_dir)).get("split")
 

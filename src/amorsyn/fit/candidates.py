@@ -22,6 +22,7 @@ from ..data.dataset import Dataset
 from ..nn.nets import frozen
 from ..problem.base import AbstractProblem
 from ..problem.conditions import realized
+from .optimize import clip_to_design_space, direct_optimize
 from .train import FitResult, batched_mean, dataset_tensors, fit_model, initial_model, module_on, training_device
 
 
@@ -148,7 +149,6 @@ def refine_candidates(
     problem: AbstractProblem, surrogate: nn.Module, g: np.ndarray, candidates: np.ndarray, steps: int
 ) -> tuple[np.ndarray, np.ndarray]:
     """``steps`` BFGS iterations through the surrogate from every candidate; re-ranked, best first."""
-    from .optimize import clip_to_design_space, direct_optimize
 
     n, k = candidates.shape[:2]
     flat = clip_to_design_space(problem, candidates.reshape(n * k, *candidates.shape[2:]))

@@ -13,6 +13,7 @@ from torch import Tensor, nn
 from ..nn.nets import as_float64, frozen
 from ..problem.base import AbstractProblem
 from ..problem.conditions import realized
+from ..progress import progress as bar
 
 
 @dataclass(frozen=True)
@@ -62,7 +63,6 @@ def direct_optimize(
         method: passed to ``scipy.optimize.minimize`` (the paper's BFGS).
         progress: show a tqdm progress bar over the goals.
     """
-    from ..progress import progress as bar
 
     realize, goals, start = _setup(problem, realize, g, theta0)
     start = start.numpy()

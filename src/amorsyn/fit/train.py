@@ -23,6 +23,7 @@ from ..data.files import atomic_torch_save
 from ..nn.nets import frozen
 from ..problem.base import AbstractProblem
 from ..problem.conditions import realized
+from ..progress import progress as progress_bar
 
 
 @dataclass
@@ -181,7 +182,6 @@ def train_loop(
     Returns:
         The members' histories and best epochs, and the seconds spent (over all resumed runs).
     """
-    from ..progress import progress as progress_bar
 
     device = training_device(config)
     stacked = seeds is not None

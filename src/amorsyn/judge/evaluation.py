@@ -24,13 +24,15 @@ import numpy as np
 import torch
 from torch import nn
 
-from ..data import dataset as data
+from ..data import generation
 from ..errors import ProblemError
+from ..fit.candidates import ranked_candidates
 from ..fit.optimize import clip_to_design_space, direct_optimize, direct_optimize_batched
 from ..nn.nets import predict
 from ..problem.base import AbstractProblem
 from ..problem.conditions import condition_args
 from ..problem.protocols import true_realization_model
+from ..progress import progress as bar
 
 Synthesize = Callable[[np.ndarray], np.ndarray]
 """Everything evaluation knows about a method: goals ``(n, *goal_shape)`` -> designs."""
@@ -170,7 +172,6 @@ def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 1
 
 def candidates_method(problem: AbstractProblem, model: nn.Module, surrogate: nn.Module) -> Synthesize:
     """The best-ranked (lowest surrogate cost) candidate of a multi-head encoder."""
-    from ..fit.candidates import ranked_candidates
 
     def synthesize(g: np.ndarray) -> np.ndarray:
         return ranked_candidates(problem, model, surrogate, g)[0][:, 0]
@@ -218,8 +219,6 @@ def evaluate(
         theta = synthesize(goals)
         throughput = len(goals) / max(time.perf_counter() - t0, 1e-12)
     else:
-        from ..progress import progress as bar
-
         synthesize(goals[:1])  # warm-up
         t0 = time.perf_counter()
         theta = np.concatenate(
@@ -258,7 +257,7 @@ def judge(
 ) -> Evaluation:
     """Score designs already made (and timed) for ``goals``: re-simulate them with the true U and,
     with ``surrogate``, also report what it predicts for them."""
-    u, errors = data.simulate_with_errors(problem, theta, workers=workers, scheduler=scheduler, goals=goals)
+    u, errors = generation.simulate_with_errors(problem, theta, workers=workers, scheduler=scheduler, goals=goals)
     primary = per_goal_primary(problem, theta, u, goals)
     result = Evaluation(
         score(problem, theta, u, goals),
@@ -391,7 +390,7 @@ def best_of_k(
     n, k = candidates.shape[:2]
     flat = clip_to_design_space(problem, np.asarray(candidates, dtype=np.float64).reshape(n * k, *candidates.shape[2:]))
     repeated = np.repeat(goals, k, axis=0)
-    u = data.simulate(problem, flat, goals=repeated)
+    u = generation.simulate(problem, flat, goals=repeated)
     keys = verdict_keys(problem, flat, u, repeated, tolerance=tolerance).reshape(n, k, 3)
     choice = np.array([np.lexsort(keys[i].T[::-1])[0] for i in range(n)])
     rows = {"first": np.arange(n) * k, "best_of_k": np.arange(n) * k + choice}

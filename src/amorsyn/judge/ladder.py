@@ -45,7 +45,7 @@ import scipy.optimize
 import torch
 from torch import Tensor, nn
 
-from ..data import dataset as data
+from ..data import generation
 from ..fit.optimize import clip_to_design_space, direct_optimize
 from ..nn.nets import as_float64, frozen
 from ..problem.base import AbstractProblem
@@ -184,7 +184,7 @@ class Ladder:
         """True realizations of designs, one per row of ``rows`` (goal indices), each counted; the
         first simulator error of each goal is kept."""
         np.add.at(self.sims, rows, 1)
-        u, errors = data.simulate_with_errors(self.problem, theta, goals=self.goals[rows])
+        u, errors = generation.simulate_with_errors(self.problem, theta, goals=self.goals[rows])
         for i, error in zip(rows, errors, strict=True):
             if error:
                 self.failed_sims[i] += 1

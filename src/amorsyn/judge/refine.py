@@ -28,7 +28,7 @@ import torch
 from torch import nn
 
 from ..config import RefinementConfig
-from ..data import dataset as datamod
+from ..data import generation
 from ..data.dataset import Dataset
 from ..errors import ProblemError
 from ..fit.optimize import clip_to_design_space, direct_optimize
@@ -214,7 +214,7 @@ def _simulate_designs(
     the simulations run and how many failed. ``keep_hardest`` > 0 keeps only the goals where the
     designs' true cost is highest."""
     theta = clip_to_design_space(problem, network_method(encoder)(goals))
-    u = datamod.simulate(problem, theta, workers=workers, scheduler=scheduler, goals=goals)
+    u = generation.simulate(problem, theta, workers=workers, scheduler=scheduler, goals=goals)
     ok = problem.simulated_rows(u)
     theta, u, goals = theta[ok], u[ok], goals[ok]
     if keep_hardest:
@@ -290,7 +290,7 @@ def corrected_designs(
     objective = problem.refinement_problem()
     base = frozen(as_float64(surrogate)) if isinstance(surrogate, nn.Module) else surrogate
     theta = np.array(theta, dtype=np.float64)
-    u = datamod.simulate(problem, theta, goals=g)
+    u = generation.simulate(problem, theta, goals=g)
     cost, goal_cost = _true_costs(objective, theta, u, g)
     conditions = condition_args(problem, torch.as_tensor(np.asarray(g, dtype=np.float64)))
     proposal, fresh = theta.copy(), np.ones(len(g), dtype=bool)
@@ -310,7 +310,7 @@ def corrected_designs(
                     method=method,
                 ).theta[0]
         trial = theta + step * (proposal - theta)
-        u_trial = datamod.simulate(problem, trial, goals=g)
+        u_trial = generation.simulate(problem, trial, goals=g)
         cost_trial, goal_trial = _true_costs(objective, trial, u_trial, g)
         # lower objective, and no worse on the goal term: a step whose gain is all regularizer
         # (a smoother extruder path laying a fiber further from the target) is no correction

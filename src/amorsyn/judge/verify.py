@@ -24,7 +24,9 @@ import numpy as np
 from torch import nn
 
 from ..errors import ProblemError
+from ..fit.candidates import CandidateEncoder, ranked_candidates
 from ..problem.base import AbstractProblem
+from ..progress import progress as bar
 from .evaluation import network_method, per_goal_cost, per_goal_primary, success_test, tails
 from .ladder import RUNGS, Ladder, RungSettings, available_rungs
 
@@ -182,7 +184,6 @@ def encoder_candidates(
 ) -> np.ndarray:
     """The encoder's designs as ``(n, K, *design_shape)``, best first: a multi-head encoder's heads
     ranked by the surrogate's cost (in head order without one), a single design otherwise."""
-    from ..fit.candidates import CandidateEncoder, ranked_candidates
 
     if isinstance(encoder, CandidateEncoder):
         if surrogate is not None:
@@ -258,11 +259,9 @@ def synthesize_verified(
         settings: how hard each rung tries (:class:`amorsyn.judge.ladder.RungSettings`).
         progress: a progress bar per rung.
     """
-    from ..progress import progress as bar
 
     goals = problem.check_goals(goals)
     settings = settings or RungSettings()
-    from ..fit.candidates import CandidateEncoder
 
     multi = isinstance(encoder, CandidateEncoder) and encoder.k > 1
     rungs = check_ladder(

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from ..formatting import fmt
+from ..store.environment import summary
 
 DEFAULT_THRESHOLD = 3.0
 """|z| above which a row disagrees (``--compare-threshold``)."""
@@ -141,7 +142,6 @@ def comparison_lines(
     results: dict[str, Any], reference: dict[str, Any], rows: list[Comparison], threshold: float
 ) -> list[str]:
     """The printed comparison: a table of every row with its z and verdict, then a summary line."""
-    from ..store.environment import summary
 
     several = len(tables(results)) > 1
     lines = [

@@ -8,10 +8,12 @@ from typing import TYPE_CHECKING
 
 from ..config import finite_or_null
 from ..data.files import atomic_write_text
+from ..fit.ensemble import Member, fit_ensemble
 from ..store.rundir import format_weight
 from .base import ReproductionBase
-from .jobs import EvaluatePart, Job, TrainEnsemble, TrainSurrogate
+from .jobs import EvaluatePart, Job, TrainEnsemble, TrainSurrogate, TrueOptimization
 from .methods import ablation_weights
+from .networks import save_fit
 
 if TYPE_CHECKING:
     pass
@@ -46,8 +48,6 @@ class EnsembleTraining(ReproductionBase):
     def train_ensemble(self, method: str, keys: Sequence[tuple[int, float]]) -> None:
         """Fit the networks of one method at these (seed, weight) pairs as one ensemble; save each
         where a lone fit would have been saved (so the evaluation parts load it)."""
-        from ..fit.ensemble import Member, fit_ensemble
-        from .networks import save_fit
 
         preset, table = self.preset, self.method_table()
         members, roles = [], set()
@@ -103,7 +103,6 @@ class EnsembleTraining(ReproductionBase):
         each finished ensemble's parts are evaluated next, and the parts that need no trained
         network (per-goal optimization, lookups, true-optimization) fill the cores meanwhile, so
         no core idles and no finished network waits behind hours of per-goal optimization."""
-        from .jobs import TrueOptimization
 
         self.run_jobs([TrainSurrogate(s) for s in seeds if not self.runs.has_model(s, "surrogate")])
         jobs: list[Job] = [

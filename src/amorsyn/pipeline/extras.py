@@ -24,6 +24,8 @@ import numpy as np
 
 from ..config import STORED_DESIGNS, ExtraPart, as_record, finite_or_null
 from ..data.files import atomic_save_npy, atomic_write_bytes, atomic_write_text
+from ..fit.optimize import clip_to_design_space
+from ..judge.evaluation import judge
 from ..problem.protocols import extra_parts, goal_set
 from ..store.environment import environment, library_versions
 from .base import ReproductionBase
@@ -82,8 +84,6 @@ class ExtraPartRuns(ReproductionBase):
 
     def evaluate_extra(self, seed: int, extra: ExtraPart) -> dict[str, Any] | None:
         """Make and judge one extra part once (None: it waits for its ``best_of`` parts)."""
-        from ..fit.optimize import clip_to_design_space
-        from ..judge.evaluation import judge
 
         runs, reg = self.runs, self.default_reg
         done = runs.read_extra(seed, reg, extra.name)

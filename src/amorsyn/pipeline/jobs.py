@@ -12,7 +12,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ..data.executors import available_cores
+from ..data.executors import available_cores, exit_with_parent
 
 
 @dataclass(frozen=True)
@@ -91,8 +91,6 @@ def run_jobs(
     import multiprocessing as mp
     import os
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
-    from ..data.executors import exit_with_parent
 
     # our own queue rather than the pool's: follow-ups must overtake jobs submitted earlier
     with ProcessPoolExecutor(

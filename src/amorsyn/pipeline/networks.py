@@ -7,8 +7,18 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from ..config import TrainConfig
-from ..judge.evaluation import BATCHED_OPTIMIZATION_TIMING_REPEATS, network_method
+from ..fit.candidates import fit_candidates, ranked_candidates
+from ..fit.train import fit_direct, fit_encoder, fit_surrogate
+from ..judge.evaluation import (
+    BATCHED_OPTIMIZATION_TIMING_REPEATS,
+    candidates_method,
+    nearest_neighbour_method,
+    network_method,
+    optimization_method,
+)
+from ..judge.refine import refine_with_true_simulations, refined_method
 from ..problem.base import AbstractProblem
+from ..store.checkpoints import load_model, save_model
 from ..store.environment import environment
 from ..store.rundir import TRAINING_STATE
 from .base import ReproductionBase
@@ -23,8 +33,6 @@ class NetworkBuilding(ReproductionBase):
 
     # ---- networks -------------------------------------------------------------------------------
     def train(self, problem: AbstractProblem, role: str, config: TrainConfig, run_dir: Path, surrogate: Any = None):
-        from ..fit.train import fit_direct, fit_encoder, fit_surrogate
-        from ..store.checkpoints import load_model
 
         if (run_dir / "model.pt").exists():
             return load_model(run_dir, problem)[0]
@@ -47,8 +55,6 @@ class NetworkBuilding(ReproductionBase):
         return self.train(self.problem(), "surrogate", cfg, self.runs.model(seed, "surrogate"))
 
     def train_candidates(self, problem: AbstractProblem, seed: int, reg: float, surrogate: Any):
-        from ..fit.candidates import fit_candidates
-        from ..store.checkpoints import load_model, save_model
 
         k = self.preset.candidates
         run_dir = self.runs.model(seed, f"encoder-candidates{k}", reg)
@@ -74,8 +80,6 @@ class NetworkBuilding(ReproductionBase):
 
     def refined(self, seed: int, reg: float, surrogate: Any):
         """(surrogate, encoder) after the preset's refinement rounds, trained once and then loaded."""
-        from ..judge.refine import refine_with_true_simulations
-        from ..store.checkpoints import load_model, save_model
 
         run_dir = self.runs.model(seed, "encoder-refined", reg)
         problem = self.encoder_problem(reg)
@@ -139,8 +143,6 @@ class NetworkBuilding(ReproductionBase):
         minimize (default: the preset's at ``reg``); ``optimize``: its BFGS options (default: the
         preset's). Networks are trained and loaded at ``reg`` either way.
         """
-        from ..judge.evaluation import candidates_method, nearest_neighbour_method, optimization_method
-        from ..judge.refine import refined_method
 
         preset = self.preset
         problem = self.problem(reg) if problem is None else problem
@@ -200,7 +202,6 @@ class NetworkBuilding(ReproductionBase):
         if kind == "candidates":
             sur = self.refined(seed, reg, surrogate)[0] if method.refined_surrogate else surrogate
             model = self.train_candidates(self.encoder_problem(reg), seed, reg, sur)
-            from ..fit.candidates import ranked_candidates
 
             return MethodSpec(
                 candidates_method(problem, model, sur),
@@ -222,7 +223,6 @@ def save_fit(
     **history: Any,
 ) -> None:
     """Save a fitted model where its parts load it, with its schedule, history and data split."""
-    from ..store.checkpoints import save_model
 
     save_model(
         run_dir,

@@ -19,6 +19,8 @@ from ..judge.exploitation import describe
 from ..problem.base import AbstractProblem
 from ..problem.conditions import goal_conditions, simulate_under
 from ..problem.protocols import ReportSections
+from ..store.environment import summary
+from .methods import report_order
 
 if TYPE_CHECKING:
     from . import Reproduction
@@ -137,7 +139,6 @@ def tails_table(methods: dict[str, dict[str, Any]]) -> str:
 
 def environment_lines(results: dict[str, Any]) -> list[str]:
     """Where the parts were made: one line per distinct environment (:mod:`amorsyn.store.environment`)."""
-    from ..store.environment import summary
 
     made = results.get("part_environments") or []
     if not made:
@@ -340,7 +341,6 @@ def write_figures(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
 def error_distribution_figure(repro: Reproduction, problem: AbstractProblem) -> list[Path]:
     """The sorted per-goal errors of every part of the first seed at the default weight that kept
     them (``METHOD.primary.npy``), in report order; no figure when none did (older parts)."""
-    from .methods import report_order
 
     folder = repro.runs.part(repro.preset.seeds[0], repro.default_reg, "any").parent
     table = repro.method_table()

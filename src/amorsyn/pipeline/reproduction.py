@@ -17,12 +17,14 @@ import numpy as np
 
 from ..config import ADDITIVE_SETTINGS, finite_or_null, migrate_record, preset_record, without_runtime
 from ..data import dataset as datamod
+from ..data import generation
 from ..data.dataset import Dataset
 from ..data.files import atomic_save_npy, atomic_write_text
-from ..judge.evaluation import Evaluation, best_of_k, evaluate, judge
+from ..judge.evaluation import Evaluation, best_of_k, evaluate, judge, optimization_method
 from ..judge.exploitation import SURROGATE_ROUTE_KINDS, exploitation
 from ..problem.base import AbstractProblem
 from ..problem.protocols import true_realization_model
+from ..problem.registry import make_problem, problem_class
 from ..store.environment import environment, library_versions
 from ..store.rundir import RunDir, format_weight
 from . import aggregate as agg
@@ -31,6 +33,8 @@ from .extras import ExtraPartRuns
 from .jobs import EvaluatePart, Job, RunSeed, TrainEnsemble, TrainSurrogate, TrueOptimization, run_jobs
 from .methods import TRUE_OPTIMIZATION, Method, MethodSpec, ablation_weights, method_table
 from .networks import NetworkBuilding
+from .report import write_report
+from .status import status
 
 
 def write_json(path: Path, obj: Any) -> None:
@@ -66,7 +70,6 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
         device: str = "cpu",
         log: Callable[[str], None] = print,
     ):
-        from ..problem.registry import problem_class
 
         cls = problem_class(problem_name)
         if preset_name not in cls.presets:
@@ -85,7 +88,6 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
         (:mod:`amorsyn.data.splits`), so ``amorsyn evaluate --model`` judges on the same test rows."""
 
     def problem(self, reg_weight: float | None = None, **extra: Any) -> AbstractProblem:
-        from ..problem.registry import make_problem
 
         options = {**self.preset.problem_options, **self.overrides, **extra}
         if reg_weight is not None:
@@ -147,7 +149,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
         """The datasets of ``seeds`` (None: every seed of the preset), each generated once."""
         dirs = {self.data_dir(s): self.preset.data_seed_for(s) for s in (seeds or self.preset.seeds)}
         for out, data_seed in dirs.items():
-            summary = datamod.generate(
+            summary = generation.generate(
                 self.problem(),
                 self.preset.n_samples,
                 out,
@@ -292,7 +294,6 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
 
     def true_optimization(self, reg_filter: Sequence[float] | None = None) -> None:
         """The physical reference: BFGS through the true simulator, where the problem has gradients."""
-        from ..judge.evaluation import optimization_method
 
         for reg in self.wanted_weights(reg_filter):
             problem = self.problem(reg)
@@ -336,7 +337,6 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
 
     def status(self) -> list[dict[str, Any]]:
         """Every part of the preset and where it stands (see :func:`amorsyn.pipeline.status.status`)."""
-        from .status import status
 
         return status(self)
 
@@ -368,7 +368,6 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
             "part_environments": agg.environments(self.parts()),
         }
         write_json(self.runs.results_json, results)
-        from .report import write_report
 
         write_report(self, problem, results)
         return results

@@ -12,6 +12,8 @@ from importlib.metadata import entry_points
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from ..errors import ProblemError
+
 if TYPE_CHECKING:
     from .base import AbstractProblem
 
@@ -25,9 +27,6 @@ points are, so the contract imports no layer above it."""
 
 
 def _problem_error(message: str) -> Exception:
-    # ProblemError lives beside AbstractProblem, whose module imports torch: only import it on failure
-    from ..errors import ProblemError
-
     return ProblemError(message)
 
 
@@ -92,7 +91,7 @@ def resolve_reference(ref: str, error: Callable[[str], Exception], what: str = "
 
 
 def _import(ref: str) -> type[AbstractProblem]:
-    from .base import AbstractProblem
+    from .base import AbstractProblem  # imports torch: not for `amorsyn problems` or --help
 
     cls = resolve_reference(ref, _problem_error, "problem")
     if not (isinstance(cls, type) and issubclass(cls, AbstractProblem)):

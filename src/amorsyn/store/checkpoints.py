@@ -10,9 +10,12 @@ from typing import Any
 import torch
 from torch import nn
 
+from .._version import __version__
 from ..data.files import atomic_torch_save, atomic_write_text
 from ..errors import CheckpointError as CheckpointError
+from ..fit.candidates import make_candidate_encoder
 from ..problem.base import AbstractProblem
+from ..problem.registry import make_problem, problem_reference
 from .environment import library_versions  # re-exported: checkpoints record it
 
 FORMAT = "amorsyn-checkpoint-2"
@@ -43,8 +46,6 @@ def save_model(
     ``split``: the data split the model was trained on (:mod:`amorsyn.data.splits`), written into
     ``run.json`` only, where ``amorsyn evaluate --model`` finds it.
     """
-    from .._version import __version__
-    from ..problem.registry import problem_reference
 
     if role not in ROLES:
         raise ValueError(f"role must be one of {ROLES}, got {role!r}")
@@ -99,7 +100,7 @@ def read_checkpoint(path: Path, *, trust_legacy: bool = False) -> tuple[dict[str
     if meta["format"] == LEGACY_FORMAT and not trust_legacy:
         raise CheckpointError(
             f"{path} is in the old format {LEGACY_FORMAT}, whose description has no checksum; if you trust it, "
-            "re-save it: python -c \"from amorsyn.store.checkpoints import resave_checkpoint; "
+            're-save it: python -c "from amorsyn.store.checkpoints import resave_checkpoint; '
             f"resave_checkpoint('{path}')\""
         )
     if meta["format"] == FORMAT and meta.get("meta_sha256") != meta_digest(meta):
@@ -149,7 +150,6 @@ def load_model(
 
     If ``problem`` is given, the checkpoint must belong to a problem of the same name.
     """
-    from ..problem.registry import make_problem, problem_reference
 
     meta, state = read_checkpoint(path)
     roles = (role,) if isinstance(role, str) else role
@@ -185,8 +185,6 @@ def build_model(problem: AbstractProblem, role: str, architecture: dict[str, Any
         return problem.make_surrogate(data, **arch)
     k = arch.pop("candidates", None)
     if k is not None:
-        from ..fit.candidates import make_candidate_encoder
-
         return make_candidate_encoder(problem, data, int(k), **arch)
     return problem.make_encoder(data, **arch)
 

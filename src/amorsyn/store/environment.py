@@ -16,6 +16,8 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+from .._version import __version__
+
 ENVIRONMENT_FILE = "environment.json"
 """The environment record beside a trained model's ``model.pt`` in a reproduce directory."""
 
@@ -91,8 +93,6 @@ def environment() -> dict[str, Any]:
     """The record: package version and source commit, Python, library versions, BLAS and its
     threads, torch's threads, CPU model and count, operating system. JSON-ready."""
     import torch
-
-    from .._version import __version__
 
     return {
         "amorsyn": __version__,

@@ -40,6 +40,7 @@ from ...nn.nets import BoxOutput, ConditionedMLP, standardized_mlp
 from ...nn.projection import FilteredProjection
 from ...problem.base import AbstractProblem
 from ...problem.registry import resolve_reference
+from ...progress import progress as bar
 from . import beams2d_fem
 
 
@@ -229,7 +230,6 @@ class EngiBenchProblem(AbstractProblem):
     def optimizer_designs(self, g: np.ndarray, max_iter: int | None = None, *, progress: bool = False) -> np.ndarray:
         """The reference method: EngiBench's optimizer run for each goal's conditions (``max_iter``:
         its iteration limit, default the problem's). ``progress``: a progress bar over the goals."""
-        from ...progress import progress as bar
 
         conditions = np.asarray(self.conditions(np.asarray(g)))
         steps = bar(conditions, desc="EngiBench optimizer", unit="condition", disable=not progress)
@@ -245,7 +245,6 @@ class EngiBenchProblem(AbstractProblem):
         """EngiBench's optimizer warm-started from each design, stopped after at most ``simulations``
         true simulations (its warm start's and one per iteration); (designs, simulations each used:
         fewer where it converged first). ``progress``: a progress bar over the designs."""
-        from ...progress import progress as bar
 
         iterations = simulations - self.warm_start_solves
         if iterations < 1:

@@ -58,6 +58,7 @@ import numpy as np
 
 from amorsyn.problems.extruder_path.leash import FIBER_LIMIT, LeashParams, lay_fibers
 
+from ...problems.extruder_path.materials import save_preset
 from .sine_limits import check_representable
 
 __all__ = [
@@ -476,7 +477,6 @@ def _local_spacing(axis: np.ndarray, i: int) -> float:
 
 def calibrate_extruder(problem, measurements: str | Path, out: str | Path) -> dict:
     """Fit the leash of an ``ExtruderPath`` (keeping its d and fiber limit), write the preset TOML ``out``."""
-    from amorsyn.problems.extruder_path.materials import save_preset
 
     measurements, out = Path(measurements), Path(out)
     result = calibrate(

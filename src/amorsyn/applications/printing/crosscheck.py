@@ -25,6 +25,8 @@ from amorsyn.problems.extruder_path.bullet import (
 from amorsyn.problems.extruder_path.geometry import chamfer_distance as chamfer
 from amorsyn.problems.extruder_path.leash import LaidFiber, LeashParams, lay_fibers
 
+from ...progress import progress as progress_bar
+
 __all__ = ["chamfer", "cross_check", "fit_leash_to_bullet", "lay_bullet_fibers"]
 
 _FREE_LENGTHS = tuple(round(0.02 * i, 10) for i in range(1, 16))  # 0.02 ... 0.30
@@ -51,7 +53,6 @@ def lay_bullet_fibers(
         params: Bullet parameters.
         progress: a progress bar over the paths (a Bullet print takes seconds to minutes).
     """
-    from ...progress import progress as progress_bar
 
     fibers: list[LaidFiber | None] = []
     for path in progress_bar(_as_path_list(paths), desc="Bullet paths", unit="path", disable=not progress):

@@ -36,6 +36,9 @@ from typing import Any
 import numpy as np
 
 from ...data.files import atomic_write_text
+from ...problems.extruder_path import geometry
+from ...problems.extruder_path.materials import load_material
+from ...progress import progress as progress_bar
 from .checks import check_on_printer, path_problem, placement
 from .drawings import DrawingPath, crossings, load_drawing, select_paths
 from .gcode import job_program, write_gcode
@@ -99,15 +102,12 @@ def plan_job(
         ValueError: a bad drawing, selection, placement, profile or model, no path left to lay,
             or (``strict``) a path that cannot be laid: one line.
     """
-    from ...progress import progress as progress_bar
 
     t_start = time.perf_counter()
     if refine_steps < 0 or corrections < 0 or (corrections and not refine_steps):
         raise ValueError(
             f"refine_steps must be >= 0 and corrections need refine_steps > 0, got {refine_steps}, {corrections}"
         )
-    from ...problems.extruder_path import geometry
-    from ...problems.extruder_path.materials import load_material
     from ...problems.extruder_path.problem import uniform_resample
 
     # a job of seconds: a bar on a terminal, nothing in a log
@@ -345,7 +345,6 @@ def list_drawing(
     """The paths of a drawing as read, without planning: per path its name, layers, whether it is
     closed, its length (mm) and points, and why it would be skipped (None: it would be planned);
     then the elements skipped while reading."""
-    from ...problems.extruder_path.materials import load_material
 
     profile = load_profile(printer)
     params = load_material(str(material))

@@ -36,6 +36,12 @@ from typing import Any
 import numpy as np
 
 from ...data.files import atomic_write_text
+from ...judge.evaluation import candidates_method, network_method
+from ...judge.refine import refined_method
+from ...problems.extruder_path import geometry
+from ...problems.extruder_path.materials import MATERIALS, load_material
+from ...store.checkpoints import CheckpointError, load_companion_surrogate, load_model
+from ...store.shipped import SHIPPED
 from .gcode import write_gcode
 from .plots import plot_plan
 from .targets import UNITS, check_target, read_target
@@ -62,12 +68,7 @@ def load_planner(
     companion surrogate; ``refine_steps`` adds BFGS steps through that surrogate, ``corrections``
     K repeats them K times, each checked and corrected by laying the fiber with ``simulator``.
     """
-    from ...judge.evaluation import candidates_method, network_method
-    from ...judge.refine import refined_method
-    from ...problems.extruder_path.materials import MATERIALS
     from ...problems.extruder_path.problem import ExtruderPath
-    from ...store.checkpoints import CheckpointError, load_companion_surrogate, load_model
-    from ...store.shipped import SHIPPED
 
     if model_dir is None:
         if material not in MATERIALS:
@@ -139,8 +140,6 @@ def plan(
         raise ValueError(
             f"corrections must be >= 0 and need refine_steps > 0, got {corrections} with refine_steps {refine_steps}"
         )
-    from ...problems.extruder_path import geometry
-    from ...problems.extruder_path.materials import load_material
     from ...problems.extruder_path.problem import uniform_resample
 
     raw = read_target(target, units) if isinstance(target, (str, Path)) else np.asarray(target, dtype=np.float64)

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...pipeline.report import pyplot
 from .targets import UNITS
 
 _SCATTER_SPACING_UNITS = 0.01  # model units between the fiber points drawn (halved below)
@@ -28,7 +29,6 @@ def plot_plan(
     distance to the target; every array ``(k, 2)`` in ``units``, the Chamfer distances too."""
     from scipy.spatial import KDTree
 
-    from ...pipeline.report import pyplot
     from ...problems.extruder_path.problem import fiber_points
 
     plt = pyplot()
@@ -69,8 +69,6 @@ def plot_job(
     bed's origin through the paths in printing order (numbered)."""
     from matplotlib.patches import Rectangle
 
-    from ...pipeline.report import pyplot
-
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, max(3.0, min(10.0, 7 * bed[1] / bed[0]))))
     ax.add_patch(Rectangle((0, 0), bed[0], bed[1], fill=False, color="0.6", lw=1))
@@ -105,7 +103,6 @@ def plot_job_paths(
     ``chamfers`` the (unplanned, planned) Chamfer distances. The cells share one set of axes: a
     figure of many small axes takes seconds to draw.
     """
-    from ...pipeline.report import pyplot
 
     plt = pyplot()
     n = len(plans)

@@ -43,8 +43,10 @@ from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.routing import Mount, Route
 from starlette.staticfiles import StaticFiles
 
+from ..printing.profiles import shipped_profiles
 from . import validation as v
 from .engine import LIGHT_WORKERS, WORKERS, Engine, VerifyBudget
+from .fiber import describe_printers, load_printer, plan_points, read_upload
 from .guard import LoopbackGuard
 
 STATIC = Path(__file__).parent / "static"
@@ -123,7 +125,6 @@ def create_app(engine: Engine | None = None, *, warm: bool = True, hosts: Iterab
         return {"models": await run(engine.describe)}
 
     async def printers(request: Request) -> dict[str, Any]:
-        from .fiber import describe_printers
 
         return {"printers": await run(describe_printers, quick=True)}
 
@@ -152,8 +153,6 @@ def create_app(engine: Engine | None = None, *, warm: bool = True, hosts: Iterab
         return await run(answer)
 
     async def plan(request: Request) -> dict[str, Any]:
-        from ..printing.profiles import shipped_profiles
-        from .fiber import load_printer, plan_points, read_upload
 
         data = await read_body(request)
         material = v.choice(data, "material", MATERIALS, "carbon-fiber")

@@ -19,7 +19,19 @@ from typing import Any
 
 import numpy as np
 
-from .validation import RequestError
+from ...fit.candidates import CandidateEncoder
+from ...fit.optimize import clip_to_design_space
+from ...judge.evaluation import candidates_method, network_method
+from ...judge.refine import refined_method
+from ...judge.verify import synthesize_verified
+from ...problem.registry import make_problem
+from ...problems.ballistic import Ballistic
+from ...problems.soft_robot.mesh import TOP_MIDPOINT, make_mesh
+from ...problems.soft_robot.problem import SoftRobot
+from ...store.checkpoints import load_companion_surrogate, load_model
+from ...store.shipped import SHIPPED, shipped_names
+from .fiber import demo_target, plan_points
+from .validation import SOFT_ROBOT_AREA, RequestError, soft_robot_goals
 
 WORKERS = 2
 """Requests doing heavy numeric work (simulations, plans, refinement) at once: one per core of the
@@ -75,7 +87,6 @@ class Engine:
     # ---- models -----------------------------------------------------------------------------------
     def model_names(self) -> list[str]:
         """The shipped models' names, read from the package once (every request checks a name)."""
-        from ...store.shipped import shipped_names
 
         if self._names is None:
             self._names = shipped_names()
@@ -92,12 +103,6 @@ class Engine:
             return self._models[name]
 
     def _load(self, name: str) -> ShippedModel:
-        from ...fit.candidates import CandidateEncoder
-        from ...judge.evaluation import candidates_method, network_method
-        from ...problem.registry import make_problem
-        from ...problems.soft_robot.problem import SoftRobot
-        from ...store.checkpoints import load_companion_surrogate, load_model
-        from ...store.shipped import SHIPPED
         from ..printing.plan import load_planner
 
         directory = SHIPPED / name / "encoder"
@@ -116,7 +121,6 @@ class Engine:
 
     def refined(self, entry: ShippedModel, steps: int) -> Callable[[np.ndarray], np.ndarray]:
         """The model's designs refined by ``steps`` BFGS steps through its companion surrogate."""
-        from ...judge.refine import refined_method
 
         if steps == 0:
             return entry.synthesize
@@ -128,7 +132,6 @@ class Engine:
 
     def surrogate(self, entry: ShippedModel) -> Any:
         """The model's companion surrogate, loaded on first use."""
-        from ...store.checkpoints import load_companion_surrogate
 
         with self._lock:
             if entry.surrogate is None:
@@ -161,20 +164,16 @@ class Engine:
             self.model(name)
         for mode in ("encoder", "verify"):
             self.soft_robot(np.array([3.0, 8.0]), np.array([-3.0, 4.0]), mode, 0)
-        from .fiber import demo_target, plan_points
 
         plan_points(self.model("extruder-path-carbon-fiber"), demo_target(), "mm")
         self.ready.set()
 
     # ---- generic endpoints --------------------------------------------------------------------------
     def synthesize(self, name: str, goals: np.ndarray, refine_steps: int) -> dict[str, Any]:
-        from ...fit.optimize import clip_to_design_space
 
         entry = self.model(name)
         goals = check(entry.problem.check_goals, goals)
         if entry.problem_name == "soft-robot":
-            from .validation import soft_robot_goals
-
             soft_robot_goals(goals)
         synthesize = self.refined(entry, refine_steps)
         t0 = time.perf_counter()
@@ -223,7 +222,6 @@ class Engine:
             t1 = time.perf_counter()
             u = true_realizations(problem, theta)
             seconds = {"synthesize": t1 - t0, "simulate": time.perf_counter() - t1}
-        from ...problems.soft_robot.mesh import TOP_MIDPOINT
 
         solved = bool(np.isfinite(u).all())
         clearance = float(problem.clearance(u, g)[0]) if solved else math.nan
@@ -250,7 +248,6 @@ class Engine:
         """Verified synthesis of goal ``g`` ``(1, 4)``: the encoder's design checked by the true
         simulator and, when it fails, the ladder's rungs (the problem's defaults) until one passes or
         the budget ends. Returns the best verified design, its realization and the verdict."""
-        from ...judge.verify import synthesize_verified
 
         result = synthesize_verified(
             entry.problem,
@@ -281,8 +278,6 @@ class Engine:
         return result.theta, result.u, verdict
 
     def soft_robot_mesh(self) -> dict[str, Any]:
-        from ...problems.soft_robot.mesh import TOP_MIDPOINT, make_mesh
-        from .validation import SOFT_ROBOT_AREA
 
         mesh = make_mesh()
         return {
@@ -294,7 +289,6 @@ class Engine:
 
     def ballistic(self, distance: float) -> dict[str, Any]:
         """Both launch angles of the ball toy landing at ``distance`` and their drag-free flights."""
-        from ...problems.ballistic import Ballistic
 
         problem = Ballistic()
         if not 0 < distance <= problem.max_distance:

@@ -20,6 +20,9 @@ from typing import Any
 
 import numpy as np
 
+from ...problems.extruder_path import geometry
+from ...problems.extruder_path.polylines import CHAMFER_SPACING, fiber_points, uniform_resample
+from ..printing.profiles import load_profile, shipped_profiles
 from .validation import MAX_POINTS, RequestError
 
 UPLOAD_KINDS = {".csv": "target.csv", ".txt": "target.csv", ".svg": "target.svg"}
@@ -62,14 +65,12 @@ fsync): memory where the system has it, which makes the fsync free."""
 
 def load_printer(name: str) -> Any:
     """The shipped printer profile ``name`` (the app has checked it is one of ``shipped_profiles()``)."""
-    from ..printing.profiles import load_profile
 
     return load_profile(name)
 
 
 def describe_printers() -> list[dict[str, Any]]:
     """Every shipped printer profile: name, convention, units, bed, shortest fiber, cut (``GET /api/printers``)."""
-    from ..printing.profiles import shipped_profiles
 
     out = []
     for name in shipped_profiles():
@@ -104,8 +105,6 @@ def plan_points(
 ) -> dict[str, Any]:
     """Plan the target ``raw`` (points in ``units``) with the shipped fiber encoder ``entry``; the
     G-code is the plain listing, or the program for ``printer`` (a :class:`.profiles.PrinterProfile`)."""
-    from ...problems.extruder_path import geometry
-    from ...problems.extruder_path.polylines import CHAMFER_SPACING, fiber_points, uniform_resample
     from ..printing.gcode import job_gcode, write_gcode
     from ..printing.plan import laid_fibers
     from ..printing.targets import UNITS, check_target

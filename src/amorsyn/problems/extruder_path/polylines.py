@@ -7,6 +7,7 @@ import numpy as np
 import torch
 
 from . import geometry
+from .shapes import SHAPES, shape
 
 CHAMFER_SPACING = 0.01
 """Arc length between the fiber points compared with the target (the leash's element length)."""
@@ -36,7 +37,6 @@ def shape_goals(n_points: int, turns: int = 1) -> np.ndarray:
     """The shape test's goals: each shape of ``shapes.SHAPES`` at the fiber length, resampled to
     ``n_points``, and turned ``turns`` times by 360 / ``turns`` degrees about its start (shape-major;
     the first turn is the paper's orientation), ``(len(SHAPES) * turns, n_points, 2)``."""
-    from .shapes import SHAPES, shape
 
     base = np.stack([dense_outline(shape(s)) for s in SHAPES])
     a = 2 * np.pi * np.arange(turns) / turns

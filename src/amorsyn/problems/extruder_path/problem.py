@@ -78,8 +78,9 @@ if TYPE_CHECKING:
     from ...config import ExtraPart
     from ...problem.sections import ReportSection
     from ...store.rundir import RunDir
-from . import geometry
+from . import bullet, geometry
 from .leash import LeashParams, lay_fibers, simulate_paths
+from .materials import load_material
 from .nets import HIDDEN, window_mlp
 from .polylines import (
     CHAMFER_SPACING,
@@ -210,7 +211,6 @@ class ExtruderPath(AbstractProblem):
         objective: str = "train",
         spacing: str = "fiber",
     ):
-        from .materials import load_material
 
         if isinstance(n_points, bool) or not isinstance(n_points, int) or n_points < 4:
             raise ProblemError(f"extruder-path needs an integer n_points >= 4, got {n_points!r}")
@@ -473,7 +473,6 @@ class ExtruderPath(AbstractProblem):
 # ---- helpers ------------------------------------------------------------------------------------
 def _bullet_engine(material: str):
     """The optional pybullet engine with the material's Bullet preset, as ``paths -> u`` (imported lazily)."""
-    from . import bullet
 
     try:
         bullet.import_pybullet()
