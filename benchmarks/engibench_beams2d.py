@@ -76,9 +76,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+import amorsyn.data as data
 from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0
 from amorsyn.config import RefinementConfig
-from amorsyn.data import dataset as data
 from amorsyn.data.dataset import Dataset
 from amorsyn.data.files import atomic_save_npy, atomic_write_text
 from amorsyn.fit.conservative import fit_conservative_surrogate

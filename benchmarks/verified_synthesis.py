@@ -47,7 +47,7 @@ from amorsyn.store.shipped import resolve_model
 
 def soft_robot_test_goals(problem, data: Path | None, cache: Path) -> np.ndarray:
     """The 1,000 test goals of the soft robot's 40,000-sample seed-0 dataset."""
-    from amorsyn.data import dataset as datamod
+    import amorsyn.data as datamod
 
     if data is not None:
         return problem.evaluation_goals(datamod.load(data).split((36000, 3000, 1000))[2])

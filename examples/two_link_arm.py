@@ -17,7 +17,7 @@ import torch
 from torch import nn
 
 from amorsyn import AbstractProblem, Preset, TrainConfig
-from amorsyn.nn.nets import BoxOutput, standardized_mlp
+from amorsyn.nn import BoxOutput, standardized_mlp
 
 
 class TwoLinkArm(AbstractProblem):

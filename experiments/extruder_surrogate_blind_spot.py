@@ -33,7 +33,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from amorsyn.data import dataset as datamod
+import amorsyn.data as datamod
 from amorsyn.fit.train import TrainConfig, fit_surrogate
 from amorsyn.nn.nets import predict
 from amorsyn.problems.extruder_path.problem import ExtruderPath, shape_goals

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import torch
 
-from amorsyn.data import dataset as datamod
+import amorsyn.data as datamod
 from amorsyn.judge.evaluation import evaluate, network_method
 from amorsyn.judge.refine import refined_method
 from amorsyn.problem.registry import make_problem

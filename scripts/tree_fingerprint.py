@@ -43,11 +43,19 @@ def _strip(value):
     return value
 
 
+WORK = [""]
+"""The directory the runs are made in: named in their reports' command lines, so left out."""
+
+
+def _text(path: Path) -> str:
+    return path.read_text().replace(WORK[0], "WORK") if WORK[0] else path.read_text()
+
+
 def digest(path: Path) -> str:
     """The file's content digest, without its records of time and place."""
     if path.suffix == ".json":
         try:
-            data = _strip(json.loads(path.read_text()))
+            data = _strip(json.loads(_text(path)))
             return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
         except ValueError:
             pass
@@ -63,9 +71,7 @@ def digest(path: Path) -> str:
             h.update(value.numpy().tobytes() if hasattr(value, "numpy") else repr(value).encode())
         return h.hexdigest()
     if path.suffix == ".md":
-        lines = [
-            line for line in path.read_text().splitlines() if not any(w in line.lower() for w in ("seconds", " s)"))
-        ]
+        lines = [line for line in _text(path).splitlines() if not any(w in line.lower() for w in ("seconds", " s)"))]
         return hashlib.sha256("\n".join(lines).encode()).hexdigest()
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -137,6 +143,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, help="fingerprint JSON to write")
     parser.add_argument("--diff", nargs=2, type=Path, metavar=("BEFORE", "AFTER"), help="compare two fingerprints")
+    parser.add_argument("--work", type=Path, default=Path(tempfile.gettempdir()) / "amorsyn-fingerprint",
+                        help="directory the runs are made in, emptied first (default: %(default)s)")  # fmt: skip
     parser.add_argument("--only", choices=["quick", "aggregate", "shipped"], action="append")
     args = parser.parse_args(argv)
     if args.diff:
@@ -150,11 +158,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("give --out or --diff")
     os.environ.setdefault("TQDM_DISABLE", "1")
     out: dict[str, str] = {}
-    with tempfile.TemporaryDirectory() as tmp:
-        work = Path(tmp)
-        for part, run in (("quick", quick_presets), ("aggregate", committed_reports), ("shipped", shipped_models)):
-            if not args.only or part in args.only:
-                run(work, out)
+    # a fixed place, not a random one: the reports name it in their command line
+    work = args.work
+    WORK[0] = str(work)
+    shutil.rmtree(work, ignore_errors=True)
+    work.mkdir(parents=True)
+    for part, run in (("quick", quick_presets), ("aggregate", committed_reports), ("shipped", shipped_models)):
+        if not args.only or part in args.only:
+            run(work, out)
+    shutil.rmtree(work, ignore_errors=True)
     args.out.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
     print(f"{len(out)} files fingerprinted into {args.out}")
     return 0

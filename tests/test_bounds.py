@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.data import dataset as data
+import amorsyn.data as data
 from amorsyn.errors import ProblemError
 from amorsyn.judge.evaluation import evaluate
 from amorsyn.problem.registry import make_problem

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.data import dataset as data
+import amorsyn.data as data
 from amorsyn.errors import ProblemError
 from amorsyn.fit.optimize import direct_optimize
 from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate

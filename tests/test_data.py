@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from amorsyn.data import dataset as data
+import amorsyn.data as data
 from amorsyn.problems.ballistic import Ballistic
 from toy_problems import FlakyBallistic, SlowBallistic
 

@@ -13,8 +13,8 @@ import zipfile
 import numpy as np
 import pytest
 
+import amorsyn.data as data
 from amorsyn.cli.main import main
-from amorsyn.data import dataset as data
 from amorsyn.problems.ballistic import Ballistic
 
 DIGESTS = "shard_sha256"  # the manifest key (amorsyn.data.shards.DIGESTS), spelled out: it is a contract

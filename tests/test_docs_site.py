@@ -232,7 +232,7 @@ def test_links_to_repository_files(tmp_path, caplog):
 def test_the_site_shows_the_version_and_the_changelog(site):
     hooks = _hooks()
     version = hooks.version(ROOT)
-    assert f'__version__ = "{version}"' in (ROOT / "src" / "amorsyn" / "__init__.py").read_text()
+    assert f'__version__ = "{version}"' in (ROOT / "src" / "amorsyn" / "_version.py").read_text()
     assert f"amorsyn {version}" in (site / "index.html").read_text()
     changelog = (site / "changelog" / "index.html").read_text()
     assert "Unreleased" in changelog and f"[{version}]" in changelog

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.data import dataset as datamod
+import amorsyn.data as datamod
 from amorsyn.fit.ensemble import Member, fit_ensemble
 from amorsyn.fit.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate, parameters_snapshot
 from amorsyn.problem.registry import make_problem

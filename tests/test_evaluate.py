@@ -6,8 +6,8 @@ import json
 import numpy as np
 import pytest
 
+import amorsyn.data as data
 from amorsyn.cli.main import main
-from amorsyn.data import dataset as data
 from amorsyn.judge.evaluation import (
     best_of_k,
     evaluate,

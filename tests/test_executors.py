@@ -13,7 +13,7 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from amorsyn.data import dataset as data
+import amorsyn.data as data
 from amorsyn.data import executors
 from amorsyn.problems.ballistic import Ballistic
 

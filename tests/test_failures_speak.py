@@ -125,7 +125,7 @@ def test_an_unwritable_out_is_refused_before_the_work(ballistic_run, tmp_path, c
 
 def test_engibench_conditions_outside_its_bounds_are_refused_on_every_way_in(tmp_path, capsys):
     pytest.importorskip("engibench")
-    from amorsyn.data import dataset as data
+    import amorsyn.data as data
     from amorsyn.errors import ProblemError
     from amorsyn.problem.registry import make_problem
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import amorsyn
+import amorsyn.data as data
 from amorsyn.cli.main import main
-from amorsyn.data import dataset as data
 from amorsyn.data.splits import apply_split
 from amorsyn.errors import ProblemError
 from amorsyn.problems.ballistic import Ballistic

@@ -119,7 +119,7 @@ def test_closed_paths_get_one_verdict_whatever_their_start(rng):
 # ---- outputs checked first -----------------------------------------------------------------------
 @pytest.mark.parametrize("where", ["under-a-file", "proc"])
 def test_evaluate_checks_its_output_before_evaluating(tmp_path, capsys, where):
-    from amorsyn.data import dataset as data
+    import amorsyn.data as data
     from amorsyn.problems.ballistic import Ballistic
 
     data.generate(Ballistic(), 60, tmp_path / "d", progress=False)

@@ -6,7 +6,7 @@ import json
 import numpy as np
 import pytest
 
-from amorsyn.data import dataset as datamod
+import amorsyn.data as datamod
 from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
 from amorsyn.judge.refine import RefinementConfig, refine_with_true_simulations
 from amorsyn.pipeline import Preset, Reproduction
@@ -273,7 +273,7 @@ def test_a_correction_that_gains_only_through_the_regularizer_is_rejected():
 
 
 def test_tuning_through_the_true_gradients_lowers_the_true_cost(splits):
-    from amorsyn.data import dataset as datamod2
+    import amorsyn.data as datamod2
     from amorsyn.errors import ProblemError
     from amorsyn.fit.optimize import clip_to_design_space
     from amorsyn.judge.evaluation import network_method, per_goal_cost

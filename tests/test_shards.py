@@ -8,7 +8,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from amorsyn.data import dataset as data
+import amorsyn.data as data
 from amorsyn.data import shards
 from amorsyn.problems.ballistic import Ballistic
 

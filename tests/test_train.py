@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.data import dataset as datamod
+import amorsyn.data as datamod
 from amorsyn.fit.ensemble import Member, StackedModules, fit_ensemble
 from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate, parameters_snapshot, train_loop
 from amorsyn.problems.ballistic import Ballistic

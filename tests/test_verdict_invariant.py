@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from torch import Tensor, nn
 
-from amorsyn.data import dataset as data
+import amorsyn.data as data
 from amorsyn.judge.evaluation import (
     candidates_method,
     evaluate,

@@ -7,6 +7,7 @@ light module of the package (the registry, atomic files), which the command line
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from collections.abc import Callable
 from typing import Any
 
@@ -18,6 +19,8 @@ def lazy_exports(package: str, exports: dict[str, str]) -> tuple[Callable[[str],
 
     def __getattr__(name: str) -> Any:
         if name not in exports:
+            if not name.startswith("_") and importlib.util.find_spec(f"{package}.{name}") is not None:
+                return importlib.import_module(f"{package}.{name}")  # a submodule, as after its import
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
         value = getattr(importlib.import_module(f"{package}.{exports[name]}"), name)
         namespace[name] = value

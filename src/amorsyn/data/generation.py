@@ -18,19 +18,15 @@ from typing import Any
 import numpy as np
 
 from .._version import __version__
-from ..errors import DataError as DataError
-from ..errors import ProblemError
+from ..errors import DataError, ProblemError
 from ..problem.base import AbstractProblem
 from ..problem.conditions import conditioned_goal, goal_conditions, simulate_under
 from ..problem.protocols import Conditioned, SimulatedSamples, check_conditions
 from ..problem.registry import problem_reference
 from ..progress import progress as progress_bar
+from . import executors
 from .dataset import FORMAT, MANIFEST, read_manifest, shard_path, shard_sizes
-from .executors import capped_workers, check_workers, open_executor, run_all
-from .files import atomic_save_npy as atomic_save_npy
-from .files import atomic_torch_save as atomic_torch_save
-from .files import atomic_write_bytes as atomic_write_bytes
-from .files import atomic_write_text as atomic_write_text
+from .files import atomic_write_text
 from .shards import DIGESTS, ShardError, WriterLock, read_shard, shard_identity
 from .shards import write_shard as write
 
@@ -154,7 +150,7 @@ def check_generate_arguments(n: Any, seed: Any, shard_size: Any, workers: Any) -
             continue
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < least:
             raise DataError(f"{flag} must be {'positive' if least else '0 or more'} (a whole number), got {value!r}")
-    check_workers(workers)
+    executors.check_workers(workers)
 
 
 def generate(
@@ -237,14 +233,14 @@ def generate(
         def kept() -> str:
             return f"the {len(digests)} of {len(sizes)} shards finished are kept"
 
-        used = 1 if scheduler else capped_workers(workers, len(todo)) if todo else 1
-        with open_executor(used, scheduler) as executor:
+        used = 1 if scheduler else executors.capped_workers(workers, len(todo)) if todo else 1
+        with executors.open_executor(used, scheduler) as executor:
             if executor is None:
                 for k in todo:
                     finish(k, simulate_shard(problem, seed, k, sizes[k]))
             else:
                 tasks = [(k, (simulate_shard, problem, seed, k, sizes[k])) for k in todo]
-                run_all(executor, tasks, finish, scheduler=scheduler, kept=kept)
+                executors.run_all(executor, tasks, finish, scheduler=scheduler, kept=kept)
         bar.close()
     seconds = time.perf_counter() - t0
     computed = n - done_samples
@@ -331,15 +327,15 @@ def simulate_with_errors(
     """:func:`simulate`, and each sample's simulator error ('' where it was simulated)."""
 
     theta, conditions = np.asarray(theta), goal_conditions(problem, goals)
-    check_workers(workers)
+    executors.check_workers(workers)
     chunk = max(1, -(-len(theta) // max(4 * workers, 1))) if chunk is None else chunk
     chunks = [
         (theta[i : i + chunk], None if conditions is None else conditions[i : i + chunk])
         for i in range(0, len(theta), chunk)
     ]
     if not scheduler and workers > 1:
-        workers = capped_workers(workers, len(chunks), "batches")
-    with open_executor(workers, scheduler) as executor:
+        workers = executors.capped_workers(workers, len(chunks), "batches")
+    with executors.open_executor(workers, scheduler) as executor:
         if executor is None:
             results = [_simulate_safely(problem, *c) for c in chunks]
         else:

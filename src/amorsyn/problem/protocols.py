@@ -13,8 +13,6 @@ import numpy as np
 from torch import Tensor
 
 from ..errors import ProblemError as ProblemError
-from .sections import PanelFigure as PanelFigure
-from .sections import ReportSection as ReportSection
 
 if TYPE_CHECKING:
     from ..config import ExtraPart
