@@ -5,8 +5,8 @@ and amorsyn's batched one, each goal alone) on a few goals in the same run and p
 ratios, the paper's running-time comparison.
 
     python benchmarks/inference.py soft-robot [--encoder RUN_DIR] [--surrogate RUN_DIR]
-    python benchmarks/inference.py soft-robot --encoder results/soft-robot-paper/runs/seed-0/reg-0.05/encoder \
-        --surrogate results/soft-robot-paper/runs/seed-0/surrogate --optimize-goals 50
+    python benchmarks/inference.py soft-robot --encoder src/amorsyn/store/shipped/soft-robot-paper/encoder \
+        --surrogate src/amorsyn/store/shipped/soft-robot-paper/encoder/surrogate --optimize-goals 50
 
 Without --encoder it times the shipped model if there is one, else an untrained network of the same
 architecture (speed does not depend on the weights).

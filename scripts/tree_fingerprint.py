@@ -86,8 +86,16 @@ def amorsyn(*args: str, cwd: Path) -> None:
     subprocess.run([sys.executable, "-m", "amorsyn", *args], cwd=cwd, check=True, stdout=subprocess.DEVNULL)
 
 
+def _registry():
+    try:  # the tree with subpackages, or the flat one before it
+        from amorsyn.problem.registry import make_problem, problem_class
+    except ImportError:
+        from amorsyn.registry import make_problem, problem_class  # type: ignore[no-redef]
+    return make_problem, problem_class
+
+
 def quick_presets(work: Path, out: dict[str, str]) -> None:
-    from amorsyn.problem.registry import problem_class
+    _, problem_class = _registry()
 
     for problem, preset in QUICK:
         try:
@@ -120,7 +128,7 @@ def committed_reports(work: Path, out: dict[str, str]) -> None:
 def shipped_models(work: Path, out: dict[str, str]) -> None:
     import numpy as np
 
-    from amorsyn.problem.registry import make_problem
+    make_problem, _ = _registry()
 
     models = ROOT / "src" / "amorsyn" / "models"
     if not models.is_dir():

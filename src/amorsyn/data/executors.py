@@ -76,8 +76,8 @@ def open_executor(workers: int = 1, scheduler: str | None = None) -> Iterator[Ex
     if scheduler:
         try:
             from distributed import Client
-        except ImportError as e:  # pragma: no cover - dask is a dependency
-            raise DataError("--scheduler needs dask.distributed: pip install 'dask[distributed]'") from e
+        except ImportError:
+            raise DataError("--scheduler needs Dask, the dask extra: pip install 'amorsyn[dask]'") from None
         with dask_logs_to_file() as logs:
             try:
                 client = Client(scheduler, timeout="5s")

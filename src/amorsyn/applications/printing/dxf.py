@@ -37,6 +37,10 @@ __all__ = ["JOIN_TOLERANCE_MM", "chain", "read_dxf"]
 
 def read_dxf(path: Path, units: str, *, max_extent_mm: float | None = None) -> tuple[list[Any], list[Any]]:
     """(paths, skipped) of a DXF file, in mm (see the module docstring)."""
+    try:
+        import ezdxf  # noqa: F401 - the printing extra
+    except ModuleNotFoundError:
+        raise ValueError("reading drawings needs the printing extra: pip install 'amorsyn[printing]'") from None
     from ezdxf.filemanagement import readfile
 
     from .drawings import Skipped

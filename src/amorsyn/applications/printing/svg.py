@@ -49,6 +49,10 @@ def read_svg(
     ``page_origin``: y is measured up from the page's lower edge (False: the SVG's y negated).
     ``max_extent_mm``: a shape whose bounding box is wider or taller is skipped before it is sampled.
     """
+    try:
+        import svgelements  # noqa: F401 - the printing extra
+    except ModuleNotFoundError:
+        raise ValueError("reading drawings needs the printing extra: pip install 'amorsyn[printing]'") from None
     from svgelements import SVG, Group, Image, Shape, Text, Use
     from svgelements import Path as SvgPath
 
