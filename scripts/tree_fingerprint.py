@@ -31,7 +31,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 QUICK = [("ballistic", "quick"), ("soft-robot", "smoke"), ("extruder-path", "quick"), ("engibench:beams2d", "smoke")]
-VOLATILE = {"seconds", "time", "elapsed", "environment", "date", "created", "host", "commit", "versions", "wall"}
+VOLATILE = {"second", "time", "elapsed", "environment", "date", "created", "host", "commit", "versions", "wall"}
 """Keys whose values say when or where a file was made, not what it holds (matched as substrings)."""
 
 
@@ -78,7 +78,14 @@ def digest(path: Path) -> str:
 
 def fingerprint_dir(directory: Path, prefix: str, out: dict[str, str]) -> None:
     for path in sorted(directory.rglob("*")):
-        if path.is_file() and path.suffix not in {".log", ".lock"} and "data" not in path.relative_to(directory).parts:
+        # timings; a quick run's results.md has their columns beside results.json's numbers
+        timing = ".seconds." in path.name or (prefix.startswith("quick/") and path.name == "results.md")
+        if (
+            path.is_file()
+            and not timing
+            and path.suffix not in {".log", ".lock"}
+            and "data" not in path.relative_to(directory).parts
+        ):
             out[f"{prefix}/{path.relative_to(directory).as_posix()}"] = digest(path)
 
 
