@@ -49,8 +49,14 @@ import functools
 import math
 from typing import Literal, overload
 
-import numba
 import numpy as np
+
+try:
+    import numba
+except ModuleNotFoundError:  # an optional engine: the extruder extra
+    raise ModuleNotFoundError(
+        "extruder-path needs numba: pip install 'amorsyn[extruder]'"
+    ) from None
 
 from .intersect import loop_is_simple_strict
 
