@@ -11,6 +11,7 @@ Every reachable target has two solutions (elbow up and elbow down), like the bal
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -18,6 +19,19 @@ from torch import nn
 
 from amorsyn import AbstractProblem, Preset, TrainConfig
 from amorsyn.nn import BoxOutput, standardized_mlp
+
+
+@dataclass(frozen=True)
+class ArmOptions:
+    """The arm's hyperparameters, declared once: link lengths and the comfortable joint range (rad)."""
+
+    upper: float = 1.0
+    fore: float = 0.8
+    comfort: float = 2.6
+
+    def __post_init__(self):
+        if min(self.upper, self.fore) <= 0 or not 0 < self.comfort <= math.pi:
+            raise ValueError("two-link-arm needs links longer than 0 and a comfort in (0, pi]")
 
 
 class TwoLinkArm(AbstractProblem):
@@ -48,24 +62,22 @@ class TwoLinkArm(AbstractProblem):
         ),
     }
 
-    def __init__(self, reg_weight=None, *, upper=1.0, fore=0.8, comfort=2.6):
-        super().__init__(reg_weight, upper=upper, fore=fore, comfort=comfort)
-        self.upper, self.fore, self.comfort = upper, fore, comfort
+    Options = ArmOptions  # TwoLinkArm(reg_weight, upper=..., ...) builds self.opts; config() comes from it
 
     # data side: the "simulator" is forward kinematics in NumPy
     def design_bounds(self):  # hard: no design lies outside
         return np.full(2, -math.pi), np.full(2, math.pi)
 
     def soft_design_box(self):  # the comfortable range: the prior exceeds it, the regularizer prices it
-        return np.full(2, -self.comfort), np.full(2, self.comfort)
+        return np.full(2, -self.opts.comfort), np.full(2, self.opts.comfort)
 
     def sample(self, n, rng):
         return rng.uniform(-math.pi, math.pi, size=(n, 2))
 
     def simulate(self, theta):
         shoulder, elbow = theta[:, 0], theta[:, 1]
-        x = self.upper * np.cos(shoulder) + self.fore * np.cos(shoulder + elbow)
-        y = self.upper * np.sin(shoulder) + self.fore * np.sin(shoulder + elbow)
+        x = self.opts.upper * np.cos(shoulder) + self.opts.fore * np.cos(shoulder + elbow)
+        y = self.opts.upper * np.sin(shoulder) + self.opts.fore * np.sin(shoulder + elbow)
         return np.stack([x, y], axis=1)
 
     def goal(self, theta, u, rng):
@@ -78,11 +90,8 @@ class TwoLinkArm(AbstractProblem):
     def regularizer(self, theta):
         return self.soft_box_penalty(theta)  # squared distance outside the comfortable range
 
-    def metrics(self, theta, u, g):
-        ok = self.simulated_rows(u)  # every goal is passed; a failed simulation is a NaN row
-        if not ok.any():
-            return {"mean_distance": math.nan, "max_distance": math.nan}
-        distance = np.linalg.norm(u[ok] - g[ok], axis=1)
+    def metrics(self, theta, u, g):  # the simulated goals only: the core counts the failed ones
+        distance = np.linalg.norm(u - g, axis=1)
         return {"mean_distance": float(distance.mean()), "max_distance": float(distance.max())}
 
     def initial_design(self, g):

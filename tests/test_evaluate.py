@@ -8,11 +8,13 @@ import pytest
 
 import amorsyn.data as data
 from amorsyn.cli.main import main
+from amorsyn.fit.optimize import clip_to_design_space
 from amorsyn.judge.evaluation import (
     best_of_k,
     evaluate,
     nearest_neighbour_method,
     score,
+    success_test,
     tails,
     true_optimization_method,
 )
@@ -42,15 +44,18 @@ def test_a_method_that_fails_on_half_the_goals_does_not_score_like_one_that_neve
     good = evaluate(problem, safe, goals, timing_repeats=1).metrics
     bad = evaluate(problem, half_failing, goals, timing_repeats=1).metrics
     assert good["simulation_failures"] == 0 and good["failure_rate"] == 0
+    # the core counts the failed goals; the problem's metrics are over the 10 simulated ones
     assert bad["simulation_failures"] == 10 and bad["failure_rate"] == 0.5
-    # every goal is scored: the problem sees the failed rows and counts them as misses
-    assert good["n_goals"] == bad["n_goals"] == 20
-    assert good["hits"] == 20 and bad["hits"] == 10
-    # means of errors stay means over the goals that were simulated
+    assert good["n_goals"] == 20 and bad["n_goals"] == 10 and bad["hits"] == 10
     assert bad["mean_abs_error"] < 1e-9 and np.isfinite(bad["max_abs_error"])
+    # and the success test, the core's verdict per goal, fails every failed goal
+    theta = clip_to_design_space(problem, half_failing(goals))
+    u = problem.simulate(theta)
+    passed = success_test(problem, theta, u, goals, tolerance=1e-6)
+    assert passed is not None and passed.sum() == 10 and not passed[~problem.simulated_rows(u)].any()
 
 
-def test_score_passes_every_row_to_metrics_with_failed_rows_as_nan():
+def test_score_passes_only_the_simulated_rows_to_metrics():
     seen = {}
 
     class Spy(FailingBallistic):
@@ -62,7 +67,7 @@ def test_score_passes_every_row_to_metrics_with_failed_rows_as_nan():
     theta = np.array([[0.3], [1.2], [0.5]])
     u = problem.simulate(theta)
     metrics = score(problem, theta, u, u.copy())
-    assert seen["u"].shape == (3, 1) and np.isnan(seen["u"][1]).all()
+    assert seen["u"].shape == (2, 1) and np.isfinite(seen["u"]).all()
     assert metrics["simulation_failures"] == 1 and metrics["failure_rate"] == pytest.approx(1 / 3)
     # keys of the problem come first, the core's two after them
     assert list(metrics)[-2:] == ["simulation_failures", "failure_rate"]

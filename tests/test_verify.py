@@ -11,10 +11,11 @@ from torch import nn
 
 from amorsyn.cli.main import main
 from amorsyn.errors import ProblemError
+from amorsyn.judge.evaluation import success_test
 from amorsyn.judge.ladder import RungSettings
 from amorsyn.judge.verify import synthesize_verified
 from amorsyn.problems.ballistic import Ballistic
-from amorsyn.testing import ContractError, check_problem
+from amorsyn.testing import check_problem
 from toy_problems import BandedBallistic, CountingBallistic, TrueGradientBallistic
 
 
@@ -173,14 +174,18 @@ def test_the_default_success_test_needs_a_tolerance_on_the_goal_cost():
     assert result.passed.all() and (np.abs(problem.simulate(result.theta) - GOALS) <= 1e-3).all()
 
 
-def test_check_problem_refuses_a_success_test_that_passes_a_failed_simulation():
+def test_a_success_test_never_passes_a_failed_simulation_however_lenient():
     class Lenient(Ballistic):
         def succeeded(self, theta, u, g, *, tolerance=None):
+            assert np.isfinite(u).all()  # it is only ever given simulated rows
             return np.ones(len(theta), dtype=bool)
 
-    check_problem(Ballistic())
-    with pytest.raises(ContractError, match="passes a failed simulation"):
-        check_problem(Lenient())
+    check_problem(Lenient())
+    u = np.array([[1.0], [np.nan], [2.0]])
+    passed = success_test(Lenient(), np.zeros((3, 1)), u, np.array([[1.0], [1.0], [2.0]]))
+    assert passed is not None and passed.tolist() == [True, False, True]
+    none = success_test(Lenient(), np.zeros((1, 1)), np.full((1, 1), np.nan), np.ones((1, 1)))
+    assert none is not None and none.tolist() == [False]
 
 
 @pytest.fixture(scope="module")

@@ -78,9 +78,9 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
       requiring a gradient at the few designs a seed draws would pass or fail by chance; one that
       ignores theta has none anywhere.
 
-    Metrics must accept failed simulations (NaN rows of ``u``) and count them as failures: the
-    primary metric must stay finite with one of the ``n`` rows failed; so must the success test
-    (``succeeded``), which never passes such a row.
+    Failed simulations (NaN rows of ``u``) are the core's to count: sampled designs whose
+    simulation fails are left out of the checks after simulation (at least one must simulate), and
+    ``metrics`` and ``succeeded`` are only ever given simulated rows.
 
     Args:
         problem: the problem instance to check (small settings keep this fast).
@@ -123,17 +123,24 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     conditioned = problem if isinstance(problem, Conditioned) else None
     c = None if conditioned is None else _check_conditions(conditioned, n, seed)
 
-    # simulation: shape, finite, batch == stacked singles
+    # simulation: shape, batch == stacked singles; a failed simulation (a NaN row) is allowed, and
+    # the checks after this one use the simulated rows
     u = np.asarray(simulate_under(problem, theta, c))
     _require(u.shape == (n, *problem.realization_shape), f"simulate gave shape {u.shape}")
-    _require(bool(np.isfinite(u).all()), "simulate returned non-finite values for sampled designs")
     singles = np.concatenate(
         [np.asarray(simulate_under(problem, theta[i : i + 1], None if c is None else c[i : i + 1])) for i in range(n)]
     )
     _require(
-        np.allclose(u, singles, rtol=0, atol=atol),
-        f"simulate(batch) differs from stacked single simulations by {np.abs(u - singles).max():.3g}",
+        np.allclose(u, singles, rtol=0, atol=atol, equal_nan=True),
+        f"simulate(batch) differs from stacked single simulations by {np.nanmax(np.abs(u - singles)):.3g}",
     )
+    simulated = problem.simulated_rows(u)
+    _require(
+        bool((np.isfinite(u) | np.isnan(u)).all()) and bool(simulated.any()),
+        f"simulate failed on all {n} sampled designs, or returned infinite values",
+    )
+    if not simulated.all():
+        theta, u, c, n = theta[simulated], u[simulated], None if c is None else c[simulated], int(simulated.sum())
 
     # goals
     g = conditioned_goal(problem, theta, u, np.random.default_rng(seed), c)
@@ -181,19 +188,10 @@ def check_problem(problem: AbstractProblem, *, n: int = 3, seed: int = 0, atol: 
     if problem.reg_weight:
         _check_regularizer(problem, many)
 
-    # metrics, also with a failed simulation among the goals
+    # metrics of simulated rows (the core counts the failed ones)
     metrics = problem.metrics(theta, u, g)
     _require(metric in metrics, f"metrics lack the primary metric {metric!r}")
     _require(all(np.isfinite(float(v)) for v in metrics.values()), f"metrics not finite: {metrics}")
-    if n > 1:
-        failed = u.astype(np.float64)
-        failed[0] = np.nan
-        value = float(problem.metrics(theta, failed, g).get(metric, np.nan))
-        _require(
-            bool(np.isfinite(value)),
-            f"metrics must count a failed simulation (a NaN row of u) as a failure: with 1 of {n} rows "
-            f"failed the primary metric {metric!r} is {value}",
-        )
 
     _check_success_test(problem, theta, u, g)
 
@@ -275,13 +273,11 @@ def _check_true_gradients(
 
 
 def _check_success_test(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, g: np.ndarray) -> None:
-    """``succeeded`` gives one bool per goal and never passes a failed simulation (a NaN row);
-    a problem without a test of its own (no ``success_tolerance``) is skipped."""
+    """``succeeded`` gives one bool per simulated goal; a problem without a test of its own (no
+    ``success_tolerance``) is skipped."""
     name = type(problem).__name__
-    failed = u.astype(np.float64)
-    failed[0] = np.nan
     try:
-        verdict = np.asarray(problem.succeeded(theta, failed, g))
+        verdict = np.asarray(problem.succeeded(theta, u, g))
     except ProblemError:
         _require(problem.success_tolerance is None, f"{name}.succeeded refused its own success_tolerance")
         return
@@ -289,7 +285,6 @@ def _check_success_test(problem: AbstractProblem, theta: np.ndarray, u: np.ndarr
         verdict.shape == (len(theta),) and verdict.dtype == np.bool_,
         f"{name}.succeeded must give a bool array of shape ({len(theta)},), got {verdict.dtype} {verdict.shape}",
     )
-    _require(not bool(verdict[0]), f"{name}.succeeded passes a failed simulation (a NaN row of u)")
 
 
 def _check_boxes(problem: AbstractProblem) -> None:

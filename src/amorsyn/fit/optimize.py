@@ -12,6 +12,7 @@ from torch import Tensor, nn
 
 from ..nn.nets import as_float64, frozen
 from ..problem.base import AbstractProblem
+from ..problem.bounds import into_bounds
 from ..problem.conditions import realized
 from ..progress import progress as bar
 
@@ -108,12 +109,10 @@ def _setup(
 
 
 def clip_to_design_space(problem: AbstractProblem, theta: np.ndarray) -> np.ndarray:
-    """Clip designs into the problem's hard ``design_bounds()`` (unbounded problems are returned
-    unchanged); evaluation does so to every method's designs. The soft box is never clipped to."""
-    bounds = problem.design_bounds()
-    if bounds is None:
-        return theta
-    return np.clip(theta, bounds[0], bounds[1])
+    """Clip designs into the problem's hard ``design_bounds()``, wrapping their periodic entries
+    (:class:`amorsyn.problem.bounds.Bounds`; unbounded problems are returned unchanged); evaluation
+    does so to every method's designs. The soft box is never clipped to."""
+    return into_bounds(theta, problem.design_bounds())
 
 
 def direct_optimize_batched(

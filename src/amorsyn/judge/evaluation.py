@@ -284,13 +284,31 @@ def per_goal_cost(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, go
 
 
 def score(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray) -> dict[str, float]:
-    """The problem's metrics over every goal, failed simulations passed as the NaN rows they are
-    (see :meth:`AbstractProblem.metrics`), then the count and the rate of failed simulations."""
-    failed = ~problem.simulated_rows(u)
-    metrics = dict(problem.metrics(theta, u, goals))
-    metrics["simulation_failures"] = float(failed.sum())
-    metrics["failure_rate"] = float(failed.mean()) if len(failed) else 0.0
+    """The problem's metrics over the goals whose true simulation succeeded, then the count and the
+    rate of the failed ones. Failures are the core's to count: a problem's ``metrics`` never sees a
+    failed row, and the success test counts each as a failure (:func:`success_test`)."""
+    simulated = problem.simulated_rows(u)
+    metrics = _metrics_of_rows(problem, theta, u, goals, simulated)
+    metrics["simulation_failures"] = float((~simulated).sum())
+    metrics["failure_rate"] = float((~simulated).mean()) if len(simulated) else 0.0
     return metrics
+
+
+def _metrics_of_rows(
+    problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray, rows: np.ndarray
+) -> dict[str, float]:
+    """``metrics`` of the chosen rows; with none, each metric NaN (a metric over no goal has no value)."""
+    if rows.all():
+        return dict(problem.metrics(theta, u, goals))
+    if rows.any():
+        return dict(problem.metrics(theta[rows], u[rows], goals[rows]))
+    try:  # names only: a metric written for at least one row may refuse none
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            names = problem.metrics(theta[:0], u[:0], goals[:0])
+    except Exception:  # noqa: BLE001 - any refusal of an empty batch: fall back to the primary metric
+        names = {problem.primary_metric[0]: np.nan}
+    return {name: float("nan") for name in names}
 
 
 # ---- tails: the goals a mean hides --------------------------------------------------------------
@@ -298,28 +316,38 @@ def per_goal_primary(problem: AbstractProblem, theta: np.ndarray, u: np.ndarray,
     """The problem's primary metric of each goal on its own, ``(n,)``: NaN where the goal has none
     (a failed simulation, or a goal the metric leaves out, such as a soft-robot collision)."""
     name = problem.primary_metric[0]
-    # a failed row alone may be a mean over nothing: NaN, as the metric's contract allows
+    simulated = problem.simulated_rows(u)
+    out = np.full(len(goals), np.nan)
+    # a goal the metric leaves out alone may be a mean over nothing: NaN
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return np.array(
-            [
-                float(problem.metrics(theta[i : i + 1], u[i : i + 1], goals[i : i + 1]).get(name, np.nan))
-                for i in range(len(goals))
-            ]
-        )
+        for i in np.flatnonzero(simulated):
+            out[i] = float(problem.metrics(theta[i : i + 1], u[i : i + 1], goals[i : i + 1]).get(name, np.nan))
+    return out
 
 
 def success_test(
     problem: AbstractProblem, theta: np.ndarray, u: np.ndarray, goals: np.ndarray, *, tolerance: float | None = None
 ) -> np.ndarray | None:
-    """``problem.succeeded`` on true realizations, ``(n,)`` bool; None for a problem with no test of
-    its own and no ``tolerance`` given."""
+    """``problem.succeeded`` on true realizations, ``(n,)`` bool, a failed simulation always a
+    failure (``succeeded`` sees only the simulated rows); None for a problem with no test of its
+    own and no ``tolerance`` given."""
+    simulated = problem.simulated_rows(u)
+    verdict = np.zeros(len(simulated), dtype=bool)
+    rows = simulated if not simulated.all() else slice(None)
     try:
-        return np.asarray(problem.succeeded(theta, u, goals, tolerance=tolerance), dtype=bool)
+        passed = problem.succeeded(theta[rows], u[rows], goals[rows], tolerance=tolerance)
     except ProblemError:
         if tolerance is None and problem.success_tolerance is None:
             return None
         raise
+    except Exception:  # noqa: BLE001 - a test written for at least one row may refuse none
+        if simulated.any():
+            raise
+        return verdict
+    if simulated.any():
+        verdict[rows] = np.asarray(passed, dtype=bool)
+    return verdict & simulated
 
 
 def tails(

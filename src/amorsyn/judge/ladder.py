@@ -49,6 +49,7 @@ from ..data import generation
 from ..fit.optimize import clip_to_design_space, direct_optimize
 from ..nn.nets import as_float64, frozen
 from ..problem.base import AbstractProblem
+from ..problem.bounds import periodic_mask
 from ..problem.conditions import condition_args, realized
 from ..problem.protocols import true_realization_model
 from .evaluation import better, verdict_keys
@@ -355,11 +356,15 @@ class Ladder:
             (grad,) = torch.autograd.grad(cost, theta)
             return float(cost.detach()), grad.numpy().ravel()
 
+        periodic = periodic_mask(bounds, shape)
+        limits = list(zip(low.tolist(), high.tolist(), strict=True))
+        if periodic is not None:  # a periodic entry wraps: no bound to hold it at the seam
+            limits = [(None, None) if p else b for p, b in zip(periodic.ravel().tolist(), limits, strict=True)]
         scipy.optimize.minimize(
             value_and_grad,
             np.clip(self.theta[i].ravel(), low, high),
             jac=True,
             method="L-BFGS-B",
-            bounds=list(zip(low.tolist(), high.tolist(), strict=True)),
+            bounds=limits,
             options={"maxiter": self.settings.true_steps, "gtol": self.settings.gtol},
         )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from itertools import pairwise
+from typing import Any
 
 import numpy as np
 import torch
@@ -41,18 +42,30 @@ class Standardize(nn.Module):
 
 
 class BoxOutput(nn.Module):
-    """Map unbounded features to the box ``[low, high]`` with a sigmoid (the paper's output layer)."""
+    """Map unbounded features to the box ``[low, high]`` with a sigmoid (the paper's output layer).
+
+    ``periodic`` (a bool mask, e.g. ``Bounds.periodic``) marks entries that wrap instead (an angle):
+    the feature is the entry itself, brought into ``[low, high)`` modulo the width, so a design can
+    cross the seam (-pi/pi) the sigmoid would hold it at. The mask is rebuilt by the problem, not
+    saved in checkpoints."""
 
     low: Tensor
     high: Tensor
+    periodic: Tensor | None
 
-    def __init__(self, low: np.ndarray | float, high: np.ndarray | float):
+    def __init__(self, low: np.ndarray | float, high: np.ndarray | float, periodic: Any = None):
         super().__init__()
         self.register_buffer("low", torch.as_tensor(np.asarray(low), dtype=torch.float32))
         self.register_buffer("high", torch.as_tensor(np.asarray(high), dtype=torch.float32))
+        mask = None if periodic is None or not np.asarray(periodic).any() else torch.as_tensor(np.asarray(periodic))
+        self.register_buffer("periodic", mask, persistent=False)
 
     def forward(self, x: Tensor) -> Tensor:
-        return self.low + (self.high - self.low) * torch.sigmoid(x)
+        boxed = self.low + (self.high - self.low) * torch.sigmoid(x)
+        if self.periodic is None:
+            return boxed
+        wrapped = self.low + torch.remainder(x - self.low, self.high - self.low)
+        return torch.where(self.periodic, wrapped, boxed)
 
 
 class Reshape(nn.Module):

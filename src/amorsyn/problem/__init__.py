@@ -12,6 +12,7 @@ from .._exports import lazy_exports
 
 if TYPE_CHECKING:
     from .base import GOAL_LIMIT, AbstractProblem, ProblemError
+    from .bounds import Bounds
     from .protocols import (
         BoundedConditions,
         Calibratable,
@@ -35,6 +36,7 @@ __getattr__, __dir__ = lazy_exports(
     {
         "GOAL_LIMIT": "base",
         "AbstractProblem": "base",
+        "Bounds": "bounds",
         "BoundedConditions": "protocols",
         "Calibratable": "protocols",
         "Conditioned": "protocols",
@@ -57,6 +59,7 @@ __getattr__, __dir__ = lazy_exports(
 
 __all__ = [
     "AbstractProblem",
+    "Bounds",
     "BoundedConditions",
     "Calibratable",
     "Conditioned",

@@ -33,6 +33,7 @@ checked by ``amorsyn.testing.check_problem``: :class:`Calibratable`, :class:`Con
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
@@ -41,6 +42,7 @@ import torch
 from torch import Tensor, nn
 
 from ..errors import ProblemError
+from .bounds import periodic_mask
 from .protocols import Conditioned, check_conditions
 
 
@@ -60,6 +62,10 @@ class AbstractProblem(ABC):
             (``amorsyn.judge.ladder.RUNGS``), or None: every rung the problem and its models allow.
         paper_results: the paper's figures, ``{"methods": {method: {metric: value}}, "source": str}``
             and optionally ``"by_reg_weight": {weight: {method: {metric: value}}}``.
+        Options: the problem's hyperparameters, declared once as a frozen dataclass whose fields
+            have defaults (validate them in its ``__post_init__``): ``Problem(reg_weight, **fields)``
+            builds ``self.opts``, and ``config()`` is made from its fields. A problem written the
+            older way (its own ``__init__`` passing keyword options to this one) keeps working.
     """
 
     name: ClassVar[str]
@@ -74,9 +80,15 @@ class AbstractProblem(ABC):
     verification_rungs: ClassVar[tuple[str, ...] | None] = None
     presets: ClassVar[dict[str, Any]] = {}
     paper_results: ClassVar[dict[str, Any]] = {}
+    Options: ClassVar[type | None] = None
+    opts: Any
+    """The instance of ``Options`` this problem was built with (a problem that declares ``Options``)."""
 
     def __init__(self, reg_weight: float | None = None, **options: Any):
         self.reg_weight = self.default_reg_weight if reg_weight is None else float(reg_weight)
+        if self.Options is not None:
+            self.opts = _build_options(type(self), options)
+            options = {f.name: getattr(self.opts, f.name) for f in dataclasses.fields(self.opts)}
         self.options = dict(options)
 
     # ---- configuration, saved into checkpoints ---------------------------------------------
@@ -120,7 +132,8 @@ class AbstractProblem(ABC):
         """Which designs ``(n, *design_shape)`` lie outside ``design_bounds()``, ``(n,)`` bool.
 
         The one test of the bounds (``generate``, ``check_designs``, ``check_problem``, import); it
-        allows 1e-6 of the bounds' width, about float32 rounding of a network's output.
+        allows 1e-6 of the bounds' width, about float32 rounding of a network's output. Periodic
+        entries (:class:`amorsyn.problem.bounds.Bounds`) are never outside.
         """
         theta = np.asarray(theta, dtype=np.float64)
         bounds = self.design_bounds()
@@ -128,7 +141,11 @@ class AbstractProblem(ABC):
             return np.zeros(len(theta), dtype=bool)
         low, high = (np.asarray(b, dtype=np.float64) for b in bounds)
         tol = 1e-6 * np.maximum(1.0, np.abs(high - low))
-        return np.any((theta < low - tol) | (theta > high + tol), axis=tuple(range(1, theta.ndim)))
+        outside = (theta < low - tol) | (theta > high + tol)
+        periodic = periodic_mask(bounds, theta.shape[1:])
+        if periodic is not None:  # a periodic entry is never outside: it wraps
+            outside &= ~periodic
+        return np.any(outside, axis=tuple(range(1, theta.ndim)))
 
     # ---- cost side: torch, differentiable --------------------------------------------------------
     @abstractmethod
@@ -305,6 +322,19 @@ class AbstractProblem(ABC):
 
     def check_realizations(self, u: np.ndarray) -> np.ndarray:
         return _check_array(u, self.realization_shape, "realizations")
+
+
+def _build_options(cls: type[AbstractProblem], options: dict[str, Any]) -> Any:
+    """The problem's ``Options`` from keyword options, a one-line error naming what is wrong."""
+    assert cls.Options is not None
+    known = [f.name for f in dataclasses.fields(cls.Options)]
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        raise ProblemError(f"{cls.name} has no option {unknown[0]!r} (options: {', '.join(known) or 'none'})")
+    try:
+        return cls.Options(**options)
+    except (TypeError, ValueError) as e:
+        raise ProblemError(f"{cls.name}: {e}" if cls.name not in str(e) else str(e)) from None
 
 
 GOAL_LIMIT = 1e30

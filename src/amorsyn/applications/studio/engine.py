@@ -21,7 +21,7 @@ import numpy as np
 
 from ...fit.candidates import CandidateEncoder
 from ...fit.optimize import clip_to_design_space
-from ...judge.evaluation import candidates_method, network_method
+from ...judge.evaluation import candidates_method, network_method, success_test
 from ...judge.refine import refined_method
 from ...judge.verify import synthesize_verified
 from ...problem.registry import make_problem
@@ -231,7 +231,7 @@ class Engine:
             realization=u[0].tolist() if solved else None,
             solved=solved,
             # the problem's own success test, the one verification and `synthesize --verify` use
-            success=bool(problem.succeeded(theta, u, g)[0]),
+            success=bool(success_test(problem, theta, u, g)[0]),
             # the paper's criterion: collision-free, wherever the tip is
             clear=bool(solved and clearance >= problem.obstacle_radius),
             clearance=clearance if solved else None,
