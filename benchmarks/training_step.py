@@ -27,6 +27,7 @@ import torch
 from amorsyn.cli.commands import UsageError, problem_overrides  # the CLI's own --option parsing
 from amorsyn.data.dataset import Dataset
 from amorsyn.nn.nets import frozen
+from amorsyn.problem.protocols import training_goals
 from amorsyn.problem.registry import make_problem
 
 
@@ -95,13 +96,13 @@ def main() -> None:
 
     def encoder_loss():
         r = rows()
-        goals = problem.training_goals(th[r], uu[r], gg[r], gen, supervised=False)
+        goals = training_goals(problem, th[r], uu[r], gg[r], gen, supervised=False)
         designs = encoder(goals)
         return problem.cost(designs, fixed(designs), goals).mean()
 
     def direct_loss():
         r = rows()
-        goals = problem.training_goals(th[r], uu[r], gg[r], gen, supervised=True)
+        goals = training_goals(problem, th[r], uu[r], gg[r], gen, supervised=True)
         designs = direct(goals)
         return ((designs - th[r]).pow(2).flatten(1).sum(1) + problem.reg_weight * problem.regularizer(designs)).mean()
 

@@ -40,6 +40,7 @@ import torch
 
 from amorsyn.judge.evaluation import network_method, per_goal_primary
 from amorsyn.judge.verify import VerifiedSynthesis, synthesize_verified
+from amorsyn.problem.protocols import evaluation_goals
 from amorsyn.problem.registry import make_problem
 from amorsyn.store.checkpoints import load_companion_surrogate, load_model
 from amorsyn.store.shipped import resolve_model
@@ -50,7 +51,7 @@ def soft_robot_test_goals(problem, data: Path | None, cache: Path) -> np.ndarray
     import amorsyn.data as datamod
 
     if data is not None:
-        return problem.evaluation_goals(datamod.load(data).split((36000, 3000, 1000))[2])
+        return evaluation_goals(problem, datamod.load(data).split((36000, 3000, 1000))[2])
     path = cache / "soft-robot-test-goals.npy"
     if path.is_file():
         return np.load(path)
@@ -65,7 +66,7 @@ def soft_robot_test_goals(problem, data: Path | None, cache: Path) -> np.ndarray
     u = datamod.simulate(problem, theta)
     if not problem.simulated_rows(u).all():
         raise SystemExit("a test design failed to simulate: pass --data with the generated dataset instead")
-    goals = problem.evaluation_goals(datamod.Dataset(theta, u, np.zeros((len(u), 4)), np.arange(first, n)))
+    goals = evaluation_goals(problem, datamod.Dataset(theta, u, np.zeros((len(u), 4)), np.arange(first, n)))
     cache.mkdir(parents=True, exist_ok=True)
     datamod.atomic_save_npy(path, goals)
     return goals

@@ -30,6 +30,7 @@ from threadpoolctl import threadpool_limits
 
 from amorsyn.judge.evaluation import optimization_method
 from amorsyn.pipeline import Reproduction
+from amorsyn.problem.protocols import evaluation_goals
 from amorsyn.store.environment import library_versions
 
 
@@ -53,7 +54,7 @@ def main() -> None:
         log=lambda m: None,
     )
     problem = repro.problem(args.reg_weight)
-    goals = problem.evaluation_goals(repro.splits()[2])[: args.goals]
+    goals = evaluation_goals(problem, repro.splits()[2])[: args.goals]
     solve = optimization_method(problem, repro.surrogate(args.seed), **repro.preset.optimize)
     print(f"{preset['problem']} seed {args.seed}, {len(goals)} goal(s); {library_versions()}")
 

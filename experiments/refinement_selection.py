@@ -51,6 +51,7 @@ from amorsyn.fit.train import fit_encoder
 from amorsyn.judge.evaluation import evaluate, network_method
 from amorsyn.judge.refine import RefinementConfig, refine_with_true_simulations
 from amorsyn.pipeline import Reproduction
+from amorsyn.problem.protocols import evaluation_goals
 from amorsyn.store.checkpoints import load_companion_surrogate, load_model, save_model
 
 ARMS: dict[str, Callable[[RefinementConfig, int], dict | None]] = {
@@ -145,7 +146,7 @@ def main() -> None:
         arms[name] = (new_surrogate, new_encoder, history["rounds"])
 
     judged = repro.problem(reg)
-    metric, goals = judged.primary_metric[0], judged.evaluation_goals(test)
+    metric, goals = judged.primary_metric[0], evaluation_goals(judged, test)
     print(f"{args.problem} ({preset_name}), seed {args.seed}, {len(goals)} test goals, true simulator")
     for name, (arm_surrogate, arm_encoder, rounds) in arms.items():
         t0 = time.perf_counter()

@@ -23,6 +23,7 @@ import torch
 
 from amorsyn.judge.evaluation import evaluate, optimization_method
 from amorsyn.pipeline import Reproduction
+from amorsyn.problem.protocols import evaluation_goals
 
 
 def main() -> None:
@@ -43,7 +44,7 @@ def main() -> None:
         )
     problem = repro.problem(0.05)
     surrogate = repro.surrogate(args.seed)  # trained: checked above
-    goals = problem.evaluation_goals(repro.splits()[2])[: args.goals]
+    goals = evaluation_goals(problem, repro.splits()[2])[: args.goals]
     print(f"direct-optimization through {surrogate_dir}, lambda2 0.05, {len(goals)} test goals, true FEM")
     base = None
     for gtol in (float(g) for g in args.gtol.split(",")):

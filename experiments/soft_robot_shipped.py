@@ -28,6 +28,7 @@ import torch
 import amorsyn.data as datamod
 from amorsyn.judge.evaluation import evaluate, network_method
 from amorsyn.judge.refine import refined_method
+from amorsyn.problem.protocols import evaluation_goals
 from amorsyn.problem.registry import make_problem
 from amorsyn.store.checkpoints import load_companion_surrogate, load_model
 from amorsyn.store.shipped import resolve_model
@@ -51,7 +52,7 @@ def main() -> None:
         raise SystemExit(f"no dataset at {args.data}: run `amorsyn generate soft-robot --n 40000 --out {args.data}`")
     problem = make_problem("soft-robot")
     test = datamod.load(Path(args.data)).split((36000, 3000, 1000))[2]
-    goals = problem.evaluation_goals(test)
+    goals = evaluation_goals(problem, test)
     path = resolve_model(args.model, "soft-robot")
     encoder, problem, _ = load_model(path, problem)
     surrogate = load_companion_surrogate(path, problem)

@@ -41,6 +41,7 @@ from amorsyn.data.generation import default_shard_size, simulate_shard
 from amorsyn.judge.evaluation import per_goal_cost
 from amorsyn.pipeline import Reproduction
 from amorsyn.pipeline.extras import save_partial
+from amorsyn.problem.protocols import evaluation_goals
 
 
 class WithoutData(Reproduction):
@@ -99,7 +100,7 @@ def check_test_split(repro: Reproduction, test: Dataset) -> None:
     if recorded is None:
         sys.exit(f"{repro.out} has no no-planning part to check the regenerated test goals against")
     problem = repro.problem(reg)
-    goals = problem.evaluation_goals(test)
+    goals = evaluation_goals(problem, test)
     cost = per_goal_cost(problem, goals, problem.simulate(goals), goals)
     if recorded.shape != cost.shape or not np.allclose(cost, recorded, rtol=1e-9, atol=0):
         sys.exit(f"the regenerated test goals are not {repro.out}'s (no-planning costs differ)")

@@ -8,6 +8,7 @@ import torch
 import amorsyn.data as data
 from amorsyn.errors import ProblemError
 from amorsyn.judge.evaluation import evaluate
+from amorsyn.problem.protocols import soft_design_box
 from amorsyn.problem.registry import make_problem
 from amorsyn.testing import ContractError, check_problem
 from api_toys import Plane, WideSamplerBallistic
@@ -41,7 +42,7 @@ def test_shipped_samplers_draw_inside_their_bounds(name):
 
 def test_extruder_path_is_unbounded():
     problem = make_problem("extruder-path", n_points=16)
-    assert problem.design_bounds() is None and problem.soft_design_box() is None
+    assert problem.design_bounds() is None and soft_design_box(problem) is None
 
 
 def test_the_soft_box_is_neither_clipped_nor_refused_and_is_penalised():

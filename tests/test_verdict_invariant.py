@@ -26,6 +26,7 @@ from amorsyn.judge.evaluation import (
 from amorsyn.judge.ladder import RUNGS, RungSettings
 from amorsyn.judge.verify import synthesize_verified
 from amorsyn.problem.base import AbstractProblem
+from amorsyn.problem.protocols import evaluation_goals
 from arm_problem import QUICK_RUNGS, ThreeLinkArm, reachable_goals, trained_models
 
 N_GOALS = 200
@@ -147,7 +148,7 @@ def test_no_verdict_is_contradicted_on_the_shipped_problems(model):
     path = resolve_model(model, model.split("-paper")[0])
     encoder, problem, _ = load_model(path)
     surrogate = load_companion_surrogate(path.parent, problem)
-    goals = problem.evaluation_goals(sample_dataset(problem, 6, seed=3))[:6]
+    goals = evaluation_goals(problem, sample_dataset(problem, 6, seed=3))[:6]
     settings = RungSettings(refine_steps=5, correction_steps=3, starts=2, optimize_steps=10, true_steps=5)
     result = synthesize_verified(problem, encoder, goals, surrogate=surrogate, budget_sims=4, settings=settings)
     table = contradictions(problem, result, goals)

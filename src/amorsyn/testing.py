@@ -33,6 +33,7 @@ from .problem.protocols import (
     extra_parts,
     goal_set,
     goal_sets,
+    soft_design_box,
 )
 
 if TYPE_CHECKING:
@@ -306,7 +307,7 @@ def _regularizer_probes(problem: AbstractProblem, sampled: np.ndarray) -> np.nda
     from the samples: where a regularizer flat around the samples has a gradient."""
     shape = problem.design_shape
     built = [sampled]
-    for box in (problem.design_bounds(), problem.soft_design_box()):
+    for box in (problem.design_bounds(), soft_design_box(problem)):
         if box is not None:
             low, high = (np.broadcast_to(np.asarray(b, dtype=np.float64), shape) for b in box)
             centre, half = (low + high) / 2, (high - low) / 2

@@ -14,6 +14,7 @@ pytest.importorskip("engibench.problems.beams2d.v1")
 from amorsyn.adapters.engibench import ADAPTED  # noqa: E402
 from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0  # noqa: E402
 from amorsyn.cli.main import main  # noqa: E402
+from amorsyn.problem.protocols import surrogate_space
 from amorsyn.problem.registry import make_problem, problem_reference, problem_references  # noqa: E402
 from amorsyn.testing import check_problem  # noqa: E402
 
@@ -137,7 +138,7 @@ def test_true_gradient_is_the_adjoint_and_converges_as_central_differences_do(be
 
 def test_the_surrogate_is_fitted_on_log_compliance(beams):
     u = torch.tensor([[10.0], [1e6]])
-    np.testing.assert_allclose(beams.surrogate_space(u).numpy(), np.log([[10.0], [1e6]]))
+    np.testing.assert_allclose(surrogate_space(beams)(u).numpy(), np.log([[10.0], [1e6]]))
 
 
 def test_the_encoders_density_filter_is_engibenchs():

@@ -8,6 +8,7 @@ import torch
 
 from amorsyn.errors import ProblemError
 from amorsyn.fit.optimize import direct_optimize
+from amorsyn.problem.protocols import refinement_problem
 from amorsyn.problems.extruder_path import geometry
 from amorsyn.problems.extruder_path.intersect import is_simple
 from amorsyn.problems.extruder_path.problem import (
@@ -154,10 +155,10 @@ def test_networks_are_normalized_from_data_and_round_trip_through_checkpoints(tm
 
 
 def test_refine_after_amortize_minimizes_the_unpaired_chamfer_metric(problem):
-    refinement = problem.refinement_problem()
+    refinement = refinement_problem(problem)
     assert refinement.objective == "chamfer" and refinement.reg_weight == problem.reg_weight
-    assert refinement.refinement_problem() is refinement
-    assert problem.direct_optimization_problem().refinement_problem().reg_weight == ExtruderPath.default_reg_weight
+    assert refinement_problem(refinement) is refinement
+    assert refinement_problem(problem.direct_optimization_problem()).reg_weight == ExtruderPath.default_reg_weight
     g = torch.as_tensor(uniform_resample(shape("star")[None], problem.n_points))
     u = g + torch.tensor([0.01, 0.005], dtype=g.dtype)  # a smooth fiber, off the target
     theta = g.clone()

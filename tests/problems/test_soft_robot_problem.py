@@ -6,6 +6,7 @@ import torch
 from torch import nn
 
 from amorsyn.data.dataset import Dataset
+from amorsyn.problem.protocols import evaluation_goals, from_design_space, to_design_space, training_goals
 from amorsyn.problems.soft_robot.mesh import TOP_MIDPOINT, make_mesh
 from amorsyn.problems.soft_robot.problem import SoftRobot
 
@@ -23,7 +24,7 @@ def test_test_obstacles_are_the_papers_seed_0_draws(problem):
     test = Dataset(
         np.ones((1000, 40)), np.repeat(make_mesh().vertices[None], 1000, 0), np.zeros((1000, 4)), np.arange(1000)
     )
-    g = problem.evaluation_goals(test)
+    g = evaluation_goals(problem, test)
     np.testing.assert_allclose(g[:3, 2:], [[0.0153, 4.5869], [-0.6460, 3.9087], [-0.2307, 4.4499]], atol=1e-4)
     np.testing.assert_allclose(g[:, :2], np.tile([0.25, 10.0], (1000, 1)))
     r = np.linalg.norm(g[:, 2:] - [0.25, 0.0], axis=1)
@@ -63,18 +64,18 @@ def test_direct_learning_obstacles_keep_clear_of_the_true_shape(problem):
     u[:, :, 0] += torch.linspace(-2, 2, n)[:, None]  # shapes leaning into the obstacle sector
     g = torch.cat([u[:, TOP_MIDPOINT], torch.zeros(n, 2, dtype=u.dtype)], 1)
     gen = torch.Generator().manual_seed(0)
-    goals = problem.training_goals(None, u, g, gen, supervised=True)
+    goals = training_goals(problem, None, u, g, gen, supervised=True)
     clearance = (u - goals[:, None, 2:]).norm(dim=-1).amin(1)
     assert (clearance >= 1.0).all()
-    free = problem.training_goals(None, u, g, torch.Generator().manual_seed(0), supervised=False)
+    free = training_goals(problem, None, u, g, torch.Generator().manual_seed(0), supervised=False)
     assert ((u - free[:, None, 2:]).norm(dim=-1).amin(1) < 1.0).any()  # unconstrained draws do hit
     torch.testing.assert_close(goals[:, :2], g[:, :2])
 
 
 def test_design_space_maps_are_inverse_and_start_at_one(problem):
     theta = torch.tensor([[0.81, 1.0, 1.19] + [1.0] * 37], dtype=torch.float64)
-    torch.testing.assert_close(problem.to_design_space(problem.from_design_space(theta)), theta)
-    z0 = problem.from_design_space(problem.initial_design(torch.zeros(1, 4, dtype=torch.float64)))
+    torch.testing.assert_close(to_design_space(problem, from_design_space(problem, theta)), theta)
+    z0 = from_design_space(problem, problem.initial_design(torch.zeros(1, 4, dtype=torch.float64)))
     torch.testing.assert_close(z0, torch.zeros(1, 40, dtype=torch.float64))
 
 

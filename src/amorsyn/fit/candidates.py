@@ -22,6 +22,7 @@ from ..data.dataset import Dataset
 from ..nn.nets import frozen
 from ..problem.base import AbstractProblem
 from ..problem.conditions import realized
+from ..problem.protocols import refinement_problem, training_goals
 from .optimize import clip_to_design_space, direct_optimize
 from .train import FitResult, batched_mean, dataset_tensors, fit_model, initial_model, module_on, training_device
 
@@ -103,10 +104,12 @@ def fit_candidates(
     model = initial_model(init, lambda: make_candidate_encoder(problem, train, k, **config.architecture))
     theta, u, g = dataset_tensors(train, device)
     vtheta, vu, vg = dataset_tensors(val, device)
-    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=False)
+    val_goals = training_goals(
+        problem, vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=False
+    )
 
     def loss(rows: Tensor, generator: torch.Generator) -> Tensor:
-        goals = problem.training_goals(theta[rows], u[rows], g[rows], generator, supervised=False)
+        goals = training_goals(problem, theta[rows], u[rows], g[rows], generator, supervised=False)
         designs = model(goals)
         costs = candidate_costs(problem, surrogate, goals, designs)
         total = costs.min(1).values + relax * costs.mean(1)
@@ -153,7 +156,7 @@ def refine_candidates(
     n, k = candidates.shape[:2]
     flat = clip_to_design_space(problem, candidates.reshape(n * k, *candidates.shape[2:]))
     result = direct_optimize(
-        problem.refinement_problem(), surrogate, np.repeat(g, k, axis=0), theta0=flat, maxiter=steps
+        refinement_problem(problem), surrogate, np.repeat(g, k, axis=0), theta0=flat, maxiter=steps
     )
     theta = result.theta.reshape(candidates.shape)
     cost = result.cost.reshape(n, k)

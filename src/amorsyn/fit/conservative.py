@@ -21,6 +21,7 @@ from ..config import TrainConfig
 from ..data.dataset import Dataset
 from ..problem.base import AbstractProblem
 from ..problem.conditions import realized
+from ..problem.protocols import surrogate_space
 from .train import FitResult, batched_mean, dataset_tensors, fit_model, initial_model, surrogate_error, training_device
 
 
@@ -70,7 +71,7 @@ def fit_conservative_surrogate(
     model = initial_model(init, lambda: problem.make_surrogate(train, **config.architecture))
     theta, u, g = dataset_tensors(train, device)
     vtheta, vu, vg = dataset_tensors(val, device)
-    space = problem.surrogate_space
+    space = surrogate_space(problem)
     u, vu = space(u), space(vu)
 
     def error(theta: Tensor, g: Tensor, target: Tensor) -> Tensor:

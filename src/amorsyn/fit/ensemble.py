@@ -28,6 +28,7 @@ from ..data.dataset import Dataset
 from ..nn.nets import frozen
 from ..problem.base import AbstractProblem
 from ..problem.conditions import is_conditioned
+from ..problem.protocols import surrogate_space, training_goals
 from .train import FitResult, dataset_tensors, direct_learning_cost, surrogate_error, train_loop, training_device
 
 ROLES = ("surrogate", "encoder", "direct-learning")
@@ -163,7 +164,7 @@ def fit_ensemble(
         # which of target and realized a role has: per_sample_loss gives them by role
         if role == "surrogate":
             assert target is not None
-            space = m.problem.surrogate_space
+            space = surrogate_space(m.problem)
             return surrogate_error(space(out), space(target))
         if role == "encoder":
             assert realized is not None
@@ -189,8 +190,8 @@ def fit_ensemble(
     else:
         val_inputs = torch.stack(
             [
-                m.problem.training_goals(
-                    vtheta, vu, vg, torch.Generator().manual_seed(m.config.seed + 1), supervised=supervised
+                training_goals(
+                    m.problem, vtheta, vu, vg, torch.Generator().manual_seed(m.config.seed + 1), supervised=supervised
                 )
                 for m in members
             ]
@@ -209,7 +210,7 @@ def fit_ensemble(
             return per_sample_loss(theta[rows], u[rows]).mean(1)
         inputs = torch.stack(
             [
-                m.problem.training_goals(theta[r], u[r], g[r], gen, supervised=supervised)
+                training_goals(m.problem, theta[r], u[r], g[r], gen, supervised=supervised)
                 for m, r, gen in zip(members, rows, generators, strict=True)
             ]
         )

@@ -14,6 +14,7 @@ from ..nn.nets import as_float64, frozen
 from ..problem.base import AbstractProblem
 from ..problem.bounds import into_bounds
 from ..problem.conditions import realized
+from ..problem.protocols import from_design_space, to_design_space
 from ..progress import progress as bar
 
 
@@ -80,14 +81,14 @@ def direct_optimize(
 
         def value_and_grad(x: np.ndarray, gi: Tensor = gi) -> tuple[float, np.ndarray]:
             z = torch.tensor(x.reshape(1, *shape), dtype=torch.float64, requires_grad=True)
-            design = problem.to_design_space(z)
+            design = to_design_space(problem, z)
             cost = problem.cost(design, realized(problem, realize, design, gi), gi).sum()
             (grad,) = torch.autograd.grad(cost, z)
             return float(cost.detach()), grad.numpy().ravel()
 
         res = scipy.optimize.minimize(value_and_grad, start[i].ravel(), jac=True, method=method, options=options)
         with torch.no_grad():
-            design = problem.to_design_space(torch.as_tensor(res.x.reshape(1, *shape)))
+            design = to_design_space(problem, torch.as_tensor(res.x.reshape(1, *shape)))
         out_theta[i] = design[0].numpy()
         out_cost[i] = float(res.fun)
         iterations[i] = int(res.nit)
@@ -104,7 +105,7 @@ def _setup(
     goals = torch.as_tensor(np.asarray(g), dtype=torch.float64)
     designs0 = problem.initial_design(goals) if theta0 is None else torch.as_tensor(theta0, dtype=torch.float64)
     with torch.no_grad():
-        start = problem.from_design_space(designs0.to(torch.float64))
+        start = from_design_space(problem, designs0.to(torch.float64))
     return realize, goals, start
 
 
@@ -144,7 +145,7 @@ def direct_optimize_batched(
 
     def value_and_grad(x: Tensor, rows: Tensor) -> tuple[Tensor, Tensor]:
         z = x.detach().reshape(len(rows), *shape).requires_grad_(True)
-        design = problem.to_design_space(z)
+        design = to_design_space(problem, z)
         cost = problem.cost(design, realized(problem, realize, design, goals[rows]), goals[rows])
         # Rows are independent goals, so the gradient of the sum is each row's own gradient.
         (grad,) = torch.autograd.grad(cost.sum(), z)
@@ -214,5 +215,5 @@ def direct_optimize_batched(
         converged[rows] = done
         active[rows] = ~(done | stuck)
     with torch.no_grad():
-        theta = problem.to_design_space(x.reshape(n, *shape)).numpy()
+        theta = to_design_space(problem, x.reshape(n, *shape)).numpy()
     return OptimizationResult(clip_to_design_space(problem, theta), f.numpy(), iterations.numpy(), converged.numpy())

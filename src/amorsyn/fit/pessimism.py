@@ -24,6 +24,7 @@ from ..data.dataset import Dataset
 from ..nn.nets import frozen
 from ..problem.base import AbstractProblem
 from ..problem.conditions import realized
+from ..problem.protocols import training_goals
 from .train import (
     FitResult,
     batched_mean,
@@ -105,13 +106,15 @@ def fit_pessimistic_encoder(
     model = initial_model(init, lambda: problem.make_encoder(train, **config.architecture))
     theta, u, g = dataset_tensors(train, device)
     vtheta, vu, vg = dataset_tensors(val, device)
-    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=False)
+    val_goals = training_goals(
+        problem, vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=False
+    )
 
     def cost(goals: Tensor) -> Tensor:
         return pessimistic_cost(problem, members, model(goals), goals, k)
 
     def loss(rows: Tensor, generator: torch.Generator) -> Tensor:
-        return cost(problem.training_goals(theta[rows], u[rows], g[rows], generator, supervised=False)).mean()
+        return cost(training_goals(problem, theta[rows], u[rows], g[rows], generator, supervised=False)).mean()
 
     return fit_model(
         model,

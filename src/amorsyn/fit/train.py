@@ -23,6 +23,7 @@ from ..data.files import atomic_torch_save
 from ..nn.nets import frozen
 from ..problem.base import AbstractProblem
 from ..problem.conditions import realized
+from ..problem.protocols import surrogate_space, training_goals
 from ..progress import progress as progress_bar
 
 
@@ -341,7 +342,7 @@ def fit_surrogate(
     model = initial_model(init, lambda: problem.make_surrogate(train, **config.architecture))
     theta, u, g = dataset_tensors(train, device)
     vtheta, vu, vg = dataset_tensors(val, device)
-    space = problem.surrogate_space
+    space = surrogate_space(problem)
     u, vu = space(u), space(vu)
 
     def error(theta: Tensor, g: Tensor, target: Tensor) -> Tensor:
@@ -381,14 +382,16 @@ def fit_encoder(
     model = initial_model(init, lambda: problem.make_encoder(train, **config.architecture))
     theta, u, g = dataset_tensors(train, device)
     vtheta, vu, vg = dataset_tensors(val, device)
-    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=False)
+    val_goals = training_goals(
+        problem, vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=False
+    )
 
     def cost(goals: Tensor) -> Tensor:
         designs = model(goals)
         return problem.cost(designs, realized(problem, surrogate, designs, goals), goals)
 
     def loss(rows: Tensor, generator: torch.Generator) -> Tensor:
-        return cost(problem.training_goals(theta[rows], u[rows], g[rows], generator, supervised=False)).mean()
+        return cost(training_goals(problem, theta[rows], u[rows], g[rows], generator, supervised=False)).mean()
 
     return fit_model(
         model,
@@ -417,10 +420,10 @@ def fit_direct(
     model = problem.make_encoder(train, **config.architecture)
     theta, u, g = dataset_tensors(train, device)
     vtheta, vu, vg = dataset_tensors(val, device)
-    val_goals = problem.training_goals(vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=True)
+    val_goals = training_goals(problem, vtheta, vu, vg, torch.Generator().manual_seed(config.seed + 1), supervised=True)
 
     def loss(rows: Tensor, generator: torch.Generator) -> Tensor:
-        goals = problem.training_goals(theta[rows], u[rows], g[rows], generator, supervised=True)
+        goals = training_goals(problem, theta[rows], u[rows], g[rows], generator, supervised=True)
         return direct_learning_cost(problem, model(goals), theta[rows]).mean()
 
     return fit_model(

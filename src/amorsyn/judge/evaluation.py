@@ -31,7 +31,7 @@ from ..fit.optimize import clip_to_design_space, direct_optimize, direct_optimiz
 from ..nn.nets import predict
 from ..problem.base import AbstractProblem
 from ..problem.conditions import condition_args
-from ..problem.protocols import true_realization_model
+from ..problem.protocols import goal_key, optimization_problem, true_realization_model
 from ..progress import progress as bar
 
 Synthesize = Callable[[np.ndarray], np.ndarray]
@@ -108,7 +108,7 @@ def optimization_method(problem: AbstractProblem, realize: Any, *, batched: bool
     L_do); with ``batched`` all goals of a call are optimized together
     (:func:`direct_optimize_batched`)."""
     solve = direct_optimize_batched if batched else direct_optimize
-    objective = problem.optimization_problem()
+    objective = optimization_problem(problem)
 
     def synthesize(g: np.ndarray) -> np.ndarray:
         return solve(objective, realize, g, **options).theta
@@ -142,7 +142,7 @@ def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 1
     """
     from scipy.spatial import KDTree
 
-    keys = problem.goal_key(train.g)
+    keys = goal_key(problem, train.g)
     scale = keys.std(0)
     scale[scale == 0] = 1.0
     tree = KDTree(keys / scale)
@@ -150,7 +150,7 @@ def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 1
 
     def synthesize(g: np.ndarray) -> np.ndarray:
         g = np.asarray(g, dtype=np.float64)
-        _, idx = tree.query(problem.goal_key(g) / scale, k=k)
+        _, idx = tree.query(goal_key(problem, g) / scale, k=k)
         if not rerank:
             return train.theta[np.asarray(idx).reshape(len(g))]
         idx = idx.reshape(len(g), k)

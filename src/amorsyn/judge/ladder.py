@@ -51,7 +51,7 @@ from ..nn.nets import as_float64, frozen
 from ..problem.base import AbstractProblem
 from ..problem.bounds import periodic_mask
 from ..problem.conditions import condition_args, realized
-from ..problem.protocols import true_realization_model
+from ..problem.protocols import optimization_problem, refinement_problem, true_realization_model
 from .evaluation import better, verdict_keys
 
 RUNGS = ("candidates", "refine", "corrections", "direct-optimization", "true-optimization")
@@ -253,14 +253,14 @@ class Ladder:
         ).theta
 
     def refine_rung(self, i: int) -> None:
-        theta = self._surrogate_bfgs(self.problem.refinement_problem(), i, self.theta[i], self.settings.refine_steps)
+        theta = self._surrogate_bfgs(refinement_problem(self.problem), i, self.theta[i], self.settings.refine_steps)
         self.try_designs(i, theta)
 
     def corrections_rung(self, i: int) -> None:
         """Proposals through the surrogate shifted by its misfit at the current design, judged by the
         true simulator; a rejected proposal is retried at half the step (the current design stays)."""
         assert self.surrogate is not None
-        t0, base, objective = time.perf_counter(), self.surrogate, self.problem.refinement_problem()
+        t0, base, objective = time.perf_counter(), self.surrogate, refinement_problem(self.problem)
         theta, u, keys = self.theta[i].copy(), self.u[i].copy(), self.keys[i : i + 1].copy()
         rounds, steps = self.settings.corrections, self.settings.correction_steps
         proposal, step, fresh, made = theta, 1.0, True, 0
@@ -300,7 +300,7 @@ class Ladder:
             initial = self.problem.initial_design(goal).numpy()
         sampled = self.problem.sample(max(n_starts - 2, 0), np.random.default_rng([self.settings.seed, i]))
         starts = clip_to_design_space(self.problem, np.concatenate([self.theta[i : i + 1], initial, sampled]))
-        objective = self.problem.optimization_problem()
+        objective = optimization_problem(self.problem)
         theta = np.concatenate(
             [self._surrogate_bfgs(objective, i, s, self.settings.optimize_steps) for s in starts[:n_starts]]
         )
@@ -333,7 +333,7 @@ class Ladder:
 
         try:
             if self.problem.design_bounds() is None:
-                objective = self.problem.optimization_problem()
+                objective = optimization_problem(self.problem)
                 self._surrogate_bfgs(objective, i, self.theta[i], self.settings.true_steps, realize=counted)
             else:
                 self._bounded_bfgs(i, counted)
@@ -344,7 +344,7 @@ class Ladder:
 
     def _bounded_bfgs(self, i: int, realize: Callable[..., Tensor]) -> None:
         """L-BFGS-B on the optimization objective in the design space, from the goal's best design."""
-        objective, shape = self.problem.optimization_problem(), self.problem.design_shape
+        objective, shape = optimization_problem(self.problem), self.problem.design_shape
         bounds = self.problem.design_bounds()
         assert bounds is not None
         low, high = (np.broadcast_to(np.asarray(b, dtype=np.float64), shape).ravel() for b in bounds)

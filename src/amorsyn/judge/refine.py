@@ -36,7 +36,13 @@ from ..fit.train import FitResult, TrainConfig, fit_encoder, fit_surrogate
 from ..nn.nets import as_float64, frozen, predict
 from ..problem.base import AbstractProblem
 from ..problem.conditions import condition_args
-from ..problem.protocols import DeploymentGoals, deployment_families
+from ..problem.protocols import (
+    DeploymentGoals,
+    deployment_families,
+    refinement_problem,
+    surrogate_space,
+    training_goals,
+)
 from .evaluation import Synthesize, network_method, per_goal_cost, required_true_realization
 
 
@@ -60,7 +66,7 @@ class RoundReport:
 
 def _mse(problem: AbstractProblem, surrogate: nn.Module, held: Dataset) -> float:
     """The surrogate's mean squared error on ``held``, in the space it is fitted in."""
-    space = problem.surrogate_space
+    space = surrogate_space(problem)
     predicted = torch.as_tensor(predict(surrogate, held.theta, *condition_args(problem, held.g)))
     return float(np.mean((space(predicted) - space(torch.as_tensor(held.u))).numpy() ** 2))
 
@@ -70,7 +76,8 @@ def sample_training_goals(problem: AbstractProblem, train: Dataset, n: int, seed
     generator = torch.Generator().manual_seed(seed)
     rows = torch.randperm(len(train), generator=generator)[: min(n, len(train))].numpy()
     f = torch.float64
-    goals = problem.training_goals(
+    goals = training_goals(
+        problem,
         torch.as_tensor(train.theta[rows], dtype=f),
         torch.as_tensor(train.u[rows], dtype=f),
         torch.as_tensor(train.g[rows], dtype=f),
@@ -247,7 +254,7 @@ def refined_method(
         raise ValueError(f"refine-after-amortize needs at least one BFGS step, got {steps}")
     if corrections < 0:
         raise ValueError(f"corrections must be >= 0, got {corrections}")
-    objective = problem.refinement_problem()
+    objective = refinement_problem(problem)
 
     def synthesize(g: np.ndarray) -> np.ndarray:
         start = clip_to_design_space(problem, method(g))
@@ -287,7 +294,7 @@ def corrected_designs(
     scheme before the line search, where a rejected goal keeps its design for good (its next
     proposal would be the same).
     """
-    objective = problem.refinement_problem()
+    objective = refinement_problem(problem)
     base = frozen(as_float64(surrogate)) if isinstance(surrogate, nn.Module) else surrogate
     theta = np.array(theta, dtype=np.float64)
     u = generation.simulate(problem, theta, goals=g)

@@ -26,7 +26,7 @@ from ..config import STORED_DESIGNS, ExtraPart, as_record, finite_or_null
 from ..data.files import atomic_save_npy, atomic_write_bytes, atomic_write_text
 from ..fit.optimize import clip_to_design_space
 from ..judge.evaluation import judge
-from ..problem.protocols import extra_parts, goal_set
+from ..problem.protocols import extra_parts, goal_set, optimization_problem
 from ..store.environment import environment, library_versions
 from .base import ReproductionBase
 
@@ -203,7 +203,7 @@ class ExtraPartRuns(ReproductionBase):
         mine = self.objective_problem(objective)
         preset_problem = self.problem(reg)
         same_objective = mine.config() == preset_problem.config() or (
-            row.weight_shared and mine.optimization_problem().config() == preset_problem.optimization_problem().config()
+            row.weight_shared and optimization_problem(mine).config() == optimization_problem(preset_problem).config()
         )
         record = runs.read_part(seed, reg, extra.method)
         designs = runs.part_array(seed, reg, extra.method, "theta")

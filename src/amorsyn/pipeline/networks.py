@@ -18,6 +18,7 @@ from ..judge.evaluation import (
 )
 from ..judge.refine import refine_with_true_simulations, refined_method
 from ..problem.base import AbstractProblem
+from ..problem.protocols import baselines
 from ..store.checkpoints import load_model, save_model
 from ..store.environment import environment
 from ..store.rundir import TRAINING_STATE
@@ -183,7 +184,7 @@ class NetworkBuilding(ReproductionBase):
             rerank = {"rerank": False} if kind == "nearest-lookup" else {}
             return MethodSpec(nearest_neighbour_method(problem, self.splits(seed)[0], **rerank), surrogate=surrogate)
         if kind == "baseline":
-            return MethodSpec(problem.baselines()[method.name], surrogate=surrogate)
+            return MethodSpec(baselines(problem)[method.name], surrogate=surrogate)
         if kind == "encoder-refined":
             sur, enc = self.refined(seed, reg, surrogate)
             return MethodSpec(network_method(enc), surrogate=sur)

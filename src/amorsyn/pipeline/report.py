@@ -18,7 +18,7 @@ from ..formatting import fmt
 from ..judge.exploitation import describe
 from ..problem.base import AbstractProblem
 from ..problem.conditions import goal_conditions, simulate_under
-from ..problem.protocols import ReportSections
+from ..problem.protocols import ReportSections, evaluation_goals
 from ..store.environment import summary
 from .methods import report_order
 
@@ -416,7 +416,7 @@ def plot_samples(
     """A grid of test goals (rows) by method (columns), each drawn from its true realization."""
     plt = pyplot()
     methods, rows = list(designs), list(rows)
-    goals = problem.evaluation_goals(test)
+    goals = evaluation_goals(problem, test)
     fig, axes = plt.subplots(len(rows), len(methods), figsize=(3.2 * len(methods), 3.2 * len(rows)), squeeze=False)
     for j, method in enumerate(methods):
         theta = designs[method][rows]

@@ -23,7 +23,7 @@ from ..data.files import atomic_save_npy, atomic_write_text
 from ..judge.evaluation import Evaluation, best_of_k, evaluate, judge, optimization_method
 from ..judge.exploitation import SURROGATE_ROUTE_KINDS, exploitation
 from ..problem.base import AbstractProblem
-from ..problem.protocols import true_realization_model
+from ..problem.protocols import baselines, evaluation_goals, optimization_problem, true_realization_model
 from ..problem.registry import make_problem, problem_class
 from ..store.environment import environment, library_versions
 from ..store.rundir import RunDir, format_weight
@@ -99,7 +99,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
         return self.problem(reg_weight, **self.preset.encoder_options)
 
     def method_table(self) -> dict[str, Method]:
-        return method_table(self.preset, tuple(self.problem().baselines()))
+        return method_table(self.preset, tuple(baselines(self.problem())))
 
     def check_filters(self, seeds: Sequence[int] | None, reg_weights: Sequence[float] | None) -> None:
         """Refuse seeds and weights the preset does not have (they would silently run nothing)."""
@@ -195,7 +195,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
             return json.loads(path.read_text())
         spec = make()
         problem = self.problem(reg)
-        goals = problem.evaluation_goals(self.splits(seed)[2])[: spec.n_goals]
+        goals = evaluation_goals(problem, self.splits(seed)[2])[: spec.n_goals]
         source = self.designs_shared_with(reg, method)
         if source is None:
             result: Evaluation = evaluate(
@@ -274,11 +274,11 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
         row = self.method_table().get(method)
         if row is None or not row.weight_shared:
             return None
-        objective = self.problem(reg).optimization_problem().config()
+        objective = optimization_problem(self.problem(reg)).config()
         for other in self.reg_weights:
             if math.isclose(other, reg):
                 return None
-            if self.problem(other).optimization_problem().config() == objective:
+            if optimization_problem(self.problem(other)).config() == objective:
                 return other
         return None
 
@@ -350,7 +350,7 @@ class Reproduction(NetworkBuilding, EnsembleTraining, ExtraPartRuns):
         by_reg = agg.tables_by_weight(self.parts(), self.reg_weights, table)
         for reg in self.reg_weights:
             weighted = self.problem(reg)
-            if weighted.optimization_problem() is not weighted:
+            if optimization_problem(weighted) is not weighted:
                 continue  # per-goal optimization minimizes another objective: no optimum of L_g to compare
             for method, gap in agg.amortization_gaps(self.runs, self.preset.seeds, reg, table).items():
                 by_reg[format_weight(reg)][method]["amortization_gap"] = gap

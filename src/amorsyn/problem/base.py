@@ -43,7 +43,7 @@ from torch import Tensor, nn
 
 from ..errors import ProblemError
 from .bounds import periodic_mask
-from .protocols import Conditioned, check_conditions
+from .protocols import Conditioned, check_conditions, soft_design_box
 
 
 class AbstractProblem(ABC):
@@ -120,14 +120,6 @@ class AbstractProblem(ABC):
         """
         return None
 
-    def soft_design_box(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Elementwise (low, high) of where designs usually live, or None (the default).
-
-        Unlike the bounds it may be exceeded by the prior and by any method: it is never clipped to
-        nor checked. It sets the default ``initial_design`` (its centre) and ``soft_box_penalty``.
-        """
-        return None
-
     def outside_design_bounds(self, theta: np.ndarray) -> np.ndarray:
         """Which designs ``(n, *design_shape)`` lie outside ``design_bounds()``, ``(n,)`` bool.
 
@@ -152,10 +144,6 @@ class AbstractProblem(ABC):
     def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
         """Goal part of L_g, ``(n,)``."""
 
-    def surrogate_space(self, u: Tensor) -> Tensor:
-        """Where the surrogate's squared error is taken (Eq. 2): u itself, or e.g. its log."""
-        return u
-
     def regularizer(self, theta: Tensor) -> Tensor:
         """Design regularizer R(theta), ``(n,)``; also the R_dl of direct-learning (Eq. 4)."""
         return theta.new_zeros(theta.shape[0])
@@ -164,7 +152,7 @@ class AbstractProblem(ABC):
         """Squared distance of each design outside ``soft_design_box()``, summed over its entries,
         ``(n,)``; zero inside the box and where there is none. For a regularizer to use: the core
         never adds it to the cost itself."""
-        box = self.soft_design_box()
+        box = soft_design_box(self)
         if box is None:
             return theta.new_zeros(theta.shape[0])
         low, high = (torch.as_tensor(np.asarray(b), dtype=theta.dtype) for b in box)
@@ -177,16 +165,6 @@ class AbstractProblem(ABC):
         if self.reg_weight:
             cost = cost + self.reg_weight * self.regularizer(theta)
         return cost
-
-    def training_goals(
-        self, theta: Tensor, u: Tensor, g: Tensor, generator: torch.Generator, *, supervised: bool
-    ) -> Tensor:
-        """Goals seen by one training step; a problem may redraw parts of them each time.
-
-        ``supervised`` is True for direct-learning, whose goals must stay achievable by the stored
-        design. The default returns ``g`` unchanged.
-        """
-        return g
 
     # ---- evaluation -----------------------------------------------------------------------------
     @abstractmethod
@@ -238,55 +216,13 @@ class AbstractProblem(ABC):
     def initial_design(self, g: Tensor) -> Tensor:
         """Designs where per-goal optimization starts, ``(n, *design_shape)``: the centre of the
         soft box, else of the bounds, else zeros."""
-        bounds = self.soft_design_box()
+        bounds = soft_design_box(self)
         if bounds is None:
             bounds = self.design_bounds()
         if bounds is None:
             return g.new_zeros((g.shape[0], *self.design_shape))
         low, high = (torch.as_tensor(b, dtype=g.dtype) for b in bounds)
         return ((low + high) / 2).expand(g.shape[0], *self.design_shape).clone()
-
-    def optimization_problem(self) -> AbstractProblem:
-        """The problem whose cost per-goal optimization minimizes (default: this one).
-
-        A problem whose paper optimizes a different objective per goal than the training cost
-        (e.g. an arc-length distance) returns a variant here; evaluation still uses ``self``.
-        """
-        return self
-
-    def refinement_problem(self) -> AbstractProblem:
-        """The problem whose cost refine-after-amortize (a few BFGS steps from a method's design)
-        minimizes (default: this one). A problem whose training cost is only a proxy of its metric
-        may return a variant that minimizes the metric itself."""
-        return self
-
-    def baselines(self) -> dict[str, Any]:
-        """Extra goal -> design baselines without a model, by name (e.g. ``no-planning``)."""
-        return {}
-
-    def to_design_space(self, z: Tensor) -> Tensor:
-        """Map per-goal optimization variables to designs (identity; e.g. a sigmoid onto a box)."""
-        return z
-
-    def from_design_space(self, theta: Tensor) -> Tensor:
-        """Inverse of :meth:`to_design_space`: where optimization starts for a given design."""
-        return theta
-
-    def goal_key(self, g: np.ndarray) -> np.ndarray:
-        """The part of a goal that a nearest-neighbour lookup matches on, ``(n, k)`` (default: all of it).
-
-        Parts drawn at random per use (obstacles) are left out; the lookup checks them through the
-        cost on the stored true realization instead.
-        """
-        return np.asarray(g).reshape(len(g), -1)
-
-    def evaluation_goals(self, test: Any) -> np.ndarray:
-        """Goals on which methods are compared, from the test split (default: its stored goals).
-
-        A problem whose goals hold randomly drawn parts (obstacles) fixes them here, so every
-        method sees the same goals.
-        """
-        return test.g
 
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:

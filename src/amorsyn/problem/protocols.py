@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
+import torch
 from torch import Tensor
 
 from ..errors import ProblemError as ProblemError
@@ -146,7 +147,7 @@ def goal_set(problem: Any, name: str, test: Any) -> np.ndarray:
     """A named goal set: ``"test"`` is the evaluation goals of the test split ``test``; any other
     name one of the problem's ``goal_sets``."""
     if name == "test":
-        return problem.evaluation_goals(test)
+        return evaluation_goals(problem, test)
     if name not in goal_sets(problem):
         raise ProblemError(
             f"{type(problem).__name__} has no goal set {name!r} (has: test"
@@ -179,3 +180,146 @@ class ReportSections(Protocol):
     """
 
     def report_section(self, runs: Any, preset_name: str, results: dict[str, Any]) -> Any: ...
+
+
+# ---- hooks of one problem or a few: each a protocol, and the call the core makes through it -----
+@runtime_checkable
+class SoftDesignBox(Protocol):
+    """A problem with a box where designs usually live, ``soft_design_box() -> (low, high)``: the
+    prior may exceed it, and nothing is clipped or refused for leaving it. It sets the default
+    ``initial_design`` (its centre) and ``AbstractProblem.soft_box_penalty``, which a regularizer
+    may use."""
+
+    def soft_design_box(self) -> tuple[np.ndarray, np.ndarray] | None: ...
+
+
+def soft_design_box(problem: Any) -> tuple[np.ndarray, np.ndarray] | None:
+    """The problem's soft box, or None."""
+    return problem.soft_design_box() if isinstance(problem, SoftDesignBox) else None
+
+
+@runtime_checkable
+class SurrogateSpace(Protocol):
+    """A problem whose surrogate is fitted in another space than u (Eq. 2's squared error taken
+    there): ``surrogate_space(u)``, e.g. a log of a compliance."""
+
+    def surrogate_space(self, u: Tensor) -> Tensor: ...
+
+
+def _identity(u: Tensor) -> Tensor:
+    return u
+
+
+def surrogate_space(problem: Any) -> Callable[[Tensor], Tensor]:
+    """The map into the space the surrogate is fitted in (u itself by default)."""
+    return problem.surrogate_space if isinstance(problem, SurrogateSpace) else _identity
+
+
+@runtime_checkable
+class TrainingGoals(Protocol):
+    """A problem that redraws parts of the goals each training step (obstacles, conditions):
+    ``training_goals(theta, u, g, generator, *, supervised)``; ``supervised`` is True for
+    direct-learning, whose goals must stay achievable by the stored design."""
+
+    def training_goals(
+        self, theta: Tensor, u: Tensor, g: Tensor, generator: torch.Generator, *, supervised: bool
+    ) -> Tensor: ...
+
+
+def training_goals(
+    problem: Any, theta: Tensor, u: Tensor, g: Tensor, generator: torch.Generator, *, supervised: bool
+) -> Tensor:
+    """The goals one training step sees (the stored goals by default)."""
+    if isinstance(problem, TrainingGoals):
+        return problem.training_goals(theta, u, g, generator, supervised=supervised)
+    return g
+
+
+@runtime_checkable
+class OptimizationVariant(Protocol):
+    """A problem whose paper optimizes another objective per goal than the training cost (an
+    arc-length distance): ``optimization_problem()`` returns that variant; evaluation still judges
+    with the problem itself."""
+
+    def optimization_problem(self) -> Any: ...
+
+
+def optimization_problem(problem: Any) -> Any:
+    """The problem whose cost per-goal optimization minimizes (the problem itself by default)."""
+    return problem.optimization_problem() if isinstance(problem, OptimizationVariant) else problem
+
+
+@runtime_checkable
+class RefinementVariant(Protocol):
+    """A problem whose training cost is only a proxy of its metric: ``refinement_problem()``
+    returns the variant refine-after-amortize and the corrections minimize."""
+
+    def refinement_problem(self) -> Any: ...
+
+
+def refinement_problem(problem: Any) -> Any:
+    """The problem whose cost refinement minimizes (the problem itself by default)."""
+    return problem.refinement_problem() if isinstance(problem, RefinementVariant) else problem
+
+
+@runtime_checkable
+class Baselines(Protocol):
+    """A problem with goal -> design baselines of its own that need no model (``no-planning``):
+    ``baselines()`` maps their names to the maps, reported as rows of its tables."""
+
+    def baselines(self) -> dict[str, Any]: ...
+
+
+def baselines(problem: Any) -> dict[str, Any]:
+    """The problem's own model-free baselines by name (none by default)."""
+    return dict(problem.baselines()) if isinstance(problem, Baselines) else {}
+
+
+@runtime_checkable
+class Reparameterized(Protocol):
+    """A problem whose per-goal optimization runs over other variables than the design:
+    ``to_design_space(z)`` maps them to designs (a sigmoid onto a box) and ``from_design_space``
+    back, where optimization starts."""
+
+    def to_design_space(self, z: Tensor) -> Tensor: ...
+
+    def from_design_space(self, theta: Tensor) -> Tensor: ...
+
+
+def to_design_space(problem: Any, z: Tensor) -> Tensor:
+    """Designs from per-goal optimization variables (the identity by default)."""
+    return problem.to_design_space(z) if isinstance(problem, Reparameterized) else z
+
+
+def from_design_space(problem: Any, theta: Tensor) -> Tensor:
+    """Per-goal optimization variables where optimization starts from ``theta`` (the identity by default)."""
+    return problem.from_design_space(theta) if isinstance(problem, Reparameterized) else theta
+
+
+@runtime_checkable
+class GoalKey(Protocol):
+    """A problem whose goals hold parts drawn at random per use (obstacles), left out of what a
+    nearest-neighbour lookup matches on: ``goal_key(g) -> (n, k)``; the lookup checks them through
+    the cost on the stored true realization instead."""
+
+    def goal_key(self, g: np.ndarray) -> np.ndarray: ...
+
+
+def goal_key(problem: Any, g: np.ndarray) -> np.ndarray:
+    """What a nearest-neighbour lookup matches on, ``(n, k)`` (the whole goal by default)."""
+    if isinstance(problem, GoalKey):
+        return problem.goal_key(g)
+    return np.asarray(g).reshape(len(g), -1)
+
+
+@runtime_checkable
+class EvaluationGoals(Protocol):
+    """A problem whose evaluation goals are not the test split's stored goals as they are (random
+    parts fixed so every method sees the same): ``evaluation_goals(test)``."""
+
+    def evaluation_goals(self, test: Any) -> np.ndarray: ...
+
+
+def evaluation_goals(problem: Any, test: Any) -> np.ndarray:
+    """The goals methods are compared on, from the test split (its stored goals by default)."""
+    return problem.evaluation_goals(test) if isinstance(problem, EvaluationGoals) else test.g

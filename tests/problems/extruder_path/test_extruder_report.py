@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from amorsyn.problem.protocols import evaluation_goals
 from amorsyn.problems.extruder_path.problem import ExtruderPath
 from amorsyn.problems.extruder_path.shapes import SHAPES
 from amorsyn.store.rundir import RunDir
@@ -54,7 +55,7 @@ def test_quick_preset_runs_end_to_end(tmp_path, reproduced):
     assert runs.read_extra(0, 1.5, "tune-L_do-0.0006")["designs_from"] == "parts/seed-0/reg-1.5/direct-optimization"
     problem = ExtruderPath(iterations=60)
     surrogate = load_model(runs.model(0, "surrogate"), problem)[0]
-    goals = problem.evaluation_goals(repro.splits()[2])
+    goals = evaluation_goals(problem, repro.splits()[2])
     fresh = direct_optimize(problem.direct_optimization_problem(6e-4), surrogate, goals[:1], gtol=1e-7, maxiter=15)
     np.testing.assert_allclose(
         runs.extra_array(0, 1.5, "tune-L_do-0.0006", "theta")[0], fresh.theta[0], rtol=0, atol=1e-12

@@ -224,6 +224,7 @@ class Engine:
             seconds = {"synthesize": t1 - t0, "simulate": time.perf_counter() - t1}
 
         solved = bool(np.isfinite(u).all())
+        passed = success_test(problem, theta, u, g)
         clearance = float(problem.clearance(u, g)[0]) if solved else math.nan
         tip = float(np.linalg.norm(u[0, TOP_MIDPOINT] - g[0, :2])) if solved else math.nan
         answer.update(
@@ -231,7 +232,7 @@ class Engine:
             realization=u[0].tolist() if solved else None,
             solved=solved,
             # the problem's own success test, the one verification and `synthesize --verify` use
-            success=bool(success_test(problem, theta, u, g)[0]),
+            success=bool(passed is not None and passed[0]),
             # the paper's criterion: collision-free, wherever the tip is
             clear=bool(solved and clearance >= problem.obstacle_radius),
             clearance=clearance if solved else None,
