@@ -49,7 +49,7 @@ class Stoppable(Ballistic):
         Stoppable.calls += 1
         if Stoppable.calls == Stoppable.stop_at:
             raise Interrupted
-        return super().training_goals(theta, u, g, generator, supervised=supervised)
+        return g
 
 
 def interrupt(fit, at):

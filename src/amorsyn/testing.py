@@ -289,8 +289,7 @@ def _check_success_test(problem: AbstractProblem, theta: np.ndarray, u: np.ndarr
 
 
 def _check_boxes(problem: AbstractProblem) -> None:
-    for what in ("design_bounds", "soft_design_box"):
-        box = getattr(problem, what)()
+    for what, box in (("design_bounds", problem.design_bounds()), ("soft_design_box", soft_design_box(problem))):
         if box is None:
             continue
         try:
