@@ -11,7 +11,6 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from ..problem.protocols import evaluation_goals
 from .commands import UsageError, check_refine_options, method_surrogate, network_synthesizer, problem_from_args
 
 if TYPE_CHECKING:
@@ -146,6 +145,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if meta["problem_config"].get("reg_weight") is not None:
         config["reg_weight"] = meta["problem_config"]["reg_weight"]
     problem = problem_from_args(args.problem, config, args)
+    from ..problem.protocols import evaluation_goals
+
     goals = evaluation_goals(problem, test)[: args.n_goals]
     if len(goals) == 0:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples, {split_line})")
