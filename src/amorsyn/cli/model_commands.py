@@ -145,7 +145,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if meta["problem_config"].get("reg_weight") is not None:
         config["reg_weight"] = meta["problem_config"]["reg_weight"]
     problem = problem_from_args(args.problem, config, args)
-    goals = problem.evaluation_goals(test)[: args.n_goals]
+    from ..problem.protocols import evaluation_goals
+
+    goals = evaluation_goals(problem, test)[: args.n_goals]
     if len(goals) == 0:
         raise UsageError(f"no test goals in {args.data} (dataset of {len(dataset)} samples, {split_line})")
     batched = True

@@ -33,6 +33,7 @@ checked by ``amorsyn.testing.check_problem``: :class:`Calibratable`, :class:`Con
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar
 
@@ -41,7 +42,8 @@ import torch
 from torch import Tensor, nn
 
 from ..errors import ProblemError
-from .protocols import Conditioned, check_conditions
+from .bounds import periodic_mask
+from .protocols import Conditioned, check_conditions, soft_design_box
 
 
 class AbstractProblem(ABC):
@@ -60,6 +62,10 @@ class AbstractProblem(ABC):
             (``amorsyn.judge.ladder.RUNGS``), or None: every rung the problem and its models allow.
         paper_results: the paper's figures, ``{"methods": {method: {metric: value}}, "source": str}``
             and optionally ``"by_reg_weight": {weight: {method: {metric: value}}}``.
+        Options: the problem's hyperparameters, declared once as a frozen dataclass whose fields
+            have defaults (validate them in its ``__post_init__``): ``Problem(reg_weight, **fields)``
+            builds ``self.opts``, and ``config()`` is made from its fields. A problem written the
+            older way (its own ``__init__`` passing keyword options to this one) keeps working.
     """
 
     name: ClassVar[str]
@@ -74,9 +80,15 @@ class AbstractProblem(ABC):
     verification_rungs: ClassVar[tuple[str, ...] | None] = None
     presets: ClassVar[dict[str, Any]] = {}
     paper_results: ClassVar[dict[str, Any]] = {}
+    Options: ClassVar[type | None] = None
+    opts: Any
+    """The instance of ``Options`` this problem was built with (a problem that declares ``Options``)."""
 
     def __init__(self, reg_weight: float | None = None, **options: Any):
         self.reg_weight = self.default_reg_weight if reg_weight is None else float(reg_weight)
+        if self.Options is not None:
+            self.opts = _build_options(type(self), options)
+            options = {f.name: getattr(self.opts, f.name) for f in dataclasses.fields(self.opts)}
         self.options = dict(options)
 
     # ---- configuration, saved into checkpoints ---------------------------------------------
@@ -108,19 +120,12 @@ class AbstractProblem(ABC):
         """
         return None
 
-    def soft_design_box(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """Elementwise (low, high) of where designs usually live, or None (the default).
-
-        Unlike the bounds it may be exceeded by the prior and by any method: it is never clipped to
-        nor checked. It sets the default ``initial_design`` (its centre) and ``soft_box_penalty``.
-        """
-        return None
-
     def outside_design_bounds(self, theta: np.ndarray) -> np.ndarray:
         """Which designs ``(n, *design_shape)`` lie outside ``design_bounds()``, ``(n,)`` bool.
 
         The one test of the bounds (``generate``, ``check_designs``, ``check_problem``, import); it
-        allows 1e-6 of the bounds' width, about float32 rounding of a network's output.
+        allows 1e-6 of the bounds' width, about float32 rounding of a network's output. Periodic
+        entries (:class:`amorsyn.problem.bounds.Bounds`) are never outside.
         """
         theta = np.asarray(theta, dtype=np.float64)
         bounds = self.design_bounds()
@@ -128,16 +133,16 @@ class AbstractProblem(ABC):
             return np.zeros(len(theta), dtype=bool)
         low, high = (np.asarray(b, dtype=np.float64) for b in bounds)
         tol = 1e-6 * np.maximum(1.0, np.abs(high - low))
-        return np.any((theta < low - tol) | (theta > high + tol), axis=tuple(range(1, theta.ndim)))
+        outside = (theta < low - tol) | (theta > high + tol)
+        periodic = periodic_mask(bounds, theta.shape[1:])
+        if periodic is not None:  # a periodic entry is never outside: it wraps
+            outside &= ~periodic
+        return np.any(outside, axis=tuple(range(1, theta.ndim)))
 
     # ---- cost side: torch, differentiable --------------------------------------------------------
     @abstractmethod
     def goal_cost(self, theta: Tensor, u: Tensor, g: Tensor) -> Tensor:
         """Goal part of L_g, ``(n,)``."""
-
-    def surrogate_space(self, u: Tensor) -> Tensor:
-        """Where the surrogate's squared error is taken (Eq. 2): u itself, or e.g. its log."""
-        return u
 
     def regularizer(self, theta: Tensor) -> Tensor:
         """Design regularizer R(theta), ``(n,)``; also the R_dl of direct-learning (Eq. 4)."""
@@ -147,7 +152,7 @@ class AbstractProblem(ABC):
         """Squared distance of each design outside ``soft_design_box()``, summed over its entries,
         ``(n,)``; zero inside the box and where there is none. For a regularizer to use: the core
         never adds it to the cost itself."""
-        box = self.soft_design_box()
+        box = soft_design_box(self)
         if box is None:
             return theta.new_zeros(theta.shape[0])
         low, high = (torch.as_tensor(np.asarray(b), dtype=theta.dtype) for b in box)
@@ -160,16 +165,6 @@ class AbstractProblem(ABC):
         if self.reg_weight:
             cost = cost + self.reg_weight * self.regularizer(theta)
         return cost
-
-    def training_goals(
-        self, theta: Tensor, u: Tensor, g: Tensor, generator: torch.Generator, *, supervised: bool
-    ) -> Tensor:
-        """Goals seen by one training step; a problem may redraw parts of them each time.
-
-        ``supervised`` is True for direct-learning, whose goals must stay achievable by the stored
-        design. The default returns ``g`` unchanged.
-        """
-        return g
 
     # ---- evaluation -----------------------------------------------------------------------------
     @abstractmethod
@@ -221,55 +216,13 @@ class AbstractProblem(ABC):
     def initial_design(self, g: Tensor) -> Tensor:
         """Designs where per-goal optimization starts, ``(n, *design_shape)``: the centre of the
         soft box, else of the bounds, else zeros."""
-        bounds = self.soft_design_box()
+        bounds = soft_design_box(self)
         if bounds is None:
             bounds = self.design_bounds()
         if bounds is None:
             return g.new_zeros((g.shape[0], *self.design_shape))
         low, high = (torch.as_tensor(b, dtype=g.dtype) for b in bounds)
         return ((low + high) / 2).expand(g.shape[0], *self.design_shape).clone()
-
-    def optimization_problem(self) -> AbstractProblem:
-        """The problem whose cost per-goal optimization minimizes (default: this one).
-
-        A problem whose paper optimizes a different objective per goal than the training cost
-        (e.g. an arc-length distance) returns a variant here; evaluation still uses ``self``.
-        """
-        return self
-
-    def refinement_problem(self) -> AbstractProblem:
-        """The problem whose cost refine-after-amortize (a few BFGS steps from a method's design)
-        minimizes (default: this one). A problem whose training cost is only a proxy of its metric
-        may return a variant that minimizes the metric itself."""
-        return self
-
-    def baselines(self) -> dict[str, Any]:
-        """Extra goal -> design baselines without a model, by name (e.g. ``no-planning``)."""
-        return {}
-
-    def to_design_space(self, z: Tensor) -> Tensor:
-        """Map per-goal optimization variables to designs (identity; e.g. a sigmoid onto a box)."""
-        return z
-
-    def from_design_space(self, theta: Tensor) -> Tensor:
-        """Inverse of :meth:`to_design_space`: where optimization starts for a given design."""
-        return theta
-
-    def goal_key(self, g: np.ndarray) -> np.ndarray:
-        """The part of a goal that a nearest-neighbour lookup matches on, ``(n, k)`` (default: all of it).
-
-        Parts drawn at random per use (obstacles) are left out; the lookup checks them through the
-        cost on the stored true realization instead.
-        """
-        return np.asarray(g).reshape(len(g), -1)
-
-    def evaluation_goals(self, test: Any) -> np.ndarray:
-        """Goals on which methods are compared, from the test split (default: its stored goals).
-
-        A problem whose goals hold randomly drawn parts (obstacles) fixes them here, so every
-        method sees the same goals.
-        """
-        return test.g
 
     # ---- plotting -------------------------------------------------------------------------------
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
@@ -305,6 +258,19 @@ class AbstractProblem(ABC):
 
     def check_realizations(self, u: np.ndarray) -> np.ndarray:
         return _check_array(u, self.realization_shape, "realizations")
+
+
+def _build_options(cls: type[AbstractProblem], options: dict[str, Any]) -> Any:
+    """The problem's ``Options`` from keyword options, a one-line error naming what is wrong."""
+    assert cls.Options is not None
+    known = [f.name for f in dataclasses.fields(cls.Options)]
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        raise ProblemError(f"{cls.name} has no option {unknown[0]!r} (options: {', '.join(known) or 'none'})")
+    try:
+        return cls.Options(**options)
+    except (TypeError, ValueError) as e:
+        raise ProblemError(f"{cls.name}: {e}" if cls.name not in str(e) else str(e)) from None
 
 
 GOAL_LIMIT = 1e30
