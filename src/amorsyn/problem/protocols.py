@@ -157,9 +157,17 @@ def goal_set(problem: Any, name: str, test: Any) -> np.ndarray:
     return problem.goal_set(name, test)
 
 
+@runtime_checkable
+class DeploymentFamilies(Protocol):
+    """A :class:`DeploymentGoals` problem offering several kinds of goals: ``deployment_families``
+    names them (a tuple, the first its default), and ``deployment_goals`` takes ``family=NAME``."""
+
+    deployment_families: tuple[str, ...]
+
+
 def deployment_families(problem: Any) -> tuple[str, ...]:
     """The deployment-goal families a problem offers (empty: none, or one without a name)."""
-    return tuple(getattr(problem, "deployment_families", ()) or ())
+    return tuple(problem.deployment_families or ()) if isinstance(problem, DeploymentFamilies) else ()
 
 
 def true_realization_model(problem: Any) -> Callable[[Tensor], Tensor] | None:
