@@ -34,9 +34,7 @@ import numpy as np
 try:
     import numba
 except ModuleNotFoundError:  # an optional engine: the extruder extra
-    raise ModuleNotFoundError(
-        "extruder-path needs numba: pip install 'amorsyn[extruder]'"
-    ) from None
+    raise ModuleNotFoundError("extruder-path needs numba: pip install 'amorsyn[extruder]'") from None
 
 # Shewchuk's bound for orient2d: a computed |det| above this times (|left| + |right|) has the
 # true sign (J. R. Shewchuk, "Adaptive precision floating-point arithmetic", 1997).

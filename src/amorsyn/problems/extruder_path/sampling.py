@@ -54,9 +54,7 @@ import numpy as np
 try:
     import numba
 except ModuleNotFoundError:  # an optional engine: the extruder extra
-    raise ModuleNotFoundError(
-        "extruder-path needs numba: pip install 'amorsyn[extruder]'"
-    ) from None
+    raise ModuleNotFoundError("extruder-path needs numba: pip install 'amorsyn[extruder]'") from None
 
 from .intersect import loop_is_simple_strict
 

@@ -29,9 +29,7 @@ import numpy as np
 try:
     import numba
 except ModuleNotFoundError:  # an optional engine: the soft-robot extra
-    raise ModuleNotFoundError(
-        "the compiled soft-robot solver needs numba: pip install 'amorsyn[soft-robot]'"
-    ) from None
+    raise ModuleNotFoundError("the compiled soft-robot solver needs numba: pip install 'amorsyn[soft-robot]'") from None
 
 MAX_SHIFTS = 12
 ARMIJO = 1e-4
