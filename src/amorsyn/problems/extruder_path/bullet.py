@@ -12,24 +12,23 @@ Bullet's example-framework default; the authors' config does not set it.
 
 **Fiber.** A chain of capsule links of length ``link_length``, diameter ``link_thickness`` and
 mass ``link_mass``, joined end to end by ball (point-to-point) joints. The links collide with
-the bed, never with each other: a self-colliding chain stalls (seen in our
-simulator study). The chain is one reduced-coordinate multibody with spherical joints, so the joints
-are exact. With separate bodies and point-to-point constraints, Bullet's iterative solver let
-the chain stretch by 2-40 % under the feed tension, depending on the solver iterations.
+the bed, never with each other: a self-colliding chain stalls. The chain is one
+reduced-coordinate multibody with spherical joints, so the joints are exact. With separate bodies
+and point-to-point constraints, Bullet's iterative solver lets the chain stretch under the feed tension, by
+an amount that depends on the solver iterations.
 
 **Bending.** Each joint carries an elastic torque -k phi, where phi is the rotation vector of a
 link relative to its neighbour (k = ``spring_stiffness``, per joint, per radian; it also sets
 the torsion). A relative damping torque -c omega_rel is added (c = ``spring_damping``). These
-torques are applied explicitly, because pybullet offers no angular spring constraints. Two
-constraint-based substitutes failed in our tests: force-limited constraints used as springs
-(the authors' Bullet 6-DoF "spring" is such a motor), and soft constraints. Neither converged
-to the elastic statics. An explicit spring is stable only if the time step resolves the fastest
-bending mode, neighbouring links rotating in opposite directions (omega^2 = 4 k / J). So each
-link's rotational inertia is raised to J = max(J_capsule, 8 k dt^2), i.e. omega dt <= 0.71.
+torques are applied explicitly, because pybullet offers no angular spring constraints. The two
+constraint-based substitutes, force-limited constraints used as springs (the authors' Bullet
+6-DoF "spring" is such a motor) and soft constraints, do not converge to the elastic statics.
+An explicit spring is stable only if the time step resolves the fastest bending mode,
+neighbouring links rotating in opposite directions (omega^2 = 4 k / J). So each link's
+rotational inertia is raised to J = max(J_capsule, 8 k dt^2), i.e. omega dt <= 0.71.
 This slows only that link-scale zigzag. The free span's own modes keep most of their speed, and
 the nozzle stays far slower than transverse waves on the span. The damping is evaluated
-semi-implicitly for the same mode, c_eff = c / (1 + 4 c dt / J), so it cannot destabilize. On
-cantilevers of 10-20 links these torques reproduce the discrete elastica (tip within 2 %).
+semi-implicitly for the same mode, c_eff = c / (1 + 4 c dt / J), so it cannot destabilize.
 
 **Bed.** A static plane. Bullet multiplies the friction coefficients of the two bodies and
 caps the product at 10 (``btManifoldResult``, MAX_FRICTION). So the authors' bed friction of
@@ -51,9 +50,8 @@ This is implemented as Coulomb friction, solved implicitly by Bullet:
 - The links above the nozzle link are the fiber still in the head: light, and held straight
   by joint motors.
 
-An explicit slip rule, letting fiber out at a fixed rate while the tension exceeds T, had no
-converged limit: the lag fell from 0.10 to 0.06 as the rate went from 2 to 16 times the print
-speed.
+An explicit slip rule, letting fiber out at a fixed rate while the tension exceeds T, has no
+converged limit: the lag depends on the chosen rate.
 
 The authors' parameters imply T. Their fiber is dragged by friction against the head, with
 head friction mu_h = 1.81 (carbon fiber) or 1.51 (Kevlar). Their initial rope lies over the
@@ -76,13 +74,12 @@ together with every earlier link that has not bonded yet, since those are now he
 (for example an elastic arch at the start that never touches down).
 
 The last ``keep_bonded`` bonded links stay dynamic. At corners the tension drags the freshly
-laid fiber inward: the bed friction, capped at 10, holds T only over several links. On an L
-with legs of 0.6 the corner cut is 0.063, 0.082 and 0.081 with 3, 8 and 12 such links, hence
-the default of 8.
+laid fiber inward: the bed friction, capped at 10, holds T only over several links. The default
+of 8 is where the corner cut of an L-shaped path stops changing with more such links.
 
 Older links are retired. The chain's fixed base moves to the far end of the retired link, and
 the next link is held straight relative to the retired link's final orientation. The cost per
-step therefore stays flat, at about 15-20 live links whatever the fiber length.
+step therefore stays flat: the live links are bounded whatever the fiber length.
 
 **End.** Printing stops once ``fiber_limit`` of fiber has bonded (floor(fiber_limit /
 link_length) links; the authors' ``simulationLengthLimit`` is 4.35). The rest of the fiber is
@@ -105,9 +102,9 @@ one link, or its simulation failed.
 
 **Contact with the bed.** The oldest live link has no collision shape. Its rear end is the
 chain's fixed base, which sits on the bed, so a contact there presses on an immovable point:
-Bullet's solver let its normal impulse grow to 1e7-1e10 link weights. Now and then that blew the
-chain apart within one step, the fiber ran out of the nozzle and the run failed as a pile-up
-(a closed ellipse of 4.3, a circle of 4.3). The next link's contact holds the oldest one up.
+Bullet's solver lets its normal impulse grow without bound, which can blow the chain apart
+within one step: the fiber runs out of the nozzle and the run fails as a pile-up. The next
+link's contact holds the oldest one up.
 
 **Failure.** A run fails (a NaN row in ``simulate_paths_bullet``) with a subclass of
 ``BulletSimulationError`` whose ``cause`` names why: ``time_limit`` (more than ``time_limit``
@@ -123,29 +120,24 @@ and the broadphase pair order are fixed. So the same path and parameters give a 
 fiber within one pybullet and NumPy build and machine (NumPy picks its SIMD kernels, e.g. for
 ``arctan2``, by CPU, and they may round differently from the C library's).
 
-**Cost.** A 4.35-fiber print needs 4.4-9 units of nozzle travel at 0.06 per second, i.e.
-15k-30k steps of 0.005 s. Each step takes about 0.5 ms of CPU (0.8 ms wall on a loaded 2-core
-machine), so 8-12 s per print. About half of that is Bullet's multibody step, whose cost grows
-with live links x (contact + pin + motor) rows x solver iterations. The rest is Python: one
-state read, the spring torques, one torque call per live link, and the nozzle update. That is
-about 100 NumPy calls and 25 pybullet calls per step on arrays of 15-20 rows, so the per-call
-overhead, not the arithmetic, is what costs. The quaternion and cross products are therefore
-written as whole-array operations on permuted columns, which give the same floats as the
-component formulas. That makes a print about 10 % faster, with bit-identical fibers
-(``python benchmarks/extruder_bullet.py --baseline REV`` compares an earlier engine in one
-run). A faster print needs a physics change: a time step of 0.01 instead of 0.005 halves the
-steps, but moves the fibers about as far as Bullet and the fitted leash differ
+**Cost.** A 4.35-fiber print needs several units of nozzle travel at 0.06 per second, i.e.
+tens of thousands of steps of 0.005 s, so a print takes seconds. About half of a step is
+Bullet's multibody step, whose cost grows with live links x (contact + pin + motor) rows x
+solver iterations. The rest is Python: one state read, the spring torques, one torque call per
+live link, and the nozzle update. That is about 100 NumPy calls and 25 pybullet calls per step
+on arrays of one row per live link, so the per-call overhead, not the arithmetic, is what costs.
+The quaternion and cross products are therefore written as whole-array operations on permuted
+columns, which give the same floats as the component formulas in fewer calls
+(``python benchmarks/extruder_bullet.py --baseline REV`` compares the speed and the fibers with
+an earlier engine in one run; ``docs/notes/extruder-path.md`` has the figures). A faster print
+needs a physics change: a time step of 0.01 instead of 0.005 halves the steps, but moves the
+fibers about as far as Bullet and the fitted leash differ
 (``--baseline REV --failure-cases --time-step 0.01`` measures it), so it is not the default.
 
-**Numerical convergence** (corner cut on the L of 0.6 legs, 0.082 with the defaults):
-- solver iterations 10 / 20 / 40: within 0.001;
-- time step 0.0025: within 0.004;
-- ``keep_bonded`` 12: within 0.002;
-- ``bond_speed`` 0.003 and ``bond_height`` 2e-4: within 0.001;
-- print speed 0.03-0.12: within 0.005, so the laying is quasi-static.
-Each of these fibers is within Chamfer 0.005 of the default one. A physical parameter moves the
-corner cut 2-4 times more: head friction 1.2 / 2.4 gives 0.064 / 0.095, and stiffness 5 / 30
-gives 0.085 / 0.072.
+**Numerical convergence.** The numerical settings (solver iterations, time step,
+``keep_bonded``, ``bond_speed`` and ``bond_height``) and the print speed are chosen where the
+corner cut of an L-shaped path moves with them several times less than with a physical
+parameter (head friction, stiffness), so the laying is quasi-static.
 """
 
 from __future__ import annotations
@@ -577,8 +569,8 @@ _RESERVE_START, _RESERVE_REFILL, _RESERVE_MAX = 16, 4, 8
 _RESERVE_MASS = 1e-3  # fraction of a link's mass and inertia
 _RESERVE_MOTOR_FORCE = 50.0  # far above what the light reserve needs
 _PIN_CLEARANCE = 1e-4  # the start pin's height above a resting link (authors' stop margin)
-# The nozzle's slider weighs one link: a much lighter one keeps the pin from converging (a
-# 0.01 slider let it drift by 0.16 under the feed tension).
+# The nozzle's slider weighs one link: a much lighter one keeps the pin from converging (it
+# drifts under the feed tension).
 _SLIDER_MASS_LINKS = 1.0
 _PIN_MAX_FORCE = 1e9
 _INNER_ITERATIONS = 3  # extra solver sweeps over the pin and motors (not the contacts)
@@ -729,9 +721,9 @@ class _FiberWorld:
             baseOrientation=self.base_quat.tolist(),
             linkMasses=[self.p.link_mass] * n,
             # Link 0 has no collision shape: its rear end is the fixed base, which sits on the
-            # bed, so a contact there pushes on an immovable point. Bullet's solver then piled
-            # up normal impulses of 1e7 and more, and now and then they blew the chain apart
-            # (seen as the fiber piling up at the nozzle). Link 1's contact holds link 0 up.
+            # bed, so a contact there pushes on an immovable point. Bullet's solver then lets
+            # the normal impulse grow without bound, which can blow the chain apart (the fiber
+            # piles up at the nozzle). Link 1's contact holds link 0 up.
             linkCollisionShapeIndices=[-1] + [self.shape] * (n - 1),
             linkVisualShapeIndices=[-1] * n,
             linkPositions=[[0.0, 0.0, 0.0]] + [[0.0, 0.0, self.p.link_length]] * (n - 1),
