@@ -1,7 +1,7 @@
 """Fast and exact test whether a 2-D polyline is simple (has no self-intersection).
 
 The random extruder paths are drawn by elliptical slice sampling whose likelihood is "the closed
-curve does not cross itself"; a path costs ~13,000 such tests on 1,000 vertices, so the test is the
+curve does not cross itself"; a path costs thousands of such tests on 1,000 vertices, so the test is the
 bottleneck of data generation. It is compiled with numba and, on smooth curves, runs in
 O(n + c log c) for c monotone chains (the scheme of GEOS's MonotoneChain noder):
 

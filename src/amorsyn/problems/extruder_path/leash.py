@@ -203,9 +203,8 @@ class _Events:
 def lay_fiber(extruder_path: np.ndarray, params: LeashParams) -> LaidFiber:
     """Lay fiber along one commanded extruder path.
 
-    One path per call pays NumPy's per-call overhead on every element (tens of ms per print).
-    For many paths use ``lay_fibers`` or ``simulate_paths``, which cost well under 1 ms per
-    path in batches.
+    One path per call pays NumPy's per-call overhead on every element. For many paths use
+    ``lay_fibers`` or ``simulate_paths``, which share that overhead across a batch of paths.
 
     Args:
         extruder_path: commanded nozzle path, `(n, 2)`, n >= 2, starting where the fiber is

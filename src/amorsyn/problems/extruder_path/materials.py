@@ -10,8 +10,8 @@ them. They come from our feasibility study of fiber simulators (its
 * The authors' calibrated Bullet settings make carbon fiber the stiffer, more strongly
   dragged material (spring stiffness 15.2 vs 15.0, head friction 1.81 vs 1.51). So carbon
   fiber gets the longer free span.
-* The magnitudes sit near the leash fitted to a pybullet link chain (l = 0.11,
-  lambda_b = 0.037, Chamfer 0.011). Each bending length is l / 3, the stiffest setting allowed.
+* The magnitudes sit near the leash fitted to a pybullet link chain. Each bending length is
+  l / 3, the stiffest setting allowed.
 
 Their simulated response to sines of wavelength 1.0, amplitudes 0.30-0.65, is
 

@@ -259,9 +259,8 @@ class ExtruderPath(AbstractProblem):
         """Refine-after-amortize minimizes the Chamfer distance itself (+ the training smoothness).
 
         The training cost pairs fiber point i with target point i, so lowering it can move a fiber
-        that already covers the target along itself and raise the (unpaired) Chamfer metric: BFGS
-        20 steps from the fast run's refined encoder gave 0.0081 -> 0.0082 on its 500 test paths on
-        the training cost, 0.0081 -> 0.0079 on this objective (and lower on all three shapes).
+        that already covers the target along itself and raise the (unpaired) Chamfer metric
+        (``docs/notes/extruder-path.md`` compares the two objectives).
         """
         if self.objective == "chamfer":
             return self

@@ -25,8 +25,8 @@ if TYPE_CHECKING:
     from ...store.rundir import RunDir
     from .problem import ExtruderPath
 
-# BFGS to gtol 1e-7 on 292 variables ends on precision loss after ~3,000 iterations (about 2 min per
-# path here) with the Chamfer distance flat after a few hundred; 1,000 iterations keep it under a minute.
+# BFGS to gtol 1e-7 on 292 variables runs on to precision loss long after the Chamfer distance has
+# gone flat (a few hundred iterations); a cap of 1,000 iterations bounds its cost.
 _PAPER_SETTINGS = {"n_tune": 40, "n_do": 50, "do_maxiter": 1000, "figure_goals": 4}
 REPORT_SETTINGS: dict[str, dict[str, Any]] = {
     "quick": {"n_tune": 1, "n_do": 1, "do_maxiter": 15, "figure_goals": 2},

@@ -12,20 +12,18 @@ Recipe of the authors' generator (paper appendix "Data generation", and the auth
 * Turn the loop into an extruder path: repeat vertex 0 at the end (``n_points + 1`` vertices,
   first = last) and translate it so that it starts at the origin, as the simulator requires. The
   path is not cut: the simulator itself stops after laying 4.35 units of fiber, which happens
-  about halfway round a loop (loops are 7.5-10 units long).
+  about halfway round a loop.
 
 Kernel convention. The paper prints exp(-sin^2((t - t') / 2) / (2 l^2)); the released code uses
 exp(-2 sin^2((t - t') / 2) / l^2), four times the exponent (the paper's formula with l = 0.05).
 We use the **code's** kernel: it generated the authors' dataset, so the loop lengths, vertex
 spacings and curvatures for which the simulator calibration, the 4.35 fiber cap and the 0.03 window
-step were chosen come from it (here, as in the facts: loops 7.3-11.6 long, mean 9.3, about 12
-likelihood evaluations per update).
+step were chosen come from it.
 
 Deliberate differences from the released code:
 
 * The authors' intersection test skipped the closing segment and tested a spurious segment to the
-  latent origin (facts 2.1); we test the true closed polygon. (Reproducing their test instead gave
-  the same loop-length distribution over 16 paths: mean 9.30 against 9.33.)
+  latent origin (facts 2.1); we test the true closed polygon.
 * The constraint is checked on the latent loop (as the authors do) *and* on the warped loop, so
   the returned paths are simple in the coordinates that are printed. A coordinate-wise warp is a
   homeomorphism, so this only removes near-contacts that the warp's bending of straight segments
@@ -318,7 +316,7 @@ def sample_paths(
         n: number of paths.
         rng: source of all randomness.
         n_points: vertices of each loop before closing.
-        iterations: slice-sampling updates per path (the authors used 1,000; ~0.1 s per path).
+        iterations: slice-sampling updates per path (the authors used 1,000).
         lengthscale: kernel lengthscale (code convention).
 
     Returns:
