@@ -33,8 +33,8 @@ where ``Q^T K Q`` over the chains is computed with cumulative sums instead of a 
 step solves ``H dq = -g`` by Cholesky (with a Levenberg shift where ``H`` is not positive
 definite) and backtracks (Armijo) on ``E``, rejecting steps that invert a triangle (``J <= 0``
 counts as ``E = inf``). The start is a kinematic guess: rigid cross-sections, each segment bending
-at the constant curvature its two edge lengths imply; from it the designs in [0.8, 1.2]^40 take
-4-10 steps, and 400 random designs from [0.1, 1.9]^40 all converged within 38. (Load stepping on
+at the constant curvature its two edge lengths imply, so that Newton needs few steps
+(``benchmarks/soft_robot_solver.py`` prints how many). (Load stepping on
 ``theta`` was tried and dropped: with fixed angles, changing the edge lengths tears the elements,
 so each stage starts worse than the kinematic guess does.) A sample has converged when
 ``max |g| < tol`` and ``H`` is positive definite (a stable equilibrium); otherwise it is reported

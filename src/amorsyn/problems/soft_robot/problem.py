@@ -36,8 +36,8 @@ MAX_REDRAWS = 100
 # The fast and quick presets (presets.toml) train encoders with a 10x stronger obstacle barrier
 # (lambda1 = 5 instead of 0.5) in their training cost only. At 0.5 a design that passes through the
 # obstacle costs about as much as missing the target by 0.15, so where the robot must switch sides the
-# encoder accepts the collision; at 5 it does not (fast preset, seed 0: 959 -> 996 successes; with the
-# refinement rounds 998 at distance 0.015). Evaluation and direct-optimization keep the paper's 0.5.
+# encoder accepts the collision; at 5 it does not (docs/notes/soft-robot.md). Evaluation and
+# direct-optimization keep the paper's 0.5.
 
 
 class SoftRobot(AbstractProblem):
