@@ -17,8 +17,8 @@ is simulated only up to 0.6 wavelengths past it; this leaves room for the lag an
 tail. And the fiber limit is lifted while calibrating, since real calibration prints are not
 cut at 4.35.
 
-Cost: about (settings x distinct sines) Bullet runs of 2-8 s each. A 3 x 3 grid on 8
-amplitudes takes roughly 5-15 minutes on one core. Pass ``executor`` to spread the runs.
+Cost: about (settings x distinct sines) Bullet runs, each of seconds. Pass ``executor`` to spread
+the runs.
 """
 
 from __future__ import annotations

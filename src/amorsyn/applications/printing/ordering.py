@@ -22,7 +22,7 @@ __all__ = ["TWO_OPT_MAX_PATHS", "Leg", "order_paths", "oriented", "travel_length
 _MAX_PASSES = 50
 
 TWO_OPT_MAX_PATHS = 150
-"""Larger jobs keep the nearest-neighbour order: 2-opt's cost grows as the paths cubed (1.5 s at 150)."""
+"""Larger jobs keep the nearest-neighbour order: 2-opt's cost grows as the paths cubed."""
 
 
 @dataclass(frozen=True)

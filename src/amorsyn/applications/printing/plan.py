@@ -208,7 +208,7 @@ def densify(path: np.ndarray, step: float = DENSIFY_STEP) -> np.ndarray:
 
     Segment ``a -> b`` cut into ``k = ceil(|b - a| / step)`` pieces (at least one) gets the points
     ``a + (j / k) (b - a)``, ``j = 1..k``, the last one ``b`` itself: ``np.linspace``'s values,
-    computed for every segment at once (a loop over segments cost milliseconds a plan)."""
+    computed for every segment at once (a Python loop would pay its overhead per segment)."""
     path = np.asarray(path, dtype=np.float64)
     a, b = path[:-1], path[1:]
     pieces = np.maximum(1, np.ceil(np.hypot(*(b - a).T) / step)).astype(np.intp)

@@ -7,7 +7,7 @@ import numpy as np
 
 MAX_SINE_PATH = 100.0
 """Most path one simulated calibration sine may have, in units (a print lays 4.35): the simulation's
-time and memory grow with it (a commanded amplitude of 30 already takes a minute and 0.9 GB)."""
+time and memory grow with it."""
 MIN_ELEMENTS_PER_WAVELENGTH = 10
 """A wavelength shorter than this many fiber elements is below what the laid fiber resolves."""
 

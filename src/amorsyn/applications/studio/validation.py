@@ -28,7 +28,7 @@ MAX_NUMBER_CHARS = 40
 5,000-digit integer would cost the parser quadratic time and a 400-digit one overflow a float."""
 
 MAX_BATCH = 64
-"""Goals or designs per synthesize/simulate call: 64 FEM solves of the soft robot take about 1.5 s."""
+"""Goals or designs per synthesize/simulate call: it bounds the soft robot's FEM solves per request."""
 
 MAX_POINTS = 5_000
 """Points of a drawn or uploaded fiber target."""
@@ -37,14 +37,14 @@ MAX_REFINE_STEPS = 50
 """BFGS steps of a refine request through the surrogate."""
 
 MAX_VERIFY_SIMULATIONS = 20
-"""True simulations one verify request may spend on its goal (the ladder's budget at most): 20 FEM
-solves of the soft robot take about half a second."""
+"""True simulations one verify request may spend on its goal (the ladder's budget at most): it bounds
+the soft robot's FEM solves per request."""
 
 MAX_VERIFY_SECONDS = 2.0
 """Seconds one verify request may spend on its goal at most."""
 
 MIN_VERIFY_SECONDS = 0.05
-"""The shortest seconds budget a verify request may ask for (the encoder's check alone takes about 0.02 s)."""
+"""The shortest seconds budget a verify request may ask for (enough for the encoder's own check)."""
 
 SOFT_ROBOT_AREA = ((-11.0, -5.0), (11.0, 12.0))
 """(x, y) box, robot units, that targets and obstacle centres of the soft robot must lie in: the
