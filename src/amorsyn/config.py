@@ -35,13 +35,12 @@ class TrainConfig:
         weight_decay: Adam's L2 penalty.
         architecture: problem-specific network variant passed to ``make_surrogate``/``make_encoder``.
         fused_adam: PyTorch's fused Adam kernel: the same update in one call per step instead of
-            a few per parameter, 1.4-2x faster steps for small networks at small batches
-            (``benchmarks/training_step.py``); rounding differs, so it is a recorded setting.
+            a few per parameter, so faster steps for small networks at small batches
+            (``benchmarks/training_step.py`` measures it); rounding differs, so it is a recorded setting.
         flush_denormal: train with the CPU flushing subnormal floats (below 1.2e-38) to zero.
             Over long schedules Adam's moment estimates of inactive weights decay into that range,
-            where CPU arithmetic is tens of times slower (the soft robot's paper preset: 71 % of a
-            surrogate's Adam state subnormal after 164 epochs, its fused Adam step 20 ms instead
-            of 0.8). Values that small change no update that matters, but bits do: recorded.
+            where CPU arithmetic is far slower (``benchmarks/training_step.py`` times a fused Adam
+            step on such a state). Values that small change no update that matters, but bits do: recorded.
         device: the torch device the fit runs on (``"cpu"``, ``"cuda"``, ``"cuda:1"``, ``"mps"``).
             Where a model trains is not part of its recipe: a preset's directory accepts parts
             trained on any device. Models are saved and loaded on the CPU.

@@ -1,7 +1,7 @@
 """Where simulations run: local worker processes or a Dask cluster, within the machine's means.
 
 * Local workers are capped at the cores this process may use and at the number of tasks (one line
-  says so): a process per task beyond that only costs memory (about 300 MB each with PyTorch).
+  says so): a process per task beyond that only costs memory (a whole process each, PyTorch included).
 * A worker exits when the process that started it dies, so killing the main process alone leaves
   no idle workers behind.
 * With Dask, losing the scheduler, or having no live worker for ``AMORSYN_DASK_NO_WORKERS_TIMEOUT``

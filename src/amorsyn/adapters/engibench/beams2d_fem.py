@@ -1,7 +1,7 @@
 """Beams2D's compliance and its exact gradient, through EngiBench's own finite-element solve.
 
 EngiBench's ``simulate`` rebuilds its optimizer's density filter (a Python loop over every element
-pair within ``rmin``, about half a second) whenever the engine was reset, which the adapter must do
+pair within ``rmin``) whenever the engine was reset, which the adapter must do
 before each design; the compliance never reads that filter. Here the same backend solve
 (``calc_sensitivity``: assembly and a CHOLMOD solve) runs against a state built once per load
 position, with the filter of radius 1 (one entry per element), so each compliance is EngiBench's
