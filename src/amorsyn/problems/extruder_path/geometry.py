@@ -150,7 +150,7 @@ def resample_at_spacing(path: Tensor, step: float = WINDOW_STEP) -> Tensor:
 def sliding_windows(paths: Tensor, m: int = WINDOW_HALF_LENGTH, step: float = WINDOW_STEP) -> Tensor:
     """The 2m + 1 point window around every point of every path, as offsets from that point.
 
-    Window i holds f(clip(s_i + k step, 0, S)) - P_i for k = -m..m (paper Eqs. for f_i; facts 2.6):
+    Window i holds f(clip(s_i + k step, 0, S)) - P_i for k = -m..m (the paper's equations for f_i):
     walk the path forward and backward from vertex i, repeating the end point once the walk
     leaves the path. This is the authors' window on a raw polyline (arc-length queries) and inside
     the autoencoder and direct-optimization (per-vertex forward and backward ``resample``). Their

@@ -1,8 +1,8 @@
 """Material presets of the taut-fiber leash (``LeashParams``) and their TOML preset files.
 
 **The shipped presets are assumptions, not calibrations.** No real printer has calibrated
-them. They come from our feasibility study of fiber simulators (its
-"placeholder presets"). The study chose them by hand, for three reasons:
+them. They were chosen by hand, as placeholders until a printer calibrates them
+(``amorsyn calibrate extruder-path``), for three reasons:
 
 * The paper calibrated its Bullet simulator per material on printed sines of amplitude
   3.0-6.5 cm, but the fitted lines exist only in figures missing from the paper's LaTeX.

@@ -23,7 +23,7 @@ step were chosen come from it.
 Deliberate differences from the released code:
 
 * The authors' intersection test skipped the closing segment and tested a spurious segment to the
-  latent origin (facts 2.1); we test the true closed polygon.
+  latent origin (in the authors' code); we test the true closed polygon.
 * The constraint is checked on the latent loop (as the authors do) *and* on the warped loop, so
   the returned paths are simple in the coordinates that are printed. A coordinate-wise warp is a
   homeomorphism, so this only removes near-contacts that the warp's bending of straight segments

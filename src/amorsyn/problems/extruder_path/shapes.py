@@ -1,4 +1,4 @@
-"""The shape test of the paper's appendix: a square, a five-point star and an "H" (facts 2.12).
+"""The shape test of the paper's appendix: a square, a five-point star and an "H".
 
 Each shape is a closed polyline, shifted so that its first point is the origin and scaled to total
 length exactly 4.35, the fiber one print lays (``leash.FIBER_LIMIT``). The exact vertices follow
