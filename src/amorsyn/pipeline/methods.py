@@ -77,7 +77,7 @@ class Method:
 def method_table(preset: Preset, baselines: tuple[str, ...] = ()) -> dict[str, Method]:
     """The rows of a preset, in the order they are run: name -> :class:`Method`.
 
-    ``baselines``: names of the problem's own model-free rows (``problem.baselines()``).
+    ``baselines``: names of the problem's own model-free rows (:class:`amorsyn.problem.protocols.Baselines`).
     True-optimization is not listed here: it runs on the first seed only, where the problem has
     exact gradients (:meth:`amorsyn.pipeline.Reproduction.true_optimization`).
     """

@@ -1,5 +1,5 @@
 """What a problem's report section hands the report: its markdown, the figures to draw and the
-files to write (:meth:`amorsyn.problem.AbstractProblem.report_section`)."""
+files to write (:class:`amorsyn.problem.protocols.ReportSections`)."""
 
 from __future__ import annotations
 
