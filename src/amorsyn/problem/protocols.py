@@ -187,7 +187,23 @@ class ReportSections(Protocol):
     draws.
     """
 
-    def report_section(self, runs: Any, preset_name: str, results: dict[str, Any]) -> Any: ...
+    def report_section(self, runs: FinishedRun, preset_name: str, results: dict[str, Any]) -> Any: ...
+
+
+@runtime_checkable
+class FinishedRun(Protocol):
+    """What a report section reads of a reproduce run: its finished parts and extra parts, read
+    only (:class:`amorsyn.store.rundir.RunDir` is one), so the contract names no storage module."""
+
+    root: Path
+
+    def read_part(self, seed: int, reg: float, method: str) -> dict[str, Any] | None: ...
+
+    def part_array(self, seed: int, reg: float, method: str, kind: str = "theta") -> Any: ...
+
+    def read_extra(self, seed: int, reg: float, name: str) -> dict[str, Any] | None: ...
+
+    def extra_array(self, seed: int, reg: float, name: str, kind: str) -> Any: ...
 
 
 # ---- hooks of one problem or a few: each a protocol, and the call the core makes through it -----

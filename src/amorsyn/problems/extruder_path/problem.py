@@ -76,8 +76,8 @@ from ...problem.base import AbstractProblem
 
 if TYPE_CHECKING:
     from ...config import ExtraPart
+    from ...problem.protocols import FinishedRun
     from ...problem.sections import ReportSection
-    from ...store.rundir import RunDir
 from . import bullet, geometry
 from .leash import LeashParams, lay_fibers, simulate_paths
 from .materials import load_material
@@ -463,7 +463,7 @@ class ExtruderPath(AbstractProblem):
 
         return extra_parts(self, preset_name)
 
-    def report_section(self, runs: RunDir, preset_name: str, results: dict[str, Any]) -> str | ReportSection:
+    def report_section(self, runs: FinishedRun, preset_name: str, results: dict[str, Any]) -> str | ReportSection:
         from .report import ExtruderSection
 
         return ExtruderSection(self, runs, preset_name, results).section()

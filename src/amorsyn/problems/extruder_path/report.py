@@ -22,7 +22,7 @@ from .problem import DEFAULT_DO_WEIGHT, DO_WEIGHTS
 from .shapes import SHAPES
 
 if TYPE_CHECKING:
-    from ...store.rundir import RunDir
+    from ...problem.protocols import FinishedRun
     from .problem import ExtruderPath
 
 # BFGS to gtol 1e-7 on 292 variables runs on to precision loss long after the Chamfer distance has
@@ -111,7 +111,7 @@ def shape_label(name: str) -> str:
 class ExtruderSection:
     """The section for one reproduce directory, from its finished extra parts and aggregated results."""
 
-    def __init__(self, problem: ExtruderPath, runs: RunDir, preset_name: str, results: dict[str, Any]):
+    def __init__(self, problem: ExtruderPath, runs: FinishedRun, preset_name: str, results: dict[str, Any]):
         self.problem = problem.training_problem(problem.reg_weight)
         self.runs, self.results = runs, results
         self.reg = problem.reg_weight  # the default weight, where extra parts live
