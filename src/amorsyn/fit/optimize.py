@@ -4,17 +4,25 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, cast
 
 import numpy as np
 import scipy.optimize
 import torch
 from torch import Tensor, nn
 
-from ..nn.nets import as_float64, frozen
+from ..nn.input_gradient import InputGradientMap, input_gradient_map
+from ..nn.nets import frozen_float64
 from ..problem.base import AbstractProblem
 from ..problem.bounds import into_bounds
-from ..problem.conditions import realized
-from ..problem.protocols import from_design_space, to_design_space
+from ..problem.conditions import condition_args, realized
+from ..problem.protocols import (
+    ReparameterizationGradient,
+    Reparameterized,
+    from_design_space,
+    has_cost_gradient,
+    to_design_space,
+)
 from ..progress import progress as bar
 
 
@@ -76,16 +84,16 @@ def direct_optimize(
     options = {"gtol": gtol}
     if maxiter is not None:
         options["maxiter"] = int(maxiter)
+    model = (input_gradient_map(realize) if isinstance(realize, nn.Module) else None) or realize
+    design_of = problem.to_design_space if isinstance(problem, Reparameterized) else None
+    written_out = has_cost_gradient(problem)
     for i in bar(range(len(goals)), desc=method, unit="goal", disable=not progress):
         gi = goals[i : i + 1]
-
-        def value_and_grad(x: np.ndarray, gi: Tensor = gi) -> tuple[float, np.ndarray]:
-            z = torch.tensor(x.reshape(1, *shape), dtype=torch.float64, requires_grad=True)
-            design = to_design_space(problem, z)
-            cost = problem.cost(design, realized(problem, realize, design, gi), gi).sum()
-            (grad,) = torch.autograd.grad(cost, z)
-            return float(cost.detach()), grad.numpy().ravel()
-
+        conditions = condition_args(problem, gi)
+        if isinstance(model, InputGradientMap) and written_out and not conditions:
+            value_and_grad = _written_out(problem, model, design_of, gi, shape)
+        else:
+            value_and_grad = _recorded(problem, model, design_of, gi, conditions, shape)
         res = scipy.optimize.minimize(value_and_grad, start[i].ravel(), jac=True, method=method, options=options)
         with torch.no_grad():
             design = to_design_space(problem, torch.as_tensor(res.x.reshape(1, *shape)))
@@ -96,12 +104,67 @@ def direct_optimize(
     return OptimizationResult(clip_to_design_space(problem, out_theta), out_cost, iterations, converged)
 
 
+def _recorded(
+    problem: AbstractProblem, model: Callable, design_of: Callable | None, gi: Tensor, conditions: tuple, shape: tuple
+) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
+    """The cost for goal ``gi`` and its gradient in the optimization variables, through autograd."""
+
+    def value_and_grad(x: np.ndarray) -> tuple[float, np.ndarray]:
+        z = torch.tensor(x.reshape(1, *shape), dtype=torch.float64, requires_grad=True)
+        design = z if design_of is None else design_of(z)
+        cost = problem.cost(design, model(design, *conditions), gi).sum()
+        (grad,) = torch.autograd.grad(cost, z)
+        return float(cost.detach()), grad.numpy().ravel()
+
+    return value_and_grad
+
+
+def _written_out(
+    problem: Any, model: InputGradientMap, design_of: Callable | None, gi: Tensor, shape: tuple
+) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
+    """As :func:`_recorded`, with the network's and the cost's backward written out (the same
+    numbers bit for bit: :mod:`amorsyn.nn.input_gradient`, :class:`~amorsyn.problem.protocols.CostGradient`),
+    and the map to the design space's where the problem writes it out too
+    (:class:`~amorsyn.problem.protocols.ReparameterizationGradient`; autograd records it otherwise).
+    Falls back to autograd where the problem declines (its ``cost_vjp`` returns None)."""
+    recorded = _recorded(problem, model, design_of, gi, (), shape)
+    written_map = design_of is not None and isinstance(problem, ReparameterizationGradient)
+    written_map_of = cast(Any, problem).to_design_space_vjp if written_map else None
+    cost_vjp = cast(Any, problem).cost_vjp
+
+    def value_and_grad(x: np.ndarray) -> tuple[float, np.ndarray]:
+        recording = design_of is not None and not written_map
+        z = torch.tensor(x.reshape(1, *shape), dtype=torch.float64, requires_grad=recording)
+        design, map_backward = z, None
+        if written_map_of is not None:
+            design, map_backward = written_map_of(z)
+        elif design_of is not None:
+            design = design_of(z)
+        theta = design.detach()
+        u, network_backward = model.vjp(theta)
+        written = cost_vjp(theta, u, gi)
+        if written is None:
+            return recorded(x)
+        cost, cost_backward = written
+        # the gradient autograd starts a sum's backward with: ones, one per goal
+        grad_theta, grad_u = cost_backward(torch.ones_like(cost))
+        through = network_backward(grad_u)
+        grad_theta = through if grad_theta is None else grad_theta + through
+        if map_backward is not None:
+            grad_theta = map_backward(grad_theta)
+        elif recording:
+            (grad_theta,) = torch.autograd.grad(design, z, grad_theta)
+        return float(cost.sum()), grad_theta.numpy().ravel()
+
+    return value_and_grad
+
+
 def _setup(
     problem: AbstractProblem, realize: nn.Module | Callable[[Tensor], Tensor], g: np.ndarray, theta0: np.ndarray | None
 ) -> tuple[Callable[[Tensor], Tensor], Tensor, Tensor]:
     """(float64 frozen realization model, goals, starting point in optimization variables z)."""
     if isinstance(realize, nn.Module):
-        realize = frozen(as_float64(realize))
+        realize = frozen_float64(realize)
     goals = torch.as_tensor(np.asarray(g), dtype=torch.float64)
     designs0 = problem.initial_design(goals) if theta0 is None else torch.as_tensor(theta0, dtype=torch.float64)
     with torch.no_grad():

@@ -47,7 +47,8 @@ from torch import Tensor, nn
 
 from ..data import generation
 from ..fit.optimize import clip_to_design_space, direct_optimize
-from ..nn.nets import as_float64, frozen
+from ..nn.input_gradient import InputGradientMap, input_gradient_map
+from ..nn.nets import frozen_float64
 from ..problem.base import AbstractProblem
 from ..problem.bounds import periodic_mask
 from ..problem.conditions import condition_args, realized
@@ -131,7 +132,9 @@ class Ladder:
         tolerance: float | None,
     ):
         self.problem, self.goals, self.settings = problem, np.asarray(goals, dtype=np.float64), settings
-        self.surrogate = None if surrogate is None else frozen(as_float64(surrogate))
+        self.surrogate = None if surrogate is None else frozen_float64(surrogate)
+        # what the surrogate rungs' BFGS differentiates: the same numbers, less autograd bookkeeping
+        self.realize = None if self.surrogate is None else input_gradient_map(self.surrogate) or self.surrogate
         self.candidates = clip_to_design_space(problem, np.asarray(candidates, dtype=np.float64))
         self.budget_sims, self.budget_seconds, self.tolerance = int(budget_sims), budget_seconds, tolerance
         n = len(self.goals)
@@ -241,7 +244,7 @@ class Ladder:
         realize: Callable[[Tensor], Tensor] | None = None,
     ) -> np.ndarray:
         """BFGS for goal ``i`` from ``start`` through ``realize`` (default: the surrogate)."""
-        model = self.surrogate if realize is None else realize
+        model = self.realize if realize is None else realize
         assert model is not None  # the surrogate rungs run only with a surrogate
         return direct_optimize(
             objective,
@@ -261,6 +264,8 @@ class Ladder:
         true simulator; a rejected proposal is retried at half the step (the current design stays)."""
         assert self.surrogate is not None
         t0, base, objective = time.perf_counter(), self.surrogate, refinement_problem(self.problem)
+        plain = self.realize
+        assert plain is not None
         theta, u, keys = self.theta[i].copy(), self.u[i].copy(), self.keys[i : i + 1].copy()
         rounds, steps = self.settings.corrections, self.settings.correction_steps
         proposal, step, fresh, made = theta, 1.0, True, 0
@@ -279,8 +284,9 @@ class Ladder:
                     misfit = torch.nan_to_num(
                         torch.as_tensor(u[None]) - base(torch.as_tensor(theta[None]), *here), nan=0.0
                     )
+                shifted = plain.plus(misfit) if isinstance(plain, InputGradientMap) else None
                 proposal = self._surrogate_bfgs(
-                    objective, i, theta, steps, realize=lambda d, *c, m=misfit: base(d, *c) + m
+                    objective, i, theta, steps, realize=shifted or (lambda d, *c, m=misfit: plain(d, *c) + m)
                 )[0]
             trial, u_trial, trial_keys = self.try_designs(i, (theta + step * (proposal - theta))[None])
             made += 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Sequence
 from itertools import pairwise
 from typing import Any
@@ -132,6 +133,14 @@ def standardized_mlp(
     return nn.Sequential(*layers)
 
 
+def inputs_in_model_dtype(module: nn.Module, args: tuple[Any, ...]) -> tuple[Any, ...]:
+    """Floating-point inputs cast to the parameters' dtype (a forward pre-hook of loaded models):
+    float64 goals given to a float32 model would otherwise fail in its first layer with torch's
+    dtype error."""
+    dtype = next(iter(module.parameters()), torch.empty(0)).dtype
+    return tuple(a.to(dtype) if isinstance(a, torch.Tensor) and a.is_floating_point() else a for a in args)
+
+
 def frozen(module: nn.Module) -> nn.Module:
     """Put ``module`` in eval mode with gradients off for its parameters; returns it."""
     module.eval()
@@ -163,6 +172,26 @@ def as_float64(module: nn.Module) -> nn.Module:
     return copy.deepcopy(module).double()
 
 
+_FROZEN_FLOAT64: weakref.WeakKeyDictionary[nn.Module, tuple[tuple[tuple[int, int], ...], nn.Module]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def frozen_float64(module: nn.Module) -> nn.Module:
+    """``frozen(as_float64(module))``, kept for the next call while ``module``'s parameters and
+    buffers are the same tensors at the same versions (none was replaced or changed in place): the
+    copy of a studio's surrogate is made once, not on every request. Callers must not modify it."""
+    tensors = [*module.parameters(), *module.buffers()]
+    key = tuple((id(t), t._version) for t in tensors)
+    kept = _FROZEN_FLOAT64.get(module)
+    if kept is not None and kept[0] == key:
+        return kept[1]
+    copy = frozen(as_float64(module))
+    if copy is not module:
+        _FROZEN_FLOAT64[module] = (key, copy)
+    return copy
+
+
 __all__ = [
     "BoxOutput",
     "ConditionedMLP",
@@ -171,6 +200,8 @@ __all__ = [
     "as_float64",
     "flat_size",
     "frozen",
+    "frozen_float64",
+    "inputs_in_model_dtype",
     "mlp",
     "predict",
     "standardized_mlp",

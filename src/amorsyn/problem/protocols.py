@@ -271,6 +271,21 @@ def refinement_problem(problem: Any) -> Any:
 
 
 @runtime_checkable
+class CostGradient(Protocol):
+    """A problem whose cost has a hand-written backward for per-goal optimization:
+    ``cost_vjp(theta, u, g)`` returns ``cost(theta, u, g)`` and a map from the cost's gradient to
+    the gradients of (theta, u) (theta's None where the cost ignores it), or None to leave the
+    call to autograd; values and gradients equal autograd's through ``cost`` bit for bit."""
+
+    def cost_vjp(self, theta: Tensor, u: Tensor, g: Tensor) -> Any: ...
+
+
+def has_cost_gradient(problem: Any) -> bool:
+    """Whether the problem writes out its cost's backward (:class:`CostGradient`)."""
+    return isinstance(problem, CostGradient)
+
+
+@runtime_checkable
 class Baselines(Protocol):
     """A problem with goal -> design baselines of its own that need no model (``no-planning``):
     ``baselines()`` maps their names to the maps, reported as rows of its tables."""
@@ -292,6 +307,15 @@ class Reparameterized(Protocol):
     def to_design_space(self, z: Tensor) -> Tensor: ...
 
     def from_design_space(self, theta: Tensor) -> Tensor: ...
+
+
+@runtime_checkable
+class ReparameterizationGradient(Protocol):
+    """A :class:`Reparameterized` problem whose map to the design space has a hand-written backward:
+    ``to_design_space_vjp(z)`` returns ``to_design_space(z)`` and a map from the design's gradient
+    to ``z``'s, equal to autograd's bit for bit."""
+
+    def to_design_space_vjp(self, z: Tensor) -> tuple[Tensor, Callable[[Tensor], Tensor]]: ...
 
 
 def to_design_space(problem: Any, z: Tensor) -> Tensor:

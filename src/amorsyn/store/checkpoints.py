@@ -14,6 +14,7 @@ from .._version import __version__
 from ..data.files import atomic_torch_save, atomic_write_text
 from ..errors import CheckpointError as CheckpointError
 from ..fit.candidates import make_candidate_encoder
+from ..nn.nets import inputs_in_model_dtype
 from ..problem.base import AbstractProblem
 from ..problem.registry import make_problem, problem_reference
 from .environment import library_versions  # re-exported: checkpoints record it
@@ -167,15 +168,8 @@ def load_model(
             f"{path} does not match the {meta['role']} network of {meta['problem']}: {str(e).splitlines()[0]}"
         ) from None
     model.eval()
-    model.register_forward_pre_hook(_inputs_in_model_dtype)
+    model.register_forward_pre_hook(inputs_in_model_dtype)
     return model, (problem if problem is not None else built), meta
-
-
-def _inputs_in_model_dtype(module: nn.Module, args: tuple[Any, ...]) -> tuple[Any, ...]:
-    """Floating-point inputs cast to the parameters' dtype: float64 goals given to a float32 model
-    would otherwise fail in its first layer with torch's dtype error."""
-    dtype = next(iter(module.parameters()), torch.empty(0)).dtype
-    return tuple(a.to(dtype) if isinstance(a, torch.Tensor) and a.is_floating_point() else a for a in args)
 
 
 def build_model(problem: AbstractProblem, role: str, architecture: dict[str, Any], data: Any = None) -> nn.Module:

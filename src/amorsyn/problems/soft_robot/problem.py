@@ -22,6 +22,7 @@ from ...errors import ProblemError
 from ...nn.nets import BoxOutput, standardized_mlp
 from ...problem.base import AbstractProblem
 from . import fem
+from .cost_gradient import cost_vjp
 from .mesh import BOTTOM_MIDPOINT, TOP_MIDPOINT, make_mesh
 
 LOW, HIGH = 0.8, 1.2
@@ -31,6 +32,8 @@ HIDDEN = (128, 256, 128)
 # At most this many redraws of an obstacle that collides with a direct-learning sample's true shape;
 # a shape that blocks the whole sector keeps its last draw (never seen in practice).
 MAX_REDRAWS = 100
+_COST_PARTS = ("cost", "goal_cost", "reach_cost", "barrier", "regularizer")
+"""The methods :func:`.cost_gradient.cost_vjp` writes out: a subclass overriding one keeps autograd."""
 
 
 # The fast and quick presets (presets.toml) train encoders with a 10x stronger obstacle barrier
@@ -200,9 +203,23 @@ class SoftRobot(AbstractProblem):
         second = sides[:, :, 1:-1] - 0.5 * (sides[:, :, :-2] + sides[:, :, 2:])
         return second.pow(2).flatten(1).sum(1) / (N_CONTROLS - 4)
 
+    def cost_vjp(self, theta: Tensor, u: Tensor, g: Tensor) -> Any:
+        """``cost`` and its backward written out (:func:`.cost_gradient.cost_vjp`), the same value
+        and gradients bit for bit; None for a subclass that changes a term (autograd then)."""
+        if not all(getattr(type(self), name) is getattr(SoftRobot, name) for name in _COST_PARTS):
+            return None
+        return cost_vjp(self, theta, u, g)
+
     def to_design_space(self, z: Tensor) -> Tensor:
         # The paper's direct-optimization variables: theta = 1 + 0.2 (2 sigmoid(z) - 1), z0 = 0.
         return LOW + (HIGH - LOW) * torch.sigmoid(z)
+
+    def to_design_space_vjp(self, z: Tensor) -> tuple[Tensor, Any]:
+        """``to_design_space`` (unrecorded) and its backward, autograd's formulas: the same numbers."""
+        with torch.no_grad():
+            s = torch.sigmoid(z)
+            theta = LOW + (HIGH - LOW) * s
+        return theta, lambda grad: torch.ops.aten.sigmoid_backward(grad * (HIGH - LOW), s)
 
     def from_design_space(self, theta: Tensor) -> Tensor:
         p = ((theta - LOW) / (HIGH - LOW)).clamp(1e-6, 1 - 1e-6)
