@@ -67,7 +67,8 @@ def direct_optimize(
             for a conditioned problem (:mod:`amorsyn.problem.conditions`).
         g: goals ``(n, *goal_shape)``.
         theta0: starting designs ``(n, *design_shape)``; default ``problem.initial_design``.
-            The optimization runs over ``z`` with ``theta = problem.to_design_space(z)``.
+            The optimization runs over ``z`` with ``theta = problem.to_design_space(z)``, ``z`` of
+            the shape ``from_design_space`` gives (a latent space's ``(k,)``: :mod:`amorsyn.nn.latent`).
         gtol: passed to ``scipy.optimize.minimize`` (the paper's 1e-7).
         maxiter: passed to ``scipy.optimize.minimize`` (None: SciPy's default).
         method: passed to ``scipy.optimize.minimize`` (the paper's BFGS).
@@ -76,8 +77,9 @@ def direct_optimize(
 
     realize, goals, start = _setup(problem, realize, g, theta0)
     start = start.numpy()
-    shape = problem.design_shape
-    out_theta = np.empty((len(goals), *shape))
+    # the variables' shape is from_design_space's: the design's, or fewer (a latent space's k)
+    shape = start.shape[1:]
+    out_theta = np.empty((len(goals), *problem.design_shape))
     out_cost = np.empty(len(goals))
     iterations = np.zeros(len(goals), dtype=int)
     converged = np.zeros(len(goals), dtype=bool)
@@ -201,7 +203,7 @@ def direct_optimize_batched(
     ``maxiter`` None means SciPy's default, 200 x the number of variables.
     """
     realize, goals, start = _setup(problem, realize, g, theta0)
-    n, shape = len(goals), problem.design_shape
+    n, shape = len(goals), start.shape[1:]  # the variables' shape, as in direct_optimize
     x = start.reshape(n, -1).clone()
     d = x.shape[1]
     maxiter = 200 * d if maxiter is None else int(maxiter)

@@ -1,4 +1,4 @@
-"""Networks: MLP and convolutional blocks, standardization, box-bounded and projected outputs."""
+"""Networks: MLP and convolutional blocks, standardization, box-bounded, projected and latent outputs."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from .._exports import lazy_exports
 
 if TYPE_CHECKING:
     from .convnets import ConvDecoder, ConvSurrogate, density_filter_kernel, density_filtered
+    from .latent import LatentOutput, PCADesignSpace, latent_mlp
     from .nets import (
         BoxOutput,
         ConditionedMLP,
@@ -41,6 +42,9 @@ __getattr__, __dir__ = lazy_exports(
         "density_filtered": "convnets",
         "heaviside_projection": "projection",
         "FilteredProjection": "projection",
+        "PCADesignSpace": "latent",
+        "LatentOutput": "latent",
+        "latent_mlp": "latent",
     },
 )
 
@@ -50,6 +54,8 @@ __all__ = [
     "ConvDecoder",
     "ConvSurrogate",
     "FilteredProjection",
+    "LatentOutput",
+    "PCADesignSpace",
     "Reshape",
     "Standardize",
     "as_float64",
@@ -58,6 +64,7 @@ __all__ = [
     "flat_size",
     "frozen",
     "heaviside_projection",
+    "latent_mlp",
     "mlp",
     "predict",
     "standardized_mlp",

@@ -317,8 +317,9 @@ def baselines(problem: Any) -> dict[str, Any]:
 @runtime_checkable
 class Reparameterized(Protocol):
     """A problem whose per-goal optimization runs over other variables than the design:
-    ``to_design_space(z)`` maps them to designs (a sigmoid onto a box) and ``from_design_space``
-    back, where optimization starts."""
+    ``to_design_space(z)`` maps them to designs (a sigmoid onto a box; a learned latent space's
+    decoder, :mod:`amorsyn.nn.latent`) and ``from_design_space`` back, where optimization starts.
+    ``z`` may have another shape than the design (a latent space's ``(k,)``)."""
 
     def to_design_space(self, z: Tensor) -> Tensor: ...
 
