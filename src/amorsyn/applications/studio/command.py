@@ -82,7 +82,8 @@ class ServeCommand:
                 time.sleep(0.01)
             app.state.engine.warm_up()
 
-        threading.Thread(target=warm_up_once_listening, name="amorsyn-studio-warm-up", daemon=True).start()
+        warming = threading.Thread(target=warm_up_once_listening, name="amorsyn-studio-warm-up", daemon=True)
+        warming.start()
         url = f"http://{host_name(args.host)}:{args.port}/"
         if not args.quiet:
             print(f"amorsyn studio on {url} (Ctrl-C stops it)", flush=True)
@@ -90,6 +91,10 @@ class ServeCommand:
             server.run()
         except KeyboardInterrupt:  # uvicorn shuts down cleanly, then raises the Ctrl-C again
             pass
+        # a warm-up still inside PyTorch or numba when the interpreter exits aborts the process
+        # ("terminate called without an active exception"): let it finish first
+        server.should_exit = True  # a warm-up still waiting for the socket stops waiting
+        warming.join()
         if not args.quiet:
             print(f"amorsyn studio stopped; {url} no longer answers (open pages say so)", flush=True)
         return 0
