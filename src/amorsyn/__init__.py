@@ -6,11 +6,11 @@ does not pay for PyTorch and SciPy until they are needed.
 
 from __future__ import annotations
 
-import importlib
 import sys
 import types
 from typing import TYPE_CHECKING, Any
 
+from ._exports import lazy_exports
 from ._moved import install as _install_moved_paths
 from ._version import __version__ as __version__
 
@@ -81,26 +81,17 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        value = getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module 'amorsyn' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *_EXPORTS])
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
 
 
 class _Package(types.ModuleType):
     """The package module, keeping an exported name that is also a submodule's (``evaluate``).
 
-    Importing ``amorsyn.judge.evaluation`` sets the package attribute ``evaluate`` to that module; with
-    the exports imported lazily this would hide the function ``amorsyn.judge.evaluation`` behind its
-    module for whoever imported the module first. The function stays the package's attribute,
-    as it was when the package imported its exports eagerly; ``from amorsyn.judge.evaluation import ...``
-    still reaches the module (through ``sys.modules``).
+    Importing the old path ``amorsyn.evaluate`` (now ``amorsyn.judge.evaluation``) sets the package
+    attribute ``evaluate`` to that module; with the exports imported lazily this would hide the
+    function ``amorsyn.evaluate`` behind its module for whoever imported the module first. The
+    function stays the package's attribute, as it was when the package imported its exports
+    eagerly; ``from amorsyn.evaluate import ...`` still reaches the module (through ``sys.modules``).
     """
 
     def __setattr__(self, name: str, value: Any) -> None:
