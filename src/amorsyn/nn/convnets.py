@@ -122,10 +122,13 @@ class ConvDecoder(nn.Module):
             with torch.no_grad():
                 last.bias.fill_(math.log(p / (1 - p)))
 
-    def forward(self, g: Tensor) -> Tensor:
+    def logits(self, g: Tensor) -> Tensor:
+        """The pixels' logits ``(n, H, W)``, before the box and the filter."""
         x = self.head(self.goal_in(g.flatten(1))).reshape(len(g), *self.coarse)
-        logits = self.up(x)[:, 0, : self.design_shape[0], : self.design_shape[1]]
-        design = self.box(logits)
+        return self.up(x)[:, 0, : self.design_shape[0], : self.design_shape[1]]
+
+    def forward(self, g: Tensor) -> Tensor:
+        design = self.box(self.logits(g))
         return density_filtered(design, self.cone) if self.filter_radius > 0 else design
 
 

@@ -35,6 +35,7 @@ from torch import Tensor, nn
 
 from ...config import Preset, load_presets
 from ...errors import ProblemError
+from ...nn.budget import BudgetedDecoder
 from ...nn.convnets import ConvDecoder, ConvSurrogate
 from ...nn.nets import BoxOutput, ConditionedMLP, standardized_mlp
 from ...nn.projection import FilteredProjection
@@ -348,6 +349,8 @@ class EngiBenchProblem(AbstractProblem):
             return factory(self, data, **arch)
         low, high = self.design_bounds()
         goals = None if data is None else data.g
+        if len(self.design_shape) == 2 and "budget" in arch:
+            return self._budgeted_encoder(goals, arch)
         if len(self.design_shape) == 2:
             radius, projection = float(arch.get("filter_radius", 0.0)), arch.get("projection_beta")
             decoder = ConvDecoder(
@@ -368,6 +371,33 @@ class EngiBenchProblem(AbstractProblem):
             return FilteredProjection(decoder, low, high, radius=radius, beta_start=beta_start, beta_end=beta_end)
         hidden = tuple(arch.get("hidden", (256, 256)))
         return standardized_mlp(self.goal_shape, self.design_shape, hidden, x=goals, output=BoxOutput(low, high))
+
+    def _budgeted_encoder(self, goals: np.ndarray | None, arch: dict[str, Any]) -> nn.Module:
+        """``budget``: the condition the designs' mean must equal (a volume fraction), exactly;
+        ``filter_by``: the condition that is the density filter's radius, or ``filter_radius``."""
+        low, high = self.design_bounds()
+        if np.any(low != 0) or np.any(high != 1):
+            raise ProblemError(f"{self.name}: a budgeted encoder needs densities in [0, 1]")
+        names = self.condition_names
+        for key in ("budget", "filter_by"):
+            if key in arch and arch[key] not in names:
+                raise ProblemError(f"{self.name}: {key} must name a condition ({', '.join(names)}), got {arch[key]!r}")
+        decoder = ConvDecoder(
+            self.goal_shape[0],
+            self.design_shape,
+            low,
+            high,
+            channels=tuple(arch.get("channels", (64, 32, 16))),
+            hidden=tuple(arch.get("hidden", (128,))),
+            goals=goals,
+        )
+        by = arch.get("filter_by")
+        return BudgetedDecoder(
+            decoder,
+            names.index(arch["budget"]),
+            radius_index=None if by is None else names.index(by),
+            radius=float(arch.get("filter_radius", 0.0)),
+        )
 
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
         """The design as an image, its objective and conditions in the title."""

@@ -1,0 +1,305 @@
+"""Amortized synthesis on EngiBench Beams2D at every budget of true simulations.
+
+    python benchmarks/engibench_anytime.py --out DIR [--test 200] [--validation 50]
+        [--train-steps 3000] [--batch 16] [--budgets 2,4,6,10,20,40] [--engiopt 0]
+        [--surrogate-run DIR2] [--steps reference,train,zero,anytime,engiopt,report]
+
+Each step keeps its result in DIR and a rerun resumes after the last one finished (the reference
+runs in chunks of conditions, the network's training from its last checkpoint):
+
+* ``reference``: EngiBench's ``optimize`` (Beams2D v1, up to 100 iterations) on the held-out
+  conditions (``--test``, drawn from the benchmark's held-out seed, as
+  ``benchmarks/engibench_beams2d.py`` draws them) and on ``--validation`` conditions of their own
+  seed, on which every choice below is made (never on the held-out ones). Its design after K
+  iterations is kept for each K of ``--budgets``: the optimizer stopped at K simulations from its
+  own start (its design after K updates is exactly what ``optimize`` with ``max_iter = K``
+  returns).
+* ``train``: the exact-gradient route's network (``amorsyn.adapters.engibench.beams2d_amortized``):
+  a convolutional decoder goal -> raw densities whose filtered densities hold the volume fraction
+  exactly, trained through the compliance's adjoint on freshly drawn conditions; every solve
+  counted.
+* ``zero``: its designs for every held-out condition in one batch, timed.
+* ``anytime``: from its raw densities, K iterations of the optimizer's own update
+  (``amorsyn.adapters.engibench.beams2d_oc``) for each K of ``--budgets``.
+* ``engiopt``: EngiOpt's protocol on the held-out conditions inside its grid (volfrac 0.15-0.40):
+  EngiBench's ``optimize`` warm-started from each zero-simulation design for its full run.
+* ``report``: ``results.json``, ``results.md``, ``anytime.png`` and ``heldout.npz``.
+
+Every design is judged by EngiBench's own ``simulate`` and ``check_constraints`` under its condition.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from amorsyn.adapters.engibench import beams2d_oc
+from amorsyn.adapters.engibench.problem import Beams2D
+from amorsyn.config import TrainConfig
+from amorsyn.data.dataset import Dataset
+from amorsyn.data.files import atomic_write_bytes, atomic_write_text
+from amorsyn.judge.refine import tune_through_true_gradients
+from amorsyn.progress import progress as bar
+from amorsyn.store.checkpoints import load_model, save_model
+
+sys.path.insert(0, str(Path(__file__).parent))
+from engibench_anytime_report import npz_bytes, report  # noqa: E402
+
+HELD_OUT_SEED = 10_000  # benchmarks/engibench_beams2d.py's held-out draw
+VALIDATION_SEED = 20_000
+CHUNK = 10
+ENGIOPT_VOLFRAC = (0.15, 0.40)
+
+
+def conditions(problem: Beams2D, n: int, seed: int) -> np.ndarray:
+    return problem.sample_conditions(n, np.random.default_rng(seed))
+
+
+def reference(problem: Beams2D, c: np.ndarray, budgets: list[int], path: Path) -> dict[str, np.ndarray]:
+    """The optimizer's full run and its design after each budget of iterations, chunk by chunk
+    (``path/chunk-K.npz``), resuming after the last chunk written."""
+    path.mkdir(parents=True, exist_ok=True)
+    out: dict[str, list[np.ndarray]] = {"final": [], "steps": [], "seconds": [], **{f"k{k}": [] for k in budgets}}
+    chunks = range(0, len(c), CHUNK)
+    for start in bar(chunks, desc=f"optimizer on {path.name}", unit="chunk"):
+        file = path / f"chunk-{start // CHUNK:04d}.npz"
+        if not file.is_file():
+            rows: dict[str, list] = {key: [] for key in out}
+            for condition in c[start : start + CHUNK]:
+                t0 = time.perf_counter()
+                final, history = problem.optimize_one(condition)
+                rows["seconds"].append(time.perf_counter() - t0)
+                rows["final"].append(final.astype(np.float32))
+                rows["steps"].append(len(history))
+                for k in budgets:  # history[k] records the design after k updates
+                    design = problem.history_design(history[k]) if k < len(history) else final
+                    rows[f"k{k}"].append(np.asarray(design, dtype=np.float32))
+            atomic_write_bytes(file, npz_bytes(**{key: np.asarray(v) for key, v in rows.items()}))
+        with np.load(file) as z:
+            for key in out:
+                out[key].append(z[key])
+    return {key: np.concatenate(v) for key, v in out.items()}
+
+
+ARCHITECTURE = {"budget": "volfrac", "filter_by": "rmin"}
+
+
+def goal_rows(problem: Beams2D, n: int, seed: int) -> Dataset:
+    """Rows that only say how many goals an epoch has (and standardize the network's input): the
+    exact route draws fresh conditions each step and needs no stored designs."""
+    g = conditions(problem, n, seed)
+    theta = np.zeros((n, *problem.design_shape), dtype=np.float32)
+    return Dataset(theta, np.ones((n, 1)), g, np.arange(n))
+
+
+def train(problem: Beams2D, out: Path, args: argparse.Namespace) -> tuple[torch.nn.Module, dict]:
+    """The exact-gradient route's network, through the adjoint compliance on fresh conditions;
+    ``out/exact.pt`` with its resume file, and the solves it cost in ``out/exact.json``."""
+    path, record = out / "exact", out / "exact.json"
+    if (path / "model.pt").is_file() and record.is_file():
+        return load_model(path / "model.pt", problem)[0], json.loads(record.read_text())
+    rows, val = goal_rows(problem, args.goals_per_epoch, 1), goal_rows(problem, args.val_goals, 2)
+    config = TrainConfig(
+        epochs=args.epochs, batch_size=args.batch, lr=args.lr, lr_decay=args.lr_decay, architecture=ARCHITECTURE
+    )
+    encoder = problem.make_encoder(rows, **ARCHITECTURE)
+    t0 = time.perf_counter()
+    fit = tune_through_true_gradients(problem, encoder, rows, val, config, checkpoint=out / "exact.resume.pt")
+    info = {
+        "epochs": args.epochs,
+        "goals_per_epoch": args.goals_per_epoch,
+        "validation_goals": args.val_goals,
+        "training_simulations": args.epochs * (args.goals_per_epoch + args.val_goals),
+        "seconds": time.perf_counter() - t0,
+        "history": fit.history,
+        "best_epoch": fit.best_epoch,
+    }
+    save_model(
+        path,
+        fit.model,
+        problem=problem,
+        role="encoder",
+        train_config=dataclasses.asdict(config),
+        history=fit.history,
+        architecture=ARCHITECTURE,
+    )
+    atomic_write_text(record, json.dumps(info, indent=1, default=float))
+    return fit.model, info
+
+
+def zero_simulation(model: torch.nn.Module, c: np.ndarray, out: Path) -> dict[str, np.ndarray | float]:
+    """The network's designs and raw densities for every condition, its designs made in one timed batch."""
+    path = out / "exact-zero.npz"
+    if not path.is_file():
+        g = torch.as_tensor(c, dtype=torch.float32)
+        with torch.no_grad():
+            model(g[:2])  # warm-up: first calls pay for allocation
+            t0 = time.perf_counter()
+            designs = model(g)
+            seconds = (time.perf_counter() - t0) / len(c)
+            raw = model.raw(g)
+        atomic_write_bytes(path, npz_bytes(designs=designs.numpy(), raw=raw.numpy(), seconds=np.array(seconds)))
+    with np.load(path) as z:
+        return {"designs": z["designs"], "raw": z["raw"], "seconds": float(z["seconds"])}
+
+
+def _flat(image: np.ndarray) -> np.ndarray:
+    return np.asarray(image, dtype=np.float64).T.reshape(-1)  # EngiBench's column-major order
+
+
+def _image(flat: np.ndarray) -> np.ndarray:
+    return flat.reshape(100, 50).T
+
+
+def anytime(problem: Beams2D, c: np.ndarray, raw: np.ndarray, budgets: list[int], path: Path) -> dict[str, np.ndarray]:
+    """From the network's raw densities, the optimizer's own update for each budget K: ``last``
+    (its design after K updates, as EngiBench's optimizer stopped at K returns) and ``best`` (the
+    best of the K designs it simulated), chunk by chunk; the simulations each used."""
+    path.mkdir(parents=True, exist_ok=True)
+    keys = [f"{kind}{k}" for kind in ("last", "best") for k in budgets] + [f"sims{k}" for k in budgets]
+    out: dict[str, list[np.ndarray]] = {key: [] for key in keys}
+    names = problem.condition_names
+    for start in bar(range(0, len(c), CHUNK), desc=f"update from the network on {path.name}", unit="chunk"):
+        file = path / f"chunk-{start // CHUNK:04d}.npz"
+        if not file.is_file():
+            rows: dict[str, list] = {key: [] for key in keys}
+            for condition, r in zip(c[start : start + CHUNK], raw[start : start + CHUNK], strict=True):
+                named = dict(zip(names, condition, strict=True))
+                x = _flat(r)
+                x_phys = beams2d_oc.filtered(x, 100, 50, named["rmin"])
+                evaluated, best, done = [], None, False
+                kept = {}
+                for step, (_, phys, compliance, change) in enumerate(beams2d_oc.updates(x, x_phys, named), 1):
+                    if best is None or compliance < best[0]:
+                        best = (compliance, x_phys)
+                    evaluated.append(compliance)
+                    x_phys = phys
+                    done = change <= beams2d_oc.MIN_CHANGE
+                    for k in budgets:
+                        if k not in kept and (step == k or done):
+                            kept[k] = (x_phys.copy(), best[1].copy(), step)
+                    if len(kept) == len(budgets):
+                        break
+                for k in budgets:
+                    last, best_design, used = kept[k]
+                    rows[f"last{k}"].append(_image(last).astype(np.float32))
+                    rows[f"best{k}"].append(_image(best_design).astype(np.float32))
+                    rows[f"sims{k}"].append(used)
+            atomic_write_bytes(file, npz_bytes(**{key: np.asarray(v) for key, v in rows.items()}))
+        with np.load(file) as z:
+            for key in keys:
+                out[key].append(z[key])
+    return {key: np.concatenate(v) for key, v in out.items()}
+
+
+def engiopt(problem: Beams2D, c: np.ndarray, starts: np.ndarray, path: Path) -> dict[str, np.ndarray]:
+    """EngiOpt's protocol: EngiBench's ``optimize`` warm-started from each design for its full run;
+    the compliance of every step it simulated (NaN-padded) and its final design, chunk by chunk."""
+    path.mkdir(parents=True, exist_ok=True)
+    out: dict[str, list[np.ndarray]] = {"history": [], "final": []}
+    for start in bar(range(0, len(c), CHUNK), desc=f"warm-started full runs on {path.name}", unit="chunk"):
+        file = path / f"chunk-{start // CHUNK:04d}.npz"
+        if not file.is_file():
+            history, finals = np.full((len(c[start : start + CHUNK]), 101), np.nan), []
+            for i, (condition, design) in enumerate(
+                zip(c[start : start + CHUNK], starts[start : start + CHUNK], strict=True)
+            ):
+                final, steps = problem.optimize_one(
+                    condition, start=np.clip(np.asarray(design, dtype=np.float64), 0, 1)
+                )
+                values = [float(np.asarray(s.obj_values).reshape(-1)[0]) for s in steps]
+                history[i, : len(values)] = values
+                finals.append(final.astype(np.float32))
+            atomic_write_bytes(file, npz_bytes(history=history, final=np.asarray(finals)))
+        with np.load(file) as z:
+            out["history"].append(z["history"])
+            out["final"].append(z["final"])
+    return {key: np.concatenate(v) for key, v in out.items()}
+
+
+def surrogate_route_designs(run: Path | None, row: str) -> np.ndarray | None:
+    """The surrogate route's zero-simulation designs of a ``benchmarks/engibench_beams2d.py`` run
+    on the same held-out conditions (its row ``row``), or None without one."""
+    if run is None:
+        return None
+    path = run / f"{row}.npy"
+    if not path.is_file():
+        raise SystemExit(f"--surrogate-run: {path} does not exist (run benchmarks/engibench_beams2d.py first)")
+    return np.load(path).astype(np.float32)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--test", type=int, default=200)
+    parser.add_argument("--validation", type=int, default=50)
+    parser.add_argument("--budgets", default="2,4,6,10,20,40")
+    parser.add_argument("--steps", default="reference,train")
+    parser.add_argument("--epochs", type=int, default=40)
+    parser.add_argument("--goals-per-epoch", type=int, default=2048)
+    parser.add_argument("--val-goals", type=int, default=64)
+    parser.add_argument("--batch", type=int, default=16)
+    parser.add_argument("--lr", type=float, default=1e-3)
+    parser.add_argument("--lr-decay", type=float, default=0.93)
+    parser.add_argument("--engiopt", type=int, default=1, help="1: EngiOpt's protocol rows (full warm-started runs)")
+    parser.add_argument("--surrogate-run", type=Path, default=None, help="a benchmarks/engibench_beams2d.py run")
+    parser.add_argument("--surrogate-row", default="encoder-pessimistic3", help="its surrogate-route row")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    budgets = [int(k) for k in args.budgets.split(",")]
+    problem = Beams2D()
+    steps = set(args.steps.split(","))
+    if "reference" in steps:
+        reference(problem, conditions(problem, args.validation, VALIDATION_SEED), budgets, args.out / "validation")
+        reference(problem, conditions(problem, args.test, HELD_OUT_SEED), budgets, args.out / "reference")
+    if steps & {"train", "zero", "anytime", "engiopt", "report"}:
+        model, info = train(problem, args.out, args)
+    if not steps & {"zero", "anytime", "engiopt", "report"}:
+        return
+    test_c, val_c = conditions(problem, args.test, HELD_OUT_SEED), conditions(problem, args.validation, VALIDATION_SEED)
+    ref = reference(problem, test_c, budgets, args.out / "reference")
+    val_ref = reference(problem, val_c, budgets, args.out / "validation")
+    zero = zero_simulation(model, test_c, args.out)
+    val_zero = zero_simulation(model, val_c, args.out / "validation")
+    if steps & {"anytime", "report"}:
+        polished = anytime(problem, test_c, zero["raw"], budgets, args.out / "anytime")
+        val_polished = anytime(problem, val_c, val_zero["raw"], budgets, args.out / "validation" / "anytime")
+    surrogate = surrogate_route_designs(args.surrogate_run, args.surrogate_row)
+    inside = np.flatnonzero(test_c[:, 0] <= ENGIOPT_VOLFRAC[1])  # EngiOpt's grid: volfrac 0.15-0.40
+    if steps & {"engiopt", "report"} and args.engiopt:
+        runs = {
+            "exact-amortized": engiopt(problem, test_c[inside], zero["designs"][inside], args.out / "engiopt-exact")
+        }
+        if surrogate is not None:
+            runs["surrogate-route"] = engiopt(
+                problem, test_c[inside], surrogate[inside], args.out / "engiopt-surrogate"
+            )
+    if "report" in steps:
+        report(
+            problem,
+            args,
+            budgets,
+            test_c,
+            val_c,
+            ref,
+            val_ref,
+            zero,
+            val_zero,
+            polished,
+            val_polished,
+            surrogate,
+            info,
+            inside,
+            runs if args.engiopt else {},
+        )
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,267 @@
+"""The tables, figure and held-out file of ``benchmarks/engibench_anytime.py`` (judging included)."""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from amorsyn.data.files import atomic_write_bytes, atomic_write_text
+
+VOLUME_MISS = 0.01  # EngiOpt's violation: the volume fraction misses its condition by this or more
+
+
+def npz_bytes(**arrays: np.ndarray) -> bytes:
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return buffer.getvalue()
+
+
+def judged(problem, designs: np.ndarray, c: np.ndarray, cache: Path) -> dict[str, np.ndarray]:
+    """EngiBench's compliance and ``check_constraints`` verdict of each design under its condition,
+    kept in ``cache`` (a rerun judges nothing twice)."""
+    if cache.is_file():
+        with np.load(cache) as z:
+            return {"compliance": z["compliance"], "violates": z["violates"]}
+    d = np.asarray(designs, dtype=np.float64)
+    result = {"compliance": problem.simulate(d, c)[:, 0], "violates": problem.violations(d, c)}
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(cache, npz_bytes(**result))
+    return result
+
+
+def ratio_stats(compliance: np.ndarray, optimizer: np.ndarray) -> dict[str, float]:
+    r = np.asarray(compliance) / np.asarray(optimizer)
+    return {"median": float(np.median(r)), "p90": float(np.quantile(r, 0.9)), "max": float(r.max())}
+
+
+def _fmt(x: float) -> str:
+    if not np.isfinite(x):
+        return "n/a"
+    if abs(x) >= 1e4:
+        return f"{x:.2g}"
+    return f"{x:,.3f}" if abs(x) < 10 else f"{x:,.1f}"
+
+
+def _surrogate_facts(run: Path | None, row: str) -> dict:
+    """What the surrogate-route run says of its row: seconds per design, exploitation ratio, and
+    the true simulations its data cost (every optimizer step of its runs)."""
+    if run is None:
+        return {}
+    facts: dict = {}
+    timing = run / f"{row}.seconds.json"
+    if timing.is_file():
+        facts["seconds"] = json.loads(timing.read_text())["seconds_per_design"]
+    results = run / "results.json"
+    if results.is_file():
+        r = json.loads(results.read_text())
+        for entry in r.get("methods", []):
+            if entry.get("method") == row:
+                facts["exploitation_ratio"] = entry.get("exploitation_ratio")
+        facts["training_simulations"] = r.get("data_simulations")
+    return facts
+
+
+def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, polished, val_polished,
+           surrogate, info, inside, runs) -> None:  # fmt: skip
+    out: Path = args.out
+    cache = out / "judged"
+    optimizer = judged(problem, ref["final"], test_c, cache / "optimizer.npz")
+    val_optimizer = judged(problem, val_ref["final"], val_c, cache / "validation-optimizer.npz")
+    c_opt, opt_seconds, opt_sims = optimizer["compliance"], float(np.mean(ref["seconds"])), float(np.mean(ref["steps"]))
+    results: dict = {
+        "conditions": len(test_c),
+        "validation_conditions": len(val_c),
+        "optimizer": {
+            "seconds_per_condition": opt_seconds,
+            "simulations_per_condition": opt_sims,
+            "violation_rate": float(optimizer["violates"].mean()),
+        },
+        "training": info,
+    }
+
+    # ---- zero simulations per query
+    rows = []
+    exact = judged(problem, zero["designs"], test_c, cache / "exact-amortized.npz")
+    rows.append(
+        {
+            "method": "exact-amortized",
+            "route": "exact-gradient",
+            **ratio_stats(exact["compliance"], c_opt),
+            "violation_rate": float(exact["violates"].mean()),
+            "seconds": zero["seconds"],
+            "training_simulations": info["training_simulations"],
+            "training_seconds": info["seconds"],
+        }
+    )
+    facts = _surrogate_facts(args.surrogate_run, args.surrogate_row)
+    if surrogate is not None:
+        s = judged(problem, surrogate, test_c, cache / "surrogate-route.npz")
+        rows.append(
+            {
+                "method": args.surrogate_row,
+                "route": "surrogate",
+                **ratio_stats(s["compliance"], c_opt),
+                "violation_rate": float(s["violates"].mean()),
+                "seconds": facts.get("seconds", float("nan")),
+                "training_simulations": facts.get("training_simulations"),
+                "exploitation_ratio": facts.get("exploitation_ratio"),
+            }
+        )
+    for row in rows:
+        row["speed_up"] = opt_seconds / row["seconds"] if row["seconds"] > 0 else float("nan")
+        if row.get("training_seconds"):  # queries after which training has paid for itself in time
+            row["break_even_queries"] = row["training_seconds"] / (opt_seconds - row["seconds"])
+        if row.get("training_simulations"):
+            row["break_even_queries_in_simulations"] = row["training_simulations"] / opt_sims
+    results["zero_simulations"] = rows
+
+    # ---- the anytime curve: the optimizer from its own start against the update from the network
+    def curve(polish, reference, c, c_ref, tag):
+        table = []
+        for k in budgets:
+            own = judged(problem, reference[f"k{k}"], c, cache / f"{tag}optimizer{k}.npz")
+            entry = {"simulations": k, "optimizer": ratio_stats(own["compliance"], c_ref)}
+            for kind in ("last", "best"):
+                j = judged(problem, polish[f"{kind}{k}"], c, cache / f"{tag}exact+update-{kind}{k}.npz")
+                entry[kind] = {
+                    **ratio_stats(j["compliance"], c_ref),
+                    "violation_rate": float(j["violates"].mean()),
+                    "simulations_used": float(np.mean(polish[f"sims{k}"])),
+                }
+            table.append(entry)
+        return table
+
+    val_curve = curve(val_polished, val_ref, val_c, val_optimizer["compliance"], "validation-")
+    # the variant is chosen on the validation conditions, never on the held-out ones
+    chosen = min(("last", "best"), key=lambda kind: np.mean([np.log(e[kind]["median"]) for e in val_curve]))
+    test_curve = curve(polished, ref, test_c, c_opt, "")
+    results["anytime"] = {"chosen_on_validation": chosen, "held_out": test_curve, "validation": val_curve}
+
+    # ---- EngiOpt's protocol: full warm-started runs, absolute compliance gaps
+    engiopt_rows = []
+    c_in = c_opt[inside]
+    starts = {"exact-amortized": zero["designs"], "surrogate-route": surrogate}
+    for name, run in runs.items():
+        start = np.asarray(starts[name])[inside]
+        start_c = judged(problem, start, test_c[inside], cache / f"engiopt-start-{name}.npz")["compliance"]
+        final = judged(problem, run["final"], test_c[inside], cache / f"engiopt-final-{name}.npz")
+        gaps = run["history"] - c_in[:, None]
+        miss_start = np.abs(start.reshape(len(start), -1).mean(1) - test_c[inside, 0]) >= VOLUME_MISS
+        miss_final = np.abs(run["final"].reshape(len(start), -1).mean(1) - test_c[inside, 0]) >= VOLUME_MISS
+        engiopt_rows.append(
+            {
+                "method": name,
+                "conditions": len(inside),
+                "iog_mean": float(np.mean(start_c - c_in)),
+                "iog_median": float(np.median(start_c - c_in)),
+                "cog_mean": float(np.mean(np.nansum(gaps, axis=1))),
+                "fog_mean": float(np.mean(final["compliance"] - c_in)),
+                "fog_median": float(np.median(final["compliance"] - c_in)),
+                "steps_mean": float(np.mean(np.sum(np.isfinite(run["history"]), axis=1))),
+                "violation_start": float(miss_start.mean()),
+                "violation_final": float(miss_final.mean()),
+            }
+        )
+    results["engiopt"] = engiopt_rows
+
+    # ---- files
+    arrays = {
+        "conditions": test_c.astype(np.float32),
+        "optimizer": ref["final"].astype(np.float32),
+        "amortized": np.asarray(zero["designs"], dtype=np.float32),
+    }
+    if surrogate is not None:
+        arrays["surrogate_route"] = np.asarray(surrogate, dtype=np.float32)
+    atomic_write_bytes(out / "heldout.npz", npz_bytes(**arrays))
+    atomic_write_text(out / "results.json", json.dumps(results, indent=1, default=float))
+    atomic_write_text(out / "results.md", markdown(results, budgets))
+    draw(results, out / "anytime.png")
+    print(markdown(results, budgets))
+
+
+def markdown(results: dict, budgets: list[int]) -> str:
+    lines = [
+        f"{results['conditions']} held-out conditions; the optimizer: "
+        f"{_fmt(results['optimizer']['seconds_per_condition'])} s and "
+        f"{_fmt(results['optimizer']['simulations_per_condition'])} simulations per condition.",
+        "",
+        "| method | route | compliance / optimizer's (median) | 90th percentile | violation rate | "
+        "true simulations per query | training simulations | s per design | speed-up | break-even queries "
+        "(time) | exploitation ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results["zero_simulations"]:
+        ratio = r.get("exploitation_ratio")
+        lines.append(
+            f"| {r['method']} | {r['route']} | {_fmt(r['median'])} | {_fmt(r['p90'])} | "
+            f"{r['violation_rate']:.3f} | 0 | "
+            f"{r.get('training_simulations') or 'n/a'} | {r['seconds']:.2g} | {r['speed_up']:,.0f}x | "
+            f"{_fmt(r.get('break_even_queries', float('nan')))} | "
+            f"{'' if ratio is None else _fmt(ratio) + (' (over 2: exploits its surrogate)' if ratio > 2 else '')} |"
+        )
+    chosen = results["anytime"]["chosen_on_validation"]
+    lines += [
+        "",
+        f"Median compliance / the optimizer's full run, at K true simulations per condition (the update from "
+        f"the network keeps `{chosen}`, chosen on the validation conditions):",
+        "",
+        "| K | optimizer from its own start | exact-amortized + the optimizer's update (last) | (best simulated) | "
+        "90th percentile, chosen | never worse |",
+        "|---|---|---|---|---|---|",
+    ]
+    for e in results["anytime"]["held_out"]:
+        ours = e[chosen]["median"]
+        lines.append(
+            f"| {e['simulations']} | {_fmt(e['optimizer']['median'])} | {_fmt(e['last']['median'])} | "
+            f"{_fmt(e['best']['median'])} | {_fmt(e[chosen]['p90'])} | "
+            f"{'yes' if ours <= e['optimizer']['median'] else 'no'} |"
+        )
+    if results["engiopt"]:
+        lines += [
+            "",
+            "EngiOpt's protocol (absolute compliance gaps to the optimizer's own full run; mean over conditions):",
+            "",
+            "| start | conditions | IOG | COG | FOG | FOG median | steps | violation at start | at the end |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in results["engiopt"]:
+            lines.append(
+                f"| {r['method']} | {r['conditions']} | {_fmt(r['iog_mean'])} | {_fmt(r['cog_mean'])} | "
+                f"{_fmt(r['fog_mean'])} | {_fmt(r['fog_median'])} | {_fmt(r['steps_mean'])} | "
+                f"{r['violation_start']:.3f} | {r['violation_final']:.3f} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def draw(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    chosen = results["anytime"]["chosen_on_validation"]
+    curve = results["anytime"]["held_out"]
+    k = [e["simulations"] for e in curve]
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.plot(k, [e["optimizer"]["median"] for e in curve], "o-", label="EngiBench's optimizer from its own start")
+    ax.plot(k, [e[chosen]["median"] for e in curve], "s-", label="exact-amortized network, then the optimizer's update")
+    for r in results["zero_simulations"]:
+        if r["median"] < 10:
+            ax.axhline(r["median"], ls="--", lw=1, color="gray")
+            ax.annotate(f"{r['method']}, 0 simulations", (k[-1], r["median"]), ha="right", va="bottom", fontsize=8)
+    ax.axhline(1.0, color="black", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xticks(k, [str(v) for v in k])
+    ax.set_xlabel("true simulations per condition")
+    ax.set_ylabel("median compliance / optimizer's full run")
+    ax.set_title(f"Beams2D v1, {results['conditions']} held-out conditions")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, dpi=130)
+    plt.close(fig)
+    atomic_write_bytes(path, buffer.getvalue())
