@@ -32,8 +32,18 @@ def judged(problem, designs: np.ndarray, c: np.ndarray, cache: Path) -> dict[str
     return result
 
 
+def comparable(optimizer: np.ndarray) -> np.ndarray:
+    """Conditions with a compliance to compare with: where EngiBench puts the load on a fixed
+    degree of freedom (a few ``forcedist`` near 0), every design's compliance is 0 (stored as NaN)."""
+    return np.isfinite(optimizer)
+
+
 def ratio_stats(compliance: np.ndarray, optimizer: np.ndarray) -> dict[str, float]:
-    r = np.asarray(compliance) / np.asarray(optimizer)
+    """Compliance over the optimizer's on the comparable conditions; a design whose simulation
+    failed where the optimizer's did not counts as infinitely worse."""
+    keep = comparable(optimizer)
+    r = np.asarray(compliance)[keep] / np.asarray(optimizer)[keep]
+    r = np.where(np.isfinite(r), r, np.inf)
     return {"median": float(np.median(r)), "p90": float(np.quantile(r, 0.9)), "max": float(r.max())}
 
 
@@ -57,10 +67,8 @@ def _surrogate_facts(run: Path | None, row: str) -> dict:
     results = run / "results.json"
     if results.is_file():
         r = json.loads(results.read_text())
-        for entry in r.get("methods", []):
-            if entry.get("method") == row:
-                facts["exploitation_ratio"] = entry.get("exploitation_ratio")
-        facts["training_simulations"] = r.get("data_simulations")
+        facts["exploitation_ratio"] = r["methods"].get(row, {}).get("exploitation", {}).get("ratio")
+        facts["training_simulations"] = r["meta"].get("data_simulations_at_most")
     return facts
 
 
@@ -73,6 +81,7 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
     c_opt, opt_seconds, opt_sims = optimizer["compliance"], float(np.mean(ref["seconds"])), float(np.mean(ref["steps"]))
     results: dict = {
         "conditions": len(test_c),
+        "degenerate_conditions": int((~comparable(optimizer["compliance"])).sum()),
         "validation_conditions": len(val_c),
         "optimizer": {
             "seconds_per_condition": opt_seconds,
@@ -142,15 +151,18 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
 
     # ---- EngiOpt's protocol: full warm-started runs, absolute compliance gaps
     engiopt_rows = []
+    usable = comparable(c_opt[inside])  # the runs' rows follow ``inside``
+    inside = inside[usable]
     c_in = c_opt[inside]
     starts = {"exact-amortized": zero["designs"], "surrogate-route": surrogate}
     for name, run in runs.items():
         start = np.asarray(starts[name])[inside]
         start_c = judged(problem, start, test_c[inside], cache / f"engiopt-start-{name}.npz")["compliance"]
-        final = judged(problem, run["final"], test_c[inside], cache / f"engiopt-final-{name}.npz")
-        gaps = run["history"] - c_in[:, None]
+        history, finals = run["history"][usable], run["final"][usable]
+        final = judged(problem, finals, test_c[inside], cache / f"engiopt-final-{name}.npz")
+        gaps = history - c_in[:, None]
         miss_start = np.abs(start.reshape(len(start), -1).mean(1) - test_c[inside, 0]) >= VOLUME_MISS
-        miss_final = np.abs(run["final"].reshape(len(start), -1).mean(1) - test_c[inside, 0]) >= VOLUME_MISS
+        miss_final = np.abs(finals.reshape(len(start), -1).mean(1) - test_c[inside, 0]) >= VOLUME_MISS
         engiopt_rows.append(
             {
                 "method": name,
@@ -160,7 +172,7 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
                 "cog_mean": float(np.mean(np.nansum(gaps, axis=1))),
                 "fog_mean": float(np.mean(final["compliance"] - c_in)),
                 "fog_median": float(np.median(final["compliance"] - c_in)),
-                "steps_mean": float(np.mean(np.sum(np.isfinite(run["history"]), axis=1))),
+                "steps_mean": float(np.mean(np.sum(np.isfinite(history), axis=1))),
                 "violation_start": float(miss_start.mean()),
                 "violation_final": float(miss_final.mean()),
             }
@@ -184,7 +196,8 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
 
 def markdown(results: dict, budgets: list[int]) -> str:
     lines = [
-        f"{results['conditions']} held-out conditions; the optimizer: "
+        f"{results['conditions']} held-out conditions ({results['degenerate_conditions']} with the load on a "
+        "fixed degree of freedom, where every compliance is 0, left out of the ratios); the optimizer: "
         f"{_fmt(results['optimizer']['seconds_per_condition'])} s and "
         f"{_fmt(results['optimizer']['simulations_per_condition'])} simulations per condition.",
         "",

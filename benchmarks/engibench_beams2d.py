@@ -328,6 +328,14 @@ def main() -> None:
     parser.add_argument(
         "--conservative", type=float, default=0.0, help="alpha of the encoder-conservativeA row (0: no such row)"
     )
+    parser.add_argument(
+        "--stride", type=int, default=STRIDE, help="keep every Nth step of each optimizer run (1: all, counted)"
+    )
+    parser.add_argument(
+        "--budgeted",
+        action="store_true",
+        help="the surrogate route's encoders output filtered densities (radius rmin) at exactly the volume fraction",
+    )
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--round-samples", type=int, default=600)
     parser.add_argument("--true-steps", type=int, default=8, help="L-BFGS-B iterations of the true-opt rows")
@@ -351,8 +359,9 @@ def main() -> None:
     )
     args = parser.parse_args()
     torch.set_num_threads(1)
-    problem = (Beams2D if args.engibench_version == 1 else Beams2DV0)(max_iter=args.max_iter, history_stride=STRIDE)
-    per_run = len(range(0, args.max_iter, STRIDE)) + (0 if (args.max_iter - 1) % STRIDE == 0 else 1)
+    stride = args.stride
+    problem = (Beams2D if args.engibench_version == 1 else Beams2DV0)(max_iter=args.max_iter, history_stride=stride)
+    per_run = len(range(0, args.max_iter, stride)) + (0 if (args.max_iter - 1) % stride == 0 else 1)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     version_file = out / "engibench-version.json"  # the warm-started rows differ between versions
@@ -373,6 +382,7 @@ def main() -> None:
     )
     print(f"data: {summary}", flush=True)
     dataset = data.load(out / "data")
+    generated = len(dataset) + dataset.n_failed
     # a positive objective of zero is a degenerate solve (the adapter now stores it as failed)
     dataset = dataset.subset(np.flatnonzero(np.all(dataset.u > 0, axis=1)))
     shard_size = 5 * per_run
@@ -392,6 +402,8 @@ def main() -> None:
 
     config = TrainConfig(epochs=args.epochs, batch_size=32, lr=1e-3, lr_decay=0.95)
     architecture: dict = {"filter_radius": args.encoder_filter} if args.encoder_filter else {}
+    if args.budgeted:
+        architecture = {"budget": "volfrac", "filter_by": "rmin"}
     if args.projection:
         try:
             architecture["projection_beta"] = [float(b) for b in args.projection.split(",")]
@@ -526,6 +538,13 @@ def main() -> None:
             ).to_dict()
     meta = {
         "optimizer_runs": len(finals),
+        # with every step kept each sample is one simulation; each shard's last run is cut where the
+        # shard is full, its later steps simulated but not kept: at most max_iter - 1 more per shard
+        "data_simulations": generated if stride == 1 else None,
+        "data_simulations_at_most": (generated + -(-generated // shard_size) * (args.max_iter - 1))
+        if stride == 1
+        else None,
+        "history_stride": stride,
         "samples": len(dataset),
         "held_out_conditions": args.test,
         "epochs": args.epochs,
