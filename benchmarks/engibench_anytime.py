@@ -50,8 +50,9 @@ from amorsyn.progress import progress as bar
 from amorsyn.store.checkpoints import load_model, save_model
 
 sys.path.insert(0, str(Path(__file__).parent))
-from engibench_anytime_report import npz_bytes, report  # noqa: E402
+from engibench_anytime_report import judged, npz_bytes, ratio_stats, report  # noqa: E402
 
+PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "src" / "amorsyn" / "store" / "shipped"
 HELD_OUT_SEED = 10_000  # benchmarks/engibench_beams2d.py's held-out draw
 VALIDATION_SEED = 20_000
 CHUNK = 10
@@ -88,14 +89,18 @@ def reference(problem: Beams2D, c: np.ndarray, budgets: list[int], path: Path) -
     return {key: np.concatenate(v) for key, v in out.items()}
 
 
-ARCHITECTURE = {"budget": "volfrac", "filter_by": "rmin"}
+ARCHITECTURES = {
+    "budget+filter": {"budget": "volfrac", "filter_by": "rmin"},  # the route's network
+    "budget": {"budget": "volfrac"},  # the volume met exactly, no filter
+    "penalty": {},  # neither: the decoder's own box, the volume by the cost's penalty
+}
 
 
 def goal_rows(problem: Beams2D, n: int, seed: int) -> Dataset:
     """Rows that only say how many goals an epoch has (and standardize the network's input): the
     exact route draws fresh conditions each step and needs no stored designs."""
-    g = conditions(problem, n, seed)
-    theta = np.zeros((n, *problem.design_shape), dtype=np.float32)
+    g = conditions(problem, n, seed)  # designs at the volume fraction: where a plain decoder starts
+    theta = np.broadcast_to(g[:, :1, None].astype(np.float32), (n, *problem.design_shape))
     return Dataset(theta, np.ones((n, 1)), g, np.arange(n))
 
 
@@ -106,17 +111,22 @@ def train(problem: Beams2D, out: Path, args: argparse.Namespace) -> tuple[torch.
     if (path / "model.pt").is_file() and record.is_file():
         return load_model(path / "model.pt", problem)[0], json.loads(record.read_text())
     rows, val = goal_rows(problem, args.goals_per_epoch, 1), goal_rows(problem, args.val_goals, 2)
+    architecture = ARCHITECTURES[args.arch]
     config = TrainConfig(
-        epochs=args.epochs, batch_size=args.batch, lr=args.lr, lr_decay=args.lr_decay, architecture=ARCHITECTURE
+        epochs=args.epochs, batch_size=args.batch, lr=args.lr, lr_decay=args.lr_decay, architecture=architecture
     )
-    encoder = problem.make_encoder(rows, **ARCHITECTURE)
+    encoder = problem.make_encoder(rows, **architecture)
     t0 = time.perf_counter()
     fit = tune_through_true_gradients(problem, encoder, rows, val, config, checkpoint=out / "exact.resume.pt")
     info = {
+        "architecture": args.arch,
         "epochs": args.epochs,
         "goals_per_epoch": args.goals_per_epoch,
         "validation_goals": args.val_goals,
         "training_simulations": args.epochs * (args.goals_per_epoch + args.val_goals),
+        "batch": args.batch,
+        "lr": args.lr,
+        "lr_decay": args.lr_decay,
         "seconds": time.perf_counter() - t0,
         "history": fit.history,
         "best_epoch": fit.best_epoch,
@@ -128,7 +138,7 @@ def train(problem: Beams2D, out: Path, args: argparse.Namespace) -> tuple[torch.
         role="encoder",
         train_config=dataclasses.asdict(config),
         history=fit.history,
-        architecture=ARCHITECTURE,
+        architecture=architecture,
     )
     atomic_write_text(record, json.dumps(info, indent=1, default=float))
     return fit.model, info
@@ -235,6 +245,52 @@ def surrogate_route_designs(run: Path | None, row: str) -> np.ndarray | None:
     return np.load(path).astype(np.float32)
 
 
+def validate(problem: Beams2D, model: torch.nn.Module, budgets: list[int], args: argparse.Namespace) -> None:
+    """The network's zero-simulation designs on the validation conditions, judged: ``validation.json``."""
+    c = conditions(problem, args.validation, VALIDATION_SEED)
+    ref = reference(problem, c, budgets, args.reference_dir or args.out / "validation")
+    with torch.no_grad():
+        designs = model(torch.as_tensor(c, dtype=torch.float32)).double().numpy()
+    optimizer = judged(problem, ref["final"], c, args.out / "judged" / "validation-optimizer.npz")
+    ours = judged(problem, designs, c, args.out / "judged" / f"validation-{args.arch}.npz")
+    result = {
+        "architecture": args.arch,
+        **ratio_stats(ours["compliance"], optimizer["compliance"]),
+        "violation_rate": float(ours["violates"].mean()),
+    }
+    atomic_write_text(args.out / "validation.json", json.dumps(result, indent=1))
+    print(json.dumps(result), flush=True)
+
+
+def ship(out: Path, info: dict, name: str = "engibench-beams2d") -> None:
+    """The trained network into the package's shipped models, with its provenance."""
+    from amorsyn.store.environment import environment, source_revision
+
+    target = PACKAGE_MODELS / name / "encoder"
+    atomic_write_bytes(target / "model.pt", (out / "exact" / "model.pt").read_bytes())
+    results = json.loads((out / "results.json").read_text()) if (out / "results.json").is_file() else {}
+    recipe = json.loads((out / "exact" / "run.json").read_text())["train_config"]
+    provenance = {
+        "problem": "engibench:beams2d",
+        "method": "exact-amortized",
+        "route": "exact-gradient: trained through Beams2D's adjoint compliance, every solve counted",
+        "training": {k: v for k, v in info.items() if k != "history"},
+        "evaluation": next((r for r in results.get("zero_simulations", []) if r["method"] == "exact-amortized"), None),
+        "made_in": {
+            "environment": environment(),
+            "source": source_revision(),
+            "command": [
+                "python benchmarks/engibench_anytime.py --out runs/anytime --steps reference,train --epochs "
+                f"{info['epochs']} --goals-per-epoch {info['goals_per_epoch']} --val-goals {info['validation_goals']} "
+                f"--batch {recipe['batch_size']} --lr {recipe['lr']:g} --lr-decay {recipe['lr_decay']:g}",
+                "python benchmarks/engibench_anytime.py --out runs/anytime --steps ship",
+            ],
+        },
+    }
+    atomic_write_text(target / "provenance.json", json.dumps(provenance, indent=1, default=float))
+    print(f"shipped {name}: {target}", flush=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
@@ -243,15 +299,20 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--budgets", default="2,4,6,10,20,40")
     parser.add_argument("--steps", default="reference,train")
     parser.add_argument("--epochs", type=int, default=40)
+    parser.add_argument(
+        "--arch", choices=sorted(ARCHITECTURES), default="budget+filter", help="the network (ablations)"
+    )
     parser.add_argument("--goals-per-epoch", type=int, default=2048)
     parser.add_argument("--val-goals", type=int, default=64)
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--lr-decay", type=float, default=0.93)
+    parser.add_argument("--reference-dir", type=Path, default=None, help="validate: another run's validation reference")
     parser.add_argument("--engiopt", type=int, default=1, help="1: EngiOpt's protocol rows (full warm-started runs)")
     parser.add_argument("--surrogate-run", type=Path, default=None, help="a benchmarks/engibench_beams2d.py run")
     parser.add_argument("--surrogate-row", default="encoder-pessimistic3", help="its surrogate-route row")
     args = parser.parse_args(argv)
+    args.held_out_seed, args.validation_seed = HELD_OUT_SEED, VALIDATION_SEED
     torch.set_num_threads(1)
     budgets = [int(k) for k in args.budgets.split(",")]
     problem = Beams2D()
@@ -259,8 +320,12 @@ def main(argv: list[str] | None = None) -> None:
     if "reference" in steps:
         reference(problem, conditions(problem, args.validation, VALIDATION_SEED), budgets, args.out / "validation")
         reference(problem, conditions(problem, args.test, HELD_OUT_SEED), budgets, args.out / "reference")
-    if steps & {"train", "zero", "anytime", "engiopt", "report"}:
+    if steps & {"train", "validate", "ship", "zero", "anytime", "engiopt", "report"}:
         model, info = train(problem, args.out, args)
+    if "ship" in steps:
+        ship(args.out, info)
+    if "validate" in steps:  # the network alone on the validation conditions (ablations)
+        validate(problem, model, budgets, args)
     if not steps & {"zero", "anytime", "engiopt", "report"}:
         return
     test_c, val_c = conditions(problem, args.test, HELD_OUT_SEED), conditions(problem, args.validation, VALIDATION_SEED)

@@ -47,6 +47,11 @@ def ratio_stats(compliance: np.ndarray, optimizer: np.ndarray) -> dict[str, floa
     return {"median": float(np.median(r)), "p90": float(np.quantile(r, 0.9)), "max": float(r.max())}
 
 
+def _finite_or_none(values: np.ndarray) -> list[float | None]:
+    """A JSON list: a failed (NaN) compliance is null."""
+    return [float(v) if np.isfinite(v) else None for v in np.asarray(values, dtype=np.float64)]
+
+
 def _fmt(x: float) -> str:
     if not np.isfinite(x):
         return "n/a"
@@ -179,6 +184,14 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
         )
     results["engiopt"] = engiopt_rows
 
+    # each held-out design's compliance as judged here, so that a re-judge can compare design by design
+    results["per_condition"] = {
+        "optimizer": _finite_or_none(optimizer["compliance"]),
+        "amortized": _finite_or_none(exact["compliance"]),
+    }
+    if surrogate is not None:
+        results["per_condition"]["surrogate_route"] = _finite_or_none(s["compliance"])
+
     # ---- files
     arrays = {
         "conditions": test_c.astype(np.float32),
@@ -188,6 +201,15 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
     if surrogate is not None:
         arrays["surrogate_route"] = np.asarray(surrogate, dtype=np.float32)
     atomic_write_bytes(out / "heldout.npz", npz_bytes(**arrays))
+    draw_record = {
+        "n": len(test_c),
+        "seed": args.held_out_seed,
+        "draw": "amorsyn.adapters.engibench.problem.Beams2D().sample_conditions(n, numpy.random.default_rng(seed))",
+        "ranges": {name: list(r) for name, r in zip(problem.condition_names, problem.ranges.tolist(), strict=True)},
+        "validation": {"n": len(val_c), "seed": args.validation_seed},
+        "engibench_problem": "engibench.problems.beams2d.v1:Beams2D",
+    }
+    atomic_write_text(out / "heldout.json", json.dumps(draw_record, indent=1))
     atomic_write_text(out / "results.json", json.dumps(results, indent=1, default=float))
     atomic_write_text(out / "results.md", markdown(results, budgets))
     draw(results, out / "anytime.png")
