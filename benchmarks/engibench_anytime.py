@@ -168,45 +168,65 @@ def _image(flat: np.ndarray) -> np.ndarray:
     return flat.reshape(100, 50).T
 
 
-def anytime(problem: Beams2D, c: np.ndarray, raw: np.ndarray, budgets: list[int], path: Path) -> dict[str, np.ndarray]:
-    """From the network's raw densities, the optimizer's own update for each budget K: ``last``
-    (its design after K updates, as EngiBench's optimizer stopped at K returns) and ``best`` (the
-    best of the K designs it simulated), chunk by chunk; the simulations each used."""
+ALPHAS = tuple(round(a, 2) for a in np.linspace(0.0, 1.0, 11))
+"""Blends of the start tried on the validation conditions: the optimizer starts from
+``(1 - alpha) x_net + alpha volfrac`` (alpha 1: its own start, exactly)."""
+
+
+def key(alpha: float, k: int) -> str:
+    return f"a{alpha:.2f}_k{k}"
+
+
+def anytime(
+    problem: Beams2D, c: np.ndarray, raw: np.ndarray, plan: dict[float, list[int]], path: Path
+) -> dict[str, np.ndarray]:
+    """The optimizer's own update started from the network's raw densities blended with the
+    uniform start, ``(1 - alpha) x_net + alpha volfrac`` (which keeps the volume), for each alpha
+    of ``plan`` and each of its budgets K: the design after K updates (as EngiBench's optimizer
+    stopped at K returns it) and the simulations used, chunk by chunk."""
     path.mkdir(parents=True, exist_ok=True)
-    keys = [f"{kind}{k}" for kind in ("last", "best") for k in budgets] + [f"sims{k}" for k in budgets]
-    out: dict[str, list[np.ndarray]] = {key: [] for key in keys}
+    keys = [key(a, k) for a, ks in plan.items() for k in ks]
+    out: dict[str, list[np.ndarray]] = {name: [] for name in keys + [f"sims_{name}" for name in keys]}
     names = problem.condition_names
     for start in bar(range(0, len(c), CHUNK), desc=f"update from the network on {path.name}", unit="chunk"):
         file = path / f"chunk-{start // CHUNK:04d}.npz"
-        if not file.is_file():
-            rows: dict[str, list] = {key: [] for key in keys}
+        if not file.is_file() or not set(out) <= set(np.load(file).files):
+            rows: dict[str, list] = {name: [] for name in out}
             for condition, r in zip(c[start : start + CHUNK], raw[start : start + CHUNK], strict=True):
                 named = dict(zip(names, condition, strict=True))
-                x = _flat(r)
-                x_phys = beams2d_oc.filtered(x, 100, 50, named["rmin"])
-                evaluated, best, done = [], None, False
-                kept = {}
-                for step, (_, phys, compliance, change) in enumerate(beams2d_oc.updates(x, x_phys, named), 1):
-                    if best is None or compliance < best[0]:
-                        best = (compliance, x_phys)
-                    evaluated.append(compliance)
-                    x_phys = phys
-                    done = change <= beams2d_oc.MIN_CHANGE
+                for alpha, budgets in plan.items():
+                    x = (1.0 - alpha) * _flat(r) + alpha * named["volfrac"]
+                    x_phys = beams2d_oc.filtered(x, 100, 50, named["rmin"])
+                    kept: dict[int, tuple[np.ndarray, int]] = {}
+                    for step, (_, phys, _, change) in enumerate(beams2d_oc.updates(x, x_phys, named), 1):
+                        done = change <= beams2d_oc.MIN_CHANGE  # EngiBench's optimizer stops here too
+                        for k in budgets:
+                            if k not in kept and (step == k or done):
+                                kept[k] = (phys.copy(), step)
+                        if len(kept) == len(budgets):
+                            break
                     for k in budgets:
-                        if k not in kept and (step == k or done):
-                            kept[k] = (x_phys.copy(), best[1].copy(), step)
-                    if len(kept) == len(budgets):
-                        break
-                for k in budgets:
-                    last, best_design, used = kept[k]
-                    rows[f"last{k}"].append(_image(last).astype(np.float32))
-                    rows[f"best{k}"].append(_image(best_design).astype(np.float32))
-                    rows[f"sims{k}"].append(used)
-            atomic_write_bytes(file, npz_bytes(**{key: np.asarray(v) for key, v in rows.items()}))
+                        rows[key(alpha, k)].append(_image(kept[k][0]).astype(np.float32))
+                        rows[f"sims_{key(alpha, k)}"].append(kept[k][1])
+            atomic_write_bytes(file, npz_bytes(**{name: np.asarray(v) for name, v in rows.items()}))
         with np.load(file) as z:
-            for key in keys:
-                out[key].append(z[key])
-    return {key: np.concatenate(v) for key, v in out.items()}
+            for name in out:
+                out[name].append(z[name])
+    return {name: np.concatenate(v) for name, v in out.items()}
+
+
+def chosen_blends(problem: Beams2D, c: np.ndarray, polished: dict, c_ref: np.ndarray, budgets: list[int], cache: Path):
+    """For each budget, the blend whose median compliance ratio on the validation conditions is
+    lowest (ties: the larger alpha, nearer the optimizer's own start); with every ratio."""
+    table, chosen = {}, {}
+    for k in budgets:
+        medians = {}
+        for alpha in ALPHAS:
+            j = judged(problem, polished[key(alpha, k)], c, cache / f"validation-{key(alpha, k)}.npz")
+            medians[alpha] = ratio_stats(j["compliance"], c_ref)["median"]
+        table[k] = medians
+        chosen[k] = min(sorted(ALPHAS, reverse=True), key=lambda a: medians[a])
+    return chosen, table
 
 
 def engiopt(problem: Beams2D, c: np.ndarray, starts: np.ndarray, path: Path) -> dict[str, np.ndarray]:
@@ -334,8 +354,17 @@ def main(argv: list[str] | None = None) -> None:
     zero = zero_simulation(model, test_c, args.out)
     val_zero = zero_simulation(model, val_c, args.out / "validation")
     if steps & {"anytime", "report"}:
-        polished = anytime(problem, test_c, zero["raw"], budgets, args.out / "anytime")
-        val_polished = anytime(problem, val_c, val_zero["raw"], budgets, args.out / "validation" / "anytime")
+        val_polished = anytime(
+            problem, val_c, val_zero["raw"], {a: budgets for a in ALPHAS}, args.out / "validation" / "anytime"
+        )
+        val_optimizer = judged(problem, val_ref["final"], val_c, args.out / "judged" / "validation-optimizer.npz")
+        blends, blend_table = chosen_blends(
+            problem, val_c, val_polished, val_optimizer["compliance"], budgets, args.out / "judged"
+        )
+        plan: dict[float, list[int]] = {}
+        for k, alpha in blends.items():
+            plan.setdefault(alpha, []).append(k)
+        polished = anytime(problem, test_c, zero["raw"], plan, args.out / "anytime")
     surrogate = surrogate_route_designs(args.surrogate_run, args.surrogate_row)
     inside = np.flatnonzero(test_c[:, 0] <= ENGIOPT_VOLFRAC[1])  # EngiOpt's grid: volfrac 0.15-0.40
     if steps & {"engiopt", "report"} and args.engiopt:
@@ -358,7 +387,7 @@ def main(argv: list[str] | None = None) -> None:
             zero,
             val_zero,
             polished,
-            val_polished,
+            (blends, blend_table),
             surrogate,
             info,
             inside,

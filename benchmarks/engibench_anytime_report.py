@@ -77,7 +77,7 @@ def _surrogate_facts(run: Path | None, row: str) -> dict:
     return facts
 
 
-def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, polished, val_polished,
+def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, polished, blends,
            surrogate, info, inside, runs) -> None:  # fmt: skip
     out: Path = args.out
     cache = out / "judged"
@@ -131,28 +131,32 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
         if row.get("training_simulations"):
             row["break_even_queries_in_simulations"] = row["training_simulations"] / opt_sims
     results["zero_simulations"] = rows
+    val_exact = judged(problem, val_zero["designs"], val_c, cache / "validation-exact-amortized.npz")
+    results["validation_zero_simulations"] = ratio_stats(val_exact["compliance"], val_optimizer["compliance"])
 
     # ---- the anytime curve: the optimizer from its own start against the update from the network
-    def curve(polish, reference, c, c_ref, tag):
-        table = []
-        for k in budgets:
-            own = judged(problem, reference[f"k{k}"], c, cache / f"{tag}optimizer{k}.npz")
-            entry = {"simulations": k, "optimizer": ratio_stats(own["compliance"], c_ref)}
-            for kind in ("last", "best"):
-                j = judged(problem, polish[f"{kind}{k}"], c, cache / f"{tag}exact+update-{kind}{k}.npz")
-                entry[kind] = {
-                    **ratio_stats(j["compliance"], c_ref),
-                    "violation_rate": float(j["violates"].mean()),
-                    "simulations_used": float(np.mean(polish[f"sims{k}"])),
-                }
-            table.append(entry)
-        return table
-
-    val_curve = curve(val_polished, val_ref, val_c, val_optimizer["compliance"], "validation-")
-    # the variant is chosen on the validation conditions, never on the held-out ones
-    chosen = min(("last", "best"), key=lambda kind: np.mean([np.log(e[kind]["median"]) for e in val_curve]))
-    test_curve = curve(polished, ref, test_c, c_opt, "")
-    results["anytime"] = {"chosen_on_validation": chosen, "held_out": test_curve, "validation": val_curve}
+    chosen, validation_medians = blends
+    curve = []
+    for k in budgets:
+        own = judged(problem, ref[f"k{k}"], test_c, cache / f"optimizer{k}.npz")
+        name = f"a{chosen[k]:.2f}_k{k}"
+        ours = judged(problem, polished[name], test_c, cache / f"exact+update-{name}.npz")
+        curve.append(
+            {
+                "simulations": k,
+                "alpha": chosen[k],
+                "optimizer": {**ratio_stats(own["compliance"], c_opt), "violation_rate": float(own["violates"].mean())},
+                "ours": {
+                    **ratio_stats(ours["compliance"], c_opt),
+                    "violation_rate": float(ours["violates"].mean()),
+                    "simulations_used": float(np.mean(polished[f"sims_{name}"])),
+                },
+            }
+        )
+    results["anytime"] = {
+        "held_out": curve,
+        "validation_medians": {str(k): {f"{a:.2f}": m for a, m in v.items()} for k, v in validation_medians.items()},
+    }
 
     # ---- EngiOpt's protocol: full warm-started runs, absolute compliance gaps
     engiopt_rows = []
@@ -237,22 +241,21 @@ def markdown(results: dict, budgets: list[int]) -> str:
             f"{_fmt(r.get('break_even_queries', float('nan')))} | "
             f"{'' if ratio is None else _fmt(ratio) + (' (over 2: exploits its surrogate)' if ratio > 2 else '')} |"
         )
-    chosen = results["anytime"]["chosen_on_validation"]
     lines += [
         "",
-        f"Median compliance / the optimizer's full run, at K true simulations per condition (the update from "
-        f"the network keeps `{chosen}`, chosen on the validation conditions):",
+        "Median compliance / the optimizer's full run at K true simulations per condition. Ours: the optimizer's "
+        "own update from the network's raw densities blended with its uniform start, (1 - alpha) x_net + alpha "
+        "volfrac, alpha chosen per K on the validation conditions (alpha 1 is the optimizer's own start):",
         "",
-        "| K | optimizer from its own start | exact-amortized + the optimizer's update (last) | (best simulated) | "
-        "90th percentile, chosen | never worse |",
+        "| K | optimizer from its own start | exact-amortized + the optimizer's update | alpha | 90th percentile: "
+        "optimizer / ours | never worse |",
         "|---|---|---|---|---|---|",
     ]
     for e in results["anytime"]["held_out"]:
-        ours = e[chosen]["median"]
         lines.append(
-            f"| {e['simulations']} | {_fmt(e['optimizer']['median'])} | {_fmt(e['last']['median'])} | "
-            f"{_fmt(e['best']['median'])} | {_fmt(e[chosen]['p90'])} | "
-            f"{'yes' if ours <= e['optimizer']['median'] else 'no'} |"
+            f"| {e['simulations']} | {_fmt(e['optimizer']['median'])} | {_fmt(e['ours']['median'])} | "
+            f"{e['alpha']:.1f} | {_fmt(e['optimizer']['p90'])} / {_fmt(e['ours']['p90'])} | "
+            f"{'yes' if e['ours']['median'] <= e['optimizer']['median'] else 'no'} |"
         )
     if results["engiopt"]:
         lines += [
@@ -277,12 +280,11 @@ def draw(results: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    chosen = results["anytime"]["chosen_on_validation"]
     curve = results["anytime"]["held_out"]
     k = [e["simulations"] for e in curve]
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     ax.plot(k, [e["optimizer"]["median"] for e in curve], "o-", label="EngiBench's optimizer from its own start")
-    ax.plot(k, [e[chosen]["median"] for e in curve], "s-", label="exact-amortized network, then the optimizer's update")
+    ax.plot(k, [e["ours"]["median"] for e in curve], "s-", label="exact-amortized network, then the optimizer's update")
     for r in results["zero_simulations"]:
         if r["median"] < 10:
             ax.axhline(r["median"], ls="--", lw=1, color="gray")
