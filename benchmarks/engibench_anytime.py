@@ -1,29 +1,36 @@
 """Amortized synthesis on EngiBench Beams2D at every budget of true simulations.
 
     python benchmarks/engibench_anytime.py --out DIR [--test 200] [--validation 50]
-        [--train-steps 3000] [--batch 16] [--budgets 2,4,6,10,20,40] [--engiopt 0]
-        [--surrogate-run DIR2] [--steps reference,train,zero,anytime,engiopt,report]
+        [--epochs 40] [--goals-per-epoch 2048] [--batch 16] [--lr 1e-3] [--lr-decay 0.93]
+        [--arch budget+filter|budget|penalty] [--budgets 2,4,6,10,20,40] [--engiopt 1]
+        [--surrogate-run DIR2] [--surrogate-rows encoder,encoder-pessimistic3,encoder-refined]
+        [--steps reference,train,validate,zero,anytime,engiopt,report,ship]
 
-Each step keeps its result in DIR and a rerun resumes after the last one finished (the reference
-runs in chunks of conditions, the network's training from its last checkpoint):
+Each step keeps its result in DIR and a rerun resumes after the last one finished (the reference,
+the updates and the warm-started runs in chunks of conditions, the training from its last epoch):
 
 * ``reference``: EngiBench's ``optimize`` (Beams2D v1, up to 100 iterations) on the held-out
-  conditions (``--test``, drawn from the benchmark's held-out seed, as
-  ``benchmarks/engibench_beams2d.py`` draws them) and on ``--validation`` conditions of their own
-  seed, on which every choice below is made (never on the held-out ones). Its design after K
-  iterations is kept for each K of ``--budgets``: the optimizer stopped at K simulations from its
-  own start (its design after K updates is exactly what ``optimize`` with ``max_iter = K``
-  returns).
-* ``train``: the exact-gradient route's network (``amorsyn.adapters.engibench.beams2d_amortized``):
-  a convolutional decoder goal -> raw densities whose filtered densities hold the volume fraction
-  exactly, trained through the compliance's adjoint on freshly drawn conditions; every solve
-  counted.
-* ``zero``: its designs for every held-out condition in one batch, timed.
-* ``anytime``: from its raw densities, K iterations of the optimizer's own update
-  (``amorsyn.adapters.engibench.beams2d_oc``) for each K of ``--budgets``.
+  conditions (``--test``, drawn from the held-out seed of ``benchmarks/engibench_beams2d.py``)
+  and on ``--validation`` conditions of their own seed, on which every choice below is made
+  (never on the held-out ones). Its design after K iterations is kept for each K of
+  ``--budgets``: the optimizer stopped at K simulations from its own start (``optimize`` with
+  ``max_iter = K`` returns exactly that design; a test checks it).
+* ``train``: the exact-gradient route's network: a convolutional decoder goal -> raw densities
+  whose filtered densities (radius rmin) hold the volume fraction exactly
+  (``amorsyn.nn.budget.BudgetedDecoder``), trained through the compliance's adjoint on freshly
+  drawn conditions; every solve counted. ``--arch`` picks the ablations' networks, ``validate``
+  judges one on the validation conditions alone.
+* ``zero``: its designs for every held-out condition in one timed batch.
+* ``anytime``: from its raw densities blended with the optimizer's uniform start,
+  ``(1 - alpha) x_net + alpha volfrac``, K iterations of the optimizer's own update
+  (``amorsyn.adapters.engibench.beams2d_oc``) for each K of ``--budgets``; alpha per K is the
+  best of 0, 0.1, ..., 1 on the validation conditions (1 is the optimizer's own start).
 * ``engiopt``: EngiOpt's protocol on the held-out conditions inside its grid (volfrac 0.15-0.40):
   EngiBench's ``optimize`` warm-started from each zero-simulation design for its full run.
-* ``report``: ``results.json``, ``results.md``, ``anytime.png`` and ``heldout.npz``.
+* ``report``: ``results.json``, ``results.md``, ``anytime.png``, ``heldout.npz`` and ``heldout.json``;
+  with ``--surrogate-run``, the surrogate route's row is the one of ``--surrogate-rows`` best on
+  the validation conditions.
+* ``ship``: the network into the package's shipped models as ``engibench-beams2d``.
 
 Every design is judged by EngiBench's own ``simulate`` and ``check_constraints`` under its condition.
 """
@@ -254,32 +261,26 @@ def engiopt(problem: Beams2D, c: np.ndarray, starts: np.ndarray, path: Path) -> 
     return {key: np.concatenate(v) for key, v in out.items()}
 
 
-def surrogate_route_designs(run: Path | None, row: str) -> np.ndarray | None:
+def surrogate_route_designs(
+    problem: Beams2D, run: Path | None, rows: list[str], val_c: np.ndarray, val_optimizer: np.ndarray, cache: Path
+) -> tuple[str | None, np.ndarray | None, dict[str, float]]:
     """The surrogate route's zero-simulation designs of a ``benchmarks/engibench_beams2d.py`` run
-    on the same held-out conditions (its row ``row``), or None without one."""
+    on the same held-out conditions: of its rows ``rows``, the one whose network's designs have the
+    lowest median compliance ratio on the validation conditions (never the held-out ones).
+    (row, its held-out designs, each row's validation median); (None, None, {}) without a run."""
     if run is None:
-        return None
-    path = run / f"{row}.npy"
-    if not path.is_file():
-        raise SystemExit(f"--surrogate-run: {path} does not exist (run benchmarks/engibench_beams2d.py first)")
-    return np.load(path).astype(np.float32)
-
-
-def validate(problem: Beams2D, model: torch.nn.Module, budgets: list[int], args: argparse.Namespace) -> None:
-    """The network's zero-simulation designs on the validation conditions, judged: ``validation.json``."""
-    c = conditions(problem, args.validation, VALIDATION_SEED)
-    ref = reference(problem, c, budgets, args.reference_dir or args.out / "validation")
-    with torch.no_grad():
-        designs = model(torch.as_tensor(c, dtype=torch.float32)).double().numpy()
-    optimizer = judged(problem, ref["final"], c, args.out / "judged" / "validation-optimizer.npz")
-    ours = judged(problem, designs, c, args.out / "judged" / f"validation-{args.arch}.npz")
-    result = {
-        "architecture": args.arch,
-        **ratio_stats(ours["compliance"], optimizer["compliance"]),
-        "violation_rate": float(ours["violates"].mean()),
-    }
-    atomic_write_text(args.out / "validation.json", json.dumps(result, indent=1))
-    print(json.dumps(result), flush=True)
+        return None, None, {}
+    medians = {}
+    for row in rows:
+        if not (run / f"{row}.npy").is_file() or not (run / row / "model.pt").is_file():
+            raise SystemExit(f"--surrogate-run: {run} has no row {row!r} (run benchmarks/engibench_beams2d.py first)")
+        network = load_model(run / row / "model.pt", problem)[0]
+        with torch.no_grad():
+            designs = network(torch.as_tensor(val_c, dtype=torch.float32)).double().numpy()
+        ours = judged(problem, np.clip(designs, 0, 1), val_c, cache / f"validation-surrogate-{row}.npz")
+        medians[row] = ratio_stats(ours["compliance"], val_optimizer)["median"]
+    best = min(rows, key=lambda r: medians[r])
+    return best, np.load(run / f"{best}.npy").astype(np.float32), medians
 
 
 def ship(out: Path, info: dict, name: str = "engibench-beams2d") -> None:
@@ -311,6 +312,23 @@ def ship(out: Path, info: dict, name: str = "engibench-beams2d") -> None:
     print(f"shipped {name}: {target}", flush=True)
 
 
+def validate(problem: Beams2D, model: torch.nn.Module, budgets: list[int], args: argparse.Namespace) -> None:
+    """The network's zero-simulation designs on the validation conditions, judged: ``validation.json``."""
+    c = conditions(problem, args.validation, VALIDATION_SEED)
+    ref = reference(problem, c, budgets, args.reference_dir or args.out / "validation")
+    with torch.no_grad():
+        designs = model(torch.as_tensor(c, dtype=torch.float32)).double().numpy()
+    optimizer = judged(problem, ref["final"], c, args.out / "judged" / "validation-optimizer.npz")
+    ours = judged(problem, np.clip(designs, 0, 1), c, args.out / "judged" / f"validation-{args.arch}.npz")
+    result = {
+        "architecture": args.arch,
+        **ratio_stats(ours["compliance"], optimizer["compliance"]),
+        "violation_rate": float(ours["violates"].mean()),
+    }
+    atomic_write_text(args.out / "validation.json", json.dumps(result, indent=1))
+    print(json.dumps(result), flush=True)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True)
@@ -330,7 +348,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--reference-dir", type=Path, default=None, help="validate: another run's validation reference")
     parser.add_argument("--engiopt", type=int, default=1, help="1: EngiOpt's protocol rows (full warm-started runs)")
     parser.add_argument("--surrogate-run", type=Path, default=None, help="a benchmarks/engibench_beams2d.py run")
-    parser.add_argument("--surrogate-row", default="encoder-pessimistic3", help="its surrogate-route row")
+    parser.add_argument(
+        "--surrogate-rows",
+        default="encoder,encoder-pessimistic3,encoder-refined",
+        help="its surrogate-route rows; the best on the validation conditions is the route's",
+    )
     args = parser.parse_args(argv)
     args.held_out_seed, args.validation_seed = HELD_OUT_SEED, VALIDATION_SEED
     torch.set_num_threads(1)
@@ -351,13 +373,13 @@ def main(argv: list[str] | None = None) -> None:
     test_c, val_c = conditions(problem, args.test, HELD_OUT_SEED), conditions(problem, args.validation, VALIDATION_SEED)
     ref = reference(problem, test_c, budgets, args.out / "reference")
     val_ref = reference(problem, val_c, budgets, args.out / "validation")
+    val_optimizer = judged(problem, val_ref["final"], val_c, args.out / "judged" / "validation-optimizer.npz")
     zero = zero_simulation(model, test_c, args.out)
     val_zero = zero_simulation(model, val_c, args.out / "validation")
     if steps & {"anytime", "report"}:
         val_polished = anytime(
             problem, val_c, val_zero["raw"], {a: budgets for a in ALPHAS}, args.out / "validation" / "anytime"
         )
-        val_optimizer = judged(problem, val_ref["final"], val_c, args.out / "judged" / "validation-optimizer.npz")
         blends, blend_table = chosen_blends(
             problem, val_c, val_polished, val_optimizer["compliance"], budgets, args.out / "judged"
         )
@@ -365,7 +387,14 @@ def main(argv: list[str] | None = None) -> None:
         for k, alpha in blends.items():
             plan.setdefault(alpha, []).append(k)
         polished = anytime(problem, test_c, zero["raw"], plan, args.out / "anytime")
-    surrogate = surrogate_route_designs(args.surrogate_run, args.surrogate_row)
+    args.surrogate_row, surrogate, args.surrogate_medians = surrogate_route_designs(
+        problem,
+        args.surrogate_run,
+        args.surrogate_rows.split(","),
+        val_c,
+        val_optimizer["compliance"],
+        args.out / "judged",
+    )
     inside = np.flatnonzero(test_c[:, 0] <= ENGIOPT_VOLFRAC[1])  # EngiOpt's grid: volfrac 0.15-0.40
     if steps & {"engiopt", "report"} and args.engiopt:
         runs = {

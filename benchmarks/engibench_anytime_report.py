@@ -122,6 +122,7 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
                 "seconds": facts.get("seconds", float("nan")),
                 "training_simulations": facts.get("training_simulations"),
                 "exploitation_ratio": facts.get("exploitation_ratio"),
+                "chosen_of_validation_medians": args.surrogate_medians,
             }
         )
     for row in rows:
