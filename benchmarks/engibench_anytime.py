@@ -4,7 +4,7 @@
         [--epochs 40] [--goals-per-epoch 2048] [--batch 16] [--lr 1e-3] [--lr-decay 0.93]
         [--arch budget+filter|budget|penalty] [--budgets 2,4,6,10,20,40] [--engiopt 1]
         [--surrogate-run DIR2] [--surrogate-rows encoder,encoder-pessimistic3,encoder-refined]
-        [--steps reference,train,validate,zero,anytime,engiopt,report,ship]
+        [--steps reference,train,validate,zero,anytime,engiopt,report,ship,export] [--export-to DIR3]
 
 Each step keeps its result in DIR and a rerun resumes after the last one finished (the reference,
 the updates and the warm-started runs in chunks of conditions, the training from its last epoch):
@@ -30,7 +30,9 @@ the updates and the warm-started runs in chunks of conditions, the training from
 * ``report``: ``results.json``, ``results.md``, ``anytime.png``, ``heldout.npz`` and ``heldout.json``;
   with ``--surrogate-run``, the surrogate route's row is the one of ``--surrogate-rows`` best on
   the validation conditions.
-* ``ship``: the network into the package's shipped models as ``engibench-beams2d``.
+* ``ship``: the network into the package's shipped models as ``engibench-beams2d``; ``export``: the
+  held-out reference as ``--export-to``'s ``optimizer.npy``, which ``benchmarks/engibench_beams2d.py``
+  then need not make again.
 
 Every design is judged by EngiBench's own ``simulate`` and ``check_constraints`` under its condition.
 """
@@ -64,6 +66,14 @@ HELD_OUT_SEED = 10_000  # benchmarks/engibench_beams2d.py's held-out draw
 VALIDATION_SEED = 20_000
 CHUNK = 10
 ENGIOPT_VOLFRAC = (0.15, 0.40)
+
+
+def npy_bytes(array: np.ndarray) -> bytes:
+    import io
+
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
 
 
 def conditions(problem: Beams2D, n: int, seed: int) -> np.ndarray:
@@ -122,6 +132,7 @@ def train(problem: Beams2D, out: Path, args: argparse.Namespace) -> tuple[torch.
     config = TrainConfig(
         epochs=args.epochs, batch_size=args.batch, lr=args.lr, lr_decay=args.lr_decay, architecture=architecture
     )
+    torch.manual_seed(config.seed)  # the network's initial weights: PyTorch seeds each process at random
     encoder = problem.make_encoder(rows, **architecture)
     t0 = time.perf_counter()
     fit = tune_through_true_gradients(problem, encoder, rows, val, config, checkpoint=out / "exact.resume.pt")
@@ -345,6 +356,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--lr-decay", type=float, default=0.93)
+    parser.add_argument("--export-to", type=Path, default=None, help="export: that run's directory")
     parser.add_argument("--reference-dir", type=Path, default=None, help="validate: another run's validation reference")
     parser.add_argument("--engiopt", type=int, default=1, help="1: EngiOpt's protocol rows (full warm-started runs)")
     parser.add_argument("--surrogate-run", type=Path, default=None, help="a benchmarks/engibench_beams2d.py run")
@@ -362,6 +374,13 @@ def main(argv: list[str] | None = None) -> None:
     if "reference" in steps:
         reference(problem, conditions(problem, args.validation, VALIDATION_SEED), budgets, args.out / "validation")
         reference(problem, conditions(problem, args.test, HELD_OUT_SEED), budgets, args.out / "reference")
+    if "export" in steps:  # the held-out reference into a benchmarks/engibench_beams2d.py directory
+        ref = reference(problem, conditions(problem, args.test, HELD_OUT_SEED), budgets, args.out / "reference")
+        target = args.export_to
+        target.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(target / "optimizer.npy", npy_bytes(ref["final"].astype(np.float64)))
+        timing = {"seconds_per_design": float(np.mean(ref["seconds"]))}
+        atomic_write_text(target / "optimizer.seconds.json", json.dumps(timing))
     if steps & {"train", "validate", "ship", "zero", "anytime", "engiopt", "report"}:
         model, info = train(problem, args.out, args)
     if "ship" in steps:
