@@ -283,9 +283,11 @@ def surrogate_route_designs(
         return None, None, {}
     medians = {}
     for row in rows:
-        if not (run / f"{row}.npy").is_file() or not (run / row / "model.pt").is_file():
+        # the refined encoder is kept beside its refined surrogate
+        checkpoint = run / ("refined/encoder" if row == "encoder-refined" else row) / "model.pt"
+        if not (run / f"{row}.npy").is_file() or not checkpoint.is_file():
             raise SystemExit(f"--surrogate-run: {run} has no row {row!r} (run benchmarks/engibench_beams2d.py first)")
-        network = load_model(run / row / "model.pt", problem)[0]
+        network = load_model(checkpoint, problem)[0]
         with torch.no_grad():
             designs = network(torch.as_tensor(val_c, dtype=torch.float32)).double().numpy()
         ours = judged(problem, np.clip(designs, 0, 1), val_c, cache / f"validation-surrogate-{row}.npz")
@@ -356,6 +358,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--lr-decay", type=float, default=0.93)
+    parser.add_argument("--engiopt-starts", default="exact,surrogate", help="engiopt: whose designs start it")
     parser.add_argument("--export-to", type=Path, default=None, help="export: that run's directory")
     parser.add_argument("--reference-dir", type=Path, default=None, help="validate: another run's validation reference")
     parser.add_argument("--engiopt", type=int, default=1, help="1: EngiOpt's protocol rows (full warm-started runs)")
@@ -416,10 +419,12 @@ def main(argv: list[str] | None = None) -> None:
     )
     inside = np.flatnonzero(test_c[:, 0] <= ENGIOPT_VOLFRAC[1])  # EngiOpt's grid: volfrac 0.15-0.40
     if steps & {"engiopt", "report"} and args.engiopt:
-        runs = {
-            "exact-amortized": engiopt(problem, test_c[inside], zero["designs"][inside], args.out / "engiopt-exact")
-        }
-        if surrogate is not None:
+        runs = {}
+        if "exact" in args.engiopt_starts.split(","):
+            runs["exact-amortized"] = engiopt(
+                problem, test_c[inside], zero["designs"][inside], args.out / "engiopt-exact"
+            )
+        if surrogate is not None and "surrogate" in args.engiopt_starts.split(","):
             runs["surrogate-route"] = engiopt(
                 problem, test_c[inside], surrogate[inside], args.out / "engiopt-surrogate"
             )

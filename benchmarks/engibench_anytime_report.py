@@ -276,28 +276,44 @@ def markdown(results: dict, budgets: list[int]) -> str:
 
 
 def draw(results: dict, path: Path) -> None:
+    """Left: the median compliance ratio against true simulations per condition; right: its excess
+    over 1, on a log scale, where the differences at large budgets show."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     curve = results["anytime"]["held_out"]
     k = [e["simulations"] for e in curve]
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    ax.plot(k, [e["optimizer"]["median"] for e in curve], "o-", label="EngiBench's optimizer from its own start")
-    ax.plot(k, [e["ours"]["median"] for e in curve], "s-", label="exact-amortized network, then the optimizer's update")
+    series = {
+        "EngiBench's optimizer from its own start": ([e["optimizer"]["median"] for e in curve], "o-"),
+        "exact-amortized network, then the optimizer's update": ([e["ours"]["median"] for e in curve], "s-"),
+    }
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10.5, 4.0))
+    for label, (values, style) in series.items():
+        left.plot(k, values, style, label=label)
+        right.plot(k, [v - 1 for v in values], style, label=label)
     for r in results["zero_simulations"]:
         if r["median"] < 10:
-            ax.axhline(r["median"], ls="--", lw=1, color="gray")
-            ax.annotate(f"{r['method']}, 0 simulations", (k[-1], r["median"]), ha="right", va="bottom", fontsize=8)
-    ax.axhline(1.0, color="black", lw=0.8)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xticks(k, [str(v) for v in k])
-    ax.set_xlabel("true simulations per condition")
-    ax.set_ylabel("median compliance / optimizer's full run")
-    ax.set_title(f"Beams2D v1, {results['conditions']} held-out conditions")
-    ax.legend(fontsize=8)
+            left.axhline(r["median"], ls="--", lw=1, color="gray")
+            left.annotate(f"{r['method']}, 0 simulations", (k[-1], r["median"]), ha="right", va="bottom", fontsize=8)
+    left.axhline(1.0, color="black", lw=0.8)
+    top = max(max(v) for v, _ in series.values())
+    ticks = [t for t in (1.0, 1.1, 1.2, 1.5, 2.0, 3.0, 5.0, 10.0) if t <= top * 1.05]
+    left.set_yscale("log")
+    left.set_yticks(ticks, [f"{t:g}" for t in ticks])
+    left.yaxis.set_minor_formatter(NullFormatter())
+    left.set_ylabel("median compliance / optimizer's full run")
+    right.set_yscale("log")
+    right.set_ylabel("median ratio - 1")
+    for ax in (left, right):
+        ax.set_xscale("log")
+        ax.set_xticks(k, [str(v) for v in k])
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_xlabel("true simulations per condition")
+    left.legend(fontsize=8)
+    fig.suptitle(f"Beams2D v1, {results['conditions']} held-out conditions")
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, dpi=130)
