@@ -117,7 +117,7 @@ def goal_rows(problem: Beams2D, n: int, seed: int) -> Dataset:
     """Rows that only say how many goals an epoch has (and standardize the network's input): the
     exact route draws fresh conditions each step and needs no stored designs."""
     g = conditions(problem, n, seed)  # designs at the volume fraction: where a plain decoder starts
-    theta = np.broadcast_to(g[:, :1, None].astype(np.float32), (n, *problem.design_shape))
+    theta = np.ascontiguousarray(np.broadcast_to(g[:, :1, None].astype(np.float32), (n, *problem.design_shape)))
     return Dataset(theta, np.ones((n, 1)), g, np.arange(n))
 
 
@@ -358,6 +358,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--batch", type=int, default=16)
     parser.add_argument("--lr", type=float, default=1e-3)
     parser.add_argument("--lr-decay", type=float, default=0.93)
+    parser.add_argument("--max-iter", type=int, default=None, help="the optimizer's iterations (EngiBench's 100)")
     parser.add_argument("--engiopt-starts", default="exact,surrogate", help="engiopt: whose designs start it")
     parser.add_argument("--export-to", type=Path, default=None, help="export: that run's directory")
     parser.add_argument("--reference-dir", type=Path, default=None, help="validate: another run's validation reference")
@@ -372,7 +373,7 @@ def main(argv: list[str] | None = None) -> None:
     args.held_out_seed, args.validation_seed = HELD_OUT_SEED, VALIDATION_SEED
     torch.set_num_threads(1)
     budgets = [int(k) for k in args.budgets.split(",")]
-    problem = Beams2D()
+    problem = Beams2D(max_iter=args.max_iter)
     steps = set(args.steps.split(","))
     if "reference" in steps:
         reference(problem, conditions(problem, args.validation, VALIDATION_SEED), budgets, args.out / "validation")

@@ -59,7 +59,9 @@ def test_the_shipped_model_makes_the_files_amortized_designs(heldout, tmp_path):
     goals = tmp_path / "G.npy"
     np.save(goals, heldout["conditions"][:6].astype(np.float64))
     out = tmp_path / "D.npy"
-    code = main(["synthesize", "engibench:beams2d", "--model", "engibench-beams2d", "--goals", str(goals), "--out", str(out)])
+    code = main(
+        ["synthesize", "engibench:beams2d", "--model", "engibench-beams2d", "--goals", str(goals), "--out", str(out)]
+    )
     assert code in (0, None)
     designs = np.load(out)
     assert designs.shape == (6, 50, 100)
