@@ -1,7 +1,7 @@
 """Beams2D's exact-gradient route, checked against EngiBench itself: the kept-pattern solver's
 compliance, the cone filter against EngiBench's filter matrix, the optimizer's update continued
-from raw densities against ``optimize``, and the budgeted encoder (its exact volume, its implicit
-gradient, its checkpoint)."""
+from raw densities against ``optimize``, and the budgeted encoder (its exact volume, its
+checkpoint; the budget's own tests are in tests/test_budget.py)."""
 
 import numpy as np
 import pytest
@@ -13,7 +13,7 @@ from amorsyn.adapters.engibench import beams2d_fem, beams2d_oc  # noqa: E402
 from amorsyn.adapters.engibench.beams2d_solver import solver  # noqa: E402
 from amorsyn.adapters.engibench.problem import Beams2D  # noqa: E402
 from amorsyn.errors import ProblemError  # noqa: E402
-from amorsyn.nn.budget import BudgetedDecoder, budget_shift, cone_filter, filtered_mean_weights  # noqa: E402
+from amorsyn.nn.budget import BudgetedDecoder, cone_filter  # noqa: E402
 from amorsyn.store.checkpoints import load_model, save_model  # noqa: E402
 
 torch.set_num_threads(1)
@@ -77,24 +77,6 @@ def test_the_update_from_its_own_start_is_engibench_optimize(beams):
     _, long_history = beams.optimize_one(condition, max_iter=5)
     design4, _ = beams.optimize_one(condition, max_iter=4)
     np.testing.assert_array_equal(beams.history_design(long_history[4]), design4)
-
-
-def test_budget_shift_meets_the_budget_with_the_implicit_gradient():
-    z = torch.randn(3, 8, 9, dtype=torch.float64, generator=torch.Generator().manual_seed(4), requires_grad=True)
-    budget = torch.tensor([0.15, 0.4, 0.7], dtype=torch.float64, requires_grad=True)
-
-    weights = filtered_mean_weights((8, 9), 2.0, n=3)
-    x = torch.rand(3, 8, 9, dtype=torch.float64)
-    torch.testing.assert_close((weights * x).flatten(1).sum(1), cone_filter(x, 2.0).flatten(1).mean(1))
-
-    def design(z, budget):
-        mu = budget_shift(z, budget, weights)
-        return cone_filter(torch.sigmoid(z + mu[:, None, None]), 2.0)
-
-    torch.testing.assert_close(design(z, budget).flatten(1).mean(1), budget, rtol=0, atol=1e-12)
-    assert torch.autograd.gradcheck(lambda z, b: design(z, b)[:, 3:5, 2], (z, budget), eps=1e-6, atol=1e-6)
-    with pytest.raises(ValueError, match="strictly between 0 and 1"):
-        budget_shift(z, torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64), weights)
 
 
 def test_budgeted_encoder_holds_the_volume_and_survives_its_checkpoint(beams, tmp_path):

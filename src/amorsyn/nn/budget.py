@@ -87,8 +87,10 @@ class BudgetedDecoder(nn.Module):
         self.decoder, self.budget_index = decoder, int(budget_index)
         self.radius_index, self.radius = (None if radius_index is None else int(radius_index)), float(radius)
 
-    def _radii(self, g: Tensor) -> Tensor | float:
-        return g[:, self.radius_index] if self.radius_index is not None else self.radius
+    def _radii(self, g: Tensor) -> Tensor:
+        if self.radius_index is not None:
+            return g[:, self.radius_index].detach()  # a condition, not a design variable
+        return torch.full((len(g),), self.radius, dtype=g.dtype, device=g.device)
 
     def _filtered(self) -> bool:
         return self.radius_index is not None or self.radius > 0
@@ -97,7 +99,7 @@ class BudgetedDecoder(nn.Module):
         logits = self.decoder.logits(g)
         shape = (logits.shape[1], logits.shape[2])
         if self._filtered():
-            weights = filtered_mean_weights(shape, self._radii(g).detach(), n=len(g), dtype=logits.dtype)
+            weights = filtered_mean_weights(shape, self._radii(g), n=len(g), dtype=logits.dtype)
         else:
             weights = torch.full_like(logits, 1.0 / (shape[0] * shape[1]))
         mu = budget_shift(logits, g[:, self.budget_index].to(logits.dtype), weights)
