@@ -371,6 +371,7 @@ def main(argv: list[str] | None = None) -> None:
     )
     args = parser.parse_args(argv)
     args.held_out_seed, args.validation_seed = HELD_OUT_SEED, VALIDATION_SEED
+    args.argv = list(sys.argv[1:] if argv is None else argv)
     torch.set_num_threads(1)
     budgets = [int(k) for k in args.budgets.split(",")]
     problem = Beams2D(max_iter=args.max_iter)

@@ -85,6 +85,7 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
     val_optimizer = judged(problem, val_ref["final"], val_c, cache / "validation-optimizer.npz")
     c_opt, opt_seconds, opt_sims = optimizer["compliance"], float(np.mean(ref["seconds"])), float(np.mean(ref["steps"]))
     results: dict = {
+        "command": "python benchmarks/engibench_anytime.py " + " ".join(args.argv),
         "conditions": len(test_c),
         "degenerate_conditions": int((~comparable(optimizer["compliance"])).sum()),
         "validation_conditions": len(val_c),
@@ -223,6 +224,8 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
 
 def markdown(results: dict, budgets: list[int]) -> str:
     lines = [
+        f"`{results['command']}`",
+        "",
         f"{results['conditions']} held-out conditions ({results['degenerate_conditions']} with the load on a "
         "fixed degree of freedom, where every compliance is 0, left out of the ratios); the optimizer: "
         f"{_fmt(results['optimizer']['seconds_per_condition'])} s and "
