@@ -32,6 +32,16 @@ ADAPTED = {
         ),
         **_BEAMS2D_CARD,
     },
+    "engibench:thermoelastic2d": {
+        "reference": "amorsyn.adapters.engibench.thermoelastic2d:ThermoElastic2D",
+        "module_file": "problems/thermoelastic2d/v0.py",
+        "summary": (
+            "EngiBench ThermoElastic2D: 64 x 64 densities -> structural and thermal compliance, given volfrac, weight."
+        ),
+        "requires": ("mmapy",),  # engibench[thermoelastic2d]
+        "presets": ("smoke", "quick"),
+        "simulators": (),
+    },
 }
 """The EngiBench problems with an adapter, by amorsyn name: the class, the EngiBench file and the
 packages its extra installs, and the card ``amorsyn problems`` shows (tests check it against the class)."""

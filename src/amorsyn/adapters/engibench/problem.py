@@ -85,7 +85,10 @@ class EngiBenchProblem(AbstractProblem):
         self.penalty_weight, self.engine_seed = float(penalty_weight), int(engine_seed)
         self._engine: Any = None
         engine = self.engine
-        self.condition_names = tuple(f.name for f in dataclasses.fields(engine.conditions))
+        # the scalar conditions are the goal; an array one (a load map) stays at EngiBench's default
+        self.condition_names = tuple(
+            f.name for f in dataclasses.fields(engine.conditions) if np.ndim(getattr(engine.conditions, f.name)) == 0
+        )
         self.flags = tuple(isinstance(getattr(engine.conditions, n), bool) for n in self.condition_names)
         unknown = sorted(set(ranges) - set(self.condition_names))
         if unknown:
