@@ -118,6 +118,7 @@ nav:
       - Soft robot: notes/soft-robot.md
       - Extruder path: notes/extruder-path.md
       - EngiBench: notes/engibench.md
+      - EngiBench ThermoElastic2D: notes/engibench-second.md
       - Verified synthesis: notes/verified-synthesis.md
       - Studio speed: notes/studio.md
       - Reproducing: notes/reproducing.md
