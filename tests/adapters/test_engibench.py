@@ -115,7 +115,8 @@ def test_true_gradient_is_the_adjoint_and_converges_as_central_differences_do(be
     theta = torch.tensor(0.2 + 0.6 * rng.random((1, 50, 100)), requires_grad=True)
     c = torch.as_tensor(CONDITIONS)
     u = realize(theta, c)
-    assert u.item() == beams.simulate(theta.detach().numpy(), CONDITIONS)[0, 0]
+    # the gradients' compliance is the kept-pattern solver's: EngiBench's matrix, its own rounding
+    assert u.item() == pytest.approx(beams.simulate(theta.detach().numpy(), CONDITIONS)[0, 0], rel=1e-10)
     (grad,) = torch.autograd.grad(u.sum(), theta)
     direction = torch.as_tensor(rng.standard_normal((1, 50, 100)))
     exact = float((grad * direction).sum())
@@ -130,9 +131,8 @@ def test_true_gradient_is_the_adjoint_and_converges_as_central_differences_do(be
     outside[0, 0, 0] = 1.5
     outside.requires_grad_(True)
     (g2,) = torch.autograd.grad(realize(outside, c).sum(), outside)
-    assert (
-        g2[0, 0, 0] == 0
-        and realize(outside, c).item() == beams.simulate(outside.detach().clamp(0, 1).numpy(), CONDITIONS)[0, 0]
+    assert g2[0, 0, 0] == 0 and realize(outside, c).item() == pytest.approx(
+        beams.simulate(outside.detach().clamp(0, 1).numpy(), CONDITIONS)[0, 0], rel=1e-10
     )
 
 
