@@ -96,7 +96,7 @@ class BudgetedDecoder(nn.Module):
         return self.radius_index is not None or self.radius > 0
 
     def raw(self, g: Tensor) -> Tensor:
-        logits = self.decoder.logits(g)
+        logits: Tensor = getattr(self.decoder, "logits")(g)  # noqa: B009 (a method nn.Module does not declare)
         shape = (logits.shape[1], logits.shape[2])
         if self._filtered():
             weights = filtered_mean_weights(shape, self._radii(g), n=len(g), dtype=logits.dtype)

@@ -29,7 +29,7 @@ def filter_matrix(nelx: int, nely: int, rmin: float) -> tuple[Any, np.ndarray]:
     """EngiBench's density filter ``(H, Hs)`` for a grid and radius (its own assembly)."""
     from engibench.problems.beams2d.backend import h_mat
 
-    h = h_mat(nelx, nely, rmin)
+    h: Any = h_mat(nelx, nely, rmin)  # a csc_matrix, though typed as the sparse-array base
     return h, np.asarray(h.sum(1)).reshape(-1)
 
 
