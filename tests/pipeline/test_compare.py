@@ -16,7 +16,8 @@ from amorsyn.pipeline.compare import RELATIVE_FLOOR, compare, load_results, z_sc
 from amorsyn.problems.ballistic import Ballistic
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"
-COMMITTED = sorted(p.parent for p in RESULTS.glob("*/results.json"))
+COMMITTED = sorted(p.parent for p in RESULTS.glob("*/results.json") if "methods" in json.loads(p.read_text()))
+"""The committed reproduce reports (a benchmark's report, such as EngiBench's anytime one, is not one)."""
 
 
 def test_z_is_the_difference_in_combined_standard_errors_with_a_relative_floor():
