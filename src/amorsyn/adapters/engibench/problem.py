@@ -356,14 +356,9 @@ class EngiBenchProblem(AbstractProblem):
             return self._budgeted_encoder(goals, arch)
         if len(self.design_shape) == 2:
             radius, projection = float(arch.get("filter_radius", 0.0)), arch.get("projection_beta")
-            decoder = ConvDecoder(
-                self.goal_shape[0],
-                self.design_shape,
-                low,
-                high,
-                channels=tuple(arch.get("channels", (64, 32, 16))),
-                hidden=tuple(arch.get("hidden", (128,))),
-                goals=goals,
+            decoder = self._conv_decoder(
+                goals,
+                arch,
                 initial_design=None if data is None else float(np.mean(data.theta)),
                 filter_radius=0.0 if projection else radius,
             )
@@ -375,6 +370,13 @@ class EngiBenchProblem(AbstractProblem):
         hidden = tuple(arch.get("hidden", (256, 256)))
         return standardized_mlp(self.goal_shape, self.design_shape, hidden, x=goals, output=BoxOutput(low, high))
 
+    def _conv_decoder(self, goals: np.ndarray | None, arch: dict[str, Any], **options: Any) -> ConvDecoder:
+        low, high = self.design_bounds()
+        channels, hidden = tuple(arch.get("channels", (64, 32, 16))), tuple(arch.get("hidden", (128,)))
+        return ConvDecoder(
+            self.goal_shape[0], self.design_shape, low, high, channels=channels, hidden=hidden, goals=goals, **options
+        )
+
     def _budgeted_encoder(self, goals: np.ndarray | None, arch: dict[str, Any]) -> nn.Module:
         """``budget``: the condition the designs' mean must equal (a volume fraction), exactly;
         ``filter_by``: the condition that is the density filter's radius, or ``filter_radius``."""
@@ -385,18 +387,9 @@ class EngiBenchProblem(AbstractProblem):
         for key in ("budget", "filter_by"):
             if key in arch and arch[key] not in names:
                 raise ProblemError(f"{self.name}: {key} must name a condition ({', '.join(names)}), got {arch[key]!r}")
-        decoder = ConvDecoder(
-            self.goal_shape[0],
-            self.design_shape,
-            low,
-            high,
-            channels=tuple(arch.get("channels", (64, 32, 16))),
-            hidden=tuple(arch.get("hidden", (128,))),
-            goals=goals,
-        )
         by = arch.get("filter_by")
         return BudgetedDecoder(
-            decoder,
+            self._conv_decoder(goals, arch),
             names.index(arch["budget"]),
             radius_index=None if by is None else names.index(by),
             radius=float(arch.get("filter_radius", 0.0)),
