@@ -51,7 +51,11 @@ def test_engibench_simulate_gives_the_reported_compliances(heldout):
             engine.reset(seed=0)
             c = float(engine.simulate(heldout[key][i].astype(np.float64), config=config)[0])
             expected = per_condition[key][i]
-            assert (expected is None and c <= 0) or c == pytest.approx(expected, rel=1e-9), (key, i)
+            # the surrogate route's beams leave the load on void (compliance up to 1e10): their
+            # near-singular stiffness factorizes up to 1e-5 apart under another BLAS kernel; a
+            # wrong design or condition is orders of magnitude off
+            rel = 1e-3 if key == "surrogate_route" else 1e-9
+            assert (expected is None and c <= 0) or c == pytest.approx(expected, rel=rel), (key, i)
 
 
 def test_the_shipped_model_makes_the_files_amortized_designs(heldout, tmp_path):
