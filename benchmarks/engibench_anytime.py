@@ -53,7 +53,7 @@ from amorsyn.adapters.engibench import beams2d_oc
 from amorsyn.adapters.engibench.problem import Beams2D
 from amorsyn.config import TrainConfig
 from amorsyn.data.dataset import Dataset
-from amorsyn.data.files import atomic_write_bytes, atomic_write_text
+from amorsyn.data.files import atomic_save_npy, atomic_write_bytes, atomic_write_text
 from amorsyn.judge.refine import tune_through_true_gradients
 from amorsyn.progress import progress as bar
 from amorsyn.store.checkpoints import load_model, save_model
@@ -68,12 +68,21 @@ CHUNK = 10
 ENGIOPT_VOLFRAC = (0.15, 0.40)
 
 
-def npy_bytes(array: np.ndarray) -> bytes:
-    import io
-
-    buffer = io.BytesIO()
-    np.save(buffer, array)
-    return buffer.getvalue()
+def in_chunks(path: Path, n: int, keys: list[str], make, desc: str) -> dict[str, np.ndarray]:
+    """Arrays over ``n`` rows made ``CHUNK`` rows at a time by ``make(rows)`` (a slice -> arrays by
+    name) and kept in ``path/chunk-K.npz``: a rerun reads the chunks written and makes the rest
+    (and any chunk lacking one of ``keys``); the chunks concatenated, by name."""
+    path.mkdir(parents=True, exist_ok=True)
+    out: dict[str, list[np.ndarray]] = {key: [] for key in keys}
+    for start in bar(range(0, n, CHUNK), desc=desc, unit="chunk"):
+        file = path / f"chunk-{start // CHUNK:04d}.npz"
+        if not file.is_file() or not set(keys) <= set(np.load(file).files):
+            made = make(slice(start, min(start + CHUNK, n)))
+            atomic_write_bytes(file, npz_bytes(**{key: np.asarray(v) for key, v in made.items()}))
+        with np.load(file) as z:
+            for key in keys:
+                out[key].append(z[key])
+    return {key: np.concatenate(v) for key, v in out.items()}
 
 
 def conditions(problem: Beams2D, n: int, seed: int) -> np.ndarray:
@@ -83,27 +92,22 @@ def conditions(problem: Beams2D, n: int, seed: int) -> np.ndarray:
 def reference(problem: Beams2D, c: np.ndarray, budgets: list[int], path: Path) -> dict[str, np.ndarray]:
     """The optimizer's full run and its design after each budget of iterations, chunk by chunk
     (``path/chunk-K.npz``), resuming after the last chunk written."""
-    path.mkdir(parents=True, exist_ok=True)
-    out: dict[str, list[np.ndarray]] = {"final": [], "steps": [], "seconds": [], **{f"k{k}": [] for k in budgets}}
-    chunks = range(0, len(c), CHUNK)
-    for start in bar(chunks, desc=f"optimizer on {path.name}", unit="chunk"):
-        file = path / f"chunk-{start // CHUNK:04d}.npz"
-        if not file.is_file():
-            rows: dict[str, list] = {key: [] for key in out}
-            for condition in c[start : start + CHUNK]:
-                t0 = time.perf_counter()
-                final, history = problem.optimize_one(condition)
-                rows["seconds"].append(time.perf_counter() - t0)
-                rows["final"].append(final.astype(np.float32))
-                rows["steps"].append(len(history))
-                for k in budgets:  # history[k] records the design after k updates
-                    design = problem.history_design(history[k]) if k < len(history) else final
-                    rows[f"k{k}"].append(np.asarray(design, dtype=np.float32))
-            atomic_write_bytes(file, npz_bytes(**{key: np.asarray(v) for key, v in rows.items()}))
-        with np.load(file) as z:
-            for key in out:
-                out[key].append(z[key])
-    return {key: np.concatenate(v) for key, v in out.items()}
+    keys = ["final", "steps", "seconds", *(f"k{k}" for k in budgets)]
+
+    def make(rows: slice) -> dict[str, list]:
+        made: dict[str, list] = {key: [] for key in keys}
+        for condition in c[rows]:
+            t0 = time.perf_counter()
+            final, history = problem.optimize_one(condition)
+            made["seconds"].append(time.perf_counter() - t0)
+            made["final"].append(final.astype(np.float32))
+            made["steps"].append(len(history))
+            for k in budgets:  # history[k] records the design after k updates
+                design = problem.history_design(history[k]) if k < len(history) else final
+                made[f"k{k}"].append(np.asarray(design, dtype=np.float32))
+        return made
+
+    return in_chunks(path, len(c), keys, make, f"optimizer on {path.name}")
 
 
 ARCHITECTURES = {
@@ -178,14 +182,6 @@ def zero_simulation(model: torch.nn.Module, c: np.ndarray, out: Path) -> dict[st
         return {"designs": z["designs"], "raw": z["raw"], "seconds": float(z["seconds"])}
 
 
-def _flat(image: np.ndarray) -> np.ndarray:
-    return np.asarray(image, dtype=np.float64).T.reshape(-1)  # EngiBench's column-major order
-
-
-def _image(flat: np.ndarray) -> np.ndarray:
-    return flat.reshape(100, 50).T
-
-
 ALPHAS = tuple(round(a, 2) for a in np.linspace(0.0, 1.0, 11))
 """Blends of the start tried on the validation conditions: the optimizer starts from
 ``(1 - alpha) x_net + alpha volfrac`` (alpha 1: its own start, exactly)."""
@@ -202,35 +198,33 @@ def anytime(
     uniform start, ``(1 - alpha) x_net + alpha volfrac`` (which keeps the volume), for each alpha
     of ``plan`` and each of its budgets K: the design after K updates (as EngiBench's optimizer
     stopped at K returns it) and the simulations used, chunk by chunk."""
-    path.mkdir(parents=True, exist_ok=True)
-    keys = [key(a, k) for a, ks in plan.items() for k in ks]
-    out: dict[str, list[np.ndarray]] = {name: [] for name in keys + [f"sims_{name}" for name in keys]}
+    from engibench.problems.beams2d.backend import design_to_image, image_to_design
+
+    designs = [key(a, k) for a, ks in plan.items() for k in ks]
+    keys = designs + [f"sims_{name}" for name in designs]
     names = problem.condition_names
-    for start in bar(range(0, len(c), CHUNK), desc=f"update from the network on {path.name}", unit="chunk"):
-        file = path / f"chunk-{start // CHUNK:04d}.npz"
-        if not file.is_file() or not set(out) <= set(np.load(file).files):
-            rows: dict[str, list] = {name: [] for name in out}
-            for condition, r in zip(c[start : start + CHUNK], raw[start : start + CHUNK], strict=True):
-                named = dict(zip(names, condition, strict=True))
-                for alpha, budgets in plan.items():
-                    x = (1.0 - alpha) * _flat(r) + alpha * named["volfrac"]
-                    x_phys = beams2d_oc.filtered(x, 100, 50, named["rmin"])
-                    kept: dict[int, tuple[np.ndarray, int]] = {}
-                    for step, (_, phys, _, change) in enumerate(beams2d_oc.updates(x, x_phys, named), 1):
-                        done = change <= beams2d_oc.MIN_CHANGE  # EngiBench's optimizer stops here too
-                        for k in budgets:
-                            if k not in kept and (step == k or done):
-                                kept[k] = (phys.copy(), step)
-                        if len(kept) == len(budgets):
-                            break
+
+    def make(rows: slice) -> dict[str, list]:
+        made: dict[str, list] = {name: [] for name in keys}
+        for condition, r in zip(c[rows], raw[rows], strict=True):
+            named = dict(zip(names, condition, strict=True))
+            for alpha, budgets in plan.items():
+                x = (1.0 - alpha) * image_to_design(np.asarray(r, dtype=np.float64)) + alpha * named["volfrac"]
+                x_phys = beams2d_oc.filtered(x, 100, 50, named["rmin"])
+                kept: dict[int, tuple[np.ndarray, int]] = {}
+                for step, (_, phys, _, change) in enumerate(beams2d_oc.updates(x, x_phys, named), 1):
+                    done = change <= beams2d_oc.MIN_CHANGE  # EngiBench's optimizer stops here too
                     for k in budgets:
-                        rows[key(alpha, k)].append(_image(kept[k][0]).astype(np.float32))
-                        rows[f"sims_{key(alpha, k)}"].append(kept[k][1])
-            atomic_write_bytes(file, npz_bytes(**{name: np.asarray(v) for name, v in rows.items()}))
-        with np.load(file) as z:
-            for name in out:
-                out[name].append(z[name])
-    return {name: np.concatenate(v) for name, v in out.items()}
+                        if k not in kept and (step == k or done):
+                            kept[k] = (phys.copy(), step)
+                    if len(kept) == len(budgets):
+                        break
+                for k in budgets:
+                    made[key(alpha, k)].append(design_to_image(kept[k][0]).astype(np.float32))
+                    made[f"sims_{key(alpha, k)}"].append(kept[k][1])
+        return made
+
+    return in_chunks(path, len(c), keys, make, f"update from the network on {path.name}")
 
 
 def chosen_blends(problem: Beams2D, c: np.ndarray, polished: dict, c_ref: np.ndarray, budgets: list[int], cache: Path):
@@ -250,26 +244,17 @@ def chosen_blends(problem: Beams2D, c: np.ndarray, polished: dict, c_ref: np.nda
 def engiopt(problem: Beams2D, c: np.ndarray, starts: np.ndarray, path: Path) -> dict[str, np.ndarray]:
     """EngiOpt's protocol: EngiBench's ``optimize`` warm-started from each design for its full run;
     the compliance of every step it simulated (NaN-padded) and its final design, chunk by chunk."""
-    path.mkdir(parents=True, exist_ok=True)
-    out: dict[str, list[np.ndarray]] = {"history": [], "final": []}
-    for start in bar(range(0, len(c), CHUNK), desc=f"warm-started full runs on {path.name}", unit="chunk"):
-        file = path / f"chunk-{start // CHUNK:04d}.npz"
-        if not file.is_file():
-            history, finals = np.full((len(c[start : start + CHUNK]), 101), np.nan), []
-            for i, (condition, design) in enumerate(
-                zip(c[start : start + CHUNK], starts[start : start + CHUNK], strict=True)
-            ):
-                final, steps = problem.optimize_one(
-                    condition, start=np.clip(np.asarray(design, dtype=np.float64), 0, 1)
-                )
-                values = [float(np.asarray(s.obj_values).reshape(-1)[0]) for s in steps]
-                history[i, : len(values)] = values
-                finals.append(final.astype(np.float32))
-            atomic_write_bytes(file, npz_bytes(history=history, final=np.asarray(finals)))
-        with np.load(file) as z:
-            out["history"].append(z["history"])
-            out["final"].append(z["final"])
-    return {key: np.concatenate(v) for key, v in out.items()}
+
+    def make(rows: slice) -> dict[str, np.ndarray]:
+        history, finals = np.full((len(c[rows]), 101), np.nan), []
+        for i, (condition, design) in enumerate(zip(c[rows], starts[rows], strict=True)):
+            final, steps = problem.optimize_one(condition, start=np.clip(np.asarray(design, dtype=np.float64), 0, 1))
+            values = [float(np.asarray(s.obj_values).reshape(-1)[0]) for s in steps]
+            history[i, : len(values)] = values
+            finals.append(final.astype(np.float32))
+        return {"history": history, "final": np.asarray(finals)}
+
+    return in_chunks(path, len(c), ["history", "final"], make, f"warm-started full runs on {path.name}")
 
 
 def surrogate_route_designs(
@@ -383,7 +368,7 @@ def main(argv: list[str] | None = None) -> None:
         ref = reference(problem, conditions(problem, args.test, HELD_OUT_SEED), budgets, args.out / "reference")
         target = args.export_to
         target.mkdir(parents=True, exist_ok=True)
-        atomic_write_bytes(target / "optimizer.npy", npy_bytes(ref["final"].astype(np.float64)))
+        atomic_save_npy(target / "optimizer.npy", ref["final"].astype(np.float64))
         timing = {"seconds_per_design": float(np.mean(ref["seconds"]))}
         atomic_write_text(target / "optimizer.seconds.json", json.dumps(timing))
     if steps & {"train", "validate", "ship", "zero", "anytime", "engiopt", "report"}:

@@ -72,6 +72,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -184,6 +185,39 @@ def warm_optimized(
     per design; (designs, true simulations per design as used)."""
     theta, used = problem.warm_optimized(start, goals, simulations, progress=True)
     return theta, float(used.mean())
+
+
+def baseline_rows(
+    problem: Any,
+    out: Path,
+    final_train: Dataset,
+    final_val: Dataset,
+    goals: np.ndarray,
+    config: TrainConfig,
+    designs: dict[str, np.ndarray],
+    seconds: dict[str, float],
+) -> torch.nn.Module:
+    """The EngiOpt kind of baselines on the optimizer's final designs, kept in ``out``:
+    direct-learning (4x the epochs, batches of 8) and nearest-neighbour; their designs for
+    ``goals`` go into ``designs``. Returns the direct-learning network."""
+    direct_config = config.replace(epochs=4 * config.epochs, batch_size=8)
+    direct = network(
+        out / "direct-learning",
+        lambda ck: fit_direct(problem, final_train, final_val, direct_config, checkpoint=ck),
+        problem,
+        "direct-learning",
+        direct_config,
+    )
+    designs["direct-learning"] = cached(
+        out / "direct-learning.npy", lambda: network_method(direct)(goals), seconds=seconds, name="direct-learning"
+    )
+    designs["nearest-neighbour"] = cached(
+        out / "nearest-neighbour.npy",
+        lambda: nearest_neighbour_method(problem, final_train, rerank=False)(goals),
+        seconds=seconds,
+        name="nearest-neighbour",
+    )
+    return direct
 
 
 def surrogate_route(
@@ -419,23 +453,7 @@ def main() -> None:
         surrogate, starts, best = surrogate_route(
             args, problem, train, val, goals, config, encoder_config, designs, seconds, through
         )
-    direct_config = config.replace(epochs=4 * args.epochs, batch_size=8)
-    direct = network(
-        out / "direct-learning",
-        lambda ck: fit_direct(problem, final_train, final_designs(val, shard_size), direct_config, checkpoint=ck),
-        problem,
-        "direct-learning",
-        direct_config,
-    )
-    designs["direct-learning"] = cached(
-        out / "direct-learning.npy", lambda: network_method(direct)(goals), seconds=seconds, name="direct-learning"
-    )
-    designs["nearest-neighbour"] = cached(
-        out / "nearest-neighbour.npy",
-        lambda: nearest_neighbour_method(problem, final_train, rerank=False)(goals),
-        seconds=seconds,
-        name="nearest-neighbour",
-    )
+    direct = baseline_rows(problem, out, final_train, final_designs(val, shard_size), goals, config, designs, seconds)
     # true-gradient tuning: each network named in --tune-from, fine-tuned through the adjoint compliance
     starts["direct-learning"] = direct
     tune_config = TrainConfig(epochs=args.tune_epochs, batch_size=16, lr=args.tune_lr, lr_decay=args.tune_lr_decay)

@@ -46,13 +46,13 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from engibench_beams2d import HELD_OUT_SEED, cached, counted_cached, final_designs, network
+from engibench_beams2d import HELD_OUT_SEED, baseline_rows, cached, counted_cached, final_designs, network
 
 import amorsyn.data as data
 from amorsyn.adapters.engibench.thermoelastic2d import ThermoElastic2D
 from amorsyn.data.files import atomic_write_bytes, atomic_write_text
-from amorsyn.fit.train import TrainConfig, fit_direct, fit_encoder, fit_surrogate
-from amorsyn.judge.evaluation import nearest_neighbour_method, network_method
+from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
+from amorsyn.judge.evaluation import network_method
 from amorsyn.judge.exploitation import describe, exploitation
 
 STRIDE = 5
@@ -160,23 +160,7 @@ def main() -> None:
     designs["encoder"] = cached(
         out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
     )
-    direct_config = config.replace(epochs=4 * args.epochs, batch_size=8)
-    direct = network(
-        out / "direct-learning",
-        lambda ck: fit_direct(problem, final_train, final_val, direct_config, checkpoint=ck),
-        problem,
-        "direct-learning",
-        direct_config,
-    )
-    designs["direct-learning"] = cached(
-        out / "direct-learning.npy", lambda: network_method(direct)(goals), seconds=seconds, name="direct-learning"
-    )
-    designs["nearest-neighbour"] = cached(
-        out / "nearest-neighbour.npy",
-        lambda: nearest_neighbour_method(problem, final_train, rerank=False)(goals),
-        seconds=seconds,
-        name="nearest-neighbour",
-    )
+    baseline_rows(problem, out, final_train, final_val, goals, config, designs, seconds)
     k = args.optimizer_sims
     if k:
         for base in ("encoder", "direct-learning"):

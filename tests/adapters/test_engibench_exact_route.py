@@ -25,7 +25,9 @@ def beams():
 
 
 def _flat(image: np.ndarray) -> np.ndarray:
-    return image.T.reshape(-1)  # EngiBench's element order: column-major
+    from engibench.problems.beams2d.backend import image_to_design
+
+    return image_to_design(image)  # EngiBench's element order: column-major
 
 
 def test_kept_pattern_solver_gives_engibench_compliance_and_gradient(beams):
