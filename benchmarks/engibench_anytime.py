@@ -114,6 +114,9 @@ ARCHITECTURES = {
     "budget+filter": {"budget": "volfrac", "filter_by": "rmin"},  # the route's network
     "budget": {"budget": "volfrac"},  # the volume met exactly, no filter
     "penalty": {},  # neither: the decoder's own box, the volume by the cost's penalty
+    # the budget, given where EngiBench's load index really puts the load (``beams2d_load``)
+    "budget+load": {"budget": "volfrac", "features": "load"},
+    "budget+filter+load": {"budget": "volfrac", "filter_by": "rmin", "features": "load"},
 }
 
 

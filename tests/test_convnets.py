@@ -41,6 +41,28 @@ def test_decoder_stays_in_the_box_and_starts_at_the_given_design():
     assert float(start.mean()) == pytest.approx(0.3, abs=0.1)
 
 
+class _Doubled(torch.nn.Module):
+    """A known function of the goals: each beside its square (a problem's own features, say)."""
+
+    out_dim = 8
+
+    def forward(self, g: torch.Tensor) -> torch.Tensor:
+        return torch.cat([g, g**2], dim=1)
+
+
+def test_decoder_reads_goals_through_the_given_features():
+    goals = np.random.default_rng(0).normal(size=(50, 4))
+    torch.manual_seed(0)
+    net = ConvDecoder(4, SHAPE, 0.0, 1.0, channels=(8, 4), hidden=(16,), goals=goals, features=_Doubled())
+    assert net.head[0][0].in_features == 8  # the head reads the features, not the goals
+    featured = _Doubled()(torch.as_tensor(goals, dtype=torch.float32))
+    np.testing.assert_allclose(net.goal_in.mean.numpy(), featured.mean(0).numpy(), rtol=1e-5, atol=1e-6)
+    g = torch.tensor([[1.0, 0.0, 0.0, 0.0], [-1.0, 0.0, 0.0, 0.0]])
+    with torch.no_grad():
+        assert net(g).shape == (2, *SHAPE)
+        assert not torch.allclose(net(g[:1]), net(g[1:]))
+
+
 def test_surrogate_fits_a_known_functional_of_the_image():
     """u = c * mean(theta on the left half): learned to a few percent from 400 samples."""
     rng = np.random.default_rng(1)

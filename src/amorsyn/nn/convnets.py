@@ -81,7 +81,9 @@ class ConvDecoder(nn.Module):
     standardized goal to a coarse feature grid, transposed convolutions doubling it up to at least
     ``(H, W)``, cropped, and a sigmoid onto the box (:class:`amorsyn.nn.nets.BoxOutput`); with
     ``filter_radius`` r > 0 the design is then density-filtered (:func:`density_filtered`), for
-    a box of one low and one high bound."""
+    a box of one low and one high bound. ``features``: a module the goals pass through first
+    (goals -> ``(n, features.out_dim)``, a problem's known function of its conditions, say),
+    standardized on ``features(goals)``."""
 
     cone: Tensor  # the density filter's weights, a buffer (with ``filter_radius`` only)
 
@@ -97,8 +99,15 @@ class ConvDecoder(nn.Module):
         goals: np.ndarray | None = None,
         initial_design: float | None = None,
         filter_radius: float = 0.0,
+        features: nn.Module | None = None,
     ):
         super().__init__()
+        self.features = features
+        if features is not None:
+            goal_dim = int(features.out_dim)
+            if goals is not None:
+                with torch.no_grad():
+                    goals = features(torch.as_tensor(np.asarray(goals), dtype=torch.float32)).numpy()
         self.design_shape = (int(design_shape[0]), int(design_shape[1]))
         self.filter_radius = float(filter_radius)
         if self.filter_radius > 0:  # a fixed buffer, in the state dict only of decoders that have it
@@ -124,7 +133,8 @@ class ConvDecoder(nn.Module):
 
     def logits(self, g: Tensor) -> Tensor:
         """The pixels' logits ``(n, H, W)``, before the box and the filter."""
-        x = self.head(self.goal_in(g.flatten(1))).reshape(len(g), *self.coarse)
+        g = g.flatten(1) if self.features is None else self.features(g)
+        x = self.head(self.goal_in(g)).reshape(len(g), *self.coarse)
         return self.up(x)[:, 0, : self.design_shape[0], : self.design_shape[1]]
 
     def forward(self, g: Tensor) -> Tensor:

@@ -43,6 +43,7 @@ from ...problem.base import AbstractProblem
 from ...problem.registry import resolve_reference
 from ...progress import progress as bar
 from . import beams2d_fem
+from .beams2d_load import LoadFeatures
 
 
 class EngiBenchProblem(AbstractProblem):
@@ -374,8 +375,23 @@ class EngiBenchProblem(AbstractProblem):
         low, high = self.design_bounds()
         channels, hidden = tuple(arch.get("channels", (64, 32, 16))), tuple(arch.get("hidden", (128,)))
         return ConvDecoder(
-            self.goal_shape[0], self.design_shape, low, high, channels=channels, hidden=hidden, goals=goals, **options
+            self.goal_shape[0],
+            self.design_shape,
+            low,
+            high,
+            channels=channels,
+            hidden=hidden,
+            goals=goals,
+            features=self.goal_features(arch.get("features")),
+            **options,
         )
+
+    def goal_features(self, name: str | None) -> nn.Module | None:
+        """The decoder's known function of the conditions named by ``architecture.features``
+        (none by default; Beams2D has ``"load"``)."""
+        if name is None:
+            return None
+        raise ProblemError(f"{self.name}: no goal features named {name!r}")
 
     def _budgeted_encoder(self, goals: np.ndarray | None, arch: dict[str, Any]) -> nn.Module:
         """``budget``: the condition the designs' mean must equal (a volume fraction), exactly;
@@ -458,6 +474,13 @@ class Beams2D(EngiBenchProblem):
         """The compliance with its adjoint gradient (:func:`.beams2d_fem.compliance`)."""
         column, config = self.condition_names.index("forcedist"), self.engine.simulate_config
         return lambda theta, c: beams2d_fem.compliance(theta, c[:, column], config)
+
+    def goal_features(self, name: str | None) -> nn.Module | None:
+        """``"load"``: the node and direction EngiBench's load index picks (:mod:`.beams2d_load`)."""
+        if name != "load":
+            return super().goal_features(name)
+        nely, nelx = self.design_shape
+        return LoadFeatures(self.goal_shape[0], self.condition_names.index("forcedist"), nelx, nely)
 
     def constraint_penalty(self, theta: Tensor, g: Tensor) -> Tensor:
         volfrac = g[:, self.condition_names.index("volfrac")]

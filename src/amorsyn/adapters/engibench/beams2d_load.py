@@ -1,0 +1,54 @@
+"""Where EngiBench's Beams2D puts its load, as features a network can use.
+
+``State.new`` sets the unit load at degree of freedom ``int(1 + 2 forcedist nelx (nely + 1))``.
+Only for ``forcedist nelx`` an integer is that the top node's vertical freedom the docs describe;
+otherwise the fractional part moves the load down into the domain (by ``2 frac (nely + 1)`` half
+nodes) and, when the index comes out even, turns it horizontal. So the load's place and direction
+jump with the third digit of ``forcedist``: about half the conditions of a uniform draw pull
+horizontally at a node inside the beam. A network given ``forcedist`` alone cannot follow those
+jumps; given the node and direction the index names, it need not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+
+def load_dof(forcedist: np.ndarray | Tensor, nelx: int, nely: int) -> Tensor:
+    """The loaded degree of freedom for each ``forcedist``, computed in float64 in ``State.new``'s
+    order of operations, so it rounds as EngiBench's does."""
+    f = torch.as_tensor(forcedist).to(torch.float64)
+    return torch.floor(1 + (2 * f * nelx) * (nely + 1)).to(torch.int64)
+
+
+def load_place(forcedist: np.ndarray | Tensor, nelx: int, nely: int) -> tuple[Tensor, Tensor, Tensor]:
+    """(column, row, vertical) of the loaded node: column 0..nelx from the left, row 0..nely from
+    the top, ``vertical`` True for a load along y (its degree of freedom is odd)."""
+    dof = load_dof(forcedist, nelx, nely)
+    node = dof // 2
+    return node // (nely + 1), node % (nely + 1), dof % 2 == 1
+
+
+class LoadFeatures(nn.Module):
+    """Conditions ``(n, k)`` -> the conditions beside the load's place and direction: its column
+    and row as fractions of the grid, a 0/1 for a vertical load, and a Gaussian bump at the load
+    on a coarse ``grid`` of the domain, one map per direction (an MLP turns a bump into a local
+    pattern far more readily than two coordinates). No parameters: a checkpoint is unchanged."""
+
+    def __init__(self, condition_dim: int, forcedist_index: int, nelx: int, nely: int, grid: tuple[int, int] = (7, 13)):
+        super().__init__()
+        self.forcedist_index, self.nelx, self.nely = int(forcedist_index), int(nelx), int(nely)
+        rows, cols = np.meshgrid(np.linspace(0, 1, grid[0]), np.linspace(0, 1, grid[1]), indexing="ij")
+        self.centres = torch.as_tensor(np.stack([cols.ravel(), rows.ravel()], axis=1))
+        self.width = 1.0 / max(grid)
+        self.out_dim = int(condition_dim) + 3 + 2 * grid[0] * grid[1]
+
+    def forward(self, g: Tensor) -> Tensor:
+        column, row, vertical = load_place(g[:, self.forcedist_index].detach(), self.nelx, self.nely)
+        place = torch.stack([column / self.nelx, row / self.nely], dim=1)
+        bump = torch.exp(-((place[:, None, :] - self.centres) ** 2).sum(-1) / (2 * self.width**2))
+        v = vertical.to(torch.float64)[:, None]
+        features = torch.cat([place, v, bump * v, bump * (1 - v)], dim=1).to(g.dtype)
+        return torch.cat([g, features], dim=1)
