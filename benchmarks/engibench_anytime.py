@@ -2,7 +2,7 @@
 
     python benchmarks/engibench_anytime.py --out DIR [--test 200] [--validation 50]
         [--epochs 40] [--goals-per-epoch 2048] [--batch 16] [--lr 1e-3] [--lr-decay 0.93]
-        [--arch budget+filter|budget|penalty] [--budgets 2,4,6,10,20,40] [--engiopt 1]
+        [--arch budget+filter+load|budget+filter|budget+load|budget|penalty] [--budgets 2,4,6,10,20,40] [--engiopt 1]
         [--surrogate-run DIR2] [--surrogate-rows encoder,encoder-pessimistic3,encoder-refined]
         [--steps reference,train,validate,zero,anytime,engiopt,report,ship,export] [--export-to DIR3]
 
@@ -17,7 +17,8 @@ the updates and the warm-started runs in chunks of conditions, the training from
   ``max_iter = K`` returns exactly that design; a test checks it).
 * ``train``: the exact-gradient route's network: a convolutional decoder goal -> raw densities
   whose filtered densities (radius rmin) hold the volume fraction exactly
-  (``amorsyn.nn.budget.BudgetedDecoder``), trained through the compliance's adjoint on freshly
+  (``amorsyn.nn.budget.BudgetedDecoder``), reading the goal beside the node and direction of
+  EngiBench's load (``amorsyn.adapters.engibench.beams2d_load``), trained through the compliance's adjoint on freshly
   drawn conditions; every solve counted. ``--arch`` picks the ablations' networks, ``validate``
   judges one on the validation conditions alone.
 * ``zero``: its designs for every held-out condition in one timed batch.
@@ -59,7 +60,7 @@ from amorsyn.progress import progress as bar
 from amorsyn.store.checkpoints import load_model, save_model
 
 sys.path.insert(0, str(Path(__file__).parent))
-from engibench_anytime_report import judged, npz_bytes, ratio_stats, report  # noqa: E402
+from engibench_anytime_report import inputs_digest, is_cached, judged, npz_bytes, ratio_stats, report  # noqa: E402
 
 PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "src" / "amorsyn" / "store" / "shipped"
 HELD_OUT_SEED = 10_000  # benchmarks/engibench_beams2d.py's held-out draw
@@ -68,17 +69,22 @@ CHUNK = 10
 ENGIOPT_VOLFRAC = (0.15, 0.40)
 
 
-def in_chunks(path: Path, n: int, keys: list[str], make, desc: str) -> dict[str, np.ndarray]:
+def in_chunks(
+    path: Path, n: int, keys: list[str], make, desc: str, inputs: tuple[np.ndarray, ...]
+) -> dict[str, np.ndarray]:
     """Arrays over ``n`` rows made ``CHUNK`` rows at a time by ``make(rows)`` (a slice -> arrays by
-    name) and kept in ``path/chunk-K.npz``: a rerun reads the chunks written and makes the rest
-    (and any chunk lacking one of ``keys``); the chunks concatenated, by name."""
+    name) and kept in ``path/chunk-K.npz`` with a digest of the rows of ``inputs`` they were made
+    from: a rerun reads the chunks written from the same inputs and makes the rest (any chunk
+    lacking one of ``keys``, or made from other inputs: another network's designs, say)."""
     path.mkdir(parents=True, exist_ok=True)
     out: dict[str, list[np.ndarray]] = {key: [] for key in keys}
     for start in bar(range(0, n, CHUNK), desc=desc, unit="chunk"):
-        file = path / f"chunk-{start // CHUNK:04d}.npz"
-        if not file.is_file() or not set(keys) <= set(np.load(file).files):
-            made = make(slice(start, min(start + CHUNK, n)))
-            atomic_write_bytes(file, npz_bytes(**{key: np.asarray(v) for key, v in made.items()}))
+        rows = slice(start, min(start + CHUNK, n))
+        file, digest = path / f"chunk-{start // CHUNK:04d}.npz", inputs_digest(*(x[rows] for x in inputs))
+        if not is_cached(file, keys, digest):
+            made = make(rows)
+            arrays = {key: np.asarray(v) for key, v in made.items()}
+            atomic_write_bytes(file, npz_bytes(**arrays, inputs_digest=digest))
         with np.load(file) as z:
             for key in keys:
                 out[key].append(z[key])
@@ -107,14 +113,14 @@ def reference(problem: Beams2D, c: np.ndarray, budgets: list[int], path: Path) -
                 made[f"k{k}"].append(np.asarray(design, dtype=np.float32))
         return made
 
-    return in_chunks(path, len(c), keys, make, f"optimizer on {path.name}")
+    return in_chunks(path, len(c), keys, make, f"optimizer on {path.name}", (c,))
 
 
 ARCHITECTURES = {
-    "budget+filter": {"budget": "volfrac", "filter_by": "rmin"},  # the route's network
+    "budget+filter": {"budget": "volfrac", "filter_by": "rmin"},
     "budget": {"budget": "volfrac"},  # the volume met exactly, no filter
     "penalty": {},  # neither: the decoder's own box, the volume by the cost's penalty
-    # the budget, given where EngiBench's load index really puts the load (``beams2d_load``)
+    # given where EngiBench's load index really puts the load (``beams2d_load``); the last is the route's
     "budget+load": {"budget": "volfrac", "features": "load"},
     "budget+filter+load": {"budget": "volfrac", "filter_by": "rmin", "features": "load"},
 }
@@ -227,7 +233,7 @@ def anytime(
                     made[f"sims_{key(alpha, k)}"].append(kept[k][1])
         return made
 
-    return in_chunks(path, len(c), keys, make, f"update from the network on {path.name}")
+    return in_chunks(path, len(c), keys, make, f"update from the network on {path.name}", (c, raw))
 
 
 def chosen_blends(problem: Beams2D, c: np.ndarray, polished: dict, c_ref: np.ndarray, budgets: list[int], cache: Path):
@@ -257,7 +263,7 @@ def engiopt(problem: Beams2D, c: np.ndarray, starts: np.ndarray, path: Path) -> 
             finals.append(final.astype(np.float32))
         return {"history": history, "final": np.asarray(finals)}
 
-    return in_chunks(path, len(c), ["history", "final"], make, f"warm-started full runs on {path.name}")
+    return in_chunks(path, len(c), ["history", "final"], make, f"warm-started full runs on {path.name}", (c, starts))
 
 
 def surrogate_route_designs(
@@ -339,7 +345,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--steps", default="reference,train")
     parser.add_argument("--epochs", type=int, default=40)
     parser.add_argument(
-        "--arch", choices=sorted(ARCHITECTURES), default="budget+filter", help="the network (ablations)"
+        "--arch", choices=sorted(ARCHITECTURES), default="budget+filter+load", help="the network (ablations)"
     )
     parser.add_argument("--goals-per-epoch", type=int, default=2048)
     parser.add_argument("--val-goals", type=int, default=64)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 from pathlib import Path
@@ -19,16 +20,34 @@ def npz_bytes(**arrays: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
+def inputs_digest(*arrays: np.ndarray) -> np.ndarray:
+    """A SHA-256 of the arrays' bytes, as 32 bytes: what a cached result was made from."""
+    h = hashlib.sha256()
+    for a in arrays:
+        h.update(np.ascontiguousarray(a).tobytes())
+    return np.frombuffer(h.digest(), dtype=np.uint8)
+
+
+def is_cached(file: Path, keys: list[str], digest: np.ndarray) -> bool:
+    """``file`` holds every one of ``keys``, made from the inputs whose digest is ``digest``."""
+    if not file.is_file():
+        return False
+    with np.load(file) as z:
+        return set(keys) <= set(z.files) and "inputs_digest" in z.files and np.array_equal(z["inputs_digest"], digest)
+
+
 def judged(problem, designs: np.ndarray, c: np.ndarray, cache: Path) -> dict[str, np.ndarray]:
     """EngiBench's compliance and ``check_constraints`` verdict of each design under its condition,
-    kept in ``cache`` (a rerun judges nothing twice)."""
-    if cache.is_file():
+    kept in ``cache`` with a digest of the designs and conditions: a rerun judges nothing twice,
+    and never takes another set of designs' verdicts for these."""
+    d, c = np.asarray(designs, dtype=np.float64), np.asarray(c, dtype=np.float64)
+    digest = inputs_digest(d, c)
+    if is_cached(cache, ["compliance", "violates"], digest):
         with np.load(cache) as z:
             return {"compliance": z["compliance"], "violates": z["violates"]}
-    d = np.asarray(designs, dtype=np.float64)
     result = {"compliance": problem.simulate(d, c)[:, 0], "violates": problem.violations(d, c)}
     cache.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_bytes(cache, npz_bytes(**result))
+    atomic_write_bytes(cache, npz_bytes(**result, inputs_digest=digest))
     return result
 
 

@@ -1,5 +1,6 @@
 """benchmarks/engibench_anytime.py at toy size, every step: its files, and the property its
-anytime choice rests on (a blend with alpha 1 is the optimizer's own start, design for design)."""
+anytime choice rests on (a blend with alpha 1 is the optimizer's own start, design for design),
+and caches that serve only the inputs they were made from."""
 
 import json
 import sys
@@ -39,3 +40,20 @@ def test_every_step_at_toy_size(tmp_path):
         with np.load(tmp_path / "validation" / "chunk-0000.npz") as reference:
             for k in (2, 3):
                 np.testing.assert_allclose(ours[bench.key(1.0, k)], reference[f"k{k}"], atol=1e-6)
+
+    # a cached verdict or chunk is reused only for the inputs it was made from
+    from amorsyn.adapters.engibench.problem import Beams2D
+
+    problem = Beams2D()
+    cond = np.array([[0.3, 2.0, 0.5, 0.0]])
+    full, half = np.full((1, 50, 100), 0.3), np.full((1, 50, 100), 0.3)
+    half[:, :, 50:] = 0.1
+    cache = tmp_path / "judged" / "probe.npz"
+    first = bench.judged(problem, full, cond, cache)["compliance"]
+    second = bench.judged(problem, half, cond, cache)["compliance"]
+    assert second[0] > first[0]  # the weaker design judged anew, not served the first one's verdict
+    calls = []
+    make = lambda rows: calls.append(rows) or {"x": np.zeros(rows.stop - rows.start)}  # noqa: E731
+    for inputs in (np.zeros(3), np.zeros(3), np.ones(3)):
+        bench.in_chunks(tmp_path / "probe", 3, ["x"], make, "probe", (inputs,))
+    assert len(calls) == 2  # made, reused, made again for other inputs
