@@ -60,7 +60,15 @@ from amorsyn.progress import progress as bar
 from amorsyn.store.checkpoints import load_model, save_model
 
 sys.path.insert(0, str(Path(__file__).parent))
-from engibench_anytime_report import inputs_digest, is_cached, judged, npz_bytes, ratio_stats, report  # noqa: E402
+from engibench_anytime_report import (
+    checkerboard_index,
+    inputs_digest,
+    is_cached,
+    judged,
+    npz_bytes,
+    ratio_stats,
+    report,
+)  # noqa: E402
 
 PACKAGE_MODELS = Path(__file__).resolve().parents[1] / "src" / "amorsyn" / "store" / "shipped"
 HELD_OUT_SEED = 10_000  # benchmarks/engibench_beams2d.py's held-out draw
@@ -331,6 +339,8 @@ def validate(problem: Beams2D, model: torch.nn.Module, budgets: list[int], args:
         "architecture": args.arch,
         **ratio_stats(ours["compliance"], optimizer["compliance"]),
         "violation_rate": float(ours["violates"].mean()),
+        "checkerboard_index": checkerboard_index(designs),
+        "checkerboard_index_optimizer": checkerboard_index(ref["final"]),
     }
     atomic_write_text(args.out / "validation.json", json.dumps(result, indent=1))
     print(json.dumps(result), flush=True)

@@ -66,6 +66,15 @@ def ratio_stats(compliance: np.ndarray, optimizer: np.ndarray) -> dict[str, floa
     return {"median": float(np.median(r)), "p90": float(np.quantile(r, 0.9)), "max": float(r.max())}
 
 
+def checkerboard_index(designs: np.ndarray) -> float:
+    """How much of the designs is checkerboard: the mean of |a - b - c + d| / 2 over every 2 x 2
+    window (a b / c d) of pixels; 1 for a 0/1 checkerboard, 0 for a design linear across every
+    window, about 0.5 along a corner. Bilinear elements rate a checkerboard stiffer than any real
+    material arrangement, so a design judged by the finite-element solve alone can profit from one."""
+    x = np.asarray(designs, dtype=np.float64)
+    return float(np.mean(np.abs(x[:, :-1, :-1] - x[:, :-1, 1:] - x[:, 1:, :-1] + x[:, 1:, 1:])) / 2)
+
+
 def _finite_or_none(values: np.ndarray) -> list[float | None]:
     """A JSON list: a failed (NaN) compliance is null."""
     return [float(v) if np.isfinite(v) else None for v in np.asarray(values, dtype=np.float64)]
