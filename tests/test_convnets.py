@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.nn.convnets import ConvDecoder, ConvSurrogate
+from amorsyn.nn.convnets import ConvDecoder, ConvSurrogate, GoalFeatures
 
 torch.set_num_threads(1)
 SHAPE = (10, 20)
@@ -41,7 +41,7 @@ def test_decoder_stays_in_the_box_and_starts_at_the_given_design():
     assert float(start.mean()) == pytest.approx(0.3, abs=0.1)
 
 
-class _Doubled(torch.nn.Module):
+class _Doubled(GoalFeatures):
     """A known function of the goals: each beside its square (a problem's own features, say)."""
 
     out_dim = 8

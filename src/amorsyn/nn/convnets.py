@@ -31,6 +31,13 @@ def _halved(size: int, times: int) -> int:
     return size
 
 
+class GoalFeatures(nn.Module):
+    """A known function of the goals, ``(n, k) -> (n, out_dim)``, that a decoder reads instead of
+    the goals themselves (a problem's own quantities, computed exactly rather than learned)."""
+
+    out_dim: int
+
+
 class ConvSurrogate(nn.Module):
     """``(theta, c) -> u`` for designs ``(n, H, W)``: strided convolutions of the (standardized)
     image, their features beside the standardized conditions into an MLP; the output is
@@ -99,7 +106,7 @@ class ConvDecoder(nn.Module):
         goals: np.ndarray | None = None,
         initial_design: float | None = None,
         filter_radius: float = 0.0,
-        features: nn.Module | None = None,
+        features: GoalFeatures | None = None,
     ):
         super().__init__()
         self.features = features

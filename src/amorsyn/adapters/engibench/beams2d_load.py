@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from torch import Tensor, nn
+from torch import Tensor
+
+from ...nn.convnets import GoalFeatures
 
 
 def load_dof(forcedist: np.ndarray | Tensor, nelx: int, nely: int) -> Tensor:
@@ -31,7 +33,7 @@ def load_place(forcedist: np.ndarray | Tensor, nelx: int, nely: int) -> tuple[Te
     return node // (nely + 1), node % (nely + 1), dof % 2 == 1
 
 
-class LoadFeatures(nn.Module):
+class LoadFeatures(GoalFeatures):
     """Conditions ``(n, k)`` -> the conditions beside the load's place and direction: its column
     and row as fractions of the grid, a 0/1 for a vertical load, and a Gaussian bump at the load
     on a coarse ``grid`` of the domain, one map per direction (an MLP turns a bump into a local

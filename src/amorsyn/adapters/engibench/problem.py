@@ -36,7 +36,7 @@ from torch import Tensor, nn
 from ...config import Preset, load_presets
 from ...errors import ProblemError
 from ...nn.budget import BudgetedDecoder
-from ...nn.convnets import ConvDecoder, ConvSurrogate
+from ...nn.convnets import ConvDecoder, ConvSurrogate, GoalFeatures
 from ...nn.nets import BoxOutput, ConditionedMLP, standardized_mlp
 from ...nn.projection import FilteredProjection
 from ...problem.base import AbstractProblem
@@ -386,7 +386,7 @@ class EngiBenchProblem(AbstractProblem):
             **options,
         )
 
-    def goal_features(self, name: str | None) -> nn.Module | None:
+    def goal_features(self, name: str | None) -> GoalFeatures | None:
         """The decoder's known function of the conditions named by ``architecture.features``
         (none by default; Beams2D has ``"load"``)."""
         if name is None:
@@ -475,7 +475,7 @@ class Beams2D(EngiBenchProblem):
         column, config = self.condition_names.index("forcedist"), self.engine.simulate_config
         return lambda theta, c: beams2d_fem.compliance(theta, c[:, column], config)
 
-    def goal_features(self, name: str | None) -> nn.Module | None:
+    def goal_features(self, name: str | None) -> GoalFeatures | None:
         """``"load"``: the node and direction EngiBench's load index picks (:mod:`.beams2d_load`)."""
         if name != "load":
             return super().goal_features(name)
