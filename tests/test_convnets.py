@@ -84,6 +84,75 @@ def test_surrogate_fits_a_known_functional_of_the_image():
     assert float(error) < 0.1
 
 
+class _Window(torch.nn.Module):
+    """A known image of the condition: 1 on the 4 x 4 window whose left column the condition names."""
+
+    out_channels = 1
+
+    def forward(self, c: torch.Tensor) -> torch.Tensor:
+        column = (c[:, 0] * (SHAPE[1] - 4)).floor().long()
+        cols = torch.arange(SHAPE[1])
+        inside = (cols >= column[:, None]) & (cols < column[:, None] + 4)
+        rows = (torch.arange(SHAPE[0]) >= 3) & (torch.arange(SHAPE[0]) < 7)
+        return (rows[None, :, None] & inside[:, None, :]).to(c.dtype)[:, None]
+
+
+def _window_fit(maps: torch.nn.Module | None) -> float:
+    """Relative error on held-out samples of u = mean of theta on the window the condition names."""
+    rng = np.random.default_rng(2)
+    theta, c = rng.random((2000, *SHAPE)), rng.random((2000, 1))
+    window = _Window()(torch.as_tensor(c))[:, 0].numpy()
+    u = (theta * window).sum((1, 2))[:, None] / 16
+    torch.manual_seed(0)
+    net = ConvSurrogate(
+        SHAPE, 1, (1,), channels=(8, 16), hidden=(32,), theta=theta, conditions=c, u=u, condition_maps=maps
+    )
+    opt = torch.optim.Adam(net.parameters(), lr=3e-3)
+    x, cc, y = (torch.as_tensor(a, dtype=torch.float32) for a in (theta, c, u))
+    for _ in range(800):
+        rows = torch.randint(0, 1800, (32,))
+        loss = (net(x[rows], cc[rows]) - y[rows]).pow(2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        return float((net(x[1800:], cc[1800:]) - y[1800:]).abs().mean() / (y[1800:] - y[1800:].mean()).abs().mean())
+
+
+def test_surrogate_reads_a_local_condition_through_its_map():
+    """Where the condition acts in the image: drawn as a channel it is learned, as a scalar barely."""
+    with_map, scalar = _window_fit(_Window()), _window_fit(None)
+    assert with_map < 0.35 and with_map < 0.5 * scalar
+
+
+def test_surrogate_options_default_to_the_plain_network_and_read_features():
+    rng = np.random.default_rng(3)
+    theta, c, u = rng.random((8, *SHAPE)), rng.normal(size=(8, 4)), rng.random((8, 1))
+    torch.manual_seed(0)
+    plain = ConvSurrogate(SHAPE, 4, (1,), channels=(4, 8), hidden=(16,), theta=theta, conditions=c, u=u)
+    torch.manual_seed(0)
+    mapped = ConvSurrogate(
+        SHAPE, 4, (1,), channels=(4, 8), hidden=(16,), theta=theta, conditions=c, u=u,
+        condition_maps=_Window(), condition_features=_Doubled(),
+    )  # fmt: skip
+    keys = ["design_in.mean", "design_in.std", "condition_in.mean", "condition_in.std", "out.mean", "out.std"]
+    keys += ["features.0.weight", "features.0.bias", "features.2.weight", "features.2.bias"]
+    keys += ["head.0.weight", "head.0.bias", "head.2.weight", "head.2.bias"]
+    assert sorted(plain.state_dict()) == sorted(mapped.state_dict()) == sorted(keys)  # the maps store nothing
+    assert plain.features[0].in_channels == 1 and mapped.features[0].in_channels == 2
+    assert mapped.head[0].in_features == plain.head[0].in_features + 4  # 8 features in place of 4 conditions
+    featured = _Doubled()(torch.as_tensor(c, dtype=torch.float32))
+    np.testing.assert_allclose(mapped.condition_in.mean.numpy(), featured.mean(0).numpy(), rtol=1e-5, atol=1e-6)
+    x, cc = torch.as_tensor(theta, dtype=torch.float32), torch.as_tensor(c, dtype=torch.float32)
+    with torch.no_grad():
+        assert mapped(x, cc).shape == (8, 1)
+        moved = cc.clone()
+        moved[:, 0] = 1.0 - moved[:, 0]  # only the window moves: the features see a new first condition too
+        assert not torch.allclose(mapped(x, cc), mapped(x, moved))
+    with pytest.raises(ValueError, match="need conditions"):
+        ConvSurrogate(SHAPE, 0, (1,), condition_maps=_Window())
+
+
 def test_the_density_filter_keeps_the_box_and_constants_and_smooths_a_checkerboard():
     from amorsyn.nn.convnets import density_filter_kernel, density_filtered
 

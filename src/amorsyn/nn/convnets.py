@@ -17,12 +17,17 @@ from torch import Tensor, nn
 from .nets import BoxOutput, Standardize, flat_size, mlp
 
 
-def _conv_stack(channels: Sequence[int]) -> nn.Sequential:
-    """Stride-2 3x3 convolutions ``1 -> channels...``, each halving height and width (rounding up)."""
+def _conv_stack(channels: Sequence[int], in_channels: int = 1) -> nn.Sequential:
+    """Stride-2 3x3 convolutions ``in_channels -> channels...``, each halving height and width (rounding up)."""
     layers: list[nn.Module] = []
-    for a, b in zip((1, *channels[:-1]), channels, strict=True):
+    for a, b in zip((in_channels, *channels[:-1]), channels, strict=True):
         layers += [nn.Conv2d(a, b, 3, stride=2, padding=1), nn.GELU()]
     return nn.Sequential(*layers)
+
+
+def _declared(module: nn.Module, attribute: str) -> int:
+    """A size a module passed in declares as an attribute (its ``out_dim``, its ``out_channels``)."""
+    return int(getattr(module, attribute))
 
 
 def _halved(size: int, times: int) -> int:
@@ -35,7 +40,14 @@ class ConvSurrogate(nn.Module):
     """``(theta, c) -> u`` for designs ``(n, H, W)``: strided convolutions of the (standardized)
     image, their features beside the standardized conditions into an MLP; the output is
     de-standardized, or with ``log_output`` exponentiated (for positive realizations spanning
-    decades, such as a compliance). Without conditions (``condition_dim`` 0) it takes ``theta`` alone."""
+    decades, such as a compliance). Without conditions (``condition_dim`` 0) it takes ``theta`` alone.
+
+    ``condition_maps``: a module conditions ``(n, k)`` -> images ``(n, m, H, W)`` (``m`` its
+    ``out_channels``) read by the first convolution beside the design, for a condition whose effect
+    is local in the image (where a load acts, say); ``condition_features``: a module the conditions
+    pass through before the MLP (conditions -> ``(n, out_dim)``), standardized on the data, like
+    :class:`ConvDecoder`'s ``features``. Neither is stored: without them the network, its state
+    dict and its outputs are those of a surrogate built without the options."""
 
     def __init__(
         self,
@@ -49,13 +61,23 @@ class ConvSurrogate(nn.Module):
         theta: np.ndarray | None = None,
         conditions: np.ndarray | None = None,
         u: np.ndarray | None = None,
+        condition_maps: nn.Module | None = None,
+        condition_features: nn.Module | None = None,
     ):
         super().__init__()
+        if (condition_maps is not None or condition_features is not None) and not condition_dim:
+            raise ValueError("condition_maps and condition_features need conditions (condition_dim > 0)")
         height, width = design_shape
+        self.condition_maps, self.condition_features = condition_maps, condition_features
+        read = _declared(condition_features, "out_dim") if condition_features is not None else int(condition_dim)
+        if condition_features is not None and conditions is not None:
+            with torch.no_grad():
+                conditions = condition_features(torch.as_tensor(np.asarray(conditions), dtype=torch.float32)).numpy()
         self.design_in = Standardize((1,))  # one mean and spread for every pixel
-        self.condition_in = Standardize((max(condition_dim, 1),))
+        self.condition_in = Standardize((max(read, 1),))
         self.out = Standardize((flat_size(out_shape),), inverse=True)
         self.log_output, self.condition_dim, self.out_shape = bool(log_output), int(condition_dim), tuple(out_shape)
+        self.condition_read = read if condition_dim else 0
         if theta is not None:
             self.design_in.fit(np.asarray(theta).reshape(-1, 1))
         if conditions is not None and condition_dim:
@@ -63,15 +85,22 @@ class ConvSurrogate(nn.Module):
         if u is not None:
             target = np.asarray(u, dtype=np.float64).reshape(len(u), -1)
             self.out.fit(np.log(target) if self.log_output else target)
-        self.features = _conv_stack(channels)
+        in_channels = 1 + (0 if condition_maps is None else _declared(condition_maps, "out_channels"))
+        self.features = _conv_stack(channels, in_channels)
         n_features = channels[-1] * _halved(height, len(channels)) * _halved(width, len(channels))
-        self.head = mlp(n_features + self.condition_dim, flat_size(out_shape), hidden, activation=nn.GELU)
+        self.head = mlp(n_features + self.condition_read, flat_size(out_shape), hidden, activation=nn.GELU)
 
     def forward(self, theta: Tensor, conditions: Tensor | None = None) -> Tensor:
-        x = self.features(self.design_in(theta)[:, None]).flatten(1)
+        x, c = self.design_in(theta)[:, None], None
         if self.condition_dim:
             assert conditions is not None, "a conditioned surrogate needs the conditions"
-            x = torch.cat([x, self.condition_in(conditions.flatten(1))], dim=1)
+            c = conditions.flatten(1)
+            if self.condition_maps is not None:  # more input channels of the first convolution
+                x = torch.cat([x, self.condition_maps(c).to(x.dtype)], dim=1)
+        x = self.features(x).flatten(1)
+        if c is not None:
+            read = c if self.condition_features is None else self.condition_features(c)
+            x = torch.cat([x, self.condition_in(read)], dim=1)
         y = self.out(self.head(x))
         return (y.exp() if self.log_output else y).reshape(len(theta), *self.out_shape)
 
@@ -104,7 +133,7 @@ class ConvDecoder(nn.Module):
         super().__init__()
         self.features = features
         if features is not None:
-            goal_dim = int(features.out_dim)
+            goal_dim = _declared(features, "out_dim")
             if goals is not None:
                 with torch.no_grad():
                     goals = features(torch.as_tensor(np.asarray(goals), dtype=torch.float32)).numpy()
