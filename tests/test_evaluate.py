@@ -143,6 +143,25 @@ def test_nearest_lookup_is_the_stored_design_of_the_nearest_goal(tmp_path):
     assert (stored_error(reranked) <= stored_error(lookup) + 1e-12).all()
 
 
+def test_nearest_lookup_matches_goals_in_the_given_key_space(tmp_path):
+    """A key folding the goal onto its distance from 6: a goal of 2 finds the stored goal nearest
+    10 (as far from 6), not the one nearest 2."""
+    problem = Ballistic()
+    data.generate(problem, 200, tmp_path, progress=False)
+    train = data.load(tmp_path)
+    goals = np.array([[2.0]])
+
+    def folded(g):
+        return np.abs(g[:, :1] - 6.0)
+
+    lookup = nearest_neighbour_method(problem, train, rerank=False, key=folded)(goals)
+    nearest = int(np.abs(np.abs(train.g[:, 0] - 6.0) - 4.0).argmin())
+    np.testing.assert_array_equal(lookup[0], train.theta[nearest])
+    assert abs(float(train.g[nearest, 0]) - 10.0) < 0.1  # this draw's nearest in the folded space lies by 10
+    plain = nearest_neighbour_method(problem, train, rerank=False)(goals)
+    assert not np.array_equal(plain, lookup)
+
+
 def test_nearest_lookup_through_the_cli(tmp_path, capsys):
     assert main(["generate", "ballistic", "--n", "300", "--out", str(tmp_path / "d"), "--quiet"]) == 0
     for method in ("nearest-lookup", "nearest-neighbour"):

@@ -131,10 +131,18 @@ def true_optimization_method(problem: AbstractProblem, **options: Any) -> Synthe
     return optimization_method(problem, required_true_realization(problem), **options)
 
 
-def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 16, rerank: bool = True) -> Synthesize:
+def nearest_neighbour_method(
+    problem: AbstractProblem,
+    train: Any,
+    *,
+    k: int = 16,
+    rerank: bool = True,
+    key: Callable[[np.ndarray], np.ndarray] | None = None,
+) -> Synthesize:
     """A lookup baseline in the training data: no model, no new simulation.
 
-    Goals are matched on ``problem.goal_key`` (each coordinate scaled by its spread in ``train``).
+    Goals are matched on ``problem.goal_key``, or ``key`` (goals ``(n, ...)`` -> ``(n, d)``: a
+    space where near goals want near designs, say), each coordinate scaled by its spread in ``train``.
     With ``rerank`` (the ``nearest-neighbour`` method), among the ``k`` nearest stored goals the
     design of lowest full cost L_g (regularizer included) on its stored true realization, so
     goal-dependent constraints such as an obstacle are checked; without (``nearest-lookup``), the
@@ -142,7 +150,10 @@ def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 1
     """
     from scipy.spatial import KDTree
 
-    keys = goal_key(problem, train.g)
+    def keyed(g: np.ndarray) -> np.ndarray:
+        return goal_key(problem, g) if key is None else np.asarray(key(g), dtype=np.float64)
+
+    keys = keyed(train.g)
     scale = keys.std(0)
     scale[scale == 0] = 1.0
     tree = KDTree(keys / scale)
@@ -150,7 +161,7 @@ def nearest_neighbour_method(problem: AbstractProblem, train: Any, *, k: int = 1
 
     def synthesize(g: np.ndarray) -> np.ndarray:
         g = np.asarray(g, dtype=np.float64)
-        _, idx = tree.query(goal_key(problem, g) / scale, k=k)
+        _, idx = tree.query(keyed(g) / scale, k=k)
         if not rerank:
             return train.theta[np.asarray(idx).reshape(len(g))]
         idx = idx.reshape(len(g), k)

@@ -181,8 +181,10 @@ class NetworkBuilding(ReproductionBase):
                 timing_repeats=BATCHED_OPTIMIZATION_TIMING_REPEATS,
             )
         if kind in ("nearest-neighbour", "nearest-lookup"):
-            rerank = {"rerank": False} if kind == "nearest-lookup" else {}
-            return MethodSpec(nearest_neighbour_method(problem, self.splits(seed)[0], **rerank), surrogate=surrogate)
+            rerank = kind == "nearest-neighbour"  # nearest-lookup: the single nearest goal's design
+            return MethodSpec(
+                nearest_neighbour_method(problem, self.splits(seed)[0], rerank=rerank), surrogate=surrogate
+            )
         if kind == "baseline":
             return MethodSpec(baselines(problem)[method.name], surrogate=surrogate)
         if kind == "encoder-refined":
