@@ -52,3 +52,38 @@ class LoadFeatures(nn.Module):
         v = vertical.to(torch.float64)[:, None]
         features = torch.cat([place, v, bump * v, bump * (1 - v)], dim=1).to(g.dtype)
         return torch.cat([g, features], dim=1)
+
+
+class LoadMaps(nn.Module):
+    """Conditions ``(n, k)`` -> images ``(n, 2, nely, nelx)`` of the elements touching the loaded
+    node (the up to four whose corner it is: what a design must fill to carry the load), 1 there
+    and 0 elsewhere, in channel 0 for a vertical load and channel 1 for a horizontal one: a
+    surrogate's first convolution then reads a void under the load beside the design itself.
+    No parameters: a checkpoint is unchanged."""
+
+    out_channels = 2
+
+    def __init__(self, forcedist_index: int, nelx: int, nely: int):
+        super().__init__()
+        self.forcedist_index, self.nelx, self.nely = int(forcedist_index), int(nelx), int(nely)
+
+    def forward(self, g: Tensor) -> Tensor:
+        column, row, vertical = load_place(g[:, self.forcedist_index].detach(), self.nelx, self.nely)
+        # element (y, x) has the nodes x..x+1 by y..y+1: it touches node (column, row) for x in
+        # column-1..column and y in row-1..row
+        x, y = torch.arange(self.nelx), torch.arange(self.nely)
+        near_x = (x[None, :] >= column[:, None] - 1) & (x[None, :] <= column[:, None])
+        near_y = (y[None, :] >= row[:, None] - 1) & (y[None, :] <= row[:, None])
+        touching = near_y[:, :, None] & near_x[:, None, :]
+        channels = torch.stack([touching & vertical[:, None, None], touching & ~vertical[:, None, None]], dim=1)
+        return channels.to(g.dtype)
+
+
+def load_key(conditions: np.ndarray, forcedist_index: int, nelx: int, nely: int) -> np.ndarray:
+    """Conditions ``(n, k)`` with ``forcedist`` replaced by the load's column and row (fractions of
+    the grid) and its direction (1 vertical): where a lookup of near conditions finds near designs,
+    as ``forcedist`` itself, whose third digit can move the load into the beam and turn it, does not."""
+    c = np.asarray(conditions, dtype=np.float64)
+    column, row, vertical = load_place(c[:, forcedist_index], nelx, nely)
+    place = np.stack([column.numpy() / nelx, row.numpy() / nely, vertical.numpy().astype(np.float64)], axis=1)
+    return np.concatenate([np.delete(c, forcedist_index, axis=1), place], axis=1)

@@ -43,7 +43,7 @@ from ...problem.base import AbstractProblem
 from ...problem.registry import resolve_reference
 from ...progress import progress as bar
 from . import beams2d_fem
-from .beams2d_load import LoadFeatures
+from .beams2d_load import LoadFeatures, LoadMaps
 
 
 class EngiBenchProblem(AbstractProblem):
@@ -235,7 +235,6 @@ class EngiBenchProblem(AbstractProblem):
     def optimizer_designs(self, g: np.ndarray, max_iter: int | None = None, *, progress: bool = False) -> np.ndarray:
         """The reference method: EngiBench's optimizer run for each goal's conditions (``max_iter``:
         its iteration limit, default the problem's). ``progress``: a progress bar over the goals."""
-
         conditions = np.asarray(self.conditions(np.asarray(g)))
         steps = bar(conditions, desc="EngiBench optimizer", unit="condition", disable=not progress)
         return np.stack([self.optimize_one(c, max_iter=max_iter)[0] for c in steps])
@@ -250,7 +249,6 @@ class EngiBenchProblem(AbstractProblem):
         """EngiBench's optimizer warm-started from each design, stopped after at most ``simulations``
         true simulations (its warm start's and one per iteration); (designs, simulations each used:
         fewer where it converged first). ``progress``: a progress bar over the designs."""
-
         iterations = simulations - self.warm_start_solves
         if iterations < 1:
             raise ProblemError(
@@ -334,16 +332,10 @@ class EngiBenchProblem(AbstractProblem):
             return factory(self, data, **arch)
         samples = {} if data is None else {"theta": data.theta, "conditions": self.conditions(data.g), "u": data.u}
         if len(self.design_shape) == 2:
-            channels, hidden = tuple(arch.get("channels", (16, 32, 64))), tuple(arch.get("hidden", (128,)))
-            return ConvSurrogate(
-                self.design_shape,
-                self.condition_dim,
-                self.realization_shape,
-                channels=channels,
-                hidden=hidden,
-                log_output=self.log_objective,
-                **samples,
-            )
+            options: dict[str, Any] = {"channels": tuple(arch.get("channels", (16, 32, 64)))}
+            options.update(hidden=tuple(arch.get("hidden", (128,))), log_output=self.log_objective, **samples)
+            options.update(self.surrogate_inputs(arch))  # condition maps and features: none by default
+            return ConvSurrogate(self.design_shape, self.condition_dim, self.realization_shape, **options)
         hidden = tuple(arch.get("hidden", (256, 256)))
         return ConditionedMLP(self.design_shape, self.condition_dim, self.realization_shape, hidden, **samples)
 
@@ -392,6 +384,11 @@ class EngiBenchProblem(AbstractProblem):
         if name is None:
             return None
         raise ProblemError(f"{self.name}: no goal features named {name!r}")
+
+    def surrogate_inputs(self, arch: dict[str, Any]) -> dict[str, nn.Module]:
+        """A surrogate's ``condition_features`` (:class:`ConvSurrogate`): the goal features ``arch`` names."""
+        features = self.goal_features(arch.get("features"))
+        return {} if features is None else {"condition_features": features}
 
     def _budgeted_encoder(self, goals: np.ndarray | None, arch: dict[str, Any]) -> nn.Module:
         """``budget``: the condition the designs' mean must equal (a volume fraction), exactly;
@@ -479,8 +476,13 @@ class Beams2D(EngiBenchProblem):
         """``"load"``: the node and direction EngiBench's load index picks (:mod:`.beams2d_load`)."""
         if name != "load":
             return super().goal_features(name)
-        nely, nelx = self.design_shape
-        return LoadFeatures(self.goal_shape[0], self.condition_names.index("forcedist"), nelx, nely)
+        at, (nely, nelx) = self.condition_names.index("forcedist"), self.design_shape
+        return LoadFeatures(self.goal_shape[0], at, nelx, nely)
+
+    def surrogate_inputs(self, arch: dict[str, Any]) -> dict[str, nn.Module]:
+        """With ``features = "load"`` also the elements at the load as image channels (:class:`.LoadMaps`)."""
+        maps = {"condition_maps": LoadMaps(self.condition_names.index("forcedist"), *self.design_shape[::-1])}
+        return {**super().surrogate_inputs(arch), **(maps if arch.get("features") == "load" else {})}
 
     def constraint_penalty(self, theta: Tensor, g: Tensor) -> Tensor:
         volfrac = g[:, self.condition_names.index("volfrac")]
