@@ -4,7 +4,7 @@
         [--scheduler tcp://HOST:PORT] [--epochs 30] [--max-iter 100] [--encoder-filter R]
         [--rounds 3] [--round-samples 600] [--true-steps 8] [--optimizer-sims 10]
         [--tune-from direct-learning] [--tune-epochs 4] [--tune-goals 2000] [--engibench-version 1]
-        [--pessimism K] [--surrogates 4] [--projection B0,B1] [--conservative ALPHA]
+        [--pessimism K] [--surrogates 4] [--projection B0,B1] [--conservative ALPHA] [--load-features]
 
 Every step keeps its result in DIR and a rerun resumes after the last finished one: the data
 (``amorsyn.data.generate``: sharded, resumable, on local processes or a Dask cluster given with
@@ -51,6 +51,13 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
   simulation per training and validation goal of every epoch, written in results.json), and
   polished like the others;
 * ``nearest-neighbour``: the final design of the run whose condition is nearest (scaled);
+* ``--load-features``: every network sees where EngiBench's load index really puts the load
+  (``amorsyn.adapters.engibench.beams2d_load``: its node, which the third digit of forcedist can
+  move into the beam, and its direction, which it can turn horizontal): ``features = "load"`` in
+  the architecture of every surrogate (the elements at the load as image channels beside the
+  design, the load's place and direction beside the conditions) and of every encoder and
+  direct-learning decoder (the load's place and direction beside the goal); nearest-neighbour
+  then measures distance in (volfrac, rmin, the load's column, row and direction);
 * ``engibench-optimizer``: ``optimize`` itself.
 
 Prints, per method: the median over conditions of its compliance / the optimizer's, its 90th
@@ -78,6 +85,7 @@ import numpy as np
 import torch
 
 import amorsyn.data as data
+from amorsyn.adapters.engibench.beams2d_load import load_key
 from amorsyn.adapters.engibench.problem import Beams2D, Beams2DV0
 from amorsyn.config import RefinementConfig
 from amorsyn.data.dataset import Dataset
@@ -196,10 +204,12 @@ def baseline_rows(
     config: TrainConfig,
     designs: dict[str, np.ndarray],
     seconds: dict[str, float],
+    key: Any = None,
 ) -> torch.nn.Module:
     """The EngiOpt kind of baselines on the optimizer's final designs, kept in ``out``:
-    direct-learning (4x the epochs, batches of 8) and nearest-neighbour; their designs for
-    ``goals`` go into ``designs``. Returns the direct-learning network."""
+    direct-learning (4x the epochs, batches of 8) and nearest-neighbour (matching conditions on
+    ``key``, by default the conditions themselves); their designs for ``goals`` go into
+    ``designs``. Returns the direct-learning network."""
     direct_config = config.replace(epochs=4 * config.epochs, batch_size=8)
     direct = network(
         out / "direct-learning",
@@ -213,7 +223,7 @@ def baseline_rows(
     )
     designs["nearest-neighbour"] = cached(
         out / "nearest-neighbour.npy",
-        lambda: nearest_neighbour_method(problem, final_train, rerank=False)(goals),
+        lambda: nearest_neighbour_method(problem, final_train, rerank=False, key=key)(goals),
         seconds=seconds,
         name="nearest-neighbour",
     )
@@ -313,7 +323,10 @@ def surrogate_route(
             s_ref, e_ref, reports = refine_with_true_simulations(
                 problem, surrogate, encoder, train, val, rounds, workers=args.workers, log=print
             )
-            for role, model, arch in (("surrogate", s_ref, {}), ("encoder", e_ref, encoder_config.architecture)):
+            for role, model, arch in (
+                ("surrogate", s_ref, config.architecture),
+                ("encoder", e_ref, encoder_config.architecture),
+            ):
                 save_model(
                     refined / role,
                     model,
@@ -391,6 +404,11 @@ def main() -> None:
     parser.add_argument(
         "--engibench-version", type=int, choices=(0, 1), default=1, help="EngiBench's Beams2D version (0: v0)"
     )
+    parser.add_argument(
+        "--load-features",
+        action="store_true",
+        help="every network sees the load's node and direction (features = load); nearest-neighbour matches them",
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
     stride = args.stride
@@ -434,7 +452,9 @@ def main() -> None:
     seconds: dict[str, float] = {}
     designs: dict[str, np.ndarray] = {}
 
-    config = TrainConfig(epochs=args.epochs, batch_size=32, lr=1e-3, lr_decay=0.95)
+    # the surrogates' and direct-learning's architecture; the encoders' adds to it
+    loaded = {"features": "load"} if args.load_features else {}
+    config = TrainConfig(epochs=args.epochs, batch_size=32, lr=1e-3, lr_decay=0.95, architecture=loaded)
     architecture: dict = {"filter_radius": args.encoder_filter} if args.encoder_filter else {}
     if args.budgeted:
         architecture = {"budget": "volfrac", "filter_by": "rmin"}
@@ -445,7 +465,7 @@ def main() -> None:
             parser.error(f"--projection: two numbers B0,B1 (got {args.projection!r})")
         if len(architecture["projection_beta"]) != 2:
             parser.error(f"--projection: two numbers B0,B1 (got {args.projection!r})")
-    encoder_config = config.replace(architecture=architecture) if architecture else config
+    encoder_config = config.replace(architecture={**architecture, **loaded})
     sims: dict[str, float] = {}
     surrogate, starts, best = None, {}, None
     through: dict[str, torch.nn.Module] = {}  # row -> the surrogate its designs were made through
@@ -453,7 +473,13 @@ def main() -> None:
         surrogate, starts, best = surrogate_route(
             args, problem, train, val, goals, config, encoder_config, designs, seconds, through
         )
-    direct = baseline_rows(problem, out, final_train, final_designs(val, shard_size), goals, config, designs, seconds)
+    key = None
+    if args.load_features:
+        nely, nelx = problem.design_shape
+        at = problem.condition_names.index("forcedist")
+        key = lambda g: load_key(problem.goal_key(g), at, nelx, nely)  # noqa: E731
+    finals_val = final_designs(val, shard_size)
+    direct = baseline_rows(problem, out, final_train, finals_val, goals, config, designs, seconds, key)
     # true-gradient tuning: each network named in --tune-from, fine-tuned through the adjoint compliance
     starts["direct-learning"] = direct
     tune_config = TrainConfig(epochs=args.tune_epochs, batch_size=16, lr=args.tune_lr, lr_decay=args.tune_lr_decay)
@@ -467,7 +493,7 @@ def main() -> None:
         def tune(ck: Path, start=starts[base]):
             return tune_through_true_gradients(problem, start, tune_train, tune_val, tune_config, checkpoint=ck)
 
-        arch = {} if base == "direct-learning" else encoder_config.architecture  # the start's network
+        arch = config.architecture if base == "direct-learning" else encoder_config.architecture  # the start's
         tuned = network(out / name, tune, problem, "encoder", tune_config.replace(architecture=arch))
         designs[name] = cached(
             out / f"{name}.npy", lambda tuned=tuned: network_method(tuned)(goals), seconds=seconds, name=name
@@ -576,6 +602,8 @@ def main() -> None:
         "conservative": args.conservative,
         "surrogates": args.surrogates if args.pessimism else 1,
         "encoder_architecture": encoder_config.architecture,
+        "surrogate_architecture": config.architecture,
+        "load_features": args.load_features,
         "tune_goals": args.tune_goals,
         "tune_epochs": args.tune_epochs,
         # one true simulation per training and per validation goal of every tuning epoch
