@@ -140,7 +140,7 @@ class ConvDecoder(nn.Module):
         super().__init__()
         self.features = features
         if features is not None:
-            goal_dim = _declared(features, "out_dim")
+            goal_dim = int(features.out_dim)
             if goals is not None:
                 with torch.no_grad():
                     goals = features(torch.as_tensor(np.asarray(goals), dtype=torch.float32)).numpy()
