@@ -90,7 +90,8 @@ def _fmt(x: float) -> str:
 
 def _surrogate_facts(run: Path | None, row: str) -> dict:
     """What the surrogate-route run says of its row: seconds per design, exploitation ratio, and
-    the true simulations its data cost (every optimizer step of its runs)."""
+    the true simulations its training cost (every optimizer step of its runs, and for the
+    refined row every design its refinement rounds simulated)."""
     if run is None:
         return {}
     facts: dict = {}
@@ -101,7 +102,10 @@ def _surrogate_facts(run: Path | None, row: str) -> dict:
     if results.is_file():
         r = json.loads(results.read_text())
         facts["exploitation_ratio"] = r["methods"].get(row, {}).get("exploitation", {}).get("ratio")
-        facts["training_simulations"] = r["meta"].get("data_simulations_at_most")
+        meta = r["meta"]
+        facts["training_simulations"] = meta.get("data_simulations_at_most")
+        if row == "encoder-refined" and facts["training_simulations"] is not None:
+            facts["training_simulations"] += int(meta.get("rounds", 0)) * int(meta.get("round_samples", 0))
     return facts
 
 
