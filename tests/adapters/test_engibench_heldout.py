@@ -72,3 +72,16 @@ def test_the_shipped_model_makes_the_files_amortized_designs(heldout, tmp_path):
     np.testing.assert_allclose(designs, heldout["amortized"][:6], atol=1e-5)
     volfrac = heldout["conditions"][:6, 0]
     assert np.all(np.abs(designs.reshape(6, -1).mean(1) - volfrac) < 1e-4)  # the volume, exactly
+
+
+def test_goals_outside_the_draw_get_a_warning_and_their_designs(tmp_path, capsys):
+    goals, out = tmp_path / "G.npy", tmp_path / "D.npy"
+    np.save(
+        goals, np.array([[0.3, 2.0, 0.5, 1.0], [0.9, 2.0, 0.5, 0.0]])
+    )  # overhang 1 is fine; volfrac 0.9 is not drawn
+    code = main(
+        ["synthesize", "engibench:beams2d", "--model", "engibench-beams2d", "--goals", str(goals), "--out", str(out)]
+    )
+    assert code in (0, None) and np.load(out).shape == (2, 50, 100)
+    err = capsys.readouterr().err
+    assert "warning: 1 of 2 goals lie outside the conditions engibench:beams2d draws (first: row 1: volfrac 0.9" in err

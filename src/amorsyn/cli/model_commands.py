@@ -267,6 +267,7 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
     from ..data.files import atomic_save_npy, check_writable
     from ..fit.candidates import CandidateEncoder, ranked_candidates, refine_candidates
     from ..fit.optimize import clip_to_design_space
+    from ..problem.protocols import Conditioned, conditions_outside_draw
     from ..store.checkpoints import load_model
     from ..store.shipped import resolve_model
 
@@ -279,6 +280,9 @@ def cmd_synthesize(args: argparse.Namespace) -> int:
     args.model = str(model_path.parent if model_path.name == "model.pt" else model_path)
     model, problem, meta = load_model(model_path, problem, role=("encoder", "direct-learning"))
     goals = problem.check_goals(load_npy(Path(args.goals), "goals"))
+    if isinstance(problem, Conditioned) and (note := conditions_outside_draw(problem, problem.conditions(goals))):
+        # EngiBench accepts them, but the network never saw such goals: say so, do not refuse
+        print(f"warning: {note}; their designs are extrapolations, which --verify judges", file=sys.stderr)
     if args.verify:
         return verified_synthesis(args, problem, model, goals, model_path)
     for flag in ("budget_sims", "budget_seconds", "rungs", "tolerance"):

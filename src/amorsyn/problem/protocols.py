@@ -123,6 +123,37 @@ def check_conditions(problem: Any, conditions: np.ndarray | None, what: str = "g
 
 
 @runtime_checkable
+class DrawnConditions(Protocol):
+    """A conditioned problem that says where it draws its conditions: ``ranges`` ``(condition_dim,
+    2)``, low and high of each of ``condition_names``. A network trained on those draws
+    extrapolates outside them, which :func:`conditions_outside_draw` names. Columns the problem
+    lists as 0/1 ``flags`` (if it has that attribute) are not held to their range."""
+
+    condition_names: list[str]
+    ranges: np.ndarray
+
+
+def conditions_outside_draw(problem: Any, conditions: np.ndarray, what: str = "goals") -> str:
+    """'' or a one-line note of the rows of ``conditions`` outside the ranges the problem draws
+    its conditions from (:class:`DrawnConditions`), naming the first."""
+    if not isinstance(problem, DrawnConditions) or not len(conditions):
+        return ""
+    c, ranges = np.asarray(conditions, dtype=np.float64), np.asarray(problem.ranges, dtype=np.float64)
+    outside = (c < ranges[:, 0] - 1e-12) | (c > ranges[:, 1] + 1e-12)
+    outside[:, np.asarray(getattr(problem, "flags", [False] * c.shape[1]), dtype=bool)] = False
+    rows = np.flatnonzero(outside.any(axis=1))
+    if not len(rows):
+        return ""
+    i = int(rows[0])
+    j = int(np.argmax(outside[i]))
+    low, high = ranges[j]
+    return (
+        f"{len(rows)} of {len(c)} {what} lie outside the conditions {problem.name} draws "
+        f"(first: row {i}: {problem.condition_names[j]} {c[i, j]:g}, drawn in {low:g}-{high:g})"
+    )
+
+
+@runtime_checkable
 class SimulatedSamples(Protocol):
     """A problem whose data come with their true realizations (an optimizer's history: many designs
     and objectives per condition): ``simulated_samples(n, rng)`` gives ``n`` rows of (theta, u,
