@@ -129,6 +129,7 @@ class DrawnConditions(Protocol):
     extrapolates outside them, which :func:`conditions_outside_draw` names. Columns the problem
     lists as 0/1 ``flags`` (if it has that attribute) are not held to their range."""
 
+    name: str
     condition_names: list[str]
     ranges: np.ndarray
 
