@@ -125,6 +125,7 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
             "seconds_per_condition": opt_seconds,
             "simulations_per_condition": opt_sims,
             "violation_rate": float(optimizer["violates"].mean()),
+            "checkerboard_index": checkerboard_index(ref["final"]),
         },
         "training": info,
     }
@@ -138,6 +139,7 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
             "route": "exact-gradient",
             **ratio_stats(exact["compliance"], c_opt),
             "violation_rate": float(exact["violates"].mean()),
+            "checkerboard_index": checkerboard_index(zero["designs"]),
             "seconds": zero["seconds"],
             "training_simulations": info["training_simulations"],
             "training_seconds": info["seconds"],
@@ -152,6 +154,7 @@ def report(problem, args, budgets, test_c, val_c, ref, val_ref, zero, val_zero, 
                 "route": "surrogate",
                 **ratio_stats(s["compliance"], c_opt),
                 "violation_rate": float(s["violates"].mean()),
+                "checkerboard_index": checkerboard_index(surrogate),
                 "seconds": facts.get("seconds", float("nan")),
                 "training_simulations": facts.get("training_simulations"),
                 "exploitation_ratio": facts.get("exploitation_ratio"),
@@ -261,12 +264,14 @@ def markdown(results: dict, budgets: list[int]) -> str:
         f"{results['conditions']} held-out conditions ({results['degenerate_conditions']} with the load on a "
         "fixed degree of freedom, where every compliance is 0, left out of the ratios); the optimizer: "
         f"{_fmt(results['optimizer']['seconds_per_condition'])} s and "
-        f"{_fmt(results['optimizer']['simulations_per_condition'])} simulations per condition.",
+        f"{_fmt(results['optimizer']['simulations_per_condition'])} simulations per condition, its designs' "
+        f"checkerboard index {results['optimizer']['checkerboard_index']:.4f} (1 for a 0/1 checkerboard, 0 for a "
+        "design linear across every 2 x 2 window of pixels).",
         "",
         "| method | route | compliance / optimizer's (median) | 90th percentile | violation rate | "
         "true simulations per query | training simulations | s per design | speed-up | break-even queries "
-        "(time) | exploitation ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "(time) | exploitation ratio | checkerboard index |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results["zero_simulations"]:
         ratio = r.get("exploitation_ratio")
@@ -275,7 +280,8 @@ def markdown(results: dict, budgets: list[int]) -> str:
             f"{r['violation_rate']:.3f} | 0 | "
             f"{r.get('training_simulations') or 'n/a'} | {r['seconds']:.2g} | {r['speed_up']:,.0f}x | "
             f"{_fmt(r.get('break_even_queries', float('nan')))} | "
-            f"{'' if ratio is None else _fmt(ratio) + (' (over 2: exploits its surrogate)' if ratio > 2 else '')} |"
+            f"{'' if ratio is None else _fmt(ratio) + (' (over 2: exploits its surrogate)' if ratio > 2 else '')} | "
+            f"{r['checkerboard_index']:.4f} |"
         )
     lines += [
         "",
