@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from amorsyn.nn.convnets import ConvDecoder, ConvSurrogate, GoalFeatures
+from amorsyn.nn.convnets import ConditionMaps, ConvDecoder, ConvSurrogate, GoalFeatures
 
 torch.set_num_threads(1)
 SHAPE = (10, 20)
@@ -84,7 +84,7 @@ def test_surrogate_fits_a_known_functional_of_the_image():
     assert float(error) < 0.1
 
 
-class _Window(torch.nn.Module):
+class _Window(ConditionMaps):
     """A known image of the condition: 1 on the 4 x 4 window whose left column the condition names."""
 
     out_channels = 1

@@ -25,11 +25,6 @@ def _conv_stack(channels: Sequence[int], in_channels: int = 1) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
-def _declared(module: nn.Module, attribute: str) -> int:
-    """A size a module passed in declares as an attribute (its ``out_dim``, its ``out_channels``)."""
-    return int(getattr(module, attribute))
-
-
 def _halved(size: int, times: int) -> int:
     for _ in range(times):
         size = math.ceil(size / 2)
@@ -41,6 +36,13 @@ class GoalFeatures(nn.Module):
     the goals themselves (a problem's own quantities, computed exactly rather than learned)."""
 
     out_dim: int
+
+
+class ConditionMaps(nn.Module):
+    """A known function of the conditions as images, ``(n, k) -> (n, out_channels, H, W)``, that a
+    surrogate reads beside the design (where a load acts, say)."""
+
+    out_channels: int
 
 
 class ConvSurrogate(nn.Module):
@@ -68,15 +70,15 @@ class ConvSurrogate(nn.Module):
         theta: np.ndarray | None = None,
         conditions: np.ndarray | None = None,
         u: np.ndarray | None = None,
-        condition_maps: nn.Module | None = None,
-        condition_features: nn.Module | None = None,
+        condition_maps: ConditionMaps | None = None,
+        condition_features: GoalFeatures | None = None,
     ):
         super().__init__()
         if (condition_maps is not None or condition_features is not None) and not condition_dim:
             raise ValueError("condition_maps and condition_features need conditions (condition_dim > 0)")
         height, width = design_shape
         self.condition_maps, self.condition_features = condition_maps, condition_features
-        read = _declared(condition_features, "out_dim") if condition_features is not None else int(condition_dim)
+        read = int(condition_features.out_dim) if condition_features is not None else int(condition_dim)
         if condition_features is not None and conditions is not None:
             with torch.no_grad():
                 conditions = condition_features(torch.as_tensor(np.asarray(conditions), dtype=torch.float32)).numpy()
@@ -92,7 +94,7 @@ class ConvSurrogate(nn.Module):
         if u is not None:
             target = np.asarray(u, dtype=np.float64).reshape(len(u), -1)
             self.out.fit(np.log(target) if self.log_output else target)
-        in_channels = 1 + (0 if condition_maps is None else _declared(condition_maps, "out_channels"))
+        in_channels = 1 + (0 if condition_maps is None else int(condition_maps.out_channels))
         self.features = _conv_stack(channels, in_channels)
         n_features = channels[-1] * _halved(height, len(channels)) * _halved(width, len(channels))
         self.head = mlp(n_features + self.condition_read, flat_size(out_shape), hidden, activation=nn.GELU)

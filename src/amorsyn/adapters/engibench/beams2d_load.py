@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from torch import Tensor, nn
+from torch import Tensor
 
-from ...nn.convnets import GoalFeatures
+from ...nn.convnets import ConditionMaps, GoalFeatures
 
 
 def load_dof(forcedist: np.ndarray | Tensor, nelx: int, nely: int) -> Tensor:
@@ -56,7 +56,7 @@ class LoadFeatures(GoalFeatures):
         return torch.cat([g, features], dim=1)
 
 
-class LoadMaps(nn.Module):
+class LoadMaps(ConditionMaps):
     """Conditions ``(n, k)`` -> images ``(n, 2, nely, nelx)`` of the elements touching the loaded
     node (the up to four whose corner it is: what a design must fill to carry the load), 1 there
     and 0 elsewhere, in channel 0 for a vertical load and channel 1 for a horizontal one: a
