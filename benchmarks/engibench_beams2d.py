@@ -230,9 +230,9 @@ def baseline_rows(
     return direct
 
 
-def surrogate_route(
-    args: argparse.Namespace,
-    problem: Beams2D,
+def paper_networks(
+    problem: Any,
+    out: Path,
     train: Dataset,
     val: Dataset,
     goals: np.ndarray,
@@ -240,13 +240,9 @@ def surrogate_route(
     encoder_config: TrainConfig,
     designs: dict[str, np.ndarray],
     seconds: dict[str, float],
-    through: dict[str, torch.nn.Module],
-) -> tuple[torch.nn.Module, dict[str, torch.nn.Module], str]:
-    """The paper's route: the surrogate, the encoder through it and its refinement rounds, each
-    network kept in ``args.out``; their designs for ``goals`` go into ``designs``, and the surrogate
-    each row's designs were made through into ``through``. Returns the (refined) surrogate, the
-    networks by name and the name of the last encoder."""
-    out = args.out
+) -> tuple[torch.nn.Module, torch.nn.Module]:
+    """The paper's pair, kept in ``out``: the surrogate fitted on the data and the encoder trained
+    through it; the encoder's designs for ``goals`` go into ``designs`` as ``encoder``."""
     surrogate = network(
         out / "surrogate",
         lambda ck: fit_surrogate(problem, train, val, config, checkpoint=ck),
@@ -264,6 +260,27 @@ def surrogate_route(
     designs["encoder"] = cached(
         out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
     )
+    return surrogate, encoder
+
+
+def surrogate_route(
+    args: argparse.Namespace,
+    problem: Beams2D,
+    train: Dataset,
+    val: Dataset,
+    goals: np.ndarray,
+    config: TrainConfig,
+    encoder_config: TrainConfig,
+    designs: dict[str, np.ndarray],
+    seconds: dict[str, float],
+    through: dict[str, torch.nn.Module],
+) -> tuple[torch.nn.Module, dict[str, torch.nn.Module], str]:
+    """The paper's route: the surrogate, the encoder through it and its refinement rounds, each
+    network kept in ``args.out``; their designs for ``goals`` go into ``designs``, and the surrogate
+    each row's designs were made through into ``through``. Returns the (refined) surrogate, the
+    networks by name and the name of the last encoder."""
+    out = args.out
+    surrogate, encoder = paper_networks(problem, out, train, val, goals, config, encoder_config, designs, seconds)
     through["encoder"] = surrogate
     if args.conservative:
         name = f"encoder-conservative{args.conservative:g}"

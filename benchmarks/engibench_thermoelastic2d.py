@@ -46,13 +46,18 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from engibench_beams2d import HELD_OUT_SEED, baseline_rows, cached, counted_cached, final_designs, network
+from engibench_beams2d import (
+    HELD_OUT_SEED,
+    baseline_rows,
+    counted_cached,
+    final_designs,
+    paper_networks,
+)
 
 import amorsyn.data as data
 from amorsyn.adapters.engibench.thermoelastic2d import ThermoElastic2D
 from amorsyn.data.files import atomic_write_bytes, atomic_write_text
-from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
-from amorsyn.judge.evaluation import network_method
+from amorsyn.fit.train import TrainConfig
 from amorsyn.judge.exploitation import describe, exploitation
 
 STRIDE = 5
@@ -143,23 +148,7 @@ def main() -> None:
     designs: dict[str, np.ndarray] = {}
 
     config = TrainConfig(epochs=args.epochs, batch_size=32, lr=1e-3, lr_decay=0.95)
-    surrogate = network(
-        out / "surrogate",
-        lambda ck: fit_surrogate(problem, train, val, config, checkpoint=ck),
-        problem,
-        "surrogate",
-        config,
-    )
-    encoder = network(
-        out / "encoder",
-        lambda ck: fit_encoder(problem, surrogate, train, val, config, checkpoint=ck),
-        problem,
-        "encoder",
-        config,
-    )
-    designs["encoder"] = cached(
-        out / "encoder.npy", lambda: network_method(encoder)(goals), seconds=seconds, name="encoder"
-    )
+    surrogate, _ = paper_networks(problem, out, train, val, goals, config, config, designs, seconds)
     baseline_rows(problem, out, final_train, final_val, goals, config, designs, seconds)
     k = args.optimizer_sims
     if k:
