@@ -2,7 +2,8 @@
 
     python benchmarks/engibench_anytime.py --out DIR [--test 200] [--validation 50]
         [--epochs 40] [--goals-per-epoch 2048] [--batch 16] [--lr 1e-3] [--lr-decay 0.93]
-        [--arch budget+filter+load|budget+filter|budget+load|budget|penalty] [--budgets 2,4,6,10,20,40] [--engiopt 1]
+        [--arch budget+filter+load|budget+filter|budget+load|budget|penalty]
+        [--budgets 2,4,6,10,20,40] [--engiopt 1]
         [--surrogate-run DIR2] [--surrogate-rows encoder,encoder-pessimistic3,encoder-refined]
         [--steps reference,train,validate,zero,anytime,engiopt,report,ship,export] [--export-to DIR3]
 
@@ -18,8 +19,8 @@ the updates and the warm-started runs in chunks of conditions, the training from
 * ``train``: the exact-gradient route's network: a convolutional decoder goal -> raw densities
   whose filtered densities (radius rmin) hold the volume fraction exactly
   (``amorsyn.nn.budget.BudgetedDecoder``), reading the goal beside the node and direction of
-  EngiBench's load (``amorsyn.adapters.engibench.beams2d_load``), trained through the compliance's adjoint on freshly
-  drawn conditions; every solve counted. ``--arch`` picks the ablations' networks, ``validate``
+  EngiBench's load (``amorsyn.adapters.engibench.beams2d_load``), trained through the
+  compliance's adjoint on freshly drawn conditions; every solve counted. ``--arch`` picks the ablations' networks, ``validate``
   judges one on the validation conditions alone.
 * ``zero``: its designs for every held-out condition in one timed batch.
 * ``anytime``: from its raw densities blended with the optimizer's uniform start,
