@@ -20,8 +20,8 @@ the updates and the warm-started runs in chunks of conditions, the training from
   whose filtered densities (radius rmin) hold the volume fraction exactly
   (``amorsyn.nn.budget.BudgetedDecoder``), reading the goal beside the node and direction of
   EngiBench's load (``amorsyn.adapters.engibench.beams2d_load``), trained through the
-  compliance's adjoint on freshly drawn conditions; every solve counted. ``--arch`` picks the ablations' networks, ``validate``
-  judges one on the validation conditions alone.
+  compliance's adjoint on freshly drawn conditions; every solve counted. ``--arch`` picks the
+  ablations' networks, ``validate`` judges one on the validation conditions alone.
 * ``zero``: its designs for every held-out condition in one timed batch.
 * ``anytime``: from its raw densities blended with the optimizer's uniform start,
   ``(1 - alpha) x_net + alpha volfrac``, K iterations of the optimizer's own update
