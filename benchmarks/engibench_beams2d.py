@@ -5,6 +5,7 @@
         [--rounds 3] [--round-samples 600] [--true-steps 8] [--optimizer-sims 10]
         [--tune-from direct-learning] [--tune-epochs 4] [--tune-goals 2000] [--engibench-version 1]
         [--pessimism K] [--surrogates 4] [--projection B0,B1] [--conservative ALPHA] [--load-features]
+        [--latent K] [--latent-trust T]
 
 Every step keeps its result in DIR and a rerun resumes after the last finished one: the data
 (``amorsyn.data.generate``: sharded, resumable, on local processes or a Dask cluster given with
@@ -32,6 +33,10 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 * ``--projection B0,B1``: every encoder of the surrogate route density-filtered with radius
   ``--encoder-filter`` and Heaviside-projected, its sharpness growing from B0 to B1 over its epochs
   (``amorsyn.nn.projection``);
+* ``--latent K`` (with ``--budgeted``): every encoder of the surrogate route outputs ``K``
+  coordinates of the data's first ``K`` principal directions, each within ``--latent-trust``
+  spreads of the data, instead of every density (``architecture.latent``;
+  :class:`amorsyn.nn.latent.LatentDecoder`), then budgeted and filtered as before;
 * ``encoder-refined``: after ``--rounds`` refinement rounds, each simulating the encoder's designs
   for ``--round-samples`` freshly drawn conditions (never the held-out ones) into the surrogate's
   data and fine-tuning both networks;
@@ -400,6 +405,10 @@ def main() -> None:
         action="store_true",
         help="the surrogate route's encoders output filtered densities (radius rmin) at exactly the volume fraction",
     )
+    parser.add_argument(
+        "--latent", type=int, default=0, help="K: the surrogate route's encoders output K principal coordinates"
+    )
+    parser.add_argument("--latent-trust", type=float, default=3.0, help="spreads of the data --latent may go")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--round-samples", type=int, default=600)
     parser.add_argument("--true-steps", type=int, default=8, help="L-BFGS-B iterations of the true-opt rows")
@@ -475,6 +484,10 @@ def main() -> None:
     architecture: dict = {"filter_radius": args.encoder_filter} if args.encoder_filter else {}
     if args.budgeted:
         architecture = {"budget": "volfrac", "filter_by": "rmin"}
+    if args.latent:
+        if not args.budgeted:
+            parser.error("--latent needs --budgeted (a latent design is thresholded by its volume budget)")
+        architecture.update(latent=args.latent, latent_trust=args.latent_trust)
     if args.projection:
         try:
             architecture["projection_beta"] = [float(b) for b in args.projection.split(",")]

@@ -9,7 +9,8 @@ import torch
 
 from amorsyn.fit.optimize import direct_optimize, direct_optimize_batched
 from amorsyn.fit.train import TrainConfig, fit_encoder, fit_surrogate
-from amorsyn.nn.latent import LatentOutput, PCADesignSpace
+from amorsyn.nn.budget import BudgetedDecoder
+from amorsyn.nn.latent import LatentDecoder, LatentOutput, PCADesignSpace
 from amorsyn.nn.nets import predict
 from amorsyn.store.checkpoints import load_model, save_model
 from latent_toys import MEAN, LatentSheet, Sheet, plane_coordinates
@@ -153,3 +154,41 @@ def test_per_goal_optimization_runs_in_the_latent_space_through_reparameterized(
     cost = {name: ((problem.simulate(r.theta) - goals) ** 2).sum(1) for name, r in results.items()}
     print(f"true cost per goal {cost}")
     assert np.all(cost["latent"] < cost["sheet"])
+
+
+def _decoder(trust=2.0, sharpness=5.0, seed=0):
+    designs, _, _ = on_subspace(40, (4, 6), 3, seed=seed)
+    torch.manual_seed(seed)
+    space = PCADesignSpace.fit(designs, k=3, dtype=torch.float64)
+    goals = np.random.default_rng(seed).uniform(size=(40, 2))
+    return LatentDecoder(2, space, (16,), goals=goals, trust=trust, sharpness=sharpness).double(), space
+
+
+def test_latent_decoder_stays_within_its_trust_of_the_data_and_scales_its_logits():
+    decoder, space = _decoder(trust=2.0, sharpness=5.0)
+    g = torch.as_tensor(np.random.default_rng(1).normal(scale=1e3, size=(64, 2)))  # far outside the goals
+    with torch.no_grad():
+        z = decoder.latent(g)
+        logits = decoder.logits(g)
+    spread = space.explained_variance.sqrt()
+    assert bool((z.abs() <= 2.0 * spread * (1 + 1e-12)).all())
+    assert float(z.abs().max() / (2.0 * spread.max())) > 0.9  # the bound is reached, not merely obeyed
+    torch.testing.assert_close(logits, 5.0 * (space.decode(z) - 0.5))
+    torch.testing.assert_close(decoder(g), torch.sigmoid(logits))
+    with pytest.raises(ValueError, match="trust and sharpness must be positive"):
+        LatentDecoder(2, space, (16,), trust=0.0)
+
+
+def test_latent_decoder_gradient_and_budget():
+    decoder, _ = _decoder()
+    g = torch.as_tensor(np.random.default_rng(2).uniform(size=(3, 2)))
+    params = dict(decoder.named_parameters())
+    name = next(iter(params))  # the first layer's weights: the gradient crosses every layer after it
+
+    def logits(w):
+        return torch.func.functional_call(decoder, {**params, name: w}, (g,))
+
+    assert torch.autograd.gradcheck(logits, (params[name].detach().clone().requires_grad_(),))
+    budget = torch.tensor([0.2, 0.5, 0.7], dtype=torch.float64)
+    designs = BudgetedDecoder(decoder, 0)(torch.cat([budget[:, None], g[:, 1:]], dim=1))
+    torch.testing.assert_close(designs.flatten(1).mean(1), budget)

@@ -1,7 +1,9 @@
 """Beams2D's exact-gradient route, checked against EngiBench itself: the kept-pattern solver's
 compliance, the cone filter against EngiBench's filter matrix, the optimizer's update continued
 from raw densities against ``optimize``, and the budgeted encoder (its exact volume, its
-checkpoint; the budget's own tests are in tests/test_budget.py)."""
+checkpoint, and in a latent design space; the budget's own tests are in tests/test_budget.py)."""
+
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -14,6 +16,7 @@ from amorsyn.adapters.engibench.beams2d_solver import solver  # noqa: E402
 from amorsyn.adapters.engibench.problem import Beams2D  # noqa: E402
 from amorsyn.errors import ProblemError  # noqa: E402
 from amorsyn.nn.budget import BudgetedDecoder, cone_filter  # noqa: E402
+from amorsyn.nn.latent import LatentDecoder  # noqa: E402
 from amorsyn.store.checkpoints import load_model, save_model  # noqa: E402
 
 torch.set_num_threads(1)
@@ -102,3 +105,30 @@ def test_budgeted_encoder_holds_the_volume_and_survives_its_checkpoint(beams, tm
         )
     with pytest.raises(ProblemError, match="budget must name a condition"):
         beams.make_encoder(None, budget="mass")
+
+
+def test_latent_budgeted_encoder_decodes_the_data_space_and_survives_its_checkpoint(beams, tmp_path):
+    rng = np.random.default_rng(0)
+    g = np.column_stack([rng.uniform(0.15, 0.5, 12), rng.uniform(1.5, 4, 12), rng.uniform(0, 1, 12), np.zeros(12)])
+    data = SimpleNamespace(theta=rng.uniform(size=(12, 50, 100)), g=g)
+    arch = {"budget": "volfrac", "filter_by": "rmin", "latent": 5, "features": "load"}
+    torch.manual_seed(0)
+    encoder = beams.make_encoder(data, **arch)
+    decoder = encoder.decoder
+    assert isinstance(decoder, LatentDecoder) and decoder.space.k == 5
+    x = torch.as_tensor(g, dtype=torch.float32)
+    with torch.no_grad():
+        designs = encoder(x).numpy()
+        centred = decoder.space.decode(decoder.latent(x)).reshape(12, -1) - decoder.space.mean
+    np.testing.assert_allclose(designs.reshape(12, -1).mean(1), g[:, 0], atol=1e-5)
+    # what the decoder thresholds lies in the span of the data's first five directions
+    basis = decoder.space.components
+    torch.testing.assert_close(centred @ basis.T @ basis, centred, atol=1e-5, rtol=0)
+    save_model(tmp_path, encoder, problem=beams, role="encoder", train_config={}, architecture=arch)
+    loaded, _, _ = load_model(tmp_path / "model.pt", beams)
+    with torch.no_grad():
+        np.testing.assert_array_equal(loaded(x).numpy(), designs)
+    with pytest.raises(ProblemError, match="latent design space needs a budget"):
+        beams.make_encoder(data, latent=5)
+    with pytest.raises(ProblemError, match="whole number of directions"):
+        beams.make_encoder(data, budget="volfrac", latent=2.5)

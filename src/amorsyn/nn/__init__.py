@@ -8,7 +8,7 @@ from .._exports import lazy_exports
 
 if TYPE_CHECKING:
     from .convnets import ConvDecoder, ConvSurrogate, density_filter_kernel, density_filtered
-    from .latent import LatentOutput, PCADesignSpace, latent_mlp
+    from .latent import LatentDecoder, LatentOutput, PCADesignSpace, latent_mlp
     from .nets import (
         BoxOutput,
         ConditionedMLP,
@@ -44,6 +44,7 @@ __getattr__, __dir__ = lazy_exports(
         "FilteredProjection": "projection",
         "PCADesignSpace": "latent",
         "LatentOutput": "latent",
+        "LatentDecoder": "latent",
         "latent_mlp": "latent",
     },
 )
@@ -54,6 +55,7 @@ __all__ = [
     "ConvDecoder",
     "ConvSurrogate",
     "FilteredProjection",
+    "LatentDecoder",
     "LatentOutput",
     "PCADesignSpace",
     "Reshape",

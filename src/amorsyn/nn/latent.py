@@ -9,7 +9,9 @@ design it can give is the data's mean plus a combination of the data's own modes
 :class:`PCADesignSpace` is the affine map ``z (n, k) <-> theta (n, *design_shape)``, fitted once in
 float64 and kept as buffers, so a network holding it round-trips through checkpoints with no
 data. :class:`LatentOutput` is an encoder's output layer through it and :func:`latent_mlp` an MLP
-encoder ending in one. The decoded designs are not mapped into the problem's hard bounds (no
+encoder ending in one. :class:`LatentDecoder` gives image designs' logits from a bounded region
+of the space, for an output that thresholds them (a density budget,
+:class:`amorsyn.nn.budget.BudgetedDecoder`). The decoded designs are not mapped into the problem's hard bounds (no
 sigmoid, no clamp: either would bend the flat space, and a clamp stops gradients): evaluation clips
 every method's designs into the bounds before simulating them
 (:func:`amorsyn.fit.optimize.clip_to_design_space`), and a regularizer can keep training there.
@@ -184,4 +186,57 @@ def latent_mlp(
     return nn.Sequential(nn.Flatten(), inp, mlp(n_in, space.k, hidden, activation=activation), LatentOutput(space))
 
 
-__all__ = ["LatentOutput", "PCADesignSpace", "latent_mlp"]
+class LatentDecoder(nn.Module):
+    """Goals ``(n, d)`` -> logits ``(n, *design_shape)`` of designs in ``space``: an MLP from the
+    standardized goals (or their ``features``) to ``k`` coordinates held within ``trust`` spreads
+    of the data along each direction (``trust * tanh``), decoded, and scaled about ``level`` by
+    ``sharpness``: ``logits = sharpness * (decode(z) - level)``.
+
+    The bound keeps every design near the data, where a surrogate fitted on them can judge it: the
+    data's own designs lie within a few spreads, and a surrogate is trusted no further. ``forward``
+    is ``sigmoid(logits)``; a budgeted output shifts the logits before the sigmoid instead.
+    ``features``: a :class:`amorsyn.nn.convnets.GoalFeatures` the goals pass through first.
+    """
+
+    def __init__(
+        self,
+        goal_dim: int,
+        space: PCADesignSpace,
+        hidden: Sequence[int] = (256, 256),
+        *,
+        goals: np.ndarray | None = None,
+        features: nn.Module | None = None,
+        trust: float = 3.0,
+        sharpness: float = 12.0,
+        level: float = 0.5,
+        activation: type[nn.Module] = nn.GELU,
+    ):
+        super().__init__()
+        if trust <= 0 or sharpness <= 0:
+            raise ValueError(f"a latent decoder's trust and sharpness must be positive, got {trust} and {sharpness}")
+        self.space, self.features = space, features
+        self.trust, self.sharpness, self.level = float(trust), float(sharpness), float(level)
+        if features is not None:
+            goal_dim = int(getattr(features, "out_dim"))  # noqa: B009 (GoalFeatures declares it)
+            if goals is not None:
+                with torch.no_grad():
+                    goals = features(torch.as_tensor(np.asarray(goals), dtype=torch.float32)).numpy()
+        self.goal_in = Standardize((int(goal_dim),))
+        if goals is not None:
+            self.goal_in.fit(np.asarray(goals).reshape(len(goals), -1))
+        self.net = mlp(int(goal_dim), space.k, hidden, activation=activation)
+
+    def latent(self, g: Tensor) -> Tensor:
+        """The coordinates ``(n, k)`` of each goal's design, each within ``trust`` spreads."""
+        g = g.flatten(1) if self.features is None else self.features(g)
+        spread = self.space.explained_variance.sqrt().to(g.dtype)
+        return self.trust * torch.tanh(self.net(self.goal_in(g))) * spread
+
+    def logits(self, g: Tensor) -> Tensor:
+        return self.sharpness * (self.space.decode(self.latent(g)) - self.level)
+
+    def forward(self, g: Tensor) -> Tensor:
+        return torch.sigmoid(self.logits(g))
+
+
+__all__ = ["LatentDecoder", "LatentOutput", "PCADesignSpace", "latent_mlp"]

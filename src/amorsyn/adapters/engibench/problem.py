@@ -15,11 +15,7 @@ EngiBench's ``Problem`` has a design space, conditions, objectives, ``simulate(d
   reference method (``optimizer_designs``, which ``benchmarks/engibench_beams2d.py`` compares
   against; not a reproduce row, whose rows are timed by repeated calls).
 
-The networks are convolutional for a two-dimensional design (:mod:`amorsyn.nn.convnets`; with
-``architecture = {filter_radius = r, projection_beta = [b0, b1]}`` the decoder's designs are
-density-filtered and Heaviside-projected, :mod:`amorsyn.nn.projection`) and MLPs otherwise;
-``architecture = {factory = "module:function"}`` in a preset replaces either with the user's own
-(called as ``function(problem, data, **rest)``).
+The networks are built from a preset's ``architecture`` table by :mod:`.networks`.
 """
 
 from __future__ import annotations
@@ -35,14 +31,10 @@ from torch import Tensor, nn
 
 from ...config import Preset, load_presets
 from ...errors import ProblemError
-from ...nn.budget import BudgetedDecoder
-from ...nn.convnets import ConvDecoder, ConvSurrogate, GoalFeatures
-from ...nn.nets import BoxOutput, ConditionedMLP, standardized_mlp
-from ...nn.projection import FilteredProjection
+from ...nn.convnets import GoalFeatures
 from ...problem.base import AbstractProblem
-from ...problem.registry import resolve_reference
 from ...progress import progress as bar
-from . import beams2d_fem
+from . import beams2d_fem, networks
 from .beams2d_load import LoadFeatures, LoadMaps
 
 
@@ -321,62 +313,13 @@ class EngiBenchProblem(AbstractProblem):
         return np.asarray(self.conditions(np.asarray(g)), dtype=np.float64)
 
     # ---- models ---------------------------------------------------------------------------------
-    def _factory(self, architecture: dict[str, Any]) -> tuple[Any, dict[str, Any]]:
-        rest = dict(architecture)
-        ref = rest.pop("factory", None)
-        return (None if ref is None else resolve_reference(str(ref), ProblemError, "network factory")), rest
-
     def make_surrogate(self, data: Any | None = None, **architecture: Any) -> nn.Module:
-        factory, arch = self._factory(architecture)
-        if factory is not None:
-            return factory(self, data, **arch)
-        samples = {} if data is None else {"theta": data.theta, "conditions": self.conditions(data.g), "u": data.u}
-        if len(self.design_shape) == 2:
-            options: dict[str, Any] = {"channels": tuple(arch.get("channels", (16, 32, 64)))}
-            options.update(hidden=tuple(arch.get("hidden", (128,))), log_output=self.log_objective, **samples)
-            options.update(self.surrogate_inputs(arch))  # condition maps and features: none by default
-            return ConvSurrogate(self.design_shape, self.condition_dim, self.realization_shape, **options)
-        hidden = tuple(arch.get("hidden", (256, 256)))
-        return ConditionedMLP(self.design_shape, self.condition_dim, self.realization_shape, hidden, **samples)
+        user, arch = networks.factory(architecture)
+        return user(self, data, **arch) if user is not None else networks.surrogate(self, data, arch)
 
     def make_encoder(self, data: Any | None = None, **architecture: Any) -> nn.Module:
-        factory, arch = self._factory(architecture)
-        if factory is not None:
-            return factory(self, data, **arch)
-        low, high = self.design_bounds()
-        goals = None if data is None else data.g
-        if len(self.design_shape) == 2 and "budget" in arch:
-            return self._budgeted_encoder(goals, arch)
-        if len(self.design_shape) == 2:
-            radius, projection = float(arch.get("filter_radius", 0.0)), arch.get("projection_beta")
-            decoder = self._conv_decoder(
-                goals,
-                arch,
-                initial_design=None if data is None else float(np.mean(data.theta)),
-                filter_radius=0.0 if projection else radius,
-            )
-            if not projection:
-                return decoder
-            # the filter, then a Heaviside projection sharpened from beta_start to beta_end over the epochs
-            beta_start, beta_end = (float(b) for b in projection)
-            return FilteredProjection(decoder, low, high, radius=radius, beta_start=beta_start, beta_end=beta_end)
-        hidden = tuple(arch.get("hidden", (256, 256)))
-        return standardized_mlp(self.goal_shape, self.design_shape, hidden, x=goals, output=BoxOutput(low, high))
-
-    def _conv_decoder(self, goals: np.ndarray | None, arch: dict[str, Any], **options: Any) -> ConvDecoder:
-        low, high = self.design_bounds()
-        channels, hidden = tuple(arch.get("channels", (64, 32, 16))), tuple(arch.get("hidden", (128,)))
-        return ConvDecoder(
-            self.goal_shape[0],
-            self.design_shape,
-            low,
-            high,
-            channels=channels,
-            hidden=hidden,
-            goals=goals,
-            features=self.goal_features(arch.get("features")),
-            **options,
-        )
+        user, arch = networks.factory(architecture)
+        return user(self, data, **arch) if user is not None else networks.encoder(self, data, arch)
 
     def goal_features(self, name: str | None) -> GoalFeatures | None:
         """The decoder's known function of the conditions named by ``architecture.features``
@@ -389,24 +332,6 @@ class EngiBenchProblem(AbstractProblem):
         """A surrogate's ``condition_features`` (:class:`ConvSurrogate`): the goal features ``arch`` names."""
         features = self.goal_features(arch.get("features"))
         return {} if features is None else {"condition_features": features}
-
-    def _budgeted_encoder(self, goals: np.ndarray | None, arch: dict[str, Any]) -> nn.Module:
-        """``budget``: the condition the designs' mean must equal (a volume fraction), exactly;
-        ``filter_by``: the condition that is the density filter's radius, or ``filter_radius``."""
-        low, high = self.design_bounds()
-        if np.any(low != 0) or np.any(high != 1):
-            raise ProblemError(f"{self.name}: a budgeted encoder needs densities in [0, 1]")
-        names = self.condition_names
-        for key in ("budget", "filter_by"):
-            if key in arch and arch[key] not in names:
-                raise ProblemError(f"{self.name}: {key} must name a condition ({', '.join(names)}), got {arch[key]!r}")
-        by = arch.get("filter_by")
-        return BudgetedDecoder(
-            self._conv_decoder(goals, arch),
-            names.index(arch["budget"]),
-            radius_index=None if by is None else names.index(by),
-            radius=float(arch.get("filter_radius", 0.0)),
-        )
 
     def draw(self, ax: Any, theta: np.ndarray, u: np.ndarray, g: np.ndarray, **style: Any) -> None:
         """The design as an image, its objective and conditions in the title."""
