@@ -368,7 +368,7 @@ def surrogate_route(
     return surrogate, {"encoder": encoder_base, "encoder-refined": encoder}, best
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--runs", type=int, default=120)
@@ -435,7 +435,7 @@ def main() -> None:
         action="store_true",
         help="every network sees the load's node and direction (features = load); nearest-neighbour matches them",
     )
-    args = parser.parse_args()
+    args = parser.parse_args(argv)
     torch.set_num_threads(1)
     stride = args.stride
     problem = (Beams2D if args.engibench_version == 1 else Beams2DV0)(max_iter=args.max_iter, history_stride=stride)

@@ -1,0 +1,56 @@
+"""benchmarks/engibench_beams2d.py with the surrogate route in a latent design space, and
+benchmarks/engibench_latent_reach.py on its data, at toy size: the encoders are built in the
+space, survive their refinement round and checkpoints, and the reach is judged."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("engibench.problems.beams2d.v1")
+
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+
+
+def _bench(name):
+    sys.path.insert(0, str(BENCHMARKS))
+    try:
+        return __import__(name)
+    finally:
+        sys.path.remove(str(BENCHMARKS))
+
+
+def test_latent_surrogate_route_at_toy_size(tmp_path, capsys):
+    from amorsyn.nn.latent import LatentDecoder
+    from amorsyn.store.checkpoints import load_model
+
+    args = ["--out", str(tmp_path), "--runs", "4", "--test", "2", "--epochs", "1", "--max-iter", "4"]
+    args += ["--rounds", "1", "--round-samples", "4", "--budgeted", "--load-features", "--latent", "3"]
+    args += ["--corrections", "0", "--true-steps", "0", "--optimizer-sims", "0", "--tune-epochs", "0"]
+    bench = _bench("engibench_beams2d")
+    bench.main(args)
+    results = json.loads((tmp_path / "results.json").read_text())
+    meta = results["meta"]
+    assert meta["encoder_architecture"]["latent"] == 3
+    for path in ("encoder", "refined/encoder"):
+        encoder = load_model(tmp_path / path / "model.pt")[0]
+        assert isinstance(encoder.decoder, LatentDecoder) and encoder.decoder.space.k == 3
+    refined = np.load(tmp_path / "encoder-refined.npy")
+    assert refined.shape == (2, 50, 100) and np.all((refined >= 0) & (refined <= 1))
+
+    heldout = tmp_path / "heldout.npz"
+    assert results["methods"]["encoder-refined"]["violation_rate"] == 0.0  # the budget holds the volume
+    from amorsyn.adapters.engibench.problem import Beams2D
+
+    conditions = bench.held_out_conditions(Beams2D(), 2)  # those the run's optimizer designs are for
+    np.savez_compressed(heldout, conditions=conditions, optimizer=np.load(tmp_path / "optimizer.npy"))
+    capsys.readouterr()
+    _bench("engibench_latent_reach").main(["--run", str(tmp_path), "--heldout", str(heldout), "--k", "2,3"])
+    rows = [
+        line for line in capsys.readouterr().out.splitlines() if line.startswith("| 2 |") or line.startswith("| 3 |")
+    ]
+    assert len(rows) == 2
+    explained = [float(r.split("|")[2]) for r in rows]
+    assert 0 < explained[0] <= explained[1] <= 1  # more directions explain more
