@@ -1,6 +1,7 @@
 """benchmarks/engibench_beams2d.py with the surrogate route in a latent design space, and
-benchmarks/engibench_latent_reach.py on its data, at toy size: the encoders are built in the
-space, survive their refinement round and checkpoints, and the reach is judged."""
+benchmarks/engibench_latent_reach.py and engibench_surrogate_drift.py on it, at toy size: the
+encoders are built in the space, survive their refinement round and checkpoints, the reach is
+judged and both surrogates' errors on the validation split are printed."""
 
 import json
 import sys
@@ -54,3 +55,10 @@ def test_latent_surrogate_route_at_toy_size(tmp_path, capsys):
     assert len(rows) == 2
     explained = [float(r.split("|")[2]) for r in rows]
     assert 0 < explained[0] <= explained[1] <= 1  # more directions explain more
+
+    capsys.readouterr()
+    _bench("engibench_surrogate_drift").main(["--run", str(tmp_path)])
+    printed = capsys.readouterr().out.splitlines()
+    (first,) = (line for line in printed if line.startswith("| surrogate | ") and "error" not in line)
+    (refined,) = (line for line in printed if line.startswith("| refined/surrogate |"))
+    assert all(float(line.split("|")[2]) >= 0 for line in (first, refined))
