@@ -51,7 +51,7 @@ def test_engibench_simulate_gives_the_reported_compliances(heldout):
             engine.reset(seed=0)
             c = float(engine.simulate(heldout[key][i].astype(np.float64), config=config)[0])
             expected = per_condition[key][i]
-            # the surrogate route's beams leave the load on void (compliance up to 1e10): their
+            # the surrogate route's beams can be near mechanisms (compliances up to 8e5 here): a
             # near-singular stiffness factorizes up to 1e-5 apart under another BLAS kernel; a
             # wrong design or condition is orders of magnitude off
             rel = 1e-3 if key == "surrogate_route" else 1e-9
