@@ -1,7 +1,8 @@
 """benchmarks/engibench_beams2d.py with the surrogate route in a latent design space, and
-benchmarks/engibench_latent_reach.py and engibench_surrogate_drift.py on it, at toy size: the
-encoders are built in the space, survive their refinement round and checkpoints, the reach is
-judged and both surrogates' errors on the validation split are printed."""
+benchmarks/engibench_latent_reach.py, engibench_surrogate_drift.py and
+engibench_heldout_breakdown.py on it, at toy size: the encoders are built in the space, survive
+their refinement round and checkpoints, the reach is judged, both surrogates' errors on the
+validation split are printed, and the optimizer's own designs break down at exactly 1."""
 
 import json
 import sys
@@ -62,3 +63,11 @@ def test_latent_surrogate_route_at_toy_size(tmp_path, capsys):
     (first,) = (line for line in printed if line.startswith("| surrogate | ") and "error" not in line)
     (refined,) = (line for line in printed if line.startswith("| refined/surrogate |"))
     assert all(float(line.split("|")[2]) >= 0 for line in (first, refined))
+
+    capsys.readouterr()
+    _bench("engibench_heldout_breakdown").main(
+        ["heldout.npz:optimizer", str(tmp_path / "encoder-refined.npy"), "--heldout", str(heldout)]
+    )
+    own, refined_row = (line for line in capsys.readouterr().out.splitlines()[2:])
+    assert own.split("|")[2].strip() == "1" and own.split("|")[5].strip() == "100.0%"
+    assert float(refined_row.split("|")[2]) > 0
