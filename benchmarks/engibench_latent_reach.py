@@ -23,19 +23,22 @@ import torch
 
 import amorsyn.data as data
 from amorsyn.adapters.engibench.problem import Beams2D
-from amorsyn.nn.budget import budget_shift, cone_filter, filtered_mean_weights
-from amorsyn.nn.latent import PCADesignSpace
+from amorsyn.nn.budget import BudgetedDecoder
+from amorsyn.nn.latent import LatentDecoder, PCADesignSpace
 
 
-def reached(space: PCADesignSpace, designs: np.ndarray, conditions: np.ndarray, trust: float, sharpness: float):
-    """The designs of ``space`` nearest ``designs``, as ``architecture.latent`` would make them."""
+def reached(
+    space: PCADesignSpace, designs: np.ndarray, conditions: np.ndarray, trust: float, sharpness: float, names: list[str]
+) -> np.ndarray:
+    """The designs of ``space`` nearest ``designs``, through the output path of ``architecture.latent``:
+    the coordinates clipped to ``trust`` spreads, then the decoder's logits, budget and filter."""
     g = torch.as_tensor(conditions, dtype=torch.float64)
     spread = trust * space.explained_variance.sqrt()
     z = torch.clamp(space.encode(torch.as_tensor(designs, dtype=torch.float64)), -spread, spread)
-    logits = sharpness * (space.decode(z) - 0.5)
-    weights = filtered_mean_weights(tuple(designs.shape[1:]), g[:, 1], n=len(g))
-    mu = budget_shift(logits, g[:, 0], weights)
-    return cone_filter(torch.sigmoid(logits + mu[:, None, None]), g[:, 1]).numpy()
+    decoder = LatentDecoder(g.shape[1], space, (), trust=trust, sharpness=sharpness)  # its MLP is unused
+    output = BudgetedDecoder(decoder, names.index("volfrac"), radius_index=names.index("rmin"))
+    with torch.no_grad():
+        return output.filtered(output.raw_from_logits(decoder.logits_of(z), g), g).numpy()
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -63,7 +66,7 @@ def main(argv: list[str] | None = None) -> None:
     print("|---|---|---|---|")
     for k in (int(s) for s in args.k.split(",")):
         space = PCADesignSpace.fit(train.theta, k=k, dtype=torch.float64)
-        designs = reached(space, optimizer, conditions, args.trust, args.sharpness)
+        designs = reached(space, optimizer, conditions, args.trust, args.sharpness, problem.condition_names)
         ratio = problem.simulate(designs, conditions).ravel() / reference
         median, q90 = np.nanmedian(ratio), np.nanquantile(ratio, 0.9)
         print(f"| {k} | {space.explained_variance_ratio:.3f} | {median:.3f} | {q90:.3g} |", flush=True)

@@ -97,6 +97,11 @@ class BudgetedDecoder(nn.Module):
 
     def raw(self, g: Tensor) -> Tensor:
         logits: Tensor = getattr(self.decoder, "logits")(g)  # noqa: B009 (a method nn.Module does not declare)
+        return self.raw_from_logits(logits, g)
+
+    def raw_from_logits(self, logits: Tensor, g: Tensor) -> Tensor:
+        """The raw densities ``sigmoid(logits + mu)`` of logits ``(n, H, W)``, ``mu`` bisected so
+        that each goal's filtered design spends its budget."""
         shape = (logits.shape[1], logits.shape[2])
         if self._filtered():
             weights = filtered_mean_weights(shape, self._radii(g), n=len(g), dtype=logits.dtype)
@@ -105,6 +110,9 @@ class BudgetedDecoder(nn.Module):
         mu = budget_shift(logits, g[:, self.budget_index].to(logits.dtype), weights)
         return torch.sigmoid(logits + mu[:, None, None])
 
-    def forward(self, g: Tensor) -> Tensor:
-        raw = self.raw(g)
+    def filtered(self, raw: Tensor, g: Tensor) -> Tensor:
+        """The designs of raw densities ``(n, H, W)``: their density filter (none without a radius)."""
         return cone_filter(raw, self._radii(g)) if self._filtered() else raw
+
+    def forward(self, g: Tensor) -> Tensor:
+        return self.filtered(self.raw(g), g)

@@ -233,7 +233,11 @@ class LatentDecoder(nn.Module):
         return self.trust * torch.tanh(self.net(self.goal_in(g))) * spread
 
     def logits(self, g: Tensor) -> Tensor:
-        return self.sharpness * (self.space.decode(self.latent(g)) - self.level)
+        return self.logits_of(self.latent(g))
+
+    def logits_of(self, z: Tensor) -> Tensor:
+        """The logits ``(n, *design_shape)`` of latent coordinates ``(n, k)``."""
+        return self.sharpness * (self.space.decode(z) - self.level)
 
     def forward(self, g: Tensor) -> Tensor:
         return torch.sigmoid(self.logits(g))
