@@ -38,6 +38,25 @@ class GoalFeatures(nn.Module):
     out_dim: int
 
 
+def goal_input(goal_dim: int, goals: np.ndarray | None, features: nn.Module | None) -> tuple[Standardize, int]:
+    """(the standardization of what a decoder reads, its width): the goals themselves, or
+    ``features(goals)`` (a :class:`GoalFeatures`), fitted on ``goals`` (None: left for a checkpoint)."""
+    if features is not None:
+        goal_dim = int(getattr(features, "out_dim"))  # noqa: B009 (GoalFeatures declares it)
+        if goals is not None:
+            with torch.no_grad():
+                goals = features(torch.as_tensor(np.asarray(goals), dtype=torch.float32)).numpy()
+    standardize = Standardize((int(goal_dim),))
+    if goals is not None:
+        standardize.fit(np.asarray(goals).reshape(len(goals), -1))
+    return standardize, int(goal_dim)
+
+
+def read_goals(g: Tensor, features: nn.Module | None) -> Tensor:
+    """What a decoder reads of goals ``(n, k)``: them flattened, or their features."""
+    return g.flatten(1) if features is None else features(g)
+
+
 class ConditionMaps(nn.Module):
     """A known function of the conditions as images, ``(n, k) -> (n, out_channels, H, W)``, that a
     surrogate reads beside the design (where a load acts, say)."""
@@ -141,18 +160,11 @@ class ConvDecoder(nn.Module):
     ):
         super().__init__()
         self.features = features
-        if features is not None:
-            goal_dim = int(features.out_dim)
-            if goals is not None:
-                with torch.no_grad():
-                    goals = features(torch.as_tensor(np.asarray(goals), dtype=torch.float32)).numpy()
         self.design_shape = (int(design_shape[0]), int(design_shape[1]))
         self.filter_radius = float(filter_radius)
         if self.filter_radius > 0:  # a fixed buffer, in the state dict only of decoders that have it
             self.register_buffer("cone", density_filter_kernel(self.filter_radius))
-        self.goal_in = Standardize((goal_dim,))
-        if goals is not None:
-            self.goal_in.fit(np.asarray(goals).reshape(len(goals), -1))
+        self.goal_in, goal_dim = goal_input(goal_dim, goals, features)
         levels = len(channels)
         self.coarse = (channels[0], _halved(self.design_shape[0], levels), _halved(self.design_shape[1], levels))
         self.head = nn.Sequential(mlp(goal_dim, int(np.prod(self.coarse)), hidden, activation=nn.GELU), nn.GELU())
@@ -171,8 +183,7 @@ class ConvDecoder(nn.Module):
 
     def logits(self, g: Tensor) -> Tensor:
         """The pixels' logits ``(n, H, W)``, before the box and the filter."""
-        g = g.flatten(1) if self.features is None else self.features(g)
-        x = self.head(self.goal_in(g)).reshape(len(g), *self.coarse)
+        x = self.head(self.goal_in(read_goals(g, self.features))).reshape(len(g), *self.coarse)
         return self.up(x)[:, 0, : self.design_shape[0], : self.design_shape[1]]
 
     def forward(self, g: Tensor) -> Tensor:

@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from .convnets import goal_input, read_goals
 from .nets import Standardize, flat_size, mlp
 
 
@@ -216,21 +217,13 @@ class LatentDecoder(nn.Module):
             raise ValueError(f"a latent decoder's trust and sharpness must be positive, got {trust} and {sharpness}")
         self.space, self.features = space, features
         self.trust, self.sharpness, self.level = float(trust), float(sharpness), float(level)
-        if features is not None:
-            goal_dim = int(getattr(features, "out_dim"))  # noqa: B009 (GoalFeatures declares it)
-            if goals is not None:
-                with torch.no_grad():
-                    goals = features(torch.as_tensor(np.asarray(goals), dtype=torch.float32)).numpy()
-        self.goal_in = Standardize((int(goal_dim),))
-        if goals is not None:
-            self.goal_in.fit(np.asarray(goals).reshape(len(goals), -1))
-        self.net = mlp(int(goal_dim), space.k, hidden, activation=activation)
+        self.goal_in, goal_dim = goal_input(goal_dim, goals, features)
+        self.net = mlp(goal_dim, space.k, hidden, activation=activation)
 
     def latent(self, g: Tensor) -> Tensor:
         """The coordinates ``(n, k)`` of each goal's design, each within ``trust`` spreads."""
-        g = g.flatten(1) if self.features is None else self.features(g)
         spread = self.space.explained_variance.sqrt().to(g.dtype)
-        return self.trust * torch.tanh(self.net(self.goal_in(g))) * spread
+        return self.trust * torch.tanh(self.net(self.goal_in(read_goals(g, self.features)))) * spread
 
     def logits(self, g: Tensor) -> Tensor:
         return self.logits_of(self.latent(g))
