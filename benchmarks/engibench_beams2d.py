@@ -338,12 +338,29 @@ def surrogate_route(
     if args.rounds:
         refined = out / "refined"
         schedule = config.replace(epochs=max(args.epochs // 3, 1), lr=3e-4)
-        if not (refined / "encoder" / "model.pt").is_file():  # the rounds run whole: about 10 min each
+        round_log = refined / "rounds.json"
+        done = round_log.is_file() and len(json.loads(round_log.read_text())) == args.rounds
+        if not (done and (refined / "encoder" / "model.pt").is_file()):
+            # each finished round is kept in refined/rounds: a stopped run resumes, a longer one goes on
+            for stale in (out / "encoder-refined.npy", out / "encoder-refined.seconds.json"):
+                stale.unlink(missing_ok=True)
             rounds = RefinementConfig(
-                rounds=args.rounds, samples=args.round_samples, surrogate=schedule, encoder=schedule
+                rounds=args.rounds,
+                samples=args.round_samples,
+                replay=args.round_replay,
+                surrogate=schedule,
+                encoder=schedule,
             )
             s_ref, e_ref, reports = refine_with_true_simulations(
-                problem, surrogate, encoder, train, val, rounds, workers=args.workers, log=print
+                problem,
+                surrogate,
+                encoder,
+                train,
+                val,
+                rounds,
+                workers=args.workers,
+                log=print,
+                checkpoint=refined / "rounds",
             )
             for role, model, arch in (
                 ("surrogate", s_ref, config.architecture),
@@ -411,6 +428,12 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--latent-trust", type=float, default=3.0, help="spreads of the data --latent may go")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--round-samples", type=int, default=600)
+    parser.add_argument(
+        "--round-replay",
+        type=int,
+        default=0,
+        help="N: each round's surrogate fine-tunes on the data, the round's samples and N of earlier rounds' (0: all)",
+    )
     parser.add_argument("--true-steps", type=int, default=8, help="L-BFGS-B iterations of the true-opt rows")
     parser.add_argument(
         "--optimizer-sims",
@@ -625,6 +648,7 @@ def main(argv: list[str] | None = None) -> None:
         "max_iter": args.max_iter,
         "rounds": args.rounds,
         "round_samples": args.round_samples,
+        "round_replay": args.round_replay,
         "true_steps": args.true_steps,
         "optimizer_sims": args.optimizer_sims,
         "engibench_version": args.engibench_version,

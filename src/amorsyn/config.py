@@ -98,6 +98,10 @@ class RefinementConfig:
             and added to the encoder's fine-tuning goals too, since the encoder never saw such
             goals. 0: none.
         deployment_family: which of the problem's ``deployment_families`` (empty: its default).
+        replay: 0 fine-tunes the surrogate each round on all its data so far, so rounds grow
+            slower. N > 0 fine-tunes it on the data it was first fitted on, the round's new
+            samples (repeated) and N drawn at random from earlier rounds' samples: every round
+            costs the same, and the original data keep their weight.
         surrogate, encoder: fine-tuning schedules.
     """
 
@@ -108,6 +112,7 @@ class RefinementConfig:
     pool: int = 0
     deployment: int = 0
     deployment_family: str = ""
+    replay: int = 0
     surrogate: TrainConfig = field(default_factory=_default_refinement_schedule)
     encoder: TrainConfig = field(default_factory=_default_refinement_schedule)
 

@@ -18,6 +18,7 @@ through the true simulator itself, which no surrogate blind spot can mislead.
 
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -44,6 +45,7 @@ from ..problem.protocols import (
     training_goals,
 )
 from .evaluation import Synthesize, network_method, per_goal_cost, required_true_realization
+from .round_store import load_rounds, save_round
 
 
 @dataclass
@@ -101,14 +103,21 @@ def refine_with_true_simulations(
     progress: bool = True,
     log: Callable[[str], None] = lambda message: None,
     device: str = "cpu",
+    checkpoint: Path | None = None,
 ) -> tuple[nn.Module, nn.Module, list[RoundReport]]:
     """K refinement rounds; returns the fine-tuned (surrogate, encoder) and one report per round.
 
     ``device``: where the fine-tuning runs. The inputs are not modified. New designs are simulated
     through the same parallel path as dataset generation (local processes or a Dask cluster).
+    ``checkpoint``: a directory each finished round is written to (:mod:`amorsyn.judge.round_store`);
+    a run given it resumes after the last round there, with the same result as an unbroken run.
     """
     if config.pool and config.pool < config.samples:
         raise ValueError(f"the refinement pool ({config.pool}) must hold at least its samples ({config.samples})")
+    if config.replay < 0:
+        raise ValueError(
+            f"the refinement replay must be 0 (all earlier data) or a number of samples, got {config.replay}"
+        )
     if config.deployment and not isinstance(problem, DeploymentGoals):
         raise ProblemError(f"{type(problem).__name__} has no deployment-goal sampler (deployment_goals)")
     if config.deployment and config.deployment_family and config.deployment_family not in deployment_families(problem):
@@ -116,17 +125,27 @@ def refine_with_true_simulations(
         raise ProblemError(
             f"{type(problem).__name__} has no deployment family {config.deployment_family!r} (it offers: {offered})"
         )
+    settings = {"problem": type(problem).__name__, "seed": seed, **asdict(config)}
+    settings.pop("rounds")  # more rounds extend a finished run
+    saved = load_rounds(checkpoint, settings, config.rounds) if checkpoint is not None else []
+    if saved:
+        log(f"refinement: resuming after round {len(saved)} from {checkpoint}")
+    data = _RoundData(train, val, config)
     reports: list[RoundReport] = []
-    surrogate_data, encoder_goals, encoder_val = train, train, val
     for k in range(config.rounds):
         round_seed = seed * 1000 + k
+        if k < len(saved):
+            data.add(saved[k].parts)
+            surrogate, encoder = _with_state(surrogate, saved[k].surrogate), _with_state(encoder, saved[k].encoder)
+            reports.append(RoundReport(**saved[k].report))
+            continue
         t0 = time.perf_counter()
         goals = sample_training_goals(problem, train, config.pool or config.samples, seed=round_seed)
         keep_hardest = config.samples if config.pool else 0
         new, held, simulated, failed = _simulate_designs(
             problem, encoder, goals, keep_hardest, config.holdout, workers, scheduler
         )
-        parts = [(new, held)]
+        parts = {"new": new, "held": held}
         if config.deployment and isinstance(problem, DeploymentGoals):  # refused on entry otherwise
             # a random stream of its own, apart from the torch generator drawing the training goals
             family = {"family": config.deployment_family} if config.deployment_family else {}
@@ -134,32 +153,29 @@ def refine_with_true_simulations(
             new_d, held_d, n_d, failed_d = _simulate_designs(
                 problem, encoder, extra, 0, config.holdout, workers, scheduler
             )
-            parts.append((new_d, held_d))
-            simulated, failed = simulated + n_d, failed + failed_d
+            parts = {"new": Dataset.concatenate([new, new_d]), "held": Dataset.concatenate([held, held_d])}
             # the encoder trains on these goals from now on; their designs are the encoder's own,
             # but an unsupervised encoder only reads the goals
-            encoder_goals = Dataset.concatenate([encoder_goals, new_d])
-            encoder_val = Dataset.concatenate([encoder_val, held_d])
+            parts |= {"encoder_new": new_d, "encoder_held": held_d}
+            simulated, failed = simulated + n_d, failed + failed_d
         simulate_seconds = time.perf_counter() - t0
-        new = Dataset.concatenate([n for n, _ in parts])
-        held = Dataset.concatenate([h for _, h in parts])
-        before = _mse(problem, surrogate, held)
-        surrogate_data = Dataset.concatenate([surrogate_data, *[new] * config.repeat])
+        before = _mse(problem, surrogate, parts["held"])
+        surrogate_data = data.add(parts, round_seed)
         fit_s = fit_surrogate(
             problem,
             surrogate_data,
-            Dataset.concatenate([val, held]),
+            Dataset.concatenate([val, parts["held"]]),
             config.surrogate.replace(seed=round_seed, device=device),
             init=surrogate,
             progress=progress,
         )
         surrogate = fit_s.model
-        after = _mse(problem, surrogate, held)
+        after = _mse(problem, surrogate, parts["held"])
         fit_e = fit_encoder(
             problem,
             surrogate,
-            encoder_goals,
-            encoder_val,
+            data.encoder_goals,
+            data.encoder_val,
             config.encoder.replace(seed=round_seed, device=device),
             init=encoder,
             progress=progress,
@@ -167,11 +183,50 @@ def refine_with_true_simulations(
         encoder = fit_e.model
         report = RoundReport(k + 1, simulated, failed, simulate_seconds, fit_s.seconds, fit_e.seconds, before, after)
         reports.append(report)
+        if checkpoint is not None:
+            save_round(checkpoint, k + 1, settings, report.to_dict(), parts, surrogate, encoder)
         log(
             f"refinement round {k + 1}: {simulated} true simulations in {simulate_seconds:.1f} s; surrogate MSE at "
             f"the encoder's designs {before:.3g} -> {after:.3g}"
         )
     return surrogate, encoder, reports
+
+
+class _RoundData:
+    """What the rounds have simulated so far, and the data each round's fine-tuning reads."""
+
+    def __init__(self, train: Dataset, val: Dataset, config: RefinementConfig):
+        self.train, self.config = train, config
+        self.surrogate_data = train  # replay 0: everything so far, the new samples repeated
+        self.earlier: list[Dataset] = []  # replay N: each round's new samples, once
+        self.encoder_goals, self.encoder_val = train, val
+
+    def add(self, parts: dict[str, Dataset], round_seed: int | None = None) -> Dataset:
+        """Take in a round's samples; returns the surrogate's fine-tuning data for that round."""
+        new, repeat, replay = parts["new"], self.config.repeat, self.config.replay
+        if "encoder_new" in parts:
+            self.encoder_goals = Dataset.concatenate([self.encoder_goals, parts["encoder_new"]])
+            self.encoder_val = Dataset.concatenate([self.encoder_val, parts["encoder_held"]])
+        fit_data = self.surrogate_data
+        if replay:
+            drawn = []
+            if self.earlier and round_seed is not None:
+                earlier = Dataset.concatenate(self.earlier)
+                rng = np.random.default_rng([round_seed, 11])
+                rows = np.sort(rng.choice(len(earlier), size=min(replay, len(earlier)), replace=False))
+                drawn = [earlier.subset(rows)]
+            fit_data = Dataset.concatenate([self.train, *drawn, *[new] * repeat])
+        else:
+            self.surrogate_data = fit_data = Dataset.concatenate([self.surrogate_data, *[new] * repeat])
+        self.earlier.append(new)
+        return fit_data
+
+
+def _with_state(module: nn.Module, state: dict[str, torch.Tensor]) -> nn.Module:
+    """A copy of ``module`` holding a saved round's weights (the input is not modified)."""
+    restored = copy.deepcopy(module)
+    restored.load_state_dict(state)
+    return restored
 
 
 class TrueRealization(nn.Module):
