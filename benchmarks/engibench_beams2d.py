@@ -68,7 +68,8 @@ Methods, each judged by EngiBench's ``simulate`` and ``check_constraints`` under
 Prints, per method: the median over conditions of its compliance / the optimizer's, its 90th
 percentile, the share of conditions whose design violates a constraint, true simulations and
 seconds per design, the speed-up over the optimizer measured in the same run, the median
-compliance the true simulator and the surrogate give the same designs, the mean squared
+compliance the true simulator and a surrogate give the same designs (the surrogate the row was
+made through, else the last one of the route), the mean squared
 distance of the designs to the optimizer's (summed over the densities) and, beside every row made
 through a surrogate, its exploitation ratio (``amorsyn.judge.exploitation``: that surrogate's error in
 log compliance at the row's designs over its error on the validation split, never fitted on;
@@ -612,9 +613,10 @@ def main(argv: list[str] | None = None) -> None:
         violated = ~np.isfinite(u) | problem.violations(theta, goals)
         ratio = u / u_ref
         predicted = np.array([np.nan])
-        if surrogate is not None:
-            with torch.no_grad():  # what the surrogate believes of the same designs
-                predicted = surrogate(
+        judge = through.get(name, surrogate)  # the surrogate the row's designs were made through
+        if judge is not None:
+            with torch.no_grad():  # what that surrogate believes of the same designs
+                predicted = judge(
                     torch.as_tensor(theta, dtype=torch.float32), torch.as_tensor(goals, dtype=torch.float32)
                 ).numpy()
         results[name] = {

@@ -41,6 +41,14 @@ def test_latent_surrogate_route_at_toy_size(tmp_path, capsys):
         assert isinstance(encoder.decoder, LatentDecoder) and encoder.decoder.space.k == 3
     refined = np.load(tmp_path / "encoder-refined.npy")
     assert refined.shape == (2, 50, 100) and np.all((refined >= 0) & (refined <= 1))
+    # a second round goes on from the first, kept on disk, and the designs are made again
+    capsys.readouterr()
+    made = (tmp_path / "encoder-refined.npy").stat().st_mtime_ns
+    bench.main([*args[: args.index("--rounds")], "--rounds", "2", *args[args.index("--rounds") + 2 :]])
+    assert "resuming after round 1" in capsys.readouterr().out
+    assert len(json.loads((tmp_path / "refined" / "rounds.json").read_text())) == 2
+    assert (tmp_path / "refined" / "rounds" / "round-002.pt").is_file()
+    assert (tmp_path / "encoder-refined.npy").stat().st_mtime_ns != made
 
     heldout = tmp_path / "heldout.npz"
     assert results["methods"]["encoder-refined"]["violation_rate"] == 0.0  # the budget holds the volume
