@@ -63,6 +63,7 @@ def test_rounds_made_with_other_settings_or_damaged_are_refused(start, tmp_path)
         refine_with_true_simulations(
             problem, surrogate, encoder, train, val, config, progress=False, checkpoint=tmp_path
         )
+    assert len(load_rounds(tmp_path, None, 5)) == 1  # read back whatever they were made with
     round_path(tmp_path, 1).write_bytes(b"not a round")
     with pytest.raises(CheckpointError, match="cannot read .*round-001.pt"):
         load_rounds(tmp_path, {}, 1)

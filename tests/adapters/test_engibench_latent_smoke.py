@@ -49,6 +49,12 @@ def test_latent_surrogate_route_at_toy_size(tmp_path, capsys):
     assert len(json.loads((tmp_path / "refined" / "rounds.json").read_text())) == 2
     assert (tmp_path / "refined" / "rounds" / "round-002.pt").is_file()
     assert (tmp_path / "encoder-refined.npy").stat().st_mtime_ns != made
+    capsys.readouterr()
+    choice = ["--run", str(tmp_path), "--anytime", str(tmp_path / "anytime"), "--validation", "2"]
+    _bench("engibench_round_choice").main(choice)
+    printed = capsys.readouterr().out.splitlines()
+    assert [line.split("|")[1].strip() for line in printed if line.startswith("| ") and "round" not in line] == ["2"]
+    assert printed[-1] == "lowest validation median: round 2"
 
     heldout = tmp_path / "heldout.npz"
     assert results["methods"]["encoder-refined"]["violation_rate"] == 0.0  # the budget holds the volume

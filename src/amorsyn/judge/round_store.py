@@ -66,15 +66,16 @@ def save_round(
     atomic_write_bytes(round_path(directory, k), buffer.getvalue())
 
 
-def load_rounds(directory: Path, settings: dict[str, Any], limit: int) -> list[SavedRound]:
+def load_rounds(directory: Path, settings: dict[str, Any] | None, limit: int) -> list[SavedRound]:
     """The finished rounds 1, 2, ... found in ``directory``, at most ``limit``, stopping at the first
-    missing one.
+    missing one. ``settings``: those the rounds must have been made with (None: round 1's, to read
+    a finished run's rounds back).
 
     Raises:
         CheckpointError: a round file that cannot be read or was made with other settings.
     """
     rounds: list[SavedRound] = []
-    wanted = _canonical(settings)
+    wanted = None if settings is None else _canonical(settings)
     for k in range(1, limit + 1):
         path = round_path(directory, k)
         if not path.is_file():
@@ -85,6 +86,7 @@ def load_rounds(directory: Path, settings: dict[str, Any], limit: int) -> list[S
             raise CheckpointError(f"cannot read {path} ({e}); remove it to run that round again") from None
         if not isinstance(payload, dict) or payload.get("format") != FORMAT or payload.get("round") != k:
             raise CheckpointError(f"{path} is not refinement round {k}; remove it to run that round again")
+        wanted = payload["settings"] if wanted is None else wanted
         if payload["settings"] != wanted:
             raise CheckpointError(
                 f"{path} was made with other refinement settings ({_difference(payload['settings'], wanted)}); "
