@@ -160,6 +160,41 @@ def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):
     assert "amortization_gap" not in methods["encoder-refined"]
 
 
+def test_a_preset_killed_between_rounds_resumes_after_the_last_one(splits, tmp_path, monkeypatch):
+    import amorsyn.judge.refine as refine
+
+    preset = Preset(
+        n_samples=800,
+        split=(600, 100, 100),
+        surrogate=SHORT,
+        encoder=SHORT,
+        direct=SHORT,
+        n_optimize=2,
+        refinement=RefinementConfig(rounds=2, samples=100, surrogate=SHORT, encoder=SHORT),
+    )
+    monkeypatch.setitem(Ballistic.presets, "refine-kill", preset)
+    rounds_dir = tmp_path / "runs/seed-0/reg-0/encoder-refined/rounds"
+    real_fit, fits = refine.fit_surrogate, []
+
+    def killed_in_round_2(*a, **k):
+        fits.append(1)
+        if len(fits) == 2:
+            raise KeyboardInterrupt
+        return real_fit(*a, **k)
+
+    monkeypatch.setattr(refine, "fit_surrogate", killed_in_round_2)
+    with pytest.raises(KeyboardInterrupt):
+        Reproduction("ballistic", "refine-kill", tmp_path, progress=False, log=lambda m: None).run()
+    assert sorted(p.name for p in rounds_dir.iterdir()) == ["round-001.pt"]
+    said = []
+    Reproduction("ballistic", "refine-kill", tmp_path, progress=False, log=said.append).run()
+    assert len(fits) == 3  # round 1 was read back, not fitted again
+    assert any("resuming after round 1" in line for line in said)
+    rounds = json.loads((tmp_path / "runs/seed-0/reg-0/encoder-refined/run.json").read_text())["history"]["rounds"]
+    assert [r["round"] for r in rounds] == [1, 2]
+    assert not rounds_dir.exists()  # kept only while the rounds run
+
+
 def test_an_interrupted_fit_resumes_to_the_same_model(splits, tmp_path, monkeypatch):
     """Training state is written after every epoch; a killed fit resumes where it stopped, bit for bit."""
     import torch

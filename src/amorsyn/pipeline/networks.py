@@ -3,6 +3,7 @@ each trained once and then loaded, and every row of the method table built from 
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -21,7 +22,7 @@ from ..problem.base import AbstractProblem
 from ..problem.protocols import baselines
 from ..store.checkpoints import load_model, save_model
 from ..store.environment import environment
-from ..store.rundir import TRAINING_STATE
+from ..store.rundir import REFINEMENT_ROUNDS, TRAINING_STATE
 from .base import ReproductionBase
 from .methods import Method, MethodSpec
 
@@ -105,6 +106,7 @@ class NetworkBuilding(ReproductionBase):
             progress=self.progress,
             log=self.log,
             device=self.device,
+            checkpoint=run_dir / REFINEMENT_ROUNDS,  # a killed run resumes after its last round
         )
         history = {"rounds": [r.to_dict() for r in reports], "environment": environment()}
         save_model(
@@ -125,6 +127,7 @@ class NetworkBuilding(ReproductionBase):
             history=history,
             split=self.split,
         )
+        shutil.rmtree(run_dir / REFINEMENT_ROUNDS, ignore_errors=True)  # as the training state: resume only
         return new_surrogate, new_encoder
 
     # ---- methods --------------------------------------------------------------------------------

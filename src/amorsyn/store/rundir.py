@@ -24,6 +24,7 @@ class RunDir:
         ROOT/data/                                dataset shards
         ROOT/runs/seed-S/surrogate/               surrogate of a seed (shared by every weight)
         ROOT/runs/seed-S/reg-R/METHOD/            a method's trained network (encoders, direct-learning)
+        ROOT/runs/seed-S/reg-R/encoder-refined/rounds/   its finished refinement rounds, while they run
         ROOT/runs/ensembles/NAME.pt, NAME.json    an ensemble in training: resume file, member list
         ROOT/parts/seed-S/reg-R/METHOD.json       true-simulator evaluation of one method (its part)
         ROOT/parts/seed-S/reg-R/METHOD.KIND.npy   arrays beside it: theta, true_cost, surrogate_cost
@@ -125,3 +126,6 @@ class RunDir:
 
 TRAINING_STATE = "training-state.pt"
 """Per-epoch resume file of a model being trained, beside where its checkpoint will be."""
+
+REFINEMENT_ROUNDS = "rounds"
+"""Directory of a refined encoder's finished refinement rounds while they run (resume only)."""
