@@ -122,13 +122,13 @@ def test_deployment_goals_are_simulated_and_join_the_encoder_goals(splits, monke
         )
 
 
+def _preset(**settings) -> Preset:
+    """A small ballistic preset with short schedules."""
+    return Preset(n_samples=800, split=(600, 100, 100), surrogate=SHORT, encoder=SHORT, direct=SHORT, **settings)
+
+
 def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):
-    preset = Preset(
-        n_samples=800,
-        split=(600, 100, 100),
-        surrogate=SHORT,
-        encoder=SHORT,
-        direct=SHORT,
+    preset = _preset(
         n_optimize=5,
         n_optimize_batched=20,
         batched_optimize=True,
@@ -163,15 +163,7 @@ def test_a_preset_with_refinement_adds_its_rows(splits, tmp_path, monkeypatch):
 def test_a_preset_killed_between_rounds_resumes_after_the_last_one(splits, tmp_path, monkeypatch):
     import amorsyn.judge.refine as refine
 
-    preset = Preset(
-        n_samples=800,
-        split=(600, 100, 100),
-        surrogate=SHORT,
-        encoder=SHORT,
-        direct=SHORT,
-        n_optimize=2,
-        refinement=RefinementConfig(rounds=2, samples=100, surrogate=SHORT, encoder=SHORT),
-    )
+    preset = _preset(n_optimize=2, refinement=RefinementConfig(rounds=2, samples=100, surrogate=SHORT, encoder=SHORT))
     monkeypatch.setitem(Ballistic.presets, "refine-kill", preset)
     rounds_dir = tmp_path / "runs/seed-0/reg-0/encoder-refined/rounds"
     real_fit, fits = refine.fit_surrogate, []

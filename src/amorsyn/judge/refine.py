@@ -160,7 +160,8 @@ def refine_with_true_simulations(
             simulated, failed = simulated + n_d, failed + failed_d
         simulate_seconds = time.perf_counter() - t0
         before = _mse(problem, surrogate, parts["held"])
-        surrogate_data = data.add(parts, round_seed)
+        data.add(parts)
+        surrogate_data = data.fit_data(round_seed)
         fit_s = fit_surrogate(
             problem,
             surrogate_data,
@@ -198,28 +199,30 @@ class _RoundData:
     def __init__(self, train: Dataset, val: Dataset, config: RefinementConfig):
         self.train, self.config = train, config
         self.surrogate_data = train  # replay 0: everything so far, the new samples repeated
-        self.earlier: list[Dataset] = []  # replay N: each round's new samples, once
+        self.rounds: list[Dataset] = []  # each round's new samples, once
         self.encoder_goals, self.encoder_val = train, val
 
-    def add(self, parts: dict[str, Dataset], round_seed: int | None = None) -> Dataset:
-        """Take in a round's samples; returns the surrogate's fine-tuning data for that round."""
-        new, repeat, replay = parts["new"], self.config.repeat, self.config.replay
+    def add(self, parts: dict[str, Dataset]) -> None:
+        """Take in a round's samples."""
         if "encoder_new" in parts:
             self.encoder_goals = Dataset.concatenate([self.encoder_goals, parts["encoder_new"]])
             self.encoder_val = Dataset.concatenate([self.encoder_val, parts["encoder_held"]])
-        fit_data = self.surrogate_data
-        if replay:
-            drawn = []
-            if self.earlier and round_seed is not None:
-                earlier = Dataset.concatenate(self.earlier)
-                rng = np.random.default_rng([round_seed, 11])
-                rows = np.sort(rng.choice(len(earlier), size=min(replay, len(earlier)), replace=False))
-                drawn = [earlier.subset(rows)]
-            fit_data = Dataset.concatenate([self.train, *drawn, *[new] * repeat])
-        else:
-            self.surrogate_data = fit_data = Dataset.concatenate([self.surrogate_data, *[new] * repeat])
-        self.earlier.append(new)
-        return fit_data
+        if not self.config.replay:
+            self.surrogate_data = Dataset.concatenate([self.surrogate_data, *[parts["new"]] * self.config.repeat])
+        self.rounds.append(parts["new"])
+
+    def fit_data(self, round_seed: int) -> Dataset:
+        """The surrogate's fine-tuning data for the round added last."""
+        replay = self.config.replay
+        if not replay:
+            return self.surrogate_data
+        *earlier, new = self.rounds
+        drawn = []
+        if earlier:
+            pool = Dataset.concatenate(earlier)
+            rng = np.random.default_rng([round_seed, 11])
+            drawn = [pool.subset(np.sort(rng.choice(len(pool), size=min(replay, len(pool)), replace=False)))]
+        return Dataset.concatenate([self.train, *drawn, *[new] * self.config.repeat])
 
 
 def _with_state(module: nn.Module, state: dict[str, torch.Tensor]) -> nn.Module:
