@@ -275,6 +275,13 @@ def engiopt(problem: Beams2D, c: np.ndarray, starts: np.ndarray, path: Path) -> 
     return in_chunks(path, len(c), ["history", "final"], make, f"warm-started full runs on {path.name}", (c, starts))
 
 
+def network_judged(problem: Beams2D, network: torch.nn.Module, c: np.ndarray, cache: Path) -> dict[str, np.ndarray]:
+    """A network's designs for conditions ``c``, clipped to [0, 1] and judged by EngiBench (kept in ``cache``)."""
+    with torch.no_grad():
+        designs = network(torch.as_tensor(c, dtype=torch.float32)).double().numpy()
+    return judged(problem, np.clip(designs, 0, 1), c, cache)
+
+
 def surrogate_route_designs(
     problem: Beams2D, run: Path | None, rows: list[str], val_c: np.ndarray, val_optimizer: np.ndarray, cache: Path
 ) -> tuple[str | None, np.ndarray | None, dict[str, float]]:
@@ -291,9 +298,7 @@ def surrogate_route_designs(
         if not (run / f"{row}.npy").is_file() or not checkpoint.is_file():
             raise SystemExit(f"--surrogate-run: {run} has no row {row!r} (run benchmarks/engibench_beams2d.py first)")
         network = load_model(checkpoint, problem)[0]
-        with torch.no_grad():
-            designs = network(torch.as_tensor(val_c, dtype=torch.float32)).double().numpy()
-        ours = judged(problem, np.clip(designs, 0, 1), val_c, cache / f"validation-surrogate-{row}.npz")
+        ours = network_judged(problem, network, val_c, cache / f"validation-surrogate-{row}.npz")
         medians[row] = ratio_stats(ours["compliance"], val_optimizer)["median"]
     best = min(rows, key=lambda r: medians[r])
     return best, np.load(run / f"{best}.npy").astype(np.float32), medians

@@ -28,7 +28,7 @@ from amorsyn.judge.round_store import load_rounds
 from amorsyn.store.checkpoints import load_model
 
 sys.path.insert(0, str(Path(__file__).parent))
-from engibench_anytime import VALIDATION_SEED, conditions, reference  # noqa: E402
+from engibench_anytime import VALIDATION_SEED, conditions, network_judged, reference  # noqa: E402
 from engibench_anytime_report import judged, ratio_stats  # noqa: E402
 
 
@@ -59,9 +59,7 @@ def main(argv: list[str] | None = None) -> None:
     for k in wanted:
         network = copy.deepcopy(encoder)
         network.load_state_dict(saved[k - 1].encoder)
-        with torch.no_grad():
-            designs = network(torch.as_tensor(val_c, dtype=torch.float32)).double().numpy()
-        ours = judged(problem, np.clip(designs, 0, 1), val_c, args.run / "round-choice" / f"round-{k:03d}.npz")
+        ours = network_judged(problem, network, val_c, args.run / "round-choice" / f"round-{k:03d}.npz")
         stats = ratio_stats(ours["compliance"], optimizer["compliance"])
         ratio = ours["compliance"] / optimizer["compliance"]
         within = np.mean(ratio[np.isfinite(optimizer["compliance"])] <= 1.5)

@@ -136,8 +136,9 @@ def refine_with_true_simulations(
         round_seed = seed * 1000 + k
         if k < len(saved):
             data.add(saved[k].parts)
-            surrogate, encoder = _with_state(surrogate, saved[k].surrogate), _with_state(encoder, saved[k].encoder)
             reports.append(RoundReport(**saved[k].report))
+            if k == len(saved) - 1:  # the networks as the last saved round left them
+                surrogate, encoder = _with_state(surrogate, saved[k].surrogate), _with_state(encoder, saved[k].encoder)
             continue
         t0 = time.perf_counter()
         goals = sample_training_goals(problem, train, config.pool or config.samples, seed=round_seed)
